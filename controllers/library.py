@@ -1,0 +1,383 @@
+"""Physics-informed candidate library for SINDy, written once for NumPy, ``math`` and CasADi.
+
+Each candidate term is a vector field f_k(x) of the canonical state x = [r, v] (see
+:mod:`controllers.units`) with one scalar coefficient xi_k, so that the natural acceleration model is
+
+    a(x) = sum_k xi_k f_k(x)                          (shared coefficients), or
+    a_i(x) = sum_k xi_{k,i} f_{k,i}(x), i = x, y, z    (per-axis variant, as in the thesis's Tables 1-2).
+
+A term's field is one Python function of the six state components and an array namespace ``xp``
+(``numpy``, ``math`` or ``casadi``), so identification (NumPy over many samples), recursive updates
+(``math`` on one sample) and the NMPC/EKF (CasADi SX) all evaluate the *same* definition.
+
+The built-in terms and their theoretical coefficients (canonical units, mu = 1, R in DU):
+
+=========  =========================================================  ==================================
+name       field f_k                                                   theoretical xi_k
+=========  =========================================================  ==================================
+gravity    r / |r|^3                                                   -1
+j2         -[x(1-5z^2/r^2), y(1-5z^2/r^2), z(3-5z^2/r^2)] / r^5        1.5 J2 (R/DU)^2
+drag       exp(-(|r|-r_ref)/H) |v_rel| v_rel, v_rel = v - w x r       -0.5 rho(r_ref) (Cd A/m) DU
+j3         -[x(3z-7z^3/r^2), y(3z-7z^3/r^2), 6z^2-7z^4/r^2-0.6r^2]/r^7  2.5 J3 (R/DU)^3
+dummy      (1, 1, 1)/sqrt(3), a constant field with no physics        0
+=========  =========================================================  ==================================
+
+The drag shape uses the spherical altitude |r| - r_ref and one assumed scale height H; it is exact only
+for a single exponential band, so the identified drag coefficient is the projection of the true drag
+onto that shape (compare with an orbit mean, not with a pointwise value).
+
+To add a term, write its field function and register a :class:`Term` (see :func:`default_terms`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+
+from controllers.units import EARTH, CanonicalUnits, PlanetConstants
+
+__all__ = [
+    "SpacecraftProperties",
+    "LibraryContext",
+    "Term",
+    "CandidateLibrary",
+    "SindyModel",
+    "default_terms",
+    "default_library",
+]
+
+_INV_SQRT3 = 1.0 / math.sqrt(3.0)
+
+
+@dataclass(frozen=True)
+class SpacecraftProperties:
+    """What the theoretical coefficients need to know about the spacecraft (SI units).
+
+    Attributes:
+        ballistic_coefficient: B = Cd * A / m [m^2/kg] (the drag-area-to-mass product, not m/(Cd A)).
+        reference_density: atmospheric density at the library's reference radius [kg/m^3].
+    """
+
+    ballistic_coefficient: float = 0.0
+    reference_density: float = 0.0
+
+
+@dataclass(frozen=True)
+class LibraryContext:
+    """Known constants the term fields use, in canonical units (rad/TU, DU)."""
+
+    rotation_rate: float
+    reference_radius: float
+    scale_height: float
+
+
+# Field functions: (x, y, z, vx, vy, vz, ctx, xp) -> (fx, fy, fz). ``xp`` supplies sqrt and exp.
+FieldFunction = Callable[..., tuple]
+TheoryFunction = Callable[[PlanetConstants, CanonicalUnits, SpacecraftProperties], float]
+
+
+def _gravity(x, y, z, vx, vy, vz, ctx, xp):
+    r2 = x * x + y * y + z * z
+    inv_r3 = 1.0 / (r2 * xp.sqrt(r2))
+    return x * inv_r3, y * inv_r3, z * inv_r3
+
+
+def _j2(x, y, z, vx, vy, vz, ctx, xp):
+    r2 = x * x + y * y + z * z
+    inv_r5 = 1.0 / (r2 * r2 * xp.sqrt(r2))
+    s = 5.0 * z * z / r2
+    return -x * (1.0 - s) * inv_r5, -y * (1.0 - s) * inv_r5, -z * (3.0 - s) * inv_r5
+
+
+def _drag(x, y, z, vx, vy, vz, ctx, xp):
+    r = xp.sqrt(x * x + y * y + z * z)
+    w = ctx.rotation_rate
+    # Velocity relative to an atmosphere co-rotating about +z: v - w x r.
+    ux = vx + w * y
+    uy = vy - w * x
+    uz = vz
+    shape = xp.exp(-(r - ctx.reference_radius) / ctx.scale_height) * xp.sqrt(ux * ux + uy * uy + uz * uz)
+    return shape * ux, shape * uy, shape * uz
+
+
+def _j3(x, y, z, vx, vy, vz, ctx, xp):
+    r2 = x * x + y * y + z * z
+    inv_r7 = 1.0 / (r2 * r2 * r2 * xp.sqrt(r2))
+    h = 3.0 * z - 7.0 * z * z * z / r2
+    fz = 6.0 * z * z - 7.0 * z * z * z * z / r2 - 0.6 * r2
+    return -x * h * inv_r7, -y * h * inv_r7, -fz * inv_r7
+
+
+def _dummy(x, y, z, vx, vy, vz, ctx, xp):
+    one = 0.0 * x + _INV_SQRT3  # keeps the sample shape for NumPy inputs
+    return one, one, one
+
+
+@dataclass(frozen=True)
+class Term:
+    """One candidate term: a vector field with one coefficient (or one per axis)."""
+
+    name: str
+    label: str
+    field: FieldFunction
+    theory: TheoryFunction
+
+
+def default_terms() -> tuple[Term, ...]:
+    """The physics-informed terms of the thesis: gravity, J2, drag, J3 and a dummy."""
+    return (
+        Term("gravity", "r/|r|^3", _gravity, lambda b, u, s: -1.0),
+        Term("j2", "f_J2", _j2, lambda b, u, s: 1.5 * b.j2 * (b.equatorial_radius / u.length_unit) ** 2),
+        Term(
+            "drag",
+            "f_drag",
+            _drag,
+            lambda b, u, s: -0.5 * s.reference_density * s.ballistic_coefficient * u.length_unit,
+        ),
+        Term("j3", "f_J3", _j3, lambda b, u, s: 2.5 * b.j3 * (b.equatorial_radius / u.length_unit) ** 3),
+        Term("dummy", "f_dummy", _dummy, lambda b, u, s: 0.0),
+    )
+
+
+@dataclass(frozen=True)
+class CandidateLibrary:
+    """An ordered set of candidate terms with the canonical units and constants they are evaluated in.
+
+    Use :func:`default_library` to build one from SI inputs.
+    """
+
+    terms: tuple[Term, ...]
+    units: CanonicalUnits
+    context: LibraryContext
+    per_axis: bool = False
+
+    # --- shape ---------------------------------------------------------------------------------
+    @property
+    def n_terms(self) -> int:
+        return len(self.terms)
+
+    @property
+    def n_coefficients(self) -> int:
+        return self.n_terms * (3 if self.per_axis else 1)
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        return tuple(t.name for t in self.terms)
+
+    @property
+    def coefficient_names(self) -> tuple[str, ...]:
+        if not self.per_axis:
+            return self.term_names
+        return tuple(f"{t.name}_{ax}" for t in self.terms for ax in "xyz")
+
+    def index(self, name: str) -> int:
+        try:
+            return self.term_names.index(name)
+        except ValueError:
+            raise KeyError(f"no term named {name!r} in the library (terms: {', '.join(self.term_names)})") from None
+
+    # --- evaluation ----------------------------------------------------------------------------
+    def evaluate(self, states: np.ndarray) -> np.ndarray:
+        """Term fields at canonical states (N, 6) -> array (N, n_terms, 3)."""
+        s = np.atleast_2d(np.asarray(states, dtype=float))
+        if s.shape[-1] != 6:
+            raise ValueError(f"states must have 6 columns [r, v] in canonical units, got shape {s.shape}")
+        cols = (s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5])
+        out = np.empty((s.shape[0], self.n_terms, 3))
+        for k, term in enumerate(self.terms):
+            fx, fy, fz = term.field(*cols, self.context, np)
+            out[:, k, 0] = fx
+            out[:, k, 1] = fy
+            out[:, k, 2] = fz
+        return out
+
+    def evaluate_one(self, state: Sequence[float]) -> np.ndarray:
+        """Term fields at one canonical state, evaluated with ``math`` (fast for scalars) -> (n_terms, 3)."""
+        x, y, z, vx, vy, vz = (float(c) for c in state)
+        return np.array([t.field(x, y, z, vx, vy, vz, self.context, math) for t in self.terms])
+
+    def regression_matrix(self, states: np.ndarray) -> np.ndarray:
+        """The regression matrix Theta for stacked samples.
+
+        Shared coefficients: shape (3N, n_terms), rows ordered sample-major (x, y, z of sample 0, ...).
+        Per-axis: shape (3N, 3 n_terms), block structure so that Theta @ vec(Xi) stacks the same way,
+        with the coefficient of term k on axis i at column 3k + i.
+        """
+        f = self.evaluate(states)  # (N, K, 3)
+        n, k, _ = f.shape
+        if not self.per_axis:
+            return f.transpose(0, 2, 1).reshape(3 * n, k)
+        theta = np.zeros((n, 3, k, 3))
+        for i in range(3):
+            theta[:, i, :, i] = f[:, :, i]
+        return theta.reshape(3 * n, 3 * k)
+
+    def coefficient_matrix(self, coefficients: np.ndarray) -> np.ndarray:
+        """A coefficient vector (n_coefficients,) as a (n_terms, 3) matrix."""
+        c = np.asarray(coefficients, dtype=float).reshape(-1)
+        if c.size != self.n_coefficients:
+            raise ValueError(f"expected {self.n_coefficients} coefficients, got {c.size}")
+        return c.reshape(self.n_terms, 3) if self.per_axis else np.repeat(c[:, None], 3, axis=1)
+
+    def acceleration(self, states: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+        """Model acceleration at canonical states (N, 6) -> (N, 3), canonical units."""
+        return np.einsum("nkj,kj->nj", self.evaluate(states), self.coefficient_matrix(coefficients))
+
+    def casadi_acceleration(self, state, coefficients):
+        """Model acceleration as a CasADi expression of a 6-state and the coefficient vector."""
+        import casadi as ca
+
+        comps = [state[i] for i in range(6)]
+        ax = ay = az = 0
+        for k, term in enumerate(self.terms):
+            fx, fy, fz = term.field(*comps, self.context, ca)
+            if self.per_axis:
+                cx, cy, cz = coefficients[3 * k], coefficients[3 * k + 1], coefficients[3 * k + 2]
+            else:
+                cx = cy = cz = coefficients[k]
+            ax, ay, az = ax + cx * fx, ay + cy * fy, az + cz * fz
+        return ca.vertcat(ax, ay, az)
+
+    def casadi_function(self, name: str = "model_acceleration"):
+        """``ca.Function(name, [x(6), xi(n_coefficients)], [a(3)])`` in canonical units."""
+        import casadi as ca
+
+        x = ca.SX.sym("x", 6)
+        xi = ca.SX.sym("xi", self.n_coefficients)
+        return ca.Function(name, [x, xi], [self.casadi_acceleration(x, xi)], ["x", "xi"], ["a"])
+
+    # --- theory ---------------------------------------------------------------------------------
+    def theoretical_coefficients(
+        self, body: PlanetConstants = EARTH, spacecraft: SpacecraftProperties = SpacecraftProperties()
+    ) -> np.ndarray:
+        """Theoretical coefficient of each term (n_coefficients,), for the given body and spacecraft."""
+        per_term = np.array([t.theory(body, self.units, spacecraft) for t in self.terms])
+        return np.repeat(per_term, 3) if self.per_axis else per_term
+
+    def with_per_axis(self, per_axis: bool = True) -> "CandidateLibrary":
+        return replace(self, per_axis=per_axis)
+
+
+def default_library(
+    reference_radius: float,
+    scale_height: float,
+    body: PlanetConstants = EARTH,
+    length_unit: float | None = None,
+    per_axis: bool = False,
+    terms: Sequence[Term] | None = None,
+) -> CandidateLibrary:
+    """The thesis's library, built from SI inputs.
+
+    Args:
+        reference_radius: radius at which the drag density shape is 1 [m] (e.g. R + 250 km).
+        scale_height: the density scale height the drag shape assumes [m] (e.g. Vallado's band there).
+        body: planet constants (mu, R, J2, J3, rotation rate).
+        length_unit: canonical length unit [m]; default: the body's equatorial radius.
+        per_axis: one coefficient per term and axis instead of one per term.
+        terms: override the term list (default :func:`default_terms`).
+    """
+    if not reference_radius > body.equatorial_radius:
+        raise ValueError(f"reference_radius must exceed the equatorial radius, got {reference_radius} m")
+    if not scale_height > 0.0:
+        raise ValueError(f"scale_height must be positive, got {scale_height} m")
+    units = CanonicalUnits.for_body(body, length_unit)
+    ctx = LibraryContext(
+        rotation_rate=units.rate_to_canonical(body.rotation_rate),
+        reference_radius=reference_radius / units.length_unit,
+        scale_height=scale_height / units.length_unit,
+    )
+    return CandidateLibrary(tuple(terms) if terms is not None else default_terms(), units, ctx, per_axis)
+
+
+@dataclass(frozen=True)
+class SindyModel:
+    """The shared currency: a library, a full-length coefficient vector, and which terms are active.
+
+    Inactive terms have zero coefficients, so every model of one library has the same parameter vector
+    layout (the NMPC's runtime parameters never change size when a model gains a term).
+    """
+
+    library: CandidateLibrary
+    coefficients: np.ndarray
+    active: np.ndarray = field(default=None)  # type: ignore[assignment]
+    theory: np.ndarray | None = None
+    label: str = "model"
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.coefficients, dtype=float).reshape(-1).copy()
+        if c.size != self.library.n_coefficients:
+            raise ValueError(f"model needs {self.library.n_coefficients} coefficients, got {c.size}")
+        if not np.all(np.isfinite(c)):
+            raise ValueError("model coefficients must be finite")
+        act = (
+            np.abs(c.reshape(self.library.n_terms, -1)).max(axis=1) > 0.0
+            if self.active is None
+            else np.asarray(self.active, dtype=bool).reshape(-1).copy()
+        )
+        if act.size != self.library.n_terms:
+            raise ValueError(f"active mask needs {self.library.n_terms} entries, got {act.size}")
+        c.reshape(self.library.n_terms, -1)[~act] = 0.0
+        c.setflags(write=False)
+        act.setflags(write=False)
+        object.__setattr__(self, "coefficients", c)
+        object.__setattr__(self, "active", act)
+        if self.theory is not None:
+            th = np.asarray(self.theory, dtype=float).reshape(-1).copy()
+            th.setflags(write=False)
+            object.__setattr__(self, "theory", th)
+
+    @classmethod
+    def from_terms(cls, library: CandidateLibrary, values: dict[str, float], **kw) -> "SindyModel":
+        """A model from {term name: coefficient} (shared coefficients, or broadcast to all axes)."""
+        c = np.zeros((library.n_terms, 3 if library.per_axis else 1))
+        for name, value in values.items():
+            c[library.index(name)] = value
+        return cls(library, c.reshape(-1), **kw)
+
+    def predict(self, states: np.ndarray) -> np.ndarray:
+        """Acceleration (N, 3) at canonical states (N, 6), canonical units."""
+        return self.library.acceleration(states, self.coefficients)
+
+    def predict_si(self, states_si: np.ndarray) -> np.ndarray:
+        """Acceleration [m/s^2] (N, 3) at SI states [m, m/s] (N, 6)."""
+        u = self.library.units
+        return u.acceleration_to_si(self.predict(u.state_to_canonical(states_si)))
+
+    def coefficient(self, name: str) -> float | np.ndarray:
+        k = self.library.index(name)
+        c = self.coefficients.reshape(self.library.n_terms, -1)[k]
+        return float(c[0]) if c.size == 1 else c.copy()
+
+    def with_coefficients(self, coefficients: np.ndarray, active: np.ndarray | None = None, label: str | None = None):
+        return replace(
+            self,
+            coefficients=np.asarray(coefficients, dtype=float),
+            active=self.active if active is None else active,
+            label=self.label if label is None else label,
+        )
+
+    def equations(self, precision: int = 6) -> str:
+        """Readable model, e.g. ``a = -1.00000 r/|r|^3 + 1.6239e-3 f_J2 (theory 1.6240e-3)``."""
+        lib = self.library
+        cm = self.coefficients.reshape(lib.n_terms, -1)
+        th = None if self.theory is None else self.theory.reshape(lib.n_terms, -1)
+        lines = []
+        axes = ("",) if not lib.per_axis else ("_x", "_y", "_z")
+        for j, ax in enumerate(axes):
+            parts = []
+            for k, term in enumerate(lib.terms):
+                if not self.active[k]:
+                    continue
+                s = f"{cm[k, j]:+.{precision}g} {term.label}"
+                if th is not None and np.isfinite(th[k, j]):
+                    s += f" (theory {th[k, j]:.{precision}g})"
+                parts.append(s)
+            rhs = " ".join(parts) if parts else "0"
+            lines.append(f"a{ax} = {rhs.lstrip('+')}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.equations()
