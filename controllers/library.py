@@ -124,20 +124,25 @@ class Term:
     label: str
     field: FieldFunction
     theory: TheoryFunction
+    gravitational: bool = False  # part of the conservative gravity field (moves a natural reference too)
 
 
 def default_terms() -> tuple[Term, ...]:
     """The physics-informed terms of the thesis: gravity, J2, drag, J3 and a dummy."""
     return (
-        Term("gravity", "r/|r|^3", _gravity, lambda b, u, s: -1.0),
-        Term("j2", "f_J2", _j2, lambda b, u, s: 1.5 * b.j2 * (b.equatorial_radius / u.length_unit) ** 2),
+        Term("gravity", "r/|r|^3", _gravity, lambda b, u, s: -1.0, gravitational=True),
+        Term(
+            "j2", "f_J2", _j2, lambda b, u, s: 1.5 * b.j2 * (b.equatorial_radius / u.length_unit) ** 2, gravitational=True
+        ),
         Term(
             "drag",
             "f_drag",
             _drag,
             lambda b, u, s: -0.5 * s.reference_density * s.ballistic_coefficient * u.length_unit,
         ),
-        Term("j3", "f_J3", _j3, lambda b, u, s: 2.5 * b.j3 * (b.equatorial_radius / u.length_unit) ** 3),
+        Term(
+            "j3", "f_J3", _j3, lambda b, u, s: 2.5 * b.j3 * (b.equatorial_radius / u.length_unit) ** 3, gravitational=True
+        ),
         Term("dummy", "f_dummy", _dummy, lambda b, u, s: 0.0),
     )
 
@@ -214,6 +219,12 @@ class CandidateLibrary:
         for i in range(3):
             theta[:, i, :, i] = f[:, :, i]
         return theta.reshape(3 * n, 3 * k)
+
+    @property
+    def gravitational_mask(self) -> np.ndarray:
+        """Boolean mask over coefficients: True where the term belongs to the gravity field."""
+        per_term = np.array([t.gravitational for t in self.terms], dtype=bool)
+        return np.repeat(per_term, 3) if self.per_axis else per_term
 
     def coefficient_matrix(self, coefficients: np.ndarray) -> np.ndarray:
         """A coefficient vector (n_coefficients,) as a (n_terms, 3) matrix."""

@@ -1,0 +1,19 @@
+"""Co-simulation master, plant adapter, navigation, recording and the ``orbit-cosim`` CLI.
+
+``cosim.run(scenario, mode=..., plant=...)`` runs a scenario and returns a :class:`cosim.loop.RunResult`.
+Heavy modules (CasADi, Rerun) load on first use, so ``import cosim.plant`` stays cheap.
+"""
+
+__all__ = ["run", "load_scenario"]
+
+
+def __getattr__(name):
+    if name == "run":
+        from cosim.loop import run
+
+        return run
+    if name == "load_scenario":
+        from cosim.scenario import load_scenario
+
+        return load_scenario
+    raise AttributeError(f"module 'cosim' has no attribute {name!r}")

@@ -1,0 +1,172 @@
+"""Metric definitions for a station-keeping run, the side-by-side table and ``metrics.json``.
+
+Definitions (SI units; each key names its unit):
+
+* position error: |r_truth - r_reference| at every control node. Errors are truth minus reference, never
+  estimate minus reference. "After the approach" means t >= ``approach_h`` of the scenario.
+* ``delta_v_m_s``: the plant's own integral of |u| dt (the truth FMU output ``delta_v``).
+* ``delta_v_lower_bound_m_s``: for the natural reference, the integral of |a_drag + a_srp| dt along the
+  flight, from the plant's own outputs (trapezoidal rule over the sensor sub-steps): the thrust that exactly
+  cancels the non-gravitational forces, with nothing spent on the approach.
+* NMPC times are wall-clock times of ``Nmpc.solve`` (build excluded).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+__all__ = ["ModeMetrics", "compute_metrics", "format_table", "write_metrics_json"]
+
+@dataclass(frozen=True)
+class ModeMetrics:
+    """The thesis's Tables 3-4 rows, and a few more, for one mode."""
+
+    mode: str
+    complete: bool
+    delta_v_m_s: float
+    delta_v_lower_bound_m_s: float
+    delta_v_ratio: float
+    delta_v_after_approach_m_s: float
+    delta_v_lower_bound_after_approach_m_s: float
+    delta_v_ratio_after_approach: float
+    mean_position_error_m: float
+    max_position_error_m: float
+    mean_position_error_after_approach_m: float
+    max_position_error_after_approach_m: float
+    rms_navigation_position_error_m: float
+    nmpc_time_mean_ms: float
+    nmpc_time_median_ms: float
+    nmpc_time_p95_ms: float
+    nmpc_failures: int
+    model_discovery_time_s: float
+    dataset_size_samples: int
+    dataset_memory_mb: float
+    simulated_time_h: float
+    wall_time_s: float
+    accepted_model_updates: int
+    final_coefficients: dict
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+def _nan_stat(fn, x: np.ndarray) -> float:
+    return float(fn(x)) if x.size else math.nan
+
+def compute_metrics(
+    mode: str,
+    *,
+    complete: bool,
+    time_s: np.ndarray,
+    position_error_m: np.ndarray,
+    navigation_position_error_m: np.ndarray,
+    delta_v_m_s: np.ndarray,
+    delta_v_lower_bound_m_s: np.ndarray,
+    nmpc_time_s: np.ndarray,
+    nmpc_failures: int,
+    approach_s: float,
+    discovery_time_s: float,
+    dataset_size: int,
+    dataset_bytes: int,
+    wall_time_s: float,
+    accepted_updates: int,
+    final_coefficients: Mapping[str, float],
+) -> ModeMetrics:
+    """Metrics from per-control-node series (all arrays aligned on the control nodes)."""
+    t = np.asarray(time_s, dtype=float)
+    err = np.asarray(position_error_m, dtype=float)
+    after = t >= approach_s
+    dv = np.asarray(delta_v_m_s, dtype=float)
+    lb = np.asarray(delta_v_lower_bound_m_s, dtype=float)
+    dv_total = float(dv[-1]) if dv.size else math.nan
+    lb_total = float(lb[-1]) if lb.size else math.nan
+    if after.any():
+        i0 = int(np.argmax(after))
+        dv_after, lb_after = float(dv[-1] - dv[i0]), float(lb[-1] - lb[i0])
+    else:
+        dv_after = lb_after = math.nan
+    times_ms = 1e3 * np.asarray(nmpc_time_s, dtype=float)
+    nav = np.asarray(navigation_position_error_m, dtype=float)
+    nav = nav[np.isfinite(nav)]
+    return ModeMetrics(
+        mode=mode,
+        complete=complete,
+        delta_v_m_s=dv_total,
+        delta_v_lower_bound_m_s=lb_total,
+        delta_v_ratio=dv_total / lb_total if lb_total > 0 else math.nan,
+        delta_v_after_approach_m_s=dv_after,
+        delta_v_lower_bound_after_approach_m_s=lb_after,
+        delta_v_ratio_after_approach=dv_after / lb_after if lb_after > 0 else math.nan,
+        mean_position_error_m=_nan_stat(np.mean, err),
+        max_position_error_m=_nan_stat(np.max, err),
+        mean_position_error_after_approach_m=_nan_stat(np.mean, err[after]),
+        max_position_error_after_approach_m=_nan_stat(np.max, err[after]),
+        rms_navigation_position_error_m=float(np.sqrt(np.mean(nav**2))) if nav.size else math.nan,
+        nmpc_time_mean_ms=_nan_stat(np.mean, times_ms),
+        nmpc_time_median_ms=_nan_stat(np.median, times_ms),
+        nmpc_time_p95_ms=_nan_stat(lambda x: np.percentile(x, 95), times_ms),
+        nmpc_failures=int(nmpc_failures),
+        model_discovery_time_s=float(discovery_time_s),
+        dataset_size_samples=int(dataset_size),
+        dataset_memory_mb=dataset_bytes / 2**20,
+        simulated_time_h=float(t[-1] / 3600.0) if t.size else 0.0,
+        wall_time_s=float(wall_time_s),
+        accepted_model_updates=int(accepted_updates),
+        final_coefficients={k: float(v) for k, v in final_coefficients.items()},
+    )
+
+_ROWS = (
+    ("Delta-v [m/s]", "delta_v_m_s", "{:.4f}"),
+    ("Delta-v lower bound [m/s]", "delta_v_lower_bound_m_s", "{:.4f}"),
+    ("Delta-v / lower bound", "delta_v_ratio", "{:.4f}"),
+    ("  after approach", "delta_v_ratio_after_approach", "{:.4f}"),
+    ("Mean position error [m]", "mean_position_error_m", "{:.2f}"),
+    ("Max position error [m]", "max_position_error_m", "{:.2f}"),
+    ("Mean pos. error after approach [m]", "mean_position_error_after_approach_m", "{:.3f}"),
+    ("Max pos. error after approach [m]", "max_position_error_after_approach_m", "{:.3f}"),
+    ("RMS navigation error [m]", "rms_navigation_position_error_m", "{:.3f}"),
+    ("Avg. NMPC time [ms]", "nmpc_time_mean_ms", "{:.3f}"),
+    ("Median NMPC time [ms]", "nmpc_time_median_ms", "{:.3f}"),
+    ("p95 NMPC time [ms]", "nmpc_time_p95_ms", "{:.3f}"),
+    ("NMPC failures", "nmpc_failures", "{:d}"),
+    ("Model discovery time [s]", "model_discovery_time_s", "{:.4f}"),
+    ("Dataset size [samples]", "dataset_size_samples", "{:d}"),
+    ("Dataset memory [MB]", "dataset_memory_mb", "{:.2f}"),
+    ("Simulated time [h]", "simulated_time_h", "{:.2f}"),
+    ("Wall time [s]", "wall_time_s", "{:.1f}"),
+    ("Accepted model updates", "accepted_model_updates", "{:d}"),
+)
+
+def format_table(results: Mapping[str, ModeMetrics]) -> str:
+    """The side-by-side table of the modes (thesis Tables 3-4 layout)."""
+    modes = list(results)
+    width = max(len(r[0]) for r in _ROWS) + 2
+    col = max(12, *(len(m) + 2 for m in modes))
+    head = "Metric".ljust(width) + "".join(m.rjust(col) for m in modes)
+    lines = [head, "-" * len(head)]
+    for label, key, fmt in _ROWS:
+        cells = []
+        for m in modes:
+            value = getattr(results[m], key)
+            cells.append(("nan" if isinstance(value, float) and math.isnan(value) else fmt.format(value)).rjust(col))
+        lines.append(label.ljust(width) + "".join(cells))
+    incomplete = [m for m in modes if not results[m].complete]
+    if incomplete:
+        lines.append(f"INCOMPLETE run (interrupted or failed): {', '.join(incomplete)}")
+    return "\n".join(lines)
+
+def write_metrics_json(path: str | Path, results: Mapping[str, ModeMetrics], extra: Mapping | None = None) -> Path:
+    """``metrics.json``: one object per mode keyed by the mode's name, plus run information."""
+    path = Path(path)
+    doc = {m: r.as_dict() for m, r in results.items()}
+    if extra:
+        doc["run"] = dict(extra)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n", encoding="utf-8")
+    return path
+

@@ -1,0 +1,92 @@
+"""Reference trajectories for station keeping, sampled at the control interval.
+
+* ``natural`` (default): the drag-free trajectory of the gravity field, propagated by a second instance of the
+  plant FMU with the non-gravitational forces (drag, SRP) switched off. This is station keeping in GOCE's
+  sense: fly the gravitational orbit and cancel everything else. Its cost floor is the integral of
+  |a_drag + a_srp|.
+* ``circular``: a Keplerian circular orbit, the simplest reference (holding it against J2 costs thrust).
+
+Both are computed once for the whole run plus one horizon, as an array of states, because the reference
+does not depend on what the spacecraft does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from controllers.units import EARTH, PlanetConstants
+
+__all__ = ["ReferenceTrajectory", "natural_reference", "circular_reference"]
+
+
+@dataclass(frozen=True)
+class ReferenceTrajectory:
+    """Reference states (M, 6) [m, m/s] at times ``t0 + k * step_s``."""
+
+    kind: str
+    step_s: float
+    states: np.ndarray
+
+    def __len__(self) -> int:
+        return self.states.shape[0]
+
+    def window(self, k: int, n_steps: int) -> np.ndarray:
+        """States at nodes k .. k + n_steps (n_steps + 1 rows) for an NMPC horizon."""
+        if k < 0 or k + n_steps >= len(self):
+            raise IndexError(
+                f"reference has {len(self)} nodes; the horizon at node {k} needs nodes up to {k + n_steps}")
+        return self.states[k : k + n_steps + 1]
+
+    def at(self, k: int) -> np.ndarray:
+        return self.states[k]
+
+
+def natural_reference(
+    fmu_path: str | Path,
+    initial_state: np.ndarray,
+    step_s: float,
+    n_nodes: int,
+    plant_parameters: Mapping[str, object],
+) -> ReferenceTrajectory:
+    """Propagate the drag-free, SRP-free trajectory with a second plant instance.
+
+    ``plant_parameters`` are the plant's own settings (gravity field, third bodies, epoch, tolerances);
+    drag and SRP are switched off here, whatever they say.
+    """
+    from cosim.plant import FmuPlant
+
+    params = dict(plant_parameters)
+    params.update(
+        r0=[float(c) for c in initial_state[:3]],
+        v0=[float(c) for c in initial_state[3:6]],
+        enable_drag=False,
+        enable_srp=False,
+    )
+    with FmuPlant(fmu_path, parameters=params, instance_name="reference") as plant:
+        data = plant.propagate(n_nodes - 1, step_s)
+    states = np.hstack([np.asarray(data["r"]), np.asarray(data["v"])])
+    return ReferenceTrajectory("natural", step_s, states)
+
+
+def circular_reference(
+    initial_state: np.ndarray, step_s: float, n_nodes: int, body: PlanetConstants = EARTH
+) -> ReferenceTrajectory:
+    """A Keplerian circular orbit through the initial position, in the plane of the initial velocity."""
+    r0 = np.asarray(initial_state[:3], dtype=float)
+    v0 = np.asarray(initial_state[3:6], dtype=float)
+    radius = float(np.linalg.norm(r0))
+    e_r = r0 / radius
+    h = np.cross(r0, v0)
+    e_n = h / np.linalg.norm(h)
+    e_t = np.cross(e_n, e_r)
+    n = math.sqrt(body.mu / radius**3)
+    theta = n * step_s * np.arange(n_nodes)
+    c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+    r = radius * (c * e_r + s * e_t)
+    v = radius * n * (-s * e_r + c * e_t)
+    return ReferenceTrajectory("circular", step_s, np.hstack([r, v]))

@@ -1,0 +1,414 @@
+"""Typed scenarios, loaded from TOML and validated.
+
+A scenario file has one table per part of the loop (``[scenario]``, ``[spacecraft]``, ``[plant]``,
+``[commissioning]``, ``[identification]``, ``[orbit]``, ``[reference]``, ``[sensor]``, ``[navigation]``,
+``[control]``, ``[adaptation]``) and an optional array of ``[[space_weather]]`` events. Every key carries its
+unit in its name (``altitude_km``, ``max_thrust_n``, ``interval_s``); a key with a wrong unit is an unknown key.
+
+Validation collects *all* problems of a file and raises one :class:`ScenarioError` that names the file and
+each key path, e.g. ``vleo.toml: orbit.altitude_km: 80.0 is below the minimum 100``.
+
+Shipped scenarios live in ``cosim/scenarios/*.toml``; :func:`load_scenario` accepts a shipped name or a path.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin, get_type_hints
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "ScenarioError",
+    "Scenario",
+    "ScenarioInfo",
+    "SpacecraftConfig",
+    "PlantConfig",
+    "CommissioningConfig",
+    "IdentificationConfig",
+    "OrbitConfig",
+    "ReferenceConfig",
+    "SensorSettings",
+    "NavigationSettings",
+    "ControlSettings",
+    "AdaptationSettings",
+    "SpaceWeatherEvent",
+    "load_scenario",
+    "shipped_scenarios",
+    "SCENARIO_DIR",
+]
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+MIN_ALTITUDE_KM = 100.0
+
+
+class ScenarioError(ValueError):
+    """A scenario file (or override) is malformed. The message lists every problem found."""
+
+    def __init__(self, source: str, problems: list[str]):
+        self.source = source
+        self.problems = list(problems)
+        lines = "\n".join(f"  {source}: {p}" for p in self.problems)
+        super().__init__(f"invalid scenario {source} ({len(self.problems)} problem(s)):\n{lines}")
+
+
+def _p(default: Any = dataclasses.MISSING, *, lo: float | None = None, hi: float | None = None,
+       lo_open: bool = False, doc: str = "", factory: Any = None):
+    """A schema field: default, inclusive bounds [lo, hi] (lo exclusive if lo_open) and a description."""
+    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "doc": doc}
+    if factory is not None:
+        return field(default_factory=factory, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+# --- sections ----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ScenarioInfo:
+    name: str = _p("unnamed", doc="short identifier")
+    description: str = _p("", doc="what the scenario shows")
+    duration_h: float = _p(51.0, lo=0.0, lo_open=True, doc="operations duration [h]")
+    seed: int = _p(1, lo=0, doc="seed of every random process (sensor noise, dropouts, outliers)")
+
+
+@dataclass(frozen=True)
+class SpacecraftConfig:
+    mass_kg: float = _p(100.0, lo=0.0, lo_open=True)
+    drag_coefficient: float = _p(2.2, lo=0.0, lo_open=True, hi=10.0)
+    drag_area_m2: float = _p(1.0, lo=0.0)
+    reflectivity_coefficient: float = _p(1.3, lo=0.0, hi=2.0)
+    srp_area_m2: float = _p(1.0, lo=0.0)
+    max_thrust_n: float = _p(0.02, lo=0.0, lo_open=True, doc="thruster maximum thrust [N]")
+    min_thrust_n: float = _p(0.0, lo=0.0, doc="smallest non-zero thrust the thruster can give [N]")
+    isp_s: float = _p(0.0, lo=0.0, doc="specific impulse [s]; 0 keeps the mass constant")
+
+    @property
+    def ballistic_coefficient(self) -> float:
+        """Cd A / m [m^2/kg]."""
+        return self.drag_coefficient * self.drag_area_m2 / self.mass_kg
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Truth-model settings (the plant FMU's force switches)."""
+
+    gravity_degree: int = _p(8, lo=0, hi=20)
+    gravity_order: int = _p(8, lo=0, hi=20)
+    enable_drag: bool = _p(True)
+    enable_srp: bool = _p(True)
+    enable_third_body: bool = _p(True)
+    density_model: Literal["exponential", "harris-priester"] = _p("exponential")
+    shadow_model: Literal["cylindrical", "conical"] = _p("conical")
+    epoch_jd: float = _p(2461119.5, lo=2400000.5, doc="epoch (Julian date, UT1 ~ UTC); default 2026-03-20 0h")
+    rtol: float = _p(1e-10, lo=0.0, lo_open=True, hi=1e-3)
+    atol: float = _p(1e-6, lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class CommissioningConfig:
+    """Commissioning orbit and the data set collected there for batch SINDy."""
+
+    altitude_km: float = _p(900.0, lo=MIN_ALTITUDE_KM)
+    inclination_deg: float = _p(0.0, lo=0.0, hi=180.0)
+    samples: int = _p(24000, lo=10)
+    sample_interval_s: float = _p(10.0, lo=0.0, lo_open=True)
+    circular_speed: Literal["j2", "two-body"] = _p(
+        "j2", doc="initial speed: J2-corrected circular (an exactly circular equatorial orbit) or two-body")
+    gravity_degree: int = _p(2, lo=0, hi=20)
+    gravity_order: int = _p(0, lo=0, hi=20)
+    enable_drag: bool = _p(True)
+    enable_srp: bool = _p(False)
+    enable_third_body: bool = _p(False)
+    warmup_samples: int = _p(60, lo=0, doc="navigation fixes discarded while the filter converges")
+
+
+@dataclass(frozen=True)
+class IdentificationConfig:
+    reference_altitude_km: float | None = _p(None, lo=MIN_ALTITUDE_KM,
+                                             doc="drag shape reference; default: the operations altitude")
+    scale_height_km: float | None = _p(None, lo=1.0, doc="drag shape scale height; default: Vallado band")
+    per_axis: bool = _p(False)
+    threshold: float = _p(1e-9, lo=0.0, doc="STLSQ threshold on a term's RMS acceleration [m/s^2]")
+    ridge: float = _p(0.0, lo=0.0)
+    held_out_fraction: float = _p(0.25, lo=0.0, lo_open=True, hi=0.9)
+    error_tolerance: float = _p(0.05, lo=0.0, doc="relative tolerance on held-out error vs the best")
+    absolute_error_tolerance_m_s2: float = _p(0.0, lo=0.0, doc="additive error slack (noise level) [m/s^2]")
+    max_condition_number: float = _p(1e6, lo=1.0)
+
+
+@dataclass(frozen=True)
+class OrbitConfig:
+    """Operations orbit (station keeping) and the initial offset from the reference."""
+
+    altitude_km: float = _p(250.0, lo=MIN_ALTITUDE_KM)
+    inclination_deg: float = _p(0.0, lo=0.0, hi=180.0)
+    raan_deg: float = _p(0.0, lo=-360.0, hi=360.0)
+    argument_of_latitude_deg: float = _p(0.0, lo=-360.0, hi=360.0)
+    initial_offset_rtn_m: tuple[float, float, float] = _p((0.0, 2000.0, 0.0), doc="truth - reference at t0")
+    initial_velocity_offset_rtn_m_s: tuple[float, float, float] = _p((0.0, 0.0, 0.0))
+    approach_h: float = _p(6.0, lo=0.0, doc="end of the approach for the after-approach metrics [h]")
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    kind: Literal["natural", "circular"] = _p("natural")
+
+
+@dataclass(frozen=True)
+class SensorSettings:
+    interval_s: float = _p(10.0, lo=0.0, lo_open=True)
+    sigma_position_m: float = _p(1.0, lo=0.0)
+    sigma_velocity_m_s: float = _p(0.01, lo=0.0)
+    bias_sigma_position_m: float = _p(0.0, lo=0.0)
+    bias_sigma_velocity_m_s: float = _p(0.0, lo=0.0)
+    bias_time_constant_s: float = _p(3600.0, lo=0.0, lo_open=True)
+    dropout_probability: float = _p(0.0, lo=0.0, hi=1.0)
+    gaps_h: tuple[tuple[float, float], ...] = _p((), doc="scheduled outages [[start_h, end_h], ...]")
+    outlier_probability: float = _p(0.0, lo=0.0, hi=1.0)
+    outlier_magnitude_m: float = _p(1000.0, lo=0.0)
+
+
+@dataclass(frozen=True)
+class NavigationSettings:
+    force_model: Literal["fixed", "deployed"] = _p("fixed", doc="two-body + J2, or the deployed SINDy model")
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    interval_s: float = _p(60.0, lo=0.0, lo_open=True)
+    horizon_steps: int = _p(20, lo=1, hi=400)
+    bound: Literal["norm", "box"] = _p("norm")
+    effort: Literal["l1", "l2"] = _p("l1")
+    position_tolerance_m: float = _p(1.0, lo=0.0, lo_open=True)
+    velocity_tolerance_m_s: float = _p(0.01, lo=0.0, lo_open=True)
+    solver: Literal["sqp", "ipopt"] = _p("sqp")
+    jit: bool = _p(True)
+
+
+@dataclass(frozen=True)
+class AdaptationSettings:
+    forgetting_factor: float = _p(0.9999, lo=0.0, lo_open=True, hi=1.0)
+    activation_distance_m: float = _p(100.0, lo=0.0, lo_open=True)
+    stability_window_s: float = _p(3600.0, lo=0.0)
+    patience_s: float = _p(1800.0, lo=0.0)
+    gap_threshold: float = _p(5e-7, lo=0.0, lo_open=True, doc="prediction-gap threshold [canonical]")
+    acceleration_sigma_m_s2: float = _p(1e-7, lo=0.0, lo_open=True,
+                                        doc="assumed noise of the navigation acceleration [m/s^2]")
+
+
+@dataclass(frozen=True)
+class SpaceWeatherEvent:
+    start_h: float = _p(lo=0.0)
+    end_h: float = _p(lo=0.0)
+    density_scale: float = _p(lo=0.0, lo_open=True, hi=100.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    scenario: ScenarioInfo = field(default_factory=ScenarioInfo)
+    spacecraft: SpacecraftConfig = field(default_factory=SpacecraftConfig)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    commissioning: CommissioningConfig = field(default_factory=CommissioningConfig)
+    identification: IdentificationConfig = field(default_factory=IdentificationConfig)
+    orbit: OrbitConfig = field(default_factory=OrbitConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    sensor: SensorSettings = field(default_factory=SensorSettings)
+    navigation: NavigationSettings = field(default_factory=NavigationSettings)
+    control: ControlSettings = field(default_factory=ControlSettings)
+    adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
+    space_weather: tuple[SpaceWeatherEvent, ...] = ()
+    source: str = "<defaults>"
+
+    @property
+    def name(self) -> str:
+        return self.scenario.name
+
+    @property
+    def max_thrust_acceleration(self) -> float:
+        """Thrust bound as an acceleration [m/s^2] at the initial mass."""
+        return self.spacecraft.max_thrust_n / self.spacecraft.mass_kg
+
+    def density_scale_at(self, t_s: float) -> float:
+        """The space-weather density multiplier at operations time t [s] (1 outside every event)."""
+        scale = 1.0
+        for ev in self.space_weather:
+            if ev.start_h * 3600.0 <= t_s < ev.end_h * 3600.0:
+                scale *= ev.density_scale
+        return scale
+
+    def with_overrides(self, *, duration_h: float | None = None, seed: int | None = None) -> "Scenario":
+        """A copy with CLI overrides applied (validated like the file)."""
+        info = self.scenario
+        problems = []
+        if duration_h is not None:
+            if not (isinstance(duration_h, (int, float)) and math.isfinite(duration_h) and duration_h > 0):
+                problems.append(f"--duration: must be a positive number of hours, got {duration_h!r}")
+            else:
+                info = dataclasses.replace(info, duration_h=float(duration_h))
+        if seed is not None:
+            if not (isinstance(seed, int) and seed >= 0):
+                problems.append(f"--seed: must be a non-negative integer, got {seed!r}")
+            else:
+                info = dataclasses.replace(info, seed=seed)
+        if problems:
+            raise ScenarioError(self.source, problems)
+        return dataclasses.replace(self, scenario=info)
+
+
+_SECTIONS = {f.name: f for f in dataclasses.fields(Scenario) if f.name not in ("source",)}
+
+
+# --- validation --------------------------------------------------------------------------------------
+def _check_value(path: str, value: Any, hint: Any, meta: dict, problems: list[str]) -> Any:
+    """Check one value against its type hint and bounds; return the converted value (or None)."""
+    origin = get_origin(hint)
+    args = get_args(hint)
+    if origin is Literal:
+        if value not in args:
+            problems.append(f"{path}: {value!r} is not one of {', '.join(repr(a) for a in args)}")
+            return None
+        return value
+    if origin is not None and type(None) in args:  # Optional[X]
+        inner = next(a for a in args if a is not type(None))
+        return _check_value(path, value, inner, meta, problems)
+    if origin is tuple:
+        if not isinstance(value, list):
+            problems.append(f"{path}: expected an array, got {type(value).__name__} {value!r}")
+            return None
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_check_value(f"{path}[{i}]", v, args[0], meta, problems) for i, v in enumerate(value))
+        if len(value) != len(args):
+            problems.append(f"{path}: expected {len(args)} elements, got {len(value)}")
+            return None
+        return tuple(_check_value(f"{path}[{i}]", v, a, meta, problems) for i, (v, a) in enumerate(zip(value, args)))
+    if hint is bool:
+        if not isinstance(value, bool):
+            problems.append(f"{path}: expected true or false, got {value!r}")
+            return None
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            problems.append(f"{path}: expected a string, got {value!r}")
+            return None
+        return value
+    if hint in (int, float):
+        ok = isinstance(value, int) if hint is int else isinstance(value, (int, float))
+        if isinstance(value, bool) or not ok:
+            problems.append(f"{path}: expected {'an integer' if hint is int else 'a number'}, got {value!r}")
+            return None
+        if not math.isfinite(value):
+            problems.append(f"{path}: must be finite, got {value!r}")
+            return None
+        lo, hi = meta.get("lo"), meta.get("hi")
+        if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
+            problems.append(f"{path}: {value!r} is {'not above' if meta.get('lo_open') else 'below'} the minimum {lo:g}")
+        if hi is not None and value > hi:
+            problems.append(f"{path}: {value!r} is above the maximum {hi:g}")
+        return hint(value)
+    raise TypeError(f"unsupported schema type {hint!r} at {path}")  # a bug in the schema, not user input
+
+
+def _build_section(cls: type, name: str, table: Any, problems: list[str]) -> Any:
+    if not isinstance(table, dict):
+        problems.append(f"{name}: expected a table, got {type(table).__name__}")
+        return cls()
+    hints = get_type_hints(cls)
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    kwargs = {}
+    for key, value in table.items():
+        path = f"{name}.{key}"
+        if key not in known:
+            close = [k for k in known if k.split("_")[0] == key.split("_")[0]]
+            hint = f" (did you mean {', '.join(close)}?)" if close else ""
+            problems.append(f"{path}: unknown key{hint}")
+            continue
+        checked = _check_value(path, value, hints[key], dict(known[key].metadata), problems)
+        if checked is not None or value is None:
+            kwargs[key] = checked
+    missing = [k for k, f in known.items()
+               if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING and k not in table]
+    for k in missing:
+        problems.append(f"{name}.{k}: required key is missing")
+    if missing:
+        return None
+    try:
+        return cls(**kwargs)
+    except (TypeError, ValueError) as exc:  # defensive: a constructor check
+        problems.append(f"{name}: {exc}")
+        return cls()
+
+
+def _cross_checks(sc: Scenario, problems: list[str]) -> None:
+    for i, ev in enumerate(sc.space_weather):
+        if ev.end_h <= ev.start_h:
+            problems.append(f"space_weather[{i}]: end_h ({ev.end_h}) must be after start_h ({ev.start_h})")
+    for i, gap in enumerate(sc.sensor.gaps_h):
+        if gap[1] <= gap[0]:
+            problems.append(f"sensor.gaps_h[{i}]: end ({gap[1]}) must be after start ({gap[0]})")
+    if sc.spacecraft.min_thrust_n >= sc.spacecraft.max_thrust_n:
+        problems.append(
+            f"spacecraft.min_thrust_n: {sc.spacecraft.min_thrust_n} N must be below max_thrust_n "
+            f"({sc.spacecraft.max_thrust_n} N)")
+    if sc.plant.gravity_order > sc.plant.gravity_degree:
+        problems.append("plant.gravity_order: must not exceed plant.gravity_degree")
+    if sc.commissioning.gravity_order > sc.commissioning.gravity_degree:
+        problems.append("commissioning.gravity_order: must not exceed commissioning.gravity_degree")
+    if sc.sensor.interval_s > sc.control.interval_s:
+        problems.append(
+            f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed control.interval_s ({sc.control.interval_s} s)")
+    elif abs(sc.control.interval_s / sc.sensor.interval_s - round(sc.control.interval_s / sc.sensor.interval_s)) > 1e-9:
+        problems.append("sensor.interval_s: must divide control.interval_s into a whole number of sub-steps")
+
+
+def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
+    """Build and validate a :class:`Scenario` from a parsed TOML document."""
+    problems: list[str] = []
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in _SECTIONS:
+            problems.append(f"{key}: unknown table (tables: {', '.join(_SECTIONS)})")
+            continue
+        if key == "space_weather":
+            if not isinstance(value, list):
+                problems.append("space_weather: expected an array of tables [[space_weather]]")
+                continue
+            events = [_build_section(SpaceWeatherEvent, f"space_weather[{i}]", t, problems) for i, t in enumerate(value)]
+            kwargs[key] = tuple(e for e in events if e is not None)
+            continue
+        cls = get_type_hints(Scenario)[key]
+        section = _build_section(cls, key, value, problems)
+        if section is not None:
+            kwargs[key] = section
+    sc = Scenario(**kwargs, source=source)
+    if not problems:
+        _cross_checks(sc, problems)
+    if problems:
+        raise ScenarioError(source, problems)
+    return sc
+
+
+def shipped_scenarios() -> dict[str, Path]:
+    """Shipped scenario names and their files."""
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a shipped scenario by name (e.g. ``"vleo-250km"``) or a TOML file by path."""
+    path = Path(name_or_path)
+    shipped = shipped_scenarios()
+    if not path.suffix and str(name_or_path) in shipped:
+        path = shipped[str(name_or_path)]
+    if not path.is_file():
+        raise ScenarioError(str(name_or_path), [
+            f"no such scenario file or shipped scenario (shipped: {', '.join(shipped) or 'none'})"])
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(path.name, [f"not valid TOML: {exc}"]) from None
+    return parse_scenario(data, source=path.name)
