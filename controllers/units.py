@@ -45,13 +45,13 @@ class PlanetConstants:
     name: str = "body"
 
 
-# EGM2008 / EIGEN-6S values (fully normalised C20bar = -4.84165143790815e-4, C30bar = 9.57161207093473e-7),
-# the same constants the truth FMU exposes in its modelDescription.xml.
+# EIGEN-6S (the truth FMU's embedded field): fully normalised C20bar = -4.84165299820e-4,
+# C30bar = 9.57211326674e-7; the same constants the FMU exposes in its modelDescription.xml.
 EARTH = PlanetConstants(
     mu=3.986004415e14,
-    equatorial_radius=6378136.3,
-    j2=math.sqrt(5.0) * 4.84165143790815e-4,
-    j3=-math.sqrt(7.0) * 9.57161207093473e-7,
+    equatorial_radius=6378136.46,
+    j2=math.sqrt(5.0) * 4.84165299820e-4,
+    j3=-math.sqrt(7.0) * 9.57211326674e-7,
     rotation_rate=7.292115e-5,
     name="Earth",
 )

@@ -1,0 +1,1 @@
+"""Benchmark scripts, runnable as ``python -m benchmarks.<name>``."""

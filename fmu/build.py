@@ -1,0 +1,161 @@
+"""Build the OrbitTruth source FMUs (FMI 3.0 and FMI 2.0) with fmpy's CMake tooling.
+
+``python -m fmu.build [--fmi-version 3|2|all] [--force]`` or :func:`build_fmu`. Each build stages the
+model description and the shared C sources into a temporary directory, compiles the platform binary
+with ``fmpy.build.build_platform_binary`` and zips the result to ``fmu/_build/fmi<version>/OrbitTruth.fmu``.
+A stamp file beside the archive holds the hash of every input, so a build only runs when the sources
+changed; writes go through temporary files and an atomic rename, so concurrent builds are safe.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+
+__all__ = ["FmuBuildError", "build_fmu", "source_hash", "PACKAGE_DIR", "DEFAULT_BUILD_DIR", "MODEL_IDENTIFIER"]
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+SOURCES_DIR = PACKAGE_DIR / "sources"
+DEFAULT_BUILD_DIR = PACKAGE_DIR / "_build"
+MODEL_IDENTIFIER = "OrbitTruth"
+SUPPORTED_VERSIONS = (2, 3)
+# libm must come after the objects on the link line; CMAKE_SHARED_LINKER_FLAGS would put it before.
+CMAKE_OPTIONS = {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}
+SOURCE_SUFFIXES = (".c", ".h")
+
+
+class FmuBuildError(RuntimeError):
+    """The FMU could not be built (missing tool chain, compiler error, bad version)."""
+
+
+def _model_dir(fmi_version: int) -> Path:
+    return PACKAGE_DIR / f"model{fmi_version}"
+
+
+def _inputs(fmi_version: int) -> list[Path]:
+    files = sorted(p for p in SOURCES_DIR.iterdir() if p.suffix in SOURCE_SUFFIXES)
+    files += sorted(p for p in _model_dir(fmi_version).iterdir() if p.suffix == ".xml")
+    return files + [Path(__file__).resolve()]
+
+
+def source_hash(fmi_version: int = 3) -> str:
+    """SHA-256 over the file names and contents that go into one FMU build."""
+    digest = hashlib.sha256()
+    for path in _inputs(fmi_version):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def _check_toolchain(env: dict[str, str]) -> None:
+    missing = [tool for tool in ("cmake", "cc", "c++") if shutil.which(tool, path=env["PATH"]) is None]
+    if missing:
+        raise FmuBuildError(
+            f"cannot build the FMU: {', '.join(missing)} not found on PATH. Install a C/C++ compiler "
+            "(e.g. apt-get install build-essential) and cmake (pip install cmake)."
+        )
+
+
+def _stage(fmi_version: int, staging: Path) -> None:
+    """Lay out an unpacked source FMU: modelDescription.xml and sources/ (with buildDescription.xml)."""
+    sources = staging / "sources"
+    sources.mkdir(parents=True)
+    for path in SOURCES_DIR.iterdir():
+        if path.suffix in SOURCE_SUFFIXES:
+            shutil.copy2(path, sources / path.name)
+    model_dir = _model_dir(fmi_version)
+    shutil.copy2(model_dir / "modelDescription.xml", staging / "modelDescription.xml")
+    if fmi_version == 3:
+        shutil.copy2(model_dir / "buildDescription.xml", sources / "buildDescription.xml")
+
+
+def _compile(staging: Path, cmake_dir: Path) -> None:
+    from fmpy.build import build_platform_binary
+
+    env = dict(os.environ)
+    # fmpy runs a bare ``cmake``: the pip-installed one lives beside this interpreter.
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    _check_toolchain(env)
+    old_path = os.environ.get("PATH", "")
+    os.environ["PATH"] = env["PATH"]
+    try:
+        build_platform_binary(staging, build_dir=cmake_dir, cmake_options=dict(CMAKE_OPTIONS))
+    except (subprocess.CalledProcessError, OSError) as exc:
+        raise FmuBuildError(f"compiling the FMU in {staging} failed: {exc}") from exc
+    finally:
+        os.environ["PATH"] = old_path
+
+
+def _zip(staging: Path, archive: Path) -> None:
+    with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as zf:
+        for path in sorted(staging.rglob("*")):
+            if path.is_file():
+                zf.write(path, path.relative_to(staging).as_posix())
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def build_fmu(fmi_version: int = 3, build_dir: Path | None = None, force: bool = False) -> Path:
+    """Build (or reuse) the OrbitTruth FMU.
+
+    Args:
+        fmi_version: 3 (arrays, ``sources/buildDescription.xml``) or 2 (scalarised ``r[1]`` ... names).
+        build_dir: output root; default ``fmu/_build``. The archive goes to ``<build_dir>/fmi<version>/``.
+        force: rebuild even if the stamp matches the current sources.
+
+    Returns:
+        Absolute path to the ``.fmu`` archive (a zip with the sources and the compiled binary).
+
+    Raises:
+        FmuBuildError: unsupported version, missing cmake/compiler, or a compilation error.
+    """
+    if fmi_version not in SUPPORTED_VERSIONS:
+        raise FmuBuildError(f"fmi_version must be one of {SUPPORTED_VERSIONS}, got {fmi_version!r}")
+    out_dir = (Path(build_dir) if build_dir is not None else DEFAULT_BUILD_DIR).resolve() / f"fmi{fmi_version}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    archive = out_dir / f"{MODEL_IDENTIFIER}.fmu"
+    stamp = out_dir / f"{MODEL_IDENTIFIER}.fmu.sha256"
+    digest = source_hash(fmi_version)
+    if not force and archive.exists() and stamp.exists() and stamp.read_text().strip() == digest:
+        return archive
+
+    with tempfile.TemporaryDirectory(dir=out_dir, prefix=".build-") as tmp:
+        staging = Path(tmp) / "fmu"
+        cmake_dir = Path(tmp) / "cmake"
+        cmake_dir.mkdir()
+        _stage(fmi_version, staging)
+        _compile(staging, cmake_dir)
+        _atomic_write(archive, lambda p: _zip(staging, p))
+    _atomic_write(stamp, lambda p: p.write_text(digest + "\n"))
+    return archive
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Build the OrbitTruth truth-orbit FMUs.")
+    parser.add_argument("--fmi-version", choices=["2", "3", "all"], default="all")
+    parser.add_argument("--build-dir", type=Path, default=None)
+    parser.add_argument("--force", action="store_true", help="rebuild even if the sources did not change")
+    args = parser.parse_args(argv)
+    versions = SUPPORTED_VERSIONS if args.fmi_version == "all" else (int(args.fmi_version),)
+    for version in versions:
+        print(build_fmu(version, build_dir=args.build_dir, force=args.force))
+
+
+if __name__ == "__main__":
+    main()
