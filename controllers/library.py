@@ -17,14 +17,15 @@ name       field f_k                                                   theoretic
 =========  =========================================================  ==================================
 gravity    r / |r|^3                                                   -1
 j2         -[x(1-5z^2/r^2), y(1-5z^2/r^2), z(3-5z^2/r^2)] / r^5        1.5 J2 (R/DU)^2
-drag       exp(-(|r|-r_ref)/H) |v_rel| v_rel, v_rel = v - w x r       -0.5 rho(r_ref) (Cd A/m) DU
+drag       exp(-(h-h_ref)/H) |v_rel| v_rel, v_rel = v - w x r         -0.5 rho(h_ref) (Cd A/m) DU
 j3         -[x(3z-7z^3/r^2), y(3z-7z^3/r^2), 6z^2-7z^4/r^2-0.6r^2]/r^7  2.5 J3 (R/DU)^3
 dummy      (1, 1, 1)/sqrt(3), a constant field with no physics        0
 =========  =========================================================  ==================================
 
-The drag shape uses the spherical altitude |r| - r_ref and one assumed scale height H; it is exact only
-for a single exponential band, so the identified drag coefficient is the projection of the true drag
-onto that shape (compare with an orbit mean, not with a pointwise value).
+The drag shape uses the altitude over the oblate Earth to first order in the flattening,
+h = |r| - R (1 - f z^2/|r|^2), and one assumed scale height H; it is exact only for a single exponential
+band, so the identified drag coefficient is the projection of the true drag onto that shape (compare with
+an orbit mean, not with a pointwise value).
 
 To add a term, write its field function and register a :class:`Term` (see :func:`default_terms`).
 """
@@ -70,8 +71,10 @@ class LibraryContext:
     """Known constants the term fields use, in canonical units (rad/TU, DU)."""
 
     rotation_rate: float
-    reference_radius: float
+    reference_altitude: float
     scale_height: float
+    equatorial_radius: float
+    flattening: float = 1.0 / 298.257223563  # WGS-84
 
 
 # Field functions: (x, y, z, vx, vy, vz, ctx, xp) -> (fx, fy, fz). ``xp`` supplies sqrt and exp.
@@ -93,13 +96,18 @@ def _j2(x, y, z, vx, vy, vz, ctx, xp):
 
 
 def _drag(x, y, z, vx, vy, vz, ctx, xp):
-    r = xp.sqrt(x * x + y * y + z * z)
+    r2 = x * x + y * y + z * z
+    r = xp.sqrt(r2)
+    # Altitude over the oblate Earth to first order in the flattening: h = r - R (1 - f sin^2(lat)).
+    # A spherical altitude would make the drag shape swing by +-20 % around an inclined VLEO orbit.
+    altitude = r - ctx.equatorial_radius * (1.0 - ctx.flattening * z * z / r2)
     w = ctx.rotation_rate
     # Velocity relative to an atmosphere co-rotating about +z: v - w x r.
     ux = vx + w * y
     uy = vy - w * x
     uz = vz
-    shape = xp.exp(-(r - ctx.reference_radius) / ctx.scale_height) * xp.sqrt(ux * ux + uy * uy + uz * uz)
+    density_shape = xp.exp(-(altitude - ctx.reference_altitude) / ctx.scale_height)
+    shape = density_shape * xp.sqrt(ux * ux + uy * uy + uz * uz)
     return shape * ux, shape * uy, shape * uz
 
 
@@ -283,7 +291,8 @@ def default_library(
     """The thesis's library, built from SI inputs.
 
     Args:
-        reference_radius: radius at which the drag density shape is 1 [m] (e.g. R + 250 km).
+        reference_radius: equatorial radius R plus the altitude at which the drag density shape is 1 [m]
+            (e.g. R + 250 km).
         scale_height: the density scale height the drag shape assumes [m] (e.g. Vallado's band there).
         body: planet constants (mu, R, J2, J3, rotation rate).
         length_unit: canonical length unit [m]; default: the body's equatorial radius.
@@ -297,8 +306,9 @@ def default_library(
     units = CanonicalUnits.for_body(body, length_unit)
     ctx = LibraryContext(
         rotation_rate=units.rate_to_canonical(body.rotation_rate),
-        reference_radius=reference_radius / units.length_unit,
+        reference_altitude=(reference_radius - body.equatorial_radius) / units.length_unit,
         scale_height=scale_height / units.length_unit,
+        equatorial_radius=body.equatorial_radius / units.length_unit,
     )
     return CandidateLibrary(tuple(terms) if terms is not None else default_terms(), units, ctx, per_axis)
 
