@@ -1,0 +1,195 @@
+"""Navigation accuracy against the truth FMU at three GNSS noise levels.
+
+Truth: the OrbitTruth FMU on a 250 km, 51.6 deg circular orbit with a degree-8 gravity field and drag, so
+the filter's two-body + J2 force model misses about 1e-4 m/s^2 per axis (tesseral and higher zonal
+harmonics, drag) that the DMC states must pick up. For sigma_r in {0.1, 1, 10} m (sigma_v = sigma_r / 100 s,
+the ratio of the default 1 m / 1 cm/s receiver) the script prints, after a 30-minute settling time:
+
+* RMS position, velocity and natural-acceleration errors (3D),
+* mean NEES (6 dof: r, v), mean NIS (6 dof) and mean acceleration NEES (3 dof),
+* what the acceleration error does to drag identification: the least-squares projection of the error onto
+  the library's drag field, relative to the projection of the FMU's true drag onto the same field, and the
+  orbit-averaged along-track error,
+* the median cost of one filter step.
+
+The same :class:`cosim.navigation.NavigationConfig` (the default tuning) is used at every noise level.
+
+Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.library import CandidateLibrary
+from cosim.navigation import NavigationConfig, NavigationEstimate, NavigationFilter, two_body_j2_model
+from cosim.orbits import circular_state, rtn_basis
+from cosim.sensor import GnssSensor, SensorConfig
+
+ORBIT_PERIOD_250KM = 5370.0  # s
+NOISE_LEVELS_M = (0.1, 1.0, 10.0)
+VELOCITY_TO_POSITION_SIGMA = 0.01  # 1/s: sigma_v = sigma_r / 100 s, as for the default 1 m / 1 cm/s
+SETTLING_TIME = 1800.0  # s, excluded from the statistics (DMC states start at zero)
+
+
+@dataclass(frozen=True)
+class TruthTrajectory:
+    """Truth sampled at the fix epochs (SI, ECI): t (N,), x = [r, v] (N, 6), a_natural and a_drag (N, 3)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    a_natural: np.ndarray
+    a_drag: np.ndarray
+
+
+def fmu_truth(
+    fmu_path,
+    duration: float,
+    fix_interval: float = 10.0,
+    altitude: float = 250e3,
+    inclination_deg: float = 51.6,
+    gravity_degree: int = 8,
+    ballistic_area: float = 4.5,
+    mass: float = 1000.0,
+) -> TruthTrajectory:
+    """Coast the truth FMU from a circular orbit and sample it at the fix interval.
+
+    Args:
+        fmu_path: the truth FMU (e.g. the ``truth_fmu3`` fixture).
+        duration: length [s].
+        fix_interval: sampling interval [s].
+        altitude: initial altitude [m].
+        inclination_deg: orbit inclination [deg].
+        gravity_degree: degree and order of the truth gravity field.
+        ballistic_area: drag area [m^2] (Cd = 2.2), with ``mass`` [kg]: B = 2.2 * area / mass.
+        mass: spacecraft mass [kg].
+    """
+    from cosim.plant import FmuPlant
+
+    x0 = circular_state(altitude, inclination_deg=inclination_deg)
+    parameters = {
+        "r0": list(x0[:3]), "v0": list(x0[3:]), "mass0": mass, "drag_coefficient": 2.2,
+        "drag_area": ballistic_area, "gravity_degree": gravity_degree, "gravity_order": gravity_degree,
+        "enable_drag": True, "enable_srp": False, "enable_third_body": False,
+    }
+    n_steps = int(round(duration / fix_interval))
+    with FmuPlant(fmu_path, parameters=parameters) as plant:
+        out = plant.propagate(n_steps, fix_interval)
+    return TruthTrajectory(out["time"], np.hstack([out["r"], out["v"]]), out["a_natural"], out["a_drag"])
+
+
+def sensor_config(position_sigma: float) -> SensorConfig:
+    """White-noise receiver with sigma_v = sigma_r / 100 s."""
+    return SensorConfig(position_sigma=position_sigma, velocity_sigma=VELOCITY_TO_POSITION_SIGMA * position_sigma)
+
+
+@dataclass(frozen=True)
+class RunStatistics:
+    """Per-epoch statistics of one filter run over a truth trajectory (settled epochs only)."""
+
+    t: np.ndarray
+    position_error: np.ndarray  # (K, 3) m
+    velocity_error: np.ndarray  # (K, 3) m/s
+    acceleration_error: np.ndarray  # (K, 3) m/s^2
+    nees: np.ndarray  # (K,) 6 dof
+    nees_acceleration: np.ndarray  # (K,) 3 dof
+    nis: np.ndarray  # (K,) NaN where no fix was processed
+    step_seconds: np.ndarray  # (N,) wall time of each step
+    rejected: int
+
+
+def run_filter(
+    truth: TruthTrajectory, sensor: GnssSensor, config: NavigationConfig = NavigationConfig(),
+    settling_time: float = SETTLING_TIME,
+) -> RunStatistics:
+    """Run a fresh filter over the truth and collect errors and consistency statistics."""
+    nav = NavigationFilter(config)
+    estimates: list[NavigationEstimate] = []
+    durations = np.empty(truth.t.size)
+    for k, (tk, xk) in enumerate(zip(truth.t, truth.x)):
+        fix = sensor.measure(tk, xk[:3], xk[3:])
+        t0 = time.perf_counter()
+        estimates.append(nav.step(fix))
+        durations[k] = time.perf_counter() - t0
+    keep = np.flatnonzero(truth.t >= settling_time)
+    x_est = np.array([estimates[k].x for k in keep])
+    a_est = np.array([estimates[k].a_natural for k in keep])
+    err = x_est - truth.x[keep]
+    a_err = a_est - truth.a_natural[keep]
+    nees = np.array([e @ np.linalg.solve(estimates[k].P, e) for e, k in zip(err, keep)])
+    nees_a = np.array([e @ np.linalg.solve(estimates[k].P_a, e) for e, k in zip(a_err, keep)])
+    nis = np.array([estimates[k].nis for k in keep])
+    return RunStatistics(truth.t[keep], err[:, :3], err[:, 3:], a_err, nees, nees_a, nis, durations,
+                         nav.counters.rejected)
+
+
+def drag_projection(library: CandidateLibrary, truth: TruthTrajectory, t: np.ndarray, vectors: np.ndarray) -> float:
+    """Least-squares coefficient (canonical) of ``vectors`` (K, 3) [m/s^2] on the library's drag field."""
+    units = library.units
+    idx = np.searchsorted(truth.t, t)
+    field = library.evaluate(units.state_to_canonical(truth.x[idx]))[:, library.index("drag"), :]
+    a_c = units.acceleration_to_canonical(vectors)
+    return float(np.sum(field * a_c) / np.sum(field * field))
+
+
+def orbit_averaged_along_track_rms(truth: TruthTrajectory, t: np.ndarray, vectors: np.ndarray) -> float:
+    """RMS of the along-track component of ``vectors`` after a one-orbit moving average [m/s^2]."""
+    idx = np.searchsorted(truth.t, t)
+    along = np.einsum("nj,nj->n", rtn_basis(truth.x[idx, :3], truth.x[idx, 3:])[:, 1, :], vectors)
+    window = max(1, int(round(ORBIT_PERIOD_250KM / np.median(np.diff(t)))))
+    if along.size < window:
+        return float("nan")
+    return float(np.sqrt(np.mean(np.convolve(along, np.ones(window) / window, mode="valid") ** 2)))
+
+
+def _rms3(v: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.sum(v**2, axis=1))))
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--orbits", type=float, default=4.0, help="length of each run in orbits")
+    parser.add_argument("--runs", type=int, default=3, help="noise seeds per level")
+    args = parser.parse_args(argv)
+
+    from fmu.build import build_fmu
+
+    truth = fmu_truth(build_fmu(fmi_version=3), duration=args.orbits * ORBIT_PERIOD_250KM)
+    library = two_body_j2_model().library
+    config = NavigationConfig()
+    settled = truth.t >= SETTLING_TIME
+    missed = truth.a_natural - two_body_j2_model().predict_si(truth.x)
+    drag_ref = drag_projection(library, truth, truth.t[settled], truth.a_drag[settled])
+    print(f"truth: {args.orbits:g} orbits at 250 km, degree-8 gravity + drag; RMS |a_drag| "
+          f"{_rms3(truth.a_drag):.2e} m/s^2, RMS missed acceleration per axis "
+          f"{np.sqrt(np.mean(missed**2, axis=0)).round(7)} m/s^2")
+    print(f"tuning: sigma_m = {config.unmodelled_acceleration_sigma:g} m/s^2, tau_m = "
+          f"{config.unmodelled_correlation_time:g} s, GM time constant {config.time_constant:g} s, "
+          f"{config.dmc_frame} frame; "
+          f"{args.runs} runs per level; drag coefficient of the true drag: {drag_ref:.3e} (canonical)")
+    header = (f"{'sigma_r':>8} {'sigma_v':>8} | {'rms r':>7} {'rms v':>8} {'rms a':>8} | {'NEES':>5} {'NIS':>5} "
+              f"{'NEES_a':>6} | {'drag err':>8} {'orb-avg a_t':>11} | {'step':>6}")
+    print(header)
+    print("-" * len(header))
+    for sigma_r in NOISE_LEVELS_M:
+        runs = [run_filter(truth, GnssSensor(sensor_config(sigma_r), seed=100 + i), config) for i in range(args.runs)]
+        r_err = np.vstack([s.position_error for s in runs])
+        v_err = np.vstack([s.velocity_error for s in runs])
+        a_err = np.vstack([s.acceleration_error for s in runs])
+        drag_err = [drag_projection(library, truth, s.t, s.acceleration_error) / drag_ref for s in runs]
+        along = [orbit_averaged_along_track_rms(truth, s.t, s.acceleration_error) for s in runs]
+        step_us = 1e6 * np.median(np.concatenate([s.step_seconds[10:] for s in runs]))
+        print(f"{sigma_r:8.1f} {VELOCITY_TO_POSITION_SIGMA * sigma_r:8.3f} | {_rms3(r_err):7.3f} {_rms3(v_err):8.2e} "
+              f"{_rms3(a_err):8.2e} | {np.mean([s.nees.mean() for s in runs]):5.2f} "
+              f"{np.mean([np.nanmean(s.nis) for s in runs]):5.2f} {np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} | "
+              f"{np.sqrt(np.mean(np.square(drag_err))):8.1%} {np.mean(along):11.2e} | {step_us:4.0f}us")
+    print("units: m, m/s, m/s^2; 'drag err' = RMS over runs of the drag-coefficient error caused by the "
+          "acceleration error, relative to the true drag; NEES/NIS expected 6, NEES_a expected 3")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,329 @@
+"""Navigation filter: consistency against the truth FMU, robustness (outliers, NaN, outage, divergence),
+process noise, thrust input and force-model switching.
+
+Two truths: the OrbitTruth FMU (degree-8 gravity + drag, richer than the filter's two-body + J2 model, so
+the DMC states have about 1e-4 m/s^2 per axis to pick up) for consistency and robustness, and a SciPy
+two-body + J2 integration (the filter's own model, with a known thrust arc) for the filter mechanics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.stats import chi2
+
+from benchmarks.navigation_accuracy import ORBIT_PERIOD_250KM, fmu_truth, run_filter, sensor_config
+
+from controllers.library import SindyModel
+from cosim.navigation import (
+    NavigationConfig,
+    NavigationDivergenceWarning,
+    NavigationError,
+    NavigationFilter,
+    dmc_process_noise,
+    two_body_j2_model,
+)
+from cosim.orbits import circular_state
+from cosim.sensor import GnssFix, GnssSensor, SensorConfig
+
+FIX_INTERVAL = 10.0
+MONTE_CARLO_RUNS = 8
+
+
+@pytest.fixture(scope="module")
+def fmu_truth_two_orbits(truth_fmu3):
+    """Two orbits (about 3 h) at 250 km, 51.6 deg, degree-8 gravity and drag, sampled every 10 s."""
+    return fmu_truth(truth_fmu3, duration=2.0 * ORBIT_PERIOD_250KM, fix_interval=FIX_INTERVAL)
+
+
+@pytest.fixture(scope="module")
+def two_body_j2_truth():
+    """One orbit (5,400 s) at 250 km, 51.6 deg, two-body + J2 with a 2e-5 m/s^2 along-track thrust after 1 h."""
+    model = two_body_j2_model()
+    thrust = 2e-5
+
+    def thrust_acceleration(t, v):
+        return thrust * v / np.linalg.norm(v) if t >= 3600.0 else np.zeros(3)
+
+    def rhs(t, y):
+        a = model.predict_si(y[None, :])[0]
+        return np.concatenate([y[3:], a + thrust_acceleration(t, y[3:])])
+
+    t = np.arange(0.0, 5400.0 + 1e-9, FIX_INTERVAL)
+    y0 = circular_state(250e3, inclination_deg=51.6)
+    # The thrust switches on exactly at a fix epoch; integrate the two pieces separately.
+    parts = []
+    for lo, hi in ((0.0, 3600.0), (3600.0, t[-1])):
+        ts = t[(t >= lo) & (t <= hi)]
+        sol = solve_ivp(rhs, (lo, hi), y0, t_eval=ts, method="DOP853", rtol=1e-12, atol=1e-7, first_step=1.0)
+        parts.append(sol.y.T if not parts else sol.y.T[1:])
+        y0 = sol.y[:, -1]
+    x = np.vstack(parts)
+    u = np.array([thrust_acceleration(tk, vk) for tk, vk in zip(t, x[:, 3:])])
+    return t, x, u
+
+
+def _run(nav: NavigationFilter, sensor: GnssSensor, t, x, u=None, fixes=None):
+    """Run the filter over the truth; u[k] is the thrust applied over (t[k-1], t[k]]."""
+    estimates = []
+    for k, (tk, xk) in enumerate(zip(t, x)):
+        fix = fixes[k] if fixes is not None else sensor.measure(tk, xk[:3], xk[3:])
+        estimates.append(nav.step(fix, None if u is None else u[k]))
+    return estimates
+
+
+def _position_errors(estimates, x):
+    return np.array([np.linalg.norm(e.x[:3] - xk[:3]) for e, xk in zip(estimates, x)])
+
+
+# --- consistency against the truth FMU ------------------------------------------------------------------
+@pytest.mark.parametrize("position_sigma", [0.1, 1.0, 10.0])
+def test_consistent_against_truth_fmu_with_one_tuning(fmu_truth_two_orbits, position_sigma):
+    """Default tuning, 8 noise seeds, sigma_v = sigma_r / 100 s: NEES and NIS inside their 95 % bounds.
+
+    Bounds: the run-averaged NEES (NIS) at one epoch is chi2(6 M) / M for a consistent filter; its time
+    average is checked against the same bounds (conservative for the time average, since errors are
+    correlated in time), and the run-averaged NIS must sit inside them at >= 90 % of the epochs (95 %
+    expected for white innovations).
+    """
+    truth = fmu_truth_two_orbits
+    m = MONTE_CARLO_RUNS
+    runs = [run_filter(truth, GnssSensor(sensor_config(position_sigma), seed=1000 + i)) for i in range(m)]
+    lo, hi = chi2.ppf([0.025, 0.975], 6 * m) / m
+    nees = np.mean([r.nees for r in runs], axis=0)
+    nis = np.nanmean([r.nis for r in runs], axis=0)
+    assert lo < nees.mean() < hi, f"mean NEES {nees.mean():.2f} outside [{lo:.2f}, {hi:.2f}]"
+    assert lo < nis.mean() < hi, f"mean NIS {nis.mean():.2f} outside [{lo:.2f}, {hi:.2f}]"
+    assert np.mean((nis > lo) & (nis < hi)) >= 0.90
+    # Accuracy: better than a single fix (sigma_r sqrt(3) in 3D), and a_natural closer to the truth than the
+    # navigation force model alone, i.e. the DMC states do real work.
+    r_rms = np.sqrt(np.mean([np.sum(r.position_error**2, axis=1) for r in runs]))
+    assert r_rms < math.sqrt(3.0) * position_sigma
+    idx = np.searchsorted(truth.t, runs[0].t)
+    missed = truth.a_natural[idx] - two_body_j2_model().predict_si(truth.x[idx])
+    a_rms = np.sqrt(np.mean([np.sum(r.acceleration_error**2, axis=1) for r in runs]))
+    assert a_rms < np.sqrt(np.mean(np.sum(missed**2, axis=1)))
+
+
+def test_outlier_nan_and_outage_against_truth_fmu(fmu_truth_two_orbits):
+    """A 1 km outlier, NaN fixes and a 10-minute outage on the FMU truth: no exception, outlier rejected,
+    outage bridged within the filter's own 3-sigma, and back to normal accuracy within 2 minutes."""
+    truth = fmu_truth_two_orbits
+    t, x = truth.t, truth.x
+    sensor = GnssSensor(SensorConfig(scheduled_gaps=((4800.0, 5400.0),)), seed=31)
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
+    for k in np.searchsorted(t, [3000.0, 3600.0, 3610.0]):
+        fixes[k] = GnssFix(fixes[k].t, np.full(6, np.nan), fixes[k].sigma)
+    k_outlier = int(np.searchsorted(t, 4000.0))
+    fixes[k_outlier] = GnssFix(fixes[k_outlier].t, fixes[k_outlier].z + np.r_[0.0, 0.0, 1000.0, 0, 0, 0],
+                               fixes[k_outlier].sigma)
+    nav = NavigationFilter()
+    estimates = _run(nav, sensor, t, x, fixes=fixes)
+    err = _position_errors(estimates, x)
+    normal = np.percentile(err[(t > 1800.0) & (t < 2900.0)], 99)
+
+    assert nav.counters.rejected == 1 and not estimates[k_outlier].accepted
+    assert err[k_outlier] < normal
+    gap = (t >= 4800.0) & (t <= 5400.0)
+    assert nav.counters.missing == gap.sum() + 3
+    k_end = int(np.flatnonzero(gap)[-1])
+    # Missed acceleration ~1e-4 m/s^2 over 600 s drifts the prediction by metres to tens of metres...
+    assert err[k_end] < 3.0 * math.sqrt(np.trace(estimates[k_end].P[:3, :3]))
+    # ...the first fix after the outage is accepted (not gated) and accuracy is back within 2 minutes.
+    assert estimates[k_end + 1].accepted
+    assert err[k_end + 13:k_end + 100].max() < normal * 1.5
+
+
+# --- configuration and process noise -------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("unmodelled_acceleration_sigma", 0.0),
+        ("unmodelled_correlation_time", -1.0),
+        ("time_constant", math.inf),
+        ("dmc_frame", "body"),
+        ("gate_probability", 1.0),
+        ("max_consecutive_rejections", 0),
+        ("max_integration_step", math.nan),
+    ],
+)
+def test_invalid_config_names_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        NavigationConfig(**{field: value})
+
+
+def test_process_noise_matches_the_analytic_dmc_formulas():
+    """Van Loan's Q against the closed form of Tapley, Schutz & Born (2004), eq. 4.9.51 (one axis)."""
+    dt, tau, q = 10.0, 450.0, 2.0 * (6e-5) ** 2 / 450.0
+    b = 1.0 / tau
+    e1, e2 = math.exp(-b * dt), math.exp(-2.0 * b * dt)
+    expected = np.empty((3, 3))
+    expected[0, 0] = q * (dt**3 / (3 * b**2) - dt**2 / b**3 + dt / b**4 * (1 - 2 * e1) + (1 - e2) / (2 * b**5))
+    expected[0, 1] = q * (dt**2 / (2 * b**2) - dt / b**3 * (1 - e1) + (1 - e1) / b**4 - (1 - e2) / (2 * b**4))
+    expected[0, 2] = q * ((1 - e2) / (2 * b**3) - dt / b**2 * e1)
+    expected[1, 1] = q * (dt / b**2 - 2 / b**3 * (1 - e1) + (1 - e2) / (2 * b**3))
+    expected[1, 2] = q * ((1 + e2) / (2 * b**2) - e1 / b**2)
+    expected[2, 2] = q / (2 * b) * (1 - e2)
+    expected = np.triu(expected) + np.triu(expected, 1).T
+    np.testing.assert_allclose(dmc_process_noise(dt, tau, q), expected, rtol=1e-6)
+
+
+def test_two_body_j2_model_has_theoretical_coefficients():
+    model = two_body_j2_model()
+    assert model.coefficient("gravity") == -1.0
+    assert model.coefficient("j2") == pytest.approx(1.6239e-3, rel=1e-4)
+    assert list(model.library.term_names[i] for i in np.flatnonzero(model.active)) == ["gravity", "j2"]
+
+
+# --- nominal behaviour on a perfect force model --------------------------------------------------------
+def test_known_thrust_is_not_absorbed_by_the_empirical_acceleration(two_body_j2_truth):
+    t, x, u = two_body_j2_truth
+    with_input = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=11), t, x, u)
+    without_input = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=11), t, x, None)
+    burn = t > 4500.0  # 15 min into the burn, after the DMC state has settled
+    along = u[burn] / np.linalg.norm(u[burn], axis=1, keepdims=True)
+    w_with = np.mean([e.empirical_acceleration @ d for e, d in zip(np.array(with_input)[burn], along)])
+    w_without = np.mean([e.empirical_acceleration @ d for e, d in zip(np.array(without_input)[burn], along)])
+    # Thrust fed in: the DMC sees nothing (|w| << 2e-5). Thrust not fed in: DMC absorbs most of the 2e-5.
+    assert abs(w_with) < 4e-6
+    assert w_without == pytest.approx(2e-5, abs=6e-6)
+    # a_natural excludes the thrust when it is known: no along-track bias, and errors within P_a.
+    a_truth = two_body_j2_model().predict_si(x[burn])
+    estimates = np.array(with_input)[burn]
+    a_err = np.array([e.a_natural for e in estimates]) - a_truth
+    assert abs(np.mean(np.sum(a_err * along, axis=1))) < 4e-6
+    nees_a = np.mean([ea @ np.linalg.solve(e.P_a, ea) for ea, e in zip(a_err, estimates)])
+    assert 0.3 < nees_a < 3.0 * 1.3
+
+
+def test_perfect_model_estimates_are_accurate_and_consistent(two_body_j2_truth):
+    t, x, u = two_body_j2_truth
+    estimates = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=5), t, x, u)
+    settled = t > 1200.0
+    err = np.array([e.x - xk for e, xk in zip(estimates, x)])[settled]
+    nees = np.array([ek @ np.linalg.solve(e.P, ek) for ek, e in zip(err, np.array(estimates)[settled])])
+    # With 1 m / 1 cm/s fixes every 10 s, the filter smooths position to well below the 1.7 m 3D fix noise.
+    assert np.sqrt(np.mean(np.sum(err[:, :3] ** 2, axis=1))) < 1.0
+    assert np.sqrt(np.mean(np.sum(err[:, 3:] ** 2, axis=1))) < 0.01
+    # The DMC tuning expects up to 6e-5 m/s^2 of missing acceleration; with none missing it is conservative.
+    assert 1.0 < nees.mean() < 6.0 * 1.1
+
+
+def test_step_cost_is_well_below_a_millisecond(two_body_j2_truth):
+    import time
+
+    t, x, u = two_body_j2_truth
+    sensor = GnssSensor(SensorConfig(), seed=2)
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
+    nav = NavigationFilter()
+    durations = []
+    for fix, uk in zip(fixes, u):
+        t0 = time.perf_counter()
+        nav.step(fix, uk)
+        durations.append(time.perf_counter() - t0)
+    assert np.median(durations[10:]) < 1e-3
+
+
+# --- robustness ---------------------------------------------------------------------------------------
+def test_outlier_nan_and_outage_are_rejected_or_bridged(two_body_j2_truth):
+    t, x, u = two_body_j2_truth
+    sensor = GnssSensor(SensorConfig(scheduled_gaps=((2400.0, 3000.0),)), seed=21)
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
+    k_outlier = int(np.searchsorted(t, 1500.0))
+    jump = np.array([600.0, -500.0, 624.5])  # |jump| = 1 km
+    fixes[k_outlier] = GnssFix(fixes[k_outlier].t, fixes[k_outlier].z + np.r_[jump, 0, 0, 0], fixes[k_outlier].sigma)
+    k_nan = int(np.searchsorted(t, 1800.0))
+    fixes[k_nan] = GnssFix(fixes[k_nan].t, np.full(6, np.nan), fixes[k_nan].sigma)
+    k_partial = k_nan + 3
+    fixes[k_partial] = GnssFix(fixes[k_partial].t, np.r_[fixes[k_partial].z[:3], np.full(3, np.nan)],
+                               fixes[k_partial].sigma)
+
+    nav = NavigationFilter()
+    estimates = _run(nav, sensor, t, x, u, fixes)
+    err = _position_errors(estimates, x)
+
+    assert nav.counters.rejected == 1 and not estimates[k_outlier].accepted
+    assert [ev.kind for ev in estimates[k_outlier].events] == ["outlier_rejected"]
+    assert err[k_outlier] < 3.0  # the 1 km jump never reached the state
+    assert estimates[k_nan].measured_components == 0 and math.isnan(estimates[k_nan].nis)
+    assert estimates[k_partial].accepted and estimates[k_partial].measured_components == 3
+    gap = (t >= 2400.0) & (t <= 3000.0)
+    assert nav.counters.missing == gap.sum() + 1
+    # 10-min outage on a perfect model: the prediction drifts by at most a few metres, the covariance knows it,
+    # and the first fixes after the outage pull it back within 60 s.
+    k_end = int(np.flatnonzero(gap)[-1])
+    p_end = estimates[k_end].P[:3, :3]
+    assert err[k_end] < 3.0 * math.sqrt(np.trace(p_end))
+    after = (t > 3060.0) & (t < 3600.0)
+    assert err[after].max() < 2.5
+
+
+def test_wrong_initialisation_triggers_divergence_reset_and_recovery(two_body_j2_truth):
+    """The first fix is a 1 km outlier, so the filter starts 1 km off and gates out every good fix after it:
+    at the ``max_consecutive_rejections``-th it declares divergence and restarts from that (good) fix."""
+    t, x, u = two_body_j2_truth
+    sensor = GnssSensor(SensorConfig(), seed=8)
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
+    fixes[0] = GnssFix(fixes[0].t, fixes[0].z + np.r_[0.0, 1000.0, 0.0, 0.0, 0.0, 0.0], fixes[0].sigma)
+    nav = NavigationFilter()
+    with pytest.warns(NavigationDivergenceWarning, match="diverged"):
+        estimates = _run(nav, sensor, t, x, u, fixes)
+    kinds = [ev.kind for e in estimates for ev in e.events]
+    n_gate = NavigationConfig().max_consecutive_rejections
+    assert kinds.count("divergence_reset") == 1 and nav.counters.resets == 1
+    assert kinds.count("initialized") == 2
+    assert nav.counters.rejected == n_gate
+    assert [ev.kind for ev in estimates[n_gate].events] == ["outlier_rejected", "divergence_reset", "initialized"]
+    assert all(e.initialized for e in estimates)  # the restart leaves no NaN gap
+    err = _position_errors(estimates, x)
+    assert err[1:n_gate].min() > 900.0  # stuck on the outlier until the reset...
+    assert err[n_gate] < 5.0  # ...then restarted from a good fix (1 m per axis)
+    assert err[n_gate + 12:].max() < 3.0  # and tracking normally within 2 minutes
+
+
+def test_broken_covariance_is_repaired_and_reported(two_body_j2_truth):
+    t, x, u = two_body_j2_truth
+    sensor = GnssSensor(SensorConfig(), seed=3)
+    nav = NavigationFilter()
+    _run(nav, sensor, t[:20], x[:20], u[:20])
+    # White-box: corrupt the internal covariance the way round-off or a bad Q would (negative eigenvalue).
+    nav._ekf.P[0, 1] += 5.0
+    nav._ekf.P[2, 2] = -1.0
+    estimate = nav.step(sensor.measure(t[20], x[20, :3], x[20, 3:]), u[20])
+    assert "covariance_repaired" in [ev.kind for ev in estimate.events]
+    assert nav.counters.covariance_repairs >= 1
+    assert np.all(np.linalg.eigvalsh(estimate.P_full) > 0.0)
+    np.testing.assert_allclose(estimate.P_full, estimate.P_full.T, rtol=0, atol=1e-12)
+    later = _run(nav, sensor, t[21:120], x[21:120], u[21:120])
+    assert _position_errors(later[-10:], x[110:120]).max() < 3.0
+
+
+def test_missing_fixes_before_initialisation_and_time_order():
+    nav = NavigationFilter()
+    empty = nav.step(GnssFix(0.0, np.full(6, np.nan), np.ones(6)))
+    assert not empty.initialized and np.all(np.isnan(empty.x))
+    r, v = circular_state(250e3)[:3], circular_state(250e3)[3:]
+    first = nav.step(GnssFix(10.0, np.r_[r, v], SensorConfig().sigma))
+    assert first.initialized and first.accepted and first.events[0].kind == "initialized"
+    with pytest.raises(NavigationError, match="backwards"):
+        nav.predict(5.0)
+
+
+def test_set_force_model_keeps_the_natural_acceleration_continuous(two_body_j2_truth):
+    t, x, u = two_body_j2_truth
+    nav = NavigationFilter()
+    before = _run(nav, GnssSensor(SensorConfig(), seed=4), t[:60], x[:60], u[:60])[-1]
+    base = two_body_j2_model()
+    with_drag = SindyModel.from_terms(
+        base.library, {"gravity": -1.0, "j2": base.coefficient("j2"), "drag": -2e-3}, label="identified"
+    )
+    nav.set_force_model(with_drag)
+    after = nav.current_estimate()  # same epoch, no new data
+    np.testing.assert_allclose(after.a_natural, before.a_natural, rtol=0, atol=1e-12)
+    drag_si = with_drag.predict_si(before.x[None, :])[0] - base.predict_si(before.x[None, :])[0]
+    np.testing.assert_allclose(after.empirical_acceleration, before.empirical_acceleration - drag_si, atol=1e-12)
+    assert after.events[0].kind == "force_model_changed" and "identified" in after.events[0].message
+    assert nav.force_model is with_drag
