@@ -205,7 +205,6 @@ def _nmpc_config(sc: Scenario) -> NmpcConfig:
         velocity_tolerance_mps=c.velocity_tolerance_m_s,
         solver=c.solver,
         jit=c.jit,
-        prediction="differential" if sc.reference.kind == "natural" else "absolute",
     )
 
 
@@ -294,7 +293,7 @@ def _with_interval(config: SensorConfig, interval_s: float) -> SensorConfig:
 def _make_supervisor(sc: Scenario, model0: SindyModel) -> UpdateSupervisor:
     a = sc.adaptation
     # Prior 1-sigma of each estimated coefficient (canonical): a few times its expected magnitude at VLEO.
-    prior_sigma = {"gravity": 1e-3, "j2": 1e-3, "drag": 2e-5}
+    prior_sigma = {"gravity": 1e-2, "j2": 1e-2, "drag": 1e-4}
     prior_sigma = {k: v for k, v in prior_sigma.items() if k in model0.library.term_names}
     rsindy = RecursiveSindy.from_prior_sigma(
         model0, prior_sigma, RlsConfig(forgetting_factor=a.forgetting_factor, measurement_sigma=a.acceleration_sigma_m_s2)
@@ -349,13 +348,14 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
             t = k * dt
             x_ref = reference.at(k)
             # ---- control: from the estimate and the deployed model only ------------------------------
-            if k < n_steps:
+            solution, u = None, zero
+            if k < n_steps and estimate.initialized:
                 solution = nmpc.solve(t, estimate.x, reference.window(k, horizon), deployed)
                 if solution.fallback:
                     event(k, t, "nmpc_fallback", f"NMPC fallback at t = {t:.0f} s: {solution.status}", "WARN")
                 u = _actuator(solution.u_si, sc)
-            else:
-                solution, u = None, zero
+            elif k < n_steps:
+                event(k, t, "no_estimate", "navigation not initialised: thrust off for this step", "WARN")
             # ---- metrics and recording at node k (truth allowed here) --------------------------------
             error = truth.r - x_ref[:3]
             error_rtn = to_rtn(error, x_ref[:3], x_ref[3:])
@@ -538,7 +538,7 @@ def run(
                    for m in modes if series[m].time_s}
         write_metrics_json(metrics_path, metrics, _run_info(sc, plant_path, complete=False, error=repr(exc)))
         if recorder is not None:
-            recorder.close()
+            recorder.close(error=exc)
         exc.add_note(f"partial metrics: {metrics_path}" + (f"; recording: {rrd_path}" if record else ""))
         raise
     if recorder is not None:

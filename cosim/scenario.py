@@ -198,8 +198,8 @@ class AdaptationSettings:
     stability_window_s: float = _p(3600.0, lo=0.0)
     patience_s: float = _p(1800.0, lo=0.0)
     gap_threshold: float = _p(5e-7, lo=0.0, lo_open=True, doc="prediction-gap threshold [canonical]")
-    acceleration_sigma_m_s2: float = _p(1e-7, lo=0.0, lo_open=True,
-                                        doc="assumed noise of the navigation acceleration [m/s^2]")
+    acceleration_sigma_m_s2: float = _p(1e-4, lo=0.0, lo_open=True,
+                                        doc="1-sigma error of the navigation acceleration per axis [m/s^2]")
 
 
 @dataclass(frozen=True)

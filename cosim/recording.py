@@ -1,0 +1,690 @@
+"""The Rerun recorder: one ``.rrd`` per run, several modes side by side, logged in columns.
+
+A :class:`Recorder` buffers each control step of each mode in preallocated NumPy arrays and sends them
+to Rerun with ``send_columns`` every ``flush_every`` steps and on :meth:`Recorder.close`. Logging in
+columns is about 100x cheaper than one ``rr.log`` per scalar, and the periodic flush keeps memory
+bounded so that a crash loses about one block of steps.
+
+Every series entity ends in the mode name (``/metrics/position_error/norm/adaptive``,
+``/metrics/position_error/norm/fixed``), so one time-series view on the parent path overlays the modes.
+The entity tree, the timelines and the embedded blueprint are documented in ``docs/recording.md``;
+user scripts depend on them, so change both together.
+
+Example:
+    >>> with Recorder("run.rrd", modes=["adaptive", "fixed"], coefficient_names=names,
+    ...               theoretical_coefficients=theory) as recorder:     # doctest: +SKIP
+    ...     recorder.log_step("adaptive", step, t, signals)
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Sequence
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+__all__ = [
+    "WGS84_SEMI_MAJOR_AXIS",
+    "WGS84_FLATTENING",
+    "STEP_TIMELINE",
+    "SIM_TIME_TIMELINE",
+    "RTN_COMPONENTS",
+    "EVENT_LEVELS",
+    "RecordingError",
+    "RecorderClosedError",
+    "StepSignals",
+    "ModePaths",
+    "theory_path",
+    "Recorder",
+    "default_blueprint",
+]
+
+WGS84_SEMI_MAJOR_AXIS = 6378137.0  # m
+WGS84_FLATTENING = 1.0 / 298.257223563
+
+STEP_TIMELINE = "step"
+SIM_TIME_TIMELINE = "sim_time"
+RTN_COMPONENTS = ("radial", "transverse", "normal")
+EVENT_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
+STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz")
+
+EARTH_PATH = "/world/earth"
+SCENARIO_PATH = "/scenario"
+RECORDER_LOG_PATH = "/recorder/log"
+_NAME_PATTERN = re.compile(r"^[A-Za-z0-9_\-]+$")
+
+# Colours (RGB). Modes get distinct hues; RTN components keep the same hue in every mode view.
+_MODE_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75))
+_RTN_COLORS = ((228, 26, 28), (77, 175, 74), (55, 126, 184))
+_THEORY_COLOR = (160, 160, 160)
+_THRESHOLD_COLOR = (200, 60, 60)
+_EARTH_COLOR = (40, 90, 160)
+_REFERENCE_COLOR = (230, 230, 230)
+_PLAN_COLOR = (250, 210, 40)
+_EYE_POSITION = [2.0e7, 1.4e7, 1.1e7]  # m
+_WHOLE_RUN = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+
+
+class RecordingError(RuntimeError):
+    """A recording could not be written as asked."""
+
+
+class RecorderClosedError(RecordingError):
+    """The recorder was used after :meth:`Recorder.close`."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepSignals:
+    """One control step of one mode. SI units, inertial frame unless noted.
+
+    Attributes:
+        r_true, v_true: truth position [m] and velocity [m/s], shape (3,).
+        r_estimate, v_estimate: navigation estimate [m], [m/s].
+        r_reference, v_reference: reference trajectory [m], [m/s].
+        position_error_rtn: truth - reference [m], in the RTN frame of the reference.
+        navigation_position_error: |r_estimate - r_true| [m].
+        navigation_velocity_error: |v_estimate - v_true| [m/s].
+        thrust_rtn: commanded thrust acceleration in RTN [m/s^2].
+        delta_v: cumulative delta-v so far [m/s].
+        delta_v_lower_bound: lower bound on the cumulative delta-v so far [m/s].
+        coefficients: deployed model coefficients (canonical units), shape (n_coefficients,).
+        candidate_coefficients: the recursive (RSINDy) estimate, or None when there is none.
+        covariance_trace: trace of the RLS covariance (nan if not applicable).
+        prediction_gap: candidate-versus-deployed prediction gap (nan if not applicable).
+        prediction_gap_threshold: the supervisor's threshold on that gap (nan if not applicable).
+        nmpc_solve_time: wall time of the NMPC solve [s].
+        nmpc_status: 0 ok, 1 fallback, 2 failed (the NMPC's own codes; logged as a number).
+        nmpc_plan: the NMPC's predicted positions [m], shape (N+1, 3), or None.
+    """
+
+    r_true: np.ndarray
+    v_true: np.ndarray
+    r_estimate: np.ndarray
+    v_estimate: np.ndarray
+    r_reference: np.ndarray
+    v_reference: np.ndarray
+    position_error_rtn: np.ndarray
+    navigation_position_error: float
+    navigation_velocity_error: float
+    thrust_rtn: np.ndarray
+    delta_v: float
+    delta_v_lower_bound: float
+    coefficients: np.ndarray
+    nmpc_solve_time: float
+    nmpc_status: int
+    candidate_coefficients: np.ndarray | None = None
+    covariance_trace: float = math.nan
+    prediction_gap: float = math.nan
+    prediction_gap_threshold: float = math.nan
+    nmpc_plan: np.ndarray | None = None
+
+
+# --- entity tree ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ModePaths:
+    """Entity paths of one mode (see docs/recording.md). Built by :meth:`for_mode`."""
+
+    mode: str
+    truth: str
+    reference: str
+    estimate: str
+    plan: str
+    state_truth: str
+    state_estimate: str
+    state_reference: str
+    position_error: dict[str, str]
+    navigation_position_error: str
+    navigation_velocity_error: str
+    thrust: dict[str, str]
+    delta_v: str
+    delta_v_lower_bound: str
+    deployed: dict[str, str]
+    candidate: dict[str, str]
+    covariance_trace: str
+    prediction_gap: str
+    prediction_gap_threshold: str
+    nmpc_solve_time: str
+    nmpc_status: str
+    events: str
+
+    @classmethod
+    def for_mode(cls, mode: str, coefficient_names: Sequence[str]) -> "ModePaths":
+        components = (*RTN_COMPONENTS, "norm")
+        return cls(
+            mode=mode,
+            truth=f"/world/{mode}/truth",
+            reference=f"/world/{mode}/reference",
+            estimate=f"/world/{mode}/estimate",
+            plan=f"/world/{mode}/plan",
+            state_truth=f"/state/truth/{mode}",
+            state_estimate=f"/state/estimate/{mode}",
+            state_reference=f"/state/reference/{mode}",
+            position_error={c: f"/metrics/position_error/{c}/{mode}" for c in components},
+            navigation_position_error=f"/metrics/navigation_error/position/{mode}",
+            navigation_velocity_error=f"/metrics/navigation_error/velocity/{mode}",
+            thrust={c: f"/control/thrust/{c}/{mode}" for c in components},
+            delta_v=f"/control/delta_v/actual/{mode}",
+            delta_v_lower_bound=f"/control/delta_v/lower_bound/{mode}",
+            deployed={n: f"/model/coefficients/{n}/deployed/{mode}" for n in coefficient_names},
+            candidate={n: f"/model/coefficients/{n}/candidate/{mode}" for n in coefficient_names},
+            covariance_trace=f"/model/covariance_trace/{mode}",
+            prediction_gap=f"/model/prediction_gap/gap/{mode}",
+            prediction_gap_threshold=f"/model/prediction_gap/threshold/{mode}",
+            nmpc_solve_time=f"/nmpc/solve_time/{mode}",
+            nmpc_status=f"/nmpc/status/{mode}",
+            events=f"/events/{mode}",
+        )
+
+
+def theory_path(coefficient_name: str) -> str:
+    """Entity of a coefficient's theoretical value (shared by all modes)."""
+    return f"/model/coefficients/{coefficient_name}/theory"
+
+
+# --- blueprint -----------------------------------------------------------------------------------
+
+
+def default_blueprint(
+    modes: Sequence[str],
+    coefficient_names: Sequence[str],
+    *,
+    trail_duration_s: float = 5400.0,
+    active_tab: int | str = 0,
+) -> rrb.Blueprint:
+    """The embedded layout: three tabs answering "is it tracking?", "what did it learn?", "what did it cost?".
+
+    Args:
+        modes: the mode names, in recording order.
+        coefficient_names: one time-series view per coefficient (deployed, candidate and theory).
+        trail_duration_s: how much past trajectory the 3D view shows behind the time cursor [s].
+        active_tab: the tab shown first (0, 1, 2 or its name).
+    """
+    if not trail_duration_s > 0.0:
+        raise ValueError(f"trail_duration_s must be positive, got {trail_duration_s!r}")
+    trail = rrb.VisibleTimeRange(
+        SIM_TIME_TIMELINE,
+        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-float(trail_duration_s)),
+        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
+    )
+    tracking = rrb.Horizontal(
+        rrb.Spatial3DView(
+            origin="/world",
+            name="Orbit (truth, reference, estimate, plan)",
+            time_ranges=trail,
+            line_grid=rrb.LineGrid3D(visible=False),
+            # Look at the Earth's centre from about 4 Earth radii, north up.
+            eye_controls=rrb.EyeControls3D(position=_EYE_POSITION, look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]),
+        ),
+        rrb.Vertical(
+            _series_view(origin="/metrics/position_error/norm", name="Position error |truth - reference| [m]"),
+            *[_rtn_view("/metrics/position_error", mode, "Position error RTN [m]") for mode in modes],
+            _series_view(origin="/metrics/navigation_error", name="Navigation error [m, m/s]"),
+        ),
+        column_shares=[3, 2],
+        name="Is it tracking?",
+    )
+    learning = rrb.Horizontal(
+        rrb.Grid(
+            *[_series_view(origin=f"/model/coefficients/{n}", name=f"{n}: deployed, candidate, theory")
+              for n in coefficient_names],
+        ),
+        rrb.Vertical(
+            _series_view(origin="/model/prediction_gap", name="Prediction gap vs threshold"),
+            _series_view(origin="/model/covariance_trace", name="RLS covariance trace"),
+        ),
+        column_shares=[3, 2],
+        name="What did it learn?",
+    )
+    cost = rrb.Grid(
+        _series_view(origin="/control/thrust/norm", name="Thrust |a| [m/s^2]"),
+        *[_rtn_view("/control/thrust", mode, "Thrust RTN [m/s^2]") for mode in modes],
+        _series_view(origin="/control/delta_v", name="Cumulative delta-v vs lower bound [m/s]"),
+        _series_view(origin="/nmpc/solve_time", name="NMPC solve time [s]"),
+        _series_view(origin="/nmpc/status", name="NMPC status (0 ok, 1 fallback, 2 failed)"),
+        name="What did it cost?",
+    )
+    side = rrb.Vertical(
+        rrb.TextLogView(
+            origin="/",
+            contents=["/events/**", "/recorder/**"],
+            name="Events",
+            # sim_time, level and text; the entity path (which mode) stays a click away in the selection panel.
+            columns=rrb.TextLogColumns(
+                timeline_columns=[rrb.encodings.TimelineColumn(timeline=SIM_TIME_TIMELINE, visible=True)],
+                text_log_columns=[
+                    rrb.encodings.TextLogColumn(kind="LogLevel", visible=True),
+                    rrb.encodings.TextLogColumn(kind="EntityPath", visible=False),
+                    rrb.encodings.TextLogColumn(kind="Body", visible=True),
+                ],
+            ),
+        ),
+        rrb.TextDocumentView(origin=SCENARIO_PATH, name="Scenario"),
+        row_shares=[3, 1],
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Tabs(tracking, learning, cost, active_tab=active_tab), side, column_shares=[3, 1]),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
+    )
+
+
+def _series_view(**kwargs) -> rrb.TimeSeriesView:
+    """A time-series view that shows the whole run, not the viewer's default window around the cursor."""
+    return rrb.TimeSeriesView(axis_x=rrb.TimeAxis(view_range=_WHOLE_RUN), **kwargs)
+
+
+def _rtn_view(parent: str, mode: str, title: str) -> rrb.TimeSeriesView:
+    return _series_view(
+        origin=parent,
+        contents=[f"{parent}/{c}/{mode}" for c in RTN_COMPONENTS],
+        name=f"{title} ({mode})",
+    )
+
+
+# --- buffering -----------------------------------------------------------------------------------
+
+_VECTOR_FIELDS = (
+    "r_true", "v_true", "r_estimate", "v_estimate", "r_reference", "v_reference", "position_error_rtn", "thrust_rtn",
+)
+_SCALAR_FIELDS = (
+    "navigation_position_error", "navigation_velocity_error", "delta_v", "delta_v_lower_bound",
+    "covariance_trace", "prediction_gap", "prediction_gap_threshold", "nmpc_solve_time", "nmpc_status",
+)
+
+
+class _ModeBuffer:
+    """Preallocated columns for up to ``capacity`` steps of one mode."""
+
+    def __init__(self, capacity: int, n_coefficients: int, plan_every: int, max_plan_points: int) -> None:
+        self.capacity = capacity
+        self.n_coefficients = n_coefficients
+        self.plan_every = plan_every
+        self.max_plan_points = max_plan_points
+        self.steps_seen = 0  # over the whole run, for plan decimation
+        self.last_time: tuple[int, float] | None = None
+        self.clear()
+
+    @property
+    def full(self) -> bool:
+        return self.size >= self.capacity
+
+    def append(self, step: int, sim_time_s: float, signals: StepSignals) -> None:
+        i = self.size
+        self.steps[i] = step
+        self.times[i] = sim_time_s
+        for name, column in self.vectors.items():
+            _store(column, i, signals, name)
+        for name, column in self.scalars.items():
+            _store(column, i, signals, name)
+        _store(self.coefficients, i, signals, "coefficients")
+        if signals.candidate_coefficients is None:
+            self.candidate[i] = math.nan
+        else:
+            _store(self.candidate, i, signals, "candidate_coefficients")
+        if signals.nmpc_plan is not None and self.steps_seen % self.plan_every == 0:
+            plan = _decimate_plan(signals.nmpc_plan, self.max_plan_points)  # validates before committing
+            self.plan_rows.append(i)
+            self.plans.append(plan)
+        self.size = i + 1  # the row counts only once every field was accepted
+        self.steps_seen += 1
+        self.last_time = (step, sim_time_s)
+
+    def clear(self) -> None:
+        """Start new, empty columns.
+
+        Fresh arrays rather than overwriting the old ones: ``send_columns`` wraps NumPy memory without
+        copying and encodes it later on Rerun's thread, so reused buffers would corrupt sent chunks.
+        """
+        n, k = self.capacity, self.n_coefficients
+        self.steps = np.empty(n, dtype=np.int64)
+        self.times = np.empty(n)
+        self.vectors = {name: np.empty((n, 3)) for name in _VECTOR_FIELDS}
+        self.scalars = {name: np.empty(n) for name in _SCALAR_FIELDS}
+        self.coefficients = np.empty((n, k))
+        self.candidate = np.empty((n, k))
+        self.plan_rows: list[int] = []
+        self.plans: list[np.ndarray] = []
+        self.size = 0
+
+
+def _store(column: np.ndarray, row: int, signals: StepSignals, name: str) -> None:
+    try:
+        column[row] = getattr(signals, name)
+    except (ValueError, TypeError) as exc:
+        expected = column.shape[1:] or "a scalar"
+        raise ValueError(f"StepSignals.{name} must be {expected}, got {getattr(signals, name)!r}") from exc
+
+
+def _decimate_plan(plan: np.ndarray, max_points: int) -> np.ndarray:
+    """The plan as float32 (N+1, 3), thinned to at most ``max_points`` evenly spaced nodes (ends kept)."""
+    points = np.asarray(plan, dtype=np.float32)
+    if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 2:
+        raise ValueError(f"StepSignals.nmpc_plan must have shape (N+1, 3) with N >= 1, got {points.shape}")
+    if points.shape[0] <= max_points:
+        return points
+    keep = np.unique(np.linspace(0, points.shape[0] - 1, max_points).round().astype(int))
+    return points[keep]
+
+
+# --- the recorder --------------------------------------------------------------------------------
+
+
+class Recorder:
+    """One Rerun recording (``.rrd``) of one run, holding one or more modes.
+
+    Use it as a context manager: on leaving the block, normally or by an exception, the buffered steps
+    are sent and the file is closed, so the data logged so far is never lost.
+
+    Args:
+        path: the ``.rrd`` file to write (its folder is created).
+        modes: names of the modes in this run, e.g. ``["adaptive", "fixed"]`` (letters, digits, ``_``, ``-``).
+        coefficient_names: names of the model coefficients, e.g. ``library.coefficient_names``.
+        theoretical_coefficients: the theoretical value of each coefficient (canonical units).
+        application_id: the Rerun application id (the viewer groups recordings by it).
+        flush_every: send a mode's buffered columns every this many steps.
+        plan_every: log the NMPC plan every this many steps of a mode.
+        max_plan_points: thin each plan to at most this many nodes.
+        trail_duration_s: trajectory history shown in the 3D view of the default blueprint [s].
+        blueprint: a layout to embed instead of :func:`default_blueprint`.
+        recording_id: a Rerun recording id (default: a fresh random one).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        modes: Sequence[str],
+        coefficient_names: Sequence[str],
+        theoretical_coefficients: np.ndarray,
+        application_id: str = "orbit-cosim",
+        flush_every: int = 500,
+        plan_every: int = 1,
+        max_plan_points: int = 64,
+        trail_duration_s: float = 5400.0,
+        blueprint: rrb.Blueprint | None = None,
+        recording_id: str | None = None,
+    ) -> None:
+        self.modes = _validated_names("modes", modes)
+        self.coefficient_names = _validated_names("coefficient_names", coefficient_names)
+        theory = np.asarray(theoretical_coefficients, dtype=float).reshape(-1)
+        if theory.size != len(self.coefficient_names):
+            raise ValueError(
+                f"theoretical_coefficients has {theory.size} values for {len(self.coefficient_names)} coefficient_names"
+            )
+        _require_positive_int("flush_every", flush_every)
+        _require_positive_int("plan_every", plan_every)
+        if not (isinstance(max_plan_points, int) and max_plan_points >= 2):
+            raise ValueError(f"max_plan_points must be an integer >= 2, got {max_plan_points!r}")
+        self.path = Path(path)
+        self.theoretical_coefficients = theory
+        self.flush_every = flush_every
+        self._paths = {mode: ModePaths.for_mode(mode, self.coefficient_names) for mode in self.modes}
+        self._buffers = {
+            mode: _ModeBuffer(flush_every, theory.size, plan_every, max_plan_points) for mode in self.modes
+        }
+        self._closed = False
+        if blueprint is None:
+            blueprint = default_blueprint(self.modes, self.coefficient_names, trail_duration_s=trail_duration_s)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
+        try:
+            self._rec.save(self.path, default_blueprint=blueprint)
+        except Exception as exc:  # rerun raises plain exceptions for I/O problems
+            self._rec.disconnect()
+            raise RecordingError(f"cannot write the recording to {self.path}: {exc}") from exc
+        self._log_static_styles()
+
+    # --- public API ----------------------------------------------------------------------------
+    def log_step(self, mode: str, step: int, sim_time_s: float, signals: StepSignals) -> None:
+        """Buffer one control step of ``mode``; sends the mode's columns when ``flush_every`` are buffered.
+
+        Args:
+            mode: one of the recorder's modes.
+            step: the control step index (the ``step`` timeline).
+            sim_time_s: simulated time since the start of the run [s] (the ``sim_time`` timeline).
+            signals: the step's signals, SI units.
+        """
+        buffer = self._buffer(mode)
+        buffer.append(step, sim_time_s, signals)
+        if buffer.full:
+            self._flush_mode(mode)
+
+    def log_event(
+        self, mode: str, step: int, sim_time_s: float, kind: str, message: str, level: str = "INFO"
+    ) -> None:
+        """Log a discrete event (model update, rejected measurement, solver fallback, ...) as a text line.
+
+        Args:
+            mode: one of the recorder's modes (the event goes to ``/events/<mode>``).
+            step: the control step index.
+            sim_time_s: simulated time [s].
+            kind: a short machine-readable tag, e.g. ``model_update``; shown as ``[kind]``.
+            message: the human-readable text.
+            level: one of TRACE, DEBUG, INFO, WARN, ERROR, CRITICAL (case-insensitive).
+        """
+        self._buffer(mode)  # validates the mode and that the recorder is open
+        level_name = str(level).upper()
+        if level_name not in EVENT_LEVELS:
+            raise ValueError(f"level must be one of {', '.join(EVENT_LEVELS)}, got {level!r}")
+        self._log_text_at(self._paths[mode].events, step, sim_time_s, f"[{kind}] {message}", level_name)
+
+    def log_scenario(self, text: str) -> None:
+        """Log a static Markdown description of the run (scenario, parameters, versions) at ``/scenario``."""
+        self._require_open()
+        self._rec.log(SCENARIO_PATH, rr.TextDocument(str(text), media_type=rr.MediaType.MARKDOWN), static=True)
+
+    def flush(self) -> None:
+        """Send every buffered step to the recording now (also done every ``flush_every`` steps and on close)."""
+        self._require_open()
+        for mode in self.modes:
+            self._flush_mode(mode)
+
+    def close(self, error: BaseException | None = None) -> None:
+        """Send the buffered steps and close the file. Idempotent.
+
+        Args:
+            error: the exception that ends the run early, if any; it is logged at ERROR level to
+                ``/recorder/log`` (at the last logged time) before closing.
+        """
+        if self._closed:
+            return
+        if error is not None:
+            self._log_abort(error)
+        self._closed = True
+        try:
+            for mode in self.modes:
+                self._flush_mode(mode)
+        finally:
+            self._rec.flush()
+            self._rec.disconnect()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close(error=exc)
+
+    # --- internals -----------------------------------------------------------------------------
+    def _require_open(self) -> None:
+        if self._closed:
+            raise RecorderClosedError(f"the recorder of {self.path} is closed")
+
+    def _buffer(self, mode: str) -> _ModeBuffer:
+        self._require_open()
+        try:
+            return self._buffers[mode]
+        except KeyError:
+            raise ValueError(f"unknown mode {mode!r}; this recorder has modes {', '.join(self.modes)}") from None
+
+    def _log_text_at(self, entity: str, step: int, sim_time_s: float, text: str, level: str) -> None:
+        rec = self._rec
+        rec.set_time(STEP_TIMELINE, sequence=int(step))
+        rec.set_time(SIM_TIME_TIMELINE, duration=float(sim_time_s))
+        rec.log(entity, rr.TextLog(text, level=level))
+        rec.reset_time()
+
+    def _log_abort(self, exc: BaseException) -> None:
+        """Note in the recording why it ends early (at the last logged time)."""
+        times = [b.last_time for b in self._buffers.values() if b.last_time is not None]
+        step, sim_time_s = max(times, key=lambda t: t[1]) if times else (0, 0.0)
+        self._log_text_at(RECORDER_LOG_PATH, step, sim_time_s, f"run aborted: {type(exc).__name__}: {exc}", "ERROR")
+
+    def _flush_mode(self, mode: str) -> None:
+        buffer = self._buffers[mode]
+        n = buffer.size
+        if n == 0:
+            return
+        paths = self._paths[mode]
+        steps, times = buffer.steps[:n], buffer.times[:n]
+        index = _time_columns(steps, times)
+        send = self._rec.send_columns
+        # 3D points are float32 for display; /state keeps the float64 states for analysis.
+        for entity, name in ((paths.truth, "r_true"), (paths.reference, "r_reference"), (paths.estimate, "r_estimate")):
+            send(entity, index, rr.Points3D.columns(positions=buffer.vectors[name][:n]))
+        for entity, r, v in (
+            (paths.state_truth, "r_true", "v_true"),
+            (paths.state_estimate, "r_estimate", "v_estimate"),
+            (paths.state_reference, "r_reference", "v_reference"),
+        ):
+            state = np.hstack((buffer.vectors[r][:n], buffer.vectors[v][:n]))
+            send(entity, index, rr.Scalars.columns(scalars=state.reshape(-1)).partition([6] * n))
+        self._send_rtn(paths.position_error, index, buffer.vectors["position_error_rtn"][:n])
+        self._send_rtn(paths.thrust, index, buffer.vectors["thrust_rtn"][:n])
+        scalars = buffer.scalars
+        for entity, name in (
+            (paths.navigation_position_error, "navigation_position_error"),
+            (paths.navigation_velocity_error, "navigation_velocity_error"),
+            (paths.delta_v, "delta_v"),
+            (paths.delta_v_lower_bound, "delta_v_lower_bound"),
+            (paths.nmpc_solve_time, "nmpc_solve_time"),
+            (paths.nmpc_status, "nmpc_status"),
+        ):
+            send(entity, index, rr.Scalars.columns(scalars=scalars[name][:n]))
+        for k, name in enumerate(self.coefficient_names):
+            send(paths.deployed[name], index, rr.Scalars.columns(scalars=buffer.coefficients[:n, k]))
+            self._send_finite(paths.candidate[name], steps, times, buffer.candidate[:n, k])
+        # Optional signals (nan = not applicable) are logged only where they exist, so lines do not break.
+        for entity, name in (
+            (paths.covariance_trace, "covariance_trace"),
+            (paths.prediction_gap, "prediction_gap"),
+            (paths.prediction_gap_threshold, "prediction_gap_threshold"),
+        ):
+            self._send_finite(entity, steps, times, scalars[name][:n])
+        self._send_theory(steps, times)
+        self._send_plans(paths.plan, buffer, steps, times)
+        buffer.clear()
+
+    def _send_rtn(self, entities: dict[str, str], index: list, rtn: np.ndarray) -> None:
+        for k, component in enumerate(RTN_COMPONENTS):
+            self._rec.send_columns(entities[component], index, rr.Scalars.columns(scalars=rtn[:, k]))
+        self._rec.send_columns(entities["norm"], index, rr.Scalars.columns(scalars=np.linalg.norm(rtn, axis=1)))
+
+    def _send_finite(self, entity: str, steps: np.ndarray, times: np.ndarray, values: np.ndarray) -> None:
+        keep = np.isfinite(values)
+        if keep.any():
+            self._rec.send_columns(
+                entity, _time_columns(steps[keep], times[keep]), rr.Scalars.columns(scalars=values[keep])
+            )
+
+    def _send_theory(self, steps: np.ndarray, times: np.ndarray) -> None:
+        # Two points per block (its first and last time) draw the constant theory line.
+        ends = [0, len(steps) - 1]
+        index = _time_columns(steps[ends], times[ends])
+        for name, value in zip(self.coefficient_names, self.theoretical_coefficients):
+            if math.isfinite(value):
+                self._rec.send_columns(theory_path(name), index, rr.Scalars.columns(scalars=[value, value]))
+
+    def _send_plans(self, entity: str, buffer: _ModeBuffer, steps: np.ndarray, times: np.ndarray) -> None:
+        if not buffer.plans:
+            return
+        rows = np.asarray(buffer.plan_rows)
+        self._rec.send_columns(entity, _time_columns(steps[rows], times[rows]), rr.LineStrips3D.columns(strips=buffer.plans))
+
+    def _log_static_styles(self) -> None:
+        """Earth, colours and legend names, logged once as static data."""
+        log = self._rec.log
+        polar_radius = WGS84_SEMI_MAJOR_AXIS * (1.0 - WGS84_FLATTENING)
+        log(
+            EARTH_PATH,
+            rr.Ellipsoids3D(
+                half_sizes=[[WGS84_SEMI_MAJOR_AXIS, WGS84_SEMI_MAJOR_AXIS, polar_radius]],
+                colors=[_EARTH_COLOR],
+                fill_mode="TransparentFillMajorWireframe",
+            ),
+            static=True,
+        )
+        for name in self.coefficient_names:
+            log(theory_path(name), rr.SeriesLines(colors=[_THEORY_COLOR], names=["theory"]), static=True)
+        for index, mode in enumerate(self.modes):
+            self._log_mode_styles(self._paths[mode], _MODE_COLORS[index % len(_MODE_COLORS)])
+
+    def _log_mode_styles(self, paths: ModePaths, color: tuple[int, int, int]) -> None:
+        log, mode = self._rec.log, paths.mode
+        light = tuple(int(c + 0.5 * (255 - c)) for c in color)
+
+        def line(entity: str, name: str, line_color=color, width: float = 1.5) -> None:
+            log(entity, rr.SeriesLines(colors=[line_color], names=[name], widths=[width]), static=True)
+
+        log(paths.truth, rr.Points3D.from_fields(colors=[color], radii=[-2.0]), static=True)
+        log(paths.reference, rr.Points3D.from_fields(colors=[_REFERENCE_COLOR], radii=[-1.5]), static=True)
+        log(paths.estimate, rr.Points3D.from_fields(colors=[light], radii=[-1.5]), static=True)
+        log(paths.plan, rr.LineStrips3D.from_fields(colors=[_PLAN_COLOR], radii=[-1.0]), static=True)
+        for entity in (paths.state_truth, paths.state_estimate, paths.state_reference):
+            log(entity, rr.SeriesLines(names=[f"{s} {mode}" for s in STATE_NAMES]), static=True)
+        for group in (paths.position_error, paths.thrust):
+            for component, rtn_color in zip(RTN_COMPONENTS, _RTN_COLORS):
+                line(group[component], f"{component} {mode}", rtn_color)
+            line(group["norm"], mode)
+        line(paths.navigation_position_error, f"position {mode} [m]")
+        line(paths.navigation_velocity_error, f"velocity {mode} [m/s]", light)
+        line(paths.delta_v, mode)
+        line(paths.delta_v_lower_bound, f"lower bound {mode}", light)
+        for name in self.coefficient_names:
+            line(paths.deployed[name], f"deployed {mode}", width=2.0)
+            line(paths.candidate[name], f"candidate {mode}", light, width=1.0)
+        line(paths.covariance_trace, mode)
+        line(paths.prediction_gap, f"gap {mode}")
+        line(paths.prediction_gap_threshold, f"threshold {mode}", _THRESHOLD_COLOR)
+        line(paths.nmpc_solve_time, mode)
+        log(paths.nmpc_status, rr.SeriesPoints(colors=[color], names=[mode], marker_sizes=[2.0]), static=True)
+
+
+def _time_columns(steps: np.ndarray, times: np.ndarray) -> list:
+    return [
+        rr.TimeColumn(STEP_TIMELINE, sequence=steps),
+        rr.TimeColumn(SIM_TIME_TIMELINE, duration=times),
+    ]
+
+
+def _validated_names(field_name: str, names: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(names, str):
+        raise ValueError(f"{field_name} must be a sequence of names, not the single string {names!r}")
+    out = tuple(names)
+    if not out:
+        raise ValueError(f"{field_name} must not be empty")
+    for name in out:
+        if not (isinstance(name, str) and _NAME_PATTERN.match(name)):
+            raise ValueError(f"{field_name}: {name!r} is not a valid name (letters, digits, '_' and '-' only)")
+    if len(set(out)) != len(out):
+        raise ValueError(f"{field_name} must be unique, got {list(out)}")
+    return out
+
+
+def _require_positive_int(field_name: str, value: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{field_name} must be a positive integer, got {value!r}")

@@ -1,0 +1,313 @@
+"""The Rerun recorder: entity tree, one row per step, values round-trip, safe close, validation, cost."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+from benchmarks.recording_cost import COEFFICIENT_NAMES, THEORETICAL_COEFFICIENTS, synthetic_signals
+from cosim.recording import (
+    EVENT_LEVELS,
+    RTN_COMPONENTS,
+    Recorder,
+    RecorderClosedError,
+    default_blueprint,
+    theory_path,
+)
+
+MODES = ("adaptive", "fixed")
+N_STEPS = 200
+STEP_S = 60.0
+
+
+# --- helpers -------------------------------------------------------------------------------------
+
+
+def _signals(n_steps: int = N_STEPS, seed: int = 2024) -> dict[str, list]:
+    rng = np.random.default_rng(seed)
+    return {
+        mode: [synthetic_signals(rng, i, k, adaptive=(mode == "adaptive")) for k in range(n_steps)]
+        for i, mode in enumerate(MODES)
+    }
+
+
+def _recorder(path, **kwargs) -> Recorder:
+    return Recorder(
+        path, modes=MODES, coefficient_names=COEFFICIENT_NAMES, theoretical_coefficients=THEORETICAL_COEFFICIENTS,
+        **kwargs,
+    )
+
+
+def _series(path, entity: str, component: str = "Scalars:scalars"):
+    """(steps, sim_times [s], values) of one temporal entity, sorted by step; values as a list of rows."""
+    steps, times, values = [], [], []
+    stream = RrdReader(path).stream().filter(content=entity, is_static=False, components=component)
+    for chunk in stream.to_chunks():
+        batch = chunk.to_record_batch()
+        steps.extend(batch.column("step").to_pylist())
+        times.extend(batch.column("sim_time").cast("int64").to_pylist())
+        values.extend(batch.column(component).to_pylist())
+    order = np.argsort(steps, kind="stable")
+    return np.asarray(steps)[order], np.asarray(times)[order] * 1e-9, [values[i] for i in order]
+
+
+def _scalars(path, entity: str):
+    steps, times, rows = _series(path, entity)
+    return steps, times, np.array([row[0] for row in rows]) if rows else np.empty(0)
+
+
+def _entities(path) -> set[str]:
+    return {chunk.entity_path for chunk in RrdReader(path).stream().to_chunks()}
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """A 200-step, two-mode synthetic recording, flushed in blocks of 64 (so three full and one partial)."""
+    path = tmp_path_factory.mktemp("recording") / "run.rrd"
+    signals = _signals()
+    with _recorder(path, flush_every=64, plan_every=5, max_plan_points=8) as recorder:
+        recorder.log_scenario("# Synthetic run\nTwo modes, 200 steps.")
+        for k in range(N_STEPS):
+            for mode in MODES:
+                recorder.log_step(mode, k, k * STEP_S, signals[mode][k])
+        recorder.log_event("adaptive", 120, 120 * STEP_S, "model_update", "deployed the candidate", level="info")
+        recorder.log_event("fixed", 150, 150 * STEP_S, "solver_fallback", "kept the previous plan", level="WARN")
+    return path, signals
+
+
+# --- round trip ----------------------------------------------------------------------------------
+
+
+def test_expected_entities_exist(recorded):
+    path, _ = recorded
+    entities = _entities(path)
+    for mode in MODES:
+        expected = {
+            f"/world/{mode}/truth", f"/world/{mode}/reference", f"/world/{mode}/estimate", f"/world/{mode}/plan",
+            f"/state/truth/{mode}", f"/metrics/navigation_error/position/{mode}",
+            f"/metrics/navigation_error/velocity/{mode}", f"/control/delta_v/actual/{mode}",
+            f"/control/delta_v/lower_bound/{mode}", f"/nmpc/solve_time/{mode}", f"/nmpc/status/{mode}",
+            f"/events/{mode}",
+        }
+        expected |= {f"/metrics/position_error/{c}/{mode}" for c in (*RTN_COMPONENTS, "norm")}
+        expected |= {f"/control/thrust/{c}/{mode}" for c in (*RTN_COMPONENTS, "norm")}
+        expected |= {f"/model/coefficients/{n}/deployed/{mode}" for n in COEFFICIENT_NAMES}
+        assert expected <= entities, sorted(expected - entities)
+    assert {"/world/earth", "/scenario"} | {theory_path(n) for n in COEFFICIENT_NAMES} <= entities
+    assert len(RrdReader(path).blueprints()) == 1
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_one_row_per_step_with_both_timelines(recorded, mode):
+    path, _ = recorded
+    for entity in (
+        f"/metrics/position_error/norm/{mode}", f"/control/delta_v/actual/{mode}", f"/nmpc/solve_time/{mode}",
+        f"/model/coefficients/drag/deployed/{mode}",
+    ):
+        steps, times, values = _scalars(path, entity)
+        np.testing.assert_array_equal(steps, np.arange(N_STEPS), err_msg=entity)
+        np.testing.assert_allclose(times, steps * STEP_S, rtol=0, atol=1e-9, err_msg=entity)
+        assert values.size == N_STEPS
+    steps, _, positions = _series(path, f"/world/{mode}/truth", "Points3D:positions")
+    np.testing.assert_array_equal(steps, np.arange(N_STEPS))
+    assert all(len(row) == 1 for row in positions)  # one point per step, the trail comes from the view
+
+
+def test_every_chunk_is_sorted_in_time(recorded):
+    """Regression: reusing a flushed buffer rewrote chunks Rerun had not encoded yet (and crashed the viewer)."""
+    path, _ = recorded
+    n_chunks = 0
+    for chunk in RrdReader(path).stream().filter(is_static=False, has_timeline="step").to_chunks():
+        steps = chunk.to_record_batch().column("step").to_numpy()
+        assert np.all(np.diff(steps) >= 0), f"{chunk.entity_path}: steps {steps[:3]}...{steps[-3:]}"
+        n_chunks += 1
+    assert n_chunks > 100
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_values_round_trip(recorded, mode):
+    path, signals = recorded
+    rows = signals[mode]
+    _, _, nav = _scalars(path, f"/metrics/navigation_error/position/{mode}")
+    np.testing.assert_array_equal(nav, [s.navigation_position_error for s in rows])  # float64, exact
+    _, _, norm = _scalars(path, f"/metrics/position_error/norm/{mode}")
+    np.testing.assert_allclose(norm, [np.linalg.norm(s.position_error_rtn) for s in rows], rtol=1e-12)
+    _, _, radial = _scalars(path, f"/metrics/position_error/radial/{mode}")
+    np.testing.assert_array_equal(radial, [s.position_error_rtn[0] for s in rows])
+    _, _, transverse_thrust = _scalars(path, f"/control/thrust/transverse/{mode}")
+    np.testing.assert_array_equal(transverse_thrust, [s.thrust_rtn[1] for s in rows])
+    _, _, gravity = _scalars(path, f"/model/coefficients/gravity/deployed/{mode}")
+    np.testing.assert_array_equal(gravity, [s.coefficients[0] for s in rows])
+    # 3D points are float32: 6.6e6 m is stored to within half a metre.
+    _, _, points = _series(path, f"/world/{mode}/truth", "Points3D:positions")
+    np.testing.assert_allclose(np.array([p[0] for p in points]), [s.r_true for s in rows], rtol=0, atol=1.0)
+    # /state keeps the float64 state [r, v], exactly.
+    _, _, states = _series(path, f"/state/truth/{mode}")
+    np.testing.assert_array_equal(np.array(states), [np.concatenate([s.r_true, s.v_true]) for s in rows])
+
+
+def test_optional_series_only_where_they_exist(recorded):
+    path, signals = recorded
+    steps, _, candidate = _scalars(path, "/model/coefficients/j2/candidate/adaptive")
+    np.testing.assert_array_equal(steps, np.arange(N_STEPS))
+    np.testing.assert_array_equal(candidate, [s.candidate_coefficients[1] for s in signals["adaptive"]])
+    for entity in ("/model/coefficients/j2/candidate/fixed", "/model/covariance_trace/fixed",
+                   "/model/prediction_gap/gap/fixed"):
+        steps, _, _ = _scalars(path, entity)
+        assert steps.size == 0, f"{entity} should have no rows: the fixed mode has no candidate"
+    _, _, threshold = _scalars(path, "/model/prediction_gap/threshold/adaptive")
+    assert threshold.size == N_STEPS and np.all(threshold == signals["adaptive"][0].prediction_gap_threshold)
+
+
+def test_theory_lines_span_the_run(recorded):
+    path, _ = recorded
+    steps, _, values = _scalars(path, theory_path("j2"))
+    assert steps.min() == 0 and steps.max() == N_STEPS - 1
+    np.testing.assert_array_equal(values, THEORETICAL_COEFFICIENTS[1])
+
+
+def test_plans_are_decimated(recorded):
+    path, signals = recorded
+    steps, _, strips = _series(path, "/world/adaptive/plan", "LineStrips3D:strips")
+    np.testing.assert_array_equal(steps, np.arange(0, N_STEPS, 5))
+    first = np.array(strips[0][0])
+    assert first.shape == (8, 3)  # 21 nodes thinned to max_plan_points, ends kept
+    plan = signals["adaptive"][0].nmpc_plan
+    np.testing.assert_allclose(first[[0, -1]], plan[[0, -1]], rtol=0, atol=1.0)
+
+
+def test_events_and_scenario(recorded):
+    path, _ = recorded
+    texts, levels = [], []
+    for chunk in RrdReader(path).stream().filter(content="/events/**", is_static=False).to_chunks():
+        batch = chunk.to_record_batch()
+        texts += [row[0] for row in batch.column("TextLog:text").to_pylist()]
+        levels += [row[0] for row in batch.column("TextLog:level").to_pylist()]
+    assert sorted(zip(levels, texts)) == [
+        ("INFO", "[model_update] deployed the candidate"), ("WARN", "[solver_fallback] kept the previous plan"),
+    ]
+    chunk = RrdReader(path).stream().filter(content="/scenario").to_chunks()[0]
+    assert chunk.is_static
+    assert chunk.to_record_batch().column("TextDocument:text").to_pylist()[0][0].startswith("# Synthetic run")
+
+
+# --- safe close ----------------------------------------------------------------------------------
+
+
+def test_exception_midway_leaves_a_readable_recording(tmp_path):
+    path = tmp_path / "aborted.rrd"
+    signals = _signals(150)
+
+    class Diverged(RuntimeError):
+        pass
+
+    with pytest.raises(Diverged, match="orbit decayed"):
+        with _recorder(path, flush_every=100) as recorder:
+            for k in range(150):
+                for mode in MODES:
+                    recorder.log_step(mode, k, k * STEP_S, signals[mode][k])
+            raise Diverged("orbit decayed")
+    assert recorder.closed
+    for mode in MODES:  # 100 flushed periodically, the last 50 on close
+        steps, _, _ = _scalars(path, f"/metrics/position_error/norm/{mode}")
+        np.testing.assert_array_equal(steps, np.arange(150))
+    chunk = RrdReader(path).stream().filter(content="/recorder/log").to_chunks()[0]
+    batch = chunk.to_record_batch()
+    assert batch.column("TextLog:level").to_pylist()[0][0] == "ERROR"
+    assert "Diverged: orbit decayed" in batch.column("TextLog:text").to_pylist()[0][0]
+    assert batch.column("step").to_pylist() == [149]
+
+
+def test_explicit_close_with_an_error_logs_it(tmp_path):
+    signals = _signals(2)
+    recorder = _recorder(tmp_path / "explicit.rrd")
+    recorder.log_step("fixed", 0, 0.0, signals["fixed"][0])
+    recorder.log_step("fixed", 1, STEP_S, signals["fixed"][1])
+    recorder.close(error=KeyboardInterrupt())
+    batch = RrdReader(tmp_path / "explicit.rrd").stream().filter(content="/recorder/log").to_chunks()[0].to_record_batch()
+    assert batch.column("TextLog:text").to_pylist()[0][0] == "run aborted: KeyboardInterrupt: "
+    assert batch.column("sim_time").cast("int64").to_pylist() == [int(STEP_S * 1e9)]
+
+
+def test_close_is_idempotent_and_use_after_close_raises(tmp_path):
+    signals = _signals(3)
+    recorder = _recorder(tmp_path / "closed.rrd")
+    recorder.log_step("adaptive", 0, 0.0, signals["adaptive"][0])
+    recorder.close()
+    recorder.close()
+    with pytest.raises(RecorderClosedError, match="closed"):
+        recorder.log_step("adaptive", 1, STEP_S, signals["adaptive"][1])
+    with pytest.raises(RecorderClosedError):
+        recorder.log_event("adaptive", 1, STEP_S, "x", "y")
+    steps, _, _ = _scalars(tmp_path / "closed.rrd", "/metrics/position_error/norm/adaptive")
+    np.testing.assert_array_equal(steps, [0])
+
+
+# --- validation ----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"modes": []}, "modes must not be empty"),
+        ({"modes": "adaptive"}, "modes must be a sequence"),
+        ({"modes": ["a", "a"]}, "modes must be unique"),
+        ({"modes": ["has space"]}, "modes: 'has space' is not a valid name"),
+        ({"coefficient_names": ("gravity",)}, "theoretical_coefficients has 5 values for 1"),
+        ({"flush_every": 0}, "flush_every must be a positive integer"),
+        ({"plan_every": 1.5}, "plan_every must be a positive integer"),
+        ({"max_plan_points": 1}, "max_plan_points must be an integer >= 2"),
+        ({"trail_duration_s": -1.0}, "trail_duration_s must be positive"),
+    ],
+)
+def test_bad_configuration_is_rejected(tmp_path, kwargs, match):
+    args = dict(modes=MODES, coefficient_names=COEFFICIENT_NAMES, theoretical_coefficients=THEORETICAL_COEFFICIENTS)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        Recorder(tmp_path / "bad.rrd", **args)
+
+
+def test_bad_steps_are_rejected_with_the_field_name(tmp_path):
+    good = _signals(1)["adaptive"][0]
+    with _recorder(tmp_path / "bad_step.rrd") as recorder:
+        with pytest.raises(ValueError, match=r"StepSignals.thrust_rtn must be \(3,\)"):
+            recorder.log_step("adaptive", 0, 0.0, replace(good, thrust_rtn=np.zeros(4)))
+        with pytest.raises(ValueError, match=r"StepSignals.coefficients must be \(5,\)"):
+            recorder.log_step("adaptive", 0, 0.0, replace(good, coefficients=np.zeros(3)))
+        with pytest.raises(ValueError, match=r"nmpc_plan must have shape \(N\+1, 3\)"):
+            recorder.log_step("adaptive", 0, 0.0, replace(good, nmpc_plan=np.zeros((4, 2))))
+        with pytest.raises(ValueError, match="unknown mode 'cruise'"):
+            recorder.log_step("cruise", 0, 0.0, good)
+        with pytest.raises(ValueError, match="level must be one of " + ", ".join(EVENT_LEVELS)):
+            recorder.log_event("adaptive", 0, 0.0, "model_update", "x", level="LOUD")
+
+
+def test_blueprint_has_the_three_questions():
+    blueprint = default_blueprint(MODES, COEFFICIENT_NAMES)
+    tabs = blueprint.root_container.contents[0]
+    assert [tab.name for tab in tabs.contents] == ["Is it tracking?", "What did it learn?", "What did it cost?"]
+
+
+# --- cost ----------------------------------------------------------------------------------------
+
+
+def test_recording_a_full_run_is_cheap(tmp_path):
+    """3,060 steps x 2 modes (51 h at 60 s): aim < 1 s; fail above 3 s (one rr.log per scalar takes ~100x)."""
+    n_steps = 3060
+    rng = np.random.default_rng(5)
+    template = {mode: [synthetic_signals(rng, i, k) for k in range(20)] for i, mode in enumerate(MODES)}
+    start = time.perf_counter()
+    with _recorder(tmp_path / "cost.rrd") as recorder:
+        for k in range(n_steps):
+            for mode in MODES:
+                recorder.log_step(mode, k, k * STEP_S, template[mode][k % 20])
+    elapsed = time.perf_counter() - start
+    print(f"recorded {n_steps} x {len(MODES)} steps in {elapsed:.3f} s ({1e6 * elapsed / (2 * n_steps):.1f} us/step)")
+    assert elapsed < 3.0
+    steps, _, _ = _scalars(tmp_path / "cost.rrd", "/control/delta_v/actual/fixed")
+    assert steps.size == n_steps and not math.isnan(steps[-1])
