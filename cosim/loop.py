@@ -205,6 +205,7 @@ def _nmpc_config(sc: Scenario) -> NmpcConfig:
         velocity_tolerance_mps=c.velocity_tolerance_m_s,
         solver=c.solver,
         jit=c.jit,
+        prediction="differential" if sc.reference.kind == "natural" else "absolute",
     )
 
 

@@ -1,0 +1,425 @@
+"""The parametric optimal control problem behind the NMPC, written once in CasADi.
+
+Formulation (canonical units inside, see :mod:`controllers.units`). The decision variables are *scaled
+deviations from the reference* and a *scaled thrust*:
+
+    x_k = x_ref,k + D dx_k,     D = diag(s_r I3, s_v I3),  k = 0..N
+    u_k = u_max w_k,            |w_k|_inf <= 1 (bound='box') or |w_k|^2 <= 1 (bound='norm'),  k = 0..N-1
+
+with s_r the position tolerance in DU and s_v = s_r (one DU/TU of velocity per DU of position is about
+one mean motion, so both blocks of the dynamics Jacobian are of order one). A 1 km offset with a 1 m
+tolerance is dx = 1e3, a well-held orbit is dx ~ 1e-2; in canonical units the same numbers would be
+1.6e-4 and 1.6e-9, which is what made unscaled solvers fail (see ``docs/control.md``).
+
+Prediction model (multiple shooting, zero-order hold on u, RK4 with ``substeps`` per control step):
+
+    r' = v,   v' = sum_k xi_k f_k(r, v) + u         (the SINDy library with runtime coefficients xi)
+
+Constraints g(z, p):
+
+    dx_0 - (x_0 - x_ref,0)/D = 0                              (initial state, an NLP parameter)
+    (Phi(x_k, u_k; xi) - x_ref,k+1)/D - dx_k+1 = 0            (shooting defects, k = 0..N-1)
+        or, with prediction='differential' (a natural reference),
+    (Phi(x_k, u_k; xi) - Phi(x_ref,k, 0; xi_grav))/D - dx_k+1 = 0
+    |w_k|^2 <= 1                                              (bound='norm')
+    sqrt(|w_k|^2 + eps^2) - eps - s_k <= 0                    (effort='l1', bound='norm')
+    -s_k <= w_k <= s_k  (per axis)                            (effort='l1', bound='box')
+
+Cost (already in the tolerances' units, so its Hessian is constant):
+
+    sum_{k=0}^{N} c_k (|dr_k|^2 + (s_v/sigma_v)^2 |dv_k|^2)  +  rho sum_k |w_k|^2     (effort='l2')
+                                                             +  rho sum_k 1^T s_k    (effort='l1')
+
+with c_k = 1 on the stages and ``terminal_weight`` at k = N (the k = 0 term is a constant, dx_0 being
+fixed, and is kept only to make the QP Hessian positive definite). The NLP parameters are
+p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients)], all canonical.
+
+Because the cost is quadratic in z and the bound constraints are convex, the Gauss-Newton Hessian of
+the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
+:func:`build_ocp` returns that Hessian and the Jacobians as CasADi functions so that they can be compiled
+(see :mod:`controllers.ocp_cache`) and handed to ``sqpmethod``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import casadi as ca
+import numpy as np
+
+from controllers.library import CandidateLibrary
+
+if TYPE_CHECKING:  # pragma: no cover
+    from controllers.nmpc import NmpcConfig
+
+__all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function"]
+
+N_STATE = 6
+N_CONTROL = 3
+# Quadratic weight on the L1 slacks and, in L1 mode, on w: keeps every QP strictly convex (qrqp needs a
+# positive definite reduced Hessian) while being ~1e-6 of the effort weight, i.e. invisible in the fuel.
+_REGULARISATION = 1e-8
+
+
+@dataclass(frozen=True)
+class OcpLayout:
+    """Where each block sits in the decision vector z, the constraint vector g and the parameter p."""
+
+    horizon_steps: int
+    n_coefficients: int
+    slacks_per_stage: int  # 0 (effort='l2'), 1 (l1 with norm bound), 3 (l1 with box bound)
+    bound_rows_per_stage: int  # convex constraint rows per stage
+
+    # --- z = [dx_0..dx_N | w_0..w_N-1 | s_0..s_N-1] -------------------------------------------
+    @property
+    def n_dx(self) -> int:
+        return N_STATE * (self.horizon_steps + 1)
+
+    @property
+    def n_w(self) -> int:
+        return N_CONTROL * self.horizon_steps
+
+    @property
+    def n_s(self) -> int:
+        return self.slacks_per_stage * self.horizon_steps
+
+    @property
+    def n_z(self) -> int:
+        return self.n_dx + self.n_w + self.n_s
+
+    def dx(self, z: np.ndarray) -> np.ndarray:
+        """Scaled state deviations (N+1, 6) from a decision vector."""
+        return np.asarray(z[: self.n_dx]).reshape(self.horizon_steps + 1, N_STATE)
+
+    def w(self, z: np.ndarray) -> np.ndarray:
+        """Scaled thrust (N, 3) from a decision vector."""
+        return np.asarray(z[self.n_dx : self.n_dx + self.n_w]).reshape(self.horizon_steps, N_CONTROL)
+
+    def s(self, z: np.ndarray) -> np.ndarray:
+        """L1 slacks (N, slacks_per_stage)."""
+        return np.asarray(z[self.n_dx + self.n_w :]).reshape(self.horizon_steps, self.slacks_per_stage)
+
+    def pack_z(self, dx: np.ndarray, w: np.ndarray, s: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.ravel(dx), np.ravel(w), np.ravel(s)])
+
+    # --- g = [initial (6) | defects (6N) | bound rows (N * bound_rows_per_stage)] ---------------
+    @property
+    def n_defects(self) -> int:
+        return N_STATE * self.horizon_steps
+
+    @property
+    def n_bound_rows(self) -> int:
+        return self.bound_rows_per_stage * self.horizon_steps
+
+    @property
+    def n_g(self) -> int:
+        return N_STATE + self.n_defects + self.n_bound_rows
+
+    # --- p = [x0 (6) | x_ref (6(N+1)) | xi] -------------------------------------------------------
+    @property
+    def n_p(self) -> int:
+        return N_STATE + N_STATE * (self.horizon_steps + 1) + self.n_coefficients
+
+    def pack_p(self, x0_c: np.ndarray, reference_c: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients)])
+
+
+@dataclass(frozen=True)
+class OcpScaling:
+    """Scales between canonical quantities and the NLP's decision variables."""
+
+    position: float  # DU per unit of dx (position rows)
+    velocity: float  # VU per unit of dx (velocity rows)
+    thrust: float  # AU per unit of w (the thrust bound)
+
+    @property
+    def state(self) -> np.ndarray:
+        """The diagonal of D, shape (6,)."""
+        return np.array([self.position] * 3 + [self.velocity] * 3)
+
+
+@dataclass(frozen=True)
+class OcpProblem:
+    """The symbolic problem and its bounds. ``nlp``, ``jac_fg`` and ``hess_lag`` share one signature family.
+
+    Attributes:
+        nlp: (x, p) -> (f, g), the oracle.
+        jac_fg: (x, p) -> (f, grad_f_x, g, jac_g_x), as ``sqpmethod`` expects it.
+        hess_lag: (x, p, lam_f, lam_g) -> (hess_gamma_x_x), full symmetric, Gauss-Newton in the dynamics.
+        shooting: (x_c (6), u_c (3), xi) -> x_c at the next control step, the prediction integrator.
+        deviation_step: (dx_k, w_k, x_ref,k, x_ref,k+1, xi) -> dx_k+1, the prediction in decision units
+            (what the shooting constraints impose, for either ``prediction``).
+    """
+
+    layout: OcpLayout
+    scaling: OcpScaling
+    nlp: ca.Function
+    jac_fg: ca.Function
+    hess_lag: ca.Function
+    shooting: ca.Function
+    deviation_step: ca.Function
+    lbz: np.ndarray
+    ubz: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+
+
+def rk4_step_function(library: CandidateLibrary, step: float, substeps: int, name: str = "shooting") -> ca.Function:
+    """Fixed-step RK4 over one control step (canonical units), thrust acceleration held constant.
+
+    Args:
+        library: candidate library giving the model acceleration sum_k xi_k f_k(x).
+        step: control step [TU].
+        substeps: RK4 sub-steps per control step.
+        name: CasADi function name.
+
+    Returns:
+        ``ca.Function(name, [x(6), u(3), xi], [x_next(6)])`` built in SX.
+    """
+    x = ca.SX.sym("x", N_STATE)
+    u = ca.SX.sym("u", N_CONTROL)
+    xi = ca.SX.sym("xi", library.n_coefficients)
+
+    def rate(state):
+        return ca.vertcat(state[3:6], library.casadi_acceleration(state, xi) + u)
+
+    h = step / substeps
+    state = x
+    for _ in range(substeps):
+        k1 = rate(state)
+        k2 = rate(state + 0.5 * h * k1)
+        k3 = rate(state + 0.5 * h * k2)
+        k4 = rate(state + h * k3)
+        state = state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return ca.Function(name, [x, u, xi], [state], ["x", "u", "xi"], ["x_next"])
+
+
+def _stage_defect_functions(
+    shooting: ca.Function, scaling: OcpScaling, n_coefficients: int, prediction: str, gravitational_mask: np.ndarray
+) -> tuple[ca.Function, ca.Function]:
+    """One shooting interval in SX: (dx_k, w_k, x_ref,k, x_ref,k+1, xi) -> predicted dx_k+1, and -> (it, jacobian).
+
+    prediction='absolute': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max w_k; xi) - x_ref,k+1)/D.
+    prediction='differential': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max w_k; xi) - Phi(x_ref,k, 0; xi_grav))/D,
+    with xi_grav the gravitational coefficients only: the reference is taken to be a natural orbit of the
+    gravity field, so the model's gravity error cancels between the two trajectories to first order and
+    the deviation is driven by the non-gravitational terms (drag, dummy) and u. The Jacobian (6 x 9) is formed
+    here in SX so that the horizon's sparse constraint Jacobian is assembled from N small dense blocks
+    instead of being derived through ``map`` (which generated ~0.8 MB of C). The defect-only twin keeps
+    plain evaluations (line search, feasibility checks) from paying for the Jacobian.
+    """
+    dx = ca.SX.sym("dx", N_STATE)
+    w = ca.SX.sym("w", N_CONTROL)
+    ref0 = ca.SX.sym("ref0", N_STATE)
+    ref1 = ca.SX.sym("ref1", N_STATE)
+    xi = ca.SX.sym("xi", n_coefficients)
+    d = ca.DM(scaling.state)
+    if prediction == "differential":
+        target = shooting(ref0, ca.DM.zeros(N_CONTROL), xi * ca.DM(gravitational_mask.astype(float)))
+    else:
+        target = ref1
+    defect = (shooting(ref0 + d * dx, scaling.thrust * w, xi) - target) / d
+    jac = ca.densify(ca.jacobian(defect, ca.vertcat(dx, w)))
+    return (
+        ca.Function("stage_defect", [dx, w, ref0, ref1, xi], [defect]),
+        ca.Function("stage_defect_jac", [dx, w, ref0, ref1, xi], [defect, jac]),
+    )
+
+
+def _bound_rows(w: ca.SX, s: ca.SX, bound: str, effort: str, l1_smoothing: float) -> ca.SX:
+    """Convex constraint rows of one stage (all posed as row <= upper bound)."""
+    rows = []
+    if bound == "norm":
+        rows.append(ca.sumsqr(w))  # <= 1: smooth, and its linearisation is a supporting half-space
+    if effort == "l1":
+        if bound == "norm":
+            eps = l1_smoothing
+            rows.append(ca.sqrt(ca.sumsqr(w) + eps**2) - eps - s[0])  # <= 0: s >= |w| (smoothed at 0)
+        else:
+            rows.extend([w - s, -w - s])  # <= 0: s_i >= |w_i|
+    return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
+
+def _stage_bound_function(config: "NmpcConfig", slacks: int) -> ca.Function:
+    """(w_k, s_k) -> (bound rows, their dense Jacobian w.r.t. [w_k, s_k])."""
+    w = ca.SX.sym("w", N_CONTROL)
+    s = ca.SX.sym("s", slacks)
+    rows = _bound_rows(w, s, config.bound, config.effort, config.l1_smoothing)
+    jac = ca.densify(ca.jacobian(rows, ca.vertcat(w, s)))
+    return ca.Function("stage_bounds", [w, s], [rows, jac])
+
+
+def _cost_hessian_diagonal(
+    layout: OcpLayout, velocity_scale_mps: float, config: "NmpcConfig"
+) -> np.ndarray:
+    """Diagonal of d^2 f/dz^2 for the cost f = 0.5 z^T H z + c^T z (see module docstring)."""
+    n = layout.horizon_steps
+    velocity_weight = (velocity_scale_mps / config.velocity_tolerance_mps) ** 2
+    stage = np.array([1.0] * 3 + [velocity_weight] * 3)
+    per_node = np.ones(n + 1)
+    # dx_0 is fixed by the initial-state constraint, so its weight changes nothing but keeps the QP
+    # Hessian positive definite (dual active-set QP solvers need that).
+    per_node[-1] = config.terminal_weight
+    h_dx = 2.0 * np.outer(per_node, stage).ravel()
+    if config.effort == "l2":
+        h_w = np.full(layout.n_w, 2.0 * config.effort_weight)
+    else:
+        h_w = np.full(layout.n_w, 2.0 * _REGULARISATION)
+    h_s = np.full(layout.n_s, 2.0 * _REGULARISATION)
+    return np.concatenate([h_dx, h_w, h_s])
+
+
+def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
+    """Build the scaled multiple-shooting NLP for ``library`` and an :class:`~controllers.nmpc.NmpcConfig`.
+
+    The stage (one RK4 shooting interval) is one SX function evaluated over the horizon with
+    ``map(N)`` inside an MX graph: the generated code holds the stage once, which keeps compilation to a
+    few seconds (an SX graph of the whole horizon is megabytes of C).
+    """
+    units = library.units
+    n = config.horizon_steps
+    slacks = 0 if config.effort == "l2" else (1 if config.bound == "norm" else 3)
+    position_scale = config.position_tolerance_m / units.length_unit
+    scaling = OcpScaling(
+        position=position_scale,
+        velocity=position_scale,
+        thrust=units.acceleration_to_canonical(config.max_thrust_accel),
+    )
+    shooting = rk4_step_function(library, units.time_to_canonical(config.step_s), config.substeps)
+    stage, stage_with_jacobian = _stage_defect_functions(
+        shooting, scaling, library.n_coefficients, config.prediction, library.gravitational_mask
+    )
+
+    # Symbolic layout: z and p as MX, split into their blocks.
+    n_dx, n_w = N_STATE * (n + 1), N_CONTROL * n
+    n_p = N_STATE * (n + 2) + library.n_coefficients
+    z = ca.MX.sym("z", n_dx + n_w + slacks * n)
+    p = ca.MX.sym("p", n_p)
+    dx = ca.reshape(z[:n_dx], N_STATE, n + 1)
+    w = ca.reshape(z[n_dx : n_dx + n_w], N_CONTROL, n)
+    s = ca.reshape(z[n_dx + n_w :], slacks, n)
+    x0 = p[:N_STATE]
+    ref = ca.reshape(p[N_STATE : N_STATE + N_STATE * (n + 1)], N_STATE, n + 1)
+    xi = p[N_STATE + N_STATE * (n + 1) :]
+
+    d = ca.DM(scaling.state)
+    g_initial = dx[:, 0] - (x0 - ref[:, 0]) / d
+    stage_args = (dx[:, :n], w, ref[:, :n], ref[:, 1:], ca.repmat(xi, 1, n))
+    defects = stage.map(n)(*stage_args) - dx[:, 1:]
+    defects_for_jacobian, stage_jac = stage_with_jacobian.map(n)(*stage_args)
+    bounds_fn = _stage_bound_function(config, slacks)
+    rows_per_stage = bounds_fn.size1_out(0)
+    if rows_per_stage:
+        g_bounds, bound_jac = bounds_fn.map(n)(w, s)
+        g_bounds = ca.vec(g_bounds)
+    else:
+        g_bounds, bound_jac = ca.MX(0, 1), ca.MX(0, 1)
+    layout = OcpLayout(n, library.n_coefficients, slacks, rows_per_stage)
+
+    g = ca.vertcat(g_initial, ca.vec(defects), g_bounds)
+    g_for_jacobian = ca.vertcat(g_initial, ca.vec(defects_for_jacobian - dx[:, 1:]), g_bounds)
+    jac_g = _assemble_constraint_jacobian(layout, stage_jac, bound_jac)
+    h_cost = _cost_hessian_diagonal(layout, scaling.velocity * units.velocity_unit, config)
+    linear_cost = np.zeros(layout.n_z)
+    if slacks:
+        linear_cost[layout.n_dx + layout.n_w :] = config.effort_weight
+    f = 0.5 * ca.dot(ca.DM(h_cost) * z, z) + ca.dot(ca.DM(linear_cost), z)
+
+    nlp = ca.Function("nmpc_nlp", [z, p], [f, g], ["x", "p"], ["f", "g"])
+    jac_fg = ca.Function(
+        "nmpc_jac_fg",
+        [z, p],
+        [f, ca.DM(h_cost) * z + ca.DM(linear_cost), g_for_jacobian, jac_g],
+        ["x", "p"],
+        ["f", "grad_f_x", "g", "jac_g_x"],
+    )
+    hess_lag = _hessian_of_lagrangian(layout, h_cost, bounds_fn)
+    lbz, ubz = _variable_bounds(layout, config)
+    lbg = np.zeros(layout.n_g)
+    ubg = np.zeros(layout.n_g)
+    if rows_per_stage:
+        lower = np.full((n, rows_per_stage), -np.inf)
+        upper = np.zeros((n, rows_per_stage))
+        if config.bound == "norm":
+            upper[:, 0] = 1.0
+        lbg[N_STATE + layout.n_defects :] = lower.ravel()
+        ubg[N_STATE + layout.n_defects :] = upper.ravel()
+    return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg)
+
+
+def _hessian_of_lagrangian(layout: OcpLayout, h_cost: np.ndarray, bounds_fn: ca.Function) -> ca.Function:
+    """lam_f H_cost + sum_j lam_j Hess(bound row j): exact for cost and bounds, Gauss-Newton for dynamics.
+
+    Built in SX over the whole z: only the O(N) bound rows enter, so the graph stays small.
+    """
+    n, rows, slacks = layout.horizon_steps, layout.bound_rows_per_stage, layout.slacks_per_stage
+    z = ca.SX.sym("x", layout.n_z)
+    p = ca.SX.sym("p", layout.n_p)
+    lam_f = ca.SX.sym("lam_f")
+    lam_g = ca.SX.sym("lam_g", layout.n_g)
+    w = ca.reshape(z[layout.n_dx : layout.n_dx + layout.n_w], N_CONTROL, n)
+    s = ca.reshape(z[layout.n_dx + layout.n_w :], slacks, n)
+    lam = ca.reshape(lam_g[N_STATE + layout.n_defects :], rows, n)
+    lagrangian = ca.SX(0)
+    for k in range(n if rows else 0):
+        lagrangian += ca.dot(lam[:, k], bounds_fn(w[:, k], s[:, k])[0])
+    hess = lam_f * ca.SX(ca.DM(ca.Sparsity.diag(layout.n_z), h_cost)) + ca.hessian(lagrangian, z)[0]
+    return ca.Function(
+        "nmpc_hess_lag", [z, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
+    )
+
+
+def _assemble_constraint_jacobian(layout: OcpLayout, stage_jac: ca.MX, bound_jac: ca.MX) -> ca.MX:
+    """The sparse d g/d z from the N dense stage blocks (see the constraint list in the module docstring).
+
+    Nonzeros are collected as (row, column, value) triplets, with values drawn from
+    [1 (initial rows), vec(stage_jac), -1 (the -dx_k+1 of each defect), vec(bound_jac)], then sorted into
+    CasADi's column-major order.
+    """
+    n, rows, slacks = layout.horizon_steps, layout.bound_rows_per_stage, layout.slacks_per_stage
+    r_list, c_list = [np.arange(N_STATE)], [np.arange(N_STATE)]  # d(g_initial)/d(dx_0) = I
+    offset_defects = N_STATE
+    i, j = np.meshgrid(np.arange(N_STATE), np.arange(N_STATE + N_CONTROL), indexing="ij")
+    i, j = i.ravel(order="F"), j.ravel(order="F")  # column-major within each 6 x 9 block, as vec() stores it
+    for k in range(n):
+        r_list.append(offset_defects + N_STATE * k + i)
+        c_list.append(np.where(j < N_STATE, N_STATE * k + j, layout.n_dx + N_CONTROL * k + (j - N_STATE)))
+    for k in range(n):  # -I on dx_k+1
+        r_list.append(offset_defects + N_STATE * k + np.arange(N_STATE))
+        c_list.append(N_STATE * (k + 1) + np.arange(N_STATE))
+    offset_bounds = N_STATE + layout.n_defects
+    if rows:
+        bi, bj = np.meshgrid(np.arange(rows), np.arange(N_CONTROL + slacks), indexing="ij")
+        bi, bj = bi.ravel(order="F"), bj.ravel(order="F")
+        for k in range(n):
+            r_list.append(offset_bounds + rows * k + bi)
+            c_list.append(
+                np.where(bj < N_CONTROL, layout.n_dx + N_CONTROL * k + bj, layout.n_dx + layout.n_w + slacks * k + (bj - N_CONTROL))
+            )
+    values = ca.vertcat(
+        ca.MX.ones(N_STATE), ca.vec(stage_jac), -ca.MX.ones(N_STATE * n), ca.vec(bound_jac) if rows else ca.MX(0, 1)
+    )
+    row, col = np.concatenate(r_list), np.concatenate(c_list)
+    order = np.lexsort((row, col))
+    sparsity = ca.Sparsity.triplet(layout.n_g, layout.n_z, row[order].tolist(), col[order].tolist())
+    if sparsity.nnz() != row.size:
+        raise RuntimeError("internal error: duplicate entries in the NMPC constraint Jacobian pattern")
+    return ca.MX(sparsity, values[order.tolist()])
+
+
+def _variable_bounds(layout: OcpLayout, config: "NmpcConfig") -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds on z: free states, |w_i| <= 1 (box) or 2 (norm; see below), slacks >= 0."""
+    lbz = np.full(layout.n_z, -np.inf)
+    ubz = np.full(layout.n_z, np.inf)
+    w_slice = slice(layout.n_dx, layout.n_dx + layout.n_w)
+    # With bound='norm' the box is redundant at a solution (|w| <= 1 implies |w_i| <= 1) but, set at 1, it
+    # makes intermediate QPs degenerate (box and linearised norm active together), where qrqp stalled.
+    # At 2 it only keeps the first, norm-blind QP step (linearised at w = 0) bounded.
+    box = 1.0 if config.bound == "box" else 2.0
+    lbz[w_slice] = -box
+    ubz[w_slice] = box
+    if layout.n_s:
+        lbz[layout.n_dx + layout.n_w :] = 0.0
+        ubz[layout.n_dx + layout.n_w :] = np.sqrt(3.0)
+    return lbz, ubz

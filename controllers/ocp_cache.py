@@ -1,0 +1,139 @@
+"""Compile CasADi functions to a shared library once, and reuse it across runs.
+
+The NMPC's derivative functions are generated as C with CasADi's ``CodeGenerator``, compiled with the
+system C compiler and loaded back with ``casadi.external``. The library is stored under a cache directory
+with a name keyed by the SHA-256 of the generated source, the CasADi version and the compiler flags, so a
+campaign of runs with the same problem compiles once; any change of horizon, step, library or weights
+changes the source and therefore the key. Writes go to a temporary file that is renamed into place, so
+concurrent runs never load a half-written library.
+
+Without a C compiler (or if compilation fails) :func:`compile_cached` issues a
+:class:`NmpcCompilationWarning` and returns ``None``; the caller then runs the uncompiled CasADi functions
+(the same numbers, a few times slower).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import casadi as ca
+
+__all__ = ["NmpcCompilationWarning", "CompiledFunctions", "default_cache_dir", "compile_cached"]
+
+_COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")
+_CACHE_ENV = "ORBIT_COSIM_CACHE"
+
+
+class NmpcCompilationWarning(RuntimeWarning):
+    """The NMPC could not compile its functions and runs them uncompiled (slower, same results)."""
+
+
+@dataclass(frozen=True)
+class CompiledFunctions:
+    """Functions loaded from a compiled library.
+
+    Attributes:
+        functions: the loaded functions by name.
+        library_path: the shared library they came from.
+        cache_hit: True if the library was already in the cache (nothing was compiled).
+        compile_time_s: wall time spent compiling (0 on a cache hit).
+    """
+
+    functions: dict[str, ca.Function]
+    library_path: Path
+    cache_hit: bool
+    compile_time_s: float
+
+
+def default_cache_dir() -> Path:
+    """``$ORBIT_COSIM_CACHE/nmpc`` if set, else ``~/.cache/orbit-cosim/nmpc``."""
+    root = os.environ.get(_CACHE_ENV)
+    base = Path(root) if root else Path.home() / ".cache" / "orbit-cosim"
+    return base / "nmpc"
+
+
+def _find_compiler() -> str | None:
+    return shutil.which(os.environ.get("CC", "gcc")) or shutil.which("cc")
+
+
+def compile_cached(
+    functions: Sequence[ca.Function], cache_dir: str | os.PathLike | None = None, prefix: str = "nmpc"
+) -> CompiledFunctions | None:
+    """Generate, compile (unless cached) and load ``functions``.
+
+    Args:
+        functions: CasADi functions with distinct names; each must be code-generatable.
+        cache_dir: where compiled libraries live; default :func:`default_cache_dir`.
+        prefix: file name prefix of the library.
+
+    Returns:
+        The loaded functions, or ``None`` (with a :class:`NmpcCompilationWarning`) if no compiler is
+        available or compilation fails.
+    """
+    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    compiler = _find_compiler()
+    if compiler is None:
+        warnings.warn(
+            "no C compiler found (set CC); running the NMPC uncompiled, which is slower",
+            NmpcCompilationWarning,
+            stacklevel=3,
+        )
+        return None
+    source = _generate_source(functions)
+    key = hashlib.sha256(
+        "\n".join([source, ca.__version__, " ".join(_COMPILER_FLAGS)]).encode()
+    ).hexdigest()[:20]
+    library_path = directory / f"{prefix}_{key}.so"
+    cache_hit = library_path.is_file()
+    compile_time = 0.0
+    if not cache_hit:
+        try:
+            compile_time = _compile(source, compiler, library_path)
+        except (OSError, subprocess.CalledProcessError) as exc:
+            warnings.warn(
+                f"compiling the NMPC functions failed ({exc}); running them uncompiled, which is slower",
+                NmpcCompilationWarning,
+                stacklevel=3,
+            )
+            return None
+    # enable_fd lets CasADi build (never-called) derivative wrappers of a loaded oracle, e.g. the
+    # ``nlp_grad`` that nlpsol constructs at init; the NMPC supplies all derivatives it uses itself.
+    loaded = {f.name(): ca.external(f.name(), str(library_path), {"enable_fd": True}) for f in functions}
+    return CompiledFunctions(loaded, library_path, cache_hit, compile_time)
+
+
+def _generate_source(functions: Sequence[ca.Function]) -> str:
+    with tempfile.TemporaryDirectory(prefix="nmpc-codegen-") as tmp:
+        name = "nmpc_generated.c"
+        generator = ca.CodeGenerator(name, {"with_header": False})
+        for function in functions:
+            generator.add(function)
+        generator.generate(tmp + os.sep)
+        return Path(tmp, name).read_text()
+
+
+def _compile(source: str, compiler: str, library_path: Path) -> float:
+    """Compile ``source`` into ``library_path`` atomically; returns the compile wall time [s]."""
+    library_path.parent.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="nmpc-build-", dir=library_path.parent) as tmp:
+        c_file = Path(tmp, library_path.stem + ".c")
+        c_file.write_text(source)
+        partial = Path(tmp, library_path.name)
+        subprocess.run(
+            [compiler, *_COMPILER_FLAGS, str(c_file), "-o", str(partial), "-lm"],
+            check=True,
+            capture_output=True,
+            text=True,
+        )
+        os.replace(partial, library_path)
+    return time.perf_counter() - start

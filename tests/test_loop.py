@@ -1,0 +1,153 @@
+"""The closed loop end to end, on a short version of the thesis scenario."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+import cosim
+from cosim.loop import ProgressInfo
+from cosim.plant import FmuInterfaceError
+from cosim.scenario import load_scenario
+
+SHORT = Path(__file__).parent / "data" / "short-250km.toml"
+
+
+@pytest.fixture(scope="module")
+def both(tmp_path_factory, truth_fmu3):
+    out = tmp_path_factory.mktemp("both")
+    return cosim.run(SHORT, mode="both", plant=truth_fmu3, out_dir=out, progress=False)
+
+
+def _scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    steps, values = [], []
+    stream = RrdReader(path).stream().filter(content=entity, is_static=False, components="Scalars:scalars")
+    for chunk in stream.to_chunks():
+        batch = chunk.to_record_batch()
+        steps.extend(batch.column("step").to_pylist())
+        values.extend(np.concatenate([np.atleast_1d(v) for v in batch.column("Scalars:scalars").to_pylist()]))
+    order = np.argsort(steps)
+    return np.asarray(steps)[order], np.asarray(values, dtype=float)[order]
+
+
+def test_both_modes_run_and_hold_station(both):
+    sc = load_scenario(SHORT)
+    n_steps = int(sc.scenario.duration_h * 3600 / sc.control.interval_s)
+    assert both.complete
+    assert set(both.metrics) == {"adaptive", "fixed"}
+    for mode, m in both.metrics.items():
+        a = both.series[mode].arrays()
+        assert a["time_s"].shape == (n_steps + 1,)
+        # Thrust never exceeds the bound (norm bound, 20 mN on 100 kg).
+        assert np.max(np.linalg.norm(a["thrust_m_s2"], axis=1)) <= sc.max_thrust_acceleration * (1 + 1e-6)
+        # The 300 m along-track offset is removed within the approach hour and stays below 20 m.
+        assert m.max_position_error_after_approach_m < 20.0, mode
+        # Delta-v cannot be far below the drag it must cancel (the plant's own lower bound) ...
+        assert m.delta_v_m_s > 0.8 * m.delta_v_lower_bound_m_s
+        assert m.nmpc_failures == 0
+        assert m.rms_navigation_position_error_m < 2.0  # sigma_r = 1 m fixes, filtered
+    # The same commissioning model starts both modes.
+    assert both.metrics["adaptive"].dataset_size_samples == 3000
+
+
+def test_metrics_json_has_one_object_per_mode_in_si_units(both):
+    doc = json.loads(both.metrics_path.read_text())
+    assert {"adaptive", "fixed", "run"} <= set(doc)
+    for mode in ("adaptive", "fixed"):
+        for key in ("delta_v_m_s", "mean_position_error_after_approach_m", "max_position_error_m",
+                    "nmpc_time_median_ms", "wall_time_s", "accepted_model_updates"):
+            assert key in doc[mode]
+        assert doc[mode]["complete"] is True
+        assert doc[mode]["delta_v_m_s"] == pytest.approx(both.metrics[mode].delta_v_m_s)
+
+
+def test_recording_has_one_row_per_step_for_both_modes(both):
+    n = len(both.series["adaptive"].time_s)
+    for mode in ("adaptive", "fixed"):
+        steps, values = _scalars(both.recording_path, f"/metrics/position_error/norm/{mode}")
+        assert steps.tolist() == list(range(n))
+        np.testing.assert_allclose(values, both.series[mode].arrays()["position_error_m"], rtol=1e-12)
+        steps, dv = _scalars(both.recording_path, f"/control/delta_v/actual/{mode}")
+        assert len(steps) == n
+    entities = {c.entity_path for c in RrdReader(both.recording_path).stream().to_chunks()}
+    for expected in ("/world/earth", "/world/adaptive/truth", "/world/fixed/plan", "/nmpc/solve_time/adaptive",
+                     "/model/coefficients/drag/deployed/adaptive", "/model/covariance_trace/adaptive",
+                     "/events/adaptive", "/scenario"):
+        assert expected in entities
+
+
+def test_render_of_the_run_is_not_blank(both, tmp_path):
+    pytest.importorskip("PIL")
+    from PIL import Image
+
+    from cosim.render import GraphicsUnavailableError, render_recording
+
+    try:
+        png = render_recording(both.recording_path, tmp_path / "run.png")
+    except GraphicsUnavailableError as exc:
+        if __import__("os").environ.get("ORBIT_COSIM_REQUIRE_VIEWER") == "1":
+            raise
+        pytest.skip(f"no Vulkan renderer: {exc}")
+    image = np.asarray(Image.open(png).convert("RGB"), dtype=float)
+    assert image.shape[0] > 100 and image.shape[1] > 100
+    assert image.std() > 10.0
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50
+
+
+def test_fmi2_plant_gives_the_fmi3_trajectory(tmp_path, truth_fmu2, truth_fmu3):
+    runs = {}
+    for version, path in (("fmi3", truth_fmu3), ("fmi2", truth_fmu2)):
+        runs[version] = cosim.run(SHORT, mode="fixed", plant=path, duration_h=0.5, out_dir=tmp_path / version,
+                                  progress=False, record=False)
+    r3 = runs["fmi3"].series["fixed"].arrays()["r_true"]
+    r2 = runs["fmi2"].series["fixed"].arrays()["r_true"]
+    assert r3.shape == r2.shape
+    assert np.max(np.abs(r3 - r2)) < 1e-6  # metres: the same C core behind both interfaces
+
+
+def _incomplete_fmu(source: Path, target: Path, drop: str) -> Path:
+    """A copy of the FMI 3.0 truth FMU whose modelDescription.xml lacks the output ``drop``."""
+    import re
+
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                text, n = re.subn(rf'<Float64 name="{drop}"[^>]*?(/>|>.*?</Float64>)', "", text, flags=re.S)
+                assert n == 1, f"could not remove {drop} from the model description"
+                data = text.encode()
+            zout.writestr(item, data)
+    return target
+
+
+def test_incomplete_fmu_is_refused_before_the_run(tmp_path, truth_fmu3):
+    bad = _incomplete_fmu(truth_fmu3, tmp_path / "incomplete.fmu", "a_drag")
+    with pytest.raises(FmuInterfaceError, match="a_drag"):
+        cosim.run(SHORT, mode="fixed", plant=bad, out_dir=tmp_path / "out", progress=False)
+    assert not list((tmp_path / "out").rglob("*.rrd"))
+
+
+def test_interrupted_run_leaves_a_readable_recording(tmp_path, truth_fmu3):
+    def stop_at_step_25(info: ProgressInfo) -> None:
+        if info.mode == "adaptive" and info.step == 25:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        cosim.run(SHORT, mode="both", plant=truth_fmu3, out_dir=tmp_path, progress=False, callback=stop_at_step_25)
+    notes = " ".join(getattr(info.value, "__notes__", []))
+    assert "partial metrics" in notes
+    run_dir = next(tmp_path.iterdir())
+    doc = json.loads((run_dir / "metrics.json").read_text())
+    assert doc["run"]["complete"] is False
+    assert doc["adaptive"]["complete"] is False and "fixed" not in doc
+    steps, _ = _scalars(run_dir / "recording.rrd", "/metrics/position_error/norm/adaptive")
+    assert steps.tolist() == list(range(26))
+    assert math.isfinite(doc["adaptive"]["delta_v_m_s"])

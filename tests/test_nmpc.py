@@ -1,0 +1,370 @@
+"""The NMPC: configuration checks, closed loops on the model and on the truth FMU, runtime parameters,
+the compiled-code cache, and the failure path."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+
+from controllers.library import SindyModel, SpacecraftProperties, default_library
+from controllers.nmpc import (
+    Nmpc,
+    NmpcCompilationWarning,
+    NmpcConfig,
+    NmpcFallbackWarning,
+    NmpcModelMismatchError,
+)
+from controllers.ocp import rk4_step_function
+from controllers.units import EARTH
+
+ALTITUDE = 250e3
+RADIUS = EARTH.equatorial_radius + ALTITUDE
+SCALE_HEIGHT = 45.546e3  # Vallado Table 8-4, 250 km band
+DENSITY_250 = 7.248e-11
+MASS, AREA, CD = 100.0, 1.0, 2.2
+THRUST_BOUND = 2e-4  # 20 mN on 100 kg
+STEP = 60.0
+
+
+@pytest.fixture(scope="module")
+def library():
+    return default_library(RADIUS, SCALE_HEIGHT)
+
+
+@pytest.fixture(scope="module")
+def model(library):
+    """Central gravity, J2 and drag at their theoretical values (the 'correct' model)."""
+    spacecraft = SpacecraftProperties(ballistic_coefficient=CD * AREA / MASS, reference_density=DENSITY_250)
+    theory = library.theoretical_coefficients(spacecraft=spacecraft)
+    active = np.array([name in ("gravity", "j2", "drag") for name in library.term_names])
+    return SindyModel(library, theory, active=active, label="theory")
+
+
+@pytest.fixture(scope="module")
+def cache_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("nmpc-cache")
+
+
+@pytest.fixture(scope="module")
+def default_nmpc(library, cache_dir):
+    """The default configuration, compiled once for the module (a few seconds)."""
+    return Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir))
+
+
+def circular_state(inclination_deg: float) -> np.ndarray:
+    """A circular orbit at RADIUS on the x axis (two-body speed)."""
+    v = math.sqrt(EARTH.mu / RADIUS)
+    i = math.radians(inclination_deg)
+    return np.array([RADIUS, 0.0, 0.0, 0.0, v * math.cos(i), v * math.sin(i)])
+
+
+def along_track(state: np.ndarray, distance_m: float) -> np.ndarray:
+    """The same orbit, ``distance_m`` further along track (r and v rotated about the orbit normal)."""
+    r, v = state[:3], state[3:]
+    h = np.cross(r, v) / np.linalg.norm(np.cross(r, v))
+    angle = distance_m / np.linalg.norm(r)
+    k = np.array([[0.0, -h[2], h[1]], [h[2], 0.0, -h[0]], [-h[1], h[0], 0.0]])
+    rotation = np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * k @ k
+    return np.concatenate([rotation @ r, rotation @ v])
+
+
+class ModelPlant:
+    """The prediction model itself as the plant, integrated with a fine RK4 (1 s steps)."""
+
+    def __init__(self, library, model):
+        self.units = library.units
+        self.model = model
+        self.step_fn = rk4_step_function(library, self.units.time_to_canonical(STEP), 60)
+
+    def step(self, x_si: np.ndarray, u_si: np.ndarray) -> np.ndarray:
+        u = self.units
+        x = self.step_fn(u.state_to_canonical(x_si), u.acceleration_to_canonical(u_si), self.model.coefficients)
+        return u.state_to_si(np.asarray(x).ravel())
+
+    def coast(self, x_si: np.ndarray, n_steps: int) -> np.ndarray:
+        states = [np.asarray(x_si, dtype=float)]
+        for _ in range(n_steps):
+            states.append(self.step(states[-1], np.zeros(3)))
+        return np.array(states)
+
+
+def run_closed_loop(nmpc, plant, reference, x0, model, n_steps):
+    """Closed loop; returns position errors after each step, applied thrust and the solutions."""
+    n = nmpc.config.horizon_steps
+    x = x0.copy()
+    errors, thrusts, solutions = [], [], []
+    for k in range(n_steps):
+        solution = nmpc.solve(k * STEP, x, reference[k : k + n + 1], model)
+        x = plant.step(x, solution.u_si)
+        errors.append(np.linalg.norm(x[:3] - reference[k + 1, :3]))
+        thrusts.append(solution.u_si)
+        solutions.append(solution)
+    return np.array(errors), np.array(thrusts), solutions
+
+
+# --- configuration ----------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("max_thrust_accel", 0.0),
+        ("max_thrust_accel", -2e-4),
+        ("max_thrust_accel", math.inf),
+        ("horizon_steps", 0),
+        ("substeps", 0),
+        ("step_s", -60.0),
+        ("position_tolerance_m", 0.0),
+        ("effort_weight", -1.0),
+        ("bound", "sphere"),
+        ("effort", "l3"),
+        ("solver", "snopt"),
+        ("qp_solver", "quadprog"),
+        ("max_iter", -1),
+    ],
+)
+def test_config_rejects_bad_fields_by_name(field, value):
+    with pytest.raises(ValueError, match=field):
+        NmpcConfig(**{field: value})
+
+
+def test_config_reports_all_problems_at_once():
+    with pytest.raises(ValueError, match=r"max_thrust_accel.*horizon_steps|horizon_steps.*max_thrust_accel"):
+        NmpcConfig(max_thrust_accel=0.0, horizon_steps=0)
+
+
+# --- closed loop on the model itself ---------------------------------------------------------------
+def test_converges_from_1km_and_holds_to_centimetres_within_the_thrust_bound(library, model, default_nmpc):
+    plant = ModelPlant(library, model)
+    n_steps = 300  # 5 h: the 1 km phasing takes about 3 h at 2e-4 m/s^2
+    reference = plant.coast(circular_state(51.6), n_steps + default_nmpc.config.horizon_steps)
+    x0 = along_track(reference[0], 1000.0)
+    default_nmpc.reset()
+    errors, thrusts, solutions = run_closed_loop(default_nmpc, plant, reference, x0, model, n_steps)
+
+    # Never above the bound, at any step (norm bound; 1e-9 relative is round-off).
+    assert np.max(np.linalg.norm(thrusts, axis=1)) <= THRUST_BOUND * (1.0 + 1e-9)
+    assert errors[0] > 900.0
+    # Converged: the last hour (60 steps) stays within 3 cm of the reference.
+    assert np.max(errors[-60:]) < 0.03, f"last-hour error {np.max(errors[-60:]):.4f} m"
+    # Only the cold start may need the fallback (its SQP iterations continue on the next step).
+    assert sum(s.fallback for s in solutions) <= 2
+    assert all(s.primal_infeasibility <= default_nmpc.config.feasibility_tolerance for s in solutions if not s.fallback)
+    # Delta-v: phasing 1 km within hours needs of order 1 m/s; more would mean fighting itself.
+    delta_v = np.sum(np.linalg.norm(thrusts, axis=1)) * STEP
+    print(f"1 km: final-hour max error {np.max(errors[-60:]):.4f} m, delta-v {delta_v:.3f} m/s")
+    assert 0.1 < delta_v < 2.0, f"delta-v {delta_v:.3f} m/s"
+
+
+def test_box_bound_is_respected_per_axis(library, model, cache_dir):
+    config = NmpcConfig(max_thrust_accel=THRUST_BOUND, bound="box", horizon_steps=10, jit=False)
+    nmpc = Nmpc(library, config)
+    plant = ModelPlant(library, model)
+    reference = plant.coast(circular_state(51.6), 30 + config.horizon_steps)
+    errors, thrusts, solutions = run_closed_loop(nmpc, plant, reference, along_track(reference[0], 200.0), model, 30)
+    assert np.max(np.abs(thrusts)) <= THRUST_BOUND * (1.0 + 1e-9)
+    # Saturated on some axis (a 200 m offset needs full thrust) and using more than the norm bound allows.
+    assert np.max(np.abs(thrusts)) > 0.99 * THRUST_BOUND
+    assert np.max(np.linalg.norm(thrusts, axis=1)) > 1.05 * THRUST_BOUND
+    assert errors[-1] < errors[0]
+
+
+@pytest.mark.parametrize("effort, effort_weight", [("l2", 1e-2), ("l1", 1e-1)])
+def test_delta_v_is_close_to_the_minimum(library, model, effort, effort_weight):
+    # A 2 cm/s out-of-plane velocity error: the out-of-plane oscillation it starts can only be removed
+    # by at least 2 cm/s of out-of-plane delta-v, so 0.02 m/s is the minimum.
+    plant = ModelPlant(library, model)
+    n_steps, n = 60, 10
+    reference = plant.coast(circular_state(51.6), n_steps + n)
+    normal = np.cross(reference[0, :3], reference[0, 3:])
+    x0 = reference[0] + np.concatenate([np.zeros(3), 0.02 * normal / np.linalg.norm(normal)])
+    config = NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=n, effort=effort, effort_weight=effort_weight, jit=False)
+    errors, thrusts, solutions = run_closed_loop(Nmpc(library, config), plant, reference, x0, model, n_steps)
+    assert np.max(np.linalg.norm(thrusts, axis=1)) <= THRUST_BOUND * (1.0 + 1e-9)
+    assert not any(s.fallback for s in solutions)
+    assert errors[-1] < 0.1 * np.max(errors)
+    delta_v = np.sum(np.linalg.norm(thrusts, axis=1)) * STEP
+    print(f"{effort}: delta-v {delta_v:.5f} m/s (minimum 0.02)")
+    assert 0.02 * (1 - 1e-3) < delta_v < 0.02 * 1.25, f"delta-v {delta_v:.4f} m/s (minimum 0.02)"
+
+
+def test_ipopt_reference_agrees_with_the_sqp_default(library, model, default_nmpc):
+    plant = ModelPlant(library, model)
+    n = default_nmpc.config.horizon_steps
+    reference = plant.coast(circular_state(51.6), n)
+    x0 = reference[0] + np.array([30.0, -20.0, 10.0, 0.01, 0.0, -0.01])
+    default_nmpc.reset()
+    sqp = default_nmpc.solve(0.0, x0, reference, model)
+    ipopt = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, solver="ipopt", jit=False))
+    ref = ipopt.solve(0.0, x0, reference, model)
+    assert sqp.success and ref.success and not sqp.fallback and not ref.fallback
+    # Same optimum: plans agree to 1e-5 of the thrust bound, predicted positions to a millimetre.
+    assert np.max(np.abs(sqp.plan_u_si - ref.plan_u_si)) < 1e-5 * THRUST_BOUND
+    assert np.max(np.abs(sqp.plan_x_si[:, :3] - ref.plan_x_si[:, :3])) < 1e-3
+
+
+def test_drag_above_the_thrust_bound_saturates_without_fallbacks(library, model, default_nmpc):
+    # Ten times the drag (5e-4 m/s^2) against a 2e-4 bound: the thrust saturates over the whole horizon,
+    # the hardest case for the SQP (it needed 11 iterations; a limit of 10 used to fall back 21 times in 60).
+    heavy = model.with_coefficients(model.coefficients * np.where(np.array(library.term_names) == "drag", 10.0, 1.0))
+    reference = ModelPlant(library, model).coast(circular_state(51.6), 60 + default_nmpc.config.horizon_steps)
+    default_nmpc.reset()
+    _, thrusts, solutions = run_closed_loop(default_nmpc, ModelPlant(library, heavy), reference, reference[0], heavy, 60)
+    magnitude = np.linalg.norm(thrusts, axis=1)
+    assert not any(s.fallback for s in solutions)
+    assert np.max(magnitude) <= THRUST_BOUND * (1.0 + 1e-9)
+    assert np.min(magnitude[1:]) > 0.999 * THRUST_BOUND  # saturated throughout
+
+
+# --- runtime parameters ------------------------------------------------------------------------------
+def test_new_coefficients_change_predictions_without_rebuilding(library, model, default_nmpc):
+    plant = ModelPlant(library, model)
+    n = default_nmpc.config.horizon_steps
+    reference = plant.coast(circular_state(51.6), n)
+    solver_before = default_nmpc.solver
+    builds_before = default_nmpc.build_count
+    # Three times the drag (1.5e-4 m/s^2, still below the 2e-4 thrust bound).
+    heavy_drag = model.with_coefficients(model.coefficients * np.where(np.array(library.term_names) == "drag", 3.0, 1.0))
+
+    plan = np.zeros((n, 3))
+    coast_nominal = default_nmpc.predict(reference[0], plan, model)
+    coast_heavy = default_nmpc.predict(reference[0], plan, heavy_drag)
+    # 1e-4 m/s^2 of extra drag over 20 min: a displacement of order 0.5 a t^2 = 72 m.
+    along = np.linalg.norm(coast_heavy[-1, :3] - coast_nominal[-1, :3])
+    assert 20.0 < along < 300.0, along
+    # The nominal prediction (RK4, 20 s sub-steps) matches the 1 s RK4 plant to a few centimetres over
+    # 20 min (measured 2.8 cm: the phase error of RK4 grows ~1.2 mm per control step).
+    assert np.max(np.linalg.norm(coast_nominal[:, :3] - reference[:, :3], axis=1)) < 0.05
+
+    default_nmpc.reset()
+    nominal = default_nmpc.solve(0.0, reference[0], reference, model)
+    heavy = default_nmpc.solve(0.0, reference[0], reference, heavy_drag)
+    assert not nominal.fallback and not heavy.fallback
+    # The reference is the nominal model's coast: no thrust needed; with 3x drag the NMPC pushes forward.
+    assert np.linalg.norm(nominal.u_si) < 1e-3 * THRUST_BOUND
+    velocity_direction = reference[0, 3:] / np.linalg.norm(reference[0, 3:])
+    assert heavy.u_si @ velocity_direction > 0.1 * THRUST_BOUND
+    assert default_nmpc.solver is solver_before
+    assert default_nmpc.build_count == builds_before == 1
+
+
+def test_model_of_another_library_is_rejected(model, default_nmpc):
+    other = default_library(EARTH.equatorial_radius + 400e3, 60e3)
+    reference = np.tile(circular_state(0.0), (default_nmpc.config.horizon_steps + 1, 1))
+    with pytest.raises(NmpcModelMismatchError, match="does not match"):
+        default_nmpc.solve(0.0, reference[0], reference, SindyModel(other, np.zeros(other.n_coefficients)))
+
+
+def test_bad_reference_shape_is_rejected(model, default_nmpc):
+    with pytest.raises(ValueError, match=r"reference_si must have shape \(21, 6\)"):
+        default_nmpc.solve(0.0, circular_state(0.0), np.zeros((20, 6)), model)
+
+
+# --- compiled code cache ---------------------------------------------------------------------------
+def test_compiled_library_is_cached_across_controllers(library, cache_dir, default_nmpc):
+    assert default_nmpc.compiled is not None
+    assert default_nmpc.compiled.library_path.parent == cache_dir
+    again = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir))
+    assert again.compiled.cache_hit and again.compiled.compile_time_s == 0.0
+    assert again.compiled.library_path == default_nmpc.compiled.library_path
+    other = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, substeps=1, cache_dir=cache_dir))
+    assert other.compiled.library_path != default_nmpc.compiled.library_path
+
+
+def test_without_a_compiler_it_warns_and_still_solves(library, model, monkeypatch, tmp_path):
+    monkeypatch.setattr("controllers.ocp_cache._find_compiler", lambda: None)
+    with pytest.warns(NmpcCompilationWarning, match="no C compiler"):
+        nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, cache_dir=tmp_path))
+    assert nmpc.compiled is None and not list(tmp_path.iterdir())
+    reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
+    solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
+    assert solution.success and not solution.fallback
+
+
+# --- failure handling ---------------------------------------------------------------------------------
+def test_forced_failure_applies_the_shifted_plan_then_recovers(library, model):
+    config = NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=10, max_iter=3, jit=False)
+    nmpc = Nmpc(library, config)
+    plant = ModelPlant(library, model)
+    reference = plant.coast(circular_state(51.6), 20)
+    x = reference[0] + np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    good = None
+    for k in range(3):
+        good = nmpc.solve(k * STEP, x, reference[k : k + 11], model)
+        assert not good.fallback
+        x = plant.step(x, good.u_si)
+
+    # A 300 km jump of the estimate cannot be solved in 3 SQP iterations: the solution must be rejected.
+    jumped = x + np.array([3e5, 0.0, 0.0, 0.0, 0.0, 0.0])
+    with pytest.warns(NmpcFallbackWarning, match="rejected"):
+        failed = nmpc.solve(3 * STEP, jumped, reference[3:14], model)
+    assert failed.fallback and not failed.success
+    np.testing.assert_allclose(failed.u_si, good.plan_u_si[1], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(failed.plan_u_si[:-1], good.plan_u_si[1:], rtol=0, atol=1e-15)
+    assert np.all(failed.plan_u_si[-1] == 0.0)  # zero thrust once the old plan runs out
+    assert nmpc.events[-1].kind == "fallback" and nmpc.events[-1].t == 3 * STEP
+
+    x = plant.step(x, failed.u_si)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", NmpcFallbackWarning)
+        recovered = nmpc.solve(4 * STEP, x, reference[4:15], model)
+    assert recovered.success and not recovered.fallback
+
+
+def test_a_solution_over_the_thrust_bound_is_never_applied(library, model):
+    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
+    real_solver = nmpc._solver
+    layout = nmpc._problem.layout
+
+    def overshooting_solver(**kwargs):  # a solver that reports success on a wrong control
+        result = dict(real_solver(**kwargs))
+        z = np.asarray(result["x"]).ravel().copy()
+        z[layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
+        result["x"] = z
+        return result
+
+    nmpc._solver = overshooting_solver
+    nmpc._solver.stats = real_solver.stats
+    reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
+    with pytest.warns(NmpcFallbackWarning):
+        solution = nmpc.solve(0.0, reference[0] + np.array([50.0, 0, 0, 0, 0, 0]), reference, model)
+    assert solution.fallback
+    assert np.all(solution.u_si == 0.0)  # no previous plan: zero thrust
+    assert "thrust bound exceeded" in nmpc.events[-1].detail or "infeasibility" in nmpc.events[-1].detail
+
+
+# --- closed loop against the truth FMU ------------------------------------------------------------------
+def test_holds_a_drag_free_reference_against_the_truth_fmu(truth_fmu3, library, model, default_nmpc):
+    plant_module = pytest.importorskip("cosim.plant")
+    x0 = circular_state(0.0)  # equatorial: the FMU's geodetic altitude equals the library's |r| - R
+    x0[4] = math.sqrt(EARTH.mu / RADIUS * (1.0 + 1.5 * EARTH.j2 * (EARTH.equatorial_radius / RADIUS) ** 2))
+    parameters = dict(
+        r0=list(x0[:3]), v0=list(x0[3:]), mass0=MASS, drag_coefficient=CD, drag_area=AREA,
+        gravity_degree=2, gravity_order=0, enable_srp=False, enable_third_body=False,
+    )  # fmt: skip
+    n_steps, n = 120, default_nmpc.config.horizon_steps
+    with plant_module.FmuPlant(truth_fmu3, {**parameters, "enable_drag": False}) as free:
+        history = free.propagate(n_steps + n, STEP)
+    reference = np.hstack([history["r"], history["v"]])
+    default_nmpc.reset()
+    errors, thrusts = [], []
+    with plant_module.FmuPlant(truth_fmu3, {**parameters, "enable_drag": True}) as plant:
+        x = x0.copy()
+        drag = []
+        for k in range(n_steps):
+            solution = default_nmpc.solve(k * STEP, x, reference[k : k + n + 1], model)
+            out = plant.step(STEP, solution.u_si)
+            x = np.concatenate([out.r, out.v])
+            errors.append(np.linalg.norm(out.r - reference[k + 1, :3]))
+            thrusts.append(solution.u_si)
+            drag.append(np.linalg.norm(out.a_drag))
+    errors, thrusts = np.array(errors), np.array(thrusts)
+    assert np.max(np.linalg.norm(thrusts, axis=1)) <= THRUST_BOUND * (1.0 + 1e-9)
+    # Stated accuracy: within 5 cm of the drag-free truth over 2 h (measured 1.4 cm; uncontrolled, drag
+    # alone drifts the spacecraft by kilometres in that time).
+    assert np.max(errors) < 0.05, f"max error {np.max(errors):.3f} m"
+    # Delta-v within 1 % of the drag it has to cancel (measured 0.02 %).
+    delta_v, drag_dv = np.sum(np.linalg.norm(thrusts, axis=1)) * STEP, np.sum(drag) * STEP
+    print(f"FMU loop: max error {np.max(errors):.4f} m, delta-v {delta_v:.5f} m/s, drag {drag_dv:.5f} m/s")
+    assert abs(delta_v / drag_dv - 1.0) < 0.01, (delta_v, drag_dv)
