@@ -7,9 +7,11 @@ The thesis deploys a recursively identified model only after a chain of checks, 
    Activation is latched.
 2. **Stability.** The candidate (the current RSINDy estimate) is considered only when its coefficients
    have been stable over the last ``stability_window`` samples. Stability is measured in acceleration, so
-   that a coefficient of 1 and one of 5e-6 are judged alike: the largest change of each coefficient over
-   the window times the RMS magnitude of its field, summed over the coefficients, must stay below
-   ``stability_tolerance`` (canonical acceleration units).
+   that a coefficient of 1 and one of 5e-6 are judged alike: for every estimate of the window, the RMS
+   over the window's samples of the acceleration change its difference from the current estimate implies,
+   sqrt(dc^T G dc) with G the Gram matrix of the fields, must stay below ``stability_tolerance``
+   (canonical acceleration units). Directions the data cannot resolve (gravity against J2 on an
+   equatorial orbit) change no prediction and so do not count as instability.
 3. **Significance.** On the last ``comparison_window`` samples, the candidate must (a) predict
    accelerations that differ from the deployed model's by more than ``prediction_gap_threshold`` (RMS of
    |a_candidate - a_deployed|, canonical units; the thesis uses 5e-7), and (b) fit the measurements
@@ -268,9 +270,13 @@ class UpdateSupervisor:
         if not (history.full and self._fields.size > 0):
             stable, change = False, math.inf
         else:
-            coefs = history.view()
-            spread = np.abs(coefs - self.rsindy.estimated_coefficients).max(axis=0)
-            change = float(spread @ self._field_rms())
+            # RMS acceleration change implied by each past estimate over the window's fields:
+            # sqrt(dc^T G dc) with G the fields' Gram matrix. Unlike per-coefficient spreads, this is blind to
+            # motion along directions the data cannot see (gravity and J2 on an equatorial orbit), which
+            # changes no prediction.
+            deltas = history.view() - self.rsindy.estimated_coefficients
+            gram = self._field_gram()
+            change = float(np.sqrt(max(np.max(np.einsum("wi,ij,wj->w", deltas, gram, deltas)), 0.0)))
             stable = change <= self.config.stability_tolerance
         if stable != self._stable:
             kind = CANDIDATE_STABLE if stable else CANDIDATE_UNSTABLE
@@ -287,14 +293,19 @@ class UpdateSupervisor:
             )
         self._stable = stable
 
-    def _field_rms(self) -> np.ndarray:
-        """RMS magnitude of each estimated coefficient's field over the comparison window (canonical)."""
+    def _field_gram(self) -> np.ndarray:
+        """Mean over the window of F^T F, F the (3 x n_estimated) field matrix of a sample (canonical)."""
         fields = self._fields.view()  # (n, K, 3)
         terms = [self._library.index(t) for t in self.rsindy.terms]
-        sub = fields[:, terms, :]
-        if self._library.per_axis:
-            return np.sqrt(np.mean(sub * sub, axis=0)).reshape(-1)
-        return np.sqrt(np.mean(np.sum(sub * sub, axis=2), axis=0))
+        sub = fields[:, terms, :]  # (n, m, 3)
+        if not self._library.per_axis:
+            return np.einsum("nka,nla->kl", sub, sub) / sub.shape[0]
+        # Per-axis: the coefficient of (term k, axis a) multiplies f_k,a on axis a only.
+        m = len(terms)
+        gram = np.zeros((m, 3, m, 3))
+        for a in range(3):
+            gram[:, a, :, a] = sub[:, :, a].T @ sub[:, :, a] / sub.shape[0]
+        return gram.reshape(3 * m, 3 * m)
 
     def _compare(self, deployed: SindyModel, candidate: SindyModel) -> tuple[float, float, float]:
         """(RMS gap [canonical], deployed RMS error [m/s^2], candidate RMS error [m/s^2]) on the window."""

@@ -43,7 +43,7 @@ from cosim.navigation import NavigationConfig, NavigationFilter, two_body_j2_mod
 from cosim.orbits import circular_state, from_rtn, to_rtn
 from cosim.plant import FmuPlant
 from cosim.recording import Recorder, StepSignals
-from cosim.reference import ReferenceTrajectory, circular_reference, natural_reference
+from cosim.reference import ApproachGovernor, ReferenceTrajectory, circular_reference, natural_reference
 from cosim.scenario import Scenario, load_scenario
 from cosim.sensor import GnssSensor, SensorConfig
 
@@ -193,6 +193,12 @@ def _sensor_config(sc: Scenario) -> SensorConfig:
     )
 
 
+def _navigation_config(sc: Scenario) -> NavigationConfig:
+    n = sc.navigation
+    return NavigationConfig(unmodelled_acceleration_sigma=n.unmodelled_acceleration_sigma_m_s2,
+                            unmodelled_correlation_time=n.unmodelled_correlation_time_s)
+
+
 def _nmpc_config(sc: Scenario) -> NmpcConfig:
     c = sc.control
     return NmpcConfig(
@@ -203,10 +209,26 @@ def _nmpc_config(sc: Scenario) -> NmpcConfig:
         effort=c.effort,
         position_tolerance_m=c.position_tolerance_m,
         velocity_tolerance_mps=c.velocity_tolerance_m_s,
+        effort_weight=c.effort_weight,
+        terminal_weight=c.terminal_weight,
+        substeps=c.substeps,
         solver=c.solver,
         jit=c.jit,
         prediction="differential" if sc.reference.kind == "natural" else "absolute",
     )
+
+
+def _offset_state(x_ref: np.ndarray, offset_rtn_m, velocity_offset_rtn_m_s) -> np.ndarray:
+    """A state at an offset from the reference, both given in its rotating RTN frame.
+
+    The inertial velocity includes the transport term w x dr (w = r x v / r^2), so a pure along-track
+    offset with zero relative velocity is a natural, parked relative state.
+    """
+    r, v = x_ref[:3], x_ref[3:]
+    dr = from_rtn(np.asarray(offset_rtn_m, dtype=float), r, v)
+    omega = np.cross(r, v) / float(np.dot(r, r))
+    dv = from_rtn(np.asarray(velocity_offset_rtn_m_s, dtype=float), r, v) + np.cross(omega, dr)
+    return np.concatenate([r + dr, v + dv])
 
 
 def _actuator(u: np.ndarray, sc: Scenario) -> np.ndarray:
@@ -248,7 +270,7 @@ def _commission(sc: Scenario, plant_path: Path, library: CandidateLibrary, theor
     c = sc.commissioning
     x0 = circular_state(c.altitude_km * 1e3, c.inclination_deg, j2_corrected=c.circular_speed == "j2")
     sensor = GnssSensor(_with_interval(_sensor_config(sc), c.sample_interval_s), seed=sc.scenario.seed)
-    nav = NavigationFilter(NavigationConfig(), force_model=two_body_j2_model(library))
+    nav = NavigationFilter(_navigation_config(sc), force_model=two_body_j2_model(library))
     n, zero = c.samples, np.zeros(3)
     states = np.empty((n, 6))
     accelerations = np.empty((n, 3))
@@ -325,14 +347,12 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
         if recorder is not None:
             recorder.log_event(mode, step, t, kind, message, level)
 
-    x_ref0 = reference.at(0)
-    x_true0 = np.concatenate([
-        x_ref0[:3] + from_rtn(np.array(sc.orbit.initial_offset_rtn_m), x_ref0[:3], x_ref0[3:]),
-        x_ref0[3:] + from_rtn(np.array(sc.orbit.initial_velocity_offset_rtn_m_s), x_ref0[:3], x_ref0[3:]),
-    ])
+    x_true0 = _offset_state(reference.at(0), sc.orbit.initial_offset_rtn_m, sc.orbit.initial_velocity_offset_rtn_m_s)
+    governor = ApproachGovernor(sc.orbit.initial_offset_rtn_m[1], sc.orbit.approach_h * 3600.0
+                                if sc.orbit.shaped_approach else 0.0)
     sensor = GnssSensor(_sensor_config(sc), seed=sc.scenario.seed + 1)
     nav_model = two_body_j2_model(library) if sc.navigation.force_model == "fixed" else model0
-    nav = NavigationFilter(NavigationConfig(), force_model=nav_model)
+    nav = NavigationFilter(_navigation_config(sc), force_model=nav_model)
     supervisor = _make_supervisor(sc, model0) if mode == "adaptive" else None
     deployed = model0
     nmpc.reset()
@@ -351,7 +371,7 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
             # ---- control: from the estimate and the deployed model only ------------------------------
             solution, u = None, zero
             if k < n_steps and estimate.initialized:
-                solution = nmpc.solve(t, estimate.x, reference.window(k, horizon), deployed)
+                solution = nmpc.solve(t, estimate.x, governor.window(reference, k, horizon), deployed)
                 if solution.fallback:
                     event(k, t, "nmpc_fallback", f"NMPC fallback at t = {t:.0f} s: {solution.status}", "WARN")
                 u = _actuator(solution.u_si, sc)

@@ -291,7 +291,13 @@ class FmuPlant:
         else:
             raise FileNotFoundError(f"no FMU at {path}")
         try:
-            self._setup(unzip_dir, read_model_description(unzip_dir), parameters, instance_name, start_time)
+            try:
+                md = read_model_description(unzip_dir)
+            except Exception as exc:  # fmpy raises plain exceptions (KeyError, lxml errors) for bad XML
+                raise FmuInterfaceError(
+                    f"cannot read the modelDescription.xml of {path}: {type(exc).__name__}: {exc}"
+                ) from exc
+            self._setup(unzip_dir, md, parameters, instance_name, start_time)
         except BaseException:
             self.close()  # frees an instance whose initialization failed, and the unpacked copy
             raise

@@ -21,7 +21,7 @@ import numpy as np
 
 from controllers.units import EARTH, PlanetConstants
 
-__all__ = ["ReferenceTrajectory", "natural_reference", "circular_reference"]
+__all__ = ["ReferenceTrajectory", "ApproachGovernor", "natural_reference", "circular_reference"]
 
 
 @dataclass(frozen=True)
@@ -90,3 +90,67 @@ def circular_reference(
     r = radius * (c * e_r + s * e_t)
     v = radius * n * (-s * e_r + c * e_t)
     return ReferenceTrajectory("circular", step_s, np.hstack([r, v]))
+
+
+@dataclass(frozen=True)
+class ApproachGovernor:
+    """Shapes what the NMPC tracks during the approach: a slow phasing instead of a dash.
+
+    A 20-minute horizon cannot plan a fuel-efficient phasing over several orbits: given a 2 km along-track
+    error it thrusts at the bound and overshoots. The governor instead hands the NMPC the reference
+    shifted along-track by d(t) = d0 (1 + cos(pi t / T)) / 2 for t < T (and 0 after), with the radial
+    offset x = -2 d'/(3 n) that makes that drift natural (Hill-Clohessy-Wiltshire: a lower orbit drifts
+    ahead at -1.5 n x). The shaped reference is then nearly a natural relative orbit, so following it costs
+    about 2 * n * max|x| / 2 of delta-v (0.1 m/s for 2 km in 6 h at 250 km) rather than metres per second.
+    Metrics are still computed against the true reference.
+
+    Attributes:
+        along_track_offset_m: d0, the initial along-track offset of the spacecraft from the reference [m].
+        duration_s: T, the approach duration [s]; 0 disables the governor.
+    """
+
+    along_track_offset_m: float
+    duration_s: float
+
+    def shift(self, t_s: float) -> tuple[float, float, float]:
+        """Along-track offset d [m] and its first two time derivatives at t."""
+        if self.duration_s <= 0.0 or t_s >= self.duration_s:
+            return 0.0, 0.0, 0.0
+        w = math.pi / self.duration_s
+        d0 = self.along_track_offset_m
+        return (0.5 * d0 * (1.0 + math.cos(w * t_s)), -0.5 * d0 * w * math.sin(w * t_s),
+                -0.5 * d0 * w * w * math.cos(w * t_s))
+
+    def shaped(self, state: np.ndarray, t_s: float) -> np.ndarray:
+        """The reference state at t, moved to the governed relative position (unchanged after T)."""
+        d, d_dot, d_ddot = self.shift(t_s)
+        if d == 0.0 and d_dot == 0.0:
+            return state
+        r, v = state[:3], state[3:]
+        radius = float(np.linalg.norm(r))
+        h = np.cross(r, v)
+        e_n = h / np.linalg.norm(h)
+        n = float(np.linalg.norm(h)) / radius**2  # local orbital rate
+        # Along-track shift: rotate the natural state about the orbit normal (another natural state).
+        theta = d / radius
+        r_s, v_s = _rotate(r, e_n, theta), _rotate(v, e_n, theta)
+        e_r = r_s / radius
+        e_t = np.cross(e_n, e_r)
+        x = -2.0 * d_dot / (3.0 * n)
+        x_dot = -2.0 * d_ddot / (3.0 * n)
+        # Relative velocity in the rotating frame is (x', d', 0); add the transport term w x (x e_r).
+        return np.concatenate([r_s + x * e_r, v_s + x_dot * e_r + (d_dot + n * x) * e_t])
+
+    def window(self, reference: ReferenceTrajectory, k: int, n_steps: int) -> np.ndarray:
+        """The shaped reference over an NMPC horizon (n_steps + 1 nodes from node k)."""
+        states = reference.window(k, n_steps)
+        t0 = k * reference.step_s
+        if self.duration_s <= 0.0 or t0 >= self.duration_s:
+            return states
+        return np.array([self.shaped(x, t0 + j * reference.step_s) for j, x in enumerate(states)])
+
+
+def _rotate(vec: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues rotation of ``vec`` about the unit ``axis``."""
+    c, s = math.cos(angle), math.sin(angle)
+    return vec * c + np.cross(axis, vec) * s + axis * float(np.dot(axis, vec)) * (1.0 - c)

@@ -152,7 +152,8 @@ class OrbitConfig:
     argument_of_latitude_deg: float = _p(0.0, lo=-360.0, hi=360.0)
     initial_offset_rtn_m: tuple[float, float, float] = _p((0.0, 2000.0, 0.0), doc="truth - reference at t0")
     initial_velocity_offset_rtn_m_s: tuple[float, float, float] = _p((0.0, 0.0, 0.0))
-    approach_h: float = _p(6.0, lo=0.0, doc="end of the approach for the after-approach metrics [h]")
+    approach_h: float = _p(6.0, lo=0.0, doc="approach duration, and start of the after-approach metrics [h]")
+    shaped_approach: bool = _p(True, doc="remove the along-track offset by a slow phasing (ApproachGovernor)")
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,9 @@ class SensorSettings:
 @dataclass(frozen=True)
 class NavigationSettings:
     force_model: Literal["fixed", "deployed"] = _p("fixed", doc="two-body + J2, or the deployed SINDy model")
+    unmodelled_acceleration_sigma_m_s2: float = _p(
+        1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)")
+    unmodelled_correlation_time_s: float = _p(300.0, lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -184,9 +188,13 @@ class ControlSettings:
     interval_s: float = _p(60.0, lo=0.0, lo_open=True)
     horizon_steps: int = _p(20, lo=1, hi=400)
     bound: Literal["norm", "box"] = _p("norm")
-    effort: Literal["l1", "l2"] = _p("l1")
+    effort: Literal["l1", "l2"] = _p("l2")
     position_tolerance_m: float = _p(1.0, lo=0.0, lo_open=True)
-    velocity_tolerance_m_s: float = _p(0.01, lo=0.0, lo_open=True)
+    velocity_tolerance_m_s: float = _p(0.05, lo=0.0, lo_open=True)
+    effort_weight: float = _p(600.0, lo=0.0, lo_open=True,
+                              doc="cost of one step at full thrust, in units of a squared tolerance")
+    terminal_weight: float = _p(10.0, lo=0.0, lo_open=True)
+    substeps: int = _p(3, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
     solver: Literal["sqp", "ipopt"] = _p("sqp")
     jit: bool = _p(True)
 

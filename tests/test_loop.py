@@ -47,7 +47,7 @@ def test_both_modes_run_and_hold_station(both):
         assert a["time_s"].shape == (n_steps + 1,)
         # Thrust never exceeds the bound (norm bound, 20 mN on 100 kg).
         assert np.max(np.linalg.norm(a["thrust_m_s2"], axis=1)) <= sc.max_thrust_acceleration * (1 + 1e-6)
-        # The 300 m along-track offset is removed within the approach hour and stays below 20 m.
+        # The 60 m along-track offset is removed within the half-hour approach and stays below 20 m.
         assert m.max_position_error_after_approach_m < 20.0, mode
         # Delta-v cannot be far below the drag it must cancel (the plant's own lower bound) ...
         assert m.delta_v_m_s > 0.8 * m.delta_v_lower_bound_m_s
@@ -55,6 +55,18 @@ def test_both_modes_run_and_hold_station(both):
         assert m.rms_navigation_position_error_m < 2.0  # sigma_r = 1 m fixes, filtered
     # The same commissioning model starts both modes.
     assert both.metrics["adaptive"].dataset_size_samples == 3000
+
+
+def test_adaptive_mode_learns_the_drag_and_tracks_better(both):
+    adaptive, fixed = both.metrics["adaptive"], both.metrics["fixed"]
+    assert fixed.accepted_model_updates == 0
+    assert adaptive.accepted_model_updates >= 1
+    # The deployed model gained a drag term of the right sign and size: the theory at 250 km is
+    # -0.5 rho (Cd A/m) DU = -5.09e-6 (canonical); the orbit-mean projection differs by a few per cent.
+    drag = adaptive.final_coefficients["drag"]
+    assert -7e-6 < drag < -3.5e-6
+    # Feedforward of the learned drag beats feedback on the unmodelled drag.
+    assert adaptive.mean_position_error_after_approach_m < 0.8 * fixed.mean_position_error_after_approach_m
 
 
 def test_metrics_json_has_one_object_per_mode_in_si_units(both):
@@ -113,7 +125,10 @@ def test_fmi2_plant_gives_the_fmi3_trajectory(tmp_path, truth_fmu2, truth_fmu3):
 
 
 def _incomplete_fmu(source: Path, target: Path, drop: str) -> Path:
-    """A copy of the FMI 3.0 truth FMU whose modelDescription.xml lacks the output ``drop``."""
+    """A copy of the FMI 3.0 truth FMU whose modelDescription.xml lacks the output ``drop``.
+
+    The variable and its ModelStructure entry are removed together, as in an FMU that never had it.
+    """
     import re
 
     with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
@@ -121,8 +136,11 @@ def _incomplete_fmu(source: Path, target: Path, drop: str) -> Path:
             data = zin.read(item.filename)
             if item.filename == "modelDescription.xml":
                 text = data.decode()
-                text, n = re.subn(rf'<Float64 name="{drop}"[^>]*?(/>|>.*?</Float64>)', "", text, flags=re.S)
-                assert n == 1, f"could not remove {drop} from the model description"
+                pattern = rf'<Float64 name="{drop}"[^>]*?valueReference="(\d+)"[^>]*?(/>|>.*?</Float64>)'
+                match = re.search(pattern, text, flags=re.S)
+                assert match, f"could not find {drop} in the model description"
+                text = text.replace(match.group(0), "")
+                text = re.sub(rf'<(Output|InitialUnknown)[^>]*valueReference="{match.group(1)}"[^>]*/>', "", text)
                 data = text.encode()
             zout.writestr(item, data)
     return target
