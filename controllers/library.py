@@ -380,7 +380,7 @@ class SindyModel:
             label=self.label if label is None else label,
         )
 
-    def equations(self, precision: int = 6) -> str:
+    def equations(self, precision: int = 8) -> str:
         """Readable model, e.g. ``a = -1.00000 r/|r|^3 + 1.6239e-3 f_J2 (theory 1.6240e-3)``."""
         lib = self.library
         cm = self.coefficients.reshape(lib.n_terms, -1)

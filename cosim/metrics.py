@@ -47,6 +47,7 @@ class ModeMetrics:
     model_discovery_time_s: float
     dataset_size_samples: int
     dataset_memory_mb: float
+    process_peak_memory_mb: float
     simulated_time_h: float
     wall_time_s: float
     accepted_model_updates: int
@@ -54,6 +55,15 @@ class ModeMetrics:
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+def _peak_memory_mb() -> float:
+    """Peak resident memory of this process so far [MiB] (NaN where the platform cannot tell)."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover (Windows)
+        return math.nan
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
+
 
 def _nan_stat(fn, x: np.ndarray) -> float:
     return float(fn(x)) if x.size else math.nan
@@ -114,6 +124,7 @@ def compute_metrics(
         model_discovery_time_s=float(discovery_time_s),
         dataset_size_samples=int(dataset_size),
         dataset_memory_mb=dataset_bytes / 2**20,
+        process_peak_memory_mb=_peak_memory_mb(),
         simulated_time_h=float(t[-1] / 3600.0) if t.size else 0.0,
         wall_time_s=float(wall_time_s),
         accepted_model_updates=int(accepted_updates),
@@ -137,6 +148,7 @@ _ROWS = (
     ("Model discovery time [s]", "model_discovery_time_s", "{:.4f}"),
     ("Dataset size [samples]", "dataset_size_samples", "{:d}"),
     ("Dataset memory [MB]", "dataset_memory_mb", "{:.2f}"),
+    ("Process peak memory [MB]", "process_peak_memory_mb", "{:.0f}"),
     ("Simulated time [h]", "simulated_time_h", "{:.2f}"),
     ("Wall time [s]", "wall_time_s", "{:.1f}"),
     ("Accepted model updates", "accepted_model_updates", "{:d}"),
