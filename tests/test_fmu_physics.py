@@ -350,12 +350,15 @@ def test_one_day_j2_drag_matches_an_independent_scipy_propagation(plant3, step):
 
 def test_degree_2_potential_matches_an_independent_evaluation_at_the_epoch_rotation(plant3):
     """Checks the Earth rotation angle (IAU 2000 ERA at the epoch plus w t) and the tesseral terms."""
-    from fmu.tools import make_gravity_table
+    from fmu.tools.make_gravity_table import GravityField
 
-    try:
-        field = make_gravity_table.read_gfc(make_gravity_table.default_gfc_path(), degree=2)
-    except make_gravity_table.GravityFileError as exc:
-        pytest.skip(str(exc))
+    # EIGEN-6S degree-2 coefficients as published in its ICGEM .gfc file (fully normalised), typed in here
+    # so that the check does not depend on the FMU's generated table nor on the 100 MB data package.
+    field = GravityField(
+        name="EIGEN-6S", mu=3.986004415e14, radius=6378136.46, degree=2,
+        c={(2, 0): -4.8416529982e-4, (2, 1): -2.81659771626e-10, (2, 2): 2.43935822272e-06},
+        s={(2, 0): 0.0, (2, 1): 1.44256587723e-09, (2, 2): -1.40028526124e-06},
+    )
     epoch_s, t = 123456.0 * 86400.0 / 100.0, 900.0
     plant = plant3(dict(TWO_BODY, gravity_degree=2, gravity_order=2, epoch_jd=_jd(epoch_s), r0=list(R_TEST)))
     plant.step(t, [0.0, 0.0, 0.0])
