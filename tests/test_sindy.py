@@ -19,6 +19,7 @@ from controllers.sindy import (
     transfer_model,
 )
 from controllers.units import EARTH
+from tests.truth_data import propagate
 
 R = EARTH.equatorial_radius
 R_900 = R + 900e3
@@ -26,21 +27,6 @@ H_900 = 181.05e3  # Vallado Table 8-4 scale height of the 900 km band [m]
 N_SAMPLES = 24_000
 STEP = 10.0  # s
 NOISE_SIGMA = 1e-7  # m/s^2, white, per axis: the acceleration accuracy of a navigation filter
-
-
-def propagate(fmu_path, r0, v0, n_samples, step, **overrides):
-    """Truth samples (t-ordered) from the FMU: dict of (N, 3) arrays r, v, a_natural, a_drag."""
-    from cosim.plant import FmuPlant
-
-    parameters = dict(
-        r0=list(r0), v0=list(v0), mass0=1000.0, drag_coefficient=2.2, drag_area=10.0,
-        gravity_degree=2, gravity_order=0, enable_drag=True, enable_srp=False, enable_third_body=False,
-        density_model=1,
-    )  # fmt: skip
-    parameters.update(overrides)
-    with FmuPlant(fmu_path, parameters=parameters) as plant:
-        out = plant.propagate(n_samples - 1, step)  # the initial point is the first sample
-    return {key: np.asarray(out[key], dtype=float) for key in ("r", "v", "a_natural", "a_drag")}
 
 
 def absorbed_gravity_coefficient(radius):

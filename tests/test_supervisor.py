@@ -12,33 +12,20 @@ from controllers.recursive import RecursiveSindy, RlsConfig
 from controllers.sindy import TermProjection
 from controllers.supervisor import SupervisorConfig, UpdateSupervisor
 from controllers.units import EARTH
+from tests.truth_data import propagate
 
 R = EARTH.equatorial_radius
 R_250 = R + 250e3
 H_250 = 45.546e3
 STEP = 10.0
 NOISE_SIGMA = 1e-7  # m/s^2 per axis, white: navigation-filter level
-# What RSINDy must expect per axis: the noise and, far larger, what the library cannot represent. The
-# truth's density follows the geodetic altitude, the library's drag shape the spherical one; at 51.6 deg
-# the pointwise drag coefficient varies by +-18 % and the residual of the best fit is ~3e-6 m/s^2 per axis.
+# What RSINDy must expect per axis: the noise and, far larger, what the library cannot represent (one
+# exponential against the truth's piecewise density bands). With the library's first, spherical-altitude
+# drag shape the residual at 51.6 deg was ~3e-6 m/s^2 per axis; the oblate-Earth shape leaves less, so this
+# sigma is conservative.
 RESIDUAL_SIGMA = 3e-6  # m/s^2
 N_SAMPLES = 6000  # 16.7 h, about 11 orbits
 PRIOR_SIGMA = {"gravity": 1e-2, "j2": 1e-2, "drag": 1e-4}
-
-
-def propagate(fmu_path, r0, v0, n_samples, step, **overrides):
-    """Truth samples from the FMU (J2-only gravity, exponential drag): dict of (N, 3) arrays."""
-    from cosim.plant import FmuPlant
-
-    parameters = dict(
-        r0=list(r0), v0=list(v0), mass0=1000.0, drag_coefficient=2.2, drag_area=10.0,
-        gravity_degree=2, gravity_order=0, enable_drag=True, enable_srp=False, enable_third_body=False,
-        density_model=1,
-    )  # fmt: skip
-    parameters.update(overrides)
-    with FmuPlant(fmu_path, parameters=parameters) as plant:
-        out = plant.propagate(n_samples - 1, step)  # the initial point is the first sample
-    return {key: np.asarray(out[key], dtype=float) for key in ("r", "v", "a_natural", "a_drag")}
 
 
 @pytest.fixture(scope="module")
