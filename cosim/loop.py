@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Mapping
@@ -32,7 +33,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from controllers.library import CandidateLibrary, SindyModel, SpacecraftProperties, default_library
-from controllers.nmpc import Nmpc, NmpcConfig, NmpcSolution
+from controllers.nmpc import Nmpc, NmpcConfig, NmpcFallbackWarning
 from controllers.recursive import RecursiveSindy, RlsConfig
 from controllers.sindy import SelectionConfig, SelectionResult, select_model
 from controllers.supervisor import SupervisorConfig, UpdateSupervisor
@@ -359,7 +360,11 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
     accepted = 0
     gap = math.nan
 
-    with _open_plant(plant_path, _plant_parameters(sc, x_true0, commissioning=False), f"plant-{mode}", warn) as plant:
+    with _open_plant(plant_path, _plant_parameters(sc, x_true0, commissioning=False), f"plant-{mode}", warn) as plant, \
+            warnings.catch_warnings():
+        # Each fallback is recorded as an event below and counted in the metrics; one warning per step would
+        # bury the progress lines.
+        warnings.simplefilter("ignore", NmpcFallbackWarning)
         # ---- truth: only the sensor, the metrics and the recorder read it -----------------------------
         truth = plant.outputs()
         estimate = nav.step(sensor.measure(truth.time, truth.r, truth.v), zero)

@@ -144,7 +144,7 @@ _ROWS = (
     ("Avg. NMPC time [ms]", "nmpc_time_mean_ms", "{:.3f}"),
     ("Median NMPC time [ms]", "nmpc_time_median_ms", "{:.3f}"),
     ("p95 NMPC time [ms]", "nmpc_time_p95_ms", "{:.3f}"),
-    ("NMPC failures", "nmpc_failures", "{:d}"),
+    ("NMPC failures (fallbacks)", "nmpc_failures", "{:d}"),
     ("Model discovery time [s]", "model_discovery_time_s", "{:.4f}"),
     ("Dataset size [samples]", "dataset_size_samples", "{:d}"),
     ("Dataset memory [MB]", "dataset_memory_mb", "{:.2f}"),
