@@ -328,6 +328,7 @@ def _make_supervisor(sc: Scenario, model0: SindyModel) -> UpdateSupervisor:
         stability_window=samples(a.stability_window_s),
         comparison_window=samples(a.stability_window_s),
         prediction_gap_threshold=a.gap_threshold,
+        stability_tolerance=a.stability_tolerance,
         patience=a.patience_s,
     )
     return UpdateSupervisor(config, rsindy)

@@ -206,6 +206,8 @@ class AdaptationSettings:
     stability_window_s: float = _p(3600.0, lo=0.0)
     patience_s: float = _p(1800.0, lo=0.0)
     gap_threshold: float = _p(5e-7, lo=0.0, lo_open=True, doc="prediction-gap threshold [canonical]")
+    stability_tolerance: float = _p(2.5e-7, lo=0.0, lo_open=True,
+                                    doc="largest RMS acceleration change over the window [canonical]")
     acceleration_sigma_m_s2: float = _p(1e-4, lo=0.0, lo_open=True,
                                         doc="1-sigma error of the navigation acceleration per axis [m/s^2]")
 
