@@ -214,6 +214,7 @@ def _nmpc_config(sc: Scenario) -> NmpcConfig:
         terminal_weight=c.terminal_weight,
         substeps=c.substeps,
         solver=c.solver,
+        max_iter=c.max_iterations if c.solver == "sqp" else None,
         jit=c.jit,
         prediction="differential" if sc.reference.kind == "natural" else "absolute",
     )

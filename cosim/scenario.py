@@ -196,6 +196,7 @@ class ControlSettings:
     terminal_weight: float = _p(10.0, lo=0.0, lo_open=True)
     substeps: int = _p(3, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
     solver: Literal["sqp", "ipopt"] = _p("sqp")
+    max_iterations: int = _p(20, lo=1, hi=1000, doc="solver iteration limit per step (SQP: 20 by default)")
     jit: bool = _p(True)
 
 

@@ -37,7 +37,6 @@ def geodetic_altitude(r: np.ndarray) -> float:
     a = WGS84_A
     b = a * (1.0 - WGS84_F)
     e2 = WGS84_F * (2.0 - WGS84_F)
-    ep2 = (a * a - b * b) / (b * b)
     p = math.hypot(r[0], r[1])
     z = r[2]
     F = 54.0 * b * b * z * z
