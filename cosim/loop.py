@@ -42,7 +42,7 @@ from cosim.atmosphere import exponential_density, scale_height
 from cosim.metrics import ModeMetrics, compute_metrics, format_table, write_metrics_json
 from cosim.navigation import NavigationConfig, NavigationFilter, two_body_j2_model
 from cosim.orbits import circular_state, from_rtn, to_rtn
-from cosim.plant import FmuPlant
+from cosim.plant import FmuInterfaceError, FmuPlant
 from cosim.recording import Recorder, StepSignals
 from cosim.reference import ApproachGovernor, ReferenceTrajectory, circular_reference, natural_reference
 from cosim.scenario import Scenario, load_scenario
@@ -168,8 +168,6 @@ def _open_plant(path: Path, parameters: Mapping, name: str, warn: Callable[[str]
     missing = sorted(set(parameters) - known)
     required = {"r0", "v0"} & set(missing)
     if required:
-        from cosim.plant import FmuInterfaceError
-
         raise FmuInterfaceError(f"plant {path} has no parameter(s) {', '.join(sorted(required))}")
     if missing:
         warn(f"plant {Path(path).name} does not expose {', '.join(missing)}; its own defaults apply")
