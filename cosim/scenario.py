@@ -366,6 +366,13 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
         problems.append(
             f"spacecraft.min_thrust_n: {sc.spacecraft.min_thrust_n} N must be below max_thrust_n "
             f"({sc.spacecraft.max_thrust_n} N)")
+    if sc.plant.enable_drag and sc.orbit.altitude_km <= 1000.0:
+        drag = _expected_drag_acceleration(sc)
+        if sc.max_thrust_acceleration <= drag:
+            problems.append(
+                f"spacecraft.max_thrust_n: {sc.spacecraft.max_thrust_n} N ({sc.max_thrust_acceleration:.3g} m/s^2) "
+                f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km ({drag:.3g} m/s^2, "
+                f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible")
     if sc.plant.gravity_order > sc.plant.gravity_degree:
         problems.append("plant.gravity_order: must not exceed plant.gravity_degree")
     if sc.commissioning.gravity_order > sc.commissioning.gravity_degree:
@@ -375,6 +382,18 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
             f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed control.interval_s ({sc.control.interval_s} s)")
     elif abs(sc.control.interval_s / sc.sensor.interval_s - round(sc.control.interval_s / sc.sensor.interval_s)) > 1e-9:
         problems.append("sensor.interval_s: must divide control.interval_s into a whole number of sub-steps")
+
+
+def _expected_drag_acceleration(sc: Scenario) -> float:
+    """Drag [m/s^2] on a circular orbit at the operations altitude, for the feasibility check of the thrust
+    bound: 1/2 rho (Cd A/m) v_rel^2 with the Vallado density and the co-rotating air of a prograde orbit."""
+    from controllers.units import EARTH
+    from cosim.atmosphere import exponential_density
+
+    radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
+    speed = math.sqrt(EARTH.mu / radius)
+    v_rel = speed - EARTH.rotation_rate * radius * math.cos(math.radians(sc.orbit.inclination_deg))
+    return 0.5 * exponential_density(sc.orbit.altitude_km) * sc.spacecraft.ballistic_coefficient * v_rel**2
 
 
 def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
