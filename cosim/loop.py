@@ -22,6 +22,7 @@ Phases:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time
@@ -120,8 +121,13 @@ class ProgressInfo:
 
 
 # --- wiring helpers ----------------------------------------------------------------------------------
+def _reference_altitude_km(sc: Scenario) -> float:
+    """Altitude at which the drag shape is referenced: the scenario's choice, else the operations altitude."""
+    return sc.identification.reference_altitude_km or sc.orbit.altitude_km
+
+
 def _library_for(sc: Scenario) -> CandidateLibrary:
-    ref_alt_km = sc.identification.reference_altitude_km or sc.orbit.altitude_km
+    ref_alt_km = _reference_altitude_km(sc)
     h = sc.identification.scale_height_km
     return default_library(
         reference_radius=EARTH.equatorial_radius + ref_alt_km * 1e3,
@@ -131,8 +137,7 @@ def _library_for(sc: Scenario) -> CandidateLibrary:
 
 
 def _theory(sc: Scenario, library: CandidateLibrary) -> np.ndarray:
-    ref_alt_km = sc.identification.reference_altitude_km or sc.orbit.altitude_km
-    craft = SpacecraftProperties(sc.spacecraft.ballistic_coefficient, exponential_density(ref_alt_km))
+    craft = SpacecraftProperties(sc.spacecraft.ballistic_coefficient, exponential_density(_reference_altitude_km(sc)))
     return library.theoretical_coefficients(EARTH, craft)
 
 
@@ -162,16 +167,20 @@ def _plant_parameters(sc: Scenario, state: np.ndarray, *, commissioning: bool) -
 
 def _open_plant(path: Path, parameters: Mapping, name: str, warn: Callable[[str], None]) -> FmuPlant:
     """Open a plant, setting the scenario parameters it exposes; r0 and v0 are required."""
-    probe = FmuPlant(path, instance_name=f"{name}-probe")
-    known = set(probe.parameter_names)
-    probe.close()
-    missing = sorted(set(parameters) - known)
-    required = {"r0", "v0"} & set(missing)
-    if required:
-        raise FmuInterfaceError(f"plant {path} has no parameter(s) {', '.join(sorted(required))}")
-    if missing:
-        warn(f"plant {Path(path).name} does not expose {', '.join(missing)}; its own defaults apply")
-    return FmuPlant(path, parameters={k: v for k, v in parameters.items() if k in known}, instance_name=name)
+    plant = FmuPlant(path, instance_name=name)
+    try:
+        known = set(plant.parameter_names)
+        missing = sorted(set(parameters) - known)
+        required = {"r0", "v0"} & set(missing)
+        if required:
+            raise FmuInterfaceError(f"plant {path} has no parameter(s) {', '.join(sorted(required))}")
+        if missing:
+            warn(f"plant {Path(path).name} does not expose {', '.join(missing)}; its own defaults apply")
+        plant.reset(parameters={k: v for k, v in parameters.items() if k in known})
+    except BaseException:
+        plant.close()
+        raise
+    return plant
 
 
 def _sensor_config(sc: Scenario) -> SensorConfig:
@@ -269,7 +278,7 @@ def _commission(sc: Scenario, plant_path: Path, library: CandidateLibrary, theor
     """Fly the commissioning orbit without thrust, estimate, and select the first model."""
     c = sc.commissioning
     x0 = circular_state(c.altitude_km * 1e3, c.inclination_deg, j2_corrected=c.circular_speed == "j2")
-    sensor = GnssSensor(_with_interval(_sensor_config(sc), c.sample_interval_s), seed=sc.scenario.seed)
+    sensor = GnssSensor(dataclasses.replace(_sensor_config(sc), fix_interval=c.sample_interval_s), seed=sc.scenario.seed)
     nav = NavigationFilter(_navigation_config(sc), force_model=two_body_j2_model(library))
     n, zero = c.samples, np.zeros(3)
     states = np.empty((n, 6))
@@ -304,12 +313,6 @@ def _commission(sc: Scenario, plant_path: Path, library: CandidateLibrary, theor
     progress.say(f"model discovery: {discovery_time * 1e3:.1f} ms over {len(selection.candidates)} candidates\n"
                  f"{model}")
     return CommissioningResult(selection, model, discovery_time, n, states.nbytes + accelerations.nbytes)
-
-
-def _with_interval(config: SensorConfig, interval_s: float) -> SensorConfig:
-    import dataclasses
-
-    return dataclasses.replace(config, fix_interval=interval_s)
 
 
 # --- operations --------------------------------------------------------------------------------------
