@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.library import CandidateLibrary, SindyModel
-from controllers.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp
+from controllers.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, local_orbital_frames
 from controllers.ocp_cache import CompiledFunctions, NmpcCompilationWarning, compile_cached
 
 __all__ = [
@@ -80,8 +80,8 @@ class NmpcConfig:
         step_s: control step (zero-order hold on thrust) [s].
         substeps: RK4 sub-steps per control step in the prediction model.
         max_thrust_accel: thrust acceleration bound u_max [m/s^2] (thrust / mass).
-        bound: 'norm' (|u| <= u_max, one gimballed thruster; also |u_i| <= u_max) or 'box'
-            (|u_i| <= u_max per axis).
+        bound: 'norm' (|u| <= u_max, one gimballed thruster) or 'box' (|u_i| <= u_max per axis of the
+            reference's local orbital frame RTN, thrusters fixed in an LVLH-pointed body).
         effort: 'l2' (rho sum |u/u_max|^2) or 'l1' (fuel: rho sum |u|/u_max for 'norm', or the per-axis
             sum of |u_i|/u_max for 'box', with slack variables).
         position_tolerance_m: position error that costs as much as one unit of effort [m]; also the
@@ -89,6 +89,10 @@ class NmpcConfig:
         velocity_tolerance_mps: the same for velocity [m/s].
         terminal_weight: multiplier of the tracking weights at the end of the horizon.
         effort_weight: rho, the effort weight relative to the thrust bound (see ``effort``).
+        effort_axis_weights: multipliers (radial, along-track, cross-track) of ``effort_weight`` on the
+            thrust components in the reference's RTN frame. Drag is cancelled along track; thrust across
+            it costs fuel without doing that job, so weighting R and N up stops the controller from
+            answering navigation noise with them. Must be equal with effort='l1' and bound='norm'.
         l1_smoothing: epsilon of the smooth norm sqrt(|w|^2 + eps^2) - eps in the l1/norm slack row,
             relative to u_max.
         prediction: 'absolute' (track the given reference with the model's absolute motion) or
@@ -115,6 +119,7 @@ class NmpcConfig:
     velocity_tolerance_mps: float = 1e-3
     terminal_weight: float = 10.0
     effort_weight: float = 1e-2
+    effort_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
     l1_smoothing: float = 1e-3
     prediction: PredictionKind = "absolute"
     solver: SolverKind = "sqp"
@@ -147,6 +152,11 @@ class NmpcConfig:
         for name, value in positive.items():
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 problems.append(f"{name} must be a positive finite number, got {value!r}")
+        axes = tuple(self.effort_axis_weights) if np.ndim(self.effort_axis_weights) == 1 else ()
+        if len(axes) != 3 or not all(isinstance(a, (int, float)) and math.isfinite(a) and a > 0.0 for a in axes):
+            problems.append(f"effort_axis_weights must be three positive finite numbers (R, T, N), got {self.effort_axis_weights!r}")
+        elif self.effort == "l1" and self.bound == "norm" and len(set(axes)) != 1:
+            problems.append("effort_axis_weights must be equal with effort='l1' and bound='norm' (one slack bounds |u|)")
         choices = {
             "bound": ("norm", "box"),
             "effort": ("l2", "l1"),
@@ -379,7 +389,7 @@ class Nmpc:
             iterate.w = w
         states_c = iterate.states_c
         self._plan = self._warm = iterate
-        plan_u = self._units.acceleration_to_si(w * self._problem.scaling.thrust)
+        plan_u = self._thrust_si(w, ref_c)
         return NmpcSolution(
             u_si=plan_u[0].copy(),
             plan_u_si=plan_u,
@@ -394,6 +404,11 @@ class Nmpc:
             bound_excess=excess,
             t=float(t),
         )
+
+    def _thrust_si(self, w: np.ndarray, ref_c: np.ndarray) -> np.ndarray:
+        """Inertial thrust acceleration (N, 3) [m/s^2] of a scaled RTN plan w on the reference ref_c."""
+        u_c = np.einsum("kij,kj->ki", local_orbital_frames(ref_c[:-1]), w) * self._problem.scaling.thrust
+        return self._units.acceleration_to_si(u_c)
 
     # --- input handling -------------------------------------------------------------------------
     def _canonical_inputs(self, x0_si: np.ndarray, reference_si: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -454,9 +469,15 @@ class Nmpc:
         # this step, e.g. a hard cold start, whose SQP iterations then continue from step to step.
         candidates = [p for p in (self._plan, self._warm) if p is not None and 0 <= p.age(t, self.config.step_s) < n]
         if not candidates:
-            # Cold start: the coasting trajectory from the estimate is dynamically feasible.
-            w = np.zeros((n, N_CONTROL))
-            s = np.zeros((n, layout.slacks_per_stage))
+            # Cold start: the rollout, from the estimate, of the thrust that cancels the model's
+            # non-gravitational acceleration along the reference (clipped to the bound). It is dynamically
+            # feasible and, unlike w = 0, gives the first QP a linearisation of the norm bound that is not
+            # vacuous; a saturating drag then starts on the bound instead of far outside it.
+            w = self._clip(self._feedforward_w(ref_c, xi))
+            if layout.slacks_per_stage == 1:
+                s = np.linalg.norm(w, axis=1, keepdims=True)
+            else:
+                s = np.abs(w) if layout.slacks_per_stage == 3 else np.zeros((n, 0))
             return layout.pack_z(self._rollout_dx(dx0, w, ref_c, xi), w, s), np.zeros(layout.n_z), np.zeros(layout.n_g)
         plan = candidates[0]
         age = plan.age(t, self.config.step_s)
@@ -469,6 +490,13 @@ class Nmpc:
             dx[k + 1] = np.asarray(self._deviation_step(dx[k], w_guess[k], ref_c[k], ref_c[k + 1], xi)).ravel()
         z0 = layout.pack_z(dx, w_guess, _shift(plan.s, age))
         return z0, self._shift_multipliers_x(plan.lam_x, age), self._shift_multipliers_g(plan.lam_g, age)
+
+    def _feedforward_w(self, ref_c: np.ndarray, xi: np.ndarray) -> np.ndarray:
+        """Scaled RTN thrust (N, 3) that cancels the model's non-gravitational acceleration on the reference."""
+        non_gravitational = np.where(self.library.gravitational_mask, 0.0, xi)
+        a_c = self.library.acceleration(ref_c[:-1], non_gravitational)
+        frames = local_orbital_frames(ref_c[:-1])
+        return -np.einsum("kji,kj->ki", frames, a_c) / self._problem.scaling.thrust
 
     def _shift_multipliers_x(self, lam_x: np.ndarray, age: int) -> np.ndarray:
         layout = self._problem.layout
@@ -535,7 +563,7 @@ class Nmpc:
             w[: remaining.shape[0]] = remaining
         self._record(t, "fallback", status, reason)
         warnings.warn(f"t={t:.1f} s: NMPC solution rejected: {reason}; applying fallback plan", NmpcFallbackWarning, stacklevel=3)
-        plan_u = self._units.acceleration_to_si(w * self._problem.scaling.thrust)
+        plan_u = self._thrust_si(w, ref_c)
         dx = self._rollout_dx((x0_c - ref_c[0]) / self._d, w, ref_c, xi)
         plan_x = self._units.state_to_si(ref_c + dx * self._d)
         return NmpcSolution(

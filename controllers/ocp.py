@@ -4,7 +4,12 @@ Formulation (canonical units inside, see :mod:`controllers.units`). The decision
 deviations from the reference* and a *scaled thrust*:
 
     x_k = x_ref,k + D dx_k,     D = diag(s_r I3, s_v I3),  k = 0..N
-    u_k = u_max w_k,            |w_k|_inf <= 1 (bound='box') or |w_k|^2 <= 1 (bound='norm'),  k = 0..N-1
+    u_k = u_max M_k w_k,        |w_k|_inf <= 1 (bound='box') or |w_k|^2 <= 1 (bound='norm'),  k = 0..N-1
+
+with M_k = [R T N](x_ref,k) the local orbital frame of the reference (radial, along-track, cross-track):
+w is the thrust in that frame. A drag-cancelling thrust is then nearly constant along the horizon (which
+makes the shifted warm start good), a box bound is per RTN axis (thrusters fixed in an LVLH-pointed body),
+and the effort can weigh the three directions differently at a constant Hessian.
 
 with s_r the position tolerance in DU and s_v = s_r (one DU/TU of velocity per DU of position is about
 one mean motion, so both blocks of the dynamics Jacobian are of order one). A 1 km offset with a 1 m
@@ -22,13 +27,17 @@ Constraints g(z, p):
         or, with prediction='differential' (a natural reference),
     (Phi(x_k, u_k; xi) - Phi(x_ref,k, 0; xi_grav))/D - dx_k+1 = 0
     |w_k|^2 <= 1                                              (bound='norm')
+    |d_j^T w_k| <= NORM_GUARD, j = 1..4 (body diagonals)       (bound='norm', effort='l2'; keeps SQP steps near the ball)
     sqrt(|w_k|^2 + eps^2) - eps - s_k <= 0                    (effort='l1', bound='norm')
     -s_k <= w_k <= s_k  (per axis)                            (effort='l1', bound='box')
 
 Cost (already in the tolerances' units, so its Hessian is constant):
 
-    sum_{k=0}^{N} c_k (|dr_k|^2 + (s_v/sigma_v)^2 |dv_k|^2)  +  rho sum_k |w_k|^2     (effort='l2')
-                                                             +  rho sum_k 1^T s_k    (effort='l1')
+    sum_{k=0}^{N} c_k (|dr_k|^2 + (s_v/sigma_v)^2 |dv_k|^2)  +  rho sum_k w_k^T A w_k  (effort='l2')
+                                                             +  rho sum_k a^T s_k    (effort='l1')
+
+with A = diag(a_R, a_T, a_N) the ``effort_axis_weights`` (the l1/norm slack bounds |w| as a whole, so
+there the weights must be equal).
 
 with c_k = 1 on the stages and ``terminal_weight`` at k = N (the k = 0 term is a constant, dx_0 being
 fixed, and is kept only to make the QP Hessian positive definite). The NLP parameters are
@@ -53,7 +62,8 @@ from controllers.library import CandidateLibrary
 if TYPE_CHECKING:  # pragma: no cover
     from controllers.nmpc import NmpcConfig
 
-__all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function"]
+__all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function", "local_orbital_frame",
+           "local_orbital_frames"]
 
 N_STATE = 6
 N_CONTROL = 3
@@ -195,13 +205,31 @@ def rk4_step_function(library: CandidateLibrary, step: float, substeps: int, nam
     return ca.Function(name, [x, u, xi], [state], ["x", "u", "xi"], ["x_next"])
 
 
+def local_orbital_frame(state: ca.SX) -> ca.SX:
+    """[R T N] (3 x 3, columns) of a state [r, v]: radial, along-track (N x R) and orbit normal."""
+    r, v = state[0:3], state[3:6]
+    radial = r / ca.norm_2(r)
+    h = ca.cross(r, v)
+    normal = h / ca.norm_2(h)
+    return ca.horzcat(radial, ca.cross(normal, radial), normal)
+
+
+def local_orbital_frames(states: np.ndarray) -> np.ndarray:
+    """:func:`local_orbital_frame` of each row of ``states`` (n, 6) as an (n, 3, 3) array."""
+    r, v = states[:, 0:3], states[:, 3:6]
+    radial = r / np.linalg.norm(r, axis=1, keepdims=True)
+    h = np.cross(r, v)
+    normal = h / np.linalg.norm(h, axis=1, keepdims=True)
+    return np.stack([radial, np.cross(normal, radial), normal], axis=2)
+
+
 def _stage_defect_functions(
     shooting: ca.Function, scaling: OcpScaling, n_coefficients: int, prediction: str, gravitational_mask: np.ndarray
 ) -> tuple[ca.Function, ca.Function]:
     """One shooting interval in SX: (dx_k, w_k, x_ref,k, x_ref,k+1, xi) -> predicted dx_k+1, and -> (it, jacobian).
 
-    prediction='absolute': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max w_k; xi) - x_ref,k+1)/D.
-    prediction='differential': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max w_k; xi) - Phi(x_ref,k, 0; xi_grav))/D,
+    prediction='absolute': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max M_k w_k; xi) - x_ref,k+1)/D.
+    prediction='differential': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max M_k w_k; xi) - Phi(x_ref,k, 0; xi_grav))/D,
     with xi_grav the gravitational coefficients only: the reference is taken to be a natural orbit of the
     gravity field, so the model's gravity error cancels between the two trajectories to first order and
     the deviation is driven by the non-gravitational terms (drag, dummy) and u. The Jacobian (6 x 9) is formed
@@ -219,7 +247,8 @@ def _stage_defect_functions(
         target = shooting(ref0, ca.DM.zeros(N_CONTROL), xi * ca.DM(gravitational_mask.astype(float)))
     else:
         target = ref1
-    defect = (shooting(ref0 + d * dx, scaling.thrust * w, xi) - target) / d
+    thrust = scaling.thrust * ca.mtimes(local_orbital_frame(ref0), w)
+    defect = (shooting(ref0 + d * dx, thrust, xi) - target) / d
     jac = ca.densify(ca.jacobian(defect, ca.vertcat(dx, w)))
     return (
         ca.Function("stage_defect", [dx, w, ref0, ref1, xi], [defect]),
@@ -227,25 +256,46 @@ def _stage_defect_functions(
     )
 
 
-def _bound_rows(w: ca.SX, s: ca.SX, bound: str, effort: str, l1_smoothing: float) -> ca.SX:
-    """Convex constraint rows of one stage (all posed as row <= upper bound)."""
-    rows = []
+# With bound='norm' the QP of each SQP iteration sees |w|^2 <= 1 only through its linearisation, which is
+# vacuous at w = 0 (a cold start) and loose far from the sphere: the first steps then jump to the corners
+# of the variable box (|w| up to 3.5 with the box at 2) and the merit line search can stall there. Four
+# linear slabs |d_j^T w| <= NORM_GUARD along the body diagonals d_j (together the octahedron
+# |w|_1 <= sqrt(3) NORM_GUARD) keep every QP step within |w| <= 1.82. Their normals are never along an RTN
+# axis, where thrust saturates (along track in a phasing, across track for a plane error): a face parallel
+# to the linearised norm row there (a box at 1 or at 1.05) made the QPs degenerate and qrqp stalled. At a
+# solution |w| <= 1 < NORM_GUARD, so the slabs are never active. Measured on 20 saturated cold starts
+# (50 m to 2 km offsets, N = 5 and 20): 19 converge, against 14 with the box at 2 alone. Only with
+# effort='l2': with the l1 slack row, whose linearisation is as blind at w = 0, SQP steps stalled on the
+# guard (s = 0) and the GOCE-like scenario ran away to 3 km.
+NORM_GUARD = 1.05
+_GUARD_DIRECTIONS = np.array([[1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1]], dtype=float) / np.sqrt(3.0)
+
+
+def _bound_rows(w: ca.SX, s: ca.SX, bound: str, effort: str, l1_smoothing: float) -> tuple[ca.SX, np.ndarray, np.ndarray]:
+    """Convex constraint rows of one stage and their (lower, upper) limits."""
+    rows, lower, upper = [], [], []
     if bound == "norm":
         rows.append(ca.sumsqr(w))  # <= 1: smooth, and its linearisation is a supporting half-space
+        lower.append(-np.inf), upper.append(1.0)
+        if effort == "l2":
+            rows.append(ca.mtimes(ca.DM(_GUARD_DIRECTIONS), w))  # the guard polytope, see NORM_GUARD
+            lower.extend([-NORM_GUARD] * len(_GUARD_DIRECTIONS)), upper.extend([NORM_GUARD] * len(_GUARD_DIRECTIONS))
     if effort == "l1":
         if bound == "norm":
             eps = l1_smoothing
             rows.append(ca.sqrt(ca.sumsqr(w) + eps**2) - eps - s[0])  # <= 0: s >= |w| (smoothed at 0)
+            lower.append(-np.inf), upper.append(0.0)
         else:
             rows.extend([w - s, -w - s])  # <= 0: s_i >= |w_i|
-    return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+            lower.extend([-np.inf] * 6), upper.extend([0.0] * 6)
+    return (ca.vertcat(*rows) if rows else ca.SX(0, 1)), np.array(lower), np.array(upper)
 
 
 def _stage_bound_function(config: "NmpcConfig", slacks: int) -> ca.Function:
     """(w_k, s_k) -> (bound rows, their dense Jacobian w.r.t. [w_k, s_k])."""
     w = ca.SX.sym("w", N_CONTROL)
     s = ca.SX.sym("s", slacks)
-    rows = _bound_rows(w, s, config.bound, config.effort, config.l1_smoothing)
+    rows = _bound_rows(w, s, config.bound, config.effort, config.l1_smoothing)[0]
     jac = ca.densify(ca.jacobian(rows, ca.vertcat(w, s)))
     return ca.Function("stage_bounds", [w, s], [rows, jac])
 
@@ -263,7 +313,7 @@ def _cost_hessian_diagonal(
     per_node[-1] = config.terminal_weight
     h_dx = 2.0 * np.outer(per_node, stage).ravel()
     if config.effort == "l2":
-        h_w = np.full(layout.n_w, 2.0 * config.effort_weight)
+        h_w = np.tile(2.0 * config.effort_weight * np.asarray(config.effort_axis_weights, dtype=float), n)
     else:
         h_w = np.full(layout.n_w, 2.0 * _REGULARISATION)
     h_s = np.full(layout.n_s, 2.0 * _REGULARISATION)
@@ -323,7 +373,9 @@ def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
     h_cost = _cost_hessian_diagonal(layout, scaling.velocity * units.velocity_unit, config)
     linear_cost = np.zeros(layout.n_z)
     if slacks:
-        linear_cost[layout.n_dx + layout.n_w :] = config.effort_weight
+        # One slack per stage (norm bound, equal axis weights) or one per RTN axis (box bound).
+        axis = np.asarray(config.effort_axis_weights, dtype=float)[:slacks]
+        linear_cost[layout.n_dx + layout.n_w :] = config.effort_weight * np.tile(axis, n)
     f = 0.5 * ca.dot(ca.DM(h_cost) * z, z) + ca.dot(ca.DM(linear_cost), z)
 
     nlp = ca.Function("nmpc_nlp", [z, p], [f, g], ["x", "p"], ["f", "g"])
@@ -339,12 +391,10 @@ def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
     lbg = np.zeros(layout.n_g)
     ubg = np.zeros(layout.n_g)
     if rows_per_stage:
-        lower = np.full((n, rows_per_stage), -np.inf)
-        upper = np.zeros((n, rows_per_stage))
-        if config.bound == "norm":
-            upper[:, 0] = 1.0
-        lbg[N_STATE + layout.n_defects :] = lower.ravel()
-        ubg[N_STATE + layout.n_defects :] = upper.ravel()
+        _, lower, upper = _bound_rows(ca.SX.sym("w", N_CONTROL), ca.SX.sym("s", slacks), config.bound,
+                                      config.effort, config.l1_smoothing)
+        lbg[N_STATE + layout.n_defects :] = np.tile(lower, n)
+        ubg[N_STATE + layout.n_defects :] = np.tile(upper, n)
     return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg)
 
 
@@ -415,7 +465,7 @@ def _variable_bounds(layout: OcpLayout, config: "NmpcConfig") -> tuple[np.ndarra
     w_slice = slice(layout.n_dx, layout.n_dx + layout.n_w)
     # With bound='norm' the box is redundant at a solution (|w| <= 1 implies |w_i| <= 1) but, set at 1, it
     # makes intermediate QPs degenerate (box and linearised norm active together), where qrqp stalled.
-    # At 2 it only keeps the first, norm-blind QP step (linearised at w = 0) bounded.
+    # At 2 it only keeps the first, norm-blind QP step bounded (see NORM_GUARD).
     box = 1.0 if config.bound == "box" else 2.0
     lbz[w_slice] = -box
     ubz[w_slice] = box

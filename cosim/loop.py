@@ -218,6 +218,7 @@ def _nmpc_config(sc: Scenario) -> NmpcConfig:
         position_tolerance_m=c.position_tolerance_m,
         velocity_tolerance_mps=c.velocity_tolerance_m_s,
         effort_weight=c.effort_weight,
+        effort_axis_weights=c.effort_axis_weights,
         terminal_weight=c.terminal_weight,
         substeps=c.substeps,
         solver=c.solver,

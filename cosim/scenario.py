@@ -193,6 +193,9 @@ class ControlSettings:
     velocity_tolerance_m_s: float = _p(0.05, lo=0.0, lo_open=True)
     effort_weight: float = _p(600.0, lo=0.0, lo_open=True,
                               doc="cost of one step at full thrust, in units of a squared tolerance")
+    effort_axis_weights: tuple[float, float, float] = _p(
+        (1.0, 1.0, 1.0), lo=0.0, lo_open=True,
+        doc="multipliers of effort_weight on the radial, along-track and cross-track thrust")
     terminal_weight: float = _p(10.0, lo=0.0, lo_open=True)
     substeps: int = _p(3, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
     solver: Literal["sqp", "ipopt"] = _p("sqp")
@@ -373,6 +376,10 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
                 f"spacecraft.max_thrust_n: {sc.spacecraft.max_thrust_n} N ({sc.max_thrust_acceleration:.3g} m/s^2) "
                 f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km ({drag:.3g} m/s^2, "
                 f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible")
+    c = sc.control
+    if c.effort == "l1" and c.bound == "norm" and len(set(c.effort_axis_weights)) != 1:
+        problems.append("control.effort_axis_weights: must be equal with effort = \"l1\" and bound = \"norm\" "
+                        "(one fuel slack bounds the whole thrust norm)")
     if sc.plant.gravity_order > sc.plant.gravity_degree:
         problems.append("plant.gravity_order: must not exceed plant.gravity_degree")
     if sc.commissioning.gravity_order > sc.commissioning.gravity_degree:

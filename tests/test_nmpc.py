@@ -17,7 +17,7 @@ from controllers.nmpc import (
     NmpcFallbackWarning,
     NmpcModelMismatchError,
 )
-from controllers.ocp import rk4_step_function
+from controllers.ocp import local_orbital_frames, rk4_step_function
 from controllers.units import EARTH
 
 ALTITUDE = 250e3
@@ -122,6 +122,8 @@ def run_closed_loop(nmpc, plant, reference, x0, model, n_steps):
         ("solver", "snopt"),
         ("qp_solver", "quadprog"),
         ("max_iter", -1),
+        ("effort_axis_weights", (1.0, 0.0, 1.0)),
+        ("effort_axis_weights", (1.0, 1.0)),
     ],
 )
 def test_config_rejects_bad_fields_by_name(field, value):
@@ -163,9 +165,11 @@ def test_box_bound_is_respected_per_axis(library, model, cache_dir):
     plant = ModelPlant(library, model)
     reference = plant.coast(circular_state(51.6), 30 + config.horizon_steps)
     errors, thrusts, solutions = run_closed_loop(nmpc, plant, reference, along_track(reference[0], 200.0), model, 30)
-    assert np.max(np.abs(thrusts)) <= THRUST_BOUND * (1.0 + 1e-9)
+    # The box is per axis of the reference's local orbital frame (radial, along-track, cross-track).
+    thrusts_rtn = np.einsum("kji,kj->ki", local_orbital_frames(reference[: len(thrusts)]), thrusts)
+    assert np.max(np.abs(thrusts_rtn)) <= THRUST_BOUND * (1.0 + 1e-9)
     # Saturated on some axis (a 200 m offset needs full thrust) and using more than the norm bound allows.
-    assert np.max(np.abs(thrusts)) > 0.99 * THRUST_BOUND
+    assert np.max(np.abs(thrusts_rtn)) > 0.99 * THRUST_BOUND
     assert np.max(np.linalg.norm(thrusts, axis=1)) > 1.05 * THRUST_BOUND
     assert errors[-1] < errors[0]
 
@@ -187,6 +191,45 @@ def test_delta_v_is_close_to_the_minimum(library, model, effort, effort_weight):
     delta_v = np.sum(np.linalg.norm(thrusts, axis=1)) * STEP
     print(f"{effort}: delta-v {delta_v:.5f} m/s (minimum 0.02)")
     assert 0.02 * (1 - 1e-3) < delta_v < 0.02 * 1.25, f"delta-v {delta_v:.4f} m/s (minimum 0.02)"
+
+
+def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_thrust(library, model):
+    # Station keeping against drag on a drag-free reference, from estimates with GNSS-like noise
+    # (1 m, 5 mm/s per axis). Drag is cancelled along track; thrust across it only answers the noise and
+    # costs fuel at second order (|u| ~ u_T + u_perp^2 / 2 u_T). Weighting R and N ten times must cut
+    # that part while the orbit is still held to metres.
+    drag = np.array(library.term_names) == "drag"
+    reference = ModelPlant(library, model.with_coefficients(np.where(drag, 0.0, model.coefficients))).coast(
+        circular_state(51.6), 200)
+    plant = ModelPlant(library, model)
+    outcome = {}
+    for weights in ((1.0, 1.0, 1.0), (10.0, 1.0, 10.0)):
+        config = NmpcConfig(max_thrust_accel=THRUST_BOUND, velocity_tolerance_mps=0.05, effort_weight=300.0,
+                            effort_axis_weights=weights, prediction="differential", jit=False)
+        nmpc, rng, x = Nmpc(library, config), np.random.default_rng(7), reference[0].copy()
+        n = config.horizon_steps
+        thrust_rtn, errors = [], []
+        for k in range(180):
+            estimate = x + np.concatenate([rng.normal(0.0, 1.0, 3), rng.normal(0.0, 5e-3, 3)])
+            solution = nmpc.solve(k * STEP, estimate, reference[k : k + n + 1], model)
+            assert not solution.fallback
+            thrust_rtn.append(local_orbital_frames(reference[k : k + 1])[0].T @ solution.u_si)
+            x = plant.step(x, solution.u_si)
+            errors.append(np.linalg.norm(x[:3] - reference[k + 1, :3]))
+        thrust_rtn = np.array(thrust_rtn)
+        outcome[weights[0]] = (
+            np.sum(np.linalg.norm(thrust_rtn, axis=1)) * STEP,
+            np.sum(np.linalg.norm(thrust_rtn[:, [0, 2]], axis=1)) * STEP,
+            np.mean(errors[60:]),
+        )
+    (dv_1, across_1, error_1), (dv_10, across_10, error_10) = outcome[1.0], outcome[10.0]
+    print(f"delta-v {dv_1:.4f} -> {dv_10:.4f} m/s, across track {across_1:.4f} -> {across_10:.4f} m/s, "
+          f"error {error_1:.2f} -> {error_10:.2f} m")
+    # Measured: across-track delta-v 0.34 -> 0.17 m/s, total 0.635 -> 0.581 m/s (the drag alone needs
+    # ~0.45), mean error 1.2 -> 1.7 m. White 1 m noise every step is harsher than a filter's estimate.
+    assert across_10 < across_1 / 1.5
+    assert dv_10 < 0.95 * dv_1
+    assert error_10 < 3.0
 
 
 def test_ipopt_reference_agrees_with_the_sqp_default(library, model, default_nmpc):
@@ -327,8 +370,9 @@ def test_a_solution_over_the_thrust_bound_is_never_applied(library, model):
     nmpc._solver = overshooting_solver
     nmpc._solver.stats = real_solver.stats
     reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
+    # A 5 m offset: the real solver converges (unsaturated), so only the injected control can be rejected.
     with pytest.warns(NmpcFallbackWarning):
-        solution = nmpc.solve(0.0, reference[0] + np.array([50.0, 0, 0, 0, 0, 0]), reference, model)
+        solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
     assert solution.fallback
     assert np.all(solution.u_si == 0.0)  # no previous plan: zero thrust
     assert "thrust bound exceeded" in nmpc.events[-1].detail or "infeasibility" in nmpc.events[-1].detail
