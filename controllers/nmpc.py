@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 BoundKind = Literal["norm", "box"]
+TerminalCostKind = Literal["weighted", "lqr"]
 EffortKind = Literal["l2", "l1"]
 SolverKind = Literal["sqp", "ipopt"]
 PredictionKind = Literal["absolute", "differential"]
@@ -87,7 +88,11 @@ class NmpcConfig:
         position_tolerance_m: position error that costs as much as one unit of effort [m]; also the
             scale of the decision variables.
         velocity_tolerance_mps: the same for velocity [m/s].
-        terminal_weight: multiplier of the tracking weights at the end of the horizon.
+        terminal_cost: 'weighted' (the stage weights times ``terminal_weight`` at the end of the horizon)
+            or 'lqr' (the infinite-horizon LQR cost-to-go of the Hill-Clohessy-Wiltshire relative motion at
+            the library's reference radius, with the same weights: a horizon shorter than the orbit then
+            still sees that an energy deficit becomes an along-track drift later; requires effort='l2').
+        terminal_weight: multiplier of the tracking weights at the end of the horizon ('weighted').
         effort_weight: rho, the effort weight relative to the thrust bound (see ``effort``).
         effort_axis_weights: multipliers (radial, along-track, cross-track) of ``effort_weight`` on the
             thrust components in the reference's RTN frame. Drag is cancelled along track; thrust across
@@ -117,6 +122,7 @@ class NmpcConfig:
     effort: EffortKind = "l2"
     position_tolerance_m: float = 1.0
     velocity_tolerance_mps: float = 1e-3
+    terminal_cost: TerminalCostKind = "weighted"
     terminal_weight: float = 10.0
     effort_weight: float = 1e-2
     effort_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
@@ -157,12 +163,15 @@ class NmpcConfig:
             problems.append(f"effort_axis_weights must be three positive finite numbers (R, T, N), got {self.effort_axis_weights!r}")
         elif self.effort == "l1" and self.bound == "norm" and len(set(axes)) != 1:
             problems.append("effort_axis_weights must be equal with effort='l1' and bound='norm' (one slack bounds |u|)")
+        if self.terminal_cost == "lqr" and self.effort != "l2":
+            problems.append("terminal_cost='lqr' needs effort='l2' (the Riccati equation prices a quadratic effort)")
         choices = {
             "bound": ("norm", "box"),
             "effort": ("l2", "l1"),
             "solver": ("sqp", "ipopt"),
             "qp_solver": tuple(_QP_OPTIONS),
             "prediction": ("absolute", "differential"),
+            "terminal_cost": ("weighted", "lqr"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:

@@ -39,7 +39,13 @@ Cost (already in the tolerances' units, so its Hessian is constant):
 with A = diag(a_R, a_T, a_N) the ``effort_axis_weights`` (the l1/norm slack bounds |w| as a whole, so
 there the weights must be equal).
 
-with c_k = 1 on the stages and ``terminal_weight`` at k = N (the k = 0 term is a constant, dx_0 being
+with c_k = 1 on the stages and, with terminal_cost='weighted', ``terminal_weight`` at k = N. With
+terminal_cost='lqr' the k = N term is instead the infinite-horizon cost-to-go of the linearised relative
+motion, dx_N^T T^T P T dx_N: P solves the discrete Riccati equation of the Hill-Clohessy-Wiltshire
+dynamics at the library's reference radius, with the same stage and effort weights, and T maps dx_N to
+the HCW coordinates of the reference's rotating RTN frame (see :func:`hcw_cost_to_go`). A horizon shorter
+than the orbit then still prices what a state will cost later (an energy deficit that becomes an
+along-track drift half an orbit on), which a weak thruster needs (the k = 0 term is a constant, dx_0 being
 fixed, and is kept only to make the QP Hessian positive definite). The NLP parameters are
 p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients)], all canonical.
 
@@ -310,7 +316,7 @@ def _cost_hessian_diagonal(
     per_node = np.ones(n + 1)
     # dx_0 is fixed by the initial-state constraint, so its weight changes nothing but keeps the QP
     # Hessian positive definite (dual active-set QP solvers need that).
-    per_node[-1] = config.terminal_weight
+    per_node[-1] = config.terminal_weight if config.terminal_cost == "weighted" else 0.0
     h_dx = 2.0 * np.outer(per_node, stage).ravel()
     if config.effort == "l2":
         h_w = np.tile(2.0 * config.effort_weight * np.asarray(config.effort_axis_weights, dtype=float), n)
@@ -318,6 +324,55 @@ def _cost_hessian_diagonal(
         h_w = np.full(layout.n_w, 2.0 * _REGULARISATION)
     h_s = np.full(layout.n_s, 2.0 * _REGULARISATION)
     return np.concatenate([h_dx, h_w, h_s])
+
+
+def hcw_cost_to_go(library: CandidateLibrary, config: "NmpcConfig", scaling: OcpScaling) -> np.ndarray:
+    """P (6 x 6): the LQR cost-to-go of the HCW relative motion in the OCP's scaled units.
+
+    Relative state [x, y, z, x', y', z'] in the rotating RTN frame of a circular orbit at the library's
+    reference radius (mean motion n), divided by the position and velocity scales; the thrust is the
+    scaled RTN w. Continuous dynamics x'' = 3 n^2 x + 2 n y' + a_R, y'' = -2 n x' + a_T,
+    z'' = -n^2 z + a_N, discretised exactly with a zero-order hold over the control step. Stage cost
+    x^T Q x + w^T R w with Q = diag(1, 1, 1, q_v, q_v, q_v) and R = rho diag(effort_axis_weights), as
+    in the OCP.
+    """
+    from scipy.linalg import expm, solve_discrete_are
+
+    ctx, units = library.context, library.units
+    radius = ctx.equatorial_radius + ctx.reference_altitude  # DU
+    n = radius**-1.5  # mu = 1 in canonical units
+    a = np.zeros((6, 6))
+    a[0:3, 3:6] = np.eye(3)
+    a[3, 0], a[5, 2] = 3.0 * n * n, -n * n
+    a[3, 4], a[4, 3] = 2.0 * n, -2.0 * n
+    b = np.zeros((6, 3))
+    b[3:6, :] = np.eye(3) * (scaling.thrust / scaling.velocity)  # w -> scaled velocity rate
+    h = units.time_to_canonical(config.step_s)
+    block = np.zeros((9, 9))
+    block[:6, :6], block[:6, 6:] = a * h, b * h
+    phi = expm(block)
+    velocity_weight = (scaling.velocity * units.velocity_unit / config.velocity_tolerance_mps) ** 2
+    q = np.diag([1.0] * 3 + [velocity_weight] * 3)
+    r = config.effort_weight * np.diag(np.asarray(config.effort_axis_weights, dtype=float))
+    p = solve_discrete_are(phi[:6, :6], phi[:6, 6:], q, r)
+    return 0.5 * (p + p.T)
+
+
+def _terminal_cost_function(p_hcw: np.ndarray) -> ca.Function:
+    """(dx_N, x_ref,N) -> dx_N^T T^T P T dx_N, with T the map to the reference's rotating RTN frame.
+
+    Position and velocity share one scale, so T acts on the scaled deviation directly:
+    [dr_rtn, dv_rot] = [M^T dr, M^T dv - omega x M^T dr], omega = (0, 0, |r x v| / |r|^2).
+    """
+    dx = ca.SX.sym("dx", N_STATE)
+    ref = ca.SX.sym("ref", N_STATE)
+    frame = local_orbital_frame(ref)
+    r, v = ref[0:3], ref[3:6]
+    rate = ca.norm_2(ca.cross(r, v)) / ca.sumsqr(r)
+    dr = ca.mtimes(frame.T, dx[0:3])
+    dv = ca.mtimes(frame.T, dx[3:6]) - rate * ca.vertcat(-dr[1], dr[0], 0.0)
+    e = ca.vertcat(dr, dv)
+    return ca.Function("terminal_cost", [dx, ref], [ca.mtimes([e.T, ca.DM(p_hcw), e])])
 
 
 def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
@@ -377,16 +432,22 @@ def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
         axis = np.asarray(config.effort_axis_weights, dtype=float)[:slacks]
         linear_cost[layout.n_dx + layout.n_w :] = config.effort_weight * np.tile(axis, n)
     f = 0.5 * ca.dot(ca.DM(h_cost) * z, z) + ca.dot(ca.DM(linear_cost), z)
+    grad_f = ca.DM(h_cost) * z + ca.DM(linear_cost)
+    terminal = None
+    if config.terminal_cost == "lqr":
+        terminal = _terminal_cost_function(hcw_cost_to_go(library, config, scaling))
+        f = f + terminal(dx[:, n], ref[:, n])
+        grad_f = grad_f + ca.gradient(terminal(dx[:, n], ref[:, n]), z)
 
     nlp = ca.Function("nmpc_nlp", [z, p], [f, g], ["x", "p"], ["f", "g"])
     jac_fg = ca.Function(
         "nmpc_jac_fg",
         [z, p],
-        [f, ca.DM(h_cost) * z + ca.DM(linear_cost), g_for_jacobian, jac_g],
+        [f, grad_f, g_for_jacobian, jac_g],
         ["x", "p"],
         ["f", "grad_f_x", "g", "jac_g_x"],
     )
-    hess_lag = _hessian_of_lagrangian(layout, h_cost, bounds_fn)
+    hess_lag = _hessian_of_lagrangian(layout, h_cost, bounds_fn, terminal)
     lbz, ubz = _variable_bounds(layout, config)
     lbg = np.zeros(layout.n_g)
     ubg = np.zeros(layout.n_g)
@@ -398,7 +459,9 @@ def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
     return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg)
 
 
-def _hessian_of_lagrangian(layout: OcpLayout, h_cost: np.ndarray, bounds_fn: ca.Function) -> ca.Function:
+def _hessian_of_lagrangian(
+    layout: OcpLayout, h_cost: np.ndarray, bounds_fn: ca.Function, terminal: ca.Function | None = None
+) -> ca.Function:
     """lam_f H_cost + sum_j lam_j Hess(bound row j): exact for cost and bounds, Gauss-Newton for dynamics.
 
     Built in SX over the whole z: only the O(N) bound rows enter, so the graph stays small.
@@ -412,6 +475,9 @@ def _hessian_of_lagrangian(layout: OcpLayout, h_cost: np.ndarray, bounds_fn: ca.
     s = ca.reshape(z[layout.n_dx + layout.n_w :], slacks, n)
     lam = ca.reshape(lam_g[N_STATE + layout.n_defects :], rows, n)
     lagrangian = ca.SX(0)
+    if terminal is not None:  # quadratic in dx_N, with a matrix that depends on x_ref,N (in p)
+        ref_n = p[N_STATE + N_STATE * n : N_STATE + N_STATE * (n + 1)]
+        lagrangian += lam_f * terminal(z[N_STATE * n : N_STATE * (n + 1)], ref_n)
     for k in range(n if rows else 0):
         lagrangian += ca.dot(lam[:, k], bounds_fn(w[:, k], s[:, k])[0])
     hess = lam_f * ca.SX(ca.DM(ca.Sparsity.diag(layout.n_z), h_cost)) + ca.hessian(lagrangian, z)[0]

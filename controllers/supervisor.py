@@ -63,6 +63,11 @@ class SupervisorConfig:
         check_interval: run the stability and significance checks every this many accepted samples (the
             checks cost about 0.2 ms; the windows are hundreds of samples long, so checking every sample
             adds nothing but time).
+        assessed_terms: the terms whose accelerations the stability and gap checks measure (None: all).
+            A controller that predicts the deviation from a natural reference (prediction='differential')
+            is driven by the non-gravitational terms only; there the gravity coefficients, which absorb
+            whatever part of the real field the library cannot represent and so wander over the orbit's
+            ground track, must not hold back a drag update. The fit check (c) always uses whole models.
     """
 
     activation_distance: float = 10e3
@@ -73,6 +78,7 @@ class SupervisorConfig:
     improvement_ratio: float = 0.9
     patience: float = 1800.0
     check_interval: int = 6
+    assessed_terms: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         positive = {
@@ -186,6 +192,15 @@ class UpdateSupervisor:
         self._coefficient_history = _RingBuffer(config.stability_window, (n_est,))
         self._fields = _RingBuffer(config.comparison_window, (library.n_terms, 3))
         self._accelerations = _RingBuffer(config.comparison_window, (3,))
+        assessed = set(library.term_names if config.assessed_terms is None else config.assessed_terms)
+        unknown = sorted(assessed - set(library.term_names))
+        if unknown:
+            raise ValueError(f"assessed_terms {unknown} are not terms of the library {library.term_names}")
+        self._assessed_terms = np.array([t in assessed for t in library.term_names], dtype=float)
+        per_estimated = np.array([t in assessed for t in rsindy.terms], dtype=float)
+        self._assessed_estimated = np.repeat(per_estimated, 3) if library.per_axis else per_estimated
+        if self._assessed_estimated.size != n_est:
+            raise RuntimeError("internal error: estimated coefficients do not match the estimated terms")
         self.events: list[SupervisorEvent] = []
         self.active = False
         self.n_replacements = 0
@@ -274,7 +289,7 @@ class UpdateSupervisor:
             # sqrt(dc^T G dc) with G the fields' Gram matrix. Unlike per-coefficient spreads, this is blind to
             # motion along directions the data cannot see (gravity and J2 on an equatorial orbit), which
             # changes no prediction.
-            deltas = history.view() - self.rsindy.estimated_coefficients
+            deltas = (history.view() - self.rsindy.estimated_coefficients) * self._assessed_estimated
             gram = self._field_gram()
             change = float(np.sqrt(max(np.max(np.einsum("wi,ij,wj->w", deltas, gram, deltas)), 0.0)))
             stable = change <= self.config.stability_tolerance
@@ -312,13 +327,15 @@ class UpdateSupervisor:
         fields = self._fields.view()
         measured = self._accelerations.view()
         lib = self._library
-        a_dep = np.einsum("nkj,kj->nj", fields, lib.coefficient_matrix(deployed.coefficients))
-        a_cand = np.einsum("nkj,kj->nj", fields, lib.coefficient_matrix(candidate.coefficients))
+        c_dep, c_cand = lib.coefficient_matrix(deployed.coefficients), lib.coefficient_matrix(candidate.coefficients)
+        a_dep = np.einsum("nkj,kj->nj", fields, c_dep)
+        a_cand = np.einsum("nkj,kj->nj", fields, c_cand)
+        gap = np.einsum("nkj,kj->nj", fields, (c_cand - c_dep) * self._assessed_terms[:, None])
 
         def rms(d: np.ndarray) -> float:
             return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
-        return rms(a_cand - a_dep), rms(measured - a_dep) * self._acc_unit, rms(measured - a_cand) * self._acc_unit
+        return rms(gap), rms(measured - a_dep) * self._acc_unit, rms(measured - a_cand) * self._acc_unit
 
     def _apply_patience(
         self,

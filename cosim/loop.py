@@ -219,6 +219,7 @@ def _nmpc_config(sc: Scenario) -> NmpcConfig:
         velocity_tolerance_mps=c.velocity_tolerance_m_s,
         effort_weight=c.effort_weight,
         effort_axis_weights=c.effort_axis_weights,
+        terminal_cost=c.terminal_cost,
         terminal_weight=c.terminal_weight,
         substeps=c.substeps,
         solver=c.solver,
@@ -333,6 +334,10 @@ def _make_supervisor(sc: Scenario, model0: SindyModel) -> UpdateSupervisor:
         prediction_gap_threshold=a.gap_threshold,
         stability_tolerance=a.stability_tolerance,
         patience=a.patience_s,
+        # The differential NMPC predicts the deviation from the natural reference, which only the
+        # non-gravitational terms drive: judge candidates on those (see SupervisorConfig.assessed_terms).
+        assessed_terms=None if sc.reference.kind != "natural" else tuple(
+            t.name for t in model0.library.terms if not t.gravitational),
     )
     return UpdateSupervisor(config, rsindy)
 

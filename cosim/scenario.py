@@ -196,6 +196,8 @@ class ControlSettings:
     effort_axis_weights: tuple[float, float, float] = _p(
         (1.0, 1.0, 1.0), lo=0.0, lo_open=True,
         doc="multipliers of effort_weight on the radial, along-track and cross-track thrust")
+    terminal_cost: Literal["weighted", "lqr"] = _p(
+        "weighted", doc="end-of-horizon cost: terminal_weight x the stage weights, or the HCW LQR cost-to-go")
     terminal_weight: float = _p(10.0, lo=0.0, lo_open=True)
     substeps: int = _p(3, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
     solver: Literal["sqp", "ipopt"] = _p("sqp")
@@ -377,6 +379,8 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
                 f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km ({drag:.3g} m/s^2, "
                 f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible")
     c = sc.control
+    if c.terminal_cost == "lqr" and c.effort != "l2":
+        problems.append("control.terminal_cost: \"lqr\" needs effort = \"l2\"")
     if c.effort == "l1" and c.bound == "norm" and len(set(c.effort_axis_weights)) != 1:
         problems.append("control.effort_axis_weights: must be equal with effort = \"l1\" and bound = \"norm\" "
                         "(one fuel slack bounds the whole thrust norm)")

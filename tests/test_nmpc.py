@@ -232,6 +232,41 @@ def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_th
     assert error_10 < 3.0
 
 
+def test_lqr_terminal_cost_lets_a_weak_thruster_hold_the_orbit(library, model):
+    # GOCE-like authority: drag 5.5e-6 m/s^2 against a 2e-5 bound, and a prediction model without drag
+    # (the commissioning model), so only feedback holds the orbit. A 20-minute horizon with 10 x the
+    # stage weights at its end cannot see that an energy deficit becomes an along-track drift half an
+    # orbit later; the HCW cost-to-go at its end can.
+    drag = np.array(library.term_names) == "drag"
+    weak_drag = model.with_coefficients(np.where(drag, 0.13 * model.coefficients, model.coefficients))
+    gravity_only = model.with_coefficients(np.where(drag, 0.0, model.coefficients))
+    n_steps = 360  # 6 h
+    reference = ModelPlant(library, gravity_only).coast(circular_state(51.6), n_steps + 20)
+    units = library.units
+    drag_only = np.where(drag, weak_drag.coefficients, 0.0)
+    floor = STEP * np.sum(np.linalg.norm(units.acceleration_to_si(
+        library.acceleration(units.state_to_canonical(reference[:n_steps]), drag_only)), axis=1))
+    outcome = {}
+    for terminal in ("weighted", "lqr"):
+        config = NmpcConfig(max_thrust_accel=2e-5, velocity_tolerance_mps=0.05, effort_weight=300.0,
+                            effort_axis_weights=(10.0, 1.0, 10.0), terminal_cost=terminal,
+                            prediction="differential", jit=False)
+        errors, thrusts, solutions = run_closed_loop(
+            Nmpc(library, config), ModelPlant(library, weak_drag), reference, reference[0], gravity_only, n_steps)
+        assert not any(s.fallback for s in solutions)
+        outcome[terminal] = (np.mean(errors[n_steps // 2 :]), np.sum(np.linalg.norm(thrusts, axis=1)) * STEP)
+    (error_w, dv_w), (error_lqr, dv_lqr) = outcome["weighted"], outcome["lqr"]
+    print(f"mean error {error_w:.2f} -> {error_lqr:.2f} m, delta-v {dv_w:.4f} -> {dv_lqr:.4f} m/s (drag {floor:.4f})")
+    # Measured: 33.5 m -> 3.9 m, 0.173 -> 0.130 m/s against a 0.127 m/s drag floor.
+    assert error_lqr < 6.0 and error_lqr < 0.25 * error_w
+    assert dv_lqr < min(dv_w, 1.1 * floor)
+
+
+def test_lqr_terminal_cost_needs_the_l2_effort():
+    with pytest.raises(ValueError, match="terminal_cost='lqr' needs effort='l2'"):
+        NmpcConfig(terminal_cost="lqr", effort="l1")
+
+
 def test_ipopt_reference_agrees_with_the_sqp_default(library, model, default_nmpc):
     plant = ModelPlant(library, model)
     n = default_nmpc.config.horizon_steps

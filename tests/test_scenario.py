@@ -64,6 +64,11 @@ def _write(tmp_path, text):
         # 1 mN on 100 kg at 250 km is a quarter of the 4.2 mN drag.
         ("[spacecraft]\nmax_thrust_n = 0.001\n", "cannot cancel the expected drag at 250 km"),
         ("[orbit\naltitude_km = 300.0\n", "not valid TOML"),
+        ("[control]\neffort_axis_weights = [10.0, 0.0, 10.0]\n", "control.effort_axis_weights[1]: 0.0 is not above"),
+        ("[control]\neffort = \"l1\"\neffort_axis_weights = [10.0, 1.0, 10.0]\n",
+         "control.effort_axis_weights: must be equal with effort"),
+        ("[control]\neffort = \"l1\"\nterminal_cost = \"lqr\"\n", "control.terminal_cost: \"lqr\" needs effort"),
+        ("[control]\nterminal_cost = \"riccati\"\n", "control.terminal_cost: 'riccati' is not one of"),
     ],
 )
 def test_bad_scenarios_name_key_and_file(tmp_path, text, fragment):

@@ -97,6 +97,34 @@ def test_no_replacement_when_the_deployed_model_is_already_right(orbit_250km, li
     assert supervisor.prediction_gap < supervisor.prediction_gap_threshold
 
 
+def test_assessed_terms_judge_only_the_drag_for_a_differential_controller(orbit_250km, library):
+    # The deployed model has the right drag but the 900 km commissioning gravity (J2 absorbed into an
+    # equatorial gravity coefficient): 2.3 mm/s^2 off at 51.6 deg. For a controller that predicts the
+    # deviation from a natural reference that error cancels, so judged on the drag alone it is no reason
+    # to replace; judged on everything it is.
+    states, accel, drag = orbit_250km
+    right = right_model(library, states, drag)
+    commissioned = SindyModel.from_terms(library, {"gravity": -1.00125, "drag": right.coefficient("drag")})
+    everything, accepted_all = run(library, states, accel, commissioned)
+    assert len(accepted_all) == 1
+    drag_only, accepted_drag = run(library, states, accel, commissioned,
+                                   SupervisorConfig(assessed_terms=("drag", "dummy")))
+    assert accepted_drag == [], [e.message for e in drag_only.events]
+    assert drag_only.prediction_gap < drag_only.prediction_gap_threshold
+    # And a drag-less deployed model is still replaced when only the drag is judged.
+    gravity_only = SindyModel.from_terms(library, {"gravity": -1.00125})
+    _, accepted = run(library, states, accel, gravity_only, SupervisorConfig(assessed_terms=("drag", "dummy")))
+    assert len(accepted) == 1
+    assert accepted[0][1].coefficient("drag") == pytest.approx(right.coefficient("drag"), rel=0.1)
+
+
+def test_assessed_terms_must_be_library_terms(library):
+    deployed = SindyModel.from_terms(library, {"gravity": -1.0})
+    rls = RecursiveSindy.from_prior_sigma(deployed, PRIOR_SIGMA, RlsConfig(measurement_sigma=RESIDUAL_SIGMA))
+    with pytest.raises(ValueError, match="solar"):
+        UpdateSupervisor(SupervisorConfig(assessed_terms=("drag", "solar")), rls)
+
+
 def test_no_replacement_on_pure_noise_about_the_right_model(orbit_250km, library):
     """Accelerations = the deployed model itself + white noise: nothing to learn, nothing may change."""
     states, _, drag = orbit_250km
