@@ -62,6 +62,7 @@ from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
+from scipy.linalg import expm, solve_discrete_are
 
 from controllers.library import CandidateLibrary
 
@@ -336,8 +337,6 @@ def hcw_cost_to_go(library: CandidateLibrary, config: "NmpcConfig", scaling: Ocp
     x^T Q x + w^T R w with Q = diag(1, 1, 1, q_v, q_v, q_v) and R = rho diag(effort_axis_weights), as
     in the OCP.
     """
-    from scipy.linalg import expm, solve_discrete_are
-
     ctx, units = library.context, library.units
     radius = ctx.equatorial_radius + ctx.reference_altitude  # DU
     n = radius**-1.5  # mu = 1 in canonical units
