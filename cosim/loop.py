@@ -229,6 +229,24 @@ def _nmpc_config(sc: Scenario) -> NmpcConfig:
     )
 
 
+def _field_residual(sc: Scenario, reference: ReferenceTrajectory,
+                    nav_model: SindyModel) -> Callable[[float], np.ndarray] | None:
+    """What the filter's force model misses of the gravity field along the natural reference, a(t) [m/s^2].
+
+    A natural reference presupposes a known gravity field: it is propagated in it. The filter flies a
+    two-body + J2 model; the rest of the field (degree 8 and the Sun and Moon in vleo-sso, up to 1e-4 m/s^2)
+    would otherwise go to its empirical accelerations, whose noise then sets the velocity error. Along the
+    reference it is known, and within kilometres of it it changes by less than 1e-6 m/s^2, so the loop feeds
+    it to the filter as a known acceleration, like the thrust. It is natural acceleration, but not one the
+    library can represent, so it is not part of what identification sees (a_natural).
+    """
+    if reference.acceleration is None or not sc.navigation.reference_gravity:
+        return None
+    residual = reference.acceleration - nav_model.predict_si(reference.states)
+    times = reference.step_s * np.arange(len(reference))
+    return lambda t: np.array([np.interp(t, times, residual[:, i]) for i in range(3)])
+
+
 def _offset_state(x_ref: np.ndarray, offset_rtn_m, velocity_offset_rtn_m_s) -> np.ndarray:
     """A state at an offset from the reference, both given in its rotating RTN frame.
 
@@ -363,6 +381,7 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
     sensor = GnssSensor(_sensor_config(sc), seed=sc.scenario.seed + 1)
     nav_model = two_body_j2_model(library) if sc.navigation.force_model == "fixed" else model0
     nav = NavigationFilter(_navigation_config(sc), force_model=nav_model)
+    field_residual = _field_residual(sc, reference, nav_model)
     supervisor = _make_supervisor(sc, model0) if mode == "adaptive" else None
     deployed = model0
     nmpc.reset()
@@ -443,7 +462,8 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
                 a_ng = float(np.linalg.norm(truth.a_drag + truth.a_srp))
                 lower_bound += 0.5 * h * (a_ng_prev + a_ng)
                 a_ng_prev = a_ng
-                estimate = nav.step(sensor.measure(truth.time, truth.r, truth.v), u)
+                known = u if field_residual is None else u + field_residual(t + (j + 0.5) * h)
+                estimate = nav.step(sensor.measure(truth.time, truth.r, truth.v), known)
                 for ev in estimate.events:
                     level = "WARN" if ev.kind in ("outlier_rejected", "divergence_reset", "covariance_repaired") else "INFO"
                     event(k, ev.time_s, f"navigation_{ev.kind}", ev.message, level)
@@ -460,6 +480,7 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
                     event(k, estimate.t, "model_update", f"model update #{accepted} deployed:\n{deployed}")
                     if sc.navigation.force_model == "deployed":
                         nav.set_force_model(deployed, estimate.t)
+                        field_residual = _field_residual(sc, reference, deployed)
     return accepted
 
 

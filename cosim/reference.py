@@ -26,11 +26,16 @@ __all__ = ["ReferenceTrajectory", "ApproachGovernor", "natural_reference", "circ
 
 @dataclass(frozen=True)
 class ReferenceTrajectory:
-    """Reference states (M, 6) [m, m/s] at times ``t0 + k * step_s``."""
+    """Reference states (M, 6) [m, m/s] at times ``t0 + k * step_s``.
+
+    ``acceleration`` (M, 3) [m/s^2], for a natural reference, is the gravitational acceleration (field and
+    third bodies) the reference plant applied at each node; None for a reference without one.
+    """
 
     kind: str
     step_s: float
     states: np.ndarray
+    acceleration: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.states.shape[0]
@@ -70,7 +75,7 @@ def natural_reference(
     with FmuPlant(fmu_path, parameters=params, instance_name="reference") as plant:
         data = plant.propagate(n_nodes - 1, step_s)
     states = np.hstack([np.asarray(data["r"]), np.asarray(data["v"])])
-    return ReferenceTrajectory("natural", step_s, states)
+    return ReferenceTrajectory("natural", step_s, states, acceleration=np.asarray(data["a_natural"]))
 
 
 def circular_reference(

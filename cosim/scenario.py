@@ -178,6 +178,8 @@ class SensorSettings:
 @dataclass(frozen=True)
 class NavigationSettings:
     force_model: Literal["fixed", "deployed"] = _p("fixed", doc="two-body + J2, or the deployed SINDy model")
+    reference_gravity: bool = _p(
+        True, doc="feed the filter what its force model misses of the natural reference's gravity field")
     unmodelled_acceleration_sigma_m_s2: float = _p(
         1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)")
     unmodelled_correlation_time_s: float = _p(300.0, lo=0.0, lo_open=True)

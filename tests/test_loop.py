@@ -168,3 +168,30 @@ def test_interrupted_run_leaves_a_readable_recording(tmp_path, truth_fmu3):
     steps, _ = _scalars(run_dir / "recording.rrd", "/metrics/position_error/norm/adaptive")
     assert steps.tolist() == list(range(26))
     assert math.isfinite(doc["adaptive"]["delta_v_m_s"])
+
+
+def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fmu3):
+    # A polar orbit in the degree-8 field with Sun and Moon: the filter's two-body + J2 model misses up to
+    # 1e-4 m/s^2. Absorbed by the empirical accelerations (sigma 1e-4 m/s^2, 300 s) it leaves ~4 mm/s of
+    # velocity error; fed to the filter from the natural reference, only the drag is left to absorb
+    # (sigma 1e-5 m/s^2, 2700 s).
+    base = SHORT.read_text().replace("gravity_degree = 2\ngravity_order = 0", "gravity_degree = 8\ngravity_order = 8")
+    base = base.replace("enable_third_body = false", "enable_third_body = true")
+    base = base.replace("inclination_deg = 0.0\ninitial_offset", "inclination_deg = 96.6\ninitial_offset")
+    old_nav = "unmodelled_acceleration_sigma_m_s2 = 2.5e-5\nunmodelled_correlation_time_s = 2700.0"
+    assert old_nav in base and "gravity_degree = 8" in base and "96.6" in base
+    velocity_error = {}
+    for name, nav in (
+        ("absorbed", "reference_gravity = false\nunmodelled_acceleration_sigma_m_s2 = 1e-4\nunmodelled_correlation_time_s = 300.0"),
+        ("fed", "unmodelled_acceleration_sigma_m_s2 = 1e-5\nunmodelled_correlation_time_s = 2700.0"),
+    ):
+        path = tmp_path / f"{name}.toml"
+        path.write_text(base.replace(old_nav, nav).replace('name = "short-250km"', f'name = "{name}"'))
+        result = cosim.run(path, mode="fixed", plant=truth_fmu3, duration_h=1.5, out_dir=tmp_path,
+                           progress=False, record=False)
+        a = result.series["fixed"].arrays()
+        dv = (a["v_true"] - a["v_estimate"])[30:]  # after the first half hour
+        velocity_error[name] = float(np.sqrt(np.mean(np.sum(dv**2, axis=1))))
+    print({k: f"{1e3 * v:.2f} mm/s" for k, v in velocity_error.items()})
+    assert velocity_error["fed"] < 0.5 * velocity_error["absorbed"]
+    assert velocity_error["fed"] < 3e-3
