@@ -281,20 +281,22 @@ _GUARD_DIRECTIONS = np.array([[1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1]], d
 def _bound_rows(w: ca.SX, s: ca.SX, bound: str, effort: str, l1_smoothing: float) -> tuple[ca.SX, np.ndarray, np.ndarray]:
     """Convex constraint rows of one stage and their (lower, upper) limits."""
     rows, lower, upper = [], [], []
+
+    def add(row: ca.SX, lo: float, hi: float) -> None:
+        rows.append(row)
+        lower.extend([lo] * row.numel())
+        upper.extend([hi] * row.numel())
+
     if bound == "norm":
-        rows.append(ca.sumsqr(w))  # <= 1: smooth, and its linearisation is a supporting half-space
-        lower.append(-np.inf), upper.append(1.0)
+        add(ca.sumsqr(w), -np.inf, 1.0)  # smooth, and its linearisation is a supporting half-space
         if effort == "l2":
-            rows.append(ca.mtimes(ca.DM(_GUARD_DIRECTIONS), w))  # the guard polytope, see NORM_GUARD
-            lower.extend([-NORM_GUARD] * len(_GUARD_DIRECTIONS)), upper.extend([NORM_GUARD] * len(_GUARD_DIRECTIONS))
+            add(ca.mtimes(ca.DM(_GUARD_DIRECTIONS), w), -NORM_GUARD, NORM_GUARD)  # see NORM_GUARD
     if effort == "l1":
         if bound == "norm":
             eps = l1_smoothing
-            rows.append(ca.sqrt(ca.sumsqr(w) + eps**2) - eps - s[0])  # <= 0: s >= |w| (smoothed at 0)
-            lower.append(-np.inf), upper.append(0.0)
+            add(ca.sqrt(ca.sumsqr(w) + eps**2) - eps - s[0], -np.inf, 0.0)  # s >= |w| (smoothed at 0)
         else:
-            rows.extend([w - s, -w - s])  # <= 0: s_i >= |w_i|
-            lower.extend([-np.inf] * 6), upper.extend([0.0] * 6)
+            add(ca.vertcat(w - s, -w - s), -np.inf, 0.0)  # s_i >= |w_i|
     return (ca.vertcat(*rows) if rows else ca.SX(0, 1)), np.array(lower), np.array(upper)
 
 
