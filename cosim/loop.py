@@ -299,7 +299,8 @@ def _commission(sc: Scenario, plant_path: Path, library: CandidateLibrary, theor
     c = sc.commissioning
     x0 = circular_state(c.altitude_km * 1e3, c.inclination_deg, j2_corrected=c.circular_speed == "j2")
     sensor = GnssSensor(dataclasses.replace(_sensor_config(sc), fix_interval=c.sample_interval_s), seed=sc.scenario.seed)
-    nav = NavigationFilter(_navigation_config(sc), force_model=two_body_j2_model(library))
+    nav = NavigationFilter(_navigation_config(sc),
+                           force_model=two_body_j2_model(library, include_j2=c.gravity_degree >= 2))
     n, zero = c.samples, np.zeros(3)
     states = np.empty((n, 6))
     accelerations = np.empty((n, 3))
@@ -379,7 +380,10 @@ def _operate(mode: str, sc: Scenario, plant_path: Path, library: CandidateLibrar
     governor = ApproachGovernor(sc.orbit.initial_offset_rtn_m[1], sc.orbit.approach_h * 3600.0
                                 if sc.orbit.shaped_approach else 0.0)
     sensor = GnssSensor(_sensor_config(sc), seed=sc.scenario.seed + 1)
-    nav_model = two_body_j2_model(library) if sc.navigation.force_model == "fixed" else model0
+    # "fixed": two-body + J2, or two-body alone in a point-mass world (the plant's field sets the physics the
+    # navigation designer assumes, not its coefficients).
+    nav_model = (two_body_j2_model(library, include_j2=sc.plant.gravity_degree >= 2)
+                 if sc.navigation.force_model == "fixed" else model0)
     nav = NavigationFilter(_navigation_config(sc), force_model=nav_model)
     field_residual = _field_residual(sc, reference, nav_model)
     supervisor = _make_supervisor(sc, model0) if mode == "adaptive" else None
@@ -572,8 +576,10 @@ def run(
         if recorder is not None:
             recorder.log_scenario(_describe(sc, plant_path) + "\n\n## Commissioning model selection\n\n```\n"
                                   + commissioning.selection.table() + "\n```\n")
+        # The J2-balanced speed only where the plant's field has J2 (in a point-mass field it would make the
+        # reference 20 km eccentric).
         x_ref0 = circular_state(sc.orbit.altitude_km * 1e3, sc.orbit.inclination_deg, sc.orbit.raan_deg,
-                                sc.orbit.argument_of_latitude_deg)
+                                sc.orbit.argument_of_latitude_deg, j2_corrected=sc.plant.gravity_degree >= 2)
         n_nodes = int(round(sc.scenario.duration_h * 3600.0 / sc.control.interval_s)) + sc.control.horizon_steps + 1
         if sc.reference.kind == "natural":
             ref_params = _plant_parameters(sc, x_ref0, commissioning=False)

@@ -205,18 +205,22 @@ class NavigationCounters:
     covariance_repairs: int = 0
 
 
-def two_body_j2_model(library: CandidateLibrary | None = None, body: PlanetConstants = EARTH) -> SindyModel:
+def two_body_j2_model(
+    library: CandidateLibrary | None = None, body: PlanetConstants = EARTH, include_j2: bool = True
+) -> SindyModel:
     """The fixed navigation force model: central gravity and J2 with their theoretical coefficients.
 
     Args:
         library: the library to express it in (default: the default library with a 250 km drag reference,
             which does not matter here because drag is inactive).
         body: planet constants for the theoretical coefficients.
+        include_j2: False gives the two-body model, for a plant whose field is a point mass.
     """
     lib = library or default_library(reference_radius=body.equatorial_radius + 250e3, scale_height=45.546e3, body=body)
     theory = lib.theoretical_coefficients(body)
-    values = {name: float(theory.reshape(lib.n_terms, -1)[lib.index(name)][0]) for name in ("gravity", "j2")}
-    return SindyModel.from_terms(lib, values, theory=theory, label="two-body + J2")
+    names = ("gravity", "j2") if include_j2 else ("gravity",)
+    values = {name: float(theory.reshape(lib.n_terms, -1)[lib.index(name)][0]) for name in names}
+    return SindyModel.from_terms(lib, values, theory=theory, label="two-body + J2" if include_j2 else "two-body")
 
 
 @lru_cache(maxsize=64)

@@ -380,6 +380,13 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
                 f"spacecraft.max_thrust_n: {sc.spacecraft.max_thrust_n} N ({sc.max_thrust_acceleration:.3g} m/s^2) "
                 f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km ({drag:.3g} m/s^2, "
                 f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible")
+    if sc.reference.kind == "circular" and sc.plant.gravity_degree >= 2:
+        j2 = _j2_acceleration(sc)
+        if sc.max_thrust_acceleration <= j2:
+            problems.append(
+                f"reference.kind: \"circular\" is a Keplerian circle, and holding it against J2 at "
+                f"{sc.orbit.altitude_km:g} km takes at least {j2:.3g} m/s^2 (on the equator), more than the thrust "
+                f"bound {sc.max_thrust_acceleration:.3g} m/s^2 (spacecraft.max_thrust_n); use kind = \"natural\"")
     c = sc.control
     if c.terminal_cost == "lqr" and c.effort != "l2":
         problems.append("control.terminal_cost: \"lqr\" needs effort = \"l2\"")
@@ -395,6 +402,15 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
             f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed control.interval_s ({sc.control.interval_s} s)")
     elif abs(sc.control.interval_s / sc.sensor.interval_s - round(sc.control.interval_s / sc.sensor.interval_s)) > 1e-9:
         problems.append("sensor.interval_s: must divide control.interval_s into a whole number of sub-steps")
+
+
+def _j2_acceleration(sc: Scenario) -> float:
+    """The smallest J2 acceleration on a circular orbit at the operations altitude [m/s^2]: on the equator,
+    1.5 J2 mu R^2 / r^4 (radial), what a Keplerian circular reference asks the thruster to cancel."""
+    from controllers.units import EARTH
+
+    radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
+    return 1.5 * EARTH.j2 * EARTH.mu * EARTH.equatorial_radius**2 / radius**4
 
 
 def _expected_drag_acceleration(sc: Scenario) -> float:

@@ -195,3 +195,26 @@ def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fm
     print({k: f"{1e3 * v:.2f} mm/s" for k, v in velocity_error.items()})
     assert velocity_error["fed"] < 0.5 * velocity_error["absorbed"]
     assert velocity_error["fed"] < 3e-3
+
+
+def test_circular_reference_is_held_in_a_point_mass_field(tmp_path, truth_fmu3):
+    # The Keplerian circle is a natural orbit only of a point-mass field (against J2 it would need 70 times
+    # the thrust bound, which the scenario check refuses). There it is the same orbit as the natural
+    # reference, so the circular path (absolute prediction, all terms judged) must hold it as well as the
+    # natural one (differential prediction, drag judged).
+    text = SHORT.read_text().replace("gravity_degree = 2\ngravity_order = 0", "gravity_degree = 0\ngravity_order = 0")
+    text = text.replace("[commissioning]\n", "[commissioning]\ngravity_degree = 0\ngravity_order = 0\n")
+    assert text.count("gravity_degree = 0") == 2
+    metrics = {}
+    for kind in ("natural", "circular"):
+        path = tmp_path / f"{kind}.toml"
+        path.write_text(text.replace("[adaptation]", f"[reference]\nkind = \"{kind}\"\n\n[adaptation]"))
+        result = cosim.run(path, mode="adaptive", plant=truth_fmu3, out_dir=tmp_path / kind, progress=False,
+                           record=False)
+        metrics[kind] = result.metrics["adaptive"]
+    natural, circular = metrics["natural"], metrics["circular"]
+    print(f"natural {natural.mean_position_error_after_approach_m:.2f} m, {natural.delta_v_ratio:.3f}; "
+          f"circular {circular.mean_position_error_after_approach_m:.2f} m, {circular.delta_v_ratio:.3f}")
+    assert circular.nmpc_failures == 0
+    assert circular.mean_position_error_after_approach_m < 1.5 * natural.mean_position_error_after_approach_m + 0.5
+    assert circular.delta_v_ratio < natural.delta_v_ratio + 0.05

@@ -69,6 +69,8 @@ def _write(tmp_path, text):
          "control.effort_axis_weights: must be equal with effort"),
         ("[control]\neffort = \"l1\"\nterminal_cost = \"lqr\"\n", "control.terminal_cost: \"lqr\" needs effort"),
         ("[control]\nterminal_cost = \"riccati\"\n", "control.terminal_cost: 'riccati' is not one of"),
+        # J2 at 250 km is 1.36e-2 m/s^2 on the equator, 68 times the 2e-4 m/s^2 bound.
+        ("[reference]\nkind = \"circular\"\n", "holding it against J2 at 250 km takes at least 0.0136 m/s^2"),
     ],
 )
 def test_bad_scenarios_name_key_and_file(tmp_path, text, fragment):
