@@ -594,8 +594,7 @@ class Nmpc:
 
 def _shift(blocks: np.ndarray, age: int) -> np.ndarray:
     """Drop the first ``age`` rows and repeat the last row to keep the length (the shifted horizon)."""
-    if blocks.shape[0] == 0 or blocks.shape[1] == 0:
+    n = blocks.shape[0]
+    if n == 0 or blocks.shape[1] == 0:
         return blocks.copy()
-    kept = blocks[age:]
-    pad = np.repeat(blocks[-1:], blocks.shape[0] - kept.shape[0], axis=0)
-    return np.vstack([kept, pad])
+    return blocks[np.minimum(np.arange(age, age + n), n - 1)]  # one gather: this runs 8 times a step
