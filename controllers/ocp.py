@@ -309,13 +309,19 @@ def _stage_bound_function(config: "NmpcConfig", slacks: int) -> ca.Function:
     return ca.Function("stage_bounds", [w, s], [rows, jac])
 
 
-def _cost_hessian_diagonal(
-    layout: OcpLayout, velocity_scale_mps: float, config: "NmpcConfig"
-) -> np.ndarray:
+def _stage_weights(library: CandidateLibrary, config: "NmpcConfig", scaling: OcpScaling) -> np.ndarray:
+    """Tracking weights (6,) of one node on the scaled deviation: 1 on position, (s_v/sigma_v)^2 on velocity.
+
+    The stage cost and the LQR terminal cost must price a state alike, so both take them from here.
+    """
+    velocity_scale_mps = scaling.velocity * library.units.velocity_unit
+    velocity_weight = (velocity_scale_mps / config.velocity_tolerance_mps) ** 2
+    return np.array([1.0] * 3 + [velocity_weight] * 3)
+
+
+def _cost_hessian_diagonal(layout: OcpLayout, stage: np.ndarray, config: "NmpcConfig") -> np.ndarray:
     """Diagonal of d^2 f/dz^2 for the cost f = 0.5 z^T H z + c^T z (see module docstring)."""
     n = layout.horizon_steps
-    velocity_weight = (velocity_scale_mps / config.velocity_tolerance_mps) ** 2
-    stage = np.array([1.0] * 3 + [velocity_weight] * 3)
     per_node = np.ones(n + 1)
     # dx_0 is fixed by the initial-state constraint, so its weight changes nothing but keeps the QP
     # Hessian positive definite (dual active-set QP solvers need that).
@@ -352,8 +358,7 @@ def hcw_cost_to_go(library: CandidateLibrary, config: "NmpcConfig", scaling: Ocp
     block = np.zeros((9, 9))
     block[:6, :6], block[:6, 6:] = a * h, b * h
     phi = expm(block)
-    velocity_weight = (scaling.velocity * units.velocity_unit / config.velocity_tolerance_mps) ** 2
-    q = np.diag([1.0] * 3 + [velocity_weight] * 3)
+    q = np.diag(_stage_weights(library, config, scaling))
     r = config.effort_weight * np.diag(np.asarray(config.effort_axis_weights, dtype=float))
     p = solve_discrete_are(phi[:6, :6], phi[:6, 6:], q, r)
     return 0.5 * (p + p.T)
@@ -426,7 +431,7 @@ def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
     g = ca.vertcat(g_initial, ca.vec(defects), g_bounds)
     g_for_jacobian = ca.vertcat(g_initial, ca.vec(defects_for_jacobian - dx[:, 1:]), g_bounds)
     jac_g = _assemble_constraint_jacobian(layout, stage_jac, bound_jac)
-    h_cost = _cost_hessian_diagonal(layout, scaling.velocity * units.velocity_unit, config)
+    h_cost = _cost_hessian_diagonal(layout, _stage_weights(library, config, scaling), config)
     linear_cost = np.zeros(layout.n_z)
     if slacks:
         # One slack per stage (norm bound, equal axis weights) or one per RTN axis (box bound).
