@@ -26,11 +26,11 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from controllers.library import SindyModel, default_library  # noqa: E402
-from controllers.recursive import RecursiveSindy, RlsConfig  # noqa: E402
-from controllers.sindy import TermProjection, select_model  # noqa: E402
-from controllers.supervisor import SupervisorConfig, UpdateSupervisor  # noqa: E402
-from controllers.units import EARTH  # noqa: E402
+from controllers.kernel.library import SindyModel, default_library  # noqa: E402
+from controllers.identification.recursive import RecursiveSindy, RlsConfig  # noqa: E402
+from controllers.identification.sindy import TermProjection, select_model  # noqa: E402
+from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor  # noqa: E402
+from controllers.kernel.units import EARTH  # noqa: E402
 
 R = EARTH.equatorial_radius
 N_SAMPLES = 24_000
@@ -64,7 +64,7 @@ def _synthetic_circle(n: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _propagate(path, r0, v0, n_samples):
-    from cosim.plant import FmuPlant
+    from cosim.world.plant import FmuPlant
 
     parameters = dict(
         r0=list(r0), v0=list(v0), mass0=1000.0, drag_coefficient=2.2, drag_area=10.0, gravity_degree=2,

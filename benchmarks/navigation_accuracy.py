@@ -12,7 +12,7 @@ the ratio of the default 1 m / 1 cm/s receiver) the script prints, after a 30-mi
   orbit-averaged along-track error,
 * the median cost of one filter step.
 
-The same :class:`cosim.navigation.NavigationConfig` (the default tuning) is used at every noise level.
+The same :class:`controllers.navigation.filter.NavigationConfig` (the default tuning) is used at every noise level.
 
 Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3]``.
 """
@@ -25,10 +25,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.library import CandidateLibrary
-from cosim.navigation import NavigationConfig, NavigationEstimate, NavigationFilter, two_body_j2_model
-from cosim.orbits import circular_state, rtn_basis
-from cosim.sensor import GnssSensor, SensorConfig
+from controllers.kernel.library import CandidateLibrary
+from controllers.navigation.filter import NavigationConfig, NavigationEstimate, NavigationFilter, two_body_j2_model
+from controllers.kernel.orbits import circular_state, rtn_basis
+from cosim.world.sensor import GnssSensor, SensorConfig
 
 ORBIT_PERIOD_250KM = 5370.0  # s
 NOISE_LEVELS_M = (0.1, 1.0, 10.0)
@@ -68,7 +68,7 @@ def fmu_truth(
         ballistic_area: drag area [m^2] (Cd = 2.2), with ``mass`` [kg]: B = 2.2 * area / mass.
         mass: spacecraft mass [kg].
     """
-    from cosim.plant import FmuPlant
+    from cosim.world.plant import FmuPlant
 
     x0 = circular_state(altitude, inclination_deg=inclination_deg)
     parameters = {

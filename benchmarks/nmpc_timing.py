@@ -31,10 +31,10 @@ import warnings
 
 import numpy as np
 
-from controllers.library import SindyModel, SpacecraftProperties, default_library
-from controllers.nmpc import Nmpc, NmpcConfig, NmpcFallbackWarning
-from controllers.units import EARTH
-from cosim.plant import FmuPlant
+from controllers.kernel.library import SindyModel, SpacecraftProperties, default_library
+from controllers.control.nmpc import Nmpc, NmpcConfig, NmpcFallbackWarning
+from controllers.kernel.units import EARTH
+from cosim.world.plant import FmuPlant
 from fmu.build import build_fmu
 
 ALTITUDE = 250e3

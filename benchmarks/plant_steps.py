@@ -1,4 +1,4 @@
-"""Plant steps per second through :class:`cosim.plant.FmuPlant`, and where the time goes.
+"""Plant steps per second through :class:`cosim.world.plant.FmuPlant`, and where the time goes.
 
 For each force configuration, with 60 s communication steps, it times
 
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from cosim.plant import FmuPlant
+from cosim.world.plant import FmuPlant
 from fmu.build import build_fmu
 
 CONFIGURATIONS = {

@@ -1,7 +1,7 @@
 """Co-simulation master, plant adapter, navigation, recording and the ``orbit-cosim`` CLI.
 
 ``cosim.run(scenario, mode=..., plant=...)`` runs a scenario and returns a :class:`cosim.loop.RunResult`.
-Heavy modules (CasADi, Rerun) load on first use, so ``import cosim.plant`` stays cheap.
+Heavy modules (CasADi, Rerun) load on first use, so ``import cosim.world.plant`` stays cheap.
 """
 
 __all__ = ["run", "load_scenario"]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from cosim.plant import FmuInterfaceError, PlantParameterError, PlantStepError
+from cosim.world.plant import FmuInterfaceError, PlantParameterError, PlantStepError
 from cosim.recording import RecordingError
 from cosim.render import RenderError
 from cosim.scenario import ScenarioError

@@ -33,21 +33,21 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from controllers.library import CandidateLibrary, SindyModel, SpacecraftProperties, default_library
-from controllers.nmpc import Nmpc, NmpcConfig, NmpcFallbackWarning
-from controllers.recursive import RecursiveSindy, RlsConfig
-from controllers.sindy import SelectionConfig, SelectionResult, select_model
-from controllers.supervisor import SupervisorConfig, UpdateSupervisor
-from controllers.units import EARTH
-from cosim.atmosphere import exponential_density, scale_height
+from controllers.kernel.library import CandidateLibrary, SindyModel, SpacecraftProperties, default_library
+from controllers.control.nmpc import Nmpc, NmpcConfig, NmpcFallbackWarning
+from controllers.identification.recursive import RecursiveSindy, RlsConfig
+from controllers.identification.sindy import SelectionConfig, SelectionResult, select_model
+from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
+from controllers.kernel.units import EARTH
+from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.metrics import ModeMetrics, compute_metrics, format_table, write_metrics_json
-from cosim.navigation import NavigationConfig, NavigationFilter, two_body_j2_model
-from cosim.orbits import circular_state, from_rtn, to_rtn
-from cosim.plant import FmuInterfaceError, FmuPlant
+from controllers.navigation.filter import NavigationConfig, NavigationFilter, two_body_j2_model
+from controllers.kernel.orbits import circular_state, from_rtn, to_rtn
+from cosim.world.plant import FmuInterfaceError, FmuPlant
 from cosim.recording import Recorder, StepSignals
-from cosim.reference import ApproachGovernor, ReferenceTrajectory, circular_reference, natural_reference
+from cosim.world.reference import ApproachGovernor, ReferenceTrajectory, circular_reference, natural_reference
 from cosim.scenario import Scenario, load_scenario
-from cosim.sensor import GnssSensor, SensorConfig
+from cosim.world.sensor import GnssSensor, SensorConfig
 
 __all__ = ["run", "RunResult", "ModeSeries", "CommissioningResult", "ProgressInfo"]
 

@@ -407,7 +407,7 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
 def _j2_acceleration(sc: Scenario) -> float:
     """The smallest J2 acceleration on a circular orbit at the operations altitude [m/s^2]: on the equator,
     1.5 J2 mu R^2 / r^4 (radial), what a Keplerian circular reference asks the thruster to cancel."""
-    from controllers.units import EARTH
+    from controllers.kernel.units import EARTH
 
     radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
     return 1.5 * EARTH.j2 * EARTH.mu * EARTH.equatorial_radius**2 / radius**4
@@ -416,8 +416,8 @@ def _j2_acceleration(sc: Scenario) -> float:
 def _expected_drag_acceleration(sc: Scenario) -> float:
     """Drag [m/s^2] on a circular orbit at the operations altitude, for the feasibility check of the thrust
     bound: 1/2 rho (Cd A/m) v_rel^2 with the Vallado density and the co-rotating air of a prograde orbit."""
-    from controllers.units import EARTH
-    from cosim.atmosphere import exponential_density
+    from controllers.kernel.units import EARTH
+    from cosim.world.atmosphere import exponential_density
 
     radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
     speed = math.sqrt(EARTH.mu / radius)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.plant import FmuPlant, PlantStepError
+from cosim.world.plant import FmuPlant, PlantStepError
 from tests import reference_propagator as ref
 
 ASTRONOMICAL_UNIT = 1.495978707e11

@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 
 import cosim
 from cosim.loop import ProgressInfo
-from cosim.plant import FmuInterfaceError
+from cosim.world.plant import FmuInterfaceError
 from cosim.scenario import load_scenario
 
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"

@@ -17,8 +17,8 @@ from scipy.stats import chi2
 
 from benchmarks.navigation_accuracy import ORBIT_PERIOD_250KM, fmu_truth, run_filter, sensor_config
 
-from controllers.library import SindyModel
-from cosim.navigation import (
+from controllers.kernel.library import SindyModel
+from controllers.navigation.filter import (
     NavigationConfig,
     NavigationDivergenceWarning,
     NavigationError,
@@ -26,8 +26,8 @@ from cosim.navigation import (
     dmc_process_noise,
     two_body_j2_model,
 )
-from cosim.orbits import circular_state
-from cosim.sensor import GnssFix, GnssSensor, SensorConfig
+from controllers.kernel.orbits import circular_state
+from cosim.world.sensor import GnssFix, GnssSensor, SensorConfig
 
 FIX_INTERVAL = 10.0
 MONTE_CARLO_RUNS = 8

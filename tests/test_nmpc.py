@@ -9,16 +9,16 @@ import warnings
 import numpy as np
 import pytest
 
-from controllers.library import SindyModel, SpacecraftProperties, default_library
-from controllers.nmpc import (
+from controllers.kernel.library import SindyModel, SpacecraftProperties, default_library
+from controllers.control.nmpc import (
     Nmpc,
     NmpcCompilationWarning,
     NmpcConfig,
     NmpcFallbackWarning,
     NmpcModelMismatchError,
 )
-from controllers.ocp import local_orbital_frames, rk4_step_function
-from controllers.units import EARTH
+from controllers.control.ocp import local_orbital_frames, rk4_step_function
+from controllers.kernel.units import EARTH
 
 ALTITUDE = 250e3
 RADIUS = EARTH.equatorial_radius + ALTITUDE
@@ -351,7 +351,7 @@ def test_compiled_library_is_cached_across_controllers(library, cache_dir, defau
 
 
 def test_without_a_compiler_it_warns_and_still_solves(library, model, monkeypatch, tmp_path):
-    monkeypatch.setattr("controllers.ocp_cache._find_compiler", lambda: None)
+    monkeypatch.setattr("controllers.control.ocp_cache._find_compiler", lambda: None)
     with pytest.warns(NmpcCompilationWarning, match="no C compiler"):
         nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, cache_dir=tmp_path))
     assert nmpc.compiled is None and not list(tmp_path.iterdir())
@@ -415,7 +415,7 @@ def test_a_solution_over_the_thrust_bound_is_never_applied(library, model):
 
 # --- closed loop against the truth FMU ------------------------------------------------------------------
 def test_holds_a_drag_free_reference_against_the_truth_fmu(truth_fmu3, library, model, default_nmpc):
-    plant_module = pytest.importorskip("cosim.plant")
+    plant_module = pytest.importorskip("cosim.world.plant")
     x0 = circular_state(0.0)  # equatorial: the FMU's geodetic altitude equals the library's |r| - R
     x0[4] = math.sqrt(EARTH.mu / RADIUS * (1.0 + 1.5 * EARTH.j2 * (EARTH.equatorial_radius / RADIUS) ** 2))
     parameters = dict(

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from fmpy import extract
 
-from cosim.plant import (
+from cosim.world.plant import (
     REQUIRED_OUTPUTS,
     FmuInterfaceError,
     FmuPlant,
@@ -70,7 +70,7 @@ def test_badly_shaped_parameters_are_rejected(truth_fmu3, parameters, match):
 
 
 def test_invalid_parameter_values_fail_at_initialization(truth_fmu3):
-    from cosim.plant import PlantStepError
+    from cosim.world.plant import PlantStepError
 
     with pytest.raises(PlantStepError, match="gravity_order must be in 0 ... gravity_degree"):
         FmuPlant(truth_fmu3, {"gravity_degree": 2, "gravity_order": 3})

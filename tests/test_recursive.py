@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from controllers.library import SindyModel, default_library
-from controllers.recursive import RecursiveSindy, RlsConfig
-from controllers.sindy import TermProjection
-from controllers.units import EARTH
+from controllers.kernel.library import SindyModel, default_library
+from controllers.identification.recursive import RecursiveSindy, RlsConfig
+from controllers.identification.sindy import TermProjection
+from controllers.kernel.units import EARTH
 from tests.truth_data import propagate
 
 R = EARTH.equatorial_radius

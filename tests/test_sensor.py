@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.sensor import GnssFix, GnssSensor, SensorConfig
+from cosim.world.sensor import GnssFix, GnssSensor, SensorConfig
 
 R_TRUE = np.array([6.628e6, 0.0, 0.0])
 V_TRUE = np.array([0.0, 4.8e3, 6.1e3])

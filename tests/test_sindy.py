@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from controllers.library import SindyModel, default_library
-from controllers.sindy import (
+from controllers.kernel.library import SindyModel, default_library
+from controllers.identification.sindy import (
     BatchSindy,
     ConvergenceWarning,
     IdentificationError,
@@ -18,7 +18,7 @@ from controllers.sindy import (
     select_model,
     transfer_model,
 )
-from controllers.units import EARTH
+from controllers.kernel.units import EARTH
 from tests.truth_data import propagate
 
 R = EARTH.equatorial_radius

@@ -14,7 +14,7 @@ BASE_PARAMETERS = dict(
 
 def propagate(fmu_path, r0, v0, n_samples, step, **overrides):
     """Truth samples (t-ordered) from the FMU: dict of (N, 3) arrays r, v, a_natural, a_drag."""
-    from cosim.plant import FmuPlant
+    from cosim.world.plant import FmuPlant
 
     parameters = dict(BASE_PARAMETERS, r0=list(r0), v0=list(v0))
     parameters.update(overrides)

@@ -19,7 +19,7 @@ from typing import Mapping
 
 import numpy as np
 
-from controllers.units import EARTH, PlanetConstants
+from controllers.kernel.units import EARTH, PlanetConstants
 
 __all__ = ["ReferenceTrajectory", "ApproachGovernor", "natural_reference", "circular_reference"]
 
@@ -63,7 +63,7 @@ def natural_reference(
     ``plant_parameters`` are the plant's own settings (gravity field, third bodies, epoch, tolerances);
     drag and SRP are switched off here, whatever they say.
     """
-    from cosim.plant import FmuPlant
+    from cosim.world.plant import FmuPlant
 
     params = dict(plant_parameters)
     params.update(

@@ -1,6 +1,6 @@
 """The parametric optimal control problem behind the NMPC, written once in CasADi.
 
-Formulation (canonical units inside, see :mod:`controllers.units`). The decision variables are *scaled
+Formulation (canonical units inside, see :mod:`controllers.kernel.units`). The decision variables are *scaled
 deviations from the reference* and a *scaled thrust*:
 
     x_k = x_ref,k + D dx_k,     D = diag(s_r I3, s_v I3),  k = 0..N
@@ -52,7 +52,7 @@ p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients)], all canonical.
 Because the cost is quadratic in z and the bound constraints are convex, the Gauss-Newton Hessian of
 the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
 :func:`build_ocp` returns that Hessian and the Jacobians as CasADi functions so that they can be compiled
-(see :mod:`controllers.ocp_cache`) and handed to ``sqpmethod``.
+(see :mod:`controllers.control.ocp_cache`) and handed to ``sqpmethod``.
 """
 
 from __future__ import annotations
@@ -64,10 +64,10 @@ import casadi as ca
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-from controllers.library import CandidateLibrary
+from controllers.kernel.library import CandidateLibrary
 
 if TYPE_CHECKING:  # pragma: no cover
-    from controllers.nmpc import NmpcConfig
+    from controllers.control.nmpc import NmpcConfig
 
 __all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function", "local_orbital_frame",
            "local_orbital_frames"]
@@ -382,7 +382,7 @@ def _terminal_cost_function(p_hcw: np.ndarray) -> ca.Function:
 
 
 def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
-    """Build the scaled multiple-shooting NLP for ``library`` and an :class:`~controllers.nmpc.NmpcConfig`.
+    """Build the scaled multiple-shooting NLP for ``library`` and an :class:`~controllers.control.nmpc.NmpcConfig`.
 
     The stage (one RK4 shooting interval) is one SX function evaluated over the horizon with
     ``map(N)`` inside an MX graph: the generated code holds the stage once, which keeps compilation to a

@@ -1,6 +1,6 @@
 """Batch SINDy and multi-criteria model selection over library subsets.
 
-The natural acceleration is regressed on the candidate library (see :mod:`controllers.library`):
+The natural acceleration is regressed on the candidate library (see :mod:`controllers.kernel.library`):
 ``a = Theta(x) xi``, with the states and accelerations converted from SI to canonical units at the
 boundary, so that coefficients are of order one and comparable with their theoretical values.
 
@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from controllers.library import CandidateLibrary, SindyModel
+from controllers.kernel.library import CandidateLibrary, SindyModel
 
 __all__ = [
     "IdentificationError",

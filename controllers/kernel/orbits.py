@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from controllers.units import EARTH, PlanetConstants
+from controllers.kernel.units import EARTH, PlanetConstants
 
 __all__ = ["circular_state", "rtn_basis", "to_rtn", "from_rtn"]
 

@@ -1,6 +1,6 @@
 """A fast CasADi NMPC for station keeping on an identified (SINDy) acceleration model.
 
-The optimal control problem is built once per :class:`NmpcConfig` (see :mod:`controllers.ocp` for the
+The optimal control problem is built once per :class:`NmpcConfig` (see :mod:`controllers.control.ocp` for the
 formulation); the model coefficients, the state estimate and the reference trajectory are NLP
 *parameters*, so an online model update never rebuilds or recompiles anything. Typical use, once per
 control step::
@@ -30,9 +30,9 @@ from typing import Literal
 import casadi as ca
 import numpy as np
 
-from controllers.library import CandidateLibrary, SindyModel
-from controllers.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, local_orbital_frames
-from controllers.ocp_cache import CompiledFunctions, NmpcCompilationWarning, compile_cached
+from controllers.kernel.library import CandidateLibrary, SindyModel
+from controllers.control.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, local_orbital_frames
+from controllers.control.ocp_cache import CompiledFunctions, NmpcCompilationWarning, compile_cached
 
 __all__ = [
     "NmpcConfig",
@@ -102,7 +102,7 @@ class NmpcConfig:
             relative to u_max.
         prediction: 'absolute' (track the given reference with the model's absolute motion) or
             'differential' (the reference is a natural orbit of the gravity field: predict the deviation
-            from it with the model, so that the model's gravity errors cancel; see ``controllers.ocp``).
+            from it with the model, so that the model's gravity errors cancel; see ``controllers.control.ocp``).
         solver: 'sqp' (sqpmethod, Gauss-Newton Hessian, qrqp QPs; the fast default) or 'ipopt'
             (exact Hessian; the reference for checking).
         max_iter: solver iteration limit; None -> 20 for 'sqp', 200 for 'ipopt'.
@@ -246,7 +246,7 @@ class _Plan:
 
 
 class Nmpc:
-    """Nonlinear MPC on a :class:`~controllers.library.CandidateLibrary` model with runtime coefficients.
+    """Nonlinear MPC on a :class:`~controllers.kernel.library.CandidateLibrary` model with runtime coefficients.
 
     Args:
         library: the candidate library whose coefficient vector the models carry.

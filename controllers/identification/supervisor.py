@@ -31,8 +31,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from controllers.library import SindyModel
-from controllers.recursive import RecursiveSindy
+from controllers.kernel.library import SindyModel
+from controllers.identification.recursive import RecursiveSindy
 
 __all__ = ["SupervisorConfig", "SupervisorEvent", "SupervisorDecision", "UpdateSupervisor"]
 

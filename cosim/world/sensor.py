@@ -26,6 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
+from controllers.navigation.measurements import GnssFix
+
 __all__ = ["SensorConfig", "GnssFix", "SensorCounters", "GnssSensor"]
 
 
@@ -109,20 +111,6 @@ class SensorConfig:
             stationary = np.array(self.position_bias_sigma + self.velocity_bias_sigma)
             return np.sqrt(white**2 + stationary**2)
         return white
-
-
-@dataclass(frozen=True)
-class GnssFix:
-    """One receiver output: time [s], measurement z = [r, v] (6,) [m, m/s] (NaN if missing), 1-sigma (6,)."""
-
-    t: float
-    z: np.ndarray
-    sigma: np.ndarray
-
-    @property
-    def available(self) -> bool:
-        """True when every component is finite."""
-        return bool(np.all(np.isfinite(self.z)))
 
 
 @dataclass

@@ -30,7 +30,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from controllers.units import PlanetConstants
+from controllers.kernel.units import PlanetConstants
 
 __all__ = [
     "REQUIRED_INPUTS",

@@ -1,7 +1,7 @@
 """Physics-informed candidate library for SINDy, written once for NumPy, ``math`` and CasADi.
 
 Each candidate term is a vector field f_k(x) of the canonical state x = [r, v] (see
-:mod:`controllers.units`) with one scalar coefficient xi_k, so that the natural acceleration model is
+:mod:`controllers.kernel.units`) with one scalar coefficient xi_k, so that the natural acceleration model is
 
     a(x) = sum_k xi_k f_k(x)                          (shared coefficients), or
     a_i(x) = sum_k xi_{k,i} f_{k,i}(x), i = x, y, z    (per-axis variant, as in the thesis's Tables 1-2).
@@ -38,7 +38,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from controllers.units import EARTH, CanonicalUnits, PlanetConstants
+from controllers.kernel.units import EARTH, CanonicalUnits, PlanetConstants
 
 __all__ = [
     "SpacecraftProperties",

@@ -12,7 +12,7 @@ q = 2 sigma_m^2 / tau_m comes from the size sigma_m and correlation time tau_m o
 model misses; tau (one orbit) is longer than tau_m so that the orbit-mean part (drag) is not shrunk toward
 zero (see :class:`NavigationConfig` and ``docs/navigation.md``).
 
-``a_model`` is a :class:`controllers.library.SindyModel` - by default two-body + J2 with the theoretical
+``a_model`` is a :class:`controllers.kernel.library.SindyModel` - by default two-body + J2 with the theoretical
 coefficients, or the currently deployed identified model (:meth:`NavigationFilter.set_force_model`). Its
 CasADi expression comes from the library's term definitions, and CasADi differentiates one RK4 step to
 give the state transition matrix, so no force model is written twice.
@@ -44,10 +44,10 @@ import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
-from controllers.library import CandidateLibrary, SindyModel, default_library
-from controllers.units import EARTH, PlanetConstants
-from cosim.orbits import rtn_basis
-from cosim.sensor import GnssFix
+from controllers.kernel.library import CandidateLibrary, SindyModel, default_library
+from controllers.kernel.units import EARTH, PlanetConstants
+from controllers.kernel.orbits import rtn_basis
+from controllers.navigation.measurements import GnssFix
 
 __all__ = [
     "NavigationError",

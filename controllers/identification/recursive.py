@@ -44,7 +44,7 @@ from typing import Mapping, Sequence
 import numpy as np
 from scipy.stats import chi2
 
-from controllers.library import SindyModel
+from controllers.kernel.library import SindyModel
 
 __all__ = ["RlsConfig", "RecursiveSindy"]
 

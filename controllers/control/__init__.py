@@ -1,0 +1,1 @@
+"""Guidance and control: the NMPC on the identified model, its optimal control problem and compile cache."""

@@ -1,0 +1,1 @@
+"""Model discovery: batch SINDy with model selection, recursive SINDy, and the update supervisor."""

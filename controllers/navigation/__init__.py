@@ -1,0 +1,1 @@
+"""On-board navigation: GNSS fixes in, state and acceleration estimates with covariances out."""

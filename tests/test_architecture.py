@@ -1,0 +1,111 @@
+"""The folder boundary is the truth boundary: the import graph of the project's own modules.
+
+``controllers`` is the flight software. It sees only measurements, so none of its modules may import the
+world and the master (``cosim``), the truth model's build (``fmu``), or the tools that only the world uses
+(fmpy, Rerun). The project's modules form no import cycle. Every import counts, including those inside
+functions and under ``TYPE_CHECKING``: a lazy import is still a dependency.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("controllers", "cosim", "fmu")
+FLIGHT_FORBIDDEN = ("cosim", "fmu", "fmpy", "rerun", "benchmarks", "tests")
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path) -> set[str]:
+    """Every module named by an import statement of the file (absolute names; relative ones resolved)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    package = _module_name(path).rsplit(".", 1)[0] if path.name != "__init__.py" else _module_name(path)
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            found.add(module)
+            # ``from controllers.kernel import units`` names the submodule ``controllers.kernel.units``.
+            found.update(f"{module}.{alias.name}" for alias in node.names)
+    return found
+
+
+def _graph() -> dict[str, set[str]]:
+    files = [p for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py") if "_build" not in p.parts]
+    modules = {_module_name(p): p for p in files}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        graph[name] = {m for m in _imports(path)}
+    return graph
+
+
+GRAPH = _graph()
+OWN = set(GRAPH)
+
+
+def test_the_flight_software_never_imports_the_world():
+    leaks = []
+    for module, imported in sorted(GRAPH.items()):
+        if not module.startswith("controllers"):
+            continue
+        for name in sorted(imported):
+            if name.split(".")[0] in FLIGHT_FORBIDDEN:
+                leaks.append(f"{module} imports {name}")
+    assert not leaks, "flight software reaches across the truth boundary:\n" + "\n".join(leaks)
+
+
+def test_every_flight_software_module_is_in_a_subpackage():
+    """``ls controllers`` shows the flight software's parts; no module sits loose at the top."""
+    loose = [p.name for p in (ROOT / "controllers").glob("*.py") if p.name != "__init__.py"]
+    assert not loose, f"modules outside the kernel/navigation/identification/control subpackages: {loose}"
+
+
+def _own_edges(module: str) -> set[str]:
+    return {m for m in GRAPH[module] if m in OWN and m != module and not module.startswith(m + ".")}
+
+
+def test_no_import_cycles():
+    # Depth-first search for a back edge; a package's own __init__ importing its children is not a cycle
+    # (``_own_edges`` drops imports of a module's enclosing packages).
+    state: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(node: str) -> None:
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(_own_edges(node)):
+            if nxt.startswith(node + "."):
+                continue
+            if state.get(nxt) == 1:
+                cycles.append(stack[stack.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt)
+        stack.pop()
+        state[node] = 2
+
+    for module in sorted(GRAPH):
+        if module not in state:
+            visit(module)
+    assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+@pytest.mark.parametrize("module", ["controllers.kernel.units", "controllers.kernel.library"])
+def test_the_kernel_depends_on_nothing_but_itself(module):
+    others = {m for m in _own_edges(module) if not m.startswith("controllers.kernel")}
+    assert not others, f"{module} imports {sorted(others)}"
