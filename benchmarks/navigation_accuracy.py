@@ -27,7 +27,8 @@ import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
 from controllers.navigation.filter import NavigationConfig, NavigationEstimate, NavigationFilter, two_body_j2_model
-from controllers.kernel.orbits import circular_state, rtn_basis
+from controllers.kernel.frames import rtn_basis
+from controllers.kernel.orbits import circular_state
 from cosim.world.sensor import GnssSensor, SensorConfig
 
 ORBIT_PERIOD_250KM = 5370.0  # s

@@ -42,7 +42,8 @@ from controllers.kernel.units import EARTH
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.metrics import ModeMetrics, compute_metrics, format_table, write_metrics_json
 from controllers.navigation.filter import NavigationConfig, NavigationFilter, two_body_j2_model
-from controllers.kernel.orbits import circular_state, from_rtn, to_rtn
+from controllers.kernel.frames import from_rtn, to_rtn
+from controllers.kernel.orbits import circular_state
 from cosim.world.plant import FmuInterfaceError, FmuPlant
 from cosim.recording import Recorder, StepSignals
 from cosim.world.reference import ApproachGovernor, ReferenceTrajectory, circular_reference, natural_reference

@@ -1,4 +1,4 @@
-"""Small orbit utilities shared by the scenarios, the reference and the metrics (SI units, ECI frame)."""
+"""Circular orbits (SI units, ECI frame): the initial states of scenarios and references."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 
 from controllers.kernel.units import EARTH, PlanetConstants
 
-__all__ = ["circular_state", "rtn_basis", "to_rtn", "from_rtn"]
+__all__ = ["circular_state"]
 
 
 def circular_state(
@@ -38,26 +38,3 @@ def circular_state(
     rot_o = np.array([[math.cos(raan), -math.sin(raan), 0.0], [math.sin(raan), math.cos(raan), 0.0], [0.0, 0.0, 1.0]])
     rot = rot_o @ rot_i
     return np.concatenate([r * (rot @ p), math.sqrt(speed2) * (rot @ q)])
-
-
-def rtn_basis(r: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rows are the radial, transverse (along-track) and normal unit vectors; works on (3,) or (N, 3)."""
-    r = np.asarray(r, dtype=float)
-    v = np.asarray(v, dtype=float)
-    e_r = r / np.linalg.norm(r, axis=-1, keepdims=True)
-    h = np.cross(r, v)
-    e_n = h / np.linalg.norm(h, axis=-1, keepdims=True)
-    e_t = np.cross(e_n, e_r)
-    return np.stack([e_r, e_t, e_n], axis=-2)
-
-
-def to_rtn(vec: np.ndarray, r_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
-    """Components of inertial vector(s) in the RTN frame of the reference state(s)."""
-    basis = rtn_basis(r_ref, v_ref)
-    return np.einsum("...ij,...j->...i", basis, np.asarray(vec, dtype=float))
-
-
-def from_rtn(vec_rtn: np.ndarray, r_ref: np.ndarray, v_ref: np.ndarray) -> np.ndarray:
-    """Inertial vector(s) from RTN components in the frame of the reference state(s)."""
-    basis = rtn_basis(r_ref, v_ref)
-    return np.einsum("...ji,...j->...i", basis, np.asarray(vec_rtn, dtype=float))

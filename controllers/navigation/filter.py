@@ -46,7 +46,7 @@ from scipy.stats import chi2
 
 from controllers.kernel.library import CandidateLibrary, SindyModel, default_library
 from controllers.kernel.units import EARTH, PlanetConstants
-from controllers.kernel.orbits import rtn_basis
+from controllers.kernel.frames import rtn_basis
 from controllers.navigation.measurements import GnssFix
 
 __all__ = [

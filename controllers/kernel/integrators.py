@@ -1,0 +1,30 @@
+"""Fixed-step integrators for the symbolic (CasADi) dynamics of the navigation filter and the NMPC.
+
+One classical Runge-Kutta 4 step (Butcher 1964; e.g. Montenbruck and Gill, *Satellite Orbits*, 4.1) is written
+here once, for any rate function ``rate(x) -> dx/dt``; the filter and the NMPC wrap it with their own states.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, TypeVar
+
+__all__ = ["rk4_step", "rk4"]
+
+X = TypeVar("X")
+
+
+def rk4_step(rate: Callable[[X], X], x: X, h: float) -> X:
+    """x(t + h) by one RK4 step of dx/dt = rate(x) (autonomous; inputs are held constant over the step)."""
+    k1 = rate(x)
+    k2 = rate(x + 0.5 * h * k1)
+    k3 = rate(x + 0.5 * h * k2)
+    k4 = rate(x + h * k3)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4(rate: Callable[[X], X], x: X, step: float, substeps: int) -> X:
+    """x(t + step) by ``substeps`` equal RK4 steps."""
+    h = step / substeps
+    for _ in range(substeps):
+        x = rk4_step(rate, x, h)
+    return x
