@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.recording import Recorder, StepSignals
+from cosim.recording import Recorder
+from cosim.step import StepRecord
 
 EARTH_RADIUS = 6378136.3  # m
 MU = 3.986004415e14  # m^3/s^2
@@ -26,7 +27,7 @@ STEP_S = 60.0
 
 def synthetic_signals(
     rng: np.random.Generator, mode_index: int, step: int, *, plan_nodes: int = 21, adaptive: bool = True
-) -> StepSignals:
+) -> StepRecord:
     """Plausible signals for one step: a circular 250 km, 96.5 deg orbit, metre-level errors."""
     radius = EARTH_RADIUS + 250e3
     rate = math.sqrt(MU / radius**3)
@@ -41,7 +42,9 @@ def synthetic_signals(
     coefficients = THEORETICAL_COEFFICIENTS * (1.0 + 0.02 * settle) + 1e-7 * settle
     plan_t = t + STEP_S * np.arange(plan_nodes)
     plan = np.stack([_circular_state(radius, rate, s)[0] for s in plan_t])
-    return StepSignals(
+    return StepRecord(
+        step=step,
+        time_s=t,
         r_true=r_true,
         v_true=v_ref,
         r_estimate=r_est,
@@ -86,7 +89,7 @@ def run(path: Path, n_steps: int, modes: tuple[str, ...], seed: int = 7) -> dict
         opened = time.perf_counter()
         for k in range(n_steps):
             for mode in modes:
-                recorder.log_step(mode, k, k * STEP_S, signals[mode][k])
+                recorder.log_step(mode, signals[mode][k])
             if k % 500 == 250:
                 recorder.log_event(modes[0], k, k * STEP_S, "model_update", "deployed the candidate model")
         logged = time.perf_counter()

@@ -47,7 +47,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from cosim.loop import run
+    from cosim.runner import run
 
     result = run(
         args.scenario,

@@ -21,7 +21,9 @@ from typing import Mapping
 
 import numpy as np
 
-__all__ = ["ModeMetrics", "compute_metrics", "format_table", "write_metrics_json"]
+from cosim.step import ModeSeries
+
+__all__ = ["ModeMetrics", "RunContext", "compute_metrics", "format_table", "write_metrics_json", "peak_memory_mb"]
 
 @dataclass(frozen=True)
 class ModeMetrics:
@@ -56,7 +58,7 @@ class ModeMetrics:
     def as_dict(self) -> dict:
         return asdict(self)
 
-def _peak_memory_mb() -> float:
+def peak_memory_mb() -> float:
     """Peak resident memory of this process so far [MiB] (NaN where the platform cannot tell)."""
     try:
         import resource
@@ -68,31 +70,25 @@ def _peak_memory_mb() -> float:
 def _nan_stat(fn, x: np.ndarray) -> float:
     return float(fn(x)) if x.size else math.nan
 
-def compute_metrics(
-    mode: str,
-    *,
-    complete: bool,
-    time_s: np.ndarray,
-    position_error_m: np.ndarray,
-    navigation_position_error_m: np.ndarray,
-    delta_v_m_s: np.ndarray,
-    delta_v_lower_bound_m_s: np.ndarray,
-    nmpc_time_s: np.ndarray,
-    nmpc_failures: int,
-    approach_s: float,
-    discovery_time_s: float,
-    dataset_size: int,
-    dataset_bytes: int,
-    wall_time_s: float,
-    accepted_updates: int,
-    final_coefficients: Mapping[str, float],
-) -> ModeMetrics:
-    """Metrics from per-control-node series (all arrays aligned on the control nodes)."""
-    t = np.asarray(time_s, dtype=float)
-    err = np.asarray(position_error_m, dtype=float)
-    after = t >= approach_s
-    dv = np.asarray(delta_v_m_s, dtype=float)
-    lb = np.asarray(delta_v_lower_bound_m_s, dtype=float)
+@dataclass(frozen=True)
+class RunContext:
+    """What the metrics need beyond a mode's series: the approach time and the commissioning figures."""
+
+    approach_s: float
+    coefficient_names: tuple[str, ...]
+    discovery_time_s: float = math.nan
+    dataset_size: int = 0
+    dataset_bytes: int = 0
+
+
+def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, wall_time_s: float,
+                    worker_peak_memory_mb: float = math.nan) -> ModeMetrics:
+    """Metrics of one mode from its per-control-node records (see the module docstring for definitions)."""
+    t = series.column("time_s").astype(float) if len(series) else np.empty(0)
+    err = series.column("position_error") if len(series) else np.empty(0)
+    after = t >= context.approach_s
+    dv = series.column("delta_v").astype(float) if len(series) else np.empty(0)
+    lb = series.column("delta_v_lower_bound").astype(float) if len(series) else np.empty(0)
     dv_total = float(dv[-1]) if dv.size else math.nan
     lb_total = float(lb[-1]) if lb.size else math.nan
     if after.any():
@@ -100,11 +96,15 @@ def compute_metrics(
         dv_after, lb_after = float(dv[-1] - dv[i0]), float(lb[-1] - lb[i0])
     else:
         dv_after = lb_after = math.nan
-    times_ms = 1e3 * np.asarray(nmpc_time_s, dtype=float)
-    nav = np.asarray(navigation_position_error_m, dtype=float)
+    solve = series.column("nmpc_solve_time").astype(float) if len(series) else np.empty(0)
+    times_ms = 1e3 * solve[np.isfinite(solve)]
+    failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
+    nav = series.column("navigation_position_error").astype(float) if len(series) else np.empty(0)
     nav = nav[np.isfinite(nav)]
+    coefficients = (series.records[-1].coefficients if len(series)
+                    else np.full(len(context.coefficient_names), np.nan))
     return ModeMetrics(
-        mode=mode,
+        mode=series.mode,
         complete=complete,
         delta_v_m_s=dv_total,
         delta_v_lower_bound_m_s=lb_total,
@@ -120,15 +120,15 @@ def compute_metrics(
         nmpc_time_mean_ms=_nan_stat(np.mean, times_ms),
         nmpc_time_median_ms=_nan_stat(np.median, times_ms),
         nmpc_time_p95_ms=_nan_stat(lambda x: np.percentile(x, 95), times_ms),
-        nmpc_failures=int(nmpc_failures),
-        model_discovery_time_s=float(discovery_time_s),
-        dataset_size_samples=int(dataset_size),
-        dataset_memory_mb=dataset_bytes / 2**20,
-        process_peak_memory_mb=_peak_memory_mb(),
+        nmpc_failures=failures,
+        model_discovery_time_s=float(context.discovery_time_s),
+        dataset_size_samples=int(context.dataset_size),
+        dataset_memory_mb=context.dataset_bytes / 2**20,
+        process_peak_memory_mb=float(np.nanmax([peak_memory_mb(), worker_peak_memory_mb])),
         simulated_time_h=float(t[-1] / 3600.0) if t.size else 0.0,
         wall_time_s=float(wall_time_s),
-        accepted_model_updates=int(accepted_updates),
-        final_coefficients={k: float(v) for k, v in final_coefficients.items()},
+        accepted_model_updates=len(series.model_updates),
+        final_coefficients={k: float(v) for k, v in zip(context.coefficient_names, coefficients)},
     )
 
 _ROWS = (

@@ -13,7 +13,7 @@ user scripts depend on them, so change both together.
 Example:
     >>> with Recorder("run.rrd", modes=["adaptive", "fixed"], coefficient_names=names,
     ...               theoretical_coefficients=theory) as recorder:     # doctest: +SKIP
-    ...     recorder.log_step("adaptive", step, t, signals)
+    ...     recorder.log_step("adaptive", record)
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from cosim.step import RunEvent, StepRecord
+
 __all__ = [
     "WGS84_SEMI_MAJOR_AXIS",
     "WGS84_FLATTENING",
@@ -38,7 +40,6 @@ __all__ = [
     "EVENT_LEVELS",
     "RecordingError",
     "RecorderClosedError",
-    "StepSignals",
     "ModePaths",
     "theory_path",
     "Recorder",
@@ -77,52 +78,6 @@ class RecordingError(RuntimeError):
 
 class RecorderClosedError(RecordingError):
     """The recorder was used after :meth:`Recorder.close`."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class StepSignals:
-    """One control step of one mode. SI units, inertial frame unless noted.
-
-    Attributes:
-        r_true, v_true: truth position [m] and velocity [m/s], shape (3,).
-        r_estimate, v_estimate: navigation estimate [m], [m/s].
-        r_reference, v_reference: reference trajectory [m], [m/s].
-        position_error_rtn: truth - reference [m], in the RTN frame of the reference.
-        navigation_position_error: |r_estimate - r_true| [m].
-        navigation_velocity_error: |v_estimate - v_true| [m/s].
-        thrust_rtn: commanded thrust acceleration in RTN [m/s^2].
-        delta_v: cumulative delta-v so far [m/s].
-        delta_v_lower_bound: lower bound on the cumulative delta-v so far [m/s].
-        coefficients: deployed model coefficients (canonical units), shape (n_coefficients,).
-        candidate_coefficients: the recursive (RSINDy) estimate, or None when there is none.
-        covariance_trace: trace of the RLS covariance (nan if not applicable).
-        prediction_gap: candidate-versus-deployed prediction gap (nan if not applicable).
-        prediction_gap_threshold: the supervisor's threshold on that gap (nan if not applicable).
-        nmpc_solve_time: wall time of the NMPC solve [s].
-        nmpc_status: 0 ok, 1 fallback, 2 failed (the NMPC's own codes; logged as a number).
-        nmpc_plan: the NMPC's predicted positions [m], shape (N+1, 3), or None.
-    """
-
-    r_true: np.ndarray
-    v_true: np.ndarray
-    r_estimate: np.ndarray
-    v_estimate: np.ndarray
-    r_reference: np.ndarray
-    v_reference: np.ndarray
-    position_error_rtn: np.ndarray
-    navigation_position_error: float
-    navigation_velocity_error: float
-    thrust_rtn: np.ndarray
-    delta_v: float
-    delta_v_lower_bound: float
-    coefficients: np.ndarray
-    nmpc_solve_time: float
-    nmpc_status: int
-    candidate_coefficients: np.ndarray | None = None
-    covariance_trace: float = math.nan
-    prediction_gap: float = math.nan
-    prediction_gap_threshold: float = math.nan
-    nmpc_plan: np.ndarray | None = None
 
 
 # --- entity tree ---------------------------------------------------------------------------------
@@ -317,8 +272,9 @@ class _ModeBuffer:
     def full(self) -> bool:
         return self.size >= self.capacity
 
-    def append(self, step: int, sim_time_s: float, signals: StepSignals) -> None:
+    def append(self, signals: StepRecord) -> None:
         i = self.size
+        step, sim_time_s = signals.step, signals.time_s
         self.steps[i] = step
         self.times[i] = sim_time_s
         for name, column in self.vectors.items():
@@ -356,19 +312,19 @@ class _ModeBuffer:
         self.size = 0
 
 
-def _store(column: np.ndarray, row: int, signals: StepSignals, name: str) -> None:
+def _store(column: np.ndarray, row: int, signals: StepRecord, name: str) -> None:
     try:
         column[row] = getattr(signals, name)
     except (ValueError, TypeError) as exc:
         expected = column.shape[1:] or "a scalar"
-        raise ValueError(f"StepSignals.{name} must be {expected}, got {getattr(signals, name)!r}") from exc
+        raise ValueError(f"StepRecord.{name} must be {expected}, got {getattr(signals, name)!r}") from exc
 
 
 def _decimate_plan(plan: np.ndarray, max_points: int) -> np.ndarray:
     """The plan as float32 (N+1, 3), thinned to at most ``max_points`` evenly spaced nodes (ends kept)."""
     points = np.asarray(plan, dtype=np.float32)
     if points.ndim != 2 or points.shape[1] != 3 or points.shape[0] < 2:
-        raise ValueError(f"StepSignals.nmpc_plan must have shape (N+1, 3) with N >= 1, got {points.shape}")
+        raise ValueError(f"StepRecord.nmpc_plan must have shape (N+1, 3) with N >= 1, got {points.shape}")
     if points.shape[0] <= max_points:
         return points
     keep = np.unique(np.linspace(0, points.shape[0] - 1, max_points).round().astype(int))
@@ -444,19 +400,24 @@ class Recorder:
         self._log_static_styles()
 
     # --- public API ----------------------------------------------------------------------------
-    def log_step(self, mode: str, step: int, sim_time_s: float, signals: StepSignals) -> None:
+    def log_step(self, mode: str, record: StepRecord) -> None:
         """Buffer one control step of ``mode``; sends the mode's columns when ``flush_every`` are buffered.
 
         Args:
             mode: one of the recorder's modes.
-            step: the control step index (the ``step`` timeline).
-            sim_time_s: simulated time since the start of the run [s] (the ``sim_time`` timeline).
-            signals: the step's signals, SI units.
+            record: the step's signals (SI units), with its ``step`` and ``time_s`` (the two timelines).
         """
         buffer = self._buffer(mode)
-        buffer.append(step, sim_time_s, signals)
+        buffer.append(record)
         if buffer.full:
             self._flush_mode(mode)
+
+    # The listener interface of the loop (cosim.step.StepListener).
+    def on_step(self, mode: str, record: StepRecord) -> None:
+        self.log_step(mode, record)
+
+    def on_event(self, event: RunEvent) -> None:
+        self.log_event(event.mode, event.step, event.time_s, event.kind, event.message, event.level)
 
     def log_event(
         self, mode: str, step: int, sim_time_s: float, kind: str, message: str, level: str = "INFO"

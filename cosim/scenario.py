@@ -18,7 +18,7 @@ import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, get_args, get_origin, get_type_hints
+from typing import Any, Literal, Mapping, get_args, get_origin, get_type_hints
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -134,8 +134,6 @@ class IdentificationConfig:
                                              doc="drag shape reference; default: the operations altitude")
     scale_height_km: float | None = _p(None, lo=1.0, doc="drag shape scale height; default: Vallado band")
     per_axis: bool = _p(False)
-    threshold: float = _p(1e-9, lo=0.0, doc="STLSQ threshold on a term's RMS acceleration [m/s^2]")
-    ridge: float = _p(0.0, lo=0.0)
     held_out_fraction: float = _p(0.25, lo=0.0, lo_open=True, hi=0.9)
     error_tolerance: float = _p(0.05, lo=0.0, doc="relative tolerance on held-out error vs the best")
     absolute_error_tolerance_m_s2: float = _p(0.0, lo=0.0, doc="additive error slack (noise level) [m/s^2]")
@@ -260,23 +258,63 @@ class Scenario:
                 scale *= ev.density_scale
         return scale
 
-    def with_overrides(self, *, duration_h: float | None = None, seed: int | None = None) -> "Scenario":
-        """A copy with CLI overrides applied (validated like the file)."""
-        info = self.scenario
-        problems = []
-        if duration_h is not None:
-            if not (isinstance(duration_h, (int, float)) and math.isfinite(duration_h) and duration_h > 0):
-                problems.append(f"--duration: must be a positive number of hours, got {duration_h!r}")
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as the TOML document that describes it (tables of plain values; no ``source``)."""
+
+        def plain(value: Any) -> Any:
+            if isinstance(value, tuple):
+                return [plain(v) for v in value]
+            return value
+
+        doc: dict[str, Any] = {}
+        for name in _SECTIONS:
+            value = getattr(self, name)
+            if name == "space_weather":
+                doc[name] = [{k: plain(v) for k, v in dataclasses.asdict(ev).items()} for ev in value]
             else:
-                info = dataclasses.replace(info, duration_h=float(duration_h))
-        if seed is not None:
-            if not (isinstance(seed, int) and seed >= 0):
-                problems.append(f"--seed: must be a non-negative integer, got {seed!r}")
+                doc[name] = {k: plain(v) for k, v in dataclasses.asdict(value).items() if v is not None}
+        return doc
+
+    def replace(self, overrides: Mapping[str, Any] | None = None, /, **dotted: Any) -> "Scenario":
+        """A validated variant: ``sc.replace({"sensor.sigma_position_m": 3.0})`` or ``sc.replace(**{...})``.
+
+        Each key is a dotted ``table.key`` path of the scenario file (``space_weather`` takes the whole array
+        of tables). The variant is validated like a file, cross-checks included, and every problem is
+        reported at once, naming the key.
+        """
+        changes = {**(overrides or {}), **dotted}
+        if not changes:
+            return self
+        doc = self.to_dict()
+        problems: list[str] = []
+        for path, value in changes.items():
+            table, _, key = str(path).partition(".")
+            if path == "space_weather":
+                doc["space_weather"] = value
+            elif table not in _SECTIONS or table == "space_weather" or not key or "." in key:
+                problems.append(f"{path}: not a table.key path of the scenario (tables: {', '.join(_SECTIONS)})")
             else:
-                info = dataclasses.replace(info, seed=seed)
+                doc[table][key] = list(value) if isinstance(value, tuple) else value
+        try:
+            variant = parse_scenario(doc, source=self.source)
+        except ScenarioError as exc:
+            problems += exc.problems
         if problems:
             raise ScenarioError(self.source, problems)
-        return dataclasses.replace(self, scenario=info)
+        return variant
+
+    def with_overrides(self, *, duration_h: float | None = None, seed: int | None = None) -> "Scenario":
+        """A copy with the CLI's ``--duration`` and ``--seed`` applied (validated like the file)."""
+        flags = {"scenario.duration_h": "--duration", "scenario.seed": "--seed"}
+        changes = {k: v for k, v in (("scenario.duration_h", duration_h), ("scenario.seed", seed)) if v is not None}
+        try:
+            return self.replace(changes)
+        except ScenarioError as exc:
+            problems = []
+            for problem in exc.problems:
+                key = problem.split(":", 1)[0]
+                problems.append(f"{flags[key]} ({problem})" if key in flags else problem)
+            raise ScenarioError(self.source, problems) from None
 
 
 _SECTIONS = {f.name: f for f in dataclasses.fields(Scenario) if f.name not in ("source",)}

@@ -12,7 +12,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 import cosim
-from cosim.loop import ProgressInfo
+from cosim.runner import ProgressInfo
 from cosim.world.plant import FmuInterfaceError
 from cosim.scenario import load_scenario
 
@@ -45,7 +45,7 @@ def test_both_modes_run_and_hold_station(both):
         a = both.series[mode].arrays()
         assert a["time_s"].shape == (n_steps + 1,)
         # Thrust never exceeds the bound (norm bound, 20 mN on 100 kg).
-        assert np.max(np.linalg.norm(a["thrust_m_s2"], axis=1)) <= sc.max_thrust_acceleration * (1 + 1e-6)
+        assert np.max(np.linalg.norm(a["thrust_rtn"], axis=1)) <= sc.max_thrust_acceleration * (1 + 1e-6)
         # The 60 m along-track offset is removed within the half-hour approach and stays below 20 m.
         assert m.max_position_error_after_approach_m < 20.0, mode
         # Delta-v cannot be far below the drag it must cancel (the plant's own lower bound) ...
@@ -164,10 +164,28 @@ def test_interrupted_run_leaves_a_readable_recording(tmp_path, truth_fmu3):
     run_dir = next(tmp_path.iterdir())
     doc = json.loads((run_dir / "metrics.json").read_text())
     assert doc["run"]["complete"] is False
-    assert doc["adaptive"]["complete"] is False and "fixed" not in doc
+    # The modes fly side by side, so the fixed mode may have flown some steps too: every mode that did is
+    # marked incomplete, and what it flew is in the recording, in order, with nothing after the stop.
+    assert doc["adaptive"]["complete"] is False
     steps, _ = _scalars(run_dir / "recording.rrd", "/metrics/position_error/norm/adaptive")
     assert steps.tolist() == list(range(26))
     assert math.isfinite(doc["adaptive"]["delta_v_m_s"])
+    if "fixed" in doc:
+        assert doc["fixed"]["complete"] is False
+        steps, _ = _scalars(run_dir / "recording.rrd", "/metrics/position_error/norm/fixed")
+        assert steps.tolist() == list(range(len(steps)))
+        assert doc["fixed"]["simulated_time_h"] == pytest.approx((len(steps) - 1) * 60.0 / 3600.0)
+
+
+def test_modes_in_parallel_processes_give_the_sequential_run(tmp_path, truth_fmu3):
+    """The same run flown with the modes in forked processes and one after the other, record for record."""
+    runs = {flag: cosim.run(SHORT, mode="both", plant=truth_fmu3, duration_h=1.0, out_dir=tmp_path / str(flag),
+                            progress=False, record=False, parallel=flag) for flag in (True, False)}
+    for mode in ("adaptive", "fixed"):
+        parallel, sequential = (runs[flag].series[mode].arrays() for flag in (True, False))
+        for name in ("r_true", "r_estimate", "thrust_rtn", "delta_v", "coefficients"):
+            np.testing.assert_array_equal(parallel[name], sequential[name], err_msg=f"{mode} {name}")
+        assert runs[True].metrics[mode].accepted_model_updates == runs[False].metrics[mode].accepted_model_updates
 
 
 def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fmu3):

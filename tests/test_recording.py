@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-import time
 from dataclasses import replace
 
 import numpy as np
@@ -74,7 +72,7 @@ def recorded(tmp_path_factory):
         recorder.log_scenario("# Synthetic run\nTwo modes, 200 steps.")
         for k in range(N_STEPS):
             for mode in MODES:
-                recorder.log_step(mode, k, k * STEP_S, signals[mode][k])
+                recorder.log_step(mode, signals[mode][k])
         recorder.log_event("adaptive", 120, 120 * STEP_S, "model_update", "deployed the candidate", level="info")
         recorder.log_event("fixed", 150, 150 * STEP_S, "solver_fallback", "kept the previous plan", level="WARN")
     return path, signals
@@ -210,7 +208,7 @@ def test_exception_midway_leaves_a_readable_recording(tmp_path):
         with _recorder(path, flush_every=100) as recorder:
             for k in range(150):
                 for mode in MODES:
-                    recorder.log_step(mode, k, k * STEP_S, signals[mode][k])
+                    recorder.log_step(mode, signals[mode][k])
             raise Diverged("orbit decayed")
     assert recorder.closed
     for mode in MODES:  # 100 flushed periodically, the last 50 on close
@@ -226,8 +224,8 @@ def test_exception_midway_leaves_a_readable_recording(tmp_path):
 def test_explicit_close_with_an_error_logs_it(tmp_path):
     signals = _signals(2)
     recorder = _recorder(tmp_path / "explicit.rrd")
-    recorder.log_step("fixed", 0, 0.0, signals["fixed"][0])
-    recorder.log_step("fixed", 1, STEP_S, signals["fixed"][1])
+    recorder.log_step("fixed", signals["fixed"][0])
+    recorder.log_step("fixed", signals["fixed"][1])
     recorder.close(error=KeyboardInterrupt())
     batch = RrdReader(tmp_path / "explicit.rrd").stream().filter(content="/recorder/log").to_chunks()[0].to_record_batch()
     assert batch.column("TextLog:text").to_pylist()[0][0] == "run aborted: KeyboardInterrupt: "
@@ -237,11 +235,11 @@ def test_explicit_close_with_an_error_logs_it(tmp_path):
 def test_close_is_idempotent_and_use_after_close_raises(tmp_path):
     signals = _signals(3)
     recorder = _recorder(tmp_path / "closed.rrd")
-    recorder.log_step("adaptive", 0, 0.0, signals["adaptive"][0])
+    recorder.log_step("adaptive", signals["adaptive"][0])
     recorder.close()
     recorder.close()
     with pytest.raises(RecorderClosedError, match="closed"):
-        recorder.log_step("adaptive", 1, STEP_S, signals["adaptive"][1])
+        recorder.log_step("adaptive", signals["adaptive"][1])
     with pytest.raises(RecorderClosedError):
         recorder.log_event("adaptive", 1, STEP_S, "x", "y")
     steps, _, _ = _scalars(tmp_path / "closed.rrd", "/metrics/position_error/norm/adaptive")
@@ -275,14 +273,14 @@ def test_bad_configuration_is_rejected(tmp_path, kwargs, match):
 def test_bad_steps_are_rejected_with_the_field_name(tmp_path):
     good = _signals(1)["adaptive"][0]
     with _recorder(tmp_path / "bad_step.rrd") as recorder:
-        with pytest.raises(ValueError, match=r"StepSignals.thrust_rtn must be \(3,\)"):
-            recorder.log_step("adaptive", 0, 0.0, replace(good, thrust_rtn=np.zeros(4)))
-        with pytest.raises(ValueError, match=r"StepSignals.coefficients must be \(5,\)"):
-            recorder.log_step("adaptive", 0, 0.0, replace(good, coefficients=np.zeros(3)))
+        with pytest.raises(ValueError, match=r"StepRecord.thrust_rtn must be \(3,\)"):
+            recorder.log_step("adaptive", replace(good, thrust_rtn=np.zeros(4)))
+        with pytest.raises(ValueError, match=r"StepRecord.coefficients must be \(5,\)"):
+            recorder.log_step("adaptive", replace(good, coefficients=np.zeros(3)))
         with pytest.raises(ValueError, match=r"nmpc_plan must have shape \(N\+1, 3\)"):
-            recorder.log_step("adaptive", 0, 0.0, replace(good, nmpc_plan=np.zeros((4, 2))))
+            recorder.log_step("adaptive", replace(good, nmpc_plan=np.zeros((4, 2))))
         with pytest.raises(ValueError, match="unknown mode 'cruise'"):
-            recorder.log_step("cruise", 0, 0.0, good)
+            recorder.log_step("cruise", good)
         with pytest.raises(ValueError, match="level must be one of " + ", ".join(EVENT_LEVELS)):
             recorder.log_event("adaptive", 0, 0.0, "model_update", "x", level="LOUD")
 
@@ -296,18 +294,15 @@ def test_blueprint_has_the_three_questions():
 # --- cost ----------------------------------------------------------------------------------------
 
 
-def test_recording_a_full_run_is_cheap(tmp_path):
-    """3,060 steps x 2 modes (51 h at 60 s): aim < 1 s; fail above 3 s (one rr.log per scalar takes ~100x)."""
+def test_recording_a_full_run_keeps_every_step(tmp_path):
+    """3,060 steps x 2 modes (51 h at 60 s), flushed in blocks; its cost is measured by
+    ``python -m benchmarks.recording_cost``, not asserted here."""
     n_steps = 3060
     rng = np.random.default_rng(5)
     template = {mode: [synthetic_signals(rng, i, k) for k in range(20)] for i, mode in enumerate(MODES)}
-    start = time.perf_counter()
     with _recorder(tmp_path / "cost.rrd") as recorder:
         for k in range(n_steps):
             for mode in MODES:
-                recorder.log_step(mode, k, k * STEP_S, template[mode][k % 20])
-    elapsed = time.perf_counter() - start
-    print(f"recorded {n_steps} x {len(MODES)} steps in {elapsed:.3f} s ({1e6 * elapsed / (2 * n_steps):.1f} us/step)")
-    assert elapsed < 3.0
+                recorder.log_step(mode, replace(template[mode][k % 20], step=k, time_s=k * STEP_S))
     steps, _, _ = _scalars(tmp_path / "cost.rrd", "/control/delta_v/actual/fixed")
-    assert steps.size == n_steps and not math.isnan(steps[-1])
+    np.testing.assert_array_equal(steps, np.arange(n_steps))

@@ -31,7 +31,7 @@ def _synthetic_recording(path, n_steps: int = 200) -> None:
         recorder.log_scenario("# Render test\nSynthetic signals, two modes.")
         for k in range(n_steps):
             for i, mode in enumerate(MODES):
-                recorder.log_step(mode, k, 60.0 * k, synthetic_signals(rng, i, k, adaptive=(mode == "adaptive")))
+                recorder.log_step(mode, synthetic_signals(rng, i, k, adaptive=(mode == "adaptive")))
 
 
 def _pixels_near(image: np.ndarray, color: np.ndarray, tolerance: int = 12) -> int:

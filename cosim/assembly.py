@@ -1,0 +1,346 @@
+"""Assembly: a validated scenario in, each phase's and each mode's objects out.
+
+This is the one place that reads the scenario schema and turns it into the configs of the world
+(plant parameters, sensor) and of the flight software (navigation, identification, NMPC). The decisions that
+follow from the scenario are taken once, in :class:`Policy`; the loop (``cosim.loop``) only runs phases and
+steps with what this module builds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Literal, Mapping
+
+import numpy as np
+
+from controllers.control.nmpc import NmpcConfig
+from controllers.identification.recursive import RecursiveSindy, RlsConfig
+from controllers.identification.sindy import SelectionConfig
+from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
+from controllers.kernel.frames import from_rtn
+from controllers.kernel.library import CandidateLibrary, SindyModel, SpacecraftProperties, default_library
+from controllers.kernel.orbits import circular_state
+from controllers.kernel.units import EARTH
+from controllers.navigation.filter import NavigationConfig, NavigationFilter, two_body_j2_model
+from cosim.scenario import Scenario
+from cosim.world.atmosphere import exponential_density, scale_height
+from cosim.world.plant import FmuInterfaceError, FmuPlant
+from cosim.world.reference import ApproachGovernor, ReferenceTrajectory, circular_reference, natural_reference
+from cosim.world.sensor import GnssSensor, SensorConfig
+
+__all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "open_plant"]
+
+_DENSITY_MODELS = {"exponential": 1, "harris-priester": 2}
+_SHADOW_MODELS = {"cylindrical": 1, "conical": 2}
+# Prior 1-sigma of each coefficient RSINDy estimates (canonical): a few times its expected magnitude at VLEO.
+_RSINDY_PRIOR_SIGMA = {"gravity": 1e-2, "j2": 1e-2, "drag": 1e-4}
+
+Warn = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Policy:
+    """What the scenario implies for the flight software, decided once.
+
+    Attributes:
+        natural_reference: the reference is a natural orbit of the gravity field (``reference.kind``).
+        prediction: the NMPC predicts the deviation from a natural reference (``"differential"``), so the
+            model's gravity error cancels between the two trajectories; else the absolute motion.
+        reference_gravity: the filter is fed what its force model misses of the natural reference's gravity
+            field as a known acceleration (needs a natural reference and ``navigation.reference_gravity``).
+        judge_non_gravitational_only: the supervisor judges candidates on the terms the differential
+            prediction uses (drag, dummy), not on gravity that cancels there.
+        field_has_j2: the plant's field has J2 (``plant.gravity_degree >= 2``): the navigation flies
+            two-body + J2 and the reference starts at the J2-balanced circular speed; in a point-mass field
+            both use two-body (the J2 speed would make the reference 20 km eccentric).
+    """
+
+    natural_reference: bool
+    prediction: Literal["differential", "absolute"]
+    reference_gravity: bool
+    judge_non_gravitational_only: bool
+    field_has_j2: bool
+
+    @classmethod
+    def from_scenario(cls, sc: Scenario) -> "Policy":
+        natural = sc.reference.kind == "natural"
+        return cls(
+            natural_reference=natural,
+            prediction="differential" if natural else "absolute",
+            reference_gravity=natural and sc.navigation.reference_gravity,
+            judge_non_gravitational_only=natural,
+            field_has_j2=sc.plant.gravity_degree >= 2,
+        )
+
+
+class Actuator:
+    """What the thruster delivers: below half the minimum thrust nothing, else at least the minimum."""
+
+    def __init__(self, min_acceleration: float):
+        self.min_acceleration = min_acceleration
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        a_min = self.min_acceleration
+        if a_min <= 0.0:
+            return u
+        norm = float(np.linalg.norm(u))
+        if norm < 0.5 * a_min:
+            return np.zeros(3)
+        return u if norm >= a_min else u * (a_min / norm)
+
+
+def open_plant(path: Path, parameters: Mapping, name: str, warn: Warn) -> FmuPlant:
+    """Open a plant, setting the scenario parameters it exposes; r0 and v0 are required."""
+    plant = FmuPlant(path, instance_name=name)
+    try:
+        known = set(plant.parameter_names)
+        missing = sorted(set(parameters) - known)
+        required = {"r0", "v0"} & set(missing)
+        if required:
+            raise FmuInterfaceError(f"plant {path} has no parameter(s) {', '.join(sorted(required))}")
+        if missing:
+            warn(f"plant {Path(path).name} does not expose {', '.join(missing)}; its own defaults apply")
+        plant.reset(parameters={k: v for k, v in parameters.items() if k in known})
+    except BaseException:
+        plant.close()
+        raise
+    return plant
+
+
+@dataclass(frozen=True)
+class CommissioningParts:
+    """The commissioning phase: its initial state, plant parameters, sensor and filter."""
+
+    initial_state: np.ndarray
+    plant_parameters: dict
+    sensor: GnssSensor
+    navigation: NavigationFilter
+
+
+@dataclass
+class ModeParts:
+    """One mode's objects for the operations phase (fresh for every mode)."""
+
+    mode: str
+    initial_state: np.ndarray
+    plant_parameters: dict
+    sensor: GnssSensor
+    navigation: NavigationFilter
+    known_acceleration: Callable[[float], np.ndarray] | None
+    supervisor: UpdateSupervisor | None
+    governor: ApproachGovernor
+    actuator: Actuator
+
+    def deploy(self, mission: "Mission", model: SindyModel, reference: ReferenceTrajectory, t_s: float) -> None:
+        """A new model is deployed: a filter that flies the deployed model switches to it."""
+        if mission.scenario.navigation.force_model == "deployed":
+            self.navigation.set_force_model(model, t_s)
+            self.known_acceleration = mission.field_residual(reference, model)
+
+
+@dataclass(frozen=True)
+class Mission:
+    """Everything a run shares between its phases and modes, built from a validated scenario."""
+
+    scenario: Scenario
+    plant_path: Path
+    policy: Policy
+    library: CandidateLibrary
+
+    @classmethod
+    def assemble(cls, sc: Scenario, plant_path: Path) -> "Mission":
+        ref_alt_km = sc.identification.reference_altitude_km or sc.orbit.altitude_km
+        h = sc.identification.scale_height_km
+        library = default_library(
+            reference_radius=EARTH.equatorial_radius + ref_alt_km * 1e3,
+            scale_height=h * 1e3 if h else scale_height(ref_alt_km),
+            per_axis=sc.identification.per_axis,
+        )
+        return cls(sc, Path(plant_path), Policy.from_scenario(sc), library)
+
+    # --- derived quantities ---------------------------------------------------------------------
+    @property
+    def theory(self) -> np.ndarray:
+        """Theoretical coefficients: the constants, and the drag at the library's reference altitude."""
+        sc = self.scenario
+        ref_alt_km = sc.identification.reference_altitude_km or sc.orbit.altitude_km
+        craft = SpacecraftProperties(sc.spacecraft.ballistic_coefficient, exponential_density(ref_alt_km))
+        return self.library.theoretical_coefficients(EARTH, craft)
+
+    @property
+    def n_steps(self) -> int:
+        sc = self.scenario
+        return int(round(sc.scenario.duration_h * 3600.0 / sc.control.interval_s))
+
+    def plant_parameters(self, state: np.ndarray, *, commissioning: bool) -> dict:
+        sc = self.scenario
+        forces = sc.commissioning if commissioning else sc.plant
+        craft = sc.spacecraft
+        return {
+            "r0": [float(c) for c in state[:3]],
+            "v0": [float(c) for c in state[3:6]],
+            "mass0": craft.mass_kg,
+            "drag_coefficient": craft.drag_coefficient,
+            "drag_area": craft.drag_area_m2,
+            "reflectivity_coefficient": craft.reflectivity_coefficient,
+            "srp_area": craft.srp_area_m2,
+            "isp": craft.isp_s,
+            "gravity_degree": forces.gravity_degree,
+            "gravity_order": forces.gravity_order,
+            "enable_drag": forces.enable_drag,
+            "enable_srp": forces.enable_srp,
+            "enable_third_body": forces.enable_third_body,
+            "density_model": _DENSITY_MODELS[sc.plant.density_model],
+            "shadow_model": _SHADOW_MODELS[sc.plant.shadow_model],
+            "epoch_jd": sc.plant.epoch_jd,
+            "rtol": sc.plant.rtol,
+            "atol": sc.plant.atol,
+        }
+
+    def sensor_config(self) -> SensorConfig:
+        s = self.scenario.sensor
+        return SensorConfig(
+            fix_interval=s.interval_s,
+            position_sigma=s.sigma_position_m,
+            velocity_sigma=s.sigma_velocity_m_s,
+            white_noise=s.sigma_position_m > 0 or s.sigma_velocity_m_s > 0,
+            bias=s.bias_sigma_position_m > 0 or s.bias_sigma_velocity_m_s > 0,
+            position_bias_sigma=s.bias_sigma_position_m,
+            velocity_bias_sigma=s.bias_sigma_velocity_m_s,
+            bias_correlation_time=s.bias_time_constant_s,
+            dropout_probability=s.dropout_probability,
+            scheduled_gaps=tuple((a * 3600.0, b * 3600.0) for a, b in s.gaps_h),
+            outlier_probability=s.outlier_probability,
+            outlier_position_magnitude=s.outlier_magnitude_m,
+        )
+
+    def navigation_config(self) -> NavigationConfig:
+        n = self.scenario.navigation
+        return NavigationConfig(unmodelled_acceleration_sigma=n.unmodelled_acceleration_sigma_m_s2,
+                                unmodelled_correlation_time=n.unmodelled_correlation_time_s)
+
+    def selection_config(self) -> SelectionConfig:
+        idc = self.scenario.identification
+        return SelectionConfig(
+            error_tolerance=idc.error_tolerance,
+            absolute_error_tolerance=idc.absolute_error_tolerance_m_s2,
+            condition_bound=idc.max_condition_number,
+            holdout_fraction=idc.held_out_fraction,
+        )
+
+    def nmpc_config(self) -> NmpcConfig:
+        sc, c = self.scenario, self.scenario.control
+        return NmpcConfig(
+            horizon_steps=c.horizon_steps,
+            step_s=c.interval_s,
+            max_thrust_accel=sc.max_thrust_acceleration,
+            bound=c.bound,
+            effort=c.effort,
+            position_tolerance_m=c.position_tolerance_m,
+            velocity_tolerance_mps=c.velocity_tolerance_m_s,
+            effort_weight=c.effort_weight,
+            effort_axis_weights=c.effort_axis_weights,
+            terminal_cost=c.terminal_cost,
+            terminal_weight=c.terminal_weight,
+            substeps=c.substeps,
+            solver=c.solver,
+            max_iter=c.max_iterations if c.solver == "sqp" else None,
+            jit=c.jit,
+            prediction=self.policy.prediction,
+        )
+
+    # --- phases and modes -----------------------------------------------------------------------
+    def commissioning_parts(self) -> CommissioningParts:
+        c = self.scenario.commissioning
+        x0 = circular_state(c.altitude_km * 1e3, c.inclination_deg, j2_corrected=c.circular_speed == "j2")
+        sensor = GnssSensor(dataclasses.replace(self.sensor_config(), fix_interval=c.sample_interval_s),
+                            seed=self.scenario.scenario.seed)
+        nav = NavigationFilter(self.navigation_config(),
+                               force_model=two_body_j2_model(self.library, include_j2=c.gravity_degree >= 2))
+        return CommissioningParts(x0, self.plant_parameters(x0, commissioning=True), sensor, nav)
+
+    def reference(self) -> ReferenceTrajectory:
+        """The reference over the whole run plus one horizon."""
+        sc, o = self.scenario, self.scenario.orbit
+        x0 = circular_state(o.altitude_km * 1e3, o.inclination_deg, o.raan_deg, o.argument_of_latitude_deg,
+                            j2_corrected=self.policy.field_has_j2)
+        n_nodes = self.n_steps + sc.control.horizon_steps + 1
+        if self.policy.natural_reference:
+            return natural_reference(self.plant_path, x0, sc.control.interval_s, n_nodes,
+                                     self.plant_parameters(x0, commissioning=False))
+        return circular_reference(x0, sc.control.interval_s, n_nodes)
+
+    def field_residual(self, reference: ReferenceTrajectory,
+                       nav_model: SindyModel) -> Callable[[float], np.ndarray] | None:
+        """What the filter's force model misses of the gravity field along the natural reference, a(t) [m/s^2].
+
+        A natural reference presupposes a known gravity field: it is propagated in it. The filter flies a
+        two-body + J2 model; the rest of the field (degree 8 and the Sun and Moon in vleo-sso, up to 1e-4
+        m/s^2) would otherwise go to its empirical accelerations, whose noise then sets the velocity error.
+        Along the reference it is known, and within kilometres of it it changes by less than 1e-6 m/s^2, so
+        it is fed to the filter as a known acceleration, like the thrust. It is natural acceleration, but
+        not one the library can represent, so it is not part of what identification sees (a_natural).
+        """
+        if reference.acceleration is None or not self.policy.reference_gravity:
+            return None
+        residual = reference.acceleration - nav_model.predict_si(reference.states)
+        times = reference.step_s * np.arange(len(reference))
+        return lambda t: np.array([np.interp(t, times, residual[:, i]) for i in range(3)])
+
+    def supervisor(self, model0: SindyModel) -> UpdateSupervisor:
+        sc, a = self.scenario, self.scenario.adaptation
+        prior_sigma = {k: v for k, v in _RSINDY_PRIOR_SIGMA.items() if k in model0.library.term_names}
+        rsindy = RecursiveSindy.from_prior_sigma(
+            model0, prior_sigma,
+            RlsConfig(forgetting_factor=a.forgetting_factor, measurement_sigma=a.acceleration_sigma_m_s2))
+
+        def samples(seconds: float) -> int:
+            return max(2, int(round(seconds / sc.sensor.interval_s)))
+
+        config = SupervisorConfig(
+            activation_distance=a.activation_distance_m,
+            stability_window=samples(a.stability_window_s),
+            comparison_window=samples(a.stability_window_s),
+            prediction_gap_threshold=a.gap_threshold,
+            stability_tolerance=a.stability_tolerance,
+            patience=a.patience_s,
+            # The differential NMPC predicts the deviation from the natural reference, which only the
+            # non-gravitational terms drive: judge candidates on those (see SupervisorConfig.assessed_terms).
+            assessed_terms=tuple(t.name for t in model0.library.terms if not t.gravitational)
+            if self.policy.judge_non_gravitational_only else None,
+        )
+        return UpdateSupervisor(config, rsindy)
+
+    def mode_parts(self, mode: str, model0: SindyModel, reference: ReferenceTrajectory) -> ModeParts:
+        sc, o = self.scenario, self.scenario.orbit
+        x0 = _offset_state(reference.at(0), o.initial_offset_rtn_m, o.initial_velocity_offset_rtn_m_s)
+        # "fixed": two-body + J2, or two-body alone in a point-mass world (the plant's field sets the physics
+        # the navigation designer assumes, not its coefficients).
+        nav_model = (two_body_j2_model(self.library, include_j2=self.policy.field_has_j2)
+                     if sc.navigation.force_model == "fixed" else model0)
+        return ModeParts(
+            mode=mode,
+            initial_state=x0,
+            plant_parameters=self.plant_parameters(x0, commissioning=False),
+            sensor=GnssSensor(self.sensor_config(), seed=sc.scenario.seed + 1),
+            navigation=NavigationFilter(self.navigation_config(), force_model=nav_model),
+            known_acceleration=self.field_residual(reference, nav_model),
+            supervisor=self.supervisor(model0) if mode == "adaptive" else None,
+            governor=ApproachGovernor(o.initial_offset_rtn_m[1], o.approach_h * 3600.0 if o.shaped_approach else 0.0),
+            actuator=Actuator(sc.spacecraft.min_thrust_n / sc.spacecraft.mass_kg),
+        )
+
+
+def _offset_state(x_ref: np.ndarray, offset_rtn_m, velocity_offset_rtn_m_s) -> np.ndarray:
+    """A state at an offset from the reference, both given in its rotating RTN frame.
+
+    The inertial velocity includes the transport term w x dr (w = r x v / r^2), so a pure along-track
+    offset with zero relative velocity is a natural, parked relative state.
+    """
+    r, v = x_ref[:3], x_ref[3:]
+    dr = from_rtn(np.asarray(offset_rtn_m, dtype=float), r, v)
+    omega = np.cross(r, v) / float(np.dot(r, r))
+    dv = from_rtn(np.asarray(velocity_offset_rtn_m_s, dtype=float), r, v) + np.cross(omega, dr)
+    return np.concatenate([r + dr, v + dv])

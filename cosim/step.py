@@ -1,0 +1,150 @@
+"""One record per control step, and the listeners that receive it.
+
+The loop produces one :class:`StepRecord` per control node of a mode and one :class:`RunEvent` per discrete
+event (a model update, a rejected fix, a solver fallback). It hands both to its listeners, in order: the
+mode's :class:`ModeSeries` (from which the metrics are computed), the recorder, the progress display. Adding a
+signal means adding one field here; the series exposes it as a column and the recorder logs it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass, field, fields
+from typing import Protocol
+
+import numpy as np
+
+__all__ = ["StepRecord", "RunEvent", "StepListener", "ModeSeries", "EVENT_HISTORY"]
+
+EVENT_HISTORY = 2000  # events kept per mode in memory (all are counted; the recording keeps every one)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepRecord:
+    """The signals of one control step of one mode. SI units, inertial frame unless noted.
+
+    Attributes:
+        step: the control step index k (the ``step`` timeline); the node is at t_k = k * dt.
+        time_s: simulated time since the start of operations [s] (the ``sim_time`` timeline).
+        r_true, v_true: truth position [m] and velocity [m/s], shape (3,).
+        r_estimate, v_estimate: navigation estimate [m], [m/s].
+        r_reference, v_reference: reference trajectory [m], [m/s].
+        position_error_rtn: truth - reference [m], in the RTN frame of the reference.
+        navigation_position_error: |r_estimate - r_true| [m].
+        navigation_velocity_error: |v_estimate - v_true| [m/s].
+        thrust_rtn: commanded thrust acceleration over [t_k, t_k+1] in the reference's RTN frame [m/s^2].
+        delta_v: cumulative delta-v so far, the plant's own integral of |u| [m/s].
+        delta_v_lower_bound: the integral of |a_drag + a_srp| so far, from the plant's outputs [m/s].
+        coefficients: deployed model coefficients (canonical units), shape (n_coefficients,).
+        nmpc_solve_time: wall time of the NMPC solve [s]; nan where there was no solve.
+        nmpc_status: 0 ok (or no solve), 1 fallback.
+        candidate_coefficients: the recursive (RSINDy) estimate, or None when there is none.
+        covariance_trace: trace of the RLS covariance (nan if not applicable).
+        prediction_gap: candidate-versus-deployed prediction gap (nan if not applicable).
+        prediction_gap_threshold: the supervisor's threshold on that gap (nan if not applicable).
+        nmpc_plan: the NMPC's predicted positions [m], shape (N+1, 3), or None.
+    """
+
+    step: int
+    time_s: float
+    r_true: np.ndarray
+    v_true: np.ndarray
+    r_estimate: np.ndarray
+    v_estimate: np.ndarray
+    r_reference: np.ndarray
+    v_reference: np.ndarray
+    position_error_rtn: np.ndarray
+    navigation_position_error: float
+    navigation_velocity_error: float
+    thrust_rtn: np.ndarray
+    delta_v: float
+    delta_v_lower_bound: float
+    coefficients: np.ndarray
+    nmpc_solve_time: float = math.nan
+    nmpc_status: int = 0
+    candidate_coefficients: np.ndarray | None = None
+    covariance_trace: float = math.nan
+    prediction_gap: float = math.nan
+    prediction_gap_threshold: float = math.nan
+    nmpc_plan: np.ndarray | None = None
+
+    @property
+    def position_error(self) -> float:
+        """|r_true - r_reference| [m] (the norm is the same in RTN and inertial axes)."""
+        return float(np.linalg.norm(self.position_error_rtn))
+
+
+FIELDS = tuple(f.name for f in fields(StepRecord))
+
+
+@dataclass(frozen=True)
+class RunEvent:
+    """A discrete event of one mode: ``kind`` is a short tag (``model_update``), ``level`` a Rerun level."""
+
+    mode: str
+    step: int
+    time_s: float
+    kind: str
+    message: str
+    level: str = "INFO"
+    coefficients: np.ndarray | None = None  # the new model's, on a ``model_update``
+
+
+class StepListener(Protocol):
+    """What the loop calls: once per control step, and once per event, of any mode."""
+
+    def on_step(self, mode: str, record: StepRecord) -> None: ...
+
+    def on_event(self, event: RunEvent) -> None: ...
+
+
+@dataclass
+class ModeSeries:
+    """The records of one mode, kept in memory; columns as arrays for the metrics, tests and notebooks.
+
+    Events are counted by kind; the last :data:`EVENT_HISTORY` are kept (a noisy run can produce one per
+    sensor sample, and the recording keeps every one of them anyway).
+    """
+
+    mode: str = ""
+    records: list[StepRecord] = field(default_factory=list)
+    model_updates: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    events: deque[RunEvent] = field(default_factory=lambda: deque(maxlen=EVENT_HISTORY))
+    event_counts: Counter[str] = field(default_factory=Counter)
+
+    def on_step(self, mode: str, record: StepRecord) -> None:
+        if mode == self.mode:
+            self.records.append(record)
+
+    def on_event(self, event: RunEvent) -> None:
+        if event.mode != self.mode:
+            return
+        self.events.append(event)
+        self.event_counts[event.kind] += 1
+        if event.kind == "model_update":
+            self.model_updates.append((event.time_s, event.coefficients))
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.column("time_s")
+
+    def column(self, name: str) -> np.ndarray:
+        """One field of every record stacked along the first axis (``position_error`` is the RTN norm)."""
+        if name == "position_error":
+            return np.array([r.position_error for r in self.records])
+        if name not in FIELDS:
+            raise KeyError(f"no step signal {name!r}; signals: {', '.join(FIELDS)}")
+        values = [getattr(r, name) for r in self.records]
+        if name in ("candidate_coefficients", "nmpc_plan"):
+            return np.array(values, dtype=object)
+        return np.asarray(values)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every numeric signal as an array keyed by its name, plus ``position_error_m`` (row k is node k)."""
+        out = {name: self.column(name) for name in FIELDS if name not in ("candidate_coefficients", "nmpc_plan")}
+        out["position_error_m"] = self.column("position_error")
+        return out

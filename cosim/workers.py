@@ -1,0 +1,172 @@
+"""Run the modes of a run side by side, one process each, with the listeners in the parent.
+
+The modes of a run are independent once commissioning, the reference and the NMPC are built: each flies its
+own plant, sensor and filter from the same seed. On a machine with two or more cores and ``fork`` (Linux),
+each mode runs in a forked child that inherits those shared objects (no second commissioning, no second
+NMPC build) and streams its records and events back in batches through a pipe. The parent hands them to the
+listeners (series, recorder, progress) in each mode's order, so what the listeners see is what the
+sequential run gives them, interleaved between modes. Elsewhere the modes run one after the other in-process.
+
+A child ignores SIGINT (the parent decides) and turns SIGTERM into ``SystemExit``, so its plant's context
+manager still removes the FMU's temporary folder. A failure in a child is re-raised in the parent with the
+child's traceback as a note; a failure or interruption in the parent terminates the children.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import pickle
+import signal
+import time
+import traceback
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from typing import Callable, Sequence
+
+from cosim.metrics import peak_memory_mb
+from cosim.step import RunEvent, StepListener, StepRecord
+
+__all__ = ["ModeOutcome", "ModeTarget", "run_modes", "parallel_available"]
+
+_BATCH_RECORDS = 64
+_BATCH_SECONDS = 0.5
+
+
+@dataclass(frozen=True)
+class ModeOutcome:
+    """How one mode ended: wall time of its operations phase [s] and the peak memory of its process [MiB]."""
+
+    wall_time_s: float
+    peak_memory_mb: float
+
+
+ModeTarget = Callable[[str, StepListener], None]  # fly one mode, telling the listener every step and event
+
+
+def parallel_available(n_modes: int) -> bool:
+    """Two or more modes, two or more usable cores, and ``fork``."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return n_modes >= 2 and cores >= 2 and "fork" in multiprocessing.get_all_start_methods()
+
+
+class _Fanout:
+    def __init__(self, listeners: Sequence[StepListener]):
+        self.listeners = tuple(listeners)
+
+    def on_step(self, mode: str, record: StepRecord) -> None:
+        for listener in self.listeners:
+            listener.on_step(mode, record)
+
+    def on_event(self, event: RunEvent) -> None:
+        for listener in self.listeners:
+            listener.on_event(event)
+
+
+def run_modes(modes: Sequence[str], target: ModeTarget, listeners: Sequence[StepListener], *,
+              parallel: bool, on_done: Callable[[str, ModeOutcome], None]) -> None:
+    """Fly every mode with ``target``; each mode's records reach ``listeners`` in order.
+
+    ``on_done(mode, outcome)`` is called once a mode has finished; a mode that raised re-raises here.
+    """
+    fanout = _Fanout(listeners)
+    if not parallel:
+        for mode in modes:
+            t0 = time.perf_counter()
+            target(mode, fanout)
+            on_done(mode, ModeOutcome(time.perf_counter() - t0, peak_memory_mb()))
+        return
+    _run_forked(modes, target, fanout, on_done)
+
+
+class _PipeListener:
+    """In a child: batch the records and events and send them to the parent."""
+
+    def __init__(self, conn: Connection):
+        self.conn = conn
+        self.batch: list[tuple] = []
+        self.sent_at = time.perf_counter()
+
+    def on_step(self, mode: str, record: StepRecord) -> None:
+        self.batch.append(("step", mode, record))
+        if len(self.batch) >= _BATCH_RECORDS or time.perf_counter() - self.sent_at > _BATCH_SECONDS:
+            self.flush()
+
+    def on_event(self, event: RunEvent) -> None:
+        self.batch.append(("event", event))
+
+    def flush(self) -> None:
+        if self.batch:
+            self.conn.send(self.batch)
+            self.batch = []
+        self.sent_at = time.perf_counter()
+
+
+def _sigterm(signum, frame):  # pragma: no cover (runs in a child)
+    raise SystemExit(128 + signum)
+
+
+def _child(mode: str, target: ModeTarget, conn: Connection) -> None:  # pragma: no cover (runs in a child)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _sigterm)
+    listener = _PipeListener(conn)
+    t0 = time.perf_counter()
+    try:
+        target(mode, listener)
+        listener.flush()
+        conn.send([("done", ModeOutcome(time.perf_counter() - t0, peak_memory_mb()))])
+    except BaseException as exc:
+        listener.flush()
+        try:
+            payload = pickle.dumps(exc)
+        except Exception:
+            payload = pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
+        conn.send([("error", payload, traceback.format_exc())])
+    finally:
+        conn.close()
+
+
+def _run_forked(modes: Sequence[str], target: ModeTarget, fanout: _Fanout,
+                on_done: Callable[[str, ModeOutcome], None]) -> None:
+    context = multiprocessing.get_context("fork")
+    children: dict[Connection, tuple[str, multiprocessing.process.BaseProcess]] = {}
+    try:
+        for mode in modes:
+            receive, send = context.Pipe(duplex=False)
+            process = context.Process(target=_child, args=(mode, target, send), name=f"mode-{mode}", daemon=True)
+            process.start()
+            send.close()
+            children[receive] = (mode, process)
+        while children:
+            for conn in wait(list(children)):
+                mode, process = children[conn]
+                try:
+                    batch = conn.recv()
+                except EOFError:
+                    process.join()
+                    del children[conn]
+                    raise RuntimeError(f"the {mode} mode's process ended without a result "
+                                       f"(exit status {process.exitcode})") from None
+                for item in batch:
+                    if item[0] == "step":
+                        fanout.on_step(item[1], item[2])
+                    elif item[0] == "event":
+                        fanout.on_event(item[1])
+                    elif item[0] == "done":
+                        del children[conn]
+                        process.join()
+                        on_done(mode, item[1])
+                    else:
+                        exc = pickle.loads(item[1])
+                        exc.add_note(f"in the {mode} mode's process:\n{item[2]}")
+                        raise exc
+    finally:
+        for conn, (_, process) in children.items():
+            if process.is_alive():
+                process.terminate()
+        for conn, (_, process) in children.items():
+            process.join(timeout=5.0)
+            if process.is_alive():
+                process.kill()
+                process.join()
+            conn.close()
