@@ -1,14 +1,26 @@
-"""The exceptions that mean "bad input or environment": the CLI reports them without a traceback."""
+"""The exceptions that mean "bad input or environment": the CLI reports them without a traceback.
+
+This module stays light: it must not load Rerun or CasADi, so that ``orbit-cosim scenarios`` and a bad
+scenario file are answered at once. The recording's own errors are therefore defined here.
+"""
 
 from __future__ import annotations
 
-from cosim.world.plant import FmuInterfaceError, PlantParameterError, PlantStepError
-from cosim.recording import RecordingError
 from cosim.render import RenderError
 from cosim.scenario import ScenarioError
+from cosim.world.plant import FmuInterfaceError, PlantParameterError, PlantStepError
 from fmu.build import FmuBuildError
 
-__all__ = ["USER_ERRORS"]
+__all__ = ["USER_ERRORS", "RecordingError", "RecorderClosedError"]
+
+
+class RecordingError(RuntimeError):
+    """A recording could not be written as asked."""
+
+
+class RecorderClosedError(RecordingError):
+    """The recorder was used after :meth:`cosim.recording.Recorder.close`."""
+
 
 USER_ERRORS: tuple[type[BaseException], ...] = (
     ScenarioError,

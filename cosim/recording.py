@@ -29,6 +29,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from cosim.errors import RecorderClosedError, RecordingError
 from cosim.step import RunEvent, StepRecord
 
 __all__ = [
@@ -70,14 +71,6 @@ _REFERENCE_COLOR = (230, 230, 230)
 _PLAN_COLOR = (250, 210, 40)
 _EYE_POSITION = [2.0e7, 1.4e7, 1.1e7]  # m
 _WHOLE_RUN = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
-
-
-class RecordingError(RuntimeError):
-    """A recording could not be written as asked."""
-
-
-class RecorderClosedError(RecordingError):
-    """The recorder was used after :meth:`Recorder.close`."""
 
 
 # --- entity tree ---------------------------------------------------------------------------------

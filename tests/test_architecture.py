@@ -109,3 +109,15 @@ def test_no_import_cycles():
 def test_the_kernel_depends_on_nothing_but_itself(module):
     others = {m for m in _own_edges(module) if not m.startswith("controllers.kernel")}
     assert not others, f"{module} imports {sorted(others)}"
+
+
+def test_listing_the_scenarios_loads_no_heavy_library():
+    """``orbit-cosim scenarios`` and a bad scenario are answered without loading Rerun, CasADi or SciPy."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from cosim.cli import main; main(['scenarios']); "
+            "print('heavy:' + ','.join(m for m in ('rerun', 'casadi', 'scipy', 'filterpy', 'fmpy') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert "vleo-250km" in out.stdout
+    assert out.stdout.splitlines()[-1] == "heavy:", out.stdout.splitlines()[-1]
