@@ -14,6 +14,9 @@ from pathlib import Path
 __all__ = ["main"]
 
 DEFAULT_SCENARIO = "vleo-250km"
+# Exit statuses (the README's table): 0 success, 2 bad input or environment, 3 a mode lost station,
+# 130 Ctrl-C, 128 + N stopped by signal N (143 SIGTERM, 129 SIGHUP).
+EXIT_BAD_INPUT, EXIT_STATION_LOST, EXIT_INTERRUPTED = 2, 3, 130
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -60,7 +63,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     )
     print(result.table())
     print(f"\nrecording: {result.recording_path}\nmetrics:   {result.metrics_path}")
-    return 0
+    lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
+    return EXIT_STATION_LOST if lost else 0
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -81,7 +85,7 @@ def _cmd_scenarios(_: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit status (2 for bad input, 130 when interrupted)."""
+    """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C)."""
     from cosim.errors import USER_ERRORS
 
     args = _parser().parse_args(argv)
@@ -90,13 +94,14 @@ def main(argv: list[str] | None = None) -> int:
         return commands[args.command](args)
     except KeyboardInterrupt as exc:
         notes = "\n".join(getattr(exc, "__notes__", []))
-        print(f"\norbit-cosim: interrupted. {notes}", file=sys.stderr)
-        return 130
+        signum = getattr(exc, "signum", None)
+        print(f"\norbit-cosim: {exc if signum else 'interrupted'}. {notes}", file=sys.stderr)
+        return 128 + signum if signum else EXIT_INTERRUPTED
     except USER_ERRORS as exc:
         print(f"orbit-cosim: error: {exc}", file=sys.stderr)
         for note in getattr(exc, "__notes__", []):
             print(f"orbit-cosim: {note}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":  # pragma: no cover

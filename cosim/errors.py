@@ -6,6 +6,7 @@ scenario file are answered at once. The recording's own errors are therefore def
 
 from __future__ import annotations
 
+from cosim.output import OutputError
 from cosim.render import RenderError
 from cosim.scenario import ScenarioError
 from cosim.world.plant import FmuInterfaceError, PlantParameterError, PlantStepError
@@ -30,5 +31,6 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     FmuBuildError,
     RecordingError,
     RenderError,
+    OutputError,
     FileNotFoundError,
 )

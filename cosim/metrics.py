@@ -54,6 +54,11 @@ class ModeMetrics:
     wall_time_s: float
     accepted_model_updates: int
     final_coefficients: dict
+    nmpc_time_p99_ms: float = math.nan
+    nmpc_time_max_ms: float = math.nan
+    fallback_fraction: float = math.nan
+    station_kept: bool = False
+    station_kept_reason: str = ""
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -79,6 +84,19 @@ class RunContext:
     discovery_time_s: float = math.nan
     dataset_size: int = 0
     dataset_bytes: int = 0
+    max_error_after_approach_m: float = 50.0  # the station-keeping verdict's tolerance (orbit.max_error_after_approach_m)
+
+
+def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
+    """Was station kept? Only a complete run whose error stayed within the tolerance after the approach."""
+    if not complete:
+        return False, "the run did not complete"
+    if n_after == 0:
+        return False, "the run ended before the approach did: nothing after the approach to judge"
+    if not math.isfinite(max_error_after_approach_m) or max_error_after_approach_m > tolerance_m:
+        return False, (f"the error after the approach reached {max_error_after_approach_m:.4g} m, more than "
+                       f"orbit.max_error_after_approach_m = {tolerance_m:g} m")
+    return True, f"the error after the approach stayed within {tolerance_m:g} m (max {max_error_after_approach_m:.3g} m)"
 
 
 def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, wall_time_s: float,
@@ -99,6 +117,8 @@ def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, 
     solve = series.column("nmpc_solve_time").astype(float) if len(series) else np.empty(0)
     times_ms = 1e3 * solve[np.isfinite(solve)]
     failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
+    max_after = _nan_stat(np.max, err[after])
+    kept, reason = verdict(complete, max_after, int(after.sum()), context.max_error_after_approach_m)
     nav = series.column("navigation_position_error").astype(float) if len(series) else np.empty(0)
     nav = nav[np.isfinite(nav)]
     coefficients = (series.records[-1].coefficients if len(series)
@@ -115,7 +135,7 @@ def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, 
         mean_position_error_m=_nan_stat(np.mean, err),
         max_position_error_m=_nan_stat(np.max, err),
         mean_position_error_after_approach_m=_nan_stat(np.mean, err[after]),
-        max_position_error_after_approach_m=_nan_stat(np.max, err[after]),
+        max_position_error_after_approach_m=max_after,
         rms_navigation_position_error_m=float(np.sqrt(np.mean(nav**2))) if nav.size else math.nan,
         nmpc_time_mean_ms=_nan_stat(np.mean, times_ms),
         nmpc_time_median_ms=_nan_stat(np.median, times_ms),
@@ -128,7 +148,12 @@ def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, 
         simulated_time_h=float(t[-1] / 3600.0) if t.size else 0.0,
         wall_time_s=float(wall_time_s),
         accepted_model_updates=len(series.model_updates),
-        final_coefficients={k: float(v) for k, v in zip(context.coefficient_names, coefficients)},
+        final_coefficients={k: float(v) for k, v in zip(context.coefficient_names, coefficients, strict=True)},
+        nmpc_time_p99_ms=_nan_stat(lambda x: np.percentile(x, 99), times_ms),
+        nmpc_time_max_ms=_nan_stat(np.max, times_ms),
+        fallback_fraction=failures / times_ms.size if times_ms.size else math.nan,
+        station_kept=kept,
+        station_kept_reason=reason,
     )
 
 _ROWS = (
@@ -145,6 +170,7 @@ _ROWS = (
     ("Median NMPC time [ms]", "nmpc_time_median_ms", "{:.3f}"),
     ("p95 NMPC time [ms]", "nmpc_time_p95_ms", "{:.3f}"),
     ("NMPC failures (fallbacks)", "nmpc_failures", "{:d}"),
+    ("Station kept", "station_kept", "{}"),
     ("Model discovery time [s]", "model_discovery_time_s", "{:.4f}"),
     ("Dataset size [samples]", "dataset_size_samples", "{:d}"),
     ("Dataset memory [MB]", "dataset_memory_mb", "{:.2f}"),
@@ -165,11 +191,20 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
         cells = []
         for m in modes:
             value = getattr(results[m], key)
-            cells.append(("nan" if isinstance(value, float) and math.isnan(value) else fmt.format(value)).rjust(col))
+            if isinstance(value, bool):
+                text = "yes" if value else "NO"
+            elif isinstance(value, float) and math.isnan(value):
+                text = "nan"
+            else:
+                text = fmt.format(value)
+            cells.append(text.rjust(col))
         lines.append(label.ljust(width) + "".join(cells))
     incomplete = [m for m in modes if not results[m].complete]
     if incomplete:
         lines.append(f"INCOMPLETE run (interrupted or failed): {', '.join(incomplete)}")
+    for m in modes:
+        if results[m].complete and not results[m].station_kept:
+            lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
     return "\n".join(lines)
 
 def write_metrics_json(path: str | Path, results: Mapping[str, ModeMetrics], extra: Mapping | None = None) -> Path:
@@ -179,6 +214,16 @@ def write_metrics_json(path: str | Path, results: Mapping[str, ModeMetrics], ext
     if extra:
         doc["run"] = dict(extra)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(doc, indent=2, allow_nan=True) + "\n", encoding="utf-8")
+    # Strict JSON: a value that is not a number (an empty statistic) is null, never a bare NaN.
+    path.write_text(json.dumps(_strict(doc), indent=2, allow_nan=False) + "\n", encoding="utf-8")
     return path
 
+
+def _strict(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value

@@ -6,6 +6,7 @@ phases (:mod:`cosim.loop`) with the listeners (the series, the recorder, the con
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -14,6 +15,8 @@ from pathlib import Path
 from typing import Callable
 
 from controllers.control.nmpc import Nmpc
+from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
+from cosim.signals import terminating_signals_raise
 from cosim.assembly import Mission
 from cosim.loop import MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
@@ -23,6 +26,8 @@ from cosim.workers import ModeOutcome, parallel_available, run_modes
 from cosim.world.plant import FmuPlant
 
 __all__ = ["run", "RunResult", "ProgressInfo", "MODES"]
+
+RECORDING, METRICS = "recording.rrd", "metrics.json"
 
 
 # --- results -----------------------------------------------------------------------------------------
@@ -99,14 +104,17 @@ def run(
         mode: ``adaptive``, ``fixed`` or ``both``.
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
-        out_dir: where ``<scenario>-<mode>-seed<N>/recording.rrd`` and ``metrics.json`` are written.
+        out_dir: where the run folder ``<scenario>-<mode>-seed<N>-<hash>/`` is made, holding
+            ``recording.rrd``, ``metrics.json`` and ``scenario.json`` (the effective scenario); see
+            :mod:`cosim.output`.
         progress: print progress lines to stderr.
         callback: called with a :class:`ProgressInfo` after every control step (notebooks, tests).
         record: write the Rerun recording.
         parallel: fly the modes in parallel processes; default: where there are two cores and ``fork``.
 
-    On an exception or Ctrl-C the recording is flushed and closed, partial metrics (``"complete": false``)
-    are written, and the exception propagates with a note naming both files.
+    On an exception, Ctrl-C, SIGTERM or SIGHUP the recording is flushed and closed, partial metrics
+    (``"complete": false``) are written to ``<run folder>.incomplete/``, a previous complete result stays as it
+    was, and the exception propagates with a note naming both files.
     """
     from fmu.build import build_fmu
 
@@ -119,11 +127,9 @@ def run(
     FmuPlant(plant_path, instance_name="interface-check").close()  # refuses an incomplete FMU up front
     mission = Mission.assemble(sc, plant_path)
     reporter = _Progress(progress, callback, mission.n_steps)
-    run_dir = Path(out_dir) / f"{sc.name}-{mode}-seed{sc.scenario.seed}"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    rrd_path, metrics_path = run_dir / "recording.rrd", run_dir / "metrics.json"
-    for stale in (rrd_path, metrics_path):
-        stale.unlink(missing_ok=True)
+    identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": file_digest(plant_path)}
+    folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
+    (folder.path / "scenario.json").write_text(json.dumps(sc.to_dict(), indent=2) + "\n", encoding="utf-8")
 
     series = {m: ModeSeries(m) for m in modes}
     outcomes: dict[str, ModeOutcome] = {}
@@ -140,26 +146,45 @@ def run(
                 for m in modes if len(series[m])}
 
     try:
-        commissioning = commission(mission, reporter.say)
-        reference = mission.reference()
-        ops = Operations(mission, commissioning.model, reference, Nmpc(mission.library, mission.nmpc_config()),
-                          reporter.say)
-        use_processes = parallel_available(len(modes)) if parallel is None else parallel and len(modes) > 1
-        if record:
-            recorder = _open_recorder(rrd_path, mission, modes, commissioning)
-        listeners = [*series.values(), *([recorder] if recorder else []), reporter]
-        run_modes(modes, ops.fly, listeners, parallel=use_processes, on_done=outcomes.__setitem__)
+        with terminating_signals_raise():
+            commissioning = commission(mission, reporter.say)
+            reference = mission.reference()
+            nmpc = Nmpc(mission.library, mission.nmpc_config())
+            ops = Operations(mission, commissioning.model, reference, nmpc, reporter.say)
+            use_processes = parallel_available(len(modes)) if parallel is None else parallel and len(modes) > 1
+            if record:
+                recorder = _open_recorder(folder.path / RECORDING, mission, modes, commissioning)
+            listeners = [*series.values(), *([recorder] if recorder else []), reporter]
+            run_modes(modes, ops.fly, listeners, parallel=use_processes, on_done=outcomes.__setitem__)
+            if recorder is not None:
+                recorder.close()
     except BaseException as exc:
-        write_metrics_json(metrics_path, metrics(False), _run_info(sc, plant_path, complete=False, error=repr(exc)))
-        if recorder is not None:
-            recorder.close(error=exc)
-        exc.add_note(f"partial metrics: {metrics_path}" + (f"; recording: {rrd_path}" if recorder else ""))
+        _close_after_failure(recorder, exc)
+        _write_metrics(folder.path / METRICS, metrics(False), _run_info(sc, plant_path, complete=False, error=repr(exc)))
+        where = folder.keep_incomplete()
+        exc.add_note(f"partial metrics: {where / METRICS}" + (f"; recording: {where / RECORDING}" if recorder else ""))
         raise
-    if recorder is not None:
-        recorder.close()
     result = metrics(True)
-    write_metrics_json(metrics_path, result, _run_info(sc, plant_path, complete=True))
-    return RunResult(sc, result, series, commissioning, rrd_path, metrics_path, complete=True)
+    write_metrics_json(folder.path / METRICS, result, _run_info(sc, plant_path, complete=True))
+    final = folder.commit()
+    return RunResult(sc, result, series, commissioning, final / RECORDING, final / METRICS, complete=True)
+
+
+def _close_after_failure(recorder, exc: BaseException) -> None:
+    """Close the recording after a failure; a second failure (a full disk) becomes a note, not a new error."""
+    if recorder is None:
+        return
+    try:
+        recorder.close(error=exc)
+    except Exception as close_error:  # noqa: BLE001 (the run's own error is the one to report)
+        exc.add_note(f"the recording could not be closed: {close_error}")
+
+
+def _write_metrics(path: Path, metrics: dict[str, ModeMetrics], info: dict) -> None:
+    try:
+        write_metrics_json(path, metrics, info)
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
 
 def _open_recorder(path: Path, mission: Mission, modes, commissioning: CommissioningResult):
