@@ -20,17 +20,19 @@ import os
 # (measured: 13 ms single-threaded vs 40-70 ms with two busy threads). Override by setting the variable.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import argparse  # noqa: E402
-import math  # noqa: E402
-import time  # noqa: E402
+import argparse
+import functools
+import math
+import time
+from collections.abc import Callable
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from controllers.kernel.library import SindyModel, default_library  # noqa: E402
-from controllers.identification.recursive import RecursiveSindy, RlsConfig  # noqa: E402
-from controllers.identification.sindy import TermProjection, select_model  # noqa: E402
-from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor  # noqa: E402
-from controllers.kernel.units import EARTH  # noqa: E402
+from controllers.identification.recursive import RecursiveSindy, RlsConfig
+from controllers.identification.sindy import TermProjection, select_model
+from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
+from controllers.kernel.library import SindyModel, default_library
+from controllers.kernel.units import EARTH
 
 R = EARTH.equatorial_radius
 N_SAMPLES = 24_000
@@ -40,7 +42,7 @@ RESIDUAL_SIGMA = 3e-6  # m/s^2: noise plus the geodetic-vs-spherical drag-shape 
 PRIOR_SIGMA = {"gravity": 1e-2, "j2": 1e-2, "drag": 1e-4}
 
 
-def _best_time(fn, repeats: int) -> float:
+def _best_time(fn: Callable[[], object], repeats: int) -> float:
     best = math.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -80,7 +82,7 @@ def timing_rows(repeats: int) -> list[tuple[str, float, str]]:
     rows = []
     for per_axis in (False, True):
         library = default_library(radius, 181.05e3, per_axis=per_axis)
-        seconds = _best_time(lambda: select_model(library, states, accel), repeats)
+        seconds = _best_time(functools.partial(select_model, library, states, accel), repeats)
         label = "per-axis" if per_axis else "shared"
         rows.append((f"select_model, 31 subsets x 24k samples ({label})", seconds, "aim < 0.1 s, thesis 2.5 s"))
     library = default_library(radius, 181.05e3)
@@ -113,7 +115,8 @@ def fmu_rows(path) -> list[tuple[str, str]]:
     chosen, full = result.selected, result.candidate("gravity", "j2", "drag", "j3", "dummy")
     rows.append(("Table 2 selection (900 km, sigma 1e-7)", f"{'+'.join(chosen.terms)}, "
                  f"c_g = {chosen.model.coefficient('gravity'):.8f} (theory {absorbed:.8f})"))
-    rows.append(("Table 1 full library", f"cond {full.condition_number:.2e}, c_g {full.model.coefficient('gravity'):.6f}, "
+    rows.append(("Table 1 full library",
+                 f"cond {full.condition_number:.2e}, c_g {full.model.coefficient('gravity'):.6f}, "
                  f"c_J2 {full.model.coefficient('j2'):.5e} (theory 1.62394e-03)"))
 
     # RSINDy convergence at 250 km, 51.6 deg.
@@ -143,17 +146,21 @@ def fmu_rows(path) -> list[tuple[str, str]]:
     first = checks[bad[-1] + 1, 0] + 1 if bad.size else checks[0, 0] + 1
     period = 2 * math.pi * math.sqrt(r0**3 / EARTH.mu)
     tail = checks[checks[:, 0] + 1 >= first]
-    rows.append(("RSINDy converged (J2 0.5 %, drag 5 %)", f"after {first:.0f} samples = {first * STEP / period:.2f} orbits; "
+    rows.append(("RSINDy converged (J2 0.5 %, drag 5 %)",
+                 f"after {first:.0f} samples = {first * STEP / period:.2f} orbits; "
                  f"then max err J2 {tail[:, 1].max():.1e}, drag {tail[:, 2].max():.1e}; rejected {rls.n_rejected}"))
 
-    supervisor = UpdateSupervisor(SupervisorConfig(), RecursiveSindy.from_prior_sigma(gravity_only, PRIOR_SIGMA, config))
+    supervisor = UpdateSupervisor(
+        SupervisorConfig(), RecursiveSindy.from_prior_sigma(gravity_only, PRIOR_SIGMA, config)
+    )
     deployed, accepted = gravity_only, []
     for i in range(n):
         decision = supervisor.step(i * STEP, states[i], accel[i], 0.0, deployed)
         if decision.new_model is not None:
             deployed = decision.new_model
             accepted.append(i * STEP)
-    rows.append(("supervisor replacements over 11 orbits", f"{len(accepted)} at t = {[f'{t:.0f} s' for t in accepted]}; "
+    rows.append(("supervisor replacements over 11 orbits",
+                 f"{len(accepted)} at t = {[f'{t:.0f} s' for t in accepted]}; "
                  f"final gap {supervisor.prediction_gap:.2e} (threshold 5e-7)"))
     return rows
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -36,7 +37,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default="vleo-250km", help="shipped scenario name or TOML path")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
-    parser.add_argument("--duration", type=float, default=None, help="operations duration [h] (default: the scenario's)")
+    parser.add_argument(
+        "--duration", type=float, default=None, help="operations duration [h] (default: the scenario's)"
+    )
     args = parser.parse_args(argv)
 
     rows: dict[str, list[dict]] = {mode: [] for mode in MODES}
@@ -56,16 +59,18 @@ def main(argv: list[str] | None = None) -> int:
     print(header)
     print("-" * len(header))
     for mode in MODES:
-        for seed, row in zip(args.seeds, rows[mode]):
-            print(f"{mode:9s} {seed:5d} " + _cells(lambda key: row[key]))
+        for seed, row in zip(args.seeds, rows[mode], strict=True):
+            print(f"{mode:9s} {seed:5d} " + _cells(row.__getitem__))
         values = {key: np.array([row[key] for row in rows[mode]], dtype=float) for key, _, _ in _COLUMNS}
-        print(f"{mode:9s} {'mean':>5s} " + _cells(lambda key: float(np.mean(values[key]))))
-        print(f"{mode:9s} {'range':>5s} " + _cells(lambda key: float(np.ptp(values[key]))))
+        means = {key: float(np.mean(column)) for key, column in values.items()}
+        ranges = {key: float(np.ptp(column)) for key, column in values.items()}
+        print(f"{mode:9s} {'mean':>5s} " + _cells(means.__getitem__))
+        print(f"{mode:9s} {'range':>5s} " + _cells(ranges.__getitem__))
     print(f"\ntotal wall time {time.perf_counter() - start:.1f} s")
     return 0
 
 
-def _cells(value_of) -> str:
+def _cells(value_of: Callable[[str], float]) -> str:
     return " ".join(f"{fmt.format(value_of(key)):>{max(len(title), 9)}s}" for key, title, fmt in _COLUMNS)
 
 

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Sequence
 
 import numpy as np
 import rerun as rr
@@ -104,7 +104,7 @@ class ModePaths:
     events: str
 
     @classmethod
-    def for_mode(cls, mode: str, coefficient_names: Sequence[str]) -> "ModePaths":
+    def for_mode(cls, mode: str, coefficient_names: Sequence[str]) -> ModePaths:
         components = (*RTN_COMPONENTS, "norm")
         return cls(
             mode=mode,
@@ -259,6 +259,7 @@ class _ModeBuffer:
         self.max_plan_points = max_plan_points
         self.steps_seen = 0  # over the whole run, for plan decimation
         self.last_time: tuple[int, float] | None = None
+        self.size: int  # rows filled; clear() starts the columns
         self.clear()
 
     @property
@@ -296,8 +297,8 @@ class _ModeBuffer:
         n, k = self.capacity, self.n_coefficients
         self.steps = np.empty(n, dtype=np.int64)
         self.times = np.empty(n)
-        self.vectors = {name: np.empty((n, 3)) for name in _VECTOR_FIELDS}
-        self.scalars = {name: np.empty(n) for name in _SCALAR_FIELDS}
+        self.vectors: dict[str, np.ndarray] = {name: np.empty((n, 3)) for name in _VECTOR_FIELDS}
+        self.scalars: dict[str, np.ndarray] = {name: np.empty(n) for name in _SCALAR_FIELDS}
         self.coefficients = np.empty((n, k))
         self.candidate = np.empty((n, k))
         self.plan_rows: list[int] = []
@@ -465,7 +466,7 @@ class Recorder:
     def closed(self) -> bool:
         return self._closed
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         return self
 
     def __exit__(
@@ -559,7 +560,7 @@ class Recorder:
         # Two points per block (its first and last time) draw the constant theory line.
         ends = [0, len(steps) - 1]
         index = _time_columns(steps[ends], times[ends])
-        for name, value in zip(self.coefficient_names, self.theoretical_coefficients):
+        for name, value in zip(self.coefficient_names, self.theoretical_coefficients, strict=True):
             if math.isfinite(value):
                 self._rec.send_columns(theory_path(name), index, rr.Scalars.columns(scalars=[value, value]))
 
@@ -567,7 +568,9 @@ class Recorder:
         if not buffer.plans:
             return
         rows = np.asarray(buffer.plan_rows)
-        self._rec.send_columns(entity, _time_columns(steps[rows], times[rows]), rr.LineStrips3D.columns(strips=buffer.plans))
+        self._rec.send_columns(
+            entity, _time_columns(steps[rows], times[rows]), rr.LineStrips3D.columns(strips=buffer.plans)
+        )
 
     def _log_static_styles(self) -> None:
         """Earth, colours and legend names, logged once as static data."""
@@ -601,7 +604,7 @@ class Recorder:
         for entity in (paths.state_truth, paths.state_estimate, paths.state_reference):
             log(entity, rr.SeriesLines(names=[f"{s} {mode}" for s in STATE_NAMES]), static=True)
         for group in (paths.position_error, paths.thrust):
-            for component, rtn_color in zip(RTN_COMPONENTS, _RTN_COLORS):
+            for component, rtn_color in zip(RTN_COMPONENTS, _RTN_COLORS, strict=True):
                 line(group[component], f"{component} {mode}", rtn_color)
             line(group["norm"], mode)
         line(paths.navigation_position_error, f"position {mode} [m]")

@@ -15,9 +15,13 @@ import socket
 import subprocess
 import tempfile
 import time
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # rerun is heavy; it is imported only once a viewer is serving
+    from rerun.experimental import ViewerClient
 
 __all__ = [
     "RenderError",
@@ -138,7 +142,7 @@ class _Viewer:
         self.process = process
         self.port = port
         self.log_path = log_path
-        self.client = None
+        self._client: ViewerClient | None = None
         self.started = time.monotonic()
 
     def log_summary(self) -> str:
@@ -180,11 +184,20 @@ class _Viewer:
                 break
             except OSError:
                 if time.monotonic() > deadline:
-                    raise ViewerStartError(f"the Rerun viewer did not listen on {LOOPBACK}:{self.port} in time") from None
+                    raise ViewerStartError(
+                        f"the Rerun viewer did not listen on {LOOPBACK}:{self.port} in time"
+                    ) from None
                 time.sleep(0.05)
         from rerun.experimental import ViewerClient
 
-        self.client = ViewerClient.connect(f"rerun+http://{LOOPBACK}:{self.port}/proxy")
+        self._client = ViewerClient.connect(f"rerun+http://{LOOPBACK}:{self.port}/proxy")
+
+    @property
+    def client(self) -> ViewerClient:
+        """The client connected by :meth:`wait_until_serving`."""
+        if self._client is None:
+            raise RenderError("the Rerun viewer client is not connected (wait_until_serving was not called)")
+        return self._client
 
     def screenshot(self, rrd: Path, png: Path, sim_time_s: float | None, deadline: float) -> None:
         try:

@@ -16,9 +16,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import sys
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Mapping, get_args, get_origin, get_type_hints
+from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -275,7 +276,7 @@ class Scenario:
                 doc[name] = {k: plain(v) for k, v in dataclasses.asdict(value).items() if v is not None}
         return doc
 
-    def replace(self, overrides: Mapping[str, Any] | None = None, /, **dotted: Any) -> "Scenario":
+    def replace(self, overrides: Mapping[str, Any] | None = None, /, **dotted: Any) -> Scenario:
         """A validated variant: ``sc.replace({"sensor.sigma_position_m": 3.0})`` or ``sc.replace(**{...})``.
 
         Each key is a dotted ``table.key`` path of the scenario file (``space_weather`` takes the whole array
@@ -303,7 +304,7 @@ class Scenario:
             raise ScenarioError(self.source, problems)
         return variant
 
-    def with_overrides(self, *, duration_h: float | None = None, seed: int | None = None) -> "Scenario":
+    def with_overrides(self, *, duration_h: float | None = None, seed: int | None = None) -> Scenario:
         """A copy with the CLI's ``--duration`` and ``--seed`` applied (validated like the file)."""
         flags = {"scenario.duration_h": "--duration", "scenario.seed": "--seed"}
         changes = {k: v for k, v in (("scenario.duration_h", duration_h), ("scenario.seed", seed)) if v is not None}
@@ -342,7 +343,9 @@ def _check_value(path: str, value: Any, hint: Any, meta: dict, problems: list[st
         if len(value) != len(args):
             problems.append(f"{path}: expected {len(args)} elements, got {len(value)}")
             return None
-        return tuple(_check_value(f"{path}[{i}]", v, a, meta, problems) for i, (v, a) in enumerate(zip(value, args)))
+        return tuple(
+            _check_value(f"{path}[{i}]", v, a, meta, problems) for i, (v, a) in enumerate(zip(value, args, strict=True))
+        )
     if hint is bool:
         if not isinstance(value, bool):
             problems.append(f"{path}: expected true or false, got {value!r}")
@@ -363,7 +366,8 @@ def _check_value(path: str, value: Any, hint: Any, meta: dict, problems: list[st
             return None
         lo, hi = meta.get("lo"), meta.get("hi")
         if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
-            problems.append(f"{path}: {value!r} is {'not above' if meta.get('lo_open') else 'below'} the minimum {lo:g}")
+            relation = "not above" if meta.get("lo_open") else "below"
+            problems.append(f"{path}: {value!r} is {relation} the minimum {lo:g}")
         if hi is not None and value > hi:
             problems.append(f"{path}: {value!r} is above the maximum {hi:g}")
         return hint(value)
@@ -437,7 +441,9 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
         problems.append("commissioning.gravity_order: must not exceed commissioning.gravity_degree")
     if sc.sensor.interval_s > sc.control.interval_s:
         problems.append(
-            f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed control.interval_s ({sc.control.interval_s} s)")
+            f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed "
+            f"control.interval_s ({sc.control.interval_s} s)"
+        )
     elif abs(sc.control.interval_s / sc.sensor.interval_s - round(sc.control.interval_s / sc.sensor.interval_s)) > 1e-9:
         problems.append("sensor.interval_s: must divide control.interval_s into a whole number of sub-steps")
 
@@ -475,7 +481,9 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
             if not isinstance(value, list):
                 problems.append("space_weather: expected an array of tables [[space_weather]]")
                 continue
-            events = [_build_section(SpaceWeatherEvent, f"space_weather[{i}]", t, problems) for i, t in enumerate(value)]
+            events = [
+                _build_section(SpaceWeatherEvent, f"space_weather[{i}]", t, problems) for i, t in enumerate(value)
+            ]
             kwargs[key] = tuple(e for e in events if e is not None)
             continue
         cls = get_type_hints(Scenario)[key]

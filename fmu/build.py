@@ -42,7 +42,7 @@ def _model_dir(fmi_version: int) -> Path:
 def _inputs(fmi_version: int) -> list[Path]:
     files = sorted(p for p in SOURCES_DIR.iterdir() if p.suffix in SOURCE_SUFFIXES)
     files += sorted(p for p in _model_dir(fmi_version).iterdir() if p.suffix == ".xml")
-    return files + [Path(__file__).resolve()]
+    return [*files, Path(__file__).resolve()]
 
 
 def source_hash(fmi_version: int = 3) -> str:

@@ -58,7 +58,7 @@ def test_unsupported_version_is_a_build_error():
 
 
 def test_missing_toolchain_is_a_clear_build_error():
-    with pytest.raises(build.FmuBuildError, match="cmake.*not found on PATH"):
+    with pytest.raises(build.FmuBuildError, match=r"cmake.*not found on PATH"):
         build._check_toolchain({"PATH": "/nonexistent"})
 
 

@@ -282,7 +282,7 @@ def test_reentry_is_an_error_with_time_and_altitude(plant3):
 
 
 def test_initial_state_below_the_floor_fails_at_initialization(truth_fmu3):
-    with pytest.raises(PlantStepError, match="initial altitude 50.000 km is below min_altitude 80.000 km"):
+    with pytest.raises(PlantStepError, match=r"initial altitude 50\.000 km is below min_altitude 80\.000 km"):
         FmuPlant(truth_fmu3, {"r0": [WGS84_A + 50e3, 0.0, 0.0]})
 
 

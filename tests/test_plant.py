@@ -26,7 +26,8 @@ _MINIMAL_FMI3 = """<?xml version="1.0" encoding="UTF-8"?>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
     <Float64 name="r" valueReference="1" causality="output" variability="continuous"><Dimension start="3"/></Float64>
     <Float64 name="v" valueReference="2" causality="output" variability="continuous"/>
-    <Float64 name="u" valueReference="3" causality="parameter" variability="fixed" start="0 0 0"><Dimension start="3"/></Float64>
+    <Float64 name="u" valueReference="3" causality="parameter" variability="fixed"
+             start="0 0 0"><Dimension start="3"/></Float64>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="1"/>
@@ -72,7 +73,7 @@ def test_badly_shaped_parameters_are_rejected(truth_fmu3, parameters, match):
 def test_invalid_parameter_values_fail_at_initialization(truth_fmu3):
     from cosim.world.plant import PlantStepError
 
-    with pytest.raises(PlantStepError, match="gravity_order must be in 0 ... gravity_degree"):
+    with pytest.raises(PlantStepError, match=r"gravity_order must be in 0 \.\.\. gravity_degree"):
         FmuPlant(truth_fmu3, {"gravity_degree": 2, "gravity_order": 3})
 
 

@@ -186,7 +186,7 @@ def test_events_and_scenario(recorded):
         batch = chunk.to_record_batch()
         texts += [row[0] for row in batch.column("TextLog:text").to_pylist()]
         levels += [row[0] for row in batch.column("TextLog:level").to_pylist()]
-    assert sorted(zip(levels, texts)) == [
+    assert sorted(zip(levels, texts, strict=True)) == [
         ("INFO", "[model_update] deployed the candidate"), ("WARN", "[solver_fallback] kept the previous plan"),
     ]
     chunk = RrdReader(path).stream().filter(content="/scenario").to_chunks()[0]
@@ -227,7 +227,8 @@ def test_explicit_close_with_an_error_logs_it(tmp_path):
     recorder.log_step("fixed", signals["fixed"][0])
     recorder.log_step("fixed", signals["fixed"][1])
     recorder.close(error=KeyboardInterrupt())
-    batch = RrdReader(tmp_path / "explicit.rrd").stream().filter(content="/recorder/log").to_chunks()[0].to_record_batch()
+    chunks = RrdReader(tmp_path / "explicit.rrd").stream().filter(content="/recorder/log").to_chunks()
+    batch = chunks[0].to_record_batch()
     assert batch.column("TextLog:text").to_pylist()[0][0] == "run aborted: KeyboardInterrupt: "
     assert batch.column("sim_time").cast("int64").to_pylist() == [int(STEP_S * 1e9)]
 

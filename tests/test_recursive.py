@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from controllers.kernel.library import SindyModel, default_library
 from controllers.identification.recursive import RecursiveSindy, RlsConfig
 from controllers.identification.sindy import TermProjection
+from controllers.kernel.library import SindyModel, default_library
 from controllers.kernel.units import EARTH
 from tests.truth_data import propagate
 
@@ -66,7 +66,7 @@ def test_rls_equals_exponentially_weighted_least_squares(rng, per_axis, forgetti
         forgetting_factor=forgetting_factor, measurement_sigma=sigma, gate_probability=None, max_normalized_trace=1e30
     )
     rls = RecursiveSindy(initial, ESTIMATED, prior_sigma**2, config)
-    for x, a in zip(states, accel):
+    for x, a in zip(states, accel, strict=True):
         assert rls.update(x, a)
     expected, expected_cov = exponentially_weighted_ls(
         library, states, accel, sigma, forgetting_factor, initial.coefficients[:n_est], np.diag(prior_sigma**2), n_est
@@ -81,7 +81,7 @@ def test_rls_with_diffuse_prior_equals_plain_least_squares(rng):
     states, accel, sigma = random_samples(library, rng, 300)
     config = RlsConfig(forgetting_factor=1.0, measurement_sigma=sigma, gate_probability=None, max_normalized_trace=1e30)
     rls = RecursiveSindy(SindyModel.from_terms(library, {"gravity": -1.0}), ESTIMATED, [1e4, 1e4, 1e4], config)
-    for x, a in zip(states, accel):
+    for x, a in zip(states, accel, strict=True):
         rls.update(x, a)
     units = library.units
     theta = library.regression_matrix(units.state_to_canonical(states))[:, :3]
@@ -155,7 +155,7 @@ def test_rsindy_converges_to_j2_and_drag_from_gravity_only(orbit_250km):
     start = int(CONVERGED_AFTER_ORBITS * ORBIT_PERIOD / STEP)
     worst_j2 = worst_drag = 0.0
     lam_powers = config.forgetting_factor ** np.arange(states.shape[0])[::-1]
-    for i, (x, a) in enumerate(zip(states, accel)):
+    for i, (x, a) in enumerate(zip(states, accel, strict=True)):
         rls.update(x, a)
         if i >= start and i % 250 == 0:
             # Reference: the RLS-weighted projection of the truth's drag onto the drag shape up to now.

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from controllers.kernel.library import SindyModel, default_library
 from controllers.identification.sindy import (
     BatchSindy,
     ConvergenceWarning,
@@ -18,6 +17,7 @@ from controllers.identification.sindy import (
     select_model,
     transfer_model,
 )
+from controllers.kernel.library import SindyModel, default_library
 from controllers.kernel.units import EARTH
 from tests.truth_data import propagate
 

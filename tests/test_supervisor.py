@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from controllers.kernel.library import SindyModel, default_library
 from controllers.identification.recursive import RecursiveSindy, RlsConfig
 from controllers.identification.sindy import TermProjection
 from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
+from controllers.kernel.library import SindyModel, default_library
 from controllers.kernel.units import EARTH
 from tests.truth_data import propagate
 
@@ -50,12 +50,13 @@ def right_model(library, states, drag):
     return SindyModel.from_terms(library, {"gravity": -1.0, "j2": j2, "drag": drag_coefficient})
 
 
-def run(library, states, accel, deployed, config=SupervisorConfig(), distances=None):
+def run(library, states, accel, deployed, config=None, distances=None):
     """Feed every sample to a fresh supervisor; deploy each accepted model. Returns (supervisor, models)."""
+    config = SupervisorConfig() if config is None else config
     rls = RecursiveSindy.from_prior_sigma(deployed, PRIOR_SIGMA, RlsConfig(measurement_sigma=RESIDUAL_SIGMA))
     supervisor = UpdateSupervisor(config, rls)
     accepted = []
-    for i, (x, a) in enumerate(zip(states, accel)):
+    for i, (x, a) in enumerate(zip(states, accel, strict=True)):
         distance = 0.0 if distances is None else distances[i]
         decision = supervisor.step(i * STEP, x, a, distance, deployed)
         if decision.new_model is not None:
@@ -105,7 +106,7 @@ def test_assessed_terms_judge_only_the_drag_for_a_differential_controller(orbit_
     states, accel, drag = orbit_250km
     right = right_model(library, states, drag)
     commissioned = SindyModel.from_terms(library, {"gravity": -1.00125, "drag": right.coefficient("drag")})
-    everything, accepted_all = run(library, states, accel, commissioned)
+    _, accepted_all = run(library, states, accel, commissioned)
     assert len(accepted_all) == 1
     drag_only, accepted_drag = run(library, states, accel, commissioned,
                                    SupervisorConfig(assessed_terms=("drag", "dummy")))
@@ -132,7 +133,7 @@ def test_no_replacement_on_pure_noise_about_the_right_model(orbit_250km, library
     accel = right.predict_si(states) + NOISE_SIGMA * np.random.default_rng(22).standard_normal((states.shape[0], 3))
     rls = RecursiveSindy.from_prior_sigma(right, PRIOR_SIGMA, RlsConfig(measurement_sigma=NOISE_SIGMA))
     supervisor = UpdateSupervisor(SupervisorConfig(), rls)
-    for i, (x, a) in enumerate(zip(states, accel)):
+    for i, (x, a) in enumerate(zip(states, accel, strict=True)):
         assert supervisor.step(i * STEP, x, a, 0.0, right).new_model is None
     assert not any(e.kind.startswith("replacement") for e in supervisor.events)
     # The estimate wanders by noise only: a gap orders of magnitude below the threshold.
@@ -163,7 +164,7 @@ def test_a_lapse_during_patience_is_rejected_with_its_reason(orbit_250km, librar
         config, RecursiveSindy.from_prior_sigma(deployed, PRIOR_SIGMA, RlsConfig(measurement_sigma=RESIDUAL_SIGMA))
     )
     switched_at = None
-    for i, (x, a) in enumerate(zip(states[:2000], accel[:2000])):
+    for i, (x, a) in enumerate(zip(states[:2000], accel[:2000], strict=True)):
         decision = supervisor.step(i * STEP, x, a, 0.0, deployed)
         assert decision.new_model is None
         if switched_at is None and any(e.kind == "replacement_pending" for e in decision.events):

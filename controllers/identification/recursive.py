@@ -38,8 +38,8 @@ is rejected (theta and P are left untouched) and counted.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.stats import chi2
@@ -150,7 +150,7 @@ class RecursiveSindy:
     @classmethod
     def from_prior_sigma(
         cls, model: SindyModel, prior_sigma: Mapping[str, float], config: RlsConfig = RlsConfig()
-    ) -> "RecursiveSindy":
+    ) -> RecursiveSindy:
         """Estimate the terms named in ``prior_sigma``, each with that prior standard deviation (canonical)."""
         per = 3 if model.library.per_axis else 1
         variances = []

@@ -26,8 +26,9 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
+from typing import cast
 
 import numpy as np
 
@@ -90,6 +91,12 @@ def _canonical_data(
     return library.evaluate(units.state_to_canonical(states)), units.acceleration_to_canonical(accel)
 
 
+def _r_factor(a: np.ndarray) -> np.ndarray:
+    """The upper-triangular factor of the reduced QR of ``a`` (``np.linalg.qr(a, mode="r")``)."""
+    # numpy's stubs type every mode as QRResult; mode="r" returns the R array alone.
+    return cast(np.ndarray, np.linalg.qr(a, mode="r"))
+
+
 @dataclass(frozen=True)
 class _ReducedProblem:
     """The tall problem ``min ||Theta xi - y||`` reduced by one QR of the column-scaled ``[Theta | y]``.
@@ -108,7 +115,7 @@ class _ReducedProblem:
     n_rows: int
 
     @classmethod
-    def from_fields(cls, fields: np.ndarray, accelerations: np.ndarray, per_axis: bool) -> "_ReducedProblem":
+    def from_fields(cls, fields: np.ndarray, accelerations: np.ndarray, per_axis: bool) -> _ReducedProblem:
         """Reduce the regression of ``accelerations`` (N, 3) on the term ``fields`` (N, K, 3).
 
         The column layout is that of :meth:`CandidateLibrary.regression_matrix`. The per-axis matrix is
@@ -119,18 +126,18 @@ class _ReducedProblem:
         if not per_axis:
             theta = fields.transpose(0, 2, 1).reshape(3 * n, k)
             norms, excited = cls._column_scale(np.linalg.norm(theta, axis=0))
-            r = np.linalg.qr(np.column_stack([theta / norms, accelerations.reshape(-1)]), mode="r")
+            r = _r_factor(np.column_stack([theta / norms, accelerations.reshape(-1)]))
             return cls(r=r, column_norms=norms, excited=excited, n_rows=3 * n)
         norms, excited = cls._column_scale(np.linalg.norm(fields, axis=0).reshape(-1))  # index 3k + i
         stacked = np.zeros((3 * (k + 1), 3 * k + 1))
         for i in range(3):
             cols = np.arange(i, 3 * k, 3)
             block = np.column_stack([fields[:, :, i] / norms[cols], accelerations[:, i]])
-            r_i = np.linalg.qr(block, mode="r")
+            r_i = _r_factor(block)
             rows = slice(i * (k + 1), i * (k + 1) + r_i.shape[0])
             stacked[rows, cols] = r_i[:, :-1]
             stacked[rows, -1] = r_i[:, -1]
-        return cls(r=np.linalg.qr(stacked, mode="r"), column_norms=norms, excited=excited, n_rows=3 * n)
+        return cls(r=_r_factor(stacked), column_norms=norms, excited=excited, n_rows=3 * n)
 
     @staticmethod
     def _column_scale(norms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -241,7 +248,7 @@ class BatchSindy:
         accelerations_si: np.ndarray,
         known_accelerations_si: np.ndarray | None = None,
         theory: np.ndarray | None = None,
-    ) -> "BatchSindy":
+    ) -> BatchSindy:
         """Identify the model from SI samples.
 
         Args:
@@ -262,7 +269,7 @@ class BatchSindy:
 
         columns = _term_columns(self.library, [self.library.index(n) for n in self.terms])
         coefficients = np.zeros(self.library.n_coefficients)
-        for iteration in range(1, self.max_iterations + 1):
+        for iteration in range(1, self.max_iterations + 1):  # noqa: B007 - read after the loop (n_iterations_)
             solution, _, condition = problem.solve(columns, self.ridge)
             coefficients[:] = 0.0
             coefficients[columns] = solution
@@ -442,7 +449,7 @@ def select_model(
     """
     fields, accelerations = _canonical_data(library, states_si, accelerations_si, known_accelerations_si)
     n_samples = fields.shape[0]
-    n_train = int(round(n_samples * (1.0 - config.holdout_fraction)))
+    n_train = round(n_samples * (1.0 - config.holdout_fraction))
     if n_train < library.n_coefficients or n_samples - n_train < 1:
         raise IdentificationError(
             f"{n_samples} samples are too few for {library.n_coefficients} coefficients with "
@@ -518,7 +525,7 @@ class TermProjection:
         states_si: np.ndarray,
         accelerations_si: np.ndarray,
         weights: np.ndarray | None = None,
-    ) -> "TermProjection":
+    ) -> TermProjection:
         """Project ``accelerations_si`` (N, 3) [m/s^2] onto ``term``'s field at ``states_si`` (N, 6).
 
         Args:

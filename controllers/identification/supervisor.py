@@ -26,13 +26,14 @@ emitted on transitions only, so a steady state does not flood the log.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from controllers.kernel.library import SindyModel
 from controllers.identification.recursive import RecursiveSindy
+from controllers.kernel.library import SindyModel
 
 __all__ = ["SupervisorConfig", "SupervisorEvent", "SupervisorDecision", "UpdateSupervisor"]
 
@@ -257,8 +258,11 @@ class UpdateSupervisor:
 
         accepted = self.rsindy.update(state_si, accel_si)
         if accepted:
+            fields = self.rsindy.last_fields
+            if fields is None:  # update() records the fields of every sample it sees
+                raise RuntimeError("RecursiveSindy.update() accepted a sample without recording its fields")
             self._coefficient_history.push(self.rsindy.estimated_coefficients)
-            self._fields.push(self.rsindy.last_fields)
+            self._fields.push(fields)
             self._accelerations.push(np.asarray(accel_si, dtype=float) / self._acc_unit)
             self._samples_since_check += 1
         if self._samples_since_check < self.config.check_interval and not events:

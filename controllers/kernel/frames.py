@@ -8,10 +8,14 @@ symbolic dynamics. Both work on the same definition, so a thrust decided in RTN 
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import casadi as ca
 import numpy as np
 
 __all__ = ["rtn_basis", "to_rtn", "from_rtn", "rtn_matrix", "rtn_matrices"]
+
+_Symbolic = TypeVar("_Symbolic", ca.SX, ca.MX)
 
 
 def rtn_basis(r: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -42,7 +46,7 @@ def rtn_matrices(states: np.ndarray) -> np.ndarray:
     return np.swapaxes(rtn_basis(states[:, 0:3], states[:, 3:6]), 1, 2)
 
 
-def rtn_matrix(state: ca.SX | ca.MX) -> ca.SX | ca.MX:
+def rtn_matrix(state: _Symbolic) -> _Symbolic:
     """[e_R e_T e_N] (3 x 3, columns) of a symbolic state [r, v, ...] (RTN -> inertial)."""
     r, v = state[0:3], state[3:6]
     radial = r / ca.norm_2(r)

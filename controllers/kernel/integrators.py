@@ -6,15 +6,34 @@ here once, for any rate function ``rate(x) -> dx/dt``; the filter and the NMPC w
 
 from __future__ import annotations
 
-from typing import Callable, TypeVar
+from collections.abc import Callable
+from typing import Protocol, TypeVar
 
 __all__ = ["rk4_step", "rk4"]
 
-X = TypeVar("X")
+_V = TypeVar("_V", bound="VectorLike")
 
 
-def rk4_step(rate: Callable[[X], X], x: X, h: float) -> X:
-    """x(t + h) by one RK4 step of dx/dt = rate(x) (autonomous; inputs are held constant over the step)."""
+class VectorLike(Protocol):
+    """What RK4 needs of a state: sums, products and scaling by numbers (CasADi SX/MX, ndarray, float)."""
+
+    def __add__(self: _V, other: _V, /) -> _V: ...
+
+    def __mul__(self: _V, other: _V, /) -> _V: ...
+
+    def __rmul__(self: _V, other: float, /) -> _V: ...
+
+    def __truediv__(self: _V, other: float, /) -> _V: ...
+
+
+X = TypeVar("X", bound=VectorLike)
+
+
+def rk4_step(rate: Callable[[X], X], x: X, h: float | X) -> X:
+    """x(t + h) by one RK4 step of dx/dt = rate(x) (autonomous; inputs are held constant over the step).
+
+    The step ``h`` is a number or, for a symbolic step, an expression of the state's type.
+    """
     k1 = rate(x)
     k2 = rate(x + 0.5 * h * k1)
     k3 = rate(x + 0.5 * h * k2)

@@ -33,8 +33,8 @@ To add a term, write its field function and register a :class:`Term` (see :func:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -140,7 +140,11 @@ def default_terms() -> tuple[Term, ...]:
     return (
         Term("gravity", "r/|r|^3", _gravity, lambda b, u, s: -1.0, gravitational=True),
         Term(
-            "j2", "f_J2", _j2, lambda b, u, s: 1.5 * b.j2 * (b.equatorial_radius / u.length_unit) ** 2, gravitational=True
+            "j2",
+            "f_J2",
+            _j2,
+            lambda b, u, s: 1.5 * b.j2 * (b.equatorial_radius / u.length_unit) ** 2,
+            gravitational=True,
         ),
         Term(
             "drag",
@@ -149,7 +153,11 @@ def default_terms() -> tuple[Term, ...]:
             lambda b, u, s: -0.5 * s.reference_density * s.ballistic_coefficient * u.length_unit,
         ),
         Term(
-            "j3", "f_J3", _j3, lambda b, u, s: 2.5 * b.j3 * (b.equatorial_radius / u.length_unit) ** 3, gravitational=True
+            "j3",
+            "f_J3",
+            _j3,
+            lambda b, u, s: 2.5 * b.j3 * (b.equatorial_radius / u.length_unit) ** 3,
+            gravitational=True,
         ),
         Term("dummy", "f_dummy", _dummy, lambda b, u, s: 0.0),
     )
@@ -276,7 +284,7 @@ class CandidateLibrary:
         per_term = np.array([t.theory(body, self.units, spacecraft) for t in self.terms])
         return np.repeat(per_term, 3) if self.per_axis else per_term
 
-    def with_per_axis(self, per_axis: bool = True) -> "CandidateLibrary":
+    def with_per_axis(self, per_axis: bool = True) -> CandidateLibrary:
         return replace(self, per_axis=per_axis)
 
 
@@ -323,7 +331,8 @@ class SindyModel:
 
     library: CandidateLibrary
     coefficients: np.ndarray
-    active: np.ndarray = field(default=None)  # type: ignore[assignment]
+    # None (the default) means "the terms with a nonzero coefficient"; __post_init__ always stores an array.
+    active: np.ndarray = field(default=None)  # type: ignore[arg-type]  # replaced in __post_init__
     theory: np.ndarray | None = None
     label: str = "model"
 
@@ -351,7 +360,7 @@ class SindyModel:
             object.__setattr__(self, "theory", th)
 
     @classmethod
-    def from_terms(cls, library: CandidateLibrary, values: dict[str, float], **kw) -> "SindyModel":
+    def from_terms(cls, library: CandidateLibrary, values: dict[str, float], **kw) -> SindyModel:
         """A model from {term name: coefficient} (shared coefficients, or broadcast to all axes)."""
         c = np.zeros((library.n_terms, 3 if library.per_axis else 1))
         for name, value in values.items():

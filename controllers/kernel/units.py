@@ -68,7 +68,7 @@ class CanonicalUnits:
     length_unit: float
 
     @classmethod
-    def for_body(cls, body: PlanetConstants = EARTH, length_unit: float | None = None) -> "CanonicalUnits":
+    def for_body(cls, body: PlanetConstants = EARTH, length_unit: float | None = None) -> CanonicalUnits:
         du = body.equatorial_radius if length_unit is None else float(length_unit)
         if not (du > 0.0 and math.isfinite(du)):
             raise ValueError(f"length_unit must be a positive finite length in metres, got {length_unit!r}")

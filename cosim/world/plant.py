@@ -22,10 +22,10 @@ import ctypes
 import itertools
 import shutil
 import tempfile
+from collections.abc import Mapping, Sequence
 from ctypes import byref, c_bool, c_double, c_int, c_uint32, c_void_p
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -128,7 +128,7 @@ class PlantOutputs:
         mass: spacecraft mass [kg]; delta_v: integral of |u| dt [m/s].
     """
 
-    __slots__ = ("time", "_values", "_layout")
+    __slots__ = ("_layout", "_values", "time")
 
     def __init__(self, time: float, values: np.ndarray, layout: Mapping[str, slice]):
         self.time = time
@@ -367,8 +367,9 @@ class FmuPlant:
             self._slave.instantiate(
                 loggingOn=True, logMessage=lambda env, status, category, message: self._log(status, message)
             )
-            self._calls = _Fmi3Calls(self._slave.dll)
+            self._calls: _Fmi3Calls | _Fmi2Calls = _Fmi3Calls(self._slave.dll)
         else:
+            from fmpy.fmi1 import calloc, free
             from fmpy.fmi2 import (
                 FMU2Slave,
                 fmi2CallbackAllocateMemoryTYPE,
@@ -376,7 +377,6 @@ class FmuPlant:
                 fmi2CallbackFunctions,
                 fmi2CallbackLoggerTYPE,
             )
-            from fmpy.fmi1 import calloc, free
             from fmpy.logging import addLoggerProxy
 
             self._slave = FMU2Slave(**kwargs)
@@ -422,7 +422,7 @@ class FmuPlant:
             self._in_values[3] = self._read_floats("density_scale")[0]
         self._read_outputs()
 
-    def _check_parameters(self, parameters: Mapping[str, object]) -> None:
+    def _check_parameters(self, parameters: Mapping[str, float | Sequence[float] | bool | int]) -> None:
         unknown = [name for name in parameters if name not in self._slots]
         if unknown:
             known = ", ".join(sorted(n for n, s in self._slots.items() if s.causality == "parameter"))
@@ -493,7 +493,9 @@ class FmuPlant:
     def has_density_scale(self) -> bool:
         return self._has_density_scale
 
-    def step(self, h: float, u: ArrayLike = (0.0, 0.0, 0.0), density_scale: float | None = None) -> PlantOutputs:
+    def step(
+        self, h: float, u: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0), density_scale: float | None = None
+    ) -> PlantOutputs:
         """Advance one communication step with u and density_scale held constant.
 
         Args:
@@ -605,7 +607,7 @@ class FmuPlant:
             self._closed = True
             try:
                 self._slave.terminate()
-            except Exception:  # noqa: BLE001 - an instance in the error state may refuse; free it anyway
+            except Exception:  # an instance in the error state may refuse; free it anyway
                 pass
             self._slave.freeInstance()
         self._remove_temp_dir()
@@ -615,7 +617,7 @@ class FmuPlant:
             shutil.rmtree(self._temp_dir, ignore_errors=True)
             self._temp_dir = None
 
-    def __enter__(self) -> "FmuPlant":
+    def __enter__(self) -> FmuPlant:
         return self
 
     def __exit__(self, *exc_info) -> None:
@@ -624,5 +626,5 @@ class FmuPlant:
     def __del__(self) -> None:
         try:
             self.close()
-        except Exception:  # noqa: BLE001 - never raise from a finalizer
+        except Exception:  # never raise from a finalizer
             pass

@@ -21,8 +21,8 @@ since the previous call.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -38,7 +38,14 @@ def _per_axis(name: str, value: float | Sequence[float]) -> tuple[float, float, 
         raise ValueError(f"{name} must be a scalar or 3 per-axis values, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
         raise ValueError(f"{name} must be finite and non-negative, got {value!r}")
-    return tuple(float(a) for a in arr)  # type: ignore[return-value]
+    return float(arr[0]), float(arr[1]), float(arr[2])
+
+
+def _six(position: float | tuple[float, float, float], velocity: float | tuple[float, float, float]) -> np.ndarray:
+    """(6,) [position, velocity] from two per-axis sigma fields of a constructed :class:`SensorConfig`."""
+    if not (isinstance(position, tuple) and isinstance(velocity, tuple)):  # __post_init__ makes them 3-tuples
+        raise TypeError(f"per-axis sigmas must be 3-tuples, got {position!r} and {velocity!r}")
+    return np.array(position + velocity)
 
 
 @dataclass(frozen=True)
@@ -106,9 +113,9 @@ class SensorConfig:
     @property
     def sigma(self) -> np.ndarray:
         """The 1-sigma the receiver reports with each fix, (6,) [m, m/s]."""
-        white = np.array(self.position_sigma + self.velocity_sigma) if self.white_noise else np.zeros(6)
+        white = _six(self.position_sigma, self.velocity_sigma) if self.white_noise else np.zeros(6)
         if self.bias and self.report_bias_in_sigma:
-            stationary = np.array(self.position_bias_sigma + self.velocity_bias_sigma)
+            stationary = _six(self.position_bias_sigma, self.velocity_bias_sigma)
             return np.sqrt(white**2 + stationary**2)
         return white
 
@@ -137,7 +144,7 @@ class GnssSensor:
     def __init__(self, config: SensorConfig = SensorConfig(), seed: int | np.random.Generator | None = 0) -> None:
         self.config = config
         self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self._bias_sigma = np.array(config.position_bias_sigma + config.velocity_bias_sigma)
+        self._bias_sigma = _six(config.position_bias_sigma, config.velocity_bias_sigma)
         # Start the bias in its stationary distribution so that statistics do not depend on the start time.
         self._bias = self._bias_sigma * self._rng.standard_normal(6) if config.bias else np.zeros(6)
         self._last_t: float | None = None
@@ -151,7 +158,7 @@ class GnssSensor:
 
     def fix_times(self, t_start: float, t_end: float) -> np.ndarray:
         """Fix epochs from ``t_start`` up to and including ``t_end`` at the configured interval [s]."""
-        n = int(math.floor((t_end - t_start) / self.config.fix_interval + 1e-9))
+        n = math.floor((t_end - t_start) / self.config.fix_interval + 1e-9)
         return t_start + self.config.fix_interval * np.arange(n + 1)
 
     def measure(self, t: float, r_true: Sequence[float], v_true: Sequence[float]) -> GnssFix:
@@ -163,7 +170,7 @@ class GnssSensor:
         cfg = self.config
         self._propagate_bias(t)
         truth = np.concatenate([np.asarray(r_true, float).reshape(3), np.asarray(v_true, float).reshape(3)])
-        noise = np.array(cfg.position_sigma + cfg.velocity_sigma) * self._rng.standard_normal(6)
+        noise = _six(cfg.position_sigma, cfg.velocity_sigma) * self._rng.standard_normal(6)
         u_drop, u_outage, u_outlier = self._rng.random(3)
         outage_length = self._rng.exponential(cfg.mean_outage_duration)
         jump = self._outlier_jump()
@@ -196,7 +203,9 @@ class GnssSensor:
         directions = self._rng.standard_normal((2, 3))
         directions /= np.linalg.norm(directions, axis=1, keepdims=True)
         cfg = self.config
-        return np.concatenate([cfg.outlier_position_magnitude * directions[0], cfg.outlier_velocity_magnitude * directions[1]])
+        return np.concatenate(
+            [cfg.outlier_position_magnitude * directions[0], cfg.outlier_velocity_magnitude * directions[1]]
+        )
 
     def _missing(self, t: float, u_drop: float, u_outage: float, outage_length: float) -> bool:
         cfg = self.config

@@ -135,11 +135,11 @@ def _gravity_constants() -> dict[str, float]:
     lines = (SOURCES / "gravity_table.c").read_text().splitlines()
 
     def assigned(name: str) -> float:  # e.g. "const double GRAVITY_MU = 398600441500000.0;"
-        line = next(l for l in lines if l.startswith(f"const double {name} ="))
+        line = next(text for text in lines if text.startswith(f"const double {name} ="))
         return float(line.split("=")[1].strip(" ;"))
 
     def coefficient(tag: str) -> float:  # e.g. "    -0.00048416529982, /* C(2,0) */"
-        return float(next(l for l in lines if f"/* {tag} */" in l).split(",")[0])
+        return float(next(text for text in lines if f"/* {tag} */" in text).split(",")[0])
 
     return {
         "mu": assigned("GRAVITY_MU"),
@@ -203,7 +203,8 @@ def render_fmi3(variables: list[Variable]) -> str:
         if var.type == "Float64" and var.unit:
             attrs.append(f'unit="{var.unit}"')
         if _needs_start(var):
-            attrs.append('start="%s"' % " ".join(_fmt(v) for v in var.start))
+            start = " ".join(_fmt(v) for v in var.start)
+            attrs.append(f'start="{start}"')
         body = '<Dimension start="3"/>' if var.size == 3 else ""
         if body:
             lines.append(f"    <{var.type} {' '.join(attrs)}>{body}</{var.type}>")
