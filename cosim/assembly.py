@@ -255,17 +255,23 @@ class Mission:
     def commissioning_parts(self) -> CommissioningParts:
         c = self.scenario.commissioning
         x0 = circular_state(c.altitude_km * 1e3, c.inclination_deg, j2_corrected=c.circular_speed == "j2")
-        sensor = GnssSensor(dataclasses.replace(self.sensor_config(), fix_interval=c.sample_interval_s),
-                            seed=self.scenario.scenario.seed)
+        # sensor.gaps_h are hours of the operations phase: commissioning has no scheduled outage.
+        sensor = GnssSensor(dataclasses.replace(self.sensor_config(), fix_interval=c.sample_interval_s,
+                                                scheduled_gaps=()), seed=self.scenario.scenario.seed)
         nav = NavigationFilter(self.navigation_config(),
                                force_model=two_body_j2_model(self.library, include_j2=c.gravity_degree >= 2))
         return CommissioningParts(x0, self.plant_parameters(x0, commissioning=True), sensor, nav)
 
+    def reference_start(self) -> np.ndarray:
+        """The reference's initial state: a circular orbit, at the J2-balanced speed where the field has J2."""
+        o = self.scenario.orbit
+        return circular_state(o.altitude_km * 1e3, o.inclination_deg, o.raan_deg, o.argument_of_latitude_deg,
+                              j2_corrected=self.policy.field_has_j2)
+
     def reference(self) -> ReferenceTrajectory:
         """The reference over the whole run plus one horizon."""
-        sc, o = self.scenario, self.scenario.orbit
-        x0 = circular_state(o.altitude_km * 1e3, o.inclination_deg, o.raan_deg, o.argument_of_latitude_deg,
-                            j2_corrected=self.policy.field_has_j2)
+        sc = self.scenario
+        x0 = self.reference_start()
         n_nodes = self.n_steps + sc.control.horizon_steps + 1
         if self.policy.natural_reference:
             return natural_reference(self.plant_path, x0, sc.control.interval_s, n_nodes,

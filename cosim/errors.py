@@ -12,7 +12,7 @@ from cosim.scenario import ScenarioError
 from cosim.world.plant import FmuInterfaceError, PlantParameterError, PlantStepError
 from fmu.build import FmuBuildError
 
-__all__ = ["USER_ERRORS", "RecordingError", "RecorderClosedError"]
+__all__ = ["USER_ERRORS", "RecordingError", "RecorderClosedError", "CommissioningError"]
 
 
 class RecordingError(RuntimeError):
@@ -21,6 +21,10 @@ class RecordingError(RuntimeError):
 
 class RecorderClosedError(RecordingError):
     """The recorder was used after :meth:`cosim.recording.Recorder.close`."""
+
+
+class CommissioningError(RuntimeError):
+    """Commissioning could not produce a data set to identify from (what went wrong, and the keys to look at)."""
 
 
 USER_ERRORS: tuple[type[BaseException], ...] = (
@@ -32,5 +36,6 @@ USER_ERRORS: tuple[type[BaseException], ...] = (
     RecordingError,
     RenderError,
     OutputError,
+    CommissioningError,
     FileNotFoundError,
 )

@@ -38,11 +38,12 @@ from controllers.identification.sindy import SelectionResult, select_model
 from controllers.kernel.frames import to_rtn
 from controllers.kernel.library import SindyModel
 from cosim.assembly import Mission, ModeParts, open_plant
+from cosim.errors import CommissioningError
 from cosim.step import RunEvent, StepListener, StepRecord
 from cosim.world.plant import FmuPlant
 from cosim.world.reference import ReferenceTrajectory
 
-__all__ = ["commission", "CommissioningResult", "Operations", "MODES"]
+__all__ = ["commission", "CommissioningResult", "CommissioningError", "Operations", "MODES"]
 
 MODES = ("adaptive", "fixed")
 # Events logged at WARN level (the rest are INFO).
@@ -78,6 +79,11 @@ def commission(mission: Mission, say: Callable[[str], None]) -> CommissioningRes
             if i >= c.warmup_samples:
                 states[i - c.warmup_samples] = estimate.x
                 accelerations[i - c.warmup_samples] = estimate.a_natural
+    missing = int(np.sum(~np.isfinite(accelerations).all(axis=1) | ~np.isfinite(states).all(axis=1)))
+    if missing:
+        raise CommissioningError(
+            f"commissioning: the navigation gave no estimate for {missing} of {n} samples (the filter starts on "
+            f"the first complete GNSS fix; see sensor.dropout_probability and commissioning.warmup_samples)")
     t0 = time.perf_counter()
     selection = select_model(mission.library, states, accelerations, mission.selection_config(),
                              theory=mission.theory)
@@ -181,7 +187,8 @@ class _ModeFlight:
         parts, sc = self.parts, self.ops.mission.scenario
         t, h = k * self.dt, self.dt / self.substeps
         for j in range(self.substeps):
-            truth = self.plant.step(h, u, density_scale=sc.density_scale_at(t + j * h))
+            scale = sc.density_scale_at(t + j * h) if self.plant.has_density_scale else None
+            truth = self.plant.step(h, u, density_scale=scale)
             a_ng = float(np.linalg.norm(truth.a_drag + truth.a_srp))
             self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of |a_drag + a_srp|
             self.a_ng_prev = a_ng

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -341,6 +342,7 @@ class Recorder:
         theoretical_coefficients: the theoretical value of each coefficient (canonical units).
         application_id: the Rerun application id (the viewer groups recordings by it).
         flush_every: send a mode's buffered columns every this many steps.
+        flush_seconds: and write everything buffered to the file at least this often [s of wall time].
         plan_every: log the NMPC plan every this many steps of a mode.
         max_plan_points: thin each plan to at most this many nodes.
         trail_duration_s: trajectory history shown in the 3D view of the default blueprint [s].
@@ -357,6 +359,7 @@ class Recorder:
         theoretical_coefficients: np.ndarray,
         application_id: str = "orbit-cosim",
         flush_every: int = 500,
+        flush_seconds: float = 2.0,
         plan_every: int = 1,
         max_plan_points: int = 64,
         trail_duration_s: float = 5400.0,
@@ -377,6 +380,10 @@ class Recorder:
         self.path = Path(path)
         self.theoretical_coefficients = theory
         self.flush_every = flush_every
+        if not (isinstance(flush_seconds, (int, float)) and flush_seconds > 0):
+            raise ValueError(f"flush_seconds must be a positive number of seconds, got {flush_seconds!r}")
+        self.flush_seconds = float(flush_seconds)
+        self._flushed_at = time.monotonic()
         self._paths = {mode: ModePaths.for_mode(mode, self.coefficient_names) for mode in self.modes}
         self._buffers = {
             mode: _ModeBuffer(flush_every, theory.size, plan_every, max_plan_points) for mode in self.modes
@@ -405,6 +412,10 @@ class Recorder:
         buffer.append(record)
         if buffer.full:
             self._flush_mode(mode)
+        if time.monotonic() - self._flushed_at > self.flush_seconds:
+            # A wall-clock period as well as a step count: a process killed without warning (SIGKILL, the
+            # OOM killer) loses at most the last few seconds, whatever the step rate.
+            self.flush()
 
     # The listener interface of the loop (cosim.step.StepListener).
     def on_step(self, mode: str, record: StepRecord) -> None:
@@ -438,10 +449,13 @@ class Recorder:
         self._rec.log(SCENARIO_PATH, rr.TextDocument(str(text), media_type=rr.MediaType.MARKDOWN), static=True)
 
     def flush(self) -> None:
-        """Send every buffered step to the recording now (also done every ``flush_every`` steps and on close)."""
+        """Send every buffered step to the file now (also done every ``flush_every`` steps, every
+        ``flush_seconds`` and on close)."""
         self._require_open()
         for mode in self.modes:
             self._flush_mode(mode)
+        self._rec.flush()
+        self._flushed_at = time.monotonic()
 
     def close(self, error: BaseException | None = None) -> None:
         """Send the buffered steps and close the file. Idempotent.

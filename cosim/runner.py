@@ -23,7 +23,7 @@ from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table
 from cosim.scenario import Scenario, load_scenario
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
-from cosim.world.plant import FmuPlant
+from cosim.world.plant import FmuInterfaceError, probe_fmu
 
 __all__ = ["run", "RunResult", "ProgressInfo", "MODES"]
 
@@ -124,8 +124,12 @@ def run(
         raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
     modes = MODES if mode == "both" else (mode,)
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3)
-    FmuPlant(plant_path, instance_name="interface-check").close()  # refuses an incomplete FMU up front
     mission = Mission.assemble(sc, plant_path)
+    # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
+    plant_info = probe_fmu(plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False),
+                           isolate=plant is not None)
+    if sc.space_weather and not plant_info["has_density_scale"]:
+        raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": file_digest(plant_path)}
     folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
@@ -139,7 +143,8 @@ def run(
     def metrics(complete: bool) -> dict[str, ModeMetrics]:
         c = commissioning
         context = RunContext(sc.orbit.approach_h * 3600.0, mission.library.coefficient_names,
-                             *((c.discovery_time_s, c.dataset_size, c.dataset_bytes) if c else ()))
+                             *((c.discovery_time_s, c.dataset_size, c.dataset_bytes) if c else (math.nan, 0, 0)),
+                             max_error_after_approach_m=sc.orbit.max_error_after_approach_m)
         return {m: compute_metrics(series[m], context, complete=complete and m in outcomes,
                                    wall_time_s=outcomes[m].wall_time_s if m in outcomes else math.nan,
                                    worker_peak_memory_mb=outcomes[m].peak_memory_mb if m in outcomes else math.nan)

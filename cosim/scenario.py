@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -48,6 +49,12 @@ __all__ = [
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 MIN_ALTITUDE_KM = 100.0
+MAX_ALTITUDE_KM = 100_000.0  # beyond this the Moon's pull, which the library does not model, dominates
+MAX_DRAG_ALTITUDE_KM = 1000.0  # the top of the density tables (Vallado Table 8-4, Harris-Priester)
+MAX_DURATION_H = 2000.0
+MAX_COMMISSIONING_SAMPLES = 2_000_000
+MIN_ISP_S = 10.0
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
 
 
 class ScenarioError(ValueError):
@@ -74,8 +81,9 @@ def _p(default: Any = dataclasses.MISSING, *, lo: float | None = None, hi: float
 class ScenarioInfo:
     name: str = _p("unnamed", doc="short identifier")
     description: str = _p("", doc="what the scenario shows")
-    duration_h: float = _p(51.0, lo=0.0, lo_open=True, doc="operations duration [h]")
-    seed: int = _p(1, lo=0, doc="seed of every random process (sensor noise, dropouts, outliers)")
+    duration_h: float = _p(51.0, lo=0.0, lo_open=True, hi=MAX_DURATION_H,
+                           doc="operations duration [h]; each control step keeps about 3 kB per mode in memory")
+    seed: int = _p(1, lo=0, hi=2**32 - 2, doc="seed of every random process (sensor noise, dropouts, outliers)")
 
 
 @dataclass(frozen=True)
@@ -115,9 +123,9 @@ class PlantConfig:
 class CommissioningConfig:
     """Commissioning orbit and the data set collected there for batch SINDy."""
 
-    altitude_km: float = _p(900.0, lo=MIN_ALTITUDE_KM)
+    altitude_km: float = _p(900.0, lo=MIN_ALTITUDE_KM, hi=MAX_ALTITUDE_KM)
     inclination_deg: float = _p(0.0, lo=0.0, hi=180.0)
-    samples: int = _p(24000, lo=10)
+    samples: int = _p(24000, lo=10, hi=MAX_COMMISSIONING_SAMPLES)
     sample_interval_s: float = _p(10.0, lo=0.0, lo_open=True)
     circular_speed: Literal["j2", "two-body"] = _p(
         "j2", doc="initial speed: J2-corrected circular (an exactly circular equatorial orbit) or two-body")
@@ -126,7 +134,8 @@ class CommissioningConfig:
     enable_drag: bool = _p(True)
     enable_srp: bool = _p(False)
     enable_third_body: bool = _p(False)
-    warmup_samples: int = _p(60, lo=0, doc="navigation fixes discarded while the filter converges")
+    warmup_samples: int = _p(60, lo=0, hi=MAX_COMMISSIONING_SAMPLES,
+                             doc="navigation fixes discarded while the filter converges")
 
 
 @dataclass(frozen=True)
@@ -145,7 +154,7 @@ class IdentificationConfig:
 class OrbitConfig:
     """Operations orbit (station keeping) and the initial offset from the reference."""
 
-    altitude_km: float = _p(250.0, lo=MIN_ALTITUDE_KM)
+    altitude_km: float = _p(250.0, lo=MIN_ALTITUDE_KM, hi=MAX_ALTITUDE_KM)
     inclination_deg: float = _p(0.0, lo=0.0, hi=180.0)
     raan_deg: float = _p(0.0, lo=-360.0, hi=360.0)
     argument_of_latitude_deg: float = _p(0.0, lo=-360.0, hi=360.0)
@@ -153,6 +162,8 @@ class OrbitConfig:
     initial_velocity_offset_rtn_m_s: tuple[float, float, float] = _p((0.0, 0.0, 0.0))
     approach_h: float = _p(6.0, lo=0.0, doc="approach duration, and start of the after-approach metrics [h]")
     shaped_approach: bool = _p(True, doc="remove the along-track offset by a slow phasing (ApproachGovernor)")
+    max_error_after_approach_m: float = _p(
+        50.0, lo=0.0, lo_open=True, doc="station is kept when the error after the approach stays below this [m]")
 
 
 @dataclass(frozen=True)
@@ -168,9 +179,9 @@ class SensorSettings:
     bias_sigma_position_m: float = _p(0.0, lo=0.0)
     bias_sigma_velocity_m_s: float = _p(0.0, lo=0.0)
     bias_time_constant_s: float = _p(3600.0, lo=0.0, lo_open=True)
-    dropout_probability: float = _p(0.0, lo=0.0, hi=1.0)
+    dropout_probability: float = _p(0.0, lo=0.0, hi=0.9, doc="probability that a fix is lost (at most 0.9)")
     gaps_h: tuple[tuple[float, float], ...] = _p((), doc="scheduled outages [[start_h, end_h], ...]")
-    outlier_probability: float = _p(0.0, lo=0.0, hi=1.0)
+    outlier_probability: float = _p(0.0, lo=0.0, hi=0.5)
     outlier_magnitude_m: float = _p(1000.0, lo=0.0)
 
 
@@ -415,12 +426,30 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
         problems.append(
             f"spacecraft.min_thrust_n: {sc.spacecraft.min_thrust_n} N must be below max_thrust_n "
             f"({sc.spacecraft.max_thrust_n} N)")
-    if sc.plant.enable_drag and sc.orbit.altitude_km <= 1000.0:
-        drag = _expected_drag_acceleration(sc)
+    if not _NAME.match(sc.scenario.name):
+        problems.append(f"scenario.name: {sc.scenario.name!r} must be 1-64 letters, digits, '.', '_' or '-', "
+                        "starting with a letter or digit (it names the run folder)")
+    for table, forces in (("orbit", sc.plant), ("commissioning", sc.commissioning)):
+        altitude = getattr(sc, table).altitude_km
+        if forces.enable_drag and altitude > MAX_DRAG_ALTITUDE_KM:
+            section = "plant" if table == "orbit" else "commissioning"
+            problems.append(f"{table}.altitude_km: {altitude:g} km is above the {MAX_DRAG_ALTITUDE_KM:g} km top of "
+                            f"the density model, with drag on ({section}.enable_drag); is the unit km?")
+    if 0.0 < sc.spacecraft.isp_s < MIN_ISP_S:
+        problems.append(f"spacecraft.isp_s: {sc.spacecraft.isp_s:g} s is below {MIN_ISP_S:g} s, which would burn "
+                        "the spacecraft's mass away (0 keeps the mass constant)")
+    speed, escape = _speeds(sc)
+    if speed >= escape:
+        problems.append(f"orbit.initial_velocity_offset_rtn_m_s: the initial speed can reach {speed:.0f} m/s, "
+                        f"at or above the escape speed {escape:.0f} m/s at {sc.orbit.altitude_km:g} km")
+    if sc.plant.enable_drag and sc.orbit.altitude_km <= MAX_DRAG_ALTITUDE_KM:
+        peak = _peak_density_scale(sc)
+        drag = _expected_drag_acceleration(sc) * peak
         if sc.max_thrust_acceleration <= drag:
+            storm = f", at the space weather's peak density scale {peak:g} (space_weather)" if peak != 1.0 else ""
             problems.append(
                 f"spacecraft.max_thrust_n: {sc.spacecraft.max_thrust_n} N ({sc.max_thrust_acceleration:.3g} m/s^2) "
-                f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km ({drag:.3g} m/s^2, "
+                f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km{storm} ({drag:.3g} m/s^2, "
                 f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible")
     if sc.reference.kind == "circular" and sc.plant.gravity_degree >= 2:
         j2 = _j2_acceleration(sc)
@@ -457,6 +486,21 @@ def _j2_acceleration(sc: Scenario) -> float:
     return 1.5 * EARTH.j2 * EARTH.mu * EARTH.equatorial_radius**2 / radius**4
 
 
+def _peak_density_scale(sc: Scenario) -> float:
+    """The largest space-weather density multiplier over the run (overlapping events multiply)."""
+    starts = [ev.start_h * 3600.0 for ev in sc.space_weather]
+    return max([1.0, *(sc.density_scale_at(t) for t in starts)])
+
+
+def _speeds(sc: Scenario) -> tuple[float, float]:
+    """The largest initial speed the velocity offset can give on the circular orbit, and the escape speed."""
+    from controllers.kernel.units import EARTH
+
+    radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
+    offset = math.sqrt(sum(c * c for c in sc.orbit.initial_velocity_offset_rtn_m_s))
+    return math.sqrt(EARTH.mu / radius) + offset, math.sqrt(2.0 * EARTH.mu / radius)
+
+
 def _expected_drag_acceleration(sc: Scenario) -> float:
     """Drag [m/s^2] on a circular orbit at the operations altitude, for the feasibility check of the thrust
     bound: 1/2 rho (Cd A/m) v_rel^2 with the Vallado density and the co-rotating air of a prograde orbit."""
@@ -491,8 +535,13 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
         if section is not None:
             kwargs[key] = section
     sc = Scenario(**kwargs, source=source)
-    if not problems:
-        _cross_checks(sc, problems)
+    # Cross-field checks run even when some keys are wrong, so that every problem comes in one round; a
+    # check whose first key lies in a table that already has a problem is dropped (it would judge defaults).
+    broken = {p.split(":", 1)[0].split(".", 1)[0].split("[", 1)[0] for p in problems}
+    cross: list[str] = []
+    defaults = {name: Scenario().__getattribute__(name) for name in broken if name in _SECTIONS}
+    _cross_checks(dataclasses.replace(sc, **defaults), cross)
+    problems += [p for p in cross if p.split(":", 1)[0].split(".", 1)[0].split("[", 1)[0] not in broken]
     if problems:
         raise ScenarioError(source, problems)
     return sc
@@ -512,8 +561,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not path.is_file():
         raise ScenarioError(str(name_or_path), [
             f"no such scenario file or shipped scenario (shipped: {', '.join(shipped) or 'none'})"])
+    source = str(path.resolve())
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(source, [f"not a text file (byte {exc.start} is not UTF-8): a scenario is TOML"]) from None
+    except OSError as exc:
+        raise ScenarioError(source, [f"cannot read the file: {exc.strerror or exc}"]) from None
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(path.name, [f"not valid TOML: {exc}"]) from None
-    return parse_scenario(data, source=path.name)
+        raise ScenarioError(source, [f"not valid TOML: {exc}"]) from None
+    if not data:
+        raise ScenarioError(source, ["the file holds no table: an empty scenario would silently run the defaults"])
+    return parse_scenario(data, source=source)

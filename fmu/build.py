@@ -10,6 +10,7 @@ changed; writes go through temporary files and an atomic rename, so concurrent b
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import os
 import shutil
@@ -76,7 +77,7 @@ def _stage(fmi_version: int, staging: Path) -> None:
         shutil.copy2(model_dir / "buildDescription.xml", sources / "buildDescription.xml")
 
 
-def _compile(staging: Path, cmake_dir: Path) -> None:
+def _compile(staging: Path, cmake_dir: Path, log: Path) -> None:
     from fmpy.build import build_platform_binary
 
     env = dict(os.environ)
@@ -86,11 +87,30 @@ def _compile(staging: Path, cmake_dir: Path) -> None:
     old_path = os.environ.get("PATH", "")
     os.environ["PATH"] = env["PATH"]
     try:
-        build_platform_binary(staging, build_dir=cmake_dir, cmake_options=dict(CMAKE_OPTIONS))
+        with _output_to(log):
+            build_platform_binary(staging, build_dir=cmake_dir, cmake_options=dict(CMAKE_OPTIONS))
     except (subprocess.CalledProcessError, OSError) as exc:
-        raise FmuBuildError(f"compiling the FMU in {staging} failed: {exc}") from exc
+        raise FmuBuildError(f"compiling the FMU in {staging} failed: {exc}; the build log is {log}") from exc
     finally:
         os.environ["PATH"] = old_path
+
+
+@contextlib.contextmanager
+def _output_to(log: Path):
+    """Send this process's stdout and stderr (CMake's and the compiler's output too) to ``log``."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = (os.dup(1), os.dup(2))
+    try:
+        with log.open("wb") as f:
+            os.dup2(f.fileno(), 1)
+            os.dup2(f.fileno(), 2)
+            yield
+    finally:
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        os.close(saved[0])
+        os.close(saved[1])
 
 
 def _zip(staging: Path, archive: Path) -> None:
@@ -105,6 +125,7 @@ def _atomic_write(path: Path, write) -> None:
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, 0o644)  # an installed artefact is readable by every user (mkstemp makes it 0600)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -140,7 +161,7 @@ def build_fmu(fmi_version: int = 3, build_dir: Path | None = None, force: bool =
         cmake_dir = Path(tmp) / "cmake"
         cmake_dir.mkdir()
         _stage(fmi_version, staging)
-        _compile(staging, cmake_dir)
+        _compile(staging, cmake_dir, out_dir / "build.log")
         _atomic_write(archive, lambda p: _zip(staging, p))
     _atomic_write(stamp, lambda p: p.write_text(digest + "\n"))
     return archive

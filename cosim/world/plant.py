@@ -22,6 +22,7 @@ import ctypes
 import itertools
 import shutil
 import tempfile
+import zipfile
 from collections.abc import Mapping, Sequence
 from ctypes import byref, c_bool, c_double, c_int, c_uint32, c_void_p
 from dataclasses import dataclass
@@ -287,9 +288,14 @@ class FmuPlant:
             unzip_dir = path
         elif path.is_file():
             self._temp_dir = tempfile.mkdtemp(prefix="fmuplant-")
-            unzip_dir = Path(extract(path, unzipdir=self._temp_dir))
+            try:
+                unzip_dir = Path(extract(path, unzipdir=self._temp_dir))
+            except (zipfile.BadZipFile, OSError, ValueError) as exc:
+                self._remove_temp_dir()
+                raise FmuInterfaceError(f"{path} is not an FMU (not a readable zip archive: {exc})") from None
         else:
             raise FileNotFoundError(f"no FMU at {path}")
+        self.path = path
         try:
             try:
                 md = read_model_description(unzip_dir)
@@ -297,6 +303,8 @@ class FmuPlant:
                 raise FmuInterfaceError(
                     f"cannot read the modelDescription.xml of {path}: {type(exc).__name__}: {exc}"
                 ) from exc
+            if not md.fmiVersion.startswith(("2", "3")):
+                raise FmuInterfaceError(f"{path} is an FMI {md.fmiVersion} FMU; the plant adapter reads FMI 2.0 and 3.0")
             self._setup(unzip_dir, md, parameters, instance_name, start_time)
         except BaseException:
             self.close()  # frees an instance whose initialization failed, and the unpacked copy
@@ -321,9 +329,11 @@ class FmuPlant:
         name = instance_name or f"{md.coSimulation.modelIdentifier}_{next(_instance_counter)}"
         try:
             self._instantiate(unzip_dir, md, name)
-        except Exception as exc:  # fmpy raises a bare Exception when instantiation returns NULL
-            raise PlantError(f"instantiating {md.modelName} from {unzip_dir} failed: {exc}; "
-                             f"FMU log: {self.last_message or '(empty)'}") from exc
+        except Exception as exc:  # fmpy raises a bare Exception (or OSError) when the binary or instance fails
+            raise FmuInterfaceError(
+                f"cannot load {self.path}: {md.modelName} ({md.coSimulation.modelIdentifier}, FMI {md.fmiVersion}) "
+                f"did not instantiate: {type(exc).__name__}: {exc}; FMU log: {self.last_message or '(empty)'}"
+            ) from None
         self._closed = False
         self._initialize()
 
@@ -628,3 +638,69 @@ class FmuPlant:
             self.close()
         except Exception:  # never raise from a finalizer
             pass
+
+
+_PROBE_ERRORS: dict[str, type[Exception]] = {
+    "FmuInterfaceError": FmuInterfaceError,
+    "PlantParameterError": PlantParameterError,
+    "PlantStepError": PlantError,
+    "FileNotFoundError": FileNotFoundError,
+}
+_PROBE_CODE = (
+    "import json, sys\n"
+    "from cosim.world.plant import probe_here\n"
+    "print(json.dumps(probe_here(sys.argv[1], json.loads(sys.argv[2]))))\n"
+)
+
+
+def probe_here(path: str | Path, parameters: Mapping[str, object]) -> dict:
+    """Open the FMU, initialise it with the parameters it exposes (r0 and v0 required), and close it.
+
+    Returns what the run needs to know (its parameters and inputs), or ``{"error": ..., "message": ...}``.
+    """
+    try:
+        with FmuPlant(path, instance_name="probe") as plant:
+            known = set(plant.parameter_names)
+            missing = sorted({"r0", "v0"} - known)
+            if missing:
+                raise FmuInterfaceError(f"{path} has no parameter(s) {', '.join(missing)} for the initial state")
+            plant.reset(parameters={k: v for k, v in parameters.items() if k in known})  # type: ignore[misc]
+            return {"parameters": sorted(known), "inputs": list(plant.input_names),
+                    "has_density_scale": plant.has_density_scale}
+    except (FmuInterfaceError, PlantParameterError, PlantError, FileNotFoundError) as exc:
+        return {"error": type(exc).__name__, "message": str(exc)}
+
+
+def probe_fmu(path: str | Path, parameters: Mapping[str, object], *, isolate: bool, timeout_s: float = 120.0) -> dict:
+    """Check an FMU before a run: interface, binary, instantiation and initialisation with the run's parameters.
+
+    With ``isolate`` the FMU is first loaded in a child process, so that a damaged binary (a truncated
+    shared library raises SIGBUS when it is mapped) ends that process with a clear message instead of
+    killing the run without one. Raises the adapter's own errors (:class:`FmuInterfaceError`, ...).
+    """
+    import json
+    import signal
+    import subprocess
+    import sys
+
+    if not isolate:
+        result = probe_here(path, parameters)
+    else:
+        root = Path(__file__).resolve().parents[2]
+        try:
+            done = subprocess.run([sys.executable, "-c", _PROBE_CODE, str(path), json.dumps(dict(parameters))],
+                                  capture_output=True, text=True, timeout=timeout_s, cwd=root)
+        except subprocess.TimeoutExpired:
+            raise FmuInterfaceError(f"loading {path} did not finish within {timeout_s:g} s") from None
+        if done.returncode < 0:
+            name = signal.Signals(-done.returncode).name
+            raise FmuInterfaceError(f"loading {path} crashed a test process ({name}): its binary is damaged or "
+                                    "not built for this platform")
+        try:
+            result = json.loads(done.stdout.strip().splitlines()[-1])
+        except (ValueError, IndexError):
+            tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
+            raise FmuInterfaceError(f"loading {path} failed in a test process: {tail}") from None
+    if "error" in result:
+        raise _PROBE_ERRORS.get(result["error"], FmuInterfaceError)(result["message"])
+    return result

@@ -131,20 +131,7 @@ class ApproachGovernor:
         d, d_dot, d_ddot = self.shift(t_s)
         if d == 0.0 and d_dot == 0.0:
             return state
-        r, v = state[:3], state[3:]
-        radius = float(np.linalg.norm(r))
-        h = np.cross(r, v)
-        e_n = h / np.linalg.norm(h)
-        n = float(np.linalg.norm(h)) / radius**2  # local orbital rate
-        # Along-track shift: rotate the natural state about the orbit normal (another natural state).
-        theta = d / radius
-        r_s, v_s = _rotate(r, e_n, theta), _rotate(v, e_n, theta)
-        e_r = r_s / radius
-        e_t = np.cross(e_n, e_r)
-        x = -2.0 * d_dot / (3.0 * n)
-        x_dot = -2.0 * d_ddot / (3.0 * n)
-        # Relative velocity in the rotating frame is (x', d', 0); add the transport term w x (x e_r).
-        return np.concatenate([r_s + x * e_r, v_s + x_dot * e_r + (d_dot + n * x) * e_t])
+        return self._shaped_rows(np.asarray(state, dtype=float)[None, :], np.array([[d, d_dot, d_ddot]]))[0]
 
     def window(self, reference: ReferenceTrajectory, k: int, n_steps: int) -> np.ndarray:
         """The shaped reference over an NMPC horizon (n_steps + 1 nodes from node k)."""
@@ -152,7 +139,51 @@ class ApproachGovernor:
         t0 = k * reference.step_s
         if self.duration_s <= 0.0 or t0 >= self.duration_s:
             return states
-        return np.array([self.shaped(x, t0 + j * reference.step_s) for j, x in enumerate(states)])
+        shifts = np.array([self.shift(t0 + j * reference.step_s) for j in range(n_steps + 1)])
+        moved = (shifts[:, 0] != 0.0) | (shifts[:, 1] != 0.0)  # as in shaped(): nodes after T stay unchanged
+        if moved.all():
+            return self._shaped_rows(states, shifts)
+        out = np.array(states, dtype=float)
+        out[moved] = self._shaped_rows(out[moved], shifts[moved])
+        return out
+
+    # Whole-window arithmetic: shaped() for all nodes at once, with the 3-vector cross and dot products
+    # written out per row (np.cross and np.linalg.norm on single 3-vectors cost microseconds each).
+    @staticmethod
+    def _shaped_rows(states: np.ndarray, shifts: np.ndarray) -> np.ndarray:
+        """shaped() for rows of states (N, 6) with their shifts [d, d', d''] (N, 3)."""
+        cross, dot = ApproachGovernor._cross, ApproachGovernor._dot
+        r, v = states[:, 0:3], states[:, 3:6]
+        d, d_dot, d_ddot = shifts[:, 0:1], shifts[:, 1:2], shifts[:, 2:3]
+        radius = np.sqrt(dot(r, r))
+        h = cross(r, v)
+        h_norm = np.sqrt(dot(h, h))
+        e_n = h / h_norm
+        n = h_norm / radius**2  # local orbital rate
+        # Along-track shift: rotate the natural state about the orbit normal (another natural state), by
+        # Rodrigues' formula.
+        theta = d / radius
+        c, s = np.cos(theta), np.sin(theta)
+        r_s = r * c + cross(e_n, r) * s + e_n * dot(e_n, r) * (1.0 - c)
+        v_s = v * c + cross(e_n, v) * s + e_n * dot(e_n, v) * (1.0 - c)
+        e_r = r_s / radius
+        e_t = cross(e_n, e_r)
+        x = -2.0 * d_dot / (3.0 * n)
+        x_dot = -2.0 * d_ddot / (3.0 * n)
+        # Relative velocity in the rotating frame is (x', d', 0); add the transport term w x (x e_r).
+        return np.hstack([r_s + x * e_r, v_s + x_dot * e_r + (d_dot + n * x) * e_t])
+
+    @staticmethod
+    def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Row-wise a x b of (N, 3) arrays."""
+        a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+        b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+        return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
+
+    @staticmethod
+    def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Row-wise a . b of (N, 3) arrays, as a column (N, 1)."""
+        return a[:, 0:1] * b[:, 0:1] + a[:, 1:2] * b[:, 1:2] + a[:, 2:3] * b[:, 2:3]
 
 
 def _rotate(vec: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
