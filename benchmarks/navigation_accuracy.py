@@ -10,11 +10,16 @@ the ratio of the default 1 m / 1 cm/s receiver) the script prints, after a 30-mi
 * what the acceleration error does to drag identification: the least-squares projection of the error onto
   the library's drag field, relative to the projection of the FMU's true drag onto the same field, and the
   orbit-averaged along-track error,
-* the median cost of one filter step.
+* the median cost of one filter step (``NavigationFilter.step`` alone: propagation, gate, update and the
+  estimate, not the sensor),
+
+and, at the end, the median cost of a filter step over all levels and of one approach-governor window
+(``ApproachGovernor.window``, the shaped reference the NMPC gets at each control step during the approach).
 
 The same :class:`controllers.navigation.filter.NavigationConfig` (the default tuning) is used at every noise level.
 
-Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3]``.
+Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3]``; ``--timing`` prints only the two
+costs (``--timing --orbits 1 --runs 5``: 5 runs of 537 fixes, a few seconds).
 """
 
 from __future__ import annotations
@@ -25,10 +30,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.kernel.library import CandidateLibrary
-from controllers.navigation.filter import NavigationConfig, NavigationEstimate, NavigationFilter, two_body_j2_model
 from controllers.kernel.frames import rtn_basis
+from controllers.kernel.library import CandidateLibrary
 from controllers.kernel.orbits import circular_state
+from controllers.navigation.filter import NavigationConfig, NavigationEstimate, NavigationFilter, two_body_j2_model
+from cosim.world.reference import ApproachGovernor, circular_reference
 from cosim.world.sensor import GnssSensor, SensorConfig
 
 ORBIT_PERIOD_250KM = 5370.0  # s
@@ -128,6 +134,38 @@ def run_filter(
                          nav.counters.rejected)
 
 
+def filter_step_cost_us(runs: list[RunStatistics], skip: int = 10) -> float:
+    """Median wall time of one filter step [us] over the steps of ``runs`` (the first ``skip`` of each left out)."""
+    return 1e6 * float(np.median(np.concatenate([s.step_seconds[skip:] for s in runs])))
+
+
+def governor_window_cost_ms(
+    along_track_offset_m: float = -2000.0, approach_s: float = 6 * 3600.0, step_s: float = 60.0,
+    horizon_steps: int = 20, repeats: int = 3,
+) -> float:
+    """Median wall time of one :meth:`ApproachGovernor.window` call [ms] during the approach.
+
+    Defaults as in the ``vleo-250km`` scenario: 2 km behind the reference, a 6 h approach, 60 s nodes and a
+    20-node horizon; the reference is a circular orbit at 250 km (the cost does not depend on its kind).
+    """
+    n_windows = int(approach_s / step_s)
+    reference = circular_reference(circular_state(250e3, inclination_deg=51.6), step_s, n_windows + horizon_steps + 1)
+    governor = ApproachGovernor(along_track_offset_m, approach_s)
+    durations = []
+    for _ in range(repeats):
+        for k in range(n_windows):
+            t0 = time.perf_counter()
+            governor.window(reference, k, horizon_steps)
+            durations.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(durations))
+
+
+def _print_costs(runs: list[RunStatistics]) -> None:
+    steps = sum(s.step_seconds.size for s in runs)
+    print(f"cost: filter step median {filter_step_cost_us(runs):.1f} us ({steps} steps, {len(runs)} runs); "
+          f"approach governor window median {governor_window_cost_ms():.3f} ms (20-node horizon)")
+
+
 def drag_projection(library: CandidateLibrary, truth: TruthTrajectory, t: np.ndarray, vectors: np.ndarray) -> float:
     """Least-squares coefficient (canonical) of ``vectors`` (K, 3) [m/s^2] on the library's drag field."""
     units = library.units
@@ -155,11 +193,17 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--orbits", type=float, default=4.0, help="length of each run in orbits")
     parser.add_argument("--runs", type=int, default=3, help="noise seeds per level")
+    parser.add_argument("--timing", action="store_true",
+                        help="only the costs of a filter step (1 m fixes, --runs seeds) and of a governor window")
     args = parser.parse_args(argv)
 
     from fmu.build import build_fmu
 
     truth = fmu_truth(build_fmu(fmi_version=3), duration=args.orbits * ORBIT_PERIOD_250KM)
+    if args.timing:
+        runs = [run_filter(truth, GnssSensor(sensor_config(1.0), seed=100 + i)) for i in range(args.runs)]
+        _print_costs(runs)
+        return
     library = two_body_j2_model().library
     config = NavigationConfig()
     settled = truth.t >= SETTLING_TIME
@@ -176,20 +220,23 @@ def main(argv: list[str] | None = None) -> None:
               f"{'NEES_a':>6} | {'drag err':>8} {'orb-avg a_t':>11} | {'step':>6}")
     print(header)
     print("-" * len(header))
+    all_runs: list[RunStatistics] = []
     for sigma_r in NOISE_LEVELS_M:
         runs = [run_filter(truth, GnssSensor(sensor_config(sigma_r), seed=100 + i), config) for i in range(args.runs)]
+        all_runs += runs
         r_err = np.vstack([s.position_error for s in runs])
         v_err = np.vstack([s.velocity_error for s in runs])
         a_err = np.vstack([s.acceleration_error for s in runs])
         drag_err = [drag_projection(library, truth, s.t, s.acceleration_error) / drag_ref for s in runs]
         along = [orbit_averaged_along_track_rms(truth, s.t, s.acceleration_error) for s in runs]
-        step_us = 1e6 * np.median(np.concatenate([s.step_seconds[10:] for s in runs]))
+        step_us = filter_step_cost_us(runs)
         print(f"{sigma_r:8.1f} {VELOCITY_TO_POSITION_SIGMA * sigma_r:8.3f} | {_rms3(r_err):7.3f} {_rms3(v_err):8.2e} "
               f"{_rms3(a_err):8.2e} | {np.mean([s.nees.mean() for s in runs]):5.2f} "
               f"{np.mean([np.nanmean(s.nis) for s in runs]):5.2f} {np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} | "
               f"{np.sqrt(np.mean(np.square(drag_err))):8.1%} {np.mean(along):11.2e} | {step_us:4.0f}us")
     print("units: m, m/s, m/s^2; 'drag err' = RMS over runs of the drag-coefficient error caused by the "
           "acceleration error, relative to the true drag; NEES/NIS expected 6, NEES_a expected 3")
+    _print_costs(all_runs)
 
 
 if __name__ == "__main__":

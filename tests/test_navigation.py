@@ -12,13 +12,18 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter
 from scipy.integrate import solve_ivp
 from scipy.stats import chi2
 
 from benchmarks.navigation_accuracy import ORBIT_PERIOD_250KM, fmu_truth, run_filter, sensor_config
-
+from controllers.kernel.frames import rtn_basis
+from controllers.kernel.integrators import rk4_step
 from controllers.kernel.library import SindyModel
+from controllers.kernel.orbits import circular_state
+from controllers.navigation import filter as navigation_filter
 from controllers.navigation.filter import (
+    NavigationCompilationWarning,
     NavigationConfig,
     NavigationDivergenceWarning,
     NavigationError,
@@ -26,7 +31,6 @@ from controllers.navigation.filter import (
     dmc_process_noise,
     two_body_j2_model,
 )
-from controllers.kernel.orbits import circular_state
 from cosim.world.sensor import GnssFix, GnssSensor, SensorConfig
 
 FIX_INTERVAL = 10.0
@@ -225,6 +229,113 @@ def test_step_cost_is_well_below_a_millisecond(two_body_j2_truth):
         nav.step(fix, uk)
         durations.append(time.perf_counter() - t0)
     assert np.median(durations[10:]) < 1e-3
+
+
+# --- the compiled prediction and update against their definitions ------------------------------------
+def _settled_filter(two_body_j2_truth, n_fixes=40):
+    """A filter after ``n_fixes`` fixes (a realistic, non-diagonal P), its sensor, and the truth."""
+    t, x, u = two_body_j2_truth
+    nav, sensor = NavigationFilter(), GnssSensor(SensorConfig(), seed=6)
+    _run(nav, sensor, t[:n_fixes], x[:n_fixes], u[:n_fixes])
+    return nav, sensor, (t, x, u)
+
+
+def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth):
+    """One compiled call gives x = RK4 step of the DMC dynamics, F = its STM and P = F P F^T + Q."""
+    nav, _, (t, _, u) = _settled_filter(two_body_j2_truth)
+    k = 40
+    s0, p0 = nav._ekf.x.copy(), nav._ekf.P.copy()
+    nav.predict(t[k], u[k])
+    ekf, scale, tau = nav._ekf, navigation_filter._STATE_SCALE, NavigationConfig().time_constant
+    model = nav.force_model
+
+    def rate(s):  # the DMC dynamics in NumPy, on the scaled state (RTN empirical acceleration)
+        y = s * scale
+        a = model.predict_si(y[None, :6])[0] + rtn_basis(y[:3], y[3:6]).T @ y[6:] + u[k]
+        return np.concatenate([y[3:6], a, -y[6:] / tau]) / scale
+
+    np.testing.assert_allclose(ekf.x, rk4_step(rate, s0, t[k] - t[k - 1]), rtol=1e-13, atol=1e-9)
+    expected_p = ekf.F @ p0 @ ekf.F.T + ekf.Q
+    np.testing.assert_allclose(ekf.P, expected_p, rtol=0, atol=1e-13 * np.abs(expected_p).max())
+    # F is the STM of the step (not its transpose): central differences of the compiled step itself, with
+    # steps of one internal unit (1 m, 1 mm/s, 1 um/s^2).
+    columns = []
+    for i in range(9):
+        ds = np.zeros(9)
+        ds[i] = 1.0
+        ends = []
+        for sign in (1.0, -1.0):
+            probe = NavigationFilter()
+            probe._ekf.x, probe._ekf.P = s0 + sign * ds, p0.copy()
+            probe._ekf.Q = ekf.Q
+            probe._functions.u[:] = u[k]
+            probe._functions.h[0] = t[k] - t[k - 1]
+            probe._ekf.predict()
+            ends.append(probe._ekf.x.copy())
+        columns.append((ends[0] - ends[1]) / (2.0 * ds[i]))
+    np.testing.assert_allclose(ekf.F, np.array(columns).T, rtol=1e-6, atol=1e-8)
+
+
+@pytest.mark.parametrize("measured", [None, (0, 1, 2), (0, 2, 3, 5), (4,)])
+def test_measurement_update_is_filterpys_joseph_update(two_body_j2_truth, measured):
+    """The compiled update (complete or partial fix) against filterpy's own ExtendedKalmanFilter.update with
+    H = the selected rows of the identity, and its NIS against y^T S^-1 y by a linear solve."""
+    nav, sensor, (t, x, u) = _settled_filter(two_body_j2_truth)
+    k = 40
+    nav.predict(t[k], u[k])
+    ekf, scale = nav._ekf, navigation_filter._STATE_SCALE
+    fix = sensor.measure(t[k], x[k, :3], x[k, 3:])
+    mask = None if measured is None else np.isin(np.arange(6), measured)
+    z_si = fix.z if mask is None else np.where(mask, fix.z, np.nan)
+    idx = np.arange(6) if mask is None else np.flatnonzero(mask)
+    r = nav._measurement_noise(fix)
+    reference = ExtendedKalmanFilter(dim_x=9, dim_z=idx.size)
+    reference.x, reference.P = ekf.x.copy(), ekf.P.copy()
+    h, z, r_matrix = np.eye(9)[idx], z_si[idx] / scale[idx], np.diag(r[idx])
+    y = z - ekf.x[idx]
+    nis_expected = y @ np.linalg.solve(ekf.P[np.ix_(idx, idx)] + r_matrix, y)
+    reference.update(z, HJacobian=lambda _x: h, Hx=lambda s: h @ s, R=r_matrix)
+
+    nis = ekf.innovate(z_si, mask, r)
+    ekf.accept(z_si)
+    assert nis == pytest.approx(nis_expected, rel=1e-12)
+    np.testing.assert_allclose(ekf.x, reference.x, rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(ekf.P, reference.P, rtol=0, atol=1e-13 * np.abs(reference.P).max())
+
+
+def test_without_a_compiler_the_same_functions_run_uncompiled(two_body_j2_truth, monkeypatch):
+    t, x, u = two_body_j2_truth
+    n = 120
+    compiled = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=9), t[:n], x[:n], u[:n])
+    navigation_filter._FUNCTION_CACHE.clear()
+    monkeypatch.setattr(navigation_filter, "compile_cached", lambda *args, **kwargs: None)
+    try:
+        with pytest.warns(NavigationCompilationWarning, match="uncompiled"):
+            nav = NavigationFilter()
+        uncompiled = _run(nav, GnssSensor(SensorConfig(), seed=9), t[:n], x[:n], u[:n])
+    finally:
+        navigation_filter._FUNCTION_CACHE.clear()  # no uncompiled functions left for later tests
+    for a, b in zip(compiled, uncompiled, strict=True):
+        np.testing.assert_allclose(b.x, a.x, rtol=1e-14)
+        np.testing.assert_allclose(b.P_full, a.P_full, rtol=0, atol=1e-13 * np.abs(a.P_full).max())
+        np.testing.assert_allclose(b.a_natural, a.a_natural, rtol=1e-13)
+        np.testing.assert_allclose(b.P_a, a.P_a, rtol=0, atol=1e-13 * np.abs(a.P_a).max())
+        assert b.nis == pytest.approx(a.nis, rel=1e-12, nan_ok=True)
+
+
+def test_filters_sharing_the_compiled_functions_do_not_interfere(two_body_j2_truth):
+    """Each filter binds its own buffers to the shared functions: interleaved steps give the same estimates
+    as filters run one after the other."""
+    t, x, u = two_body_j2_truth
+    n = 60
+    alone = [_run(NavigationFilter(), GnssSensor(SensorConfig(), seed=s), t[:n], x[:n], u[:n]) for s in (12, 13)]
+    navs, sensors = [NavigationFilter(), NavigationFilter()], [GnssSensor(SensorConfig(), seed=s) for s in (12, 13)]
+    for k in range(n):
+        for nav, sensor, expected in zip(navs, sensors, alone, strict=True):
+            estimate = nav.step(sensor.measure(t[k], x[k, :3], x[k, 3:]), u[k])
+            np.testing.assert_array_equal(estimate.x, expected[k].x)
+            np.testing.assert_array_equal(estimate.P_full, expected[k].P_full)
+            np.testing.assert_array_equal(estimate.P_a, expected[k].P_a)
 
 
 # --- robustness ---------------------------------------------------------------------------------------

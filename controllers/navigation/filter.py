@@ -22,6 +22,12 @@ The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter` (Joseph-
 prediction-only steps for missing (NaN) fixes, covariance repair, divergence detection with
 re-initialisation, and :class:`NavigationEvent` records for the recorder.
 
+Speed: the filter's arithmetic is four CasADi functions compiled to C once (the project's compile cache,
+:func:`controllers.control.ocp_cache.compile_cached`): the prediction (RK4 step, STM and P = F P F^T + Q in
+one call), the Joseph-form update with its NIS, the covariance check and a_natural with its covariance.
+They are called through their buffer interface on arrays bound once, so a step is a handful of copies and
+four C calls (about 20 us); without a C compiler they run uncompiled, with the same results.
+
 The natural acceleration handed to identification is ``a_natural = a_model(x) + C w`` (no thrust), with
 its covariance propagated through its Jacobian.
 
@@ -34,9 +40,9 @@ from __future__ import annotations
 import math
 import warnings
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Sequence
 
 import casadi as ca
 import numpy as np
@@ -44,14 +50,17 @@ import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
+from controllers.control.ocp_cache import NmpcCompilationWarning, compile_cached, default_cache_dir
+from controllers.kernel.frames import rtn_basis, rtn_matrix
+from controllers.kernel.integrators import rk4_step
 from controllers.kernel.library import CandidateLibrary, SindyModel, default_library
 from controllers.kernel.units import EARTH, PlanetConstants
-from controllers.kernel.frames import rtn_basis
 from controllers.navigation.measurements import GnssFix
 
 __all__ = [
     "NavigationError",
     "NavigationDivergenceWarning",
+    "NavigationCompilationWarning",
     "NavigationConfig",
     "NavigationEvent",
     "NavigationEstimate",
@@ -65,6 +74,7 @@ __all__ = [
 _STATE_SCALE = np.array([1.0] * 3 + [1e-3] * 3 + [1e-6] * 3)
 _N_STATES = 9
 _N_MEAS = 6
+_STATE_SCALE_OUTER = np.outer(_STATE_SCALE, _STATE_SCALE)
 
 
 class NavigationError(RuntimeError):
@@ -257,71 +267,225 @@ def dmc_process_noise(dt: float, time_constant: float, psd: float) -> np.ndarray
     return _dmc_process_noise_cached(float(dt), float(time_constant), float(psd))
 
 
-class _BufferedFunction:
-    """Calls a dense CasADi function through its buffer interface (~1 us instead of ~20 us per call).
+class NavigationCompilationWarning(RuntimeWarning):
+    """The filter's CasADi functions could not be compiled; they run in CasADi's virtual machine (slower)."""
 
-    Outputs are returned as fresh arrays, matrices in their (rows, cols) shape.
+
+class _Buffered:
+    """One CasADi function bound, through its buffer interface, to arrays that live as long as it does.
+
+    Callers write the inputs in place, call, and read the outputs in place: no conversion and no allocation
+    per call. The arrays are C-ordered, i.e. a (n, m) array is the column-major storage of its transpose, so
+    the functions built here take and return transposed matrices (:func:`_build_functions`).
     """
 
     def __init__(self, function: ca.Function) -> None:
         self.function = function
+        self.args = [np.zeros(_shape(function.size_in(i))) for i in range(function.n_in())]
+        self.results = [np.zeros(_shape(function.size_out(i))) for i in range(function.n_out())]
         self._buffer, self._evaluate = function.buffer()
-        self._inputs = [np.zeros(function.nnz_in(i)) for i in range(function.n_in())]
-        self._outputs = [np.zeros(function.nnz_out(i)) for i in range(function.n_out())]
-        self._shapes = [function.size_out(i) for i in range(function.n_out())]
-        for i, arr in enumerate(self._inputs):
+        for i, arr in enumerate(self.args):
             self._buffer.set_arg(i, memoryview(arr))
-        for i, arr in enumerate(self._outputs):
+        for i, arr in enumerate(self.results):
             self._buffer.set_res(i, memoryview(arr))
 
-    def __call__(self, *args) -> list[np.ndarray]:
-        for arr, value in zip(self._inputs, args):
-            arr[:] = value
+    def __call__(self) -> None:
         self._evaluate()
-        # CasADi stores matrices column-major.
-        return [out.reshape(shape, order="F").copy() for out, shape in zip(self._outputs, self._shapes)]
+
+
+def _shape(size: tuple[int, int]) -> tuple[int, ...]:
+    """NumPy shape of a dense CasADi argument: vectors 1-D, matrices (cols, rows) (C order = transposed)."""
+    rows, cols = size
+    return (rows * cols,) if 1 in (rows, cols) else (cols, rows)
+
+
+class _FilterFunctions:
+    """A filter instance's buffers of the four compiled functions of :func:`_build_functions`.
+
+    The inputs that change per call are written by the caller; ``xi`` (both copies) and ``tau`` when the
+    functions are bound, and the measurement mask only when the set of measured components changes.
+    """
+
+    def __init__(self, functions: Sequence[ca.Function]) -> None:
+        self.predict, self.update, self.check, self.natural = (_Buffered(f) for f in functions)
+        self.s, self.p, self.u, self.xi, self.h, self.tau, self.q = self.predict.args
+        self.s_next, self.f, self.p_next = self.predict.results
+        self.update_s, self.update_p, self.z, self.r, self.mask = self.update.args
+        self.nis, self.gain_valid, self.s_post, self.p_post = self.update.results
+        self.mask.fill(1.0)
+        self.mask_full = True
+        (self.check_p,) = self.check.args
+        self.p_symmetric, self.asymmetry, self.positive_definite = self.check.results
+        self.natural_s, self.natural_p, self.natural_xi = self.natural.args
+        self.a_natural, self.w_eci, self.p_a = self.natural.results
 
 
 class _DmcExtendedKalmanFilter(ExtendedKalmanFilter):
-    """filterpy's EKF with the prediction of x (and F = the STM) done by a CasADi RK4 step."""
+    """filterpy's EKF with its prediction and its measurement update each done by one compiled CasADi call.
 
-    def __init__(self, step_function: _BufferedFunction) -> None:
+    The filter object stays the state holder: ``x``, ``P``, ``F``, ``Q``, ``z`` and the prior / posterior
+    copies are filterpy's attributes, updated in place. :meth:`predict` is filterpy's (x = f(x), F = df/dx,
+    P = F P F^T + Q); :meth:`innovate` + :meth:`accept` are filterpy's Joseph-form :meth:`update` for an H
+    that selects the measured components of a GNSS fix, split so that the caller can gate on the NIS
+    before the posterior is taken. filterpy's own :meth:`update` remains for a non-positive-definite S.
+    """
+
+    def __init__(self, functions: _FilterFunctions) -> None:
         super().__init__(dim_x=_N_STATES, dim_z=_N_MEAS)
         self.x = np.zeros(_N_STATES)
-        self.step_function = step_function
-        self.step_inputs: tuple = ()
+        self.x_prior, self.x_post = np.zeros(_N_STATES), np.zeros(_N_STATES)
+        self.functions = functions
+
+    def predict(self, u=0) -> None:
+        """x = f(x), F = df/dx and P = F P F^T + Q from one CasADi call (the RK4 step and its STM).
+
+        The thrust, coefficients and step are the inputs already written to ``functions`` (``u`` unused).
+        """
+        fn = self.functions
+        np.copyto(fn.s, self.x)
+        np.copyto(fn.p, self.P)
+        np.copyto(fn.q, self.Q)
+        fn.predict()
+        np.copyto(self.x, fn.s_next)
+        np.copyto(self.F, fn.f)
+        np.copyto(self.P, fn.p_next)
+        np.copyto(self.x_prior, self.x)
+        np.copyto(self.P_prior, self.P)
 
     def predict_x(self, u=0) -> None:
-        # filterpy's predict() calls this first, then P = F P F^T + Q with the F set here.
-        x_next, phi = self.step_function(self.x, *self.step_inputs)
-        self.x = x_next.reshape(-1)
-        self.F = phi
+        """x = f(x) and F = df/dx only (filterpy's hook; :meth:`predict` does not use it)."""
+        fn = self.functions
+        np.copyto(fn.s, self.x)
+        np.copyto(fn.p, self.P)
+        np.copyto(fn.q, self.Q)
+        fn.predict()
+        np.copyto(self.x, fn.s_next)
+        np.copyto(self.F, fn.f)
+
+    def innovate(self, z_si: np.ndarray, measured: np.ndarray | None, r: np.ndarray) -> float | None:
+        """NIS of the fix ``z_si`` (SI, NaN where not measured) and the posterior it would give, not yet taken.
+
+        ``measured``: boolean mask of the finite components, None for a complete fix; ``r``: the diagonal of R
+        (scaled units, all six components). Returns None if S = H P H^T + R is not positive definite.
+        """
+        fn = self.functions
+        if measured is None:
+            np.copyto(fn.z, z_si)
+            if not fn.mask_full:
+                fn.mask.fill(1.0)
+                fn.mask_full = True
+        else:
+            np.copyto(fn.z, np.where(measured, z_si, 0.0))
+            np.copyto(fn.mask, measured)
+            fn.mask_full = False
+        np.copyto(fn.r, r)
+        np.copyto(fn.update_s, self.x)
+        np.copyto(fn.update_p, self.P)
+        fn.update()
+        return float(fn.nis[0]) if fn.gain_valid[0] == 1.0 else None
+
+    def accept(self, z_si: np.ndarray) -> None:
+        """Take the posterior of the last :meth:`innovate` of ``z_si`` (kept as ``z``, SI):
+        x = x + K y, P = (I - K H) P (I - K H)^T + K R K^T."""
+        fn = self.functions
+        np.copyto(self.x, fn.s_post)
+        np.copyto(self.P, fn.p_post)
+        self._log_likelihood = self._likelihood = self._mahalanobis = None
+        self.z = z_si
+        np.copyto(self.x_post, self.x)
+        np.copyto(self.P_post, self.P)
 
 
-def _rtn_to_eci(x_si):
-    """Matrix whose columns are the radial, along-track and cross-track unit vectors of the state."""
-    r, v = x_si[0:3], x_si[3:6]
-    e_r = r / ca.norm_2(r)
-    h = ca.cross(r, v)
-    e_n = h / ca.norm_2(h)
-    e_t = ca.cross(e_n, e_r)
-    return ca.horzcat(e_r, e_t, e_n)
+def _cholesky_sx(a: ca.SX) -> tuple[list[list[ca.SX]], list[ca.SX]]:
+    """Cholesky factor L (rows of SX, lower triangle) of a symmetric SX matrix and the pivots d_j = L_jj^2.
 
-
-@lru_cache(maxsize=16)
-def _build_functions(
-    library: CandidateLibrary, active: tuple[bool, ...], frame: str
-) -> tuple[ca.Function, ca.Function]:
-    """CasADi functions on the scaled state: one RK4 step with its Jacobian, and a_natural with its Jacobian.
-
-    step(s, u_si, xi, h, tau) -> (s_next, d s_next / d s);
-    natural(s, xi) -> (a_natural_si, d a_natural / d s, empirical acceleration in ECI).
-    Inactive terms get a constant zero coefficient, so CasADi drops them from the graph (the step costs
-    about half as much for two-body + J2 as with all five default terms); ``xi`` keeps its full length.
+    The matrix is positive definite iff every pivot is > 0 (a NaN pivot counts as not), as in LAPACK's
+    potrf, which reads the same lower triangle.
     """
+    n = a.shape[0]
+    low = [[ca.SX(0.0)] * n for _ in range(n)]  # the upper triangle stays zero
+    pivots = []
+    for j in range(n):
+        d = a[j, j]
+        for k in range(j):
+            d = d - low[j][k] * low[j][k]
+        pivots.append(d)
+        low[j][j] = ca.sqrt(d)
+        for i in range(j + 1, n):
+            e = a[i, j]
+            for k in range(j):
+                e = e - low[i][k] * low[j][k]
+            low[i][j] = e / low[j][j]
+    return low, pivots
+
+
+def _cholesky_solve_sx(low: list[list[ca.SX]], b: ca.SX) -> ca.SX:
+    """X with L L^T X = B, by forward and back substitution."""
+    n = len(low)
+    w = [ca.SX(0.0)] * n
+    for i in range(n):
+        e = b[i, :]
+        for k in range(i):
+            e = e - low[i][k] * w[k]
+        w[i] = e / low[i][i]
+    x = [ca.SX(0.0)] * n
+    for i in reversed(range(n)):
+        e = w[i]
+        for k in range(i + 1, n):
+            e = e - low[k][i] * x[k]
+        x[i] = e / low[i][i]
+    return ca.vertcat(*x)
+
+
+def _all_positive(values: Sequence[ca.SX]) -> ca.SX:
+    """1 if every value is > 0, else 0 (NaN -> 0)."""
+    flag = ca.SX(1.0)
+    for v in values:
+        flag = flag * (v > 0.0)
+    return flag
+
+
+_FUNCTION_CACHE: dict[tuple, tuple[ca.Function, ...]] = {}
+
+
+def _filter_functions(library: CandidateLibrary, active: tuple[bool, ...], frame: str) -> tuple[ca.Function, ...]:
+    """:func:`_build_functions`, once per process for each model expression, active set and DMC frame.
+
+    The key is the library's serialised CasADi acceleration (and its units), not the library object, so that
+    libraries built alike (every :func:`two_body_j2_model` call builds a new one) share the functions.
+    """
+    key = (library.casadi_function().serialize(), library.units, active, frame)
+    functions = _FUNCTION_CACHE.get(key)
+    if functions is None:
+        if len(_FUNCTION_CACHE) >= 16:
+            _FUNCTION_CACHE.clear()
+        functions = _FUNCTION_CACHE[key] = _build_functions(library, active, frame)
+    return functions
+
+
+def _build_functions(library: CandidateLibrary, active: tuple[bool, ...], frame: str) -> tuple[ca.Function, ...]:
+    """The filter's four CasADi functions on the scaled state, compiled (:func:`_compiled`).
+
+    * predict(s, P^T, u_si, xi, h, tau, Q^T) -> (s_next, F^T, (F P F^T + Q)^T): one RK4 step, its exact
+      derivative F (the STM) and the covariance propagation, in one call.
+    * update(s, P^T, z_si, r, mask) -> (nis, S positive definite, s_post, P_post^T): the Joseph-form EKF
+      update for H = the rows of the identity selected by ``mask`` (1 = measured; z must be finite there
+      and is ignored elsewhere), R = diag(r): S = H P H^T + R, K = P H^T S^-1 (by Cholesky), y = z - H x,
+      nis = y^T S^-1 y, s_post = s + K y, P_post = (I - K H) P (I - K H)^T + K R K^T. Unmeasured
+      components enter as a unit block of S and zero columns of K, which is exactly the smaller update.
+    * check(P^T) -> ((P + P^T)^T / 2, max|P - P^T| / max|diag P|, (P + P^T)/2 positive definite).
+    * natural(s, P^T, xi) -> (a_natural_si, empirical acceleration in ECI, P_a^T), P_a = J P J^T
+      symmetrised, J = d a_natural / d s.
+
+    Matrices are passed transposed because the buffers are C-ordered (:class:`_Buffered`). Inactive terms get
+    a constant zero coefficient, so CasADi drops them from the graph; ``xi`` keeps its full length.
+    """
+    n = _N_STATES
     units = library.units
     scale = ca.DM(_STATE_SCALE)
-    s = ca.SX.sym("s", _N_STATES)
+    s = ca.SX.sym("s", n)
+    p = ca.SX.sym("p_t", n, n).T
+    q = ca.SX.sym("q_t", n, n).T
     u = ca.SX.sym("u", 3)
     xi_full = ca.SX.sym("xi", library.n_coefficients)
     per_term = library.n_coefficients // library.n_terms
@@ -329,35 +493,71 @@ def _build_functions(
     xi_used = xi_full * mask
     h = ca.SX.sym("h")
     tau = ca.SX.sym("tau")
+    tag = "_".join([frame, "".join("1" if a else "0" for a in active)])
 
     def model_acceleration(x_si):
         x_c = ca.vertcat(x_si[0:3] / units.length_unit, x_si[3:6] / units.velocity_unit)
         return library.casadi_acceleration(x_c, xi_used) * units.acceleration_unit
 
     def empirical_eci(x_si):
-        return _rtn_to_eci(x_si) @ x_si[6:9] if frame == "rtn" else x_si[6:9]
+        return rtn_matrix(x_si) @ x_si[6:9] if frame == "rtn" else x_si[6:9]
 
-    def rhs(s_):
+    def rate(s_):
         x_si = s_ * scale
         a = model_acceleration(x_si) + empirical_eci(x_si) + u
         dx_si = ca.vertcat(x_si[3:6], a, -x_si[6:9] / tau)
         return dx_si / scale
 
-    k1 = rhs(s)
-    k2 = rhs(s + 0.5 * h * k1)
-    k3 = rhs(s + 0.5 * h * k2)
-    k4 = rhs(s + h * k3)
-    s_next = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    s_next = rk4_step(rate, s, h)
     stm = ca.densify(ca.jacobian(s_next, s))  # exact derivative of the discrete RK4 map
-    step = ca.Function("dmc_rk4_step", [s, u, xi_full, h, tau], [s_next, stm], {"cse": True})
+    p_next = ca.mtimes(ca.mtimes(stm, p), stm.T) + q
+    predict = ca.Function(f"nav_predict_{tag}", [s, p.T, u, xi_full, h, tau, q.T], [s_next, stm.T, p_next.T],
+                          ["s", "p_t", "u", "xi", "h", "tau", "q_t"], ["s_next", "f_t", "p_next_t"], {"cse": True})
+
+    m = _N_MEAS
+    z = ca.SX.sym("z", m)
+    r = ca.SX.sym("r", m)
+    sel = ca.SX.sym("mask", m)
+    unmeasured = ca.diag(1.0 - sel)
+    s_mat = ca.diag(sel) @ (p[:m, :m] + ca.diag(r)) @ ca.diag(sel) + unmeasured  # H P H^T + R, padded
+    low, pivots = _cholesky_sx(s_mat)
+    y = sel * (z / scale[:m] - s[:m])
+    pht = p[:, :m] @ ca.diag(sel)
+    solved = _cholesky_solve_sx(low, ca.horzcat(pht.T, y))  # S^-1 [H P, y]
+    gain = solved[:, :n].T
+    nis = ca.dot(y, solved[:, n])
+    i_kh = ca.SX.eye(n) - ca.horzcat(gain, ca.SX.zeros(n, n - m))
+    p_post = ca.mtimes(ca.mtimes(i_kh, p), i_kh.T) + ca.mtimes(gain @ ca.diag(r), gain.T)
+    update = ca.Function(f"nav_update_{tag}", [s, p.T, z, r, sel],
+                         [nis, _all_positive(pivots), s + gain @ y, p_post.T],
+                         ["s", "p_t", "z", "r", "mask"], ["nis", "gain_valid", "s_post", "p_post_t"], {"cse": True})
+
+    p_sym = 0.5 * (p + p.T)
+    asymmetry = ca.mmax(ca.fabs(p - p.T)) / ca.fmax(ca.mmax(ca.fabs(ca.diag(p))), 1e-300)
+    check = ca.Function(f"nav_check_{tag}", [p.T], [p_sym.T, asymmetry, _all_positive(_cholesky_sx(p_sym)[1])],
+                        ["p_t"], ["p_sym_t", "asymmetry", "positive_definite"], {"cse": True})
 
     x_si = s * scale
     w_eci = empirical_eci(x_si)
     a_nat = model_acceleration(x_si) + w_eci
-    natural = ca.Function(
-        "dmc_natural_acceleration", [s, xi_full], [a_nat, ca.densify(ca.jacobian(a_nat, s)), w_eci], {"cse": True}
-    )
-    return step, natural
+    jac = ca.densify(ca.jacobian(a_nat, s))
+    p_a = ca.mtimes(ca.mtimes(jac, p), jac.T)
+    p_a = 0.5 * (p_a + p_a.T)
+    natural = ca.Function(f"nav_natural_{tag}", [s, p.T, xi_full], [a_nat, w_eci, p_a.T],
+                          ["s", "p_t", "xi"], ["a_natural", "w_eci", "p_a_t"], {"cse": True})
+    return _compiled(predict, update, check, natural)
+
+
+def _compiled(*functions: ca.Function) -> tuple[ca.Function, ...]:
+    """The functions compiled to C with the project's compile cache, or as they are without a compiler."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NmpcCompilationWarning)  # its text is about the NMPC; ours follows
+        compiled = compile_cached(functions, cache_dir=default_cache_dir().parent / "navigation", prefix="navigation")
+    if compiled is None:
+        warnings.warn("could not compile the navigation filter's CasADi functions (no C compiler, or it failed); "
+                      "running them uncompiled: the same results, slower", NavigationCompilationWarning, stacklevel=5)
+        return functions
+    return tuple(compiled.functions[f.name()] for f in functions)
 
 
 class NavigationFilter:
@@ -378,9 +578,8 @@ class NavigationFilter:
         self.config = config
         self.counters = NavigationCounters()
         self._model = force_model or two_body_j2_model()
-        self._step_fn, self._natural_fn = self._functions_for(self._model, config.dmc_frame)
-        self._xi = np.asarray(self._model.coefficients, dtype=float)
-        self._ekf = _DmcExtendedKalmanFilter(self._step_fn)
+        self._functions = self._functions_for(self._model, config)
+        self._ekf = _DmcExtendedKalmanFilter(self._functions)
         self._t: float | None = None
         self._initialized = False
         self._consecutive_rejections = 0
@@ -389,6 +588,8 @@ class NavigationFilter:
         self._gate_bounds = {k: float(chi2.ppf(config.gate_probability, k)) for k in range(1, _N_MEAS + 1)}
         self._q_scale = np.outer(1.0 / _STATE_SCALE, 1.0 / _STATE_SCALE)
         self._q_cache: dict[float, np.ndarray] = {}
+        self._sigma_floor = np.repeat(np.asarray(config.measurement_sigma_floor, float), 3)
+        self._noise_cache: dict[bytes, np.ndarray] = {}
 
     # --- properties ----------------------------------------------------------------------------------
     @property
@@ -412,7 +613,7 @@ class NavigationFilter:
     @property
     def covariance(self) -> np.ndarray:
         """Covariance of [r, v, w] (9, 9) in SI; w in the DMC frame."""
-        return self._ekf.P * np.outer(_STATE_SCALE, _STATE_SCALE)
+        return self._ekf.P * _STATE_SCALE_OUTER
 
     def gate_bound(self, dof: int = _N_MEAS) -> float:
         """The NIS acceptance bound for ``dof`` measured components."""
@@ -426,10 +627,9 @@ class NavigationFilter:
         so that a_natural stays continuous and the DMC state keeps meaning "what the model misses".
         """
         a_old = self._model_acceleration_si() if self._initialized else None
-        self._step_fn, self._natural_fn = self._functions_for(model, self.config.dmc_frame)
-        self._ekf.step_function = self._step_fn
+        self._functions = self._functions_for(model, self.config)
+        self._ekf.functions = self._functions
         self._model = model
-        self._xi = np.asarray(model.coefficients, dtype=float)
         if a_old is not None:
             shift = a_old - self._model_acceleration_si()
             if self.config.dmc_frame == "rtn":
@@ -463,11 +663,15 @@ class NavigationFilter:
             raise NavigationError(f"time runs backwards: estimate at {self._t} s, asked for {t} s")
         if dt == 0.0:
             return
-        u = np.zeros(3) if thrust_acceleration is None else np.asarray(thrust_acceleration, float).reshape(3)
+        functions = self._functions
+        if thrust_acceleration is None:
+            functions.u.fill(0.0)
+        else:
+            functions.u[:] = np.asarray(thrust_acceleration, float).reshape(3)
         n_sub = max(1, math.ceil(dt / self.config.max_integration_step - 1e-9))
         h = dt / n_sub
         self._ekf.Q = self._process_noise(h)
-        self._ekf.step_inputs = (u, self._xi, h, self.config.time_constant)
+        functions.h[0] = h  # xi and tau were written when the functions were bound
         for _ in range(n_sub):
             self._ekf.predict()
         self._t = float(t)
@@ -486,13 +690,17 @@ class NavigationFilter:
             return self._estimate(math.nan, False, int(np.isfinite(fix.z).sum()))
 
         self.predict(fix.t, thrust_acceleration)
-        measured = np.flatnonzero(np.isfinite(fix.z))
-        if measured.size == 0:
-            self.counters.missing += 1
-            self._check_covariance()
-            return self._estimate(math.nan, False, 0)
-        nis, accepted = self._gated_update(fix, measured)
-        return self._estimate(nis, accepted, measured.size)
+        finite = np.isfinite(fix.z)
+        if finite.all():
+            measured, n_measured = None, _N_MEAS
+        else:
+            measured, n_measured = finite, int(finite.sum())
+            if n_measured == 0:
+                self.counters.missing += 1
+                self._check_covariance()
+                return self._estimate(math.nan, False, 0)
+        nis, accepted = self._gated_update(fix, measured, n_measured)
+        return self._estimate(nis, accepted, n_measured)
 
     def current_estimate(self) -> NavigationEstimate:
         """The estimate at the current epoch without new data (pending events are handed out with it)."""
@@ -500,30 +708,44 @@ class NavigationFilter:
 
     # --- internals -----------------------------------------------------------------------------------
     @staticmethod
-    def _functions_for(model: SindyModel, frame: str) -> tuple[_BufferedFunction, _BufferedFunction]:
-        # Buffers are per filter instance (they hold the argument arrays); the graphs are cached.
-        step, natural = _build_functions(model.library, tuple(bool(a) for a in model.active), frame)
-        return _BufferedFunction(step), _BufferedFunction(natural)
+    def _functions_for(model: SindyModel, config: NavigationConfig) -> _FilterFunctions:
+        # Buffers are per filter instance (they hold the argument arrays); the compiled functions are shared.
+        functions = _FilterFunctions(
+            _filter_functions(model.library, tuple(bool(a) for a in model.active), config.dmc_frame))
+        functions.xi[:] = functions.natural_xi[:] = np.asarray(model.coefficients, dtype=float)
+        functions.tau[0] = config.time_constant
+        return functions
 
-    def _gated_update(self, fix: GnssFix, measured: np.ndarray) -> tuple[float, bool]:
+    def _gated_update(self, fix: GnssFix, measured: np.ndarray | None, n_measured: int) -> tuple[float, bool]:
+        """Gate the fix on its NIS, then update with it. ``measured``: mask of the finite components, None if all."""
         ekf = self._ekf
-        h = np.zeros((measured.size, _N_STATES))
-        h[np.arange(measured.size), measured] = 1.0
-        z = np.asarray(fix.z, float)[measured] / _STATE_SCALE[measured]
-        r = np.diag((self._measurement_sigma(fix)[measured] / _STATE_SCALE[measured]) ** 2)
-        # Innovation y = z - H x and its covariance S = H P H^T + R, checked before filterpy updates.
-        y = z - ekf.x[measured]
-        s = ekf.P[np.ix_(measured, measured)] + r
-        nis = float(y @ np.linalg.solve(s, y))
-        if nis > self._gate_bounds[measured.size]:
+        z_si = np.asarray(fix.z, float)
+        r = self._measurement_noise(fix)
+        # NIS of y = z - H x with S = H P H^T + R (H selects the measured components), checked against the
+        # gate before the posterior computed with it is taken.
+        compiled_nis = ekf.innovate(z_si, measured, r)
+        fallback = compiled_nis is None
+        if compiled_nis is None:  # S not positive definite (a broken P, repaired below): filterpy's update
+            idx = np.arange(_N_MEAS) if measured is None else np.flatnonzero(measured)
+            z = z_si[idx] / _STATE_SCALE[idx]
+            r_matrix = np.diag(r[idx])
+            y = z - ekf.x[idx]
+            nis = float(y @ np.linalg.solve(ekf.P[np.ix_(idx, idx)] + r_matrix, y))
+        else:
+            nis = compiled_nis
+        if nis > self._gate_bounds[n_measured]:
             self._check_covariance()
-            self._reject(fix, nis, measured.size)
+            self._reject(fix, nis, n_measured)
             return nis, False
-        ekf.update(z, HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r)
+        if fallback:
+            h = np.eye(_N_STATES)[idx]
+            ekf.update(z, HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r_matrix)
+        else:
+            ekf.accept(z_si)
         self.counters.updates += 1
         self._consecutive_rejections = 0
         self._check_covariance()
-        self._watch_nis(fix, nis / measured.size)
+        self._watch_nis(fix, nis / n_measured)
         return nis, True
 
     def _reject(self, fix: GnssFix, nis: float, dof: int) -> None:
@@ -556,13 +778,13 @@ class NavigationFilter:
 
     def _check_covariance(self) -> None:
         """Symmetrise P; if it lost symmetry beyond round-off or is not positive definite, repair and report."""
-        p = self._ekf.P
-        asymmetry = float(np.max(np.abs(p - p.T)) / max(np.max(np.abs(np.diag(p))), 1e-300))
-        p = 0.5 * (p + p.T)
+        fn, p = self._functions, self._ekf.P
+        np.copyto(fn.check_p, p)
+        fn.check()  # max|P - P^T| / max|diag P|, (P + P^T) / 2 and whether its Cholesky factorisation exists
+        asymmetry = float(fn.asymmetry[0])
+        np.copyto(p, fn.p_symmetric)
         problem = f"asymmetry {asymmetry:.2e}" if asymmetry > 1e-8 else None
-        try:
-            np.linalg.cholesky(p)
-        except np.linalg.LinAlgError:
+        if fn.positive_definite[0] != 1.0:
             eigenvalues, vectors = np.linalg.eigh(p)
             floor = 1e-12 * max(float(eigenvalues.max()), 1e-300)
             p = (vectors * np.maximum(eigenvalues, floor)) @ vectors.T
@@ -590,18 +812,34 @@ class NavigationFilter:
         return q * self._q_scale
 
     def _measurement_sigma(self, fix: GnssFix) -> np.ndarray:
-        floor = np.repeat(np.asarray(self.config.measurement_sigma_floor, float), 3)
+        floor = self._sigma_floor
         sigma = np.asarray(fix.sigma, float).reshape(_N_MEAS)
         return np.maximum(np.where(np.isfinite(sigma), sigma, floor), floor)
 
+    def _measurement_noise(self, fix: GnssFix) -> np.ndarray:
+        """The diagonal of R (6,) in scaled units for all six components; cached per sigma (a receiver reports
+        the same sigmas fix after fix). Read-only."""
+        key = np.asarray(fix.sigma, float).tobytes()
+        r = self._noise_cache.get(key)
+        if r is None:
+            if len(self._noise_cache) > 64:
+                self._noise_cache.clear()
+            r = self._noise_cache[key] = (self._measurement_sigma(fix) / _STATE_SCALE[:_N_MEAS]) ** 2
+            r.setflags(write=False)
+        return r
+
     def _model_acceleration_si(self) -> np.ndarray:
-        a_nat, _, w_eci = self._natural_si(self._ekf.x)
+        a_nat, w_eci, _ = self._natural_si()
         return a_nat - w_eci
 
-    def _natural_si(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """a_natural (3,), its Jacobian on the scaled state (3, 9) and the empirical acceleration in ECI (3,)."""
-        a, jac, w_eci = self._natural_fn(s, self._xi)
-        return a.reshape(3), jac, w_eci.reshape(3)
+    def _natural_si(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At the current state: a_natural (3,) and the empirical acceleration in ECI (3,) [m/s^2], and the
+        covariance of a_natural (3, 3) [m^2/s^4]; fresh arrays."""
+        fn = self._functions
+        np.copyto(fn.natural_s, self._ekf.x)
+        np.copyto(fn.natural_p, self._ekf.P)
+        fn.natural()
+        return fn.a_natural.copy(), fn.w_eci.copy(), fn.p_a.copy()
 
     def _event(self, t: float | None, kind: str, message: str) -> None:
         self._pending_events.append(NavigationEvent(math.nan if t is None else float(t), kind, message))
@@ -617,10 +855,8 @@ class NavigationFilter:
             )
         x = self.state
         p_full = self.covariance
-        a_nat, jac_scaled, w_eci = self._natural_si(self._ekf.x)
-        # P_a = J P J^T with J = d a_natural / d s on the scaled state.
-        p_a = jac_scaled @ self._ekf.P @ jac_scaled.T
+        a_nat, w_eci, p_a = self._natural_si()  # P_a = J P J^T, J = d a_natural / d s, symmetrised
         return NavigationEstimate(
-            t, x[:6], p_full[:6, :6], a_nat, 0.5 * (p_a + p_a.T), nis, accepted, events,
+            t, x[:6], p_full[:6, :6], a_nat, p_a, nis, accepted, events,
             w_eci, p_full, measured_components, True,
         )

@@ -72,7 +72,10 @@ def natural_reference(
         enable_drag=False,
         enable_srp=False,
     )
-    with FmuPlant(fmu_path, parameters=params, instance_name="reference") as plant:
+    with FmuPlant(fmu_path, instance_name="reference") as plant:
+        # An FMU sets only the parameters it has (a plant without ``isp`` keeps its own mass model).
+        known = set(plant.parameter_names)
+        plant.reset(parameters={k: v for k, v in params.items() if k in known})
         data = plant.propagate(n_nodes - 1, step_s)
     states = np.hstack([np.asarray(data["r"]), np.asarray(data["v"])])
     return ReferenceTrajectory("natural", step_s, states, acceleration=np.asarray(data["a_natural"]))
