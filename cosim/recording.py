@@ -472,8 +472,10 @@ class Recorder:
         try:
             for mode in self.modes:
                 self._flush_mode(mode)
-        finally:
             self._rec.flush()
+        except Exception as exc:  # rerun raises plain exceptions for I/O problems (a full disk)
+            raise RecordingError(f"cannot finish the recording {self.path}: {exc}") from exc
+        finally:
             self._rec.disconnect()
 
     @property

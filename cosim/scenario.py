@@ -14,6 +14,7 @@ Shipped scenarios live in ``cosim/scenarios/*.toml``; :func:`load_scenario` acce
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import sys
@@ -43,6 +44,7 @@ __all__ = [
     "AdaptationSettings",
     "SpaceWeatherEvent",
     "load_scenario",
+    "dumps_toml",
     "shipped_scenarios",
     "SCENARIO_DIR",
 ]
@@ -287,6 +289,10 @@ class Scenario:
                 doc[name] = {k: plain(v) for k, v in dataclasses.asdict(value).items() if v is not None}
         return doc
 
+    def to_toml(self) -> str:
+        """The scenario as a TOML file that :func:`load_scenario` reads back to an equal scenario."""
+        return dumps_toml(self.to_dict())
+
     def replace(self, overrides: Mapping[str, Any] | None = None, /, **dotted: Any) -> Scenario:
         """A validated variant: ``sc.replace({"sensor.sigma_position_m": 3.0})`` or ``sc.replace(**{...})``.
 
@@ -327,6 +333,30 @@ class Scenario:
                 key = problem.split(":", 1)[0]
                 problems.append(f"{flags[key]} ({problem})" if key in flags else problem)
             raise ScenarioError(self.source, problems) from None
+
+
+def dumps_toml(doc: Mapping[str, Any]) -> str:
+    """A scenario document (tables of plain values, ``space_weather`` an array of tables) as TOML text."""
+    lines: list[str] = []
+    for table, values in doc.items():
+        if table == "space_weather":
+            for event in values:
+                lines += ["", "[[space_weather]]", *(f"{k} = {_toml_value(v)}" for k, v in event.items())]
+        else:
+            lines += ["", f"[{table}]", *(f"{k} = {_toml_value(v)}" for k, v in values.items())]
+    return "\n".join(lines).lstrip() + "\n"
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a JSON string is a valid TOML basic string
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
 
 
 _SECTIONS = {f.name: f for f in dataclasses.fields(Scenario) if f.name not in ("source",)}

@@ -106,22 +106,41 @@ def _sigterm(signum, frame):  # pragma: no cover (runs in a child)
     raise SystemExit(128 + signum)
 
 
-def _child(mode: str, target: ModeTarget, conn: Connection) -> None:  # pragma: no cover (runs in a child)
+def _die_with_parent() -> None:  # pragma: no cover (runs in a child)
+    """Ask Linux to send SIGTERM to this process when its parent dies (even by SIGKILL): no orphan flies on."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
+    except (OSError, AttributeError):
+        pass
+
+
+def _child(mode: str, target: ModeTarget, conn: Connection,
+           inherited: Sequence[Connection]) -> None:  # pragma: no cover (runs in a child)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _sigterm)
+    _die_with_parent()
+    for other in inherited:  # the parent's read ends, copied by fork
+        other.close()
     listener = _PipeListener(conn)
     t0 = time.perf_counter()
     try:
-        target(mode, listener)
-        listener.flush()
-        conn.send([("done", ModeOutcome(time.perf_counter() - t0, peak_memory_mb()))])
-    except BaseException as exc:
-        listener.flush()
         try:
-            payload = pickle.dumps(exc)
-        except Exception:
-            payload = pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
-        conn.send([("error", payload, traceback.format_exc())])
+            target(mode, listener)
+            listener.flush()
+            conn.send([("done", ModeOutcome(time.perf_counter() - t0, peak_memory_mb()))])
+        except BaseException as exc:
+            try:
+                payload = pickle.dumps(exc)
+            except Exception:
+                payload = pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
+            listener.flush()
+            conn.send([("error", payload, traceback.format_exc())])
+    except OSError:
+        # The parent is gone (its end of the pipe is closed): nobody is listening, so end quietly. The
+        # plant's context manager has already removed its temporary folder.
+        os._exit(1)
     finally:
         conn.close()
 
@@ -133,7 +152,10 @@ def _run_forked(modes: Sequence[str], target: ModeTarget, fanout: _Fanout,
     try:
         for mode in modes:
             receive, send = context.Pipe(duplex=False)
-            process = context.Process(target=_child, args=(mode, target, send), name=f"mode-{mode}", daemon=True)
+            # The child closes every read end it inherits, its own included: a parent that dies must leave
+            # its children's pipes without a reader, so that they notice and end.
+            process = context.Process(target=_child, args=(mode, target, send, [receive, *children]),
+                                      name=f"mode-{mode}", daemon=True)
             process.start()
             send.close()
             children[receive] = (mode, process)

@@ -332,7 +332,8 @@ class FmuPlant:
         except Exception as exc:  # fmpy raises a bare Exception (or OSError) when the binary or instance fails
             raise FmuInterfaceError(
                 f"cannot load {self.path}: {md.modelName} ({md.coSimulation.modelIdentifier}, FMI {md.fmiVersion}) "
-                f"did not instantiate: {type(exc).__name__}: {exc}; FMU log: {self.last_message or '(empty)'}"
+                f"did not instantiate: {type(exc).__name__}: {str(exc).replace(str(unzip_dir), '<fmu>')}; "
+                f"FMU log: {self.last_message or '(empty)'}"
             ) from None
         self._closed = False
         self._initialize()

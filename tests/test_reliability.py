@@ -1,0 +1,365 @@
+"""Faults and bad input as a user meets them: the CLI's exit status and message, and the files left behind.
+
+Each test names the item of the reliability issue it covers. The runs are a tiny version of the short
+scenario (a few hundred commissioning samples, minutes of operations), so the whole file stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import EXIT_BAD_INPUT, EXIT_STATION_LOST, main
+from cosim.scenario import dumps_toml, load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+SHORT = Path(__file__).parent / "data" / "short-250km.toml"
+
+
+def _tiny(tmp_path: Path, name: str = "tiny", **changes) -> Path:
+    """The short scenario, cut down, with dotted-key changes; written as a TOML file."""
+    base = {"scenario.name": name, "commissioning.samples": 400, "commissioning.warmup_samples": 30,
+            "scenario.duration_h": 0.25, "orbit.approach_h": 0.1}
+    sc = load_scenario(SHORT).replace({**base, **changes})
+    path = tmp_path / f"{name}.toml"
+    path.write_text(sc.to_toml(), encoding="utf-8")
+    return path
+
+
+def _run(*args) -> int:
+    return main(["run", *map(str, args), "--quiet"])
+
+
+def _folders(out: Path) -> dict[str, Path]:
+    return {p.name: p for p in out.iterdir()} if out.exists() else {}
+
+
+# --- 1, 3, 4: the run folder ---------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["../../x", "/tmp/abs", "a" * 300, "has space", ".hidden"])
+def test_unsafe_scenario_names_are_refused(tmp_path, capsys, name):
+    path = tmp_path / "bad.toml"
+    path.write_text(SHORT.read_text().replace('name = "short-250km"', f"name = {json.dumps(name)}"))
+    assert _run(path, "--out", tmp_path / "out") == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "scenario.name" in err and str(path.resolve()) in err
+    assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())
+
+
+def test_a_failed_run_leaves_the_previous_result_intact(tmp_path, truth_fmu3):
+    import cosim
+    from cosim.runner import ProgressInfo
+
+    scenario = _tiny(tmp_path)
+    out = tmp_path / "out"
+    first = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False)
+    before = {p.name: p.read_bytes() for p in first.metrics_path.parent.iterdir()}
+
+    def stop(info: ProgressInfo) -> None:
+        if info.step == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False, callback=stop)
+    after = {p.name: p.read_bytes() for p in first.metrics_path.parent.iterdir()}
+    assert after == before, "the complete result was touched by a failed rerun"
+    incomplete = first.metrics_path.parent.with_name(first.metrics_path.parent.name + ".incomplete")
+    assert json.loads((incomplete / "metrics.json").read_text())["run"]["complete"] is False
+    assert not [p for p in out.iterdir() if ".partial-" in p.name]
+
+
+def test_runs_of_different_length_never_share_a_folder(tmp_path, truth_fmu3):
+    import cosim
+
+    scenario = _tiny(tmp_path)
+    out = tmp_path / "out"
+    short = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False, duration_h=0.15)
+    longer = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False, duration_h=0.25)
+    assert short.metrics_path.parent != longer.metrics_path.parent
+    for result in (short, longer):  # each folder's files belong together
+        doc = json.loads(result.metrics_path.read_text())
+        effective = load_scenario(result.metrics_path.parent / "scenario.toml")
+        assert doc["run"]["duration_h"] == effective.scenario.duration_h == result.scenario.scenario.duration_h
+
+
+# --- 2, 6: signals -------------------------------------------------------------------------------------
+def _start_cli(tmp_path: Path, scenario: Path, out: Path) -> subprocess.Popen:
+    env = dict(os.environ, TMPDIR=str(tmp_path / "tmp"), PYTHONUNBUFFERED="1")
+    (tmp_path / "tmp").mkdir(exist_ok=True)
+    return subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(scenario), "--out", str(out)],
+                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_operations(process: subprocess.Popen, mode: str = "fixed") -> None:
+    assert process.stderr is not None
+    for line in process.stderr:
+        if line.split("]", 1)[-1].strip().startswith(mode):
+            return
+    pytest.fail("the run ended before its operations phase")
+
+
+def _rrd_verifies(path: Path) -> bool:
+    rerun = Path(sys.executable).parent / "rerun"
+    done = subprocess.run([str(rerun if rerun.exists() else "rerun"), "rrd", "verify", str(path)],
+                          capture_output=True, text=True)
+    return done.returncode == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_end_a_run_like_ctrl_c(tmp_path, truth_fmu3, signum):
+    scenario = _tiny(tmp_path, **{"scenario.duration_h": 3.0})
+    out = tmp_path / "out"
+    process = _start_cli(tmp_path, scenario, out)
+    _wait_for_operations(process)
+    process.send_signal(signum)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 128 + signum, err
+    (incomplete,) = [p for p in out.iterdir() if p.name.endswith(".incomplete")]
+    doc = json.loads((incomplete / "metrics.json").read_text())
+    assert doc["run"]["complete"] is False and doc["fixed"]["complete"] is False
+    assert _rrd_verifies(incomplete / "recording.rrd")
+    assert not list((tmp_path / "tmp").glob("fmuplant-*")), "the FMU's temporary folder was left behind"
+
+
+@pytest.mark.slow
+def test_sigkill_loses_at_most_the_last_seconds(tmp_path, truth_fmu3):
+    from rerun.chunk import RrdReader
+
+    scenario = _tiny(tmp_path, **{"scenario.duration_h": 40.0})
+    out = tmp_path / "out"
+    process = _start_cli(tmp_path, scenario, out)
+    _wait_for_operations(process)
+    time.sleep(4.0)
+    process.kill()
+    process.communicate(timeout=60)
+    (partial,) = [p for p in out.iterdir() if ".partial-" in p.name] or [sorted(out.iterdir())]
+    rrd = partial / "recording.rrd"
+    entity = "/metrics/position_error/norm/fixed"
+    steps = [s for chunk in RrdReader(rrd).stream().filter(content=entity, is_static=False).to_chunks()
+             for s in chunk.to_record_batch().column("step").to_pylist()]
+    # The recorder writes at least every 2 s of wall time: after 4 s of operations, steps are on disk.
+    assert len(steps) > 10
+    assert not [p for p in out.iterdir() if not p.name.startswith(".")], "a killed run must not look complete"
+
+
+# --- 7-9, 16: scenario input ---------------------------------------------------------------------------
+def test_a_gnss_gap_at_the_start_of_operations_does_not_break_commissioning(tmp_path, truth_fmu3):
+    import cosim
+
+    scenario = _tiny(tmp_path, **{"sensor.gaps_h": [[0.0, 0.05]]})
+    result = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False,
+                       record=False)
+    assert result.commissioning is not None and result.commissioning.dataset_size == 400
+    assert result.metrics["fixed"].complete
+
+
+@pytest.mark.parametrize(
+    "changes, key",
+    [
+        ({"sensor.dropout_probability": 1.0}, "sensor.dropout_probability"),
+        ({"orbit.altitude_km": 1200.0}, "orbit.altitude_km"),
+        ({"orbit.altitude_km": 250000.0}, "orbit.altitude_km"),
+        ({"spacecraft.isp_s": 0.001}, "spacecraft.isp_s"),
+        ({"spacecraft.max_thrust_n": 1e-9}, "spacecraft.max_thrust_n"),
+        ({"orbit.initial_velocity_offset_rtn_m_s": [0.0, 4000.0, 0.0]}, "orbit.initial_velocity_offset_rtn_m_s"),
+        ({"commissioning.samples": 10**9}, "commissioning.samples"),
+        ({"space_weather": [{"start_h": 0.0, "end_h": 1.0, "density_scale": 10.0}]}, "spacecraft.max_thrust_n"),
+    ],
+)
+def test_impossible_scenarios_are_refused_naming_the_key(tmp_path, capsys, changes, key):
+    # Written into the file itself, as a user would (replace() would refuse it before there is a file).
+    doc = load_scenario(SHORT).to_dict()
+    for dotted, value in changes.items():
+        table, _, name = dotted.partition(".")
+        if name:
+            doc[table][name] = value
+        else:
+            doc[table] = value
+    path = tmp_path / "bad.toml"
+    path.write_text(dumps_toml(doc))
+    assert _run(path, "--out", tmp_path / "out") == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert key in err and str(path.resolve()) in err
+    assert "Traceback" not in err
+
+
+def test_all_problems_come_in_one_round(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    text = SHORT.read_text().replace("mass_kg = 100.0", "mass_kg = -1.0")
+    text = text.replace("altitude_km = 250.0", "altitude_km = 1500.0")
+    path.write_text(text)
+    assert _run(path) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "spacecraft.mass_kg" in err and "orbit.altitude_km" in err
+
+
+@pytest.mark.parametrize("content", [b"\x00\xff\xfe binary \x89PNG", b"", b"# only a comment\n"])
+def test_binary_or_empty_scenario_files_are_refused(tmp_path, capsys, content):
+    path = tmp_path / "odd.toml"
+    path.write_bytes(content)
+    assert _run(path) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert str(path.resolve()) in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_a_run_that_loses_station_says_so_and_exits_3(tmp_path, capsys, truth_fmu3):
+    # One SQP iteration per step cannot hold the 250 km orbit: every step falls back.
+    scenario = _tiny(tmp_path, **{"control.max_iterations": 1, "orbit.max_error_after_approach_m": 5.0,
+                                  "scenario.duration_h": 0.5})
+    assert _run(scenario, "--mode", "fixed", "--plant", truth_fmu3, "--out", tmp_path / "out") == EXIT_STATION_LOST
+    out = capsys.readouterr().out
+    assert "STATION LOST (fixed)" in out
+    (folder,) = (tmp_path / "out").iterdir()
+    doc = json.loads((folder / "metrics.json").read_text())
+    assert doc["fixed"]["station_kept"] is False and "orbit.max_error_after_approach_m" in doc["fixed"][
+        "station_kept_reason"]
+    assert doc["fixed"]["fallback_fraction"] > 0.5
+
+
+def test_metrics_json_is_strict_json(tmp_path, truth_fmu3):
+    import cosim
+
+    result = cosim.run(_tiny(tmp_path), mode="fixed", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False,
+                       record=False)
+
+    def refuse(token: str):
+        raise ValueError(f"bare {token} in metrics.json")
+
+    doc = json.loads(result.metrics_path.read_text(), parse_constant=refuse)
+    assert doc["fixed"]["model_discovery_time_s"] is not None
+
+
+# --- 10-12, 15: FMUs and the output folder ---------------------------------------------------------------
+def _edited_fmu(source: Path, target: Path, edit) -> Path:
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for item in zin.infolist():
+            data = edit(item.filename, zin.read(item.filename))
+            if data is not None:
+                zout.writestr(item, data)
+    return target
+
+
+def _xml(replace_from: str, replace_to: str):
+    def edit(name: str, data: bytes):
+        if name == "modelDescription.xml":
+            text = data.decode()
+            assert replace_from in text
+            return text.replace(replace_from, replace_to).encode()
+        return data
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    "kind, expected",
+    [
+        ("not-a-zip", "not an FMU"),
+        ("truncated-binary", "crashed a test process"),
+        ("missing-binary", "did not instantiate"),
+        ("wrong-identifier", "did not instantiate"),
+        ("wrong-token", "did not instantiate"),
+        ("fmi-1", "modelDescription.xml"),
+    ],
+)
+def test_broken_plant_fmus_are_refused_before_the_run(tmp_path, capsys, truth_fmu3, kind, expected):
+    bad = tmp_path / f"{kind}.fmu"
+    if kind == "not-a-zip":
+        bad.write_bytes(b"this is not an FMU")
+    elif kind in ("truncated-binary", "missing-binary"):
+        def edit(name: str, data: bytes):
+            if name.endswith(".so"):
+                return data[: len(data) // 3] if kind == "truncated-binary" else None
+            return data
+
+        _edited_fmu(truth_fmu3, bad, edit)
+    elif kind == "wrong-identifier":
+        _edited_fmu(truth_fmu3, bad, _xml('modelIdentifier="OrbitTruth"', 'modelIdentifier="Elsewhere"'))
+    elif kind == "wrong-token":
+        import re
+
+        md = zipfile.ZipFile(truth_fmu3).read("modelDescription.xml").decode()
+        token = re.search(r'instantiationToken="([^"]+)"', md).group(1)
+        _edited_fmu(truth_fmu3, bad, _xml(token, "{00000000-0000-0000-0000-000000000000}"))
+    else:
+        _edited_fmu(truth_fmu3, bad, _xml('fmiVersion="3.0"', 'fmiVersion="1.0"'))
+    out = tmp_path / "out"
+    assert _run(_tiny(tmp_path), "--plant", bad, "--out", out) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert expected in err and str(bad.resolve()) in err
+    assert "Traceback" not in err and "fmuplant-" not in err
+    assert not out.exists()
+
+
+def test_an_fmu_without_density_scale_or_isp_runs_and_one_without_r0_is_refused(tmp_path, capsys, truth_fmu3):
+    import re
+
+    import cosim
+
+    def without(variable: str):
+        def edit(name: str, data: bytes):
+            if name != "modelDescription.xml":
+                return data
+            text = data.decode()
+            match = re.search(rf'<Float64 name="{variable}"[^>]*?valueReference="(\d+)"[^>]*?(/>|>.*?</Float64>)',
+                              text, flags=re.S)
+            text = text.replace(match.group(0), "")
+            return re.sub(rf'<(Output|InitialUnknown)[^>]*valueReference="{match.group(1)}"[^>]*/>', "", text).encode()
+
+        return edit
+
+    plain = _edited_fmu(truth_fmu3, tmp_path / "plain.fmu", without("density_scale"))
+    plain = _edited_fmu(plain, tmp_path / "plainer.fmu", without("isp"))
+    result = cosim.run(_tiny(tmp_path), mode="fixed", plant=plain, out_dir=tmp_path / "out", progress=False,
+                       record=False)
+    assert result.metrics["fixed"].complete
+    no_r0 = _edited_fmu(truth_fmu3, tmp_path / "no-r0.fmu", without("r0"))
+    assert _run(_tiny(tmp_path), "--plant", no_r0, "--out", tmp_path / "out2") == EXIT_BAD_INPUT
+    assert "r0" in capsys.readouterr().err
+
+
+def test_an_unusable_out_directory_is_a_clear_error(tmp_path, capsys, truth_fmu3):
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    for out in (a_file, a_file / "below"):
+        assert _run(_tiny(tmp_path), "--plant", truth_fmu3, "--out", out) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err
+        assert "--out" in err and "Traceback" not in err
+
+
+def test_the_built_fmu_is_readable_by_everyone(truth_fmu3):
+    for path in (truth_fmu3, truth_fmu3.with_name(truth_fmu3.name + ".sha256")):
+        assert stat.S_IMODE(path.stat().st_mode) & 0o044 == 0o044, oct(path.stat().st_mode)
+
+
+def test_the_exit_status_table_in_the_readme_matches_the_cli():
+    from cosim import cli
+
+    readme = (ROOT / "README.md").read_text()
+    table = readme[readme.index("## Exit statuses and failures"):]
+    for status in (0, cli.EXIT_BAD_INPUT, cli.EXIT_STATION_LOST, cli.EXIT_INTERRUPTED, 143, 129):
+        assert f"| {status} |" in table, status
+
+
+def test_no_temporary_plant_folders_are_left(tmp_path, truth_fmu3, monkeypatch):
+    import tempfile
+
+    import cosim
+
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    cosim.run(_tiny(tmp_path), mode="both", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False,
+              record=False)
+    assert not list(temp.glob("fmuplant-*"))
+    shutil.rmtree(temp)
