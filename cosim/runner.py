@@ -6,7 +6,6 @@ phases (:mod:`cosim.loop`) with the listeners (the series, the recorder, the con
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -105,7 +104,7 @@ def run(
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
         out_dir: where the run folder ``<scenario>-<mode>-seed<N>-<hash>/`` is made, holding
-            ``recording.rrd``, ``metrics.json`` and ``scenario.json`` (the effective scenario); see
+            ``recording.rrd``, ``metrics.json`` and ``scenario.toml`` (the effective scenario, which ``orbit-cosim run`` reruns); see
             :mod:`cosim.output`.
         progress: print progress lines to stderr.
         callback: called with a :class:`ProgressInfo` after every control step (notebooks, tests).
@@ -133,7 +132,7 @@ def run(
     reporter = _Progress(progress, callback, mission.n_steps)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": file_digest(plant_path)}
     folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
-    (folder.path / "scenario.json").write_text(json.dumps(sc.to_dict(), indent=2) + "\n", encoding="utf-8")
+    (folder.path / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
 
     series = {m: ModeSeries(m) for m in modes}
     outcomes: dict[str, ModeOutcome] = {}
