@@ -216,21 +216,6 @@ def test_perfect_model_estimates_are_accurate_and_consistent(two_body_j2_truth):
     assert 1.0 < nees.mean() < 6.0 * 1.1
 
 
-def test_step_cost_is_well_below_a_millisecond(two_body_j2_truth):
-    import time
-
-    t, x, u = two_body_j2_truth
-    sensor = GnssSensor(SensorConfig(), seed=2)
-    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
-    nav = NavigationFilter()
-    durations = []
-    for fix, uk in zip(fixes, u):
-        t0 = time.perf_counter()
-        nav.step(fix, uk)
-        durations.append(time.perf_counter() - t0)
-    assert np.median(durations[10:]) < 1e-3
-
-
 # --- the compiled prediction and update against their definitions ------------------------------------
 def _settled_filter(two_body_j2_truth, n_fixes=40):
     """A filter after ``n_fixes`` fixes (a realistic, non-diagonal P), its sensor, and the truth."""

@@ -187,9 +187,3 @@ class ApproachGovernor:
     def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Row-wise a . b of (N, 3) arrays, as a column (N, 1)."""
         return a[:, 0:1] * b[:, 0:1] + a[:, 1:2] * b[:, 1:2] + a[:, 2:3] * b[:, 2:3]
-
-
-def _rotate(vec: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rodrigues rotation of ``vec`` about the unit ``axis``."""
-    c, s = math.cos(angle), math.sin(angle)
-    return vec * c + np.cross(axis, vec) * s + axis * float(np.dot(axis, vec)) * (1.0 - c)
