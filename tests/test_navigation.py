@@ -359,10 +359,11 @@ def test_outlier_nan_and_outage_are_rejected_or_bridged(two_body_j2_truth):
 
 def test_wrong_initialisation_triggers_divergence_reset_and_recovery(two_body_j2_truth):
     """The first fix is a 1 km outlier, so the filter starts 1 km off and gates out every good fix after it:
-    at the ``max_consecutive_rejections``-th it declares divergence and restarts from that (good) fix."""
+    at the ``max_consecutive_rejections``-th it declares divergence. It does not restart from that gated-out
+    fix alone (it might be the outlier): the next fix must agree with it, and the filter restarts from that."""
     t, x, u = two_body_j2_truth
     sensor = GnssSensor(SensorConfig(), seed=8)
-    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x, strict=True)]
     fixes[0] = GnssFix(fixes[0].t, fixes[0].z + np.r_[0.0, 1000.0, 0.0, 0.0, 0.0, 0.0], fixes[0].sigma)
     nav = NavigationFilter()
     with pytest.warns(NavigationDivergenceWarning, match="diverged"):
@@ -372,12 +373,33 @@ def test_wrong_initialisation_triggers_divergence_reset_and_recovery(two_body_j2
     assert kinds.count("divergence_reset") == 1 and nav.counters.resets == 1
     assert kinds.count("initialized") == 2
     assert nav.counters.rejected == n_gate
-    assert [ev.kind for ev in estimates[n_gate].events] == ["outlier_rejected", "divergence_reset", "initialized"]
-    assert all(e.initialized for e in estimates)  # the restart leaves no NaN gap
+    assert [ev.kind for ev in estimates[n_gate].events] == ["outlier_rejected", "divergence_reset"]
+    assert not estimates[n_gate].initialized  # one epoch without an estimate, rather than trust a refused fix
+    assert [ev.kind for ev in estimates[n_gate + 1].events] == ["initialized"]
+    assert all(e.initialized for i, e in enumerate(estimates) if i != n_gate)
     err = _position_errors(estimates, x)
     assert err[1:n_gate].min() > 900.0  # stuck on the outlier until the reset...
-    assert err[n_gate] < 5.0  # ...then restarted from a good fix (1 m per axis)
+    assert err[n_gate + 1] < 5.0  # ...then restarted from two good fixes that agree (1 m per axis)
     assert err[n_gate + 12:].max() < 3.0  # and tracking normally within 2 minutes
+
+
+@pytest.mark.parametrize("offset", [1e9, 1e300])
+def test_wild_fixes_never_become_the_estimate(two_body_j2_truth, offset):
+    """A run of huge outliers (1e9 m, or 1e300 m whose NIS overflows) is gated out, declares divergence, and
+    is never taken as a starting point: the estimate stays near the truth or undefined, never at the outlier."""
+    t, x, u = two_body_j2_truth
+    sensor = GnssSensor(SensorConfig(), seed=4)
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x, strict=True)]
+    for k in range(20, 40):
+        fixes[k] = GnssFix(fixes[k].t, fixes[k].z + np.r_[offset, 0.0, 0.0, 0.0, 0.0, 0.0], fixes[k].sigma)
+    nav = NavigationFilter()
+    with pytest.warns(NavigationDivergenceWarning):
+        estimates = _run(nav, sensor, t, x, u, fixes)
+    err = _position_errors(estimates, x)
+    finite = err[np.isfinite(err)]
+    assert finite.max() < 1e3, "an outlier became the estimate"
+    assert nav.counters.refused_initializations > 0
+    assert estimates[-1].initialized and err[-1] < 3.0  # and it recovers on the good fixes that follow
 
 
 def test_broken_covariance_is_repaired_and_reported(two_body_j2_truth):

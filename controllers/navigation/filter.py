@@ -74,6 +74,7 @@ __all__ = [
 _STATE_SCALE = np.array([1.0] * 3 + [1e-3] * 3 + [1e-6] * 3)
 _N_STATES = 9
 _N_MEAS = 6
+_MAX_RADIUS_M = 1.0e8  # a fix farther than this from the body's centre is not a starting point for an orbit
 _STATE_SCALE_OUTER = np.outer(_STATE_SCALE, _STATE_SCALE)
 
 
@@ -213,6 +214,7 @@ class NavigationCounters:
     missing: int = 0
     resets: int = 0
     covariance_repairs: int = 0
+    refused_initializations: int = 0
 
 
 def two_body_j2_model(
@@ -583,6 +585,9 @@ class NavigationFilter:
         self._t: float | None = None
         self._initialized = False
         self._consecutive_rejections = 0
+        # After a divergence declared on gated-out fixes, a restart needs two consecutive complete fixes that
+        # agree with each other: the fix that was just refused may be the outlier, so it is never used alone.
+        self._candidate: GnssFix | None = None
         self._nis_window: deque[float] = deque(maxlen=config.divergence_window)
         self._pending_events: list[NavigationEvent] = []
         self._gate_bounds = {k: float(chi2.ppf(config.gate_probability, k)) for k in range(1, _N_MEAS + 1)}
@@ -683,7 +688,7 @@ class NavigationFilter:
         diverged filter restarts from the next complete fix.
         """
         if not self._initialized:
-            if fix.available:
+            if fix.available and self._may_start_from(fix):
                 self.initialize(fix)
                 return self._estimate(math.nan, True, _N_MEAS)
             self._t = float(fix.t) if self._t is None else max(self._t, float(fix.t))
@@ -733,7 +738,8 @@ class NavigationFilter:
             nis = float(y @ np.linalg.solve(ekf.P[np.ix_(idx, idx)] + r_matrix, y))
         else:
             nis = compiled_nis
-        if nis > self._gate_bounds[n_measured]:
+        # A NIS that is not a finite non-negative number (a fix of 1e300 m overflows to -inf) is a rejection.
+        if not (math.isfinite(nis) and 0.0 <= nis <= self._gate_bounds[n_measured]):
             self._check_covariance()
             self._reject(fix, nis, n_measured)
             return nis, False
@@ -754,7 +760,8 @@ class NavigationFilter:
         bound = self._gate_bounds[dof]
         self._event(fix.t, "outlier_rejected", f"fix gated out: NIS {nis:.3g} > {bound:.3g} (dof {dof})")
         if self._consecutive_rejections >= self.config.max_consecutive_rejections:
-            self._declare_divergence(fix, f"{self._consecutive_rejections} consecutive fixes gated out")
+            self._declare_divergence(fix, f"{self._consecutive_rejections} consecutive fixes gated out",
+                                     fix_was_rejected=True)
 
     def _watch_nis(self, fix: GnssFix, nis_per_dof: float) -> None:
         self._nis_window.append(nis_per_dof)
@@ -763,18 +770,54 @@ class NavigationFilter:
             if mean > self.config.divergence_nis_ratio:
                 self._declare_divergence(fix, f"mean NIS/dof {mean:.3g} over {len(self._nis_window)} fixes")
 
-    def _declare_divergence(self, fix: GnssFix, reason: str) -> None:
-        """Drop the state; restart from this fix if it is complete (the filter, not the fixes, is off), else
-        from the next complete one (estimates are NaN until then)."""
+    def _declare_divergence(self, fix: GnssFix, reason: str, fix_was_rejected: bool = False) -> None:
+        """Drop the state. After a NIS drift (the fixes were accepted: the filter, not the fixes, is off),
+        restart from this fix if it is complete. After fixes were gated out, the fix may be the outlier: restart
+        from two consecutive complete fixes that agree (estimates are NaN until then)."""
         self.counters.resets += 1
         self._initialized = False
-        source = "this fix" if fix.available else "the next complete fix"
+        self._candidate = fix if fix_was_rejected and fix.available else None
+        restart_now = fix.available and not fix_was_rejected
+        source = ("this fix" if restart_now else
+                  "two consecutive fixes that agree" if fix_was_rejected else "the next complete fix")
         message = f"filter diverged ({reason}); re-initialising from {source}"
         self._event(fix.t, "divergence_reset", message)
         if self.counters.resets == 1:  # later resets are reported as events only, not as a warning storm
             warnings.warn(f"t = {fix.t:.1f} s: {message}", NavigationDivergenceWarning, stacklevel=4)
-        if fix.available:
+        if restart_now and self._may_start_from(fix):
             self.initialize(fix)
+
+    def _may_start_from(self, fix: GnssFix) -> bool:
+        """Whether a complete fix may (re)start the filter: it must be physically plausible, and after a
+        divergence on gated-out fixes it must agree with the complete fix before it."""
+        r, v = np.asarray(fix.z[:3], float), np.asarray(fix.z[3:6], float)
+        radius, speed = float(np.linalg.norm(r)), float(np.linalg.norm(v))
+        units = self._model.library.units  # mu and the body's length scale
+        mu = units.mu
+        plausible = (0.1 * units.length_unit < radius < _MAX_RADIUS_M and speed < 1.2 * math.sqrt(2.0 * mu / radius))
+        if not plausible:
+            self.counters.refused_initializations += 1
+            self._event(fix.t, "initialization_refused",
+                        f"fix refused as a starting point: |r| = {radius:.4g} m, |v| = {speed:.4g} m/s is not an orbit")
+            return False
+        if self._candidate is None or not self._candidate.available:
+            ok = self._candidate is None
+            self._candidate = None if ok else fix
+            return ok
+        previous, self._candidate = self._candidate, fix
+        # Two-body prediction of the previous fix over the interval (the jerk term is below a metre in 10 s).
+        dt = float(fix.t - previous.t)
+        r0, v0 = np.asarray(previous.z[:3], float), np.asarray(previous.z[3:6], float)
+        predicted = r0 + v0 * dt - 0.5 * mu * r0 / float(np.linalg.norm(r0)) ** 3 * dt * dt
+        sigma = math.sqrt(float(np.sum(np.square(fix.sigma[:3]) + np.square(previous.sigma[:3])))
+                          + float(np.sum(np.square(previous.sigma[3:6]))) * dt * dt)
+        agree = float(np.linalg.norm(r - predicted)) < 6.0 * sigma + 10.0
+        if agree:
+            self._candidate = None
+        else:
+            self.counters.refused_initializations += 1
+            self._event(fix.t, "initialization_refused", "two consecutive fixes disagree: waiting for a third")
+        return agree
 
     def _check_covariance(self) -> None:
         """Symmetrise P; if it lost symmetry beyond round-off or is not positive definite, repair and report."""
