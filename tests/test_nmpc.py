@@ -9,7 +9,6 @@ import warnings
 import numpy as np
 import pytest
 
-from controllers.kernel.library import SindyModel, SpacecraftProperties, default_library
 from controllers.control.nmpc import (
     Nmpc,
     NmpcCompilationWarning,
@@ -17,7 +16,9 @@ from controllers.control.nmpc import (
     NmpcFallbackWarning,
     NmpcModelMismatchError,
 )
-from controllers.control.ocp import local_orbital_frames, rk4_step_function
+from controllers.control.ocp import plan_thrust_function, rk4_step_function
+from controllers.kernel.frames import rtn_matrices
+from controllers.kernel.library import SindyModel, SpacecraftProperties, default_library
 from controllers.kernel.units import EARTH
 
 ALTITUDE = 250e3
@@ -164,9 +165,9 @@ def test_box_bound_is_respected_per_axis(library, model, cache_dir):
     nmpc = Nmpc(library, config)
     plant = ModelPlant(library, model)
     reference = plant.coast(circular_state(51.6), 30 + config.horizon_steps)
-    errors, thrusts, solutions = run_closed_loop(nmpc, plant, reference, along_track(reference[0], 200.0), model, 30)
+    errors, thrusts, _ = run_closed_loop(nmpc, plant, reference, along_track(reference[0], 200.0), model, 30)
     # The box is per axis of the reference's local orbital frame (radial, along-track, cross-track).
-    thrusts_rtn = np.einsum("kji,kj->ki", local_orbital_frames(reference[: len(thrusts)]), thrusts)
+    thrusts_rtn = np.einsum("kji,kj->ki", rtn_matrices(reference[: len(thrusts)]), thrusts)
     assert np.max(np.abs(thrusts_rtn)) <= THRUST_BOUND * (1.0 + 1e-9)
     # Saturated on some axis (a 200 m offset needs full thrust) and using more than the norm bound allows.
     assert np.max(np.abs(thrusts_rtn)) > 0.99 * THRUST_BOUND
@@ -183,7 +184,9 @@ def test_delta_v_is_close_to_the_minimum(library, model, effort, effort_weight):
     reference = plant.coast(circular_state(51.6), n_steps + n)
     normal = np.cross(reference[0, :3], reference[0, 3:])
     x0 = reference[0] + np.concatenate([np.zeros(3), 0.02 * normal / np.linalg.norm(normal)])
-    config = NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=n, effort=effort, effort_weight=effort_weight, jit=False)
+    config = NmpcConfig(
+        max_thrust_accel=THRUST_BOUND, horizon_steps=n, effort=effort, effort_weight=effort_weight, jit=False
+    )
     errors, thrusts, solutions = run_closed_loop(Nmpc(library, config), plant, reference, x0, model, n_steps)
     assert np.max(np.linalg.norm(thrusts, axis=1)) <= THRUST_BOUND * (1.0 + 1e-9)
     assert not any(s.fallback for s in solutions)
@@ -200,12 +203,19 @@ def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_th
     # that part while the orbit is still held to metres.
     drag = np.array(library.term_names) == "drag"
     reference = ModelPlant(library, model.with_coefficients(np.where(drag, 0.0, model.coefficients))).coast(
-        circular_state(51.6), 200)
+        circular_state(51.6), 200
+    )
     plant = ModelPlant(library, model)
     outcome = {}
     for weights in ((1.0, 1.0, 1.0), (10.0, 1.0, 10.0)):
-        config = NmpcConfig(max_thrust_accel=THRUST_BOUND, velocity_tolerance_mps=0.05, effort_weight=300.0,
-                            effort_axis_weights=weights, prediction="differential", jit=False)
+        config = NmpcConfig(
+            max_thrust_accel=THRUST_BOUND,
+            velocity_tolerance_mps=0.05,
+            effort_weight=300.0,
+            effort_axis_weights=weights,
+            prediction="differential",
+            jit=False,
+        )
         nmpc, rng, x = Nmpc(library, config), np.random.default_rng(7), reference[0].copy()
         n = config.horizon_steps
         thrust_rtn, errors = [], []
@@ -213,7 +223,7 @@ def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_th
             estimate = x + np.concatenate([rng.normal(0.0, 1.0, 3), rng.normal(0.0, 5e-3, 3)])
             solution = nmpc.solve(k * STEP, estimate, reference[k : k + n + 1], model)
             assert not solution.fallback
-            thrust_rtn.append(local_orbital_frames(reference[k : k + 1])[0].T @ solution.u_si)
+            thrust_rtn.append(rtn_matrices(reference[k : k + 1])[0].T @ solution.u_si)
             x = plant.step(x, solution.u_si)
             errors.append(np.linalg.norm(x[:3] - reference[k + 1, :3]))
         thrust_rtn = np.array(thrust_rtn)
@@ -223,8 +233,10 @@ def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_th
             np.mean(errors[60:]),
         )
     (dv_1, across_1, error_1), (dv_10, across_10, error_10) = outcome[1.0], outcome[10.0]
-    print(f"delta-v {dv_1:.4f} -> {dv_10:.4f} m/s, across track {across_1:.4f} -> {across_10:.4f} m/s, "
-          f"error {error_1:.2f} -> {error_10:.2f} m")
+    print(
+        f"delta-v {dv_1:.4f} -> {dv_10:.4f} m/s, across track {across_1:.4f} -> {across_10:.4f} m/s, "
+        f"error {error_1:.2f} -> {error_10:.2f} m"
+    )
     # Measured: across-track delta-v 0.34 -> 0.17 m/s, total 0.635 -> 0.581 m/s (the drag alone needs
     # ~0.45), mean error 1.2 -> 1.7 m. White 1 m noise every step is harsher than a filter's estimate.
     assert across_10 < across_1 / 1.5
@@ -244,15 +256,26 @@ def test_lqr_terminal_cost_lets_a_weak_thruster_hold_the_orbit(library, model):
     reference = ModelPlant(library, gravity_only).coast(circular_state(51.6), n_steps + 20)
     units = library.units
     drag_only = np.where(drag, weak_drag.coefficients, 0.0)
-    floor = STEP * np.sum(np.linalg.norm(units.acceleration_to_si(
-        library.acceleration(units.state_to_canonical(reference[:n_steps]), drag_only)), axis=1))
+    floor = STEP * np.sum(
+        np.linalg.norm(
+            units.acceleration_to_si(library.acceleration(units.state_to_canonical(reference[:n_steps]), drag_only)),
+            axis=1,
+        )
+    )
     outcome = {}
     for terminal in ("weighted", "lqr"):
-        config = NmpcConfig(max_thrust_accel=2e-5, velocity_tolerance_mps=0.05, effort_weight=300.0,
-                            effort_axis_weights=(10.0, 1.0, 10.0), terminal_cost=terminal,
-                            prediction="differential", jit=False)
+        config = NmpcConfig(
+            max_thrust_accel=2e-5,
+            velocity_tolerance_mps=0.05,
+            effort_weight=300.0,
+            effort_axis_weights=(10.0, 1.0, 10.0),
+            terminal_cost=terminal,
+            prediction="differential",
+            jit=False,
+        )
         errors, thrusts, solutions = run_closed_loop(
-            Nmpc(library, config), ModelPlant(library, weak_drag), reference, reference[0], gravity_only, n_steps)
+            Nmpc(library, config), ModelPlant(library, weak_drag), reference, reference[0], gravity_only, n_steps
+        )
         assert not any(s.fallback for s in solutions)
         outcome[terminal] = (np.mean(errors[n_steps // 2 :]), np.sum(np.linalg.norm(thrusts, axis=1)) * STEP)
     (error_w, dv_w), (error_lqr, dv_lqr) = outcome["weighted"], outcome["lqr"]
@@ -288,7 +311,9 @@ def test_drag_above_the_thrust_bound_saturates_without_fallbacks(library, model,
     heavy = model.with_coefficients(model.coefficients * np.where(np.array(library.term_names) == "drag", 10.0, 1.0))
     reference = ModelPlant(library, model).coast(circular_state(51.6), 60 + default_nmpc.config.horizon_steps)
     default_nmpc.reset()
-    _, thrusts, solutions = run_closed_loop(default_nmpc, ModelPlant(library, heavy), reference, reference[0], heavy, 60)
+    _, thrusts, solutions = run_closed_loop(
+        default_nmpc, ModelPlant(library, heavy), reference, reference[0], heavy, 60
+    )
     magnitude = np.linalg.norm(thrusts, axis=1)
     assert not any(s.fallback for s in solutions)
     assert np.max(magnitude) <= THRUST_BOUND * (1.0 + 1e-9)
@@ -303,7 +328,9 @@ def test_new_coefficients_change_predictions_without_rebuilding(library, model, 
     solver_before = default_nmpc.solver
     builds_before = default_nmpc.build_count
     # Three times the drag (1.5e-4 m/s^2, still below the 2e-4 thrust bound).
-    heavy_drag = model.with_coefficients(model.coefficients * np.where(np.array(library.term_names) == "drag", 3.0, 1.0))
+    heavy_drag = model.with_coefficients(
+        model.coefficients * np.where(np.array(library.term_names) == "drag", 3.0, 1.0)
+    )
 
     plan = np.zeros((n, 3))
     coast_nominal = default_nmpc.predict(reference[0], plan, model)
@@ -390,27 +417,123 @@ def test_forced_failure_applies_the_shifted_plan_then_recovers(library, model):
     assert recovered.success and not recovered.fallback
 
 
-def test_a_solution_over_the_thrust_bound_is_never_applied(library, model):
-    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
-    real_solver = nmpc._solver
+@pytest.mark.parametrize("solver_call", ["buffer", "kwargs"])
+def test_a_solution_over_the_thrust_bound_is_never_applied(library, model, solver_call):
+    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False), solver_call=solver_call)
+    real_run = nmpc._run_solver
     layout = nmpc._problem.layout
 
-    def overshooting_solver(**kwargs):  # a solver that reports success on a wrong control
-        result = dict(real_solver(**kwargs))
-        z = np.asarray(result["x"]).ravel().copy()
-        z[layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
-        result["x"] = z
-        return result
+    def overshooting_solver():  # a solver that reports success on a wrong control
+        solve_time, stats = real_run()
+        nmpc._outputs["x"][layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
+        return solve_time, stats
 
-    nmpc._solver = overshooting_solver
-    nmpc._solver.stats = real_solver.stats
+    nmpc._run_solver = overshooting_solver
     reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
     # A 5 m offset: the real solver converges (unsaturated), so only the injected control can be rejected.
     with pytest.warns(NmpcFallbackWarning):
         solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
-    assert solution.fallback
+    assert solution.fallback and solution.success
     assert np.all(solution.u_si == 0.0)  # no previous plan: zero thrust
     assert "thrust bound exceeded" in nmpc.events[-1].detail or "infeasibility" in nmpc.events[-1].detail
+
+
+def test_a_non_finite_solution_is_rejected(library, model):
+    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
+    real_run = nmpc._run_solver
+
+    def nan_solver():
+        solve_time, stats = real_run()
+        nmpc._outputs["x"][7] = np.nan
+        return solve_time, stats
+
+    nmpc._run_solver = nan_solver
+    reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
+    with pytest.warns(NmpcFallbackWarning, match="non-finite"):
+        solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
+    assert solution.fallback and solution.primal_infeasibility == math.inf
+    assert np.all(solution.u_si == 0.0)
+
+
+# --- the buffered solver call ----------------------------------------------------------------------------
+def test_solver_call_must_be_buffer_or_kwargs(library):
+    with pytest.raises(ValueError, match="solver_call"):
+        Nmpc(library, NmpcConfig(horizon_steps=2, jit=False), solver_call="positional")
+
+
+def test_buffered_call_gives_the_keyword_call_solution(library, model, cache_dir, default_nmpc):
+    """Same solver, same inputs: Function.buffer() and solver(x0=..., ...) must return the same numbers."""
+    config = default_nmpc.config
+    buffered = Nmpc(library, config, solver_call="buffer")
+    keyword = Nmpc(library, config, solver_call="kwargs")
+    n = config.horizon_steps
+    plant = ModelPlant(library, model)
+    reference = plant.coast(circular_state(51.6), 30 + n)
+    x = along_track(reference[0], 300.0)  # a cold start and a few multi-iteration steps, then holding
+    iterations = []
+    for k in range(30):
+        a = buffered.solve(k * STEP, x, reference[k : k + n + 1], model)
+        b = keyword.solve(k * STEP, x, reference[k : k + n + 1], model)
+        for field in ("status", "success", "iterations", "fallback", "clipped"):
+            assert getattr(a, field) == getattr(b, field), field
+        for field in ("u_si", "plan_u_si", "plan_x_si"):
+            np.testing.assert_allclose(getattr(a, field), getattr(b, field), rtol=1e-12, atol=0.0, err_msg=field)
+        np.testing.assert_allclose(a.primal_infeasibility, b.primal_infeasibility, rtol=1e-12, atol=1e-300)
+        iterations.append(a.iterations)
+        x = plant.step(x, a.u_si)
+    assert max(iterations) > 1  # the comparison covered more than warm single-iteration steps
+
+    # And the raw outputs of one call on identical inputs (the keyword path copies them into the same arrays).
+    buffered._run_solver()
+    first = {name: out.copy() for name, out in buffered._outputs.items()}
+    buffered.solver_call = "kwargs"
+    buffered._run_solver()
+    for name, out in buffered._outputs.items():
+        np.testing.assert_allclose(out, first[name], rtol=1e-12, atol=0.0, equal_nan=True, err_msg=name)
+
+
+def test_plan_thrust_function_is_the_numpy_rotation():
+    """The thrust of a plan in one CasADi call equals the NumPy formula it replaced (to the last bit here)."""
+    rng = np.random.default_rng(3)
+    n, scale = 7, np.array([3.1e-5, 9.7])
+    thrust = plan_thrust_function(n)
+    for _ in range(20):
+        reference = rng.normal(size=(n, 6)) * 10.0 ** rng.uniform(-2, 2)
+        w = rng.uniform(-1.0, 1.0, size=(n, 3))
+        expected = (np.einsum("kij,kj->ki", rtn_matrices(reference), w) * scale[0]) * scale[1]
+        got = np.asarray(thrust(reference.T, w.T, scale)).T
+        np.testing.assert_allclose(got, expected, rtol=1e-15, atol=0.0)
+
+
+def test_warm_start_is_the_plan_shifted_by_the_elapsed_steps(library, model):
+    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
+    layout = nmpc._problem.layout
+    reference = ModelPlant(library, model).coast(circular_state(0.0), 10)
+    x = reference[0] + np.array([5.0, 0, 0, 0, 0, 0])
+    nmpc.solve(0.0, x, reference[:6], model)
+    plan = nmpc._plan
+    for age in (1, 3):
+        x0_c, ref_c = nmpc._canonical_inputs(x, reference[age : age + 6])
+        nmpc._initial_guess(age * STEP, x0_c, ref_c, model.coefficients)
+        z0 = nmpc._inputs["x0"]
+        # 5 stages, 6 nodes: the first 5 - age stages and 6 - age nodes come from the plan, then the last
+        # thrust is held and the tail's states are propagated with it.
+        np.testing.assert_array_equal(layout.w(z0)[: 5 - age], plan.w[age:])
+        np.testing.assert_array_equal(layout.w(z0)[5 - age :], np.repeat(plan.w[-1:], age, axis=0))
+        dx = (plan.states_c[age:] - ref_c[: 6 - age]) / nmpc._d
+        np.testing.assert_array_equal(layout.dx(z0)[1 : 6 - age], dx[1:])
+        dx0, w0 = layout.dx(z0), layout.w(z0)
+        for k in range(5 - age, 5):
+            step = nmpc._deviation_step(dx0[k], w0[k], ref_c[k], ref_c[k + 1], model.coefficients)
+            np.testing.assert_array_equal(dx0[k + 1], np.asarray(step).ravel())
+        np.testing.assert_array_equal(layout.dx(z0)[0], (x0_c - ref_c[0]) / nmpc._d)
+        lam_dx = layout.dx(plan.lam_x)
+        np.testing.assert_array_equal(layout.dx(nmpc._inputs["lam_x0"]), lam_dx[np.minimum(np.arange(age, age + 6), 5)])
+        lam_g = nmpc._inputs["lam_g0"]
+        costates = plan.lam_g[:36].reshape(6, 6)
+        np.testing.assert_array_equal(lam_g[:36].reshape(6, 6), costates[np.minimum(np.arange(age, age + 6), 5)])
+        bound_rows = plan.lam_g[36:].reshape(5, -1)
+        np.testing.assert_array_equal(lam_g[36:].reshape(5, -1), bound_rows[np.minimum(np.arange(age, age + 5), 4)])
 
 
 # --- closed loop against the truth FMU ------------------------------------------------------------------

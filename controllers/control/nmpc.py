@@ -15,6 +15,12 @@ tolerance, rejected beyond). A rejected step applies the shifted previous plan (
 out), is recorded in :attr:`Nmpc.events` with a :class:`NmpcFallbackWarning`, and the next step starts
 afresh from the shifted plan.
 
+A step allocates almost nothing: the solver reads and writes arrays allocated once, through a
+:meth:`casadi.Function.buffer` (CasADi's keyword call converts every argument and allocates and zeroes the
+solver's whole work vector, 4 MB at N = 20 and 54 MB at N = 80, on every call; ``solver_call='kwargs'``
+keeps that path as the reference), and so do the independent feasibility evaluation, the warm start's
+tail propagation and the rotation of the plan into inertial thrust. The numbers are the keyword call's.
+
 Public interfaces are SI (m, m/s, m/s^2, s); canonical units only inside.
 """
 
@@ -24,15 +30,16 @@ import math
 import time
 import warnings
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import casadi as ca
 import numpy as np
 
-from controllers.kernel.library import CandidateLibrary, SindyModel
-from controllers.control.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, local_orbital_frames
+from controllers.control.config import QP_OPTIONS, NmpcConfig
+from controllers.control.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, plan_thrust_function
 from controllers.control.ocp_cache import CompiledFunctions, NmpcCompilationWarning, compile_cached
+from controllers.kernel.frames import rtn_matrices
+from controllers.kernel.library import CandidateLibrary, SindyModel
 
 __all__ = [
     "NmpcConfig",
@@ -45,19 +52,8 @@ __all__ = [
     "NmpcCompilationWarning",
 ]
 
-BoundKind = Literal["norm", "box"]
-TerminalCostKind = Literal["weighted", "lqr"]
-EffortKind = Literal["l2", "l1"]
-SolverKind = Literal["sqp", "ipopt"]
-PredictionKind = Literal["absolute", "differential"]
-_DEFAULT_MAX_ITER = {"sqp": 20, "ipopt": 200}
-QpSolverKind = Literal["qrqp", "hpipm", "osqp", "daqp"]
-_QP_OPTIONS: dict[str, dict] = {
-    "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False},
-    "hpipm": {"error_on_fail": False, "hpipm.warm_start": 1},
-    "osqp": {"error_on_fail": False, "warm_start_primal": True, "osqp.verbose": False, "osqp.eps_abs": 1e-9, "osqp.eps_rel": 1e-9},
-    "daqp": {"error_on_fail": False},
-}
+SolverCall = Literal["buffer", "kwargs"]
+_DEFAULT_CONFIG = NmpcConfig()
 
 
 class NmpcError(Exception):
@@ -70,118 +66,6 @@ class NmpcModelMismatchError(NmpcError, ValueError):
 
 class NmpcFallbackWarning(RuntimeWarning):
     """A step's solution was rejected; the shifted previous plan (or zero thrust) was applied."""
-
-
-@dataclass(frozen=True)
-class NmpcConfig:
-    """Configuration of the NMPC (SI units). Changing any field means building a new solver.
-
-    Attributes:
-        horizon_steps: number N of control steps in the prediction horizon.
-        step_s: control step (zero-order hold on thrust) [s].
-        substeps: RK4 sub-steps per control step in the prediction model.
-        max_thrust_accel: thrust acceleration bound u_max [m/s^2] (thrust / mass).
-        bound: 'norm' (|u| <= u_max, one gimballed thruster) or 'box' (|u_i| <= u_max per axis of the
-            reference's local orbital frame RTN, thrusters fixed in an LVLH-pointed body).
-        effort: 'l2' (rho sum |u/u_max|^2) or 'l1' (fuel: rho sum |u|/u_max for 'norm', or the per-axis
-            sum of |u_i|/u_max for 'box', with slack variables).
-        position_tolerance_m: position error that costs as much as one unit of effort [m]; also the
-            scale of the decision variables.
-        velocity_tolerance_mps: the same for velocity [m/s].
-        terminal_cost: 'weighted' (the stage weights times ``terminal_weight`` at the end of the horizon)
-            or 'lqr' (the infinite-horizon LQR cost-to-go of the Hill-Clohessy-Wiltshire relative motion at
-            the library's reference radius, with the same weights: a horizon shorter than the orbit then
-            still sees that an energy deficit becomes an along-track drift later; requires effort='l2').
-        terminal_weight: multiplier of the tracking weights at the end of the horizon ('weighted').
-        effort_weight: rho, the effort weight relative to the thrust bound (see ``effort``).
-        effort_axis_weights: multipliers (radial, along-track, cross-track) of ``effort_weight`` on the
-            thrust components in the reference's RTN frame. Drag is cancelled along track; thrust across
-            it costs fuel without doing that job, so weighting R and N up stops the controller from
-            answering navigation noise with them. Must be equal with effort='l1' and bound='norm'.
-        l1_smoothing: epsilon of the smooth norm sqrt(|w|^2 + eps^2) - eps in the l1/norm slack row,
-            relative to u_max.
-        prediction: 'absolute' (track the given reference with the model's absolute motion) or
-            'differential' (the reference is a natural orbit of the gravity field: predict the deviation
-            from it with the model, so that the model's gravity errors cancel; see ``controllers.control.ocp``).
-        solver: 'sqp' (sqpmethod, Gauss-Newton Hessian, qrqp QPs; the fast default) or 'ipopt'
-            (exact Hessian; the reference for checking).
-        max_iter: solver iteration limit; None -> 20 for 'sqp', 200 for 'ipopt'.
-        feasibility_tolerance: largest constraint violation accepted on a solution, in scaled units
-            (1 = one position tolerance of shooting defect).
-        bound_tolerance: relative thrust-bound excess that is clipped; beyond it a solution is rejected.
-        jit: compile the derivative functions to C (cached) instead of running CasADi's virtual machine.
-        cache_dir: directory of compiled libraries; None -> ``$ORBIT_COSIM_CACHE/nmpc`` or
-            ``~/.cache/orbit-cosim/nmpc``.
-    """
-
-    horizon_steps: int = 20
-    step_s: float = 60.0
-    substeps: int = 3
-    max_thrust_accel: float = 2e-4
-    bound: BoundKind = "norm"
-    effort: EffortKind = "l2"
-    position_tolerance_m: float = 1.0
-    velocity_tolerance_mps: float = 1e-3
-    terminal_cost: TerminalCostKind = "weighted"
-    terminal_weight: float = 10.0
-    effort_weight: float = 1e-2
-    effort_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    l1_smoothing: float = 1e-3
-    prediction: PredictionKind = "absolute"
-    solver: SolverKind = "sqp"
-    qp_solver: QpSolverKind = "qrqp"
-    max_iter: int | None = None
-    feasibility_tolerance: float = 1e-3
-    bound_tolerance: float = 1e-6
-    jit: bool = True
-    cache_dir: str | Path | None = None
-
-    def __post_init__(self) -> None:
-        problems = []
-        if not (isinstance(self.horizon_steps, int) and self.horizon_steps >= 1):
-            problems.append(f"horizon_steps must be an integer >= 1, got {self.horizon_steps!r}")
-        if not (isinstance(self.substeps, int) and self.substeps >= 1):
-            problems.append(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 0):
-            problems.append(f"max_iter must be None or an integer >= 0, got {self.max_iter!r}")
-        positive = {
-            "step_s": self.step_s,
-            "max_thrust_accel": self.max_thrust_accel,
-            "position_tolerance_m": self.position_tolerance_m,
-            "velocity_tolerance_mps": self.velocity_tolerance_mps,
-            "terminal_weight": self.terminal_weight,
-            "effort_weight": self.effort_weight,
-            "l1_smoothing": self.l1_smoothing,
-            "feasibility_tolerance": self.feasibility_tolerance,
-            "bound_tolerance": self.bound_tolerance,
-        }
-        for name, value in positive.items():
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                problems.append(f"{name} must be a positive finite number, got {value!r}")
-        axes = tuple(self.effort_axis_weights) if np.ndim(self.effort_axis_weights) == 1 else ()
-        if len(axes) != 3 or not all(isinstance(a, (int, float)) and math.isfinite(a) and a > 0.0 for a in axes):
-            problems.append(f"effort_axis_weights must be three positive finite numbers (R, T, N), got {self.effort_axis_weights!r}")
-        elif self.effort == "l1" and self.bound == "norm" and len(set(axes)) != 1:
-            problems.append("effort_axis_weights must be equal with effort='l1' and bound='norm' (one slack bounds |u|)")
-        if self.terminal_cost == "lqr" and self.effort != "l2":
-            problems.append("terminal_cost='lqr' needs effort='l2' (the Riccati equation prices a quadratic effort)")
-        choices = {
-            "bound": ("norm", "box"),
-            "effort": ("l2", "l1"),
-            "solver": ("sqp", "ipopt"),
-            "qp_solver": tuple(_QP_OPTIONS),
-            "prediction": ("absolute", "differential"),
-            "terminal_cost": ("weighted", "lqr"),
-        }
-        for name, allowed in choices.items():
-            if getattr(self, name) not in allowed:
-                problems.append(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if problems:
-            raise ValueError("invalid NmpcConfig: " + "; ".join(problems))
-
-    @property
-    def iteration_limit(self) -> int:
-        return _DEFAULT_MAX_ITER[self.solver] if self.max_iter is None else self.max_iter
 
 
 @dataclass(frozen=True)
@@ -242,7 +126,7 @@ class _Plan:
 
     def age(self, t: float, step_s: float) -> int:
         """Control steps elapsed since the plan was made (negative if time went back)."""
-        return int(round((t - self.t) / step_s))
+        return round((t - self.t) / step_s)
 
 
 class Nmpc:
@@ -251,13 +135,23 @@ class Nmpc:
     Args:
         library: the candidate library whose coefficient vector the models carry.
         config: controller configuration.
+        solver_call: how :meth:`solve` calls the compiled solver. 'buffer' (default) evaluates it through a
+            :meth:`casadi.Function.buffer` on arrays allocated once, whose work vector is allocated once
+            too; 'kwargs' is CasADi's keyword call ``solver(x0=..., p=..., ...)``, which converts every
+            argument and allocates and zeroes the solver's whole work vector (4 MB at N = 20, 54 MB at
+            N = 80) on every call. Both give the same solution; 'kwargs' is kept as the reference.
     """
 
-    def __init__(self, library: CandidateLibrary, config: NmpcConfig = NmpcConfig()) -> None:
+    def __init__(
+        self, library: CandidateLibrary, config: NmpcConfig = _DEFAULT_CONFIG, *, solver_call: SolverCall = "buffer"
+    ) -> None:
         if not isinstance(config, NmpcConfig):
             raise TypeError(f"config must be an NmpcConfig, got {type(config).__name__}")
+        if solver_call not in ("buffer", "kwargs"):
+            raise ValueError(f"solver_call must be 'buffer' or 'kwargs', got {solver_call!r}")
         self.library = library
         self.config = config
+        self.solver_call: SolverCall = solver_call
         self.events: list[NmpcEvent] = []
         self.compiled: CompiledFunctions | None = None
         self._build_count = 0
@@ -291,20 +185,81 @@ class Nmpc:
         self._solver = self._make_solver(problem, nlp, jac_fg, hess_lag)
         self._rollout = shooting.mapaccum(cfg.horizon_steps)
         self._deviation_rollout = deviation_step.mapaccum(cfg.horizon_steps)
-        self._bounds = {  # converted once: the bounds never change
+        self._bounds = {  # converted once: the bounds never change (keyword call)
             "lbx": ca.DM(problem.lbz), "ubx": ca.DM(problem.ubz), "lbg": ca.DM(problem.lbg), "ubg": ca.DM(problem.ubg),
         }  # fmt: skip
         self._units = self.library.units
+        self._state_units = np.array([self._units.length_unit] * 3 + [self._units.velocity_unit] * 3)
         self._d = problem.scaling.state
+        self._allocate(problem, nlp, deviation_step)
         self._build_count += 1
+
+    def _allocate(self, problem: OcpProblem, nlp: ca.Function, deviation_step: ca.Function) -> None:
+        """The arrays every step works in, allocated once, and the buffered evaluations bound to them.
+
+        The solver reads its inputs from ``_inputs`` (``solve`` writes the canonical estimate, reference and
+        coefficients into ``p``, the warm start into ``x0``, ``lam_x0`` and ``lam_g0``; the bounds are
+        written here once) and writes its outputs into ``_outputs``. The oracle's re-evaluated g and the
+        solver's x share one array ``[g | z]`` so that the feasibility check is one comparison with the
+        stacked bounds ``[lbg | lbz]`` and ``[ubg | ubz]``.
+        """
+        layout = problem.layout
+        n, n_g, n_z, n_dx, n_w = layout.horizon_steps, layout.n_g, layout.n_z, layout.n_dx, layout.n_w
+        solver = self._solver
+        self._inputs = {name: np.zeros(solver.nnz_in(i)) for i, name in enumerate(solver.name_in())}
+        for name, value in (("lbx", problem.lbz), ("ubx", problem.ubz), ("lbg", problem.lbg), ("ubg", problem.ubg)):
+            self._inputs[name][:] = value
+        self._gz = np.zeros(n_g + n_z)
+        self._outputs = {name: np.zeros(solver.nnz_out(i)) for i, name in enumerate(solver.name_out())}
+        self._outputs["x"] = self._gz[n_g:]
+        self._solver_buffer, self._solver_trigger = solver.buffer()
+        for i, name in enumerate(solver.name_in()):
+            _bind_arg(self._solver_buffer, i, self._inputs[name])
+        for i, name in enumerate(solver.name_out()):
+            _bind_res(self._solver_buffer, i, self._outputs[name])
+
+        p, z0, z = self._inputs["p"], self._inputs["x0"], self._outputs["x"]
+        self._p_states = p[: N_STATE * (n + 2)]  # [x0 | x_ref,0..N]
+        self._p_x0 = p[:N_STATE]
+        self._p_ref = p[N_STATE : N_STATE * (n + 2)].reshape(n + 1, N_STATE)
+        self._p_xi = p[N_STATE * (n + 2) :]
+        self._z0_dx = z0[:n_dx].reshape(n + 1, N_STATE)
+        self._z0_w = z0[n_dx : n_dx + n_w].reshape(n, N_CONTROL)
+        self._z0_s = z0[n_dx + n_w :].reshape(n, layout.slacks_per_stage)
+        self._z_dx = z[:n_dx].reshape(n + 1, N_STATE)
+        self._z_w = z[n_dx : n_dx + n_w].reshape(n, N_CONTROL)
+        self._z_s = z[n_dx + n_w :].reshape(n, layout.slacks_per_stage)
+
+        # Independent feasibility check: the oracle (x, p) -> (f, g) at the solver's z.
+        self._f_check = np.zeros(1)
+        self._check_buffer, self._check_trigger = nlp.buffer()
+        _bind_arg(self._check_buffer, 0, z)
+        _bind_arg(self._check_buffer, 1, p)
+        _bind_res(self._check_buffer, 0, self._f_check)
+        _bind_res(self._check_buffer, 1, self._gz[:n_g])
+        self._lower = np.concatenate([problem.lbg, problem.lbz])
+        self._upper = np.concatenate([problem.ubg, problem.ubz])
+        self._violation = np.empty(2 * (n_g + n_z))
+
+        # One shooting interval of the warm start's padded tail, bound to rows of z0 and p per call.
+        self._step_buffer, self._step_trigger = deviation_step.buffer()
+        _bind_arg(self._step_buffer, 4, self._p_xi)
+        self._step_bound = -1  # the stage the other arguments are bound to (see _bind_step)
+
+        # The thrust of a plan in m/s^2 on the reference (rows 0..N-1 of p's reference); w and u per call.
+        self._thrust_scale = np.array([problem.scaling.thrust, self._units.acceleration_unit])
+        self._thrust_buffer, self._thrust_trigger = plan_thrust_function(n).buffer()
+        _bind_arg(self._thrust_buffer, 0, self._p_ref[:-1])
+        _bind_arg(self._thrust_buffer, 2, self._thrust_scale)
+        self._shift_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _make_solver(
         self, problem: OcpProblem, nlp: ca.Function, jac_fg: ca.Function, hess_lag: ca.Function
     ) -> ca.Function:
         cfg = self.config
-        common = {"print_time": False, "calc_lam_p": False, "error_on_fail": False}
+        common: dict[str, Any] = {"print_time": False, "calc_lam_p": False, "error_on_fail": False}
         if cfg.solver == "ipopt":
-            options = {
+            options: dict[str, Any] = {
                 **common,
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
@@ -317,7 +272,7 @@ class Nmpc:
         options = {
             **common,
             "qpsol": cfg.qp_solver,
-            "qpsol_options": _QP_OPTIONS[cfg.qp_solver],
+            "qpsol_options": QP_OPTIONS[cfg.qp_solver],
             "hessian_approximation": "exact",
             "hess_lag": hess_lag,
             "jac_fg": jac_fg,
@@ -363,28 +318,26 @@ class Nmpc:
             ValueError: badly shaped or non-finite inputs.
             NmpcModelMismatchError: the model belongs to another library.
         """
-        x0_c, ref_c = self._canonical_inputs(x0_si, reference_si)
+        t = float(t)
+        x0_c, ref_c = self._canonical_inputs(x0_si, reference_si)  # views of the parameter vector p
         self._check_model(model)
-        xi = model.coefficients
-        layout = self._problem.layout
-        p = layout.pack_p(x0_c, ref_c, xi)
-        z0, lam_x0, lam_g0 = self._initial_guess(float(t), x0_c, ref_c, xi)
+        xi = self._p_xi
+        xi[:] = model.coefficients
+        self._initial_guess(t, x0_c, ref_c, xi)  # written into the solver's x0, lam_x0, lam_g0
 
-        start = time.perf_counter()
-        result = self._solver(x0=z0, p=p, lam_x0=lam_x0, lam_g0=lam_g0, **self._bounds)
-        solve_time = time.perf_counter() - start
-        stats = self._solver.stats()
+        solve_time, stats = self._run_solver()
         status = str(stats.get("return_status", "unknown"))
         success = bool(stats.get("success", False))
         iterations = int(stats.get("iter_count", -1))
 
-        z = np.asarray(result["x"], dtype=float).ravel()
-        infeasibility = self._primal_infeasibility(z, p)
-        w = layout.w(z).copy()
-        excess = self._bound_excess(w)
-        reason = self._rejection_reason(success, status, infeasibility, excess, z)
-        iterate = self._as_plan(float(t), z, ref_c, result) if np.all(np.isfinite(z)) else None
-        if reason is not None:
+        infeasibility = self._primal_infeasibility()
+        # A non-finite z makes the violation NaN or inf, so a finite infeasibility proves z finite.
+        finite = math.isfinite(infeasibility) or bool(np.isfinite(self._outputs["x"]).all())
+        w = self._z_w.copy()
+        excess = self._bound_excess(w) if finite else math.inf
+        reason = self._rejection_reason(success, status, infeasibility, excess, finite)
+        iterate = self._as_plan(t, ref_c, w) if finite else None
+        if reason is not None or iterate is None:  # (no iterate: rejected as non-finite)
             # A rejected iterate is never applied, but it is the best warm start: the next step continues
             # the iterations from it (otherwise a hard cold start would fail forever).
             self._warm = iterate
@@ -396,13 +349,12 @@ class Nmpc:
         if clipped:
             w = self._clip(w)
             iterate.w = w
-        states_c = iterate.states_c
         self._plan = self._warm = iterate
-        plan_u = self._thrust_si(w, ref_c)
+        plan_u = self._thrust_si(w)
         return NmpcSolution(
             u_si=plan_u[0].copy(),
             plan_u_si=plan_u,
-            plan_x_si=self._units.state_to_si(states_c),
+            plan_x_si=iterate.states_c * self._state_units,  # CanonicalUnits.state_to_si in one product
             status=status,
             success=success,
             solve_time_s=solve_time,
@@ -411,16 +363,43 @@ class Nmpc:
             primal_infeasibility=infeasibility,
             clipped=clipped,
             bound_excess=excess,
-            t=float(t),
+            t=t,
         )
 
-    def _thrust_si(self, w: np.ndarray, ref_c: np.ndarray) -> np.ndarray:
-        """Inertial thrust acceleration (N, 3) [m/s^2] of a scaled RTN plan w on the reference ref_c."""
-        u_c = np.einsum("kij,kj->ki", local_orbital_frames(ref_c[:-1]), w) * self._problem.scaling.thrust
-        return self._units.acceleration_to_si(u_c)
+    # --- the solver call ------------------------------------------------------------------------
+    def _run_solver(self) -> tuple[float, dict]:
+        """Solve from ``_inputs`` into ``_outputs``; returns the wall time of the call [s] and the solver's stats."""
+        if self.solver_call == "buffer":
+            start = time.perf_counter()
+            self._solver_trigger()
+            solve_time = time.perf_counter() - start
+            return solve_time, self._solver_buffer.stats()
+        inputs = self._inputs
+        start = time.perf_counter()
+        result = self._solver(
+            x0=inputs["x0"], p=inputs["p"], lam_x0=inputs["lam_x0"], lam_g0=inputs["lam_g0"], **self._bounds
+        )
+        solve_time = time.perf_counter() - start
+        for name, out in self._outputs.items():
+            out[:] = np.asarray(result[name], dtype=float).ravel()
+        return solve_time, self._solver.stats()
+
+    def _thrust_si(self, w: np.ndarray) -> np.ndarray:
+        """Inertial thrust acceleration (N, 3) [m/s^2] of a scaled RTN plan w (N, 3) on this step's reference.
+
+        The same numbers as ``acceleration_to_si(einsum('kij,kj->ki', rtn_matrices(ref_c[:-1]), w) * u_max)``
+        (see :func:`~controllers.control.ocp.plan_thrust_function`), in one call instead of ~80 us of NumPy.
+        """
+        w = np.ascontiguousarray(w, dtype=float)
+        u = np.empty_like(w)
+        _bind_arg(self._thrust_buffer, 1, w)
+        _bind_res(self._thrust_buffer, 0, u)
+        self._thrust_trigger()
+        return u
 
     # --- input handling -------------------------------------------------------------------------
     def _canonical_inputs(self, x0_si: np.ndarray, reference_si: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Checks the inputs and writes them, canonical, into the parameter vector; returns those views."""
         n = self.config.horizon_steps
         x0 = np.asarray(x0_si, dtype=float).reshape(-1)
         ref = np.asarray(reference_si, dtype=float)
@@ -428,9 +407,14 @@ class Nmpc:
             raise ValueError(f"x0_si must have 6 entries [r, v], got shape {np.shape(x0_si)}")
         if ref.shape != (n + 1, N_STATE):
             raise ValueError(f"reference_si must have shape ({n + 1}, 6), got {ref.shape}")
-        if not (np.all(np.isfinite(x0)) and np.all(np.isfinite(ref))):
+        # CanonicalUnits.state_to_canonical (r / DU, v / VU), written in place. Non-finite values stay
+        # non-finite, so the converted values are checked (one that overflows is as unusable).
+        x0_c, ref_c = self._p_x0, self._p_ref
+        np.divide(x0, self._state_units, out=x0_c)
+        np.divide(ref, self._state_units, out=ref_c)
+        if not np.isfinite(self._p_states).all():
             raise ValueError("x0_si and reference_si must be finite")
-        return self._units.state_to_canonical(x0), self._units.state_to_canonical(ref)
+        return x0_c, ref_c
 
     def _check_model(self, model: SindyModel) -> None:
         lib = model.library
@@ -448,14 +432,14 @@ class Nmpc:
             )
 
     # --- warm start -----------------------------------------------------------------------------
-    def _as_plan(self, t: float, z: np.ndarray, ref_c: np.ndarray, result: dict) -> _Plan:
-        layout = self._problem.layout
+    def _as_plan(self, t: float, ref_c: np.ndarray, w: np.ndarray) -> _Plan:
+        """The solver's iterate (in ``_outputs``) as a plan; copies what the next call overwrites."""
         return _Plan(
-            states_c=ref_c + layout.dx(z) * self._d,
-            w=layout.w(z).copy(),
-            s=layout.s(z).copy(),
-            lam_x=np.asarray(result["lam_x"], dtype=float).ravel(),
-            lam_g=np.asarray(result["lam_g"], dtype=float).ravel(),
+            states_c=ref_c + self._z_dx * self._d,
+            w=w,
+            s=self._z_s.copy(),
+            lam_x=self._outputs["lam_x"].copy(),
+            lam_g=self._outputs["lam_g"].copy(),
             t=t,
         )
 
@@ -470,14 +454,22 @@ class Nmpc:
         xs = self._deviation_rollout(dx0, w.T, ref_c[:-1].T, ref_c[1:].T, np.repeat(xi[:, None], n, 1))
         return np.vstack([dx0, np.asarray(xs).T])
 
-    def _initial_guess(self, t, x0_c, ref_c, xi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _initial_guess(self, t: float, x0_c: np.ndarray, ref_c: np.ndarray, xi: np.ndarray) -> None:
+        """Writes the initial guess and multipliers into the solver's x0, lam_x0 and lam_g0."""
         layout = self._problem.layout
         n = layout.horizon_steps
+        inputs = self._inputs
         dx0 = (x0_c - ref_c[0]) / self._d
         # Prefer the last accepted plan; the last (rejected) iterate only when no accepted plan covers
         # this step, e.g. a hard cold start, whose SQP iterations then continue from step to step.
-        candidates = [p for p in (self._plan, self._warm) if p is not None and 0 <= p.age(t, self.config.step_s) < n]
-        if not candidates:
+        plan, age = None, 0
+        for candidate in (self._plan, self._warm):
+            if candidate is not None:
+                age = candidate.age(t, self.config.step_s)
+                if 0 <= age < n:
+                    plan = candidate
+                    break
+        if plan is None:
             # Cold start: the rollout, from the estimate, of the thrust that cancels the model's
             # non-gravitational acceleration along the reference (clipped to the bound). It is dynamically
             # feasible and, unlike w = 0, gives the first QP a linearisation of the norm bound that is not
@@ -487,58 +479,101 @@ class Nmpc:
                 s = np.linalg.norm(w, axis=1, keepdims=True)
             else:
                 s = np.abs(w) if layout.slacks_per_stage == 3 else np.zeros((n, 0))
-            return layout.pack_z(self._rollout_dx(dx0, w, ref_c, xi), w, s), np.zeros(layout.n_z), np.zeros(layout.n_g)
-        plan = candidates[0]
-        age = plan.age(t, self.config.step_s)
-        w_guess = _shift(plan.w, age)
-        dx = (_shift(plan.states_c, age) - ref_c) / self._d
+            inputs["x0"][:] = layout.pack_z(self._rollout_dx(dx0, w, ref_c, xi), w, s)
+            inputs["lam_x0"].fill(0.0)
+            inputs["lam_g0"].fill(0.0)
+            return
+        nodes, stages, lam_x_index, lam_g_index = self._shift_indices(age)
+        # The shifted plan, gathered straight into z0: dx = (x_shifted - x_ref)/D, w, s.
+        dx, w = self._z0_dx, self._z0_w
+        np.take(plan.states_c, nodes, axis=0, out=dx)
+        np.subtract(dx, ref_c, out=dx)
+        np.divide(dx, self._d, out=dx)
         dx[0] = dx0
+        np.take(plan.w, stages, axis=0, out=w)
+        if layout.slacks_per_stage:
+            np.take(plan.s, stages, axis=0, out=self._z0_s)
         # The padded tail must be dynamically consistent: repeating x_N would leave a 60 s defect
         # (~460 km) at the end of the horizon, which the first QP step would have to undo.
         for k in range(n - age, n):
-            dx[k + 1] = np.asarray(self._deviation_step(dx[k], w_guess[k], ref_c[k], ref_c[k + 1], xi)).ravel()
-        z0 = layout.pack_z(dx, w_guess, _shift(plan.s, age))
-        return z0, self._shift_multipliers_x(plan.lam_x, age), self._shift_multipliers_g(plan.lam_g, age)
+            self._bind_step(k)
+            self._step_trigger()
+        # Multipliers shift the same way. Costates: the initial-state row block and the N defect blocks
+        # are one sequence of N+1 nodes; the bound rows' and the variables' multipliers shift by stage.
+        np.take(plan.lam_x, lam_x_index, out=inputs["lam_x0"])
+        np.take(plan.lam_g, lam_g_index, out=inputs["lam_g0"])
+
+    def _bind_step(self, k: int) -> None:
+        """Bind the tail's shooting interval to stage k: (dx_k, w_k, x_ref,k, x_ref,k+1) of z0 and p -> dx_k+1."""
+        if k != self._step_bound:  # in steady state (age 1) always the last stage: bound once
+            step, dx = self._step_buffer, self._z0_dx
+            _bind_arg(step, 0, dx[k])
+            _bind_arg(step, 1, self._z0_w[k])
+            _bind_arg(step, 2, self._p_ref[k])
+            _bind_arg(step, 3, self._p_ref[k + 1])
+            _bind_res(step, 0, dx[k + 1])
+            self._step_bound = k
+
+    def _shift_indices(self, age: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Gathers of the horizon shift by ``age`` steps (see :func:`_shift_rows`), computed once per age.
+
+        Returns the node rows (N+1,), the stage rows (N,), and the flat gathers of the z-shaped and the
+        g-shaped multiplier vectors.
+        """
+        cached = self._shift_cache.get(age)
+        if cached is None:
+            layout = self._problem.layout
+            n, slacks, rows = layout.horizon_steps, layout.slacks_per_stage, layout.bound_rows_per_stage
+            nodes = _shift_rows(n + 1, age)
+            stages = _shift_rows(n, age)
+
+            def flat(block_rows: np.ndarray, width: int, offset: int) -> np.ndarray:
+                return (offset + block_rows[:, None] * width + np.arange(width)).ravel()
+
+            lam_x_index = np.concatenate(
+                [
+                    flat(nodes, N_STATE, 0),
+                    flat(stages, N_CONTROL, layout.n_dx),
+                    flat(stages, slacks, layout.n_dx + layout.n_w),
+                ]
+            )
+            lam_g_index = np.concatenate([flat(nodes, N_STATE, 0), flat(stages, rows, N_STATE * (n + 1))])
+            cached = self._shift_cache[age] = (nodes, stages, lam_x_index, lam_g_index)
+        return cached
 
     def _feedforward_w(self, ref_c: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Scaled RTN thrust (N, 3) that cancels the model's non-gravitational acceleration on the reference."""
         non_gravitational = np.where(self.library.gravitational_mask, 0.0, xi)
         a_c = self.library.acceleration(ref_c[:-1], non_gravitational)
-        frames = local_orbital_frames(ref_c[:-1])
+        frames = rtn_matrices(ref_c[:-1])
         return -np.einsum("kji,kj->ki", frames, a_c) / self._problem.scaling.thrust
 
-    def _shift_multipliers_x(self, lam_x: np.ndarray, age: int) -> np.ndarray:
-        layout = self._problem.layout
-        z = layout.pack_z(
-            _shift(layout.dx(lam_x), age), _shift(layout.w(lam_x), age), _shift(layout.s(lam_x), age)
-        )
-        return z
-
-    def _shift_multipliers_g(self, lam_g: np.ndarray, age: int) -> np.ndarray:
-        layout = self._problem.layout
-        n = layout.horizon_steps
-        # Costates: the initial-state row block and the N defect blocks are one sequence of N+1 nodes.
-        costates = _shift(lam_g[: N_STATE * (n + 1)].reshape(n + 1, N_STATE), age)
-        bound_rows = lam_g[N_STATE * (n + 1) :].reshape(n, layout.bound_rows_per_stage)
-        return np.concatenate([costates.ravel(), _shift(bound_rows, age).ravel()])
-
     # --- checks ---------------------------------------------------------------------------------
-    def _primal_infeasibility(self, z: np.ndarray, p: np.ndarray) -> float:
-        """Largest violation of the NLP's constraints and variable bounds at z, evaluated independently."""
-        if not np.all(np.isfinite(z)):
-            return math.inf
-        g = np.asarray(self._check_function(z, p)[1], dtype=float).ravel()
-        pr = self._problem
-        violation = np.concatenate([pr.lbg - g, g - pr.ubg, pr.lbz - z, z - pr.ubz, [0.0]])
-        value = float(np.max(violation))
+    def _primal_infeasibility(self) -> float:
+        """Largest violation of the NLP's constraints and variable bounds at the solver's z, evaluated independently.
+
+        The oracle re-evaluates g at z into ``_gz[:n_g]`` (z is ``_gz[n_g:]``); the violation is then
+        max([lbg | lbz] - [g | z], [g | z] - [ubg | ubz], 0), and inf unless that is a finite number (a
+        NaN or infinite entry of z or g makes an entry NaN or +inf: inf - inf, -inf - -inf, inf - u).
+        """
+        self._check_trigger()
+        gz, m, violation = self._gz, self._gz.size, self._violation
+        np.subtract(self._lower, gz, out=violation[:m])
+        np.subtract(gz, self._upper, out=violation[m:])
+        value = max(float(violation.max()), 0.0)  # a NaN comes first and stays: inf below
         return value if math.isfinite(value) else math.inf
 
     def _bound_excess(self, w: np.ndarray) -> float:
-        """Relative excess of the thrust plan over its bound (0 if within)."""
-        if not np.all(np.isfinite(w)):
-            return math.inf
-        magnitude = np.linalg.norm(w, axis=1) if self.config.bound == "norm" else np.max(np.abs(w), axis=1)
-        return max(float(np.max(magnitude)) - 1.0, float(np.max(np.abs(w))) - 1.0, 0.0)
+        """Relative excess of the (finite) thrust plan over its bound (0 if within): per stage |w_k| (norm)
+        or max_i |w_k,i| (box), and max |w_k,i| for the variable box."""
+        largest = float(np.abs(w).max())
+        if self.config.bound == "norm":
+            # max_k np.linalg.norm(w, axis=1)[k], which is sqrt(add.reduce(w * w, axis=1)); sqrt is monotonic
+            # and correctly rounded, so it commutes with the max.
+            magnitude = math.sqrt(float(np.add.reduce(w * w, axis=1).max()))
+        else:
+            magnitude = largest
+        return max(magnitude - 1.0, largest - 1.0, 0.0)
 
     def _clip(self, w: np.ndarray) -> np.ndarray:
         w = np.clip(w, -1.0, 1.0)
@@ -546,9 +581,11 @@ class Nmpc:
             w = w / np.maximum(np.linalg.norm(w, axis=1), 1.0)[:, None]
         return w
 
-    def _rejection_reason(self, success, status, infeasibility, excess, z) -> str | None:
+    def _rejection_reason(
+        self, success: bool, status: str, infeasibility: float, excess: float, finite: bool
+    ) -> str | None:
         cfg = self.config
-        if not np.all(np.isfinite(z)):
+        if not finite:
             return "non-finite solution"
         if not success:
             return f"solver failed ({status})"
@@ -567,12 +604,14 @@ class Nmpc:
         plan = self._plan
         w = np.zeros((n, N_CONTROL))
         age = plan.age(t, self.config.step_s) if plan is not None else n
-        if 0 <= age < n:
+        if plan is not None and 0 <= age < n:
             remaining = plan.w[age:]
             w[: remaining.shape[0]] = remaining
         self._record(t, "fallback", status, reason)
-        warnings.warn(f"t={t:.1f} s: NMPC solution rejected: {reason}; applying fallback plan", NmpcFallbackWarning, stacklevel=3)
-        plan_u = self._thrust_si(w, ref_c)
+        warnings.warn(
+            f"t={t:.1f} s: NMPC solution rejected: {reason}; applying fallback plan", NmpcFallbackWarning, stacklevel=3
+        )
+        plan_u = self._thrust_si(w)
         dx = self._rollout_dx((x0_c - ref_c[0]) / self._d, w, ref_c, xi)
         plan_x = self._units.state_to_si(ref_c + dx * self._d)
         return NmpcSolution(
@@ -592,9 +631,16 @@ class Nmpc:
         self.events.append(NmpcEvent(float(t), kind, status, detail))
 
 
-def _shift(blocks: np.ndarray, age: int) -> np.ndarray:
-    """Drop the first ``age`` rows and repeat the last row to keep the length (the shifted horizon)."""
-    n = blocks.shape[0]
-    if n == 0 or blocks.shape[1] == 0:
-        return blocks.copy()
-    return blocks[np.minimum(np.arange(age, age + n), n - 1)]  # one gather: this runs 8 times a step
+def _shift_rows(n: int, age: int) -> np.ndarray:
+    """Row gather of the shifted horizon: drop the first ``age`` of ``n`` rows, repeat the last to keep the length."""
+    return np.minimum(np.arange(age, age + n), n - 1)
+
+
+def _bind_arg(buffer: ca.FunctionBuffer, i: int, array: np.ndarray) -> None:
+    """Bind input ``i`` of a FunctionBuffer to the memory of a C-contiguous float64 array (not a copy)."""
+    buffer.set_arg(i, array.data)  # type: ignore[call-arg]  # casadi's stub lists the size the buffer carries
+
+
+def _bind_res(buffer: ca.FunctionBuffer, i: int, array: np.ndarray) -> None:
+    """Bind output ``i`` of a FunctionBuffer to the memory of a C-contiguous float64 array (not a copy)."""
+    buffer.set_res(i, array.data)  # type: ignore[call-arg]

@@ -27,7 +27,8 @@ Constraints g(z, p):
         or, with prediction='differential' (a natural reference),
     (Phi(x_k, u_k; xi) - Phi(x_ref,k, 0; xi_grav))/D - dx_k+1 = 0
     |w_k|^2 <= 1                                              (bound='norm')
-    |d_j^T w_k| <= NORM_GUARD, j = 1..4 (body diagonals)       (bound='norm', effort='l2'; keeps SQP steps near the ball)
+    |d_j^T w_k| <= NORM_GUARD, j = 1..4 (body diagonals)       (bound='norm', effort='l2'; keeps SQP steps
+                                                              near the ball)
     sqrt(|w_k|^2 + eps^2) - eps - s_k <= 0                    (effort='l1', bound='norm')
     -s_k <= w_k <= s_k  (per axis)                            (effort='l1', bound='box')
 
@@ -58,19 +59,17 @@ the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j l
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
+from controllers.control.config import NmpcConfig
+from controllers.kernel.frames import rtn_matrix
+from controllers.kernel.integrators import rk4
 from controllers.kernel.library import CandidateLibrary
 
-if TYPE_CHECKING:  # pragma: no cover
-    from controllers.control.nmpc import NmpcConfig
-
-__all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function", "local_orbital_frame",
-           "local_orbital_frames"]
+__all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function", "plan_thrust_function"]
 
 N_STATE = 6
 N_CONTROL = 3
@@ -201,33 +200,25 @@ def rk4_step_function(library: CandidateLibrary, step: float, substeps: int, nam
     def rate(state):
         return ca.vertcat(state[3:6], library.casadi_acceleration(state, xi) + u)
 
-    h = step / substeps
-    state = x
-    for _ in range(substeps):
-        k1 = rate(state)
-        k2 = rate(state + 0.5 * h * k1)
-        k3 = rate(state + 0.5 * h * k2)
-        k4 = rate(state + h * k3)
-        state = state + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    state = rk4(rate, x, step, substeps)
     return ca.Function(name, [x, u, xi], [state], ["x", "u", "xi"], ["x_next"])
 
 
-def local_orbital_frame(state: ca.SX) -> ca.SX:
-    """[R T N] (3 x 3, columns) of a state [r, v]: radial, along-track (N x R) and orbit normal."""
-    r, v = state[0:3], state[3:6]
-    radial = r / ca.norm_2(r)
-    h = ca.cross(r, v)
-    normal = h / ca.norm_2(h)
-    return ca.horzcat(radial, ca.cross(normal, radial), normal)
+def plan_thrust_function(horizon_steps: int, name: str = "plan_thrust") -> ca.Function:
+    """The inertial thrust of a scaled RTN plan: (x_ref (6 x N), w (3 x N), scale (2)) -> u (3 x N).
 
-
-def local_orbital_frames(states: np.ndarray) -> np.ndarray:
-    """:func:`local_orbital_frame` of each row of ``states`` (n, 6) as an (n, 3, 3) array."""
-    r, v = states[:, 0:3], states[:, 3:6]
-    radial = r / np.linalg.norm(r, axis=1, keepdims=True)
-    h = np.cross(r, v)
-    normal = h / np.linalg.norm(h, axis=1, keepdims=True)
-    return np.stack([radial, np.cross(normal, radial), normal], axis=2)
+    u_k = (M_k w_k * scale_0) * scale_1 with M_k = :func:`~controllers.kernel.frames.rtn_matrix` (x_ref,k): with
+    scale = [u_max (AU), AU in m/s^2] it is the plan in m/s^2. Column k of each matrix is stage k, so the
+    nonzeros are those of (N, 6), (N, 3) and (N, 3) row-major arrays. The scales are inputs, not
+    constants, because CasADi folds (x c_0) c_1 into x (c_0 c_1), which rounds differently; so the
+    result is bit for bit that of NumPy's ``(einsum('kij,kj->ki', rtn_matrices(x_ref), w) * c_0) * c_1``.
+    Evaluated in CasADi's virtual machine (a few microseconds), it is not part of the compiled code.
+    """
+    ref = ca.SX.sym("x_ref", N_STATE, horizon_steps)
+    w = ca.SX.sym("w", N_CONTROL, horizon_steps)
+    scale = ca.SX.sym("scale", 2)
+    u = [(ca.mtimes(rtn_matrix(ref[:, k]), w[:, k]) * scale[0]) * scale[1] for k in range(horizon_steps)]
+    return ca.Function(name, [ref, w, scale], [ca.horzcat(*u)], ["x_ref", "w", "scale"], ["u"])
 
 
 def _stage_defect_functions(
@@ -254,7 +245,7 @@ def _stage_defect_functions(
         target = shooting(ref0, ca.DM.zeros(N_CONTROL), xi * ca.DM(gravitational_mask.astype(float)))
     else:
         target = ref1
-    thrust = scaling.thrust * ca.mtimes(local_orbital_frame(ref0), w)
+    thrust = scaling.thrust * ca.mtimes(rtn_matrix(ref0), w)
     defect = (shooting(ref0 + d * dx, thrust, xi) - target) / d
     jac = ca.densify(ca.jacobian(defect, ca.vertcat(dx, w)))
     return (
@@ -278,7 +269,9 @@ NORM_GUARD = 1.05
 _GUARD_DIRECTIONS = np.array([[1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1]], dtype=float) / np.sqrt(3.0)
 
 
-def _bound_rows(w: ca.SX, s: ca.SX, bound: str, effort: str, l1_smoothing: float) -> tuple[ca.SX, np.ndarray, np.ndarray]:
+def _bound_rows(
+    w: ca.SX, s: ca.SX, bound: str, effort: str, l1_smoothing: float
+) -> tuple[ca.SX, np.ndarray, np.ndarray]:
     """Convex constraint rows of one stage and their (lower, upper) limits."""
     rows, lower, upper = [], [], []
 
@@ -300,7 +293,7 @@ def _bound_rows(w: ca.SX, s: ca.SX, bound: str, effort: str, l1_smoothing: float
     return (ca.vertcat(*rows) if rows else ca.SX(0, 1)), np.array(lower), np.array(upper)
 
 
-def _stage_bound_function(config: "NmpcConfig", slacks: int) -> ca.Function:
+def _stage_bound_function(config: NmpcConfig, slacks: int) -> ca.Function:
     """(w_k, s_k) -> (bound rows, their dense Jacobian w.r.t. [w_k, s_k])."""
     w = ca.SX.sym("w", N_CONTROL)
     s = ca.SX.sym("s", slacks)
@@ -309,7 +302,7 @@ def _stage_bound_function(config: "NmpcConfig", slacks: int) -> ca.Function:
     return ca.Function("stage_bounds", [w, s], [rows, jac])
 
 
-def _stage_weights(library: CandidateLibrary, config: "NmpcConfig", scaling: OcpScaling) -> np.ndarray:
+def _stage_weights(library: CandidateLibrary, config: NmpcConfig, scaling: OcpScaling) -> np.ndarray:
     """Tracking weights (6,) of one node on the scaled deviation: 1 on position, (s_v/sigma_v)^2 on velocity.
 
     The stage cost and the LQR terminal cost must price a state alike, so both take them from here.
@@ -319,7 +312,7 @@ def _stage_weights(library: CandidateLibrary, config: "NmpcConfig", scaling: Ocp
     return np.array([1.0] * 3 + [velocity_weight] * 3)
 
 
-def _cost_hessian_diagonal(layout: OcpLayout, stage: np.ndarray, config: "NmpcConfig") -> np.ndarray:
+def _cost_hessian_diagonal(layout: OcpLayout, stage: np.ndarray, config: NmpcConfig) -> np.ndarray:
     """Diagonal of d^2 f/dz^2 for the cost f = 0.5 z^T H z + c^T z (see module docstring)."""
     n = layout.horizon_steps
     per_node = np.ones(n + 1)
@@ -335,7 +328,7 @@ def _cost_hessian_diagonal(layout: OcpLayout, stage: np.ndarray, config: "NmpcCo
     return np.concatenate([h_dx, h_w, h_s])
 
 
-def hcw_cost_to_go(library: CandidateLibrary, config: "NmpcConfig", scaling: OcpScaling) -> np.ndarray:
+def hcw_cost_to_go(library: CandidateLibrary, config: NmpcConfig, scaling: OcpScaling) -> np.ndarray:
     """P (6 x 6): the LQR cost-to-go of the HCW relative motion in the OCP's scaled units.
 
     Relative state [x, y, z, x', y', z'] in the rotating RTN frame of a circular orbit at the library's
@@ -372,7 +365,7 @@ def _terminal_cost_function(p_hcw: np.ndarray) -> ca.Function:
     """
     dx = ca.SX.sym("dx", N_STATE)
     ref = ca.SX.sym("ref", N_STATE)
-    frame = local_orbital_frame(ref)
+    frame = rtn_matrix(ref)
     r, v = ref[0:3], ref[3:6]
     rate = ca.norm_2(ca.cross(r, v)) / ca.sumsqr(r)
     dr = ca.mtimes(frame.T, dx[0:3])
@@ -381,8 +374,8 @@ def _terminal_cost_function(p_hcw: np.ndarray) -> ca.Function:
     return ca.Function("terminal_cost", [dx, ref], [ca.mtimes([e.T, ca.DM(p_hcw), e])])
 
 
-def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
-    """Build the scaled multiple-shooting NLP for ``library`` and an :class:`~controllers.control.nmpc.NmpcConfig`.
+def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
+    """Build the scaled multiple-shooting NLP for ``library`` and an :class:`~controllers.control.config.NmpcConfig`.
 
     The stage (one RK4 shooting interval) is one SX function evaluated over the horizon with
     ``map(N)`` inside an MX graph: the generated code holds the stage once, which keeps compilation to a
@@ -395,9 +388,9 @@ def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
     scaling = OcpScaling(
         position=position_scale,
         velocity=position_scale,
-        thrust=units.acceleration_to_canonical(config.max_thrust_accel),
+        thrust=float(units.acceleration_to_canonical(np.asarray(config.max_thrust_accel))),
     )
-    shooting = rk4_step_function(library, units.time_to_canonical(config.step_s), config.substeps)
+    shooting = rk4_step_function(library, float(units.time_to_canonical(config.step_s)), config.substeps)
     stage, stage_with_jacobian = _stage_defect_functions(
         shooting, scaling, library.n_coefficients, config.prediction, library.gravitational_mask
     )
@@ -458,8 +451,9 @@ def build_ocp(library: CandidateLibrary, config: "NmpcConfig") -> OcpProblem:
     lbg = np.zeros(layout.n_g)
     ubg = np.zeros(layout.n_g)
     if rows_per_stage:
-        _, lower, upper = _bound_rows(ca.SX.sym("w", N_CONTROL), ca.SX.sym("s", slacks), config.bound,
-                                      config.effort, config.l1_smoothing)
+        _, lower, upper = _bound_rows(
+            ca.SX.sym("w", N_CONTROL), ca.SX.sym("s", slacks), config.bound, config.effort, config.l1_smoothing
+        )
         lbg[N_STATE + layout.n_defects :] = np.tile(lower, n)
         ubg[N_STATE + layout.n_defects :] = np.tile(upper, n)
     return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg)
@@ -487,9 +481,7 @@ def _hessian_of_lagrangian(
     for k in range(n if rows else 0):
         lagrangian += ca.dot(lam[:, k], bounds_fn(w[:, k], s[:, k])[0])
     hess = lam_f * ca.SX(ca.DM(ca.Sparsity.diag(layout.n_z), h_cost)) + ca.hessian(lagrangian, z)[0]
-    return ca.Function(
-        "nmpc_hess_lag", [z, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
-    )
+    return ca.Function("nmpc_hess_lag", [z, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
 
 def _assemble_constraint_jacobian(layout: OcpLayout, stage_jac: ca.MX, bound_jac: ca.MX) -> ca.MX:
@@ -502,8 +494,8 @@ def _assemble_constraint_jacobian(layout: OcpLayout, stage_jac: ca.MX, bound_jac
     n, rows, slacks = layout.horizon_steps, layout.bound_rows_per_stage, layout.slacks_per_stage
     r_list, c_list = [np.arange(N_STATE)], [np.arange(N_STATE)]  # d(g_initial)/d(dx_0) = I
     offset_defects = N_STATE
-    i, j = np.meshgrid(np.arange(N_STATE), np.arange(N_STATE + N_CONTROL), indexing="ij")
-    i, j = i.ravel(order="F"), j.ravel(order="F")  # column-major within each 6 x 9 block, as vec() stores it
+    grid_i, grid_j = np.meshgrid(np.arange(N_STATE), np.arange(N_STATE + N_CONTROL), indexing="ij")
+    i, j = grid_i.ravel(order="F"), grid_j.ravel(order="F")  # column-major within each 6 x 9 block, as vec() stores it
     for k in range(n):
         r_list.append(offset_defects + N_STATE * k + i)
         c_list.append(np.where(j < N_STATE, N_STATE * k + j, layout.n_dx + N_CONTROL * k + (j - N_STATE)))
@@ -512,13 +504,12 @@ def _assemble_constraint_jacobian(layout: OcpLayout, stage_jac: ca.MX, bound_jac
         c_list.append(N_STATE * (k + 1) + np.arange(N_STATE))
     offset_bounds = N_STATE + layout.n_defects
     if rows:
-        bi, bj = np.meshgrid(np.arange(rows), np.arange(N_CONTROL + slacks), indexing="ij")
-        bi, bj = bi.ravel(order="F"), bj.ravel(order="F")
+        grid_i, grid_j = np.meshgrid(np.arange(rows), np.arange(N_CONTROL + slacks), indexing="ij")
+        bi, bj = grid_i.ravel(order="F"), grid_j.ravel(order="F")
         for k in range(n):
             r_list.append(offset_bounds + rows * k + bi)
-            c_list.append(
-                np.where(bj < N_CONTROL, layout.n_dx + N_CONTROL * k + bj, layout.n_dx + layout.n_w + slacks * k + (bj - N_CONTROL))
-            )
+            slack_columns = layout.n_dx + layout.n_w + slacks * k + (bj - N_CONTROL)
+            c_list.append(np.where(bj < N_CONTROL, layout.n_dx + N_CONTROL * k + bj, slack_columns))
     values = ca.vertcat(
         ca.MX.ones(N_STATE), ca.vec(stage_jac), -ca.MX.ones(N_STATE * n), ca.vec(bound_jac) if rows else ca.MX(0, 1)
     )
@@ -530,7 +521,7 @@ def _assemble_constraint_jacobian(layout: OcpLayout, stage_jac: ca.MX, bound_jac
     return ca.MX(sparsity, values[order.tolist()])
 
 
-def _variable_bounds(layout: OcpLayout, config: "NmpcConfig") -> tuple[np.ndarray, np.ndarray]:
+def _variable_bounds(layout: OcpLayout, config: NmpcConfig) -> tuple[np.ndarray, np.ndarray]:
     """Box bounds on z: free states, |w_i| <= 1 (box) or 2 (norm; see below), slacks >= 0."""
     lbz = np.full(layout.n_z, -np.inf)
     ubz = np.full(layout.n_z, np.inf)
