@@ -47,6 +47,8 @@ ALTITUDE = 250e3
 RADIUS = EARTH.equatorial_radius + ALTITUDE
 SCALE_HEIGHT, DENSITY = 45.546e3, 7.248e-11  # Vallado Table 8-4, 250 km band
 MASS, AREA, CD = 100.0, 1.0, 2.2
+# The tuning the timings were measured with (a light effort weight, a tight velocity tolerance).
+MODEL_PLANT_TUNING = {"effort_weight": 1e-2, "velocity_tolerance_m_s": 1e-3}
 THRUST_BOUND = 2e-4
 STEP = 60.0
 
@@ -124,7 +126,8 @@ def run_rebuilt_ipopt(
     fmu_path, library, model, horizon: int, reference: np.ndarray, steps: int, offset_m: float
 ) -> list[float]:
     """The naive baseline: a new IPOPT NLP built and solved cold at every step (time includes the build)."""
-    config = NmpcConfig(horizon_steps=horizon, max_thrust_accel=THRUST_BOUND, solver="ipopt", jit=False)
+    config = NmpcConfig(horizon_steps=horizon, max_thrust_accel=THRUST_BOUND, solver="ipopt", jit=False,
+                        **MODEL_PLANT_TUNING)
     x = _along_track(reference[0], offset_m)
     times = []
     with FmuPlant(fmu_path, _fmu_parameters(x, drag=True)) as plant, warnings.catch_warnings():
@@ -167,7 +170,7 @@ def main(argv: list[str] | None = None) -> None:
           "sqpmethod + qrqp, compiled; times in ms")  # fmt: skip
     results: dict[tuple[int, str], dict] = {}
     for horizon in args.horizons:
-        config = NmpcConfig(horizon_steps=horizon, max_thrust_accel=THRUST_BOUND)
+        config = NmpcConfig(horizon_steps=horizon, max_thrust_accel=THRUST_BOUND, **MODEL_PLANT_TUNING)
         for call in calls:
             result = results[horizon, call] = run_closed_loop(
                 fmu_path, library, model, config, reference, args.steps, args.offset, call

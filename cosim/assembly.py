@@ -239,7 +239,7 @@ class Mission:
             bound=c.bound,
             effort=c.effort,
             position_tolerance_m=c.position_tolerance_m,
-            velocity_tolerance_mps=c.velocity_tolerance_m_s,
+            velocity_tolerance_m_s=c.velocity_tolerance_m_s,
             effort_weight=c.effort_weight,
             effort_axis_weights=c.effort_axis_weights,
             terminal_cost=c.terminal_cost,

@@ -19,12 +19,17 @@ import os
 import re
 import secrets
 import shutil
+import socket
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["OutputError", "RunFolder", "run_folder_name"]
+__all__ = ["OutputError", "RunFolder", "run_folder_name", "salvage_abandoned"]
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+_HOST = _UNSAFE.sub("_", socket.gethostname()) or "host"
+_PARTIAL = re.compile(r"^\.(?P<name>.+)\.partial-(?P<host>[^-]+)-(?P<pid>\d+)-[0-9a-f]+$")
 _MAX_NAME = 80
 
 
@@ -67,7 +72,8 @@ class RunFolder:
             if not self.out_dir.is_dir():
                 raise NotADirectoryError(f"{self.out_dir} is not a directory")
             self.final = self.out_dir / name
-            self.path = self.out_dir / f".{name}.partial-{os.getpid()}-{secrets.token_hex(3)}"
+            salvage_abandoned(self.out_dir)
+            self.path = self.out_dir / f".{name}.partial-{_HOST}-{os.getpid()}-{secrets.token_hex(3)}"
             self.path.mkdir()
         except OSError as exc:
             raise OutputError(f"cannot write results to --out {self.out_dir.resolve()}: "
@@ -97,3 +103,53 @@ class RunFolder:
             return self.path  # e.g. the disk is full: leave the files where they are, and say where
         self.path, self.state = target, "incomplete"
         return target
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
+
+
+def salvage_abandoned(out_dir: Path) -> list[Path]:
+    """Turn the partial folders of runs on this host that died without cleaning up (SIGKILL, the OOM killer,
+    a power cut) into ``NAME.incomplete``: the recording is rewritten with its footer (``rerun rrd merge``, so
+    that it verifies) and ``metrics.json`` says ``complete: false``. Returns the salvaged folders."""
+    salvaged = []
+    for partial in sorted(Path(out_dir).glob(".*.partial-*")):
+        match = _PARTIAL.match(partial.name)
+        if not match or match["host"] != _HOST or _alive(int(match["pid"])):
+            continue
+        target = partial.with_name(f"{match['name']}.incomplete")
+        try:
+            if target.exists():
+                shutil.rmtree(target)
+            partial.rename(target)
+        except OSError:
+            continue
+        _repair_recording(target / "recording.rrd")
+        metrics = target / "metrics.json"
+        if not metrics.exists():
+            metrics.write_text(json.dumps({"run": {"complete": False, "error": (
+                f"the run's process ({match['pid']}) ended without cleaning up (killed); its recording holds what "
+                "was written up to then")}}, indent=2) + "\n", encoding="utf-8")
+        salvaged.append(target)
+    return salvaged
+
+
+def _repair_recording(rrd: Path) -> None:
+    """Rewrite a recording cut off without its footer into one that ``rerun rrd verify`` accepts."""
+    rerun = Path(sys.executable).parent / "rerun"
+    binary = str(rerun) if rerun.exists() else shutil.which("rerun")
+    if not rrd.exists() or binary is None:
+        return
+    repaired = rrd.with_suffix(".repaired.rrd")
+    done = subprocess.run([binary, "rrd", "merge", str(rrd), "-o", str(repaired)], capture_output=True, timeout=300)
+    if done.returncode == 0 and repaired.exists():
+        os.replace(repaired, rrd)
+    else:
+        repaired.unlink(missing_ok=True)

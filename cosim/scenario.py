@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
+from controllers.control.config import NmpcConfig, NmpcConfigError
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
@@ -49,6 +51,7 @@ __all__ = [
     "SCENARIO_DIR",
 ]
 
+_NMPC = NmpcConfig()  # the NMPC's defaults, which the [control] table shares
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 MIN_ALTITUDE_KM = 100.0
 MAX_ALTITUDE_KM = 100_000.0  # beyond this the Moon's pull, which the library does not model, dominates
@@ -199,24 +202,28 @@ class NavigationSettings:
 
 @dataclass(frozen=True)
 class ControlSettings:
-    interval_s: float = _p(60.0, lo=0.0, lo_open=True)
-    horizon_steps: int = _p(20, lo=1, hi=400)
-    bound: Literal["norm", "box"] = _p("norm")
-    effort: Literal["l1", "l2"] = _p("l2")
-    position_tolerance_m: float = _p(1.0, lo=0.0, lo_open=True)
-    velocity_tolerance_m_s: float = _p(0.05, lo=0.0, lo_open=True)
-    effort_weight: float = _p(600.0, lo=0.0, lo_open=True,
+    """The NMPC's settings. The defaults are :class:`~controllers.control.config.NmpcConfig`'s own (one place),
+    and its invariants (the LQR terminal cost needs the l2 effort, ...) are checked there, reported here
+    under the TOML key."""
+
+    interval_s: float = _p(_NMPC.step_s, lo=0.0, lo_open=True)
+    horizon_steps: int = _p(_NMPC.horizon_steps, lo=1, hi=400)
+    bound: Literal["norm", "box"] = _p(_NMPC.bound)
+    effort: Literal["l1", "l2"] = _p(_NMPC.effort)
+    position_tolerance_m: float = _p(_NMPC.position_tolerance_m, lo=0.0, lo_open=True)
+    velocity_tolerance_m_s: float = _p(_NMPC.velocity_tolerance_m_s, lo=0.0, lo_open=True)
+    effort_weight: float = _p(_NMPC.effort_weight, lo=0.0, lo_open=True,
                               doc="cost of one step at full thrust, in units of a squared tolerance")
     effort_axis_weights: tuple[float, float, float] = _p(
-        (1.0, 1.0, 1.0), lo=0.0, lo_open=True,
+        _NMPC.effort_axis_weights, lo=0.0, lo_open=True,
         doc="multipliers of effort_weight on the radial, along-track and cross-track thrust")
     terminal_cost: Literal["weighted", "lqr"] = _p(
-        "weighted", doc="end-of-horizon cost: terminal_weight x the stage weights, or the HCW LQR cost-to-go")
-    terminal_weight: float = _p(10.0, lo=0.0, lo_open=True)
-    substeps: int = _p(3, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
-    solver: Literal["sqp", "ipopt"] = _p("sqp")
-    max_iterations: int = _p(20, lo=1, hi=1000, doc="solver iteration limit per step (SQP: 20 by default)")
-    jit: bool = _p(True)
+        _NMPC.terminal_cost, doc="end-of-horizon cost: terminal_weight x the stage weights, or the HCW LQR cost-to-go")
+    terminal_weight: float = _p(_NMPC.terminal_weight, lo=0.0, lo_open=True)
+    substeps: int = _p(_NMPC.substeps, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
+    solver: Literal["sqp", "ipopt"] = _p(_NMPC.solver)
+    max_iterations: int = _p(_NMPC.iteration_limit, lo=1, hi=1000, doc="solver iteration limit per step")
+    jit: bool = _p(_NMPC.jit)
 
 
 @dataclass(frozen=True)
@@ -488,12 +495,7 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
                 f"reference.kind: \"circular\" is a Keplerian circle, and holding it against J2 at "
                 f"{sc.orbit.altitude_km:g} km takes at least {j2:.3g} m/s^2 (on the equator), more than the thrust "
                 f"bound {sc.max_thrust_acceleration:.3g} m/s^2 (spacecraft.max_thrust_n); use kind = \"natural\"")
-    c = sc.control
-    if c.terminal_cost == "lqr" and c.effort != "l2":
-        problems.append("control.terminal_cost: \"lqr\" needs effort = \"l2\"")
-    if c.effort == "l1" and c.bound == "norm" and len(set(c.effort_axis_weights)) != 1:
-        problems.append("control.effort_axis_weights: must be equal with effort = \"l1\" and bound = \"norm\" "
-                        "(one fuel slack bounds the whole thrust norm)")
+    problems += _nmpc_problems(sc)
     if sc.plant.gravity_order > sc.plant.gravity_degree:
         problems.append("plant.gravity_order: must not exceed plant.gravity_degree")
     if sc.commissioning.gravity_order > sc.commissioning.gravity_degree:
@@ -514,6 +516,22 @@ def _j2_acceleration(sc: Scenario) -> float:
 
     radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
     return 1.5 * EARTH.j2 * EARTH.mu * EARTH.equatorial_radius**2 / radius**4
+
+
+# NmpcConfig field -> the TOML key it comes from, where the names differ.
+_NMPC_KEYS = {"step_s": "control.interval_s", "max_iter": "control.max_iterations",
+              "max_thrust_accel": "spacecraft.max_thrust_n"}
+
+
+def _nmpc_problems(sc: Scenario) -> list[str]:
+    """The NMPC's own invariants on the [control] table, each under its TOML key (checked in NmpcConfig)."""
+    c = sc.control
+    try:
+        NmpcConfig(bound=c.bound, effort=c.effort, terminal_cost=c.terminal_cost,
+                   effort_axis_weights=c.effort_axis_weights)
+    except NmpcConfigError as exc:
+        return [f"{_NMPC_KEYS.get(name, 'control.' + name)}: {message}" for name, message in exc.problems]
+    return []
 
 
 def _peak_density_scale(sc: Scenario) -> float:

@@ -62,6 +62,7 @@ def test_missing_toolchain_is_a_clear_build_error():
         build._check_toolchain({"PATH": "/nonexistent"})
 
 
+@pytest.mark.slow
 def test_two_processes_building_at_once_both_succeed(tmp_path):
     import subprocess
     import sys

@@ -94,6 +94,7 @@ def test_recording_has_one_row_per_step_for_both_modes(both):
         assert expected in entities
 
 
+@pytest.mark.slow
 def test_render_of_the_run_is_not_blank(both, tmp_path):
     pytest.importorskip("PIL")
     from PIL import Image
@@ -215,6 +216,7 @@ def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fm
     assert velocity_error["fed"] < 3e-3
 
 
+@pytest.mark.slow
 def test_circular_reference_is_held_in_a_point_mass_field(tmp_path, truth_fmu3):
     # The Keplerian circle is a natural orbit only of a point-mass field (against J2 it would need 70 times
     # the thrust bound, which the scenario check refuses). There it is the same orbit as the natural

@@ -30,6 +30,15 @@ THRUST_BOUND = 2e-4  # 20 mN on 100 kg
 STEP = 60.0
 
 
+# These tests were tuned on the model plant with a light effort weight and a tight velocity tolerance, not
+# with the scenario schema's defaults (NmpcConfig's own): stated here so that they do not move with those.
+MODEL_PLANT_TUNING = {"effort_weight": 1e-2, "velocity_tolerance_m_s": 1e-3}
+
+
+def _config(**fields) -> NmpcConfig:
+    return NmpcConfig(**{**MODEL_PLANT_TUNING, **fields})
+
+
 @pytest.fixture(scope="module")
 def library():
     return default_library(RADIUS, SCALE_HEIGHT)
@@ -52,7 +61,7 @@ def cache_dir(tmp_path_factory):
 @pytest.fixture(scope="module")
 def default_nmpc(library, cache_dir):
     """The default configuration, compiled once for the module (a few seconds)."""
-    return Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir))
+    return Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir))
 
 
 def circular_state(inclination_deg: float) -> np.ndarray:
@@ -129,15 +138,16 @@ def run_closed_loop(nmpc, plant, reference, x0, model, n_steps):
 )
 def test_config_rejects_bad_fields_by_name(field, value):
     with pytest.raises(ValueError, match=field):
-        NmpcConfig(**{field: value})
+        _config(**{field: value})
 
 
 def test_config_reports_all_problems_at_once():
     with pytest.raises(ValueError, match=r"max_thrust_accel.*horizon_steps|horizon_steps.*max_thrust_accel"):
-        NmpcConfig(max_thrust_accel=0.0, horizon_steps=0)
+        _config(max_thrust_accel=0.0, horizon_steps=0)
 
 
 # --- closed loop on the model itself ---------------------------------------------------------------
+@pytest.mark.slow
 def test_converges_from_1km_and_holds_to_centimetres_within_the_thrust_bound(library, model, default_nmpc):
     plant = ModelPlant(library, model)
     n_steps = 300  # 5 h: the 1 km phasing takes about 3 h at 2e-4 m/s^2
@@ -161,7 +171,7 @@ def test_converges_from_1km_and_holds_to_centimetres_within_the_thrust_bound(lib
 
 
 def test_box_bound_is_respected_per_axis(library, model, cache_dir):
-    config = NmpcConfig(max_thrust_accel=THRUST_BOUND, bound="box", horizon_steps=10, jit=False)
+    config = _config(max_thrust_accel=THRUST_BOUND, bound="box", horizon_steps=10, jit=False)
     nmpc = Nmpc(library, config)
     plant = ModelPlant(library, model)
     reference = plant.coast(circular_state(51.6), 30 + config.horizon_steps)
@@ -184,7 +194,7 @@ def test_delta_v_is_close_to_the_minimum(library, model, effort, effort_weight):
     reference = plant.coast(circular_state(51.6), n_steps + n)
     normal = np.cross(reference[0, :3], reference[0, 3:])
     x0 = reference[0] + np.concatenate([np.zeros(3), 0.02 * normal / np.linalg.norm(normal)])
-    config = NmpcConfig(
+    config = _config(
         max_thrust_accel=THRUST_BOUND, horizon_steps=n, effort=effort, effort_weight=effort_weight, jit=False
     )
     errors, thrusts, solutions = run_closed_loop(Nmpc(library, config), plant, reference, x0, model, n_steps)
@@ -196,6 +206,7 @@ def test_delta_v_is_close_to_the_minimum(library, model, effort, effort_weight):
     assert 0.02 * (1 - 1e-3) < delta_v < 0.02 * 1.25, f"delta-v {delta_v:.4f} m/s (minimum 0.02)"
 
 
+@pytest.mark.slow
 def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_thrust(library, model):
     # Station keeping against drag on a drag-free reference, from estimates with GNSS-like noise
     # (1 m, 5 mm/s per axis). Drag is cancelled along track; thrust across it only answers the noise and
@@ -208,9 +219,9 @@ def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_th
     plant = ModelPlant(library, model)
     outcome = {}
     for weights in ((1.0, 1.0, 1.0), (10.0, 1.0, 10.0)):
-        config = NmpcConfig(
+        config = _config(
             max_thrust_accel=THRUST_BOUND,
-            velocity_tolerance_mps=0.05,
+            velocity_tolerance_m_s=0.05,
             effort_weight=300.0,
             effort_axis_weights=weights,
             prediction="differential",
@@ -244,6 +255,7 @@ def test_axis_weights_keep_navigation_noise_out_of_the_radial_and_cross_track_th
     assert error_10 < 3.0
 
 
+@pytest.mark.slow
 def test_lqr_terminal_cost_lets_a_weak_thruster_hold_the_orbit(library, model):
     # GOCE-like authority: drag 5.5e-6 m/s^2 against a 2e-5 bound, and a prediction model without drag
     # (the commissioning model), so only feedback holds the orbit. A 20-minute horizon with 10 x the
@@ -264,9 +276,9 @@ def test_lqr_terminal_cost_lets_a_weak_thruster_hold_the_orbit(library, model):
     )
     outcome = {}
     for terminal in ("weighted", "lqr"):
-        config = NmpcConfig(
+        config = _config(
             max_thrust_accel=2e-5,
-            velocity_tolerance_mps=0.05,
+            velocity_tolerance_m_s=0.05,
             effort_weight=300.0,
             effort_axis_weights=(10.0, 1.0, 10.0),
             terminal_cost=terminal,
@@ -286,8 +298,8 @@ def test_lqr_terminal_cost_lets_a_weak_thruster_hold_the_orbit(library, model):
 
 
 def test_lqr_terminal_cost_needs_the_l2_effort():
-    with pytest.raises(ValueError, match="terminal_cost='lqr' needs effort='l2'"):
-        NmpcConfig(terminal_cost="lqr", effort="l1")
+    with pytest.raises(ValueError, match='terminal_cost: "lqr" needs effort = "l2"'):
+        _config(terminal_cost="lqr", effort="l1")
 
 
 def test_ipopt_reference_agrees_with_the_sqp_default(library, model, default_nmpc):
@@ -297,7 +309,7 @@ def test_ipopt_reference_agrees_with_the_sqp_default(library, model, default_nmp
     x0 = reference[0] + np.array([30.0, -20.0, 10.0, 0.01, 0.0, -0.01])
     default_nmpc.reset()
     sqp = default_nmpc.solve(0.0, x0, reference, model)
-    ipopt = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, solver="ipopt", jit=False))
+    ipopt = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, solver="ipopt", jit=False))
     ref = ipopt.solve(0.0, x0, reference, model)
     assert sqp.success and ref.success and not sqp.fallback and not ref.fallback
     # Same optimum: plans agree to 1e-5 of the thrust bound, predicted positions to a millimetre.
@@ -305,6 +317,7 @@ def test_ipopt_reference_agrees_with_the_sqp_default(library, model, default_nmp
     assert np.max(np.abs(sqp.plan_x_si[:, :3] - ref.plan_x_si[:, :3])) < 1e-3
 
 
+@pytest.mark.slow
 def test_drag_above_the_thrust_bound_saturates_without_fallbacks(library, model, default_nmpc):
     # Ten times the drag (5e-4 m/s^2) against a 2e-4 bound: the thrust saturates over the whole horizon,
     # the hardest case for the SQP (it needed 11 iterations; a limit of 10 used to fall back 21 times in 60).
@@ -367,20 +380,21 @@ def test_bad_reference_shape_is_rejected(model, default_nmpc):
 
 
 # --- compiled code cache ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_compiled_library_is_cached_across_controllers(library, cache_dir, default_nmpc):
     assert default_nmpc.compiled is not None
     assert default_nmpc.compiled.library_path.parent == cache_dir
-    again = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir))
+    again = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir))
     assert again.compiled.cache_hit and again.compiled.compile_time_s == 0.0
     assert again.compiled.library_path == default_nmpc.compiled.library_path
-    other = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, substeps=1, cache_dir=cache_dir))
+    other = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, substeps=1, cache_dir=cache_dir))
     assert other.compiled.library_path != default_nmpc.compiled.library_path
 
 
 def test_without_a_compiler_it_warns_and_still_solves(library, model, monkeypatch, tmp_path):
     monkeypatch.setattr("controllers.control.ocp_cache._find_compiler", lambda: None)
     with pytest.warns(NmpcCompilationWarning, match="no C compiler"):
-        nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, cache_dir=tmp_path))
+        nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, cache_dir=tmp_path))
     assert nmpc.compiled is None and not list(tmp_path.iterdir())
     reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
     solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
@@ -389,7 +403,7 @@ def test_without_a_compiler_it_warns_and_still_solves(library, model, monkeypatc
 
 # --- failure handling ---------------------------------------------------------------------------------
 def test_forced_failure_applies_the_shifted_plan_then_recovers(library, model):
-    config = NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=10, max_iter=3, jit=False)
+    config = _config(max_thrust_accel=THRUST_BOUND, horizon_steps=10, max_iter=3, jit=False)
     nmpc = Nmpc(library, config)
     plant = ModelPlant(library, model)
     reference = plant.coast(circular_state(51.6), 20)
@@ -419,7 +433,7 @@ def test_forced_failure_applies_the_shifted_plan_then_recovers(library, model):
 
 @pytest.mark.parametrize("solver_call", ["buffer", "kwargs"])
 def test_a_solution_over_the_thrust_bound_is_never_applied(library, model, solver_call):
-    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False), solver_call=solver_call)
+    nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False), solver_call=solver_call)
     real_run = nmpc._run_solver
     layout = nmpc._problem.layout
 
@@ -439,7 +453,7 @@ def test_a_solution_over_the_thrust_bound_is_never_applied(library, model, solve
 
 
 def test_a_non_finite_solution_is_rejected(library, model):
-    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
+    nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
     real_run = nmpc._run_solver
 
     def nan_solver():
@@ -458,7 +472,7 @@ def test_a_non_finite_solution_is_rejected(library, model):
 # --- the buffered solver call ----------------------------------------------------------------------------
 def test_solver_call_must_be_buffer_or_kwargs(library):
     with pytest.raises(ValueError, match="solver_call"):
-        Nmpc(library, NmpcConfig(horizon_steps=2, jit=False), solver_call="positional")
+        Nmpc(library, _config(horizon_steps=2, jit=False), solver_call="positional")
 
 
 def test_buffered_call_gives_the_keyword_call_solution(library, model, cache_dir, default_nmpc):
@@ -506,7 +520,7 @@ def test_plan_thrust_function_is_the_numpy_rotation():
 
 
 def test_warm_start_is_the_plan_shifted_by_the_elapsed_steps(library, model):
-    nmpc = Nmpc(library, NmpcConfig(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
+    nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
     layout = nmpc._problem.layout
     reference = ModelPlant(library, model).coast(circular_state(0.0), 10)
     x = reference[0] + np.array([5.0, 0, 0, 0, 0, 0])

@@ -91,6 +91,7 @@ def test_rls_with_diffuse_prior_equals_plain_least_squares(rng):
     np.testing.assert_allclose(rls.estimated_coefficients, plain, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_covariance_stays_symmetric_positive_definite_and_bounded_over_1e5_updates():
     """One repeated sample excites only 2 of 3 directions (gravity and J2 are collinear there)."""
     library = default_library(R_250, H_250)

@@ -29,7 +29,7 @@ SHORT = Path(__file__).parent / "data" / "short-250km.toml"
 def _tiny(tmp_path: Path, name: str = "tiny", **changes) -> Path:
     """The short scenario, cut down, with dotted-key changes; written as a TOML file."""
     base = {"scenario.name": name, "commissioning.samples": 400, "commissioning.warmup_samples": 30,
-            "scenario.duration_h": 0.25, "orbit.approach_h": 0.1}
+            "scenario.duration_h": 0.75, "orbit.approach_h": 0.5}
     sc = load_scenario(SHORT).replace({**base, **changes})
     path = tmp_path / f"{name}.toml"
     path.write_text(sc.to_toml(), encoding="utf-8")
@@ -82,8 +82,8 @@ def test_runs_of_different_length_never_share_a_folder(tmp_path, truth_fmu3):
 
     scenario = _tiny(tmp_path)
     out = tmp_path / "out"
-    short = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False, duration_h=0.15)
-    longer = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False, duration_h=0.25)
+    short = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False, duration_h=0.6)
+    longer = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=out, progress=False, duration_h=0.75)
     assert short.metrics_path.parent != longer.metrics_path.parent
     for result in (short, longer):  # each folder's files belong together
         doc = json.loads(result.metrics_path.read_text())
@@ -135,28 +135,62 @@ def test_sigterm_and_sighup_end_a_run_like_ctrl_c(tmp_path, truth_fmu3, signum):
 def test_sigkill_loses_at_most_the_last_seconds(tmp_path, truth_fmu3):
     from rerun.chunk import RrdReader
 
+    from cosim.output import salvage_abandoned
+
     scenario = _tiny(tmp_path, **{"scenario.duration_h": 40.0})
     out = tmp_path / "out"
     process = _start_cli(tmp_path, scenario, out)
     _wait_for_operations(process)
     time.sleep(4.0)
     process.kill()
-    process.communicate(timeout=60)
-    (partial,) = [p for p in out.iterdir() if ".partial-" in p.name] or [sorted(out.iterdir())]
-    rrd = partial / "recording.rrd"
+    process.communicate(timeout=60)  # the mode processes end with their parent (PR_SET_PDEATHSIG)
+    assert not [p for p in out.iterdir() if not p.name.startswith(".")], "a killed run must not look complete"
+    # The next run in the same --out salvages the killed one: NAME.incomplete, a recording that verifies.
+    (salvaged,) = salvage_abandoned(out)
+    assert salvaged.name.endswith(".incomplete")
+    assert json.loads((salvaged / "metrics.json").read_text())["run"]["complete"] is False
+    assert _rrd_verifies(salvaged / "recording.rrd")
     entity = "/metrics/position_error/norm/fixed"
-    steps = [s for chunk in RrdReader(rrd).stream().filter(content=entity, is_static=False).to_chunks()
+    steps = [s for chunk in RrdReader(salvaged / "recording.rrd").stream().filter(content=entity,
+                                                                                    is_static=False).to_chunks()
              for s in chunk.to_record_batch().column("step").to_pylist()]
     # The recorder writes at least every 2 s of wall time: after 4 s of operations, steps are on disk.
     assert len(steps) > 10
-    assert not [p for p in out.iterdir() if not p.name.startswith(".")], "a killed run must not look complete"
+
+
+@pytest.mark.slow
+def test_fault_injection_never_loses_a_completed_result(tmp_path, truth_fmu3):
+    """Runs into one --out, stopped with SIGTERM or SIGKILL at random points: every completed result
+    survives byte for byte, and every stopped run ends as NAME.incomplete that verifies and says so."""
+    import random
+
+    from cosim.output import salvage_abandoned
+
+    rng = random.Random(20261216)
+    out = tmp_path / "out"
+    scenario = _tiny(tmp_path, **{"scenario.duration_h": 20.0})
+    assert _run(scenario, "--mode", "fixed", "--plant", truth_fmu3, "--out", out) == 0
+    (done,) = [p for p in out.iterdir() if not p.name.startswith(".")]
+    kept = {p.name: p.read_bytes() for p in done.iterdir()}
+    for signum in (signal.SIGTERM, signal.SIGKILL, signal.SIGTERM):
+        process = _start_cli(tmp_path, scenario, out)
+        _wait_for_operations(process)
+        time.sleep(rng.uniform(0.2, 2.0))
+        process.send_signal(signum)
+        process.communicate(timeout=120)
+        salvage_abandoned(out)
+        assert {p.name: p.read_bytes() for p in done.iterdir()} == kept
+        incomplete = [p for p in out.iterdir() if p.name.endswith(".incomplete")]
+        assert len(incomplete) == 1 and not [p for p in out.iterdir() if ".partial-" in p.name]
+        assert json.loads((incomplete[0] / "metrics.json").read_text())["run"]["complete"] is False
+        assert _rrd_verifies(incomplete[0] / "recording.rrd")
 
 
 # --- 7-9, 16: scenario input ---------------------------------------------------------------------------
 def test_a_gnss_gap_at_the_start_of_operations_does_not_break_commissioning(tmp_path, truth_fmu3):
     import cosim
 
-    scenario = _tiny(tmp_path, **{"sensor.gaps_h": [[0.0, 0.05]]})
+    scenario = _tiny(tmp_path, **{"sensor.gaps_h": [[0.0, 0.1]]})
     result = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False,
                        record=False)
     assert result.commissioning is not None and result.commissioning.dataset_size == 400
@@ -216,7 +250,7 @@ def test_binary_or_empty_scenario_files_are_refused(tmp_path, capsys, content):
 def test_a_run_that_loses_station_says_so_and_exits_3(tmp_path, capsys, truth_fmu3):
     # One SQP iteration per step cannot hold the 250 km orbit: every step falls back.
     scenario = _tiny(tmp_path, **{"control.max_iterations": 1, "orbit.max_error_after_approach_m": 5.0,
-                                  "scenario.duration_h": 0.5})
+                                  "scenario.duration_h": 1.0})
     assert _run(scenario, "--mode", "fixed", "--plant", truth_fmu3, "--out", tmp_path / "out") == EXIT_STATION_LOST
     out = capsys.readouterr().out
     assert "STATION LOST (fixed)" in out

@@ -42,6 +42,7 @@ def _viewer_children() -> list[psutil.Process]:
     return [p for p in psutil.Process().children(recursive=True) if p.name() == "rerun"]
 
 
+@pytest.mark.slow
 @pytest.mark.viewer
 def test_render_shows_the_recording(tmp_path):
     from PIL import Image

@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["NmpcConfig", "QP_OPTIONS"]
+__all__ = ["NmpcConfig", "NmpcConfigError", "QP_OPTIONS"]
 
 BoundKind = Literal["norm", "box"]
 TerminalCostKind = Literal["weighted", "lqr"]
@@ -37,6 +37,14 @@ QP_OPTIONS: dict[str, dict] = {
 }
 
 
+class NmpcConfigError(ValueError):
+    """An invalid :class:`NmpcConfig`; ``problems`` lists (field, message) pairs, all of them at once."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        self.problems = problems
+        super().__init__("invalid NmpcConfig: " + "; ".join(f"{name}: {message}" for name, message in problems))
+
+
 @dataclass(frozen=True)
 class NmpcConfig:
     """Configuration of the NMPC (SI units). Changing any field means building a new solver.
@@ -52,7 +60,7 @@ class NmpcConfig:
             sum of |u_i|/u_max for 'box', with slack variables).
         position_tolerance_m: position error that costs as much as one unit of effort [m]; also the
             scale of the decision variables.
-        velocity_tolerance_mps: the same for velocity [m/s].
+        velocity_tolerance_m_s: the same for velocity [m/s].
         terminal_cost: 'weighted' (the stage weights times ``terminal_weight`` at the end of the horizon)
             or 'lqr' (the infinite-horizon LQR cost-to-go of the Hill-Clohessy-Wiltshire relative motion at
             the library's reference radius, with the same weights: a horizon shorter than the orbit then
@@ -86,10 +94,10 @@ class NmpcConfig:
     bound: BoundKind = "norm"
     effort: EffortKind = "l2"
     position_tolerance_m: float = 1.0
-    velocity_tolerance_mps: float = 1e-3
+    velocity_tolerance_m_s: float = 0.05
     terminal_cost: TerminalCostKind = "weighted"
     terminal_weight: float = 10.0
-    effort_weight: float = 1e-2
+    effort_weight: float = 600.0
     effort_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
     l1_smoothing: float = 1e-3
     prediction: PredictionKind = "absolute"
@@ -102,18 +110,24 @@ class NmpcConfig:
     cache_dir: str | Path | None = None
 
     def __post_init__(self) -> None:
-        problems = []
+        problems = self.problems()
+        if problems:
+            raise NmpcConfigError(problems)
+
+    def problems(self) -> list[tuple[str, str]]:
+        """Every invalid field as (field name, what is wrong); the one place these invariants are checked."""
+        problems: list[tuple[str, str]] = []
         if not (isinstance(self.horizon_steps, int) and self.horizon_steps >= 1):
-            problems.append(f"horizon_steps must be an integer >= 1, got {self.horizon_steps!r}")
+            problems.append(("horizon_steps", f"must be an integer >= 1, got {self.horizon_steps!r}"))
         if not (isinstance(self.substeps, int) and self.substeps >= 1):
-            problems.append(f"substeps must be an integer >= 1, got {self.substeps!r}")
+            problems.append(("substeps", f"must be an integer >= 1, got {self.substeps!r}"))
         if self.max_iter is not None and not (isinstance(self.max_iter, int) and self.max_iter >= 0):
-            problems.append(f"max_iter must be None or an integer >= 0, got {self.max_iter!r}")
+            problems.append(("max_iter", f"must be None or an integer >= 0, got {self.max_iter!r}"))
         positive = {
             "step_s": self.step_s,
             "max_thrust_accel": self.max_thrust_accel,
             "position_tolerance_m": self.position_tolerance_m,
-            "velocity_tolerance_mps": self.velocity_tolerance_mps,
+            "velocity_tolerance_m_s": self.velocity_tolerance_m_s,
             "terminal_weight": self.terminal_weight,
             "effort_weight": self.effort_weight,
             "l1_smoothing": self.l1_smoothing,
@@ -122,18 +136,17 @@ class NmpcConfig:
         }
         for name, value in positive.items():
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                problems.append(f"{name} must be a positive finite number, got {value!r}")
+                problems.append((name, f"must be a positive finite number, got {value!r}"))
         axes = tuple(self.effort_axis_weights) if np.ndim(self.effort_axis_weights) == 1 else ()
         if len(axes) != 3 or not all(isinstance(a, (int, float)) and math.isfinite(a) and a > 0.0 for a in axes):
-            problems.append(
-                f"effort_axis_weights must be three positive finite numbers (R, T, N), got {self.effort_axis_weights!r}"
-            )
+            problems.append(("effort_axis_weights",
+                             f"must be three positive finite numbers (R, T, N), got {self.effort_axis_weights!r}"))
         elif self.effort == "l1" and self.bound == "norm" and len(set(axes)) != 1:
-            problems.append(
-                "effort_axis_weights must be equal with effort='l1' and bound='norm' (one slack bounds |u|)"
-            )
+            problems.append(("effort_axis_weights",
+                             "must be equal with effort = \"l1\" and bound = \"norm\" (one fuel slack bounds |u|)"))
         if self.terminal_cost == "lqr" and self.effort != "l2":
-            problems.append("terminal_cost='lqr' needs effort='l2' (the Riccati equation prices a quadratic effort)")
+            problems.append(("terminal_cost",
+                             "\"lqr\" needs effort = \"l2\" (the Riccati equation prices a quadratic effort)"))
         choices = {
             "bound": ("norm", "box"),
             "effort": ("l2", "l1"),
@@ -144,9 +157,8 @@ class NmpcConfig:
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
-                problems.append(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
-        if problems:
-            raise ValueError("invalid NmpcConfig: " + "; ".join(problems))
+                problems.append((name, f"must be one of {allowed}, got {getattr(self, name)!r}"))
+        return problems
 
     @property
     def iteration_limit(self) -> int:

@@ -308,7 +308,7 @@ def _stage_weights(library: CandidateLibrary, config: NmpcConfig, scaling: OcpSc
     The stage cost and the LQR terminal cost must price a state alike, so both take them from here.
     """
     velocity_scale_mps = scaling.velocity * library.units.velocity_unit
-    velocity_weight = (velocity_scale_mps / config.velocity_tolerance_mps) ** 2
+    velocity_weight = (velocity_scale_mps / config.velocity_tolerance_m_s) ** 2
     return np.array([1.0] * 3 + [velocity_weight] * 3)
 
 
