@@ -397,3 +397,50 @@ def test_no_temporary_plant_folders_are_left(tmp_path, truth_fmu3, monkeypatch):
               record=False)
     assert not list(temp.glob("fmuplant-*"))
     shutil.rmtree(temp)
+
+
+# --- 13, 14: the compile cache ---------------------------------------------------------------------------
+def _tiny_function():
+    import casadi as ca
+
+    x = ca.SX.sym("x", 2)
+    return ca.Function("cache_probe", [x], [ca.sin(x) * 2.0])
+
+
+@pytest.mark.parametrize("damage", ["empty", "garbage", "truncated"])
+def test_a_damaged_cache_entry_is_compiled_again(tmp_path, damage):
+    from controllers.control.ocp_cache import compile_cached
+
+    cache = tmp_path / "cache"
+    first = compile_cached([_tiny_function()], cache, prefix="probe")
+    assert first is not None and not first.cache_hit
+    data = first.library_path.read_bytes()
+    # Damaged as a crash or a full disk leaves it: a new file under the entry's name (this process has the
+    # old one mapped, and writing into a mapped library would crash it, which is not the case tested).
+    damaged = tmp_path / "damaged.so"
+    damaged.write_bytes({"empty": b"", "garbage": b"\x7fELF garbage" * 50, "truncated": data[: len(data) // 2]}[damage])
+    os.replace(damaged, first.library_path)
+    again = compile_cached([_tiny_function()], cache, prefix="probe")
+    assert again is not None and not again.cache_hit, "a damaged library was taken for a hit"
+    assert float(again.functions["cache_probe"]([0.5, 0.0])[0]) == pytest.approx(2.0 * 0.479425538604203)
+    assert compile_cached([_tiny_function()], cache, prefix="probe").cache_hit  # and it is a hit from then on
+
+
+def test_a_cache_others_can_write_or_own_is_refused(tmp_path, capsys, truth_fmu3, monkeypatch):
+    from controllers.control.config import CompileCacheError
+    from controllers.control.ocp_cache import compile_cached
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    os.chmod(shared, 0o777)
+    with pytest.raises(CompileCacheError, match="group or others can write"):
+        compile_cached([_tiny_function()], shared, prefix="probe")
+    monkeypatch.setenv("ORBIT_COSIM_CACHE", str(shared))
+    assert _run(_tiny(tmp_path), "--plant", truth_fmu3, "--out", tmp_path / "out") == EXIT_BAD_INPUT
+    assert "refusing the compile cache" in capsys.readouterr().err
+    if os.getuid() == 0:  # as root, a directory of another user's can be made to check the owner
+        mine = tmp_path / "theirs"
+        mine.mkdir(mode=0o700)
+        os.chown(mine, 65534, 65534)
+        with pytest.raises(CompileCacheError, match="owned by uid 65534"):
+            compile_cached([_tiny_function()], mine, prefix="probe")

@@ -7,6 +7,13 @@ campaign of runs with the same problem compiles once; any change of horizon, ste
 changes the source and therefore the key. Writes go to a temporary file that is renamed into place, so
 concurrent runs never load a half-written library.
 
+A library is code that this process will run, so the cache trusts nothing it did not check:
+
+* each entry has a sidecar ``<library>.sha256`` with the hash of its content, checked before loading; an
+  entry that is damaged (empty, truncated, garbage) or whose load fails is compiled again;
+* a cache directory or file that is not owned by this user, or that group or others can write, is refused
+  with a :class:`~controllers.control.config.CompileCacheError` (another user could plant a library there).
+
 Without a C compiler (or if compilation fails) :func:`compile_cached` issues a
 :class:`NmpcCompilationWarning` and returns ``None``; the caller then runs the uncompiled CasADi functions
 (the same numbers, a few times slower).
@@ -17,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 import time
@@ -27,7 +35,9 @@ from typing import Sequence
 
 import casadi as ca
 
-__all__ = ["NmpcCompilationWarning", "CompiledFunctions", "default_cache_dir", "compile_cached"]
+from controllers.control.config import CompileCacheError
+
+__all__ = ["NmpcCompilationWarning", "CompileCacheError", "CompiledFunctions", "default_cache_dir", "compile_cached"]
 
 _COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")
 _CACHE_ENV = "ORBIT_COSIM_CACHE"
@@ -93,22 +103,71 @@ def compile_cached(
         "\n".join([source, ca.__version__, " ".join(_COMPILER_FLAGS)]).encode()
     ).hexdigest()[:20]
     library_path = directory / f"{prefix}_{key}.so"
-    cache_hit = library_path.is_file()
+    _make_private_dir(directory)
+    cache_hit = _verified(library_path)
     compile_time = 0.0
-    if not cache_hit:
+    for attempt in range(2):
+        if not cache_hit:
+            try:
+                compile_time = _compile(source, compiler, library_path)
+            except (OSError, subprocess.CalledProcessError) as exc:
+                warnings.warn(
+                    f"compiling the NMPC functions failed ({exc}); running them uncompiled, which is slower",
+                    NmpcCompilationWarning,
+                    stacklevel=3,
+                )
+                return None
         try:
-            compile_time = _compile(source, compiler, library_path)
-        except (OSError, subprocess.CalledProcessError) as exc:
-            warnings.warn(
-                f"compiling the NMPC functions failed ({exc}); running them uncompiled, which is slower",
-                NmpcCompilationWarning,
-                stacklevel=3,
-            )
-            return None
-    # enable_fd lets CasADi build (never-called) derivative wrappers of a loaded oracle, e.g. the
-    # ``nlp_grad`` that nlpsol constructs at init; the NMPC supplies all derivatives it uses itself.
-    loaded = {f.name(): ca.external(f.name(), str(library_path), {"enable_fd": True}) for f in functions}
-    return CompiledFunctions(loaded, library_path, cache_hit, compile_time)
+            # enable_fd lets CasADi build (never-called) derivative wrappers of a loaded oracle, e.g. the
+            # ``nlp_grad`` that nlpsol constructs at init; the NMPC supplies all derivatives it uses itself.
+            loaded = {f.name(): ca.external(f.name(), str(library_path), {"enable_fd": True}) for f in functions}
+        except RuntimeError as exc:  # a library that passed its hash but does not load: compile it again
+            if attempt == 1:
+                warnings.warn(f"the compiled library {library_path} does not load ({exc}); running uncompiled",
+                              NmpcCompilationWarning, stacklevel=3)
+                return None
+            cache_hit = False
+            continue
+        return CompiledFunctions(loaded, library_path, cache_hit, compile_time)
+    return None  # pragma: no cover (the loop returns)
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _check_trusted(path: Path, *, sticky_ok: bool = False) -> None:
+    """Refuse a path that another user owns or that group or others can write (a sticky directory such as
+    /tmp is fine as a parent when ``sticky_ok``: others cannot rename or remove what is ours in it)."""
+    info = path.stat()
+    if sticky_ok and info.st_mode & stat.S_ISVTX:
+        return
+    if hasattr(os, "getuid") and info.st_uid != os.getuid():
+        raise CompileCacheError(f"refusing the compile cache {path}: it is owned by uid {info.st_uid}, not by this "
+                                f"user (uid {os.getuid()}); set ORBIT_COSIM_CACHE to a directory of your own")
+    if info.st_mode & 0o022:
+        raise CompileCacheError(f"refusing the compile cache {path}: group or others can write it "
+                                f"(mode {oct(info.st_mode & 0o777)}); another user could plant a library there")
+
+
+def _make_private_dir(directory: Path) -> None:
+    """The cache directory, made private; it and its parent (which could swap it) must be trusted."""
+    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    _check_trusted(directory)
+    _check_trusted(directory.parent, sticky_ok=True)
+
+
+def _verified(library_path: Path) -> bool:
+    """A cache hit: the library exists, is trusted and its content matches its recorded hash."""
+    stamp = library_path.with_name(library_path.name + ".sha256")
+    if not (library_path.is_file() and stamp.is_file()):
+        return False
+    _check_trusted(library_path)
+    _check_trusted(stamp)
+    try:
+        return stamp.read_text().strip() == _digest(library_path)
+    except OSError:
+        return False
 
 
 def _generate_source(functions: Sequence[ca.Function]) -> str:
@@ -135,5 +194,11 @@ def _compile(source: str, compiler: str, library_path: Path) -> float:
             capture_output=True,
             text=True,
         )
+        os.chmod(partial, 0o755)
+        stamp = Path(tmp, library_path.name + ".sha256")
+        stamp.write_text(_digest(partial) + "\n")
+        os.chmod(stamp, 0o644)
+        # The library first, then its hash: a reader sees either no stamp (a miss) or a stamp that matches.
         os.replace(partial, library_path)
+        os.replace(stamp, library_path.with_name(library_path.name + ".sha256"))
     return time.perf_counter() - start
