@@ -292,8 +292,16 @@ class Mission:
         if reference.acceleration is None or not self.policy.reference_gravity:
             return None
         residual = reference.acceleration - nav_model.predict_si(reference.states)
-        times = reference.step_s * np.arange(len(reference))
-        return lambda t: np.array([np.interp(t, times, residual[:, i]) for i in range(3)])
+        step, last = reference.step_s, len(reference) - 1
+
+        def interpolated(t: float) -> np.ndarray:
+            # Linear between the reference's nodes, held at the ends (as np.interp), in one operation.
+            x = min(max(t / step, 0.0), float(last))
+            k = min(int(x), last - 1) if last > 0 else 0
+            f = x - k
+            return residual[k] * (1.0 - f) + residual[min(k + 1, last)] * f
+
+        return interpolated
 
     def supervisor(self, model0: SindyModel) -> UpdateSupervisor:
         sc, a = self.scenario, self.scenario.adaptation

@@ -145,6 +145,8 @@ class GnssSensor:
         self.config = config
         self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self._bias_sigma = _six(config.position_bias_sigma, config.velocity_bias_sigma)
+        self._white_sigma = _six(config.position_sigma, config.velocity_sigma)
+        self._outlier_scale = np.array([[config.outlier_position_magnitude], [config.outlier_velocity_magnitude]])
         # Start the bias in its stationary distribution so that statistics do not depend on the start time.
         self._bias = self._bias_sigma * self._rng.standard_normal(6) if config.bias else np.zeros(6)
         self._last_t: float | None = None
@@ -170,10 +172,10 @@ class GnssSensor:
         cfg = self.config
         self._propagate_bias(t)
         truth = np.concatenate([np.asarray(r_true, float).reshape(3), np.asarray(v_true, float).reshape(3)])
-        noise = _six(cfg.position_sigma, cfg.velocity_sigma) * self._rng.standard_normal(6)
+        noise = self._white_sigma * self._rng.standard_normal(6)
         u_drop, u_outage, u_outlier = self._rng.random(3)
         outage_length = self._rng.exponential(cfg.mean_outage_duration)
-        jump = self._outlier_jump()
+        directions = self._rng.standard_normal((2, 3))  # drawn always, used only for an outlier
 
         self.counters.fixes += 1
         sigma = cfg.sigma
@@ -184,7 +186,7 @@ class GnssSensor:
         if cfg.white_noise:
             z = z + noise
         if u_outlier < cfg.outlier_probability:
-            z = z + jump
+            z = z + self._outlier_jump(directions)
             self.counters.outliers += 1
             self.counters.outlier_times.append(float(t))
         self.counters.delivered += 1
@@ -199,13 +201,10 @@ class GnssSensor:
             self._bias = phi * self._bias + math.sqrt(1.0 - phi * phi) * self._bias_sigma * self._rng.standard_normal(6)
         self._last_t = float(t)
 
-    def _outlier_jump(self) -> np.ndarray:
-        directions = self._rng.standard_normal((2, 3))
-        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
-        cfg = self.config
-        return np.concatenate(
-            [cfg.outlier_position_magnitude * directions[0], cfg.outlier_velocity_magnitude * directions[1]]
-        )
+    def _outlier_jump(self, directions: np.ndarray) -> np.ndarray:
+        """A jump of the configured magnitudes along two random unit directions (position, velocity)."""
+        unit = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+        return (self._outlier_scale * unit).reshape(6)
 
     def _missing(self, t: float, u_drop: float, u_outage: float, outage_length: float) -> bool:
         cfg = self.config
