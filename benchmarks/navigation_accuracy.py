@@ -83,7 +83,7 @@ def fmu_truth(
         "drag_area": ballistic_area, "gravity_degree": gravity_degree, "gravity_order": gravity_degree,
         "enable_drag": True, "enable_srp": False, "enable_third_body": False,
     }
-    n_steps = int(round(duration / fix_interval))
+    n_steps = round(duration / fix_interval)
     with FmuPlant(fmu_path, parameters=parameters) as plant:
         out = plant.propagate(n_steps, fix_interval)
     return TruthTrajectory(out["time"], np.hstack([out["r"], out["v"]]), out["a_natural"], out["a_drag"])
@@ -109,15 +109,18 @@ class RunStatistics:
     rejected: int
 
 
+_DEFAULT_NAVIGATION_CONFIG = NavigationConfig()
+
+
 def run_filter(
-    truth: TruthTrajectory, sensor: GnssSensor, config: NavigationConfig = NavigationConfig(),
+    truth: TruthTrajectory, sensor: GnssSensor, config: NavigationConfig = _DEFAULT_NAVIGATION_CONFIG,
     settling_time: float = SETTLING_TIME,
 ) -> RunStatistics:
     """Run a fresh filter over the truth and collect errors and consistency statistics."""
     nav = NavigationFilter(config)
     estimates: list[NavigationEstimate] = []
     durations = np.empty(truth.t.size)
-    for k, (tk, xk) in enumerate(zip(truth.t, truth.x)):
+    for k, (tk, xk) in enumerate(zip(truth.t, truth.x, strict=True)):
         fix = sensor.measure(tk, xk[:3], xk[3:])
         t0 = time.perf_counter()
         estimates.append(nav.step(fix))
@@ -127,8 +130,8 @@ def run_filter(
     a_est = np.array([estimates[k].a_natural for k in keep])
     err = x_est - truth.x[keep]
     a_err = a_est - truth.a_natural[keep]
-    nees = np.array([e @ np.linalg.solve(estimates[k].P, e) for e, k in zip(err, keep)])
-    nees_a = np.array([e @ np.linalg.solve(estimates[k].P_a, e) for e, k in zip(a_err, keep)])
+    nees = np.array([e @ np.linalg.solve(estimates[k].P, e) for e, k in zip(err, keep, strict=True)])
+    nees_a = np.array([e @ np.linalg.solve(estimates[k].P_a, e) for e, k in zip(a_err, keep, strict=True)])
     nis = np.array([estimates[k].nis for k in keep])
     return RunStatistics(truth.t[keep], err[:, :3], err[:, 3:], a_err, nees, nees_a, nis, durations,
                          nav.counters.rejected)
@@ -179,7 +182,7 @@ def orbit_averaged_along_track_rms(truth: TruthTrajectory, t: np.ndarray, vector
     """RMS of the along-track component of ``vectors`` after a one-orbit moving average [m/s^2]."""
     idx = np.searchsorted(truth.t, t)
     along = np.einsum("nj,nj->n", rtn_basis(truth.x[idx, :3], truth.x[idx, 3:])[:, 1, :], vectors)
-    window = max(1, int(round(ORBIT_PERIOD_250KM / np.median(np.diff(t)))))
+    window = max(1, round(float(ORBIT_PERIOD_250KM / np.median(np.diff(t)))))
     if along.size < window:
         return float("nan")
     return float(np.sqrt(np.mean(np.convolve(along, np.ones(window) / window, mode="valid") ** 2)))
@@ -232,7 +235,8 @@ def main(argv: list[str] | None = None) -> None:
         step_us = filter_step_cost_us(runs)
         print(f"{sigma_r:8.1f} {VELOCITY_TO_POSITION_SIGMA * sigma_r:8.3f} | {_rms3(r_err):7.3f} {_rms3(v_err):8.2e} "
               f"{_rms3(a_err):8.2e} | {np.mean([s.nees.mean() for s in runs]):5.2f} "
-              f"{np.mean([np.nanmean(s.nis) for s in runs]):5.2f} {np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} | "
+              f"{np.mean([np.nanmean(s.nis) for s in runs]):5.2f} "
+              f"{np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} | "
               f"{np.sqrt(np.mean(np.square(drag_err))):8.1%} {np.mean(along):11.2e} | {step_us:4.0f}us")
     print("units: m, m/s, m/s^2; 'drag err' = RMS over runs of the drag-coefficient error caused by the "
           "acceleration error, relative to the true drag; NEES/NIS expected 6, NEES_a expected 3")

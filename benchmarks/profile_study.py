@@ -20,10 +20,10 @@ import time
 from collections import defaultdict
 
 import cosim
-from cosim import runner
 from controllers.control.nmpc import Nmpc
 from controllers.identification.supervisor import UpdateSupervisor
 from controllers.navigation.filter import NavigationFilter
+from cosim import runner
 from cosim.recording import Recorder
 from cosim.world.plant import FmuPlant
 from cosim.world.reference import ApproachGovernor
@@ -118,11 +118,12 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             study = cosim.run(args.scenario, mode="both", out_dir=out, progress=False)
             wall = time.perf_counter() - t0
-            print(f"\nwhole study ({args.scenario}, both modes, {study.scenario.scenario.duration_h:g} h, recording on): "
-                  f"{wall:.1f} s wall")
+            print(f"\nwhole study ({args.scenario}, both modes, {study.scenario.scenario.duration_h:g} h, "
+                  f"recording on): {wall:.1f} s wall")
             for mode, metrics in study.metrics.items():
                 print(f"  {mode:8s} operations {metrics.wall_time_s:5.1f} s, error after approach "
-                      f"{metrics.mean_position_error_after_approach_m:.3f} m, delta-v ratio {metrics.delta_v_ratio:.4f}")
+                      f"{metrics.mean_position_error_after_approach_m:.3f} m, "
+                      f"delta-v ratio {metrics.delta_v_ratio:.4f}")
     return 0
 
 

@@ -9,9 +9,10 @@ steps with what this module builds.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Literal, Mapping
+from typing import Literal
 
 import numpy as np
 
@@ -64,7 +65,7 @@ class Policy:
     field_has_j2: bool
 
     @classmethod
-    def from_scenario(cls, sc: Scenario) -> "Policy":
+    def from_scenario(cls, sc: Scenario) -> Policy:
         natural = sc.reference.kind == "natural"
         return cls(
             natural_reference=natural,
@@ -133,7 +134,7 @@ class ModeParts:
     governor: ApproachGovernor
     actuator: Actuator
 
-    def deploy(self, mission: "Mission", model: SindyModel, reference: ReferenceTrajectory, t_s: float) -> None:
+    def deploy(self, mission: Mission, model: SindyModel, reference: ReferenceTrajectory, t_s: float) -> None:
         """A new model is deployed: a filter that flies the deployed model switches to it."""
         if mission.scenario.navigation.force_model == "deployed":
             self.navigation.set_force_model(model, t_s)
@@ -150,7 +151,7 @@ class Mission:
     library: CandidateLibrary
 
     @classmethod
-    def assemble(cls, sc: Scenario, plant_path: Path) -> "Mission":
+    def assemble(cls, sc: Scenario, plant_path: Path) -> Mission:
         ref_alt_km = sc.identification.reference_altitude_km or sc.orbit.altitude_km
         h = sc.identification.scale_height_km
         library = default_library(
@@ -172,7 +173,7 @@ class Mission:
     @property
     def n_steps(self) -> int:
         sc = self.scenario
-        return int(round(sc.scenario.duration_h * 3600.0 / sc.control.interval_s))
+        return round(sc.scenario.duration_h * 3600.0 / sc.control.interval_s)
 
     def plant_parameters(self, state: np.ndarray, *, commissioning: bool) -> dict:
         sc = self.scenario
@@ -311,7 +312,7 @@ class Mission:
             RlsConfig(forgetting_factor=a.forgetting_factor, measurement_sigma=a.acceleration_sigma_m_s2))
 
         def samples(seconds: float) -> int:
-            return max(2, int(round(seconds / sc.sensor.interval_s)))
+            return max(2, round(seconds / sc.sensor.interval_s))
 
         config = SupervisorConfig(
             activation_distance=a.activation_distance_m,

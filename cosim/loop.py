@@ -28,8 +28,8 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -122,7 +122,7 @@ class _ModeFlight:
         self.ops, self.parts, self.plant, self.listener = ops, parts, plant, listener
         sc = ops.mission.scenario
         self.dt = sc.control.interval_s
-        self.substeps = int(round(self.dt / sc.sensor.interval_s))
+        self.substeps = round(self.dt / sc.sensor.interval_s)
         self.deployed = ops.model0
         self.gap = math.nan
         self.lower_bound = 0.0
@@ -161,7 +161,7 @@ class _ModeFlight:
         """The record of node k: the truth and the estimate now, the thrust decided for [t_k, t_k+1]."""
         truth, estimate, x_ref = self.truth, self.estimate, self.ops.reference.at(k)
         supervisor = self.parts.supervisor
-        candidate = supervisor is not None and supervisor.active
+        candidate = supervisor.rsindy.coefficients if supervisor is not None and supervisor.active else None
         return StepRecord(
             step=k, time_s=k * self.dt,
             r_true=truth.r, v_true=truth.v, r_estimate=estimate.x[:3], v_estimate=estimate.x[3:],
@@ -175,7 +175,7 @@ class _ModeFlight:
             coefficients=self.deployed.coefficients,
             nmpc_solve_time=math.nan if solution is None else solution.solve_time_s,
             nmpc_status=int(solution is not None and solution.fallback),
-            candidate_coefficients=supervisor.rsindy.coefficients if candidate else None,
+            candidate_coefficients=candidate,
             covariance_trace=math.nan if supervisor is None else supervisor.rsindy.covariance_trace,
             prediction_gap=self.gap,
             prediction_gap_threshold=math.nan if supervisor is None else supervisor.prediction_gap_threshold,
@@ -201,7 +201,11 @@ class _ModeFlight:
         self.truth, self.estimate = truth, estimate
 
     def identify(self, k: int, estimate, distance: float) -> None:
-        decision = self.parts.supervisor.step(estimate.t, estimate.x, estimate.a_natural, distance, self.deployed)
+        supervisor = self.parts.supervisor
+        if supervisor is None:
+            raise RuntimeError(f"the {self.parts.mode} mode has no supervisor: "
+                               "only a mode that identifies calls identify()")
+        decision = supervisor.step(estimate.t, estimate.x, estimate.a_natural, distance, self.deployed)
         self.gap = decision.prediction_gap
         for ev in decision.events:
             self.event(k, ev.time_s, f"supervisor_{ev.kind}", ev.message)

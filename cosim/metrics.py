@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -84,7 +84,8 @@ class RunContext:
     discovery_time_s: float = math.nan
     dataset_size: int = 0
     dataset_bytes: int = 0
-    max_error_after_approach_m: float = 50.0  # the station-keeping verdict's tolerance (orbit.max_error_after_approach_m)
+    # the station-keeping verdict's tolerance (orbit.max_error_after_approach_m)
+    max_error_after_approach_m: float = 50.0
 
 
 def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
@@ -96,7 +97,8 @@ def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tol
     if not math.isfinite(max_error_after_approach_m) or max_error_after_approach_m > tolerance_m:
         return False, (f"the error after the approach reached {max_error_after_approach_m:.4g} m, more than "
                        f"orbit.max_error_after_approach_m = {tolerance_m:g} m")
-    return True, f"the error after the approach stayed within {tolerance_m:g} m (max {max_error_after_approach_m:.3g} m)"
+    return True, (f"the error after the approach stayed within {tolerance_m:g} m "
+                  f"(max {max_error_after_approach_m:.3g} m)")
 
 
 def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, wall_time_s: float,

@@ -9,17 +9,17 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from controllers.control.nmpc import Nmpc
-from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
-from cosim.signals import terminating_signals_raise
 from cosim.assembly import Mission
 from cosim.loop import MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
+from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
 from cosim.scenario import Scenario, load_scenario
+from cosim.signals import terminating_signals_raise
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
 from cosim.world.plant import FmuInterfaceError, probe_fmu
@@ -104,8 +104,8 @@ def run(
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
         out_dir: where the run folder ``<scenario>-<mode>-seed<N>-<hash>/`` is made, holding
-            ``recording.rrd``, ``metrics.json`` and ``scenario.toml`` (the effective scenario, which ``orbit-cosim run`` reruns); see
-            :mod:`cosim.output`.
+            ``recording.rrd``, ``metrics.json`` and ``scenario.toml`` (the effective scenario, which
+            ``orbit-cosim run`` reruns); see :mod:`cosim.output`.
         progress: print progress lines to stderr.
         callback: called with a :class:`ProgressInfo` after every control step (notebooks, tests).
         record: write the Rerun recording.
@@ -130,7 +130,9 @@ def run(
     if sc.space_weather and not plant_info["has_density_scale"]:
         raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps)
-    identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": file_digest(plant_path)}
+    identity = {
+        "scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": file_digest(plant_path),
+    }
     folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
     (folder.path / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
 
@@ -164,7 +166,9 @@ def run(
                 recorder.close()
     except BaseException as exc:
         _close_after_failure(recorder, exc)
-        _write_metrics(folder.path / METRICS, metrics(False), _run_info(sc, plant_path, complete=False, error=repr(exc)))
+        _write_metrics(
+            folder.path / METRICS, metrics(False), _run_info(sc, plant_path, complete=False, error=repr(exc))
+        )
         where = folder.keep_incomplete()
         exc.add_note(f"partial metrics: {where / METRICS}" + (f"; recording: {where / RECORDING}" if recorder else ""))
         raise
@@ -180,7 +184,7 @@ def _close_after_failure(recorder, exc: BaseException) -> None:
         return
     try:
         recorder.close(error=exc)
-    except Exception as close_error:  # noqa: BLE001 (the run's own error is the one to report)
+    except Exception as close_error:  # the run's own error is the one to report
         exc.add_note(f"the recording could not be closed: {close_error}")
 
 

@@ -20,9 +20,10 @@ import pickle
 import signal
 import time
 import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import Callable, Sequence
+from typing import cast
 
 from cosim.metrics import peak_memory_mb
 from cosim.step import RunEvent, StepListener, StepRecord
@@ -154,13 +155,15 @@ def _run_forked(modes: Sequence[str], target: ModeTarget, fanout: _Fanout,
             receive, send = context.Pipe(duplex=False)
             # The child closes every read end it inherits, its own included: a parent that dies must leave
             # its children's pipes without a reader, so that they notice and end.
-            process = context.Process(target=_child, args=(mode, target, send, [receive, *children]),
-                                      name=f"mode-{mode}", daemon=True)
-            process.start()
+            child = context.Process(target=_child, args=(mode, target, send, [receive, *children]),
+                                    name=f"mode-{mode}", daemon=True)
+            child.start()
             send.close()
-            children[receive] = (mode, process)
+            children[receive] = (mode, child)
         while children:
-            for conn in wait(list(children)):
+            # wait() returns the subset of the objects passed in that are ready: here, Connections.
+            ready = cast(list[Connection], wait(list(children)))
+            for conn in ready:
                 mode, process = children[conn]
                 try:
                     batch = conn.recv()
@@ -183,7 +186,7 @@ def _run_forked(modes: Sequence[str], target: ModeTarget, fanout: _Fanout,
                         exc.add_note(f"in the {mode} mode's process:\n{item[2]}")
                         raise exc
     finally:
-        for conn, (_, process) in children.items():
+        for _, process in children.values():
             if process.is_alive():
                 process.terminate()
         for conn, (_, process) in children.items():

@@ -13,8 +13,8 @@ from rerun.chunk import RrdReader
 
 import cosim
 from cosim.runner import ProgressInfo
-from cosim.world.plant import FmuInterfaceError
 from cosim.scenario import load_scenario
+from cosim.world.plant import FmuInterfaceError
 
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"
 
@@ -85,7 +85,7 @@ def test_recording_has_one_row_per_step_for_both_modes(both):
         steps, values = _scalars(both.recording_path, f"/metrics/position_error/norm/{mode}")
         assert steps.tolist() == list(range(n))
         np.testing.assert_allclose(values, both.series[mode].arrays()["position_error_m"], rtol=1e-12)
-        steps, dv = _scalars(both.recording_path, f"/control/delta_v/actual/{mode}")
+        steps, _dv = _scalars(both.recording_path, f"/control/delta_v/actual/{mode}")
         assert len(steps) == n
     entities = {c.entity_path for c in RrdReader(both.recording_path).stream().to_chunks()}
     for expected in ("/world/earth", "/world/adaptive/truth", "/world/fixed/plan", "/nmpc/solve_time/adaptive",
@@ -201,7 +201,8 @@ def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fm
     assert old_nav in base and "gravity_degree = 8" in base and "96.6" in base
     velocity_error = {}
     for name, nav in (
-        ("absorbed", "reference_gravity = false\nunmodelled_acceleration_sigma_m_s2 = 1e-4\nunmodelled_correlation_time_s = 300.0"),
+        ("absorbed", "reference_gravity = false\nunmodelled_acceleration_sigma_m_s2 = 1e-4\n"
+                     "unmodelled_correlation_time_s = 300.0"),
         ("fed", "unmodelled_acceleration_sigma_m_s2 = 1e-5\nunmodelled_correlation_time_s = 2700.0"),
     ):
         path = tmp_path / f"{name}.toml"

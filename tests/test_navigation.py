@@ -66,21 +66,21 @@ def two_body_j2_truth():
         parts.append(sol.y.T if not parts else sol.y.T[1:])
         y0 = sol.y[:, -1]
     x = np.vstack(parts)
-    u = np.array([thrust_acceleration(tk, vk) for tk, vk in zip(t, x[:, 3:])])
+    u = np.array([thrust_acceleration(tk, vk) for tk, vk in zip(t, x[:, 3:], strict=True)])
     return t, x, u
 
 
 def _run(nav: NavigationFilter, sensor: GnssSensor, t, x, u=None, fixes=None):
     """Run the filter over the truth; u[k] is the thrust applied over (t[k-1], t[k]]."""
     estimates = []
-    for k, (tk, xk) in enumerate(zip(t, x)):
+    for k, (tk, xk) in enumerate(zip(t, x, strict=True)):
         fix = fixes[k] if fixes is not None else sensor.measure(tk, xk[:3], xk[3:])
         estimates.append(nav.step(fix, None if u is None else u[k]))
     return estimates
 
 
 def _position_errors(estimates, x):
-    return np.array([np.linalg.norm(e.x[:3] - xk[:3]) for e, xk in zip(estimates, x)])
+    return np.array([np.linalg.norm(e.x[:3] - xk[:3]) for e, xk in zip(estimates, x, strict=True)])
 
 
 # --- consistency against the truth FMU ------------------------------------------------------------------
@@ -118,7 +118,7 @@ def test_outlier_nan_and_outage_against_truth_fmu(fmu_truth_two_orbits):
     truth = fmu_truth_two_orbits
     t, x = truth.t, truth.x
     sensor = GnssSensor(SensorConfig(scheduled_gaps=((4800.0, 5400.0),)), seed=31)
-    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x, strict=True)]
     for k in np.searchsorted(t, [3000.0, 3600.0, 3610.0]):
         fixes[k] = GnssFix(fixes[k].t, np.full(6, np.nan), fixes[k].sigma)
     k_outlier = int(np.searchsorted(t, 4000.0))
@@ -189,8 +189,10 @@ def test_known_thrust_is_not_absorbed_by_the_empirical_acceleration(two_body_j2_
     without_input = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=11), t, x, None)
     burn = t > 4500.0  # 15 min into the burn, after the DMC state has settled
     along = u[burn] / np.linalg.norm(u[burn], axis=1, keepdims=True)
-    w_with = np.mean([e.empirical_acceleration @ d for e, d in zip(np.array(with_input)[burn], along)])
-    w_without = np.mean([e.empirical_acceleration @ d for e, d in zip(np.array(without_input)[burn], along)])
+    w_with = np.mean([e.empirical_acceleration @ d for e, d in zip(np.array(with_input)[burn], along, strict=True)])
+    w_without = np.mean(
+        [e.empirical_acceleration @ d for e, d in zip(np.array(without_input)[burn], along, strict=True)]
+    )
     # Thrust fed in: the DMC sees nothing (|w| << 2e-5). Thrust not fed in: DMC absorbs most of the 2e-5.
     assert abs(w_with) < 4e-6
     assert w_without == pytest.approx(2e-5, abs=6e-6)
@@ -199,7 +201,7 @@ def test_known_thrust_is_not_absorbed_by_the_empirical_acceleration(two_body_j2_
     estimates = np.array(with_input)[burn]
     a_err = np.array([e.a_natural for e in estimates]) - a_truth
     assert abs(np.mean(np.sum(a_err * along, axis=1))) < 4e-6
-    nees_a = np.mean([ea @ np.linalg.solve(e.P_a, ea) for ea, e in zip(a_err, estimates)])
+    nees_a = np.mean([ea @ np.linalg.solve(e.P_a, ea) for ea, e in zip(a_err, estimates, strict=True)])
     assert 0.3 < nees_a < 3.0 * 1.3
 
 
@@ -207,8 +209,8 @@ def test_perfect_model_estimates_are_accurate_and_consistent(two_body_j2_truth):
     t, x, u = two_body_j2_truth
     estimates = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=5), t, x, u)
     settled = t > 1200.0
-    err = np.array([e.x - xk for e, xk in zip(estimates, x)])[settled]
-    nees = np.array([ek @ np.linalg.solve(e.P, ek) for ek, e in zip(err, np.array(estimates)[settled])])
+    err = np.array([e.x - xk for e, xk in zip(estimates, x, strict=True)])[settled]
+    nees = np.array([ek @ np.linalg.solve(e.P, ek) for ek, e in zip(err, np.array(estimates)[settled], strict=True)])
     # With 1 m / 1 cm/s fixes every 10 s, the filter smooths position to well below the 1.7 m 3D fix noise.
     assert np.sqrt(np.mean(np.sum(err[:, :3] ** 2, axis=1))) < 1.0
     assert np.sqrt(np.mean(np.sum(err[:, 3:] ** 2, axis=1))) < 0.01
@@ -327,7 +329,7 @@ def test_filters_sharing_the_compiled_functions_do_not_interfere(two_body_j2_tru
 def test_outlier_nan_and_outage_are_rejected_or_bridged(two_body_j2_truth):
     t, x, u = two_body_j2_truth
     sensor = GnssSensor(SensorConfig(scheduled_gaps=((2400.0, 3000.0),)), seed=21)
-    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x)]
+    fixes = [sensor.measure(tk, xk[:3], xk[3:]) for tk, xk in zip(t, x, strict=True)]
     k_outlier = int(np.searchsorted(t, 1500.0))
     jump = np.array([600.0, -500.0, 624.5])  # |jump| = 1 km
     fixes[k_outlier] = GnssFix(fixes[k_outlier].t, fixes[k_outlier].z + np.r_[jump, 0, 0, 0], fixes[k_outlier].sigma)

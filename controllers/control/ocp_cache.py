@@ -29,9 +29,9 @@ import subprocess
 import tempfile
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import casadi as ca
 
@@ -100,7 +100,8 @@ def compile_cached(
         return None
     source = _generate_source(functions)
     key = hashlib.sha256(
-        "\n".join([source, ca.__version__, " ".join(_COMPILER_FLAGS)]).encode()
+        # casadi/__init__.py sets __version__, but its __init__.pyi stub does not declare it
+        "\n".join([source, ca.__version__, " ".join(_COMPILER_FLAGS)]).encode()  # type: ignore[attr-defined]
     ).hexdigest()[:20]
     library_path = directory / f"{prefix}_{key}.so"
     _make_private_dir(directory)

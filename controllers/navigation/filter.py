@@ -43,6 +43,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Protocol, cast
 
 import casadi as ca
 import numpy as np
@@ -146,7 +147,9 @@ class NavigationConfig:
         if self.initial_acceleration_sigma is not None and not self.initial_acceleration_sigma > 0.0:
             raise ValueError(f"initial_acceleration_sigma must be positive, got {self.initial_acceleration_sigma!r}")
         if len(self.measurement_sigma_floor) != 2 or not all(s > 0.0 for s in self.measurement_sigma_floor):
-            raise ValueError(f"measurement_sigma_floor must be two positive sigmas, got {self.measurement_sigma_floor!r}")
+            raise ValueError(
+                f"measurement_sigma_floor must be two positive sigmas, got {self.measurement_sigma_floor!r}"
+            )
 
     @property
     def process_noise_psd(self) -> float:
@@ -273,6 +276,18 @@ class NavigationCompilationWarning(RuntimeWarning):
     """The filter's CasADi functions could not be compiled; they run in CasADi's virtual machine (slower)."""
 
 
+class _BufferBinding(Protocol):
+    """The binding half of ``ca.FunctionBuffer`` as it is called at runtime.
+
+    The SWIG binding takes the size from the buffer itself: ``set_arg(i, memoryview)``. casadi's stub lists the
+    size as a separate argument, which the binding refuses, so the buffer is typed by this protocol instead.
+    """
+
+    def set_arg(self, i: int, a: memoryview, /) -> None: ...
+
+    def set_res(self, i: int, a: memoryview, /) -> None: ...
+
+
 class _Buffered:
     """One CasADi function bound, through its buffer interface, to arrays that live as long as it does.
 
@@ -285,11 +300,12 @@ class _Buffered:
         self.function = function
         self.args = [np.zeros(_shape(function.size_in(i))) for i in range(function.n_in())]
         self.results = [np.zeros(_shape(function.size_out(i))) for i in range(function.n_out())]
-        self._buffer, self._evaluate = function.buffer()
+        buffer, self._evaluate = function.buffer()
+        self._buffer = cast(_BufferBinding, buffer)
         for i, arr in enumerate(self.args):
-            self._buffer.set_arg(i, memoryview(arr))
+            self._buffer.set_arg(i, arr.data)  # arr.data: the memoryview of the array's own memory
         for i, arr in enumerate(self.results):
-            self._buffer.set_res(i, memoryview(arr))
+            self._buffer.set_res(i, arr.data)
 
     def __call__(self) -> None:
         self._evaluate()
@@ -659,10 +675,12 @@ class NavigationFilter:
         self._nis_window.clear()
         self._event(fix.t, "initialized", "filter initialised from a GNSS fix")
 
-    def predict(self, t: float, thrust_acceleration: Sequence[float] | None = None) -> None:
+    def predict(self, t: float, thrust_acceleration: Sequence[float] | np.ndarray | None = None) -> None:
         """Propagate state and covariance to ``t`` [s] under a constant thrust acceleration [m/s^2]."""
         if not self._initialized:
             raise NavigationError("predict() before the filter was initialised")
+        if self._t is None:
+            raise RuntimeError("the filter is initialised but has no epoch: initialize() must set it")
         dt = float(t) - self._t
         if dt < 0.0:
             raise NavigationError(f"time runs backwards: estimate at {self._t} s, asked for {t} s")
@@ -681,7 +699,7 @@ class NavigationFilter:
             self._ekf.predict()
         self._t = float(t)
 
-    def step(self, fix: GnssFix, thrust_acceleration: Sequence[float] | None = None) -> NavigationEstimate:
+    def step(self, fix: GnssFix, thrust_acceleration: Sequence[float] | np.ndarray | None = None) -> NavigationEstimate:
         """Process one fix epoch: propagate to ``fix.t``, then gate and update with the finite components.
 
         Never raises for bad data: a missing fix is a prediction-only step, an outlier is gated out, and a

@@ -304,7 +304,9 @@ class FmuPlant:
                     f"cannot read the modelDescription.xml of {path}: {type(exc).__name__}: {exc}"
                 ) from exc
             if not md.fmiVersion.startswith(("2", "3")):
-                raise FmuInterfaceError(f"{path} is an FMI {md.fmiVersion} FMU; the plant adapter reads FMI 2.0 and 3.0")
+                raise FmuInterfaceError(
+                    f"{path} is an FMI {md.fmiVersion} FMU; the plant adapter reads FMI 2.0 and 3.0"
+                )
             self._setup(unzip_dir, md, parameters, instance_name, start_time)
         except BaseException:
             self.close()  # frees an instance whose initialization failed, and the unpacked copy

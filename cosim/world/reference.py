@@ -13,9 +13,9 @@ does not depend on what the spacecraft does.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -56,7 +56,7 @@ def natural_reference(
     initial_state: np.ndarray,
     step_s: float,
     n_nodes: int,
-    plant_parameters: Mapping[str, object],
+    plant_parameters: Mapping[str, float | Sequence[float] | bool | int],
 ) -> ReferenceTrajectory:
     """Propagate the drag-free, SRP-free trajectory with a second plant instance.
 
