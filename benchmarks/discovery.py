@@ -113,11 +113,19 @@ def fmu_rows(path) -> list[tuple[str, str]]:
     accel = d["a_natural"] + NOISE_SIGMA * np.random.default_rng(1).standard_normal(d["a_natural"].shape)
     result = select_model(default_library(radius, 181.05e3), states, accel)
     chosen, full = result.selected, result.candidate("gravity", "j2", "drag", "j3", "dummy")
-    rows.append(("Table 2 selection (900 km, sigma 1e-7)", f"{'+'.join(chosen.terms)}, "
-                 f"c_g = {chosen.model.coefficient('gravity'):.8f} (theory {absorbed:.8f})"))
-    rows.append(("Table 1 full library",
-                 f"cond {full.condition_number:.2e}, c_g {full.model.coefficient('gravity'):.6f}, "
-                 f"c_J2 {full.model.coefficient('j2'):.5e} (theory 1.62394e-03)"))
+    rows.append(
+        (
+            "Table 2 selection (900 km, sigma 1e-7)",
+            f"{'+'.join(chosen.terms)}, c_g = {chosen.model.coefficient('gravity'):.8f} (theory {absorbed:.8f})",
+        )
+    )
+    rows.append(
+        (
+            "Table 1 full library",
+            f"cond {full.condition_number:.2e}, c_g {full.model.coefficient('gravity'):.6f}, "
+            f"c_J2 {full.model.coefficient('j2'):.5e} (theory 1.62394e-03)",
+        )
+    )
 
     # RSINDy convergence at 250 km, 51.6 deg.
     r0 = R + 250e3
@@ -137,7 +145,7 @@ def fmu_rows(path) -> list[tuple[str, str]]:
     for i in range(n):
         rls.update(states[i], accel[i])
         if (i + 1) % 50 == 0:
-            ref = TermProjection.of(library, "drag", states[: i + 1], d["a_drag"][: i + 1], weights=weights[-(i + 1):])
+            ref = TermProjection.of(library, "drag", states[: i + 1], d["a_drag"][: i + 1], weights=weights[-(i + 1) :])
             c = rls.coefficients
             checks.append((i, abs(c[1] / j2 - 1), abs(c[2] / ref.coefficient - 1)))
     checks = np.array(checks)
@@ -146,9 +154,13 @@ def fmu_rows(path) -> list[tuple[str, str]]:
     first = checks[bad[-1] + 1, 0] + 1 if bad.size else checks[0, 0] + 1
     period = 2 * math.pi * math.sqrt(r0**3 / EARTH.mu)
     tail = checks[checks[:, 0] + 1 >= first]
-    rows.append(("RSINDy converged (J2 0.5 %, drag 5 %)",
-                 f"after {first:.0f} samples = {first * STEP / period:.2f} orbits; "
-                 f"then max err J2 {tail[:, 1].max():.1e}, drag {tail[:, 2].max():.1e}; rejected {rls.n_rejected}"))
+    rows.append(
+        (
+            "RSINDy converged (J2 0.5 %, drag 5 %)",
+            f"after {first:.0f} samples = {first * STEP / period:.2f} orbits; "
+            f"then max err J2 {tail[:, 1].max():.1e}, drag {tail[:, 2].max():.1e}; rejected {rls.n_rejected}",
+        )
+    )
 
     supervisor = UpdateSupervisor(
         SupervisorConfig(), RecursiveSindy.from_prior_sigma(gravity_only, PRIOR_SIGMA, config)
@@ -159,9 +171,13 @@ def fmu_rows(path) -> list[tuple[str, str]]:
         if decision.new_model is not None:
             deployed = decision.new_model
             accepted.append(i * STEP)
-    rows.append(("supervisor replacements over 11 orbits",
-                 f"{len(accepted)} at t = {[f'{t:.0f} s' for t in accepted]}; "
-                 f"final gap {supervisor.prediction_gap:.2e} (threshold 5e-7)"))
+    rows.append(
+        (
+            "supervisor replacements over 11 orbits",
+            f"{len(accepted)} at t = {[f'{t:.0f} s' for t in accepted]}; "
+            f"final gap {supervisor.prediction_gap:.2e} (threshold 5e-7)",
+        )
+    )
     return rows
 
 

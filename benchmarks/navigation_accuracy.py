@@ -79,9 +79,16 @@ def fmu_truth(
 
     x0 = circular_state(altitude, inclination_deg=inclination_deg)
     parameters = {
-        "r0": list(x0[:3]), "v0": list(x0[3:]), "mass0": mass, "drag_coefficient": 2.2,
-        "drag_area": ballistic_area, "gravity_degree": gravity_degree, "gravity_order": gravity_degree,
-        "enable_drag": True, "enable_srp": False, "enable_third_body": False,
+        "r0": list(x0[:3]),
+        "v0": list(x0[3:]),
+        "mass0": mass,
+        "drag_coefficient": 2.2,
+        "drag_area": ballistic_area,
+        "gravity_degree": gravity_degree,
+        "gravity_order": gravity_degree,
+        "enable_drag": True,
+        "enable_srp": False,
+        "enable_third_body": False,
     }
     n_steps = round(duration / fix_interval)
     with FmuPlant(fmu_path, parameters=parameters) as plant:
@@ -113,7 +120,9 @@ _DEFAULT_NAVIGATION_CONFIG = NavigationConfig()
 
 
 def run_filter(
-    truth: TruthTrajectory, sensor: GnssSensor, config: NavigationConfig = _DEFAULT_NAVIGATION_CONFIG,
+    truth: TruthTrajectory,
+    sensor: GnssSensor,
+    config: NavigationConfig = _DEFAULT_NAVIGATION_CONFIG,
     settling_time: float = SETTLING_TIME,
 ) -> RunStatistics:
     """Run a fresh filter over the truth and collect errors and consistency statistics."""
@@ -133,8 +142,9 @@ def run_filter(
     nees = np.array([e @ np.linalg.solve(estimates[k].P, e) for e, k in zip(err, keep, strict=True)])
     nees_a = np.array([e @ np.linalg.solve(estimates[k].P_a, e) for e, k in zip(a_err, keep, strict=True)])
     nis = np.array([estimates[k].nis for k in keep])
-    return RunStatistics(truth.t[keep], err[:, :3], err[:, 3:], a_err, nees, nees_a, nis, durations,
-                         nav.counters.rejected)
+    return RunStatistics(
+        truth.t[keep], err[:, :3], err[:, 3:], a_err, nees, nees_a, nis, durations, nav.counters.rejected
+    )
 
 
 def filter_step_cost_us(runs: list[RunStatistics], skip: int = 10) -> float:
@@ -143,8 +153,11 @@ def filter_step_cost_us(runs: list[RunStatistics], skip: int = 10) -> float:
 
 
 def governor_window_cost_ms(
-    along_track_offset_m: float = -2000.0, approach_s: float = 6 * 3600.0, step_s: float = 60.0,
-    horizon_steps: int = 20, repeats: int = 3,
+    along_track_offset_m: float = -2000.0,
+    approach_s: float = 6 * 3600.0,
+    step_s: float = 60.0,
+    horizon_steps: int = 20,
+    repeats: int = 3,
 ) -> float:
     """Median wall time of one :meth:`ApproachGovernor.window` call [ms] during the approach.
 
@@ -165,8 +178,10 @@ def governor_window_cost_ms(
 
 def _print_costs(runs: list[RunStatistics]) -> None:
     steps = sum(s.step_seconds.size for s in runs)
-    print(f"cost: filter step median {filter_step_cost_us(runs):.1f} us ({steps} steps, {len(runs)} runs); "
-          f"approach governor window median {governor_window_cost_ms():.3f} ms (20-node horizon)")
+    print(
+        f"cost: filter step median {filter_step_cost_us(runs):.1f} us ({steps} steps, {len(runs)} runs); "
+        f"approach governor window median {governor_window_cost_ms():.3f} ms (20-node horizon)"
+    )
 
 
 def drag_projection(library: CandidateLibrary, truth: TruthTrajectory, t: np.ndarray, vectors: np.ndarray) -> float:
@@ -196,8 +211,11 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--orbits", type=float, default=4.0, help="length of each run in orbits")
     parser.add_argument("--runs", type=int, default=3, help="noise seeds per level")
-    parser.add_argument("--timing", action="store_true",
-                        help="only the costs of a filter step (1 m fixes, --runs seeds) and of a governor window")
+    parser.add_argument(
+        "--timing",
+        action="store_true",
+        help="only the costs of a filter step (1 m fixes, --runs seeds) and of a governor window",
+    )
     args = parser.parse_args(argv)
 
     from fmu.build import build_fmu
@@ -212,15 +230,21 @@ def main(argv: list[str] | None = None) -> None:
     settled = truth.t >= SETTLING_TIME
     missed = truth.a_natural - two_body_j2_model().predict_si(truth.x)
     drag_ref = drag_projection(library, truth, truth.t[settled], truth.a_drag[settled])
-    print(f"truth: {args.orbits:g} orbits at 250 km, degree-8 gravity + drag; RMS |a_drag| "
-          f"{_rms3(truth.a_drag):.2e} m/s^2, RMS missed acceleration per axis "
-          f"{np.sqrt(np.mean(missed**2, axis=0)).round(7)} m/s^2")
-    print(f"tuning: sigma_m = {config.unmodelled_acceleration_sigma:g} m/s^2, tau_m = "
-          f"{config.unmodelled_correlation_time:g} s, GM time constant {config.time_constant:g} s, "
-          f"{config.dmc_frame} frame; "
-          f"{args.runs} runs per level; drag coefficient of the true drag: {drag_ref:.3e} (canonical)")
-    header = (f"{'sigma_r':>8} {'sigma_v':>8} | {'rms r':>7} {'rms v':>8} {'rms a':>8} | {'NEES':>5} {'NIS':>5} "
-              f"{'NEES_a':>6} | {'drag err':>8} {'orb-avg a_t':>11} | {'step':>6}")
+    print(
+        f"truth: {args.orbits:g} orbits at 250 km, degree-8 gravity + drag; RMS |a_drag| "
+        f"{_rms3(truth.a_drag):.2e} m/s^2, RMS missed acceleration per axis "
+        f"{np.sqrt(np.mean(missed**2, axis=0)).round(7)} m/s^2"
+    )
+    print(
+        f"tuning: sigma_m = {config.unmodelled_acceleration_sigma:g} m/s^2, tau_m = "
+        f"{config.unmodelled_correlation_time:g} s, GM time constant {config.time_constant:g} s, "
+        f"{config.dmc_frame} frame; "
+        f"{args.runs} runs per level; drag coefficient of the true drag: {drag_ref:.3e} (canonical)"
+    )
+    header = (
+        f"{'sigma_r':>8} {'sigma_v':>8} | {'rms r':>7} {'rms v':>8} {'rms a':>8} | {'NEES':>5} {'NIS':>5} "
+        f"{'NEES_a':>6} | {'drag err':>8} {'orb-avg a_t':>11} | {'step':>6}"
+    )
     print(header)
     print("-" * len(header))
     all_runs: list[RunStatistics] = []
@@ -233,13 +257,17 @@ def main(argv: list[str] | None = None) -> None:
         drag_err = [drag_projection(library, truth, s.t, s.acceleration_error) / drag_ref for s in runs]
         along = [orbit_averaged_along_track_rms(truth, s.t, s.acceleration_error) for s in runs]
         step_us = filter_step_cost_us(runs)
-        print(f"{sigma_r:8.1f} {VELOCITY_TO_POSITION_SIGMA * sigma_r:8.3f} | {_rms3(r_err):7.3f} {_rms3(v_err):8.2e} "
-              f"{_rms3(a_err):8.2e} | {np.mean([s.nees.mean() for s in runs]):5.2f} "
-              f"{np.mean([np.nanmean(s.nis) for s in runs]):5.2f} "
-              f"{np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} | "
-              f"{np.sqrt(np.mean(np.square(drag_err))):8.1%} {np.mean(along):11.2e} | {step_us:4.0f}us")
-    print("units: m, m/s, m/s^2; 'drag err' = RMS over runs of the drag-coefficient error caused by the "
-          "acceleration error, relative to the true drag; NEES/NIS expected 6, NEES_a expected 3")
+        print(
+            f"{sigma_r:8.1f} {VELOCITY_TO_POSITION_SIGMA * sigma_r:8.3f} | {_rms3(r_err):7.3f} {_rms3(v_err):8.2e} "
+            f"{_rms3(a_err):8.2e} | {np.mean([s.nees.mean() for s in runs]):5.2f} "
+            f"{np.mean([np.nanmean(s.nis) for s in runs]):5.2f} "
+            f"{np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} | "
+            f"{np.sqrt(np.mean(np.square(drag_err))):8.1%} {np.mean(along):11.2e} | {step_us:4.0f}us"
+        )
+    print(
+        "units: m, m/s, m/s^2; 'drag err' = RMS over runs of the drag-coefficient error caused by the "
+        "acceleration error, relative to the true drag; NEES/NIS expected 6, NEES_a expected 3"
+    )
     _print_costs(all_runs)
 
 

@@ -126,8 +126,9 @@ def run_rebuilt_ipopt(
     fmu_path, library, model, horizon: int, reference: np.ndarray, steps: int, offset_m: float
 ) -> list[float]:
     """The naive baseline: a new IPOPT NLP built and solved cold at every step (time includes the build)."""
-    config = NmpcConfig(horizon_steps=horizon, max_thrust_accel=THRUST_BOUND, solver="ipopt", jit=False,
-                        **MODEL_PLANT_TUNING)
+    config = NmpcConfig(
+        horizon_steps=horizon, max_thrust_accel=THRUST_BOUND, solver="ipopt", jit=False, **MODEL_PLANT_TUNING
+    )
     x = _along_track(reference[0], offset_m)
     times = []
     with FmuPlant(fmu_path, _fmu_parameters(x, drag=True)) as plant, warnings.catch_warnings():

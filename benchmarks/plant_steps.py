@@ -23,10 +23,10 @@ from cosim.world.plant import FmuPlant
 from fmu.build import build_fmu
 
 CONFIGURATIONS = {
-    "point mass": dict(gravity_degree=0, gravity_order=0, enable_drag=False, enable_srp=False,
-                       enable_third_body=False),
-    "J2 + exp. drag": dict(gravity_degree=2, gravity_order=0, enable_drag=True, density_model=1,
-                           enable_srp=False, enable_third_body=False),
+    "point mass": dict(gravity_degree=0, gravity_order=0, enable_drag=False, enable_srp=False, enable_third_body=False),
+    "J2 + exp. drag": dict(
+        gravity_degree=2, gravity_order=0, enable_drag=True, density_model=1, enable_srp=False, enable_third_body=False
+    ),
     "full 8x8 (default)": {},
     "full 8x8, Harris-Priester": dict(density_model=2),
     "full 20x20": dict(gravity_degree=20, gravity_order=20),
@@ -90,14 +90,18 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     rows = run(args.steps, args.fmi_version)
     print(f"FMI {args.fmi_version}, {STEP:.0f} s communication steps, best of 3 x {args.steps} steps")
-    header = f"{'configuration':28s} {'steps/s':>9s} {'adapter us':>11s} {'doStep us':>10s} " \
-             f"{'overhead us':>12s} {'call us':>8s}"
+    header = (
+        f"{'configuration':28s} {'steps/s':>9s} {'adapter us':>11s} {'doStep us':>10s} "
+        f"{'overhead us':>12s} {'call us':>8s}"
+    )
     print(header)
     print("-" * len(header))
     for row in rows:
         adapter, raw, call = row["adapter"], row["do_step"], row["call"]
-        print(f"{row['configuration']:28s} {1.0 / adapter:9.0f} {adapter * 1e6:11.2f} {raw * 1e6:10.2f} "
-              f"{(adapter - raw) * 1e6:12.2f} {call * 1e6:8.2f}")
+        print(
+            f"{row['configuration']:28s} {1.0 / adapter:9.0f} {adapter * 1e6:11.2f} {raw * 1e6:10.2f} "
+            f"{(adapter - raw) * 1e6:12.2f} {call * 1e6:8.2f}"
+        )
     print("doStep = physics + integration + one ctypes call; overhead = what the Python adapter adds.")
 
 

@@ -93,8 +93,9 @@ def main(argv: list[str] | None = None) -> int:
 
         runner.commission = timed_commission
         try:
-            result = cosim.run(args.scenario, mode=args.mode, duration_h=args.duration, out_dir=out, progress=False,
-                               parallel=False)
+            result = cosim.run(
+                args.scenario, mode=args.mode, duration_h=args.duration, out_dir=out, progress=False, parallel=False
+            )
         finally:
             restore()
             runner.commission = commission
@@ -103,27 +104,35 @@ def main(argv: list[str] | None = None) -> int:
                 totals[k] -= total
                 counts[k] -= count
         operations = result.metrics[args.mode].wall_time_s
-        print(f"\n{args.scenario}, {args.mode}, {args.duration:g} h: operations phase {operations:.2f} s; "
-              f"commissioning {at_commissioning['commissioning'][0]:.2f} s\n")
+        print(
+            f"\n{args.scenario}, {args.mode}, {args.duration:g} h: operations phase {operations:.2f} s; "
+            f"commissioning {at_commissioning['commissioning'][0]:.2f} s\n"
+        )
         print(f"{'part':22s} {'total [s]':>10s} {'share':>7s} {'calls':>8s} {'per call [us]':>14s}")
         print("-" * 65)
         for name, _, _ in PARTS:
             if counts[name] == 0:
                 continue
             total = totals[name]
-            print(f"{name:22s} {total:10.3f} {100 * total / operations:6.1f}% {counts[name]:8d} "
-                  f"{1e6 * total / counts[name]:14.1f}")
+            print(
+                f"{name:22s} {total:10.3f} {100 * total / operations:6.1f}% {counts[name]:8d} "
+                f"{1e6 * total / counts[name]:14.1f}"
+            )
 
         if not args.no_study:
             t0 = time.perf_counter()
             study = cosim.run(args.scenario, mode="both", out_dir=out, progress=False)
             wall = time.perf_counter() - t0
-            print(f"\nwhole study ({args.scenario}, both modes, {study.scenario.scenario.duration_h:g} h, "
-                  f"recording on): {wall:.1f} s wall")
+            print(
+                f"\nwhole study ({args.scenario}, both modes, {study.scenario.scenario.duration_h:g} h, "
+                f"recording on): {wall:.1f} s wall"
+            )
             for mode, metrics in study.metrics.items():
-                print(f"  {mode:8s} operations {metrics.wall_time_s:5.1f} s, error after approach "
-                      f"{metrics.mean_position_error_after_approach_m:.3f} m, "
-                      f"delta-v ratio {metrics.delta_v_ratio:.4f}")
+                print(
+                    f"  {mode:8s} operations {metrics.wall_time_s:5.1f} s, error after approach "
+                    f"{metrics.mean_position_error_after_approach_m:.3f} m, "
+                    f"delta-v ratio {metrics.delta_v_ratio:.4f}"
+                )
     return 0
 
 

@@ -84,8 +84,9 @@ def run(path: Path, n_steps: int, modes: tuple[str, ...], seed: int = 7) -> dict
         for m, mode in enumerate(modes)
     }
     start = time.perf_counter()
-    with Recorder(path, modes=modes, coefficient_names=COEFFICIENT_NAMES,
-                  theoretical_coefficients=THEORETICAL_COEFFICIENTS) as recorder:
+    with Recorder(
+        path, modes=modes, coefficient_names=COEFFICIENT_NAMES, theoretical_coefficients=THEORETICAL_COEFFICIENTS
+    ) as recorder:
         opened = time.perf_counter()
         for k in range(n_steps):
             for mode in modes:
@@ -114,10 +115,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = args.out or Path(tmp) / "recording_cost.rrd"
         timings = run(path, args.steps, modes)
-    print(f"{args.steps} steps x {len(modes)} modes: "
-          f"open {timings['open']:.3f} s, log_step {timings['log_steps']:.3f} s, close {timings['close']:.3f} s, "
-          f"total {timings['total']:.3f} s, {timings['per_step_us']:.1f} us per logged step, "
-          f"{timings['file_mb']:.1f} MB")
+    print(
+        f"{args.steps} steps x {len(modes)} modes: "
+        f"open {timings['open']:.3f} s, log_step {timings['log_steps']:.3f} s, close {timings['close']:.3f} s, "
+        f"total {timings['total']:.3f} s, {timings['per_step_us']:.1f} us per logged step, "
+        f"{timings['file_mb']:.1f} MB"
+    )
 
 
 if __name__ == "__main__":

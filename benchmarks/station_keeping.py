@@ -46,8 +46,15 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     for seed in args.seeds:
         print(f"[{time.perf_counter() - start:6.1f} s] seed {seed} ...", file=sys.stderr, flush=True)
-        result = cosim.run(args.scenario, mode="both", seed=seed, duration_h=args.duration, progress=False,
-                           record=False, out_dir="recordings/benchmarks")
+        result = cosim.run(
+            args.scenario,
+            mode="both",
+            seed=seed,
+            duration_h=args.duration,
+            progress=False,
+            record=False,
+            out_dir="recordings/benchmarks",
+        )
         if not result.complete:
             print(f"seed {seed}: the run did not complete", file=sys.stderr)
             return 1

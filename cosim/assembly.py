@@ -219,8 +219,10 @@ class Mission:
 
     def navigation_config(self) -> NavigationConfig:
         n = self.scenario.navigation
-        return NavigationConfig(unmodelled_acceleration_sigma=n.unmodelled_acceleration_sigma_m_s2,
-                                unmodelled_correlation_time=n.unmodelled_correlation_time_s)
+        return NavigationConfig(
+            unmodelled_acceleration_sigma=n.unmodelled_acceleration_sigma_m_s2,
+            unmodelled_correlation_time=n.unmodelled_correlation_time_s,
+        )
 
     def selection_config(self) -> SelectionConfig:
         idc = self.scenario.identification
@@ -257,17 +259,25 @@ class Mission:
         c = self.scenario.commissioning
         x0 = circular_state(c.altitude_km * 1e3, c.inclination_deg, j2_corrected=c.circular_speed == "j2")
         # sensor.gaps_h are hours of the operations phase: commissioning has no scheduled outage.
-        sensor = GnssSensor(dataclasses.replace(self.sensor_config(), fix_interval=c.sample_interval_s,
-                                                scheduled_gaps=()), seed=self.scenario.scenario.seed)
-        nav = NavigationFilter(self.navigation_config(),
-                               force_model=two_body_j2_model(self.library, include_j2=c.gravity_degree >= 2))
+        sensor = GnssSensor(
+            dataclasses.replace(self.sensor_config(), fix_interval=c.sample_interval_s, scheduled_gaps=()),
+            seed=self.scenario.scenario.seed,
+        )
+        nav = NavigationFilter(
+            self.navigation_config(), force_model=two_body_j2_model(self.library, include_j2=c.gravity_degree >= 2)
+        )
         return CommissioningParts(x0, self.plant_parameters(x0, commissioning=True), sensor, nav)
 
     def reference_start(self) -> np.ndarray:
         """The reference's initial state: a circular orbit, at the J2-balanced speed where the field has J2."""
         o = self.scenario.orbit
-        return circular_state(o.altitude_km * 1e3, o.inclination_deg, o.raan_deg, o.argument_of_latitude_deg,
-                              j2_corrected=self.policy.field_has_j2)
+        return circular_state(
+            o.altitude_km * 1e3,
+            o.inclination_deg,
+            o.raan_deg,
+            o.argument_of_latitude_deg,
+            j2_corrected=self.policy.field_has_j2,
+        )
 
     def reference(self) -> ReferenceTrajectory:
         """The reference over the whole run plus one horizon."""
@@ -275,12 +285,14 @@ class Mission:
         x0 = self.reference_start()
         n_nodes = self.n_steps + sc.control.horizon_steps + 1
         if self.policy.natural_reference:
-            return natural_reference(self.plant_path, x0, sc.control.interval_s, n_nodes,
-                                     self.plant_parameters(x0, commissioning=False))
+            return natural_reference(
+                self.plant_path, x0, sc.control.interval_s, n_nodes, self.plant_parameters(x0, commissioning=False)
+            )
         return circular_reference(x0, sc.control.interval_s, n_nodes)
 
-    def field_residual(self, reference: ReferenceTrajectory,
-                       nav_model: SindyModel) -> Callable[[float], np.ndarray] | None:
+    def field_residual(
+        self, reference: ReferenceTrajectory, nav_model: SindyModel
+    ) -> Callable[[float], np.ndarray] | None:
         """What the filter's force model misses of the gravity field along the natural reference, a(t) [m/s^2].
 
         A natural reference presupposes a known gravity field: it is propagated in it. The filter flies a
@@ -308,8 +320,10 @@ class Mission:
         sc, a = self.scenario, self.scenario.adaptation
         prior_sigma = {k: v for k, v in _RSINDY_PRIOR_SIGMA.items() if k in model0.library.term_names}
         rsindy = RecursiveSindy.from_prior_sigma(
-            model0, prior_sigma,
-            RlsConfig(forgetting_factor=a.forgetting_factor, measurement_sigma=a.acceleration_sigma_m_s2))
+            model0,
+            prior_sigma,
+            RlsConfig(forgetting_factor=a.forgetting_factor, measurement_sigma=a.acceleration_sigma_m_s2),
+        )
 
         def samples(seconds: float) -> int:
             return max(2, round(seconds / sc.sensor.interval_s))
@@ -324,7 +338,8 @@ class Mission:
             # The differential NMPC predicts the deviation from the natural reference, which only the
             # non-gravitational terms drive: judge candidates on those (see SupervisorConfig.assessed_terms).
             assessed_terms=tuple(t.name for t in model0.library.terms if not t.gravitational)
-            if self.policy.judge_non_gravitational_only else None,
+            if self.policy.judge_non_gravitational_only
+            else None,
         )
         return UpdateSupervisor(config, rsindy)
 
@@ -333,8 +348,11 @@ class Mission:
         x0 = _offset_state(reference.at(0), o.initial_offset_rtn_m, o.initial_velocity_offset_rtn_m_s)
         # "fixed": two-body + J2, or two-body alone in a point-mass world (the plant's field sets the physics
         # the navigation designer assumes, not its coefficients).
-        nav_model = (two_body_j2_model(self.library, include_j2=self.policy.field_has_j2)
-                     if sc.navigation.force_model == "fixed" else model0)
+        nav_model = (
+            two_body_j2_model(self.library, include_j2=self.policy.field_has_j2)
+            if sc.navigation.force_model == "fixed"
+            else model0
+        )
         return ModeParts(
             mode=mode,
             initial_state=x0,

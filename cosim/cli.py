@@ -1,8 +1,8 @@
 """The ``orbit-cosim`` command: a thin layer over :func:`cosim.run` and :func:`cosim.render.render_recording`.
 
-    orbit-cosim run [SCENARIO] [--mode adaptive|fixed|both] [--plant FMU] [--seed N] [--duration H] [--out DIR]
-    orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS]
-    orbit-cosim scenarios
+orbit-cosim run [SCENARIO] [--mode adaptive|fixed|both] [--plant FMU] [--seed N] [--duration H] [--out DIR]
+orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS]
+orbit-cosim scenarios
 """
 
 from __future__ import annotations
@@ -27,23 +27,39 @@ def _parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a scenario and print the metrics table")
-    run.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
-                     help=f"shipped scenario name or TOML path (default: {DEFAULT_SCENARIO})")
+    run.add_argument(
+        "scenario",
+        nargs="?",
+        default=DEFAULT_SCENARIO,
+        help=f"shipped scenario name or TOML path (default: {DEFAULT_SCENARIO})",
+    )
     run.add_argument("--mode", choices=("adaptive", "fixed", "both"), default="both")
-    run.add_argument("--plant", type=Path, default=None,
-                     help="plant FMU (.fmu or unpacked directory); default: the built-in truth FMU (FMI 3.0)")
+    run.add_argument(
+        "--plant",
+        type=Path,
+        default=None,
+        help="plant FMU (.fmu or unpacked directory); default: the built-in truth FMU (FMI 3.0)",
+    )
     run.add_argument("--seed", type=int, default=None, help="override the scenario's random seed")
-    run.add_argument("--duration", type=float, default=None, metavar="H",
-                     help="override the operations duration [h]")
-    run.add_argument("--out", type=Path, default=Path("recordings"),
-                     help="output directory for the .rrd recording and metrics.json (default: recordings/)")
+    run.add_argument("--duration", type=float, default=None, metavar="H", help="override the operations duration [h]")
+    run.add_argument(
+        "--out",
+        type=Path,
+        default=Path("recordings"),
+        help="output directory for the .rrd recording and metrics.json (default: recordings/)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress lines")
 
     render = sub.add_parser("render", help="screenshot a recording in the headless Rerun viewer")
     render.add_argument("recording", type=Path)
     render.add_argument("--out", type=Path, required=True, help="PNG file to write")
-    render.add_argument("--time", type=float, default=None, metavar="SECONDS",
-                        help="sim_time to show (default: the end of the recording)")
+    render.add_argument(
+        "--time",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="sim_time to show (default: the end of the recording)",
+    )
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
     return parser

@@ -47,8 +47,15 @@ __all__ = ["commission", "CommissioningResult", "CommissioningError", "Operation
 
 MODES = ("adaptive", "fixed")
 # Events logged at WARN level (the rest are INFO).
-_WARN_KINDS = frozenset({"nmpc_fallback", "no_estimate", "navigation_outlier_rejected",
-                         "navigation_divergence_reset", "navigation_covariance_repaired"})
+_WARN_KINDS = frozenset(
+    {
+        "nmpc_fallback",
+        "no_estimate",
+        "navigation_outlier_rejected",
+        "navigation_divergence_reset",
+        "navigation_covariance_repaired",
+    }
+)
 
 
 @dataclass(frozen=True)
@@ -58,7 +65,6 @@ class CommissioningResult:
     discovery_time_s: float
     dataset_size: int
     dataset_bytes: int
-
 
 
 # --- commissioning -----------------------------------------------------------------------------------
@@ -83,13 +89,14 @@ def commission(mission: Mission, say: Callable[[str], None]) -> CommissioningRes
     if missing:
         raise CommissioningError(
             f"commissioning: the navigation gave no estimate for {missing} of {n} samples (the filter starts on "
-            f"the first complete GNSS fix; see sensor.dropout_probability and commissioning.warmup_samples)")
+            f"the first complete GNSS fix; see sensor.dropout_probability and commissioning.warmup_samples)"
+        )
     t0 = time.perf_counter()
-    selection = select_model(mission.library, states, accelerations, mission.selection_config(),
-                             theory=mission.theory)
+    selection = select_model(mission.library, states, accelerations, mission.selection_config(), theory=mission.theory)
     discovery_time = time.perf_counter() - t0
-    say(f"model discovery: {discovery_time * 1e3:.1f} ms over {len(selection.candidates)} candidates\n"
-                 f"{selection.model}")
+    say(
+        f"model discovery: {discovery_time * 1e3:.1f} ms over {len(selection.candidates)} candidates\n{selection.model}"
+    )
     return CommissioningResult(selection, selection.model, discovery_time, n, states.nbytes + accelerations.nbytes)
 
 
@@ -108,8 +115,10 @@ class Operations:
         """Fly one mode; every step's record and every event go to ``listener``."""
         parts = self.mission.mode_parts(mode, self.model0, self.reference)
         self.nmpc.reset()
-        with open_plant(self.mission.plant_path, parts.plant_parameters, f"plant-{mode}", self.say) as plant, \
-                warnings.catch_warnings():
+        with (
+            open_plant(self.mission.plant_path, parts.plant_parameters, f"plant-{mode}", self.say) as plant,
+            warnings.catch_warnings(),
+        ):
             # Each fallback is an event and counted in the metrics; one warning per step would bury the progress.
             warnings.simplefilter("ignore", NmpcFallbackWarning)
             _ModeFlight(self, parts, plant, listener).run()
@@ -145,8 +154,9 @@ class _ModeFlight:
             # ---- control: from the estimate and the deployed model only -------------------------------
             solution, u = None, zero
             if k < n_steps and estimate.initialized:
-                solution = ops.nmpc.solve(t, estimate.x, parts.governor.window(ops.reference, k, horizon),
-                                          self.deployed)
+                solution = ops.nmpc.solve(
+                    t, estimate.x, parts.governor.window(ops.reference, k, horizon), self.deployed
+                )
                 if solution.fallback:
                     self.event(k, t, "nmpc_fallback", f"NMPC fallback at t = {t:.0f} s: {solution.status}")
                 u = parts.actuator(solution.u_si)
@@ -163,9 +173,14 @@ class _ModeFlight:
         supervisor = self.parts.supervisor
         candidate = supervisor.rsindy.coefficients if supervisor is not None and supervisor.active else None
         return StepRecord(
-            step=k, time_s=k * self.dt,
-            r_true=truth.r, v_true=truth.v, r_estimate=estimate.x[:3], v_estimate=estimate.x[3:],
-            r_reference=x_ref[:3], v_reference=x_ref[3:],
+            step=k,
+            time_s=k * self.dt,
+            r_true=truth.r,
+            v_true=truth.v,
+            r_estimate=estimate.x[:3],
+            v_estimate=estimate.x[3:],
+            r_reference=x_ref[:3],
+            v_reference=x_ref[3:],
             position_error_rtn=to_rtn(truth.r - x_ref[:3], x_ref[:3], x_ref[3:]),
             navigation_position_error=float(np.linalg.norm(estimate.x[:3] - truth.r)),
             navigation_velocity_error=float(np.linalg.norm(estimate.x[3:] - truth.v)),
@@ -203,8 +218,9 @@ class _ModeFlight:
     def identify(self, k: int, estimate, distance: float) -> None:
         supervisor = self.parts.supervisor
         if supervisor is None:
-            raise RuntimeError(f"the {self.parts.mode} mode has no supervisor: "
-                               "only a mode that identifies calls identify()")
+            raise RuntimeError(
+                f"the {self.parts.mode} mode has no supervisor: only a mode that identifies calls identify()"
+            )
         decision = supervisor.step(estimate.t, estimate.x, estimate.a_natural, distance, self.deployed)
         self.gap = decision.prediction_gap
         for ev in decision.events:
@@ -212,9 +228,14 @@ class _ModeFlight:
         if decision.new_model is not None:
             self.deployed = decision.new_model
             self.accepted += 1
-            self.listener.on_event(RunEvent(self.parts.mode, k, estimate.t, "model_update",
-                                            f"model update #{self.accepted} deployed:\n{self.deployed}",
-                                            coefficients=self.deployed.coefficients))
+            self.listener.on_event(
+                RunEvent(
+                    self.parts.mode,
+                    k,
+                    estimate.t,
+                    "model_update",
+                    f"model update #{self.accepted} deployed:\n{self.deployed}",
+                    coefficients=self.deployed.coefficients,
+                )
+            )
             self.parts.deploy(self.ops.mission, self.deployed, self.ops.reference, estimate.t)
-
-

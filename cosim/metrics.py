@@ -25,6 +25,7 @@ from cosim.step import ModeSeries
 
 __all__ = ["ModeMetrics", "RunContext", "compute_metrics", "format_table", "write_metrics_json", "peak_memory_mb"]
 
+
 @dataclass(frozen=True)
 class ModeMetrics:
     """The thesis's Tables 3-4 rows, and a few more, for one mode."""
@@ -63,6 +64,7 @@ class ModeMetrics:
     def as_dict(self) -> dict:
         return asdict(self)
 
+
 def peak_memory_mb() -> float:
     """Peak resident memory of this process so far [MiB] (NaN where the platform cannot tell)."""
     try:
@@ -74,6 +76,7 @@ def peak_memory_mb() -> float:
 
 def _nan_stat(fn, x: np.ndarray) -> float:
     return float(fn(x)) if x.size else math.nan
+
 
 @dataclass(frozen=True)
 class RunContext:
@@ -95,14 +98,23 @@ def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tol
     if n_after == 0:
         return False, "the run ended before the approach did: nothing after the approach to judge"
     if not math.isfinite(max_error_after_approach_m) or max_error_after_approach_m > tolerance_m:
-        return False, (f"the error after the approach reached {max_error_after_approach_m:.4g} m, more than "
-                       f"orbit.max_error_after_approach_m = {tolerance_m:g} m")
-    return True, (f"the error after the approach stayed within {tolerance_m:g} m "
-                  f"(max {max_error_after_approach_m:.3g} m)")
+        return False, (
+            f"the error after the approach reached {max_error_after_approach_m:.4g} m, more than "
+            f"orbit.max_error_after_approach_m = {tolerance_m:g} m"
+        )
+    return True, (
+        f"the error after the approach stayed within {tolerance_m:g} m (max {max_error_after_approach_m:.3g} m)"
+    )
 
 
-def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, wall_time_s: float,
-                    worker_peak_memory_mb: float = math.nan) -> ModeMetrics:
+def compute_metrics(
+    series: ModeSeries,
+    context: RunContext,
+    *,
+    complete: bool,
+    wall_time_s: float,
+    worker_peak_memory_mb: float = math.nan,
+) -> ModeMetrics:
     """Metrics of one mode from its per-control-node records (see the module docstring for definitions)."""
     t = series.column("time_s").astype(float) if len(series) else np.empty(0)
     err = series.column("position_error") if len(series) else np.empty(0)
@@ -123,8 +135,7 @@ def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, 
     kept, reason = verdict(complete, max_after, int(after.sum()), context.max_error_after_approach_m)
     nav = series.column("navigation_position_error").astype(float) if len(series) else np.empty(0)
     nav = nav[np.isfinite(nav)]
-    coefficients = (series.records[-1].coefficients if len(series)
-                    else np.full(len(context.coefficient_names), np.nan))
+    coefficients = series.records[-1].coefficients if len(series) else np.full(len(context.coefficient_names), np.nan)
     return ModeMetrics(
         mode=series.mode,
         complete=complete,
@@ -158,6 +169,7 @@ def compute_metrics(series: ModeSeries, context: RunContext, *, complete: bool, 
         station_kept_reason=reason,
     )
 
+
 _ROWS = (
     ("Delta-v [m/s]", "delta_v_m_s", "{:.4f}"),
     ("Delta-v lower bound [m/s]", "delta_v_lower_bound_m_s", "{:.4f}"),
@@ -181,6 +193,7 @@ _ROWS = (
     ("Wall time [s]", "wall_time_s", "{:.1f}"),
     ("Accepted model updates", "accepted_model_updates", "{:d}"),
 )
+
 
 def format_table(results: Mapping[str, ModeMetrics]) -> str:
     """The side-by-side table of the modes (thesis Tables 3-4 layout)."""
@@ -208,6 +221,7 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
         if results[m].complete and not results[m].station_kept:
             lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
     return "\n".join(lines)
+
 
 def write_metrics_json(path: str | Path, results: Mapping[str, ModeMetrics], extra: Mapping | None = None) -> Path:
     """``metrics.json``: one object per mode keyed by the mode's name, plus run information."""

@@ -76,8 +76,9 @@ class RunFolder:
             self.path = self.out_dir / f".{name}.partial-{_HOST}-{os.getpid()}-{secrets.token_hex(3)}"
             self.path.mkdir()
         except OSError as exc:
-            raise OutputError(f"cannot write results to --out {self.out_dir.resolve()}: "
-                              f"{exc.strerror or exc}") from None
+            raise OutputError(
+                f"cannot write results to --out {self.out_dir.resolve()}: {exc.strerror or exc}"
+            ) from None
         self.state = "running"
 
     def commit(self) -> Path:
@@ -134,9 +135,13 @@ def salvage_abandoned(out_dir: Path) -> list[Path]:
         _repair_recording(target / "recording.rrd")
         metrics = target / "metrics.json"
         if not metrics.exists():
-            metrics.write_text(json.dumps({"run": {"complete": False, "error": (
-                f"the run's process ({match['pid']}) ended without cleaning up (killed); its recording holds what "
-                "was written up to then")}}, indent=2) + "\n", encoding="utf-8")
+            error = (
+                f"the run's process ({match['pid']}) ended without cleaning up (killed); its recording holds "
+                "what was written up to then"
+            )
+            metrics.write_text(
+                json.dumps({"run": {"complete": False, "error": error}}, indent=2) + "\n", encoding="utf-8"
+            )
         salvaged.append(target)
     return salvaged
 

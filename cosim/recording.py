@@ -182,8 +182,10 @@ def default_blueprint(
     )
     learning = rrb.Horizontal(
         rrb.Grid(
-            *[_series_view(origin=f"/model/coefficients/{n}", name=f"{n}: deployed, candidate, theory")
-              for n in coefficient_names],
+            *[
+                _series_view(origin=f"/model/coefficients/{n}", name=f"{n}: deployed, candidate, theory")
+                for n in coefficient_names
+            ],
         ),
         rrb.Vertical(
             _series_view(origin="/model/prediction_gap", name="Prediction gap vs threshold"),
@@ -242,11 +244,25 @@ def _rtn_view(parent: str, mode: str, title: str) -> rrb.TimeSeriesView:
 # --- buffering -----------------------------------------------------------------------------------
 
 _VECTOR_FIELDS = (
-    "r_true", "v_true", "r_estimate", "v_estimate", "r_reference", "v_reference", "position_error_rtn", "thrust_rtn",
+    "r_true",
+    "v_true",
+    "r_estimate",
+    "v_estimate",
+    "r_reference",
+    "v_reference",
+    "position_error_rtn",
+    "thrust_rtn",
 )
 _SCALAR_FIELDS = (
-    "navigation_position_error", "navigation_velocity_error", "delta_v", "delta_v_lower_bound",
-    "covariance_trace", "prediction_gap", "prediction_gap_threshold", "nmpc_solve_time", "nmpc_status",
+    "navigation_position_error",
+    "navigation_velocity_error",
+    "delta_v",
+    "delta_v_lower_bound",
+    "covariance_trace",
+    "prediction_gap",
+    "prediction_gap_threshold",
+    "nmpc_solve_time",
+    "nmpc_status",
 )
 
 
@@ -424,9 +440,7 @@ class Recorder:
     def on_event(self, event: RunEvent) -> None:
         self.log_event(event.mode, event.step, event.time_s, event.kind, event.message, event.level)
 
-    def log_event(
-        self, mode: str, step: int, sim_time_s: float, kind: str, message: str, level: str = "INFO"
-    ) -> None:
+    def log_event(self, mode: str, step: int, sim_time_s: float, kind: str, message: str, level: str = "INFO") -> None:
         """Log a discrete event (model update, rejected measurement, solver fallback, ...) as a text line.
 
         Args:

@@ -37,7 +37,10 @@ LOOPBACK = "127.0.0.1"
 _NOTIFICATION_SETTLE_S = 5.0
 # Log lines of a viewer that has no usable GPU driver (no Vulkan at all; Vulkan missing and GL failing).
 _GRAPHICS_FAILURES = (
-    "No graphics adapter", "no suitable adapter", "Failed to get render context", "Failed to create wgpu",
+    "No graphics adapter",
+    "no suitable adapter",
+    "Failed to get render context",
+    "Failed to create wgpu",
     "ERROR_INCOMPATIBLE_DRIVER",
 )
 
@@ -246,8 +249,15 @@ def _headless_viewer(binary: Path, width: int, height: int, tmp_dir: Path, deadl
     runtime_dir.mkdir(mode=0o700)
     env = dict(os.environ, XDG_RUNTIME_DIR=str(runtime_dir), RUST_BACKTRACE="0")
     command = [
-        str(binary), "--headless", "--bind", LOOPBACK, "--port", str(port),
-        "--window-size", f"{width}x{height}", "--hide-welcome-screen",
+        str(binary),
+        "--headless",
+        "--bind",
+        LOOPBACK,
+        "--port",
+        str(port),
+        "--window-size",
+        f"{width}x{height}",
+        "--hide-welcome-screen",
     ]
     with open(log_path, "w") as log:
         process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=env)

@@ -69,14 +69,23 @@ class _Progress:
             print(f"[{time.perf_counter() - self.t0:7.1f} s] {text}", file=sys.stderr, flush=True)
 
     def on_step(self, mode: str, record: StepRecord) -> None:
-        info = ProgressInfo(mode, record.step, self.n_steps, record.time_s, record.position_error, record.delta_v,
-                            time.perf_counter() - self.t0)
+        info = ProgressInfo(
+            mode,
+            record.step,
+            self.n_steps,
+            record.time_s,
+            record.position_error,
+            record.delta_v,
+            time.perf_counter() - self.t0,
+        )
         if self.callback is not None:
             self.callback(info)
         every = max(1, info.n_steps // 20)
         if self.enabled and (info.step % every == 0 or info.step == info.n_steps):
-            self.say(f"{mode:8s} {100 * info.step / info.n_steps:5.1f} %  t = {info.sim_time_s / 3600:6.2f} h  "
-                     f"|r - r_ref| = {info.position_error_m:9.3f} m  delta-v = {info.delta_v_m_s:7.3f} m/s")
+            self.say(
+                f"{mode:8s} {100 * info.step / info.n_steps:5.1f} %  t = {info.sim_time_s / 3600:6.2f} h  "
+                f"|r - r_ref| = {info.position_error_m:9.3f} m  delta-v = {info.delta_v_m_s:7.3f} m/s"
+            )
 
     def on_event(self, event: RunEvent) -> None:
         pass
@@ -125,13 +134,17 @@ def run(
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3)
     mission = Mission.assemble(sc, plant_path)
     # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
-    plant_info = probe_fmu(plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False),
-                           isolate=plant is not None)
+    plant_info = probe_fmu(
+        plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False), isolate=plant is not None
+    )
     if sc.space_weather and not plant_info["has_density_scale"]:
         raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps)
     identity = {
-        "scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": file_digest(plant_path),
+        "scenario": sc.to_dict(),
+        "mode": mode,
+        "plant": str(plant_path),
+        "plant_sha256": file_digest(plant_path),
     }
     folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
     (folder.path / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
@@ -143,13 +156,23 @@ def run(
 
     def metrics(complete: bool) -> dict[str, ModeMetrics]:
         c = commissioning
-        context = RunContext(sc.orbit.approach_h * 3600.0, mission.library.coefficient_names,
-                             *((c.discovery_time_s, c.dataset_size, c.dataset_bytes) if c else (math.nan, 0, 0)),
-                             max_error_after_approach_m=sc.orbit.max_error_after_approach_m)
-        return {m: compute_metrics(series[m], context, complete=complete and m in outcomes,
-                                   wall_time_s=outcomes[m].wall_time_s if m in outcomes else math.nan,
-                                   worker_peak_memory_mb=outcomes[m].peak_memory_mb if m in outcomes else math.nan)
-                for m in modes if len(series[m])}
+        context = RunContext(
+            sc.orbit.approach_h * 3600.0,
+            mission.library.coefficient_names,
+            *((c.discovery_time_s, c.dataset_size, c.dataset_bytes) if c else (math.nan, 0, 0)),
+            max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
+        )
+        return {
+            m: compute_metrics(
+                series[m],
+                context,
+                complete=complete and m in outcomes,
+                wall_time_s=outcomes[m].wall_time_s if m in outcomes else math.nan,
+                worker_peak_memory_mb=outcomes[m].peak_memory_mb if m in outcomes else math.nan,
+            )
+            for m in modes
+            if len(series[m])
+        }
 
     try:
         with terminating_signals_raise():
@@ -198,26 +221,37 @@ def _write_metrics(path: Path, metrics: dict[str, ModeMetrics], info: dict) -> N
 def _open_recorder(path: Path, mission: Mission, modes, commissioning: CommissioningResult):
     from cosim.recording import Recorder
 
-    recorder = Recorder(path, modes=modes, coefficient_names=mission.library.coefficient_names,
-                        theoretical_coefficients=mission.theory)
-    recorder.log_scenario(_describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"
-                          "\n\n```\n" + commissioning.selection.table() + "\n```\n")
+    recorder = Recorder(
+        path, modes=modes, coefficient_names=mission.library.coefficient_names, theoretical_coefficients=mission.theory
+    )
+    recorder.log_scenario(
+        _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"
+        "\n\n```\n" + commissioning.selection.table() + "\n```\n"
+    )
     return recorder
 
 
 def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | None = None) -> dict:
-    info = {"scenario": sc.name, "source": sc.source, "seed": sc.scenario.seed, "plant": str(plant_path),
-            "duration_h": sc.scenario.duration_h, "complete": complete}
+    info = {
+        "scenario": sc.name,
+        "source": sc.source,
+        "seed": sc.scenario.seed,
+        "plant": str(plant_path),
+        "duration_h": sc.scenario.duration_h,
+        "complete": complete,
+    }
     if error:
         info["error"] = error
     return info
 
 
 def _describe(sc: Scenario, plant_path: Path) -> str:
-    return (f"# {sc.name}\n\n{sc.scenario.description}\n\n"
-            f"* plant: `{plant_path.name}`\n* operations: {sc.orbit.altitude_km:g} km, "
-            f"{sc.orbit.inclination_deg:g} deg, {sc.scenario.duration_h:g} h, reference `{sc.reference.kind}`\n"
-            f"* spacecraft: {sc.spacecraft.mass_kg:g} kg, Cd A/m = {sc.spacecraft.ballistic_coefficient:.4g} m^2/kg, "
-            f"thrust <= {sc.spacecraft.max_thrust_n * 1e3:g} mN\n"
-            f"* sensor: sigma_r = {sc.sensor.sigma_position_m:g} m, sigma_v = {sc.sensor.sigma_velocity_m_s:g} m/s "
-            f"every {sc.sensor.interval_s:g} s\n* seed: {sc.scenario.seed}")
+    return (
+        f"# {sc.name}\n\n{sc.scenario.description}\n\n"
+        f"* plant: `{plant_path.name}`\n* operations: {sc.orbit.altitude_km:g} km, "
+        f"{sc.orbit.inclination_deg:g} deg, {sc.scenario.duration_h:g} h, reference `{sc.reference.kind}`\n"
+        f"* spacecraft: {sc.spacecraft.mass_kg:g} kg, Cd A/m = {sc.spacecraft.ballistic_coefficient:.4g} m^2/kg, "
+        f"thrust <= {sc.spacecraft.max_thrust_n * 1e3:g} mN\n"
+        f"* sensor: sigma_r = {sc.sensor.sigma_position_m:g} m, sigma_v = {sc.sensor.sigma_velocity_m_s:g} m/s "
+        f"every {sc.sensor.interval_s:g} s\n* seed: {sc.scenario.seed}"
+    )

@@ -72,8 +72,15 @@ class ScenarioError(ValueError):
         super().__init__(f"invalid scenario {source} ({len(self.problems)} problem(s)):\n{lines}")
 
 
-def _p(default: Any = dataclasses.MISSING, *, lo: float | None = None, hi: float | None = None,
-       lo_open: bool = False, doc: str = "", factory: Any = None):
+def _p(
+    default: Any = dataclasses.MISSING,
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    doc: str = "",
+    factory: Any = None,
+):
     """A schema field: default, inclusive bounds [lo, hi] (lo exclusive if lo_open) and a description."""
     meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "doc": doc}
     if factory is not None:
@@ -86,8 +93,13 @@ def _p(default: Any = dataclasses.MISSING, *, lo: float | None = None, hi: float
 class ScenarioInfo:
     name: str = _p("unnamed", doc="short identifier")
     description: str = _p("", doc="what the scenario shows")
-    duration_h: float = _p(51.0, lo=0.0, lo_open=True, hi=MAX_DURATION_H,
-                           doc="operations duration [h]; each control step keeps about 3 kB per mode in memory")
+    duration_h: float = _p(
+        51.0,
+        lo=0.0,
+        lo_open=True,
+        hi=MAX_DURATION_H,
+        doc="operations duration [h]; each control step keeps about 3 kB per mode in memory",
+    )
     seed: int = _p(1, lo=0, hi=2**32 - 2, doc="seed of every random process (sensor noise, dropouts, outliers)")
 
 
@@ -133,20 +145,23 @@ class CommissioningConfig:
     samples: int = _p(24000, lo=10, hi=MAX_COMMISSIONING_SAMPLES)
     sample_interval_s: float = _p(10.0, lo=0.0, lo_open=True)
     circular_speed: Literal["j2", "two-body"] = _p(
-        "j2", doc="initial speed: J2-corrected circular (an exactly circular equatorial orbit) or two-body")
+        "j2", doc="initial speed: J2-corrected circular (an exactly circular equatorial orbit) or two-body"
+    )
     gravity_degree: int = _p(2, lo=0, hi=20)
     gravity_order: int = _p(0, lo=0, hi=20)
     enable_drag: bool = _p(True)
     enable_srp: bool = _p(False)
     enable_third_body: bool = _p(False)
-    warmup_samples: int = _p(60, lo=0, hi=MAX_COMMISSIONING_SAMPLES,
-                             doc="navigation fixes discarded while the filter converges")
+    warmup_samples: int = _p(
+        60, lo=0, hi=MAX_COMMISSIONING_SAMPLES, doc="navigation fixes discarded while the filter converges"
+    )
 
 
 @dataclass(frozen=True)
 class IdentificationConfig:
-    reference_altitude_km: float | None = _p(None, lo=MIN_ALTITUDE_KM,
-                                             doc="drag shape reference; default: the operations altitude")
+    reference_altitude_km: float | None = _p(
+        None, lo=MIN_ALTITUDE_KM, doc="drag shape reference; default: the operations altitude"
+    )
     scale_height_km: float | None = _p(None, lo=1.0, doc="drag shape scale height; default: Vallado band")
     per_axis: bool = _p(False)
     held_out_fraction: float = _p(0.25, lo=0.0, lo_open=True, hi=0.9)
@@ -168,7 +183,8 @@ class OrbitConfig:
     approach_h: float = _p(6.0, lo=0.0, doc="approach duration, and start of the after-approach metrics [h]")
     shaped_approach: bool = _p(True, doc="remove the along-track offset by a slow phasing (ApproachGovernor)")
     max_error_after_approach_m: float = _p(
-        50.0, lo=0.0, lo_open=True, doc="station is kept when the error after the approach stays below this [m]")
+        50.0, lo=0.0, lo_open=True, doc="station is kept when the error after the approach stays below this [m]"
+    )
 
 
 @dataclass(frozen=True)
@@ -194,9 +210,11 @@ class SensorSettings:
 class NavigationSettings:
     force_model: Literal["fixed", "deployed"] = _p("fixed", doc="two-body + J2, or the deployed SINDy model")
     reference_gravity: bool = _p(
-        True, doc="feed the filter what its force model misses of the natural reference's gravity field")
+        True, doc="feed the filter what its force model misses of the natural reference's gravity field"
+    )
     unmodelled_acceleration_sigma_m_s2: float = _p(
-        1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)")
+        1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)"
+    )
     unmodelled_correlation_time_s: float = _p(300.0, lo=0.0, lo_open=True)
 
 
@@ -212,13 +230,21 @@ class ControlSettings:
     effort: Literal["l1", "l2"] = _p(_NMPC.effort)
     position_tolerance_m: float = _p(_NMPC.position_tolerance_m, lo=0.0, lo_open=True)
     velocity_tolerance_m_s: float = _p(_NMPC.velocity_tolerance_m_s, lo=0.0, lo_open=True)
-    effort_weight: float = _p(_NMPC.effort_weight, lo=0.0, lo_open=True,
-                              doc="cost of one step at full thrust, in units of a squared tolerance")
+    effort_weight: float = _p(
+        _NMPC.effort_weight,
+        lo=0.0,
+        lo_open=True,
+        doc="cost of one step at full thrust, in units of a squared tolerance",
+    )
     effort_axis_weights: tuple[float, float, float] = _p(
-        _NMPC.effort_axis_weights, lo=0.0, lo_open=True,
-        doc="multipliers of effort_weight on the radial, along-track and cross-track thrust")
+        _NMPC.effort_axis_weights,
+        lo=0.0,
+        lo_open=True,
+        doc="multipliers of effort_weight on the radial, along-track and cross-track thrust",
+    )
     terminal_cost: Literal["weighted", "lqr"] = _p(
-        _NMPC.terminal_cost, doc="end-of-horizon cost: terminal_weight x the stage weights, or the HCW LQR cost-to-go")
+        _NMPC.terminal_cost, doc="end-of-horizon cost: terminal_weight x the stage weights, or the HCW LQR cost-to-go"
+    )
     terminal_weight: float = _p(_NMPC.terminal_weight, lo=0.0, lo_open=True)
     substeps: int = _p(_NMPC.substeps, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
     solver: Literal["sqp", "ipopt"] = _p(_NMPC.solver)
@@ -233,10 +259,12 @@ class AdaptationSettings:
     stability_window_s: float = _p(3600.0, lo=0.0)
     patience_s: float = _p(1800.0, lo=0.0)
     gap_threshold: float = _p(5e-7, lo=0.0, lo_open=True, doc="prediction-gap threshold [canonical]")
-    stability_tolerance: float = _p(2.5e-7, lo=0.0, lo_open=True,
-                                    doc="largest RMS acceleration change over the window [canonical]")
-    acceleration_sigma_m_s2: float = _p(1e-4, lo=0.0, lo_open=True,
-                                        doc="1-sigma error of the navigation acceleration per axis [m/s^2]")
+    stability_tolerance: float = _p(
+        2.5e-7, lo=0.0, lo_open=True, doc="largest RMS acceleration change over the window [canonical]"
+    )
+    acceleration_sigma_m_s2: float = _p(
+        1e-4, lo=0.0, lo_open=True, doc="1-sigma error of the navigation acceleration per axis [m/s^2]"
+    )
 
 
 @dataclass(frozen=True)
@@ -439,8 +467,11 @@ def _build_section(cls: type, name: str, table: Any, problems: list[str]) -> Any
         checked = _check_value(path, value, hints[key], dict(known[key].metadata), problems)
         if checked is not None or value is None:
             kwargs[key] = checked
-    missing = [k for k, f in known.items()
-               if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING and k not in table]
+    missing = [
+        k
+        for k, f in known.items()
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING and k not in table
+    ]
     for k in missing:
         problems.append(f"{name}.{k}: required key is missing")
     if missing:
@@ -462,23 +493,32 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
     if sc.spacecraft.min_thrust_n >= sc.spacecraft.max_thrust_n:
         problems.append(
             f"spacecraft.min_thrust_n: {sc.spacecraft.min_thrust_n} N must be below max_thrust_n "
-            f"({sc.spacecraft.max_thrust_n} N)")
+            f"({sc.spacecraft.max_thrust_n} N)"
+        )
     if not _NAME.match(sc.scenario.name):
-        problems.append(f"scenario.name: {sc.scenario.name!r} must be 1-64 letters, digits, '.', '_' or '-', "
-                        "starting with a letter or digit (it names the run folder)")
+        problems.append(
+            f"scenario.name: {sc.scenario.name!r} must be 1-64 letters, digits, '.', '_' or '-', "
+            "starting with a letter or digit (it names the run folder)"
+        )
     for table, forces in (("orbit", sc.plant), ("commissioning", sc.commissioning)):
         altitude = getattr(sc, table).altitude_km
         if forces.enable_drag and altitude > MAX_DRAG_ALTITUDE_KM:
             section = "plant" if table == "orbit" else "commissioning"
-            problems.append(f"{table}.altitude_km: {altitude:g} km is above the {MAX_DRAG_ALTITUDE_KM:g} km top of "
-                            f"the density model, with drag on ({section}.enable_drag); is the unit km?")
+            problems.append(
+                f"{table}.altitude_km: {altitude:g} km is above the {MAX_DRAG_ALTITUDE_KM:g} km top of "
+                f"the density model, with drag on ({section}.enable_drag); is the unit km?"
+            )
     if 0.0 < sc.spacecraft.isp_s < MIN_ISP_S:
-        problems.append(f"spacecraft.isp_s: {sc.spacecraft.isp_s:g} s is below {MIN_ISP_S:g} s, which would burn "
-                        "the spacecraft's mass away (0 keeps the mass constant)")
+        problems.append(
+            f"spacecraft.isp_s: {sc.spacecraft.isp_s:g} s is below {MIN_ISP_S:g} s, which would burn "
+            "the spacecraft's mass away (0 keeps the mass constant)"
+        )
     speed, escape = _speeds(sc)
     if speed >= escape:
-        problems.append(f"orbit.initial_velocity_offset_rtn_m_s: the initial speed can reach {speed:.0f} m/s, "
-                        f"at or above the escape speed {escape:.0f} m/s at {sc.orbit.altitude_km:g} km")
+        problems.append(
+            f"orbit.initial_velocity_offset_rtn_m_s: the initial speed can reach {speed:.0f} m/s, "
+            f"at or above the escape speed {escape:.0f} m/s at {sc.orbit.altitude_km:g} km"
+        )
     if sc.plant.enable_drag and sc.orbit.altitude_km <= MAX_DRAG_ALTITUDE_KM:
         peak = _peak_density_scale(sc)
         drag = _expected_drag_acceleration(sc) * peak
@@ -487,14 +527,16 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
             problems.append(
                 f"spacecraft.max_thrust_n: {sc.spacecraft.max_thrust_n} N ({sc.max_thrust_acceleration:.3g} m/s^2) "
                 f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km{storm} ({drag:.3g} m/s^2, "
-                f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible")
+                f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible"
+            )
     if sc.reference.kind == "circular" and sc.plant.gravity_degree >= 2:
         j2 = _j2_acceleration(sc)
         if sc.max_thrust_acceleration <= j2:
             problems.append(
-                f"reference.kind: \"circular\" is a Keplerian circle, and holding it against J2 at "
+                f'reference.kind: "circular" is a Keplerian circle, and holding it against J2 at '
                 f"{sc.orbit.altitude_km:g} km takes at least {j2:.3g} m/s^2 (on the equator), more than the thrust "
-                f"bound {sc.max_thrust_acceleration:.3g} m/s^2 (spacecraft.max_thrust_n); use kind = \"natural\"")
+                f'bound {sc.max_thrust_acceleration:.3g} m/s^2 (spacecraft.max_thrust_n); use kind = "natural"'
+            )
     problems += _nmpc_problems(sc)
     if sc.plant.gravity_order > sc.plant.gravity_degree:
         problems.append("plant.gravity_order: must not exceed plant.gravity_degree")
@@ -519,16 +561,20 @@ def _j2_acceleration(sc: Scenario) -> float:
 
 
 # NmpcConfig field -> the TOML key it comes from, where the names differ.
-_NMPC_KEYS = {"step_s": "control.interval_s", "max_iter": "control.max_iterations",
-              "max_thrust_accel": "spacecraft.max_thrust_n"}
+_NMPC_KEYS = {
+    "step_s": "control.interval_s",
+    "max_iter": "control.max_iterations",
+    "max_thrust_accel": "spacecraft.max_thrust_n",
+}
 
 
 def _nmpc_problems(sc: Scenario) -> list[str]:
     """The NMPC's own invariants on the [control] table, each under its TOML key (checked in NmpcConfig)."""
     c = sc.control
     try:
-        NmpcConfig(bound=c.bound, effort=c.effort, terminal_cost=c.terminal_cost,
-                   effort_axis_weights=c.effort_axis_weights)
+        NmpcConfig(
+            bound=c.bound, effort=c.effort, terminal_cost=c.terminal_cost, effort_axis_weights=c.effort_axis_weights
+        )
     except NmpcConfigError as exc:
         return [f"{_NMPC_KEYS.get(name, 'control.' + name)}: {message}" for name, message in exc.problems]
     return []
@@ -607,8 +653,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     if not path.suffix and str(name_or_path) in shipped:
         path = shipped[str(name_or_path)]
     if not path.is_file():
-        raise ScenarioError(str(name_or_path), [
-            f"no such scenario file or shipped scenario (shipped: {', '.join(shipped) or 'none'})"])
+        raise ScenarioError(
+            str(name_or_path), [f"no such scenario file or shipped scenario (shipped: {', '.join(shipped) or 'none'})"]
+        )
     source = str(path.resolve())
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))

@@ -124,8 +124,9 @@ class ModeSeries:
         self.event_counts[event.kind] += 1
         if event.kind == "model_update":
             if event.coefficients is None:
-                raise ValueError(f"a model_update event of the {event.mode} mode at step {event.step} "
-                                 "carries no coefficients")
+                raise ValueError(
+                    f"a model_update event of the {event.mode} mode at step {event.step} carries no coefficients"
+                )
             self.model_updates.append((event.time_s, event.coefficients))
 
     def __len__(self) -> int:

@@ -64,8 +64,14 @@ class _Fanout:
             listener.on_event(event)
 
 
-def run_modes(modes: Sequence[str], target: ModeTarget, listeners: Sequence[StepListener], *,
-              parallel: bool, on_done: Callable[[str, ModeOutcome], None]) -> None:
+def run_modes(
+    modes: Sequence[str],
+    target: ModeTarget,
+    listeners: Sequence[StepListener],
+    *,
+    parallel: bool,
+    on_done: Callable[[str, ModeOutcome], None],
+) -> None:
     """Fly every mode with ``target``; each mode's records reach ``listeners`` in order.
 
     ``on_done(mode, outcome)`` is called once a mode has finished; a mode that raised re-raises here.
@@ -117,8 +123,9 @@ def _die_with_parent() -> None:  # pragma: no cover (runs in a child)
         pass
 
 
-def _child(mode: str, target: ModeTarget, conn: Connection,
-           inherited: Sequence[Connection]) -> None:  # pragma: no cover (runs in a child)
+def _child(
+    mode: str, target: ModeTarget, conn: Connection, inherited: Sequence[Connection]
+) -> None:  # pragma: no cover (runs in a child)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _sigterm)
     _die_with_parent()
@@ -146,8 +153,9 @@ def _child(mode: str, target: ModeTarget, conn: Connection,
         conn.close()
 
 
-def _run_forked(modes: Sequence[str], target: ModeTarget, fanout: _Fanout,
-                on_done: Callable[[str, ModeOutcome], None]) -> None:
+def _run_forked(
+    modes: Sequence[str], target: ModeTarget, fanout: _Fanout, on_done: Callable[[str, ModeOutcome], None]
+) -> None:
     context = multiprocessing.get_context("fork")
     children: dict[Connection, tuple[str, multiprocessing.process.BaseProcess]] = {}
     try:
@@ -155,8 +163,9 @@ def _run_forked(modes: Sequence[str], target: ModeTarget, fanout: _Fanout,
             receive, send = context.Pipe(duplex=False)
             # The child closes every read end it inherits, its own included: a parent that dies must leave
             # its children's pipes without a reader, so that they notice and end.
-            child = context.Process(target=_child, args=(mode, target, send, [receive, *children]),
-                                    name=f"mode-{mode}", daemon=True)
+            child = context.Process(
+                target=_child, args=(mode, target, send, [receive, *children]), name=f"mode-{mode}", daemon=True
+            )
             child.start()
             send.close()
             children[receive] = (mode, child)
@@ -170,8 +179,9 @@ def _run_forked(modes: Sequence[str], target: ModeTarget, fanout: _Fanout,
                 except EOFError:
                     process.join()
                     del children[conn]
-                    raise RuntimeError(f"the {mode} mode's process ended without a result "
-                                       f"(exit status {process.exitcode})") from None
+                    raise RuntimeError(
+                        f"the {mode} mode's process ended without a result (exit status {process.exitcode})"
+                    ) from None
                 for item in batch:
                     if item[0] == "step":
                         fanout.on_step(item[1], item[2])

@@ -93,7 +93,7 @@ def test_no_import_cycles():
             if nxt.startswith(node + "."):
                 continue
             if state.get(nxt) == 1:
-                cycles.append([*stack[stack.index(nxt):], nxt])
+                cycles.append([*stack[stack.index(nxt) :], nxt])
             elif nxt not in state:
                 visit(nxt)
         stack.pop()
@@ -116,9 +116,11 @@ def test_listing_the_scenarios_loads_no_heavy_library():
     import subprocess
     import sys
 
-    code = ("import sys; from cosim.cli import main; main(['scenarios']); "
-            "print('heavy:' + ','.join(m for m in ('rerun', 'casadi', 'scipy', 'filterpy', 'fmpy') "
-            "if m in sys.modules))")
+    code = (
+        "import sys; from cosim.cli import main; main(['scenarios']); "
+        "print('heavy:' + ','.join(m for m in ('rerun', 'casadi', 'scipy', 'filterpy', 'fmpy') "
+        "if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert "vleo-250km" in out.stdout
     assert out.stdout.splitlines()[-1] == "heavy:", out.stdout.splitlines()[-1]

@@ -67,11 +67,21 @@ def test_two_processes_building_at_once_both_succeed(tmp_path):
     import subprocess
     import sys
 
-    code = ("import sys; from pathlib import Path; from fmu.build import build_fmu; "
-            "print(build_fmu(3, build_dir=Path(sys.argv[1]), force=True))")
+    code = (
+        "import sys; from pathlib import Path; from fmu.build import build_fmu; "
+        "print(build_fmu(3, build_dir=Path(sys.argv[1]), force=True))"
+    )
     root = Path(build.__file__).resolve().parents[1]
-    procs = [subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], cwd=root, stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(tmp_path)],
+            cwd=root,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
     outputs = [p.communicate(timeout=300) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], [err[-2000:] for _, err in outputs]
     archive = tmp_path / "fmi3" / "OrbitTruth.fmu"

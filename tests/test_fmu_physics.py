@@ -20,6 +20,7 @@ J2000_JD = 2451545.0
 def _jd(seconds_since_j2000: float) -> float:
     return J2000_JD + seconds_since_j2000 / 86400.0
 
+
 TWO_BODY = dict(enable_drag=False, enable_srp=False, enable_third_body=False, gravity_degree=0, gravity_order=0)
 J2_ONLY = dict(TWO_BODY, gravity_degree=2)
 J2_DRAG = dict(J2_ONLY, enable_drag=True, density_model=1)
@@ -54,22 +55,39 @@ def _moon_vallado(t_j2000: float) -> np.ndarray:
     """Vallado's low-precision Moon (Algorithm 31)."""
     T = t_j2000 / SECONDS_PER_CENTURY
     d = math.radians
-    lam = d(218.32 + 481267.8813 * T + 6.29 * math.sin(d(134.9 + 477198.85 * T))
-            - 1.27 * math.sin(d(259.2 - 413335.38 * T)) + 0.66 * math.sin(d(235.7 + 890534.23 * T))
-            + 0.21 * math.sin(d(269.9 + 954397.70 * T)) - 0.19 * math.sin(d(357.5 + 35999.05 * T))
-            - 0.11 * math.sin(d(186.6 + 966404.05 * T)))
-    phi = d(5.13 * math.sin(d(93.3 + 483202.03 * T)) + 0.28 * math.sin(d(228.2 + 960400.87 * T))
-            - 0.28 * math.sin(d(318.3 + 6003.18 * T)) - 0.17 * math.sin(d(217.6 - 407332.20 * T)))
-    parallax = d(0.9508 + 0.0518 * math.cos(d(134.9 + 477198.85 * T)) + 0.0095 * math.cos(d(259.2 - 413335.38 * T))
-                 + 0.0078 * math.cos(d(235.7 + 890534.23 * T)) + 0.0028 * math.cos(d(269.9 + 954397.70 * T)))
+    lam = d(
+        218.32
+        + 481267.8813 * T
+        + 6.29 * math.sin(d(134.9 + 477198.85 * T))
+        - 1.27 * math.sin(d(259.2 - 413335.38 * T))
+        + 0.66 * math.sin(d(235.7 + 890534.23 * T))
+        + 0.21 * math.sin(d(269.9 + 954397.70 * T))
+        - 0.19 * math.sin(d(357.5 + 35999.05 * T))
+        - 0.11 * math.sin(d(186.6 + 966404.05 * T))
+    )
+    phi = d(
+        5.13 * math.sin(d(93.3 + 483202.03 * T))
+        + 0.28 * math.sin(d(228.2 + 960400.87 * T))
+        - 0.28 * math.sin(d(318.3 + 6003.18 * T))
+        - 0.17 * math.sin(d(217.6 - 407332.20 * T))
+    )
+    parallax = d(
+        0.9508
+        + 0.0518 * math.cos(d(134.9 + 477198.85 * T))
+        + 0.0095 * math.cos(d(259.2 - 413335.38 * T))
+        + 0.0078 * math.cos(d(235.7 + 890534.23 * T))
+        + 0.0028 * math.cos(d(269.9 + 954397.70 * T))
+    )
     eps = d(23.439291 - 0.0130042 * T)
     r = WGS84_A / math.sin(parallax)
     ecl = np.array([math.cos(phi) * math.cos(lam), math.cos(phi) * math.sin(lam), math.sin(phi)])
-    return r * np.array([ecl[0], math.cos(eps) * ecl[1] - math.sin(eps) * ecl[2],
-                         math.sin(eps) * ecl[1] + math.cos(eps) * ecl[2]])
+    return r * np.array(
+        [ecl[0], math.cos(eps) * ecl[1] - math.sin(eps) * ecl[2], math.sin(eps) * ecl[1] + math.cos(eps) * ecl[2]]
+    )
 
 
 # --- conservation and secular drift ----------------------------------------------------------------------
+
 
 def test_point_mass_energy_is_conserved_over_one_day(plant3):
     plant = plant3(TWO_BODY)
@@ -141,16 +159,19 @@ def test_earth_rotation_moves_the_tesseral_field(plant3):
 
 # --- drag ------------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("altitude_km, rho0, h0_km, scale_height_km", [(250.5, 7.248e-11, 250.0, 45.546),
-                                                                        (262.0, 7.248e-11, 250.0, 45.546),
-                                                                        (430.0, 3.725e-12, 400.0, 58.515)])
+
+@pytest.mark.parametrize(
+    "altitude_km, rho0, h0_km, scale_height_km",
+    [(250.5, 7.248e-11, 250.0, 45.546), (262.0, 7.248e-11, 250.0, 45.546), (430.0, 3.725e-12, 400.0, 58.515)],
+)
 def test_exponential_drag_matches_a_hand_computation(plant3, altitude_km, rho0, h0_km, scale_height_km):
     mass, cd, area, scale = 500.0, 2.2, 4.0, 1.7
     longitude = math.radians(40.0)  # on the equator (geodetic = |r| - a), off the x axis
     r0 = (WGS84_A + altitude_km * 1e3) * np.array([math.cos(longitude), math.sin(longitude), 0.0])
     v0 = np.array([-4950.0, 5900.0, 150.0])
-    plant = plant3(dict(J2_DRAG, r0=list(r0), v0=list(v0), mass0=mass, drag_coefficient=cd, drag_area=area,
-                        density_scale=scale))
+    plant = plant3(
+        dict(J2_DRAG, r0=list(r0), v0=list(v0), mass0=mass, drag_coefficient=cd, drag_area=area, density_scale=scale)
+    )
     out = plant.outputs()
     rho = scale * rho0 * math.exp(-(altitude_km - h0_km) / scale_height_km)
     w = plant.read_constants().rotation_rate
@@ -173,8 +194,13 @@ def test_harris_priester_density_peaks_at_the_bulge_apex(plant3):
     epoch = 86400.0 * 10
     sun = _sun_vallado(epoch)
     ra, dec = math.atan2(sun[1], sun[0]), math.asin(sun[2] / np.linalg.norm(sun))
-    apex = np.array([math.cos(dec) * math.cos(ra + math.radians(30)), math.cos(dec) * math.sin(ra + math.radians(30)),
-                     math.sin(dec)])
+    apex = np.array(
+        [
+            math.cos(dec) * math.cos(ra + math.radians(30)),
+            math.cos(dec) * math.sin(ra + math.radians(30)),
+            math.sin(dec),
+        ]
+    )
     densities = []
     for direction in (apex, -apex):
         # 400 km geodetic altitude is a table node: rho_max = 7.492e-12, rho_min = 2.249e-12 kg/m^3
@@ -192,13 +218,24 @@ def test_harris_priester_density_peaks_at_the_bulge_apex(plant3):
 
 # --- solar radiation pressure and third bodies ---------------------------------------------------------
 
+
 def test_srp_matches_a_hand_computation_in_sunlight(plant3):
     epoch = 86400.0 * 40
     sun = _sun_vallado(epoch)
     r = 7.0e6 * sun / np.linalg.norm(sun)
     mass, cr, area = 800.0, 1.4, 6.0
-    plant = plant3(dict(TWO_BODY, enable_srp=True, shadow_model=2, epoch_jd=_jd(epoch), r0=list(r), mass0=mass,
-                        reflectivity_coefficient=cr, srp_area=area))
+    plant = plant3(
+        dict(
+            TWO_BODY,
+            enable_srp=True,
+            shadow_model=2,
+            epoch_jd=_jd(epoch),
+            r0=list(r),
+            mass0=mass,
+            reflectivity_coefficient=cr,
+            srp_area=area,
+        )
+    )
     a_srp = plant.outputs().a_srp
     d = r - sun
     expected = SOLAR_PRESSURE * cr * area / mass * (ASTRONOMICAL_UNIT / np.linalg.norm(d)) ** 2 * d / np.linalg.norm(d)
@@ -250,6 +287,7 @@ def test_third_body_acceleration_matches_independent_ephemerides(plant3):
 
 # --- thrust and mass -------------------------------------------------------------------------------------
 
+
 def test_thrust_accumulates_delta_v_and_burns_mass(plant3):
     isp, mass0 = 300.0, 1000.0
     plant = plant3(dict(J2_ONLY, isp=isp, mass0=mass0))
@@ -274,10 +312,14 @@ def test_thrust_changes_the_orbit_energy_by_the_work_done(plant3):
 
 # --- errors ----------------------------------------------------------------------------------------------
 
+
 def test_reentry_is_an_error_with_time_and_altitude(plant3):
     plant = plant3(dict(J2_DRAG, min_altitude=395e3))  # the default orbit dips to ~389 km geodetic
-    with pytest.raises(PlantStepError, match=r"re-entry: geodetic altitude 39\d\.\d+ km fell below min_altitude "
-                                             r"395\.000 km at t = \d+"):
+    with pytest.raises(
+        PlantStepError,
+        match=r"re-entry: geodetic altitude 39\d\.\d+ km fell below min_altitude "
+        r"395\.000 km at t = \d+",
+    ):
         plant.propagate(100, 60.0)
 
 
@@ -287,8 +329,13 @@ def test_initial_state_below_the_floor_fails_at_initialization(truth_fmu3):
 
 
 @pytest.mark.parametrize("fixture", ["truth_fmu3", "truth_fmu2"])
-@pytest.mark.parametrize("u, density_scale, match", [([0.0, math.nan, 0.0], None, r"input u\[2\] is not finite"),
-                                                     ([0.0, 0.0, 0.0], math.nan, "density_scale must be finite")])
+@pytest.mark.parametrize(
+    "u, density_scale, match",
+    [
+        ([0.0, math.nan, 0.0], None, r"input u\[2\] is not finite"),
+        ([0.0, 0.0, 0.0], math.nan, "density_scale must be finite"),
+    ],
+)
 def test_nan_input_is_an_error(request, fixture, u, density_scale, match):
     with FmuPlant(request.getfixturevalue(fixture), J2_DRAG) as plant:
         plant.step(60.0, [0.0, 0.0, 0.0])
@@ -310,6 +357,7 @@ def test_reset_after_an_error_reproduces_a_fresh_run(plant3, truth_fmu3):
 
 
 # --- FMI versions and accuracy ---------------------------------------------------------------------------
+
 
 def test_fmi2_and_fmi3_builds_agree_to_round_off(truth_fmu2, truth_fmu3):
     with FmuPlant(truth_fmu2) as p2, FmuPlant(truth_fmu3) as p3:  # full default force model
@@ -355,7 +403,10 @@ def test_degree_2_potential_matches_an_independent_evaluation_at_the_epoch_rotat
     # EIGEN-6S degree-2 coefficients as published in its ICGEM .gfc file (fully normalised), typed in here
     # so that the check does not depend on the FMU's generated table nor on the 100 MB data package.
     field = GravityField(
-        name="EIGEN-6S", mu=3.986004415e14, radius=6378136.46, degree=2,
+        name="EIGEN-6S",
+        mu=3.986004415e14,
+        radius=6378136.46,
+        degree=2,
         c={(2, 0): -4.8416529982e-4, (2, 1): -2.81659771626e-10, (2, 2): 2.43935822272e-06},
         s={(2, 0): 0.0, (2, 1): 1.44256587723e-09, (2, 2): -1.40028526124e-06},
     )
@@ -365,15 +416,18 @@ def test_degree_2_potential_matches_an_independent_evaluation_at_the_epoch_rotat
     r_eci, u_fmu = plant.outputs().r, plant.read("gravity_potential")
     days = epoch_s / 86400.0
     theta = 2 * math.pi * (0.7790572732640 + 1.00273781191135448 * days) + 7.292115e-5 * t
-    x, y, z = np.array([[math.cos(theta), math.sin(theta), 0], [-math.sin(theta), math.cos(theta), 0],
-                        [0, 0, 1]]) @ r_eci
+    x, y, z = (
+        np.array([[math.cos(theta), math.sin(theta), 0], [-math.sin(theta), math.cos(theta), 0], [0, 0, 1]]) @ r_eci
+    )
     rn = math.sqrt(x * x + y * y + z * z)
     sin_phi, lon = z / rn, math.atan2(y, x)
     cos_phi = math.sqrt(1.0 - sin_phi**2)
     legendre = {0: 0.5 * (3 * sin_phi**2 - 1), 1: 3 * sin_phi * cos_phi, 2: 3 * cos_phi**2}
     norm = {0: math.sqrt(5.0), 1: math.sqrt(5.0 / 3.0), 2: math.sqrt(5.0 / 12.0)}
-    harmonic = sum(norm[m] * legendre[m] * (field.c[(2, m)] * math.cos(m * lon) + field.s[(2, m)] * math.sin(m * lon))
-                   for m in range(3))
+    harmonic = sum(
+        norm[m] * legendre[m] * (field.c[(2, m)] * math.cos(m * lon) + field.s[(2, m)] * math.sin(m * lon))
+        for m in range(3)
+    )
     u_ref = field.mu / rn * (1.0 + (field.radius / rn) ** 2 * harmonic)
     # The C22 part is ~200 m^2/s^2: a rotation-angle error of 1e-8 rad would show as 4e-6 m^2/s^2.
     assert abs(u_fmu - u_ref) < 1e-6

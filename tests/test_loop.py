@@ -72,8 +72,14 @@ def test_metrics_json_has_one_object_per_mode_in_si_units(both):
     doc = json.loads(both.metrics_path.read_text())
     assert {"adaptive", "fixed", "run"} <= set(doc)
     for mode in ("adaptive", "fixed"):
-        for key in ("delta_v_m_s", "mean_position_error_after_approach_m", "max_position_error_m",
-                    "nmpc_time_median_ms", "wall_time_s", "accepted_model_updates"):
+        for key in (
+            "delta_v_m_s",
+            "mean_position_error_after_approach_m",
+            "max_position_error_m",
+            "nmpc_time_median_ms",
+            "wall_time_s",
+            "accepted_model_updates",
+        ):
             assert key in doc[mode]
         assert doc[mode]["complete"] is True
         assert doc[mode]["delta_v_m_s"] == pytest.approx(both.metrics[mode].delta_v_m_s)
@@ -88,9 +94,16 @@ def test_recording_has_one_row_per_step_for_both_modes(both):
         steps, _dv = _scalars(both.recording_path, f"/control/delta_v/actual/{mode}")
         assert len(steps) == n
     entities = {c.entity_path for c in RrdReader(both.recording_path).stream().to_chunks()}
-    for expected in ("/world/earth", "/world/adaptive/truth", "/world/fixed/plan", "/nmpc/solve_time/adaptive",
-                     "/model/coefficients/drag/deployed/adaptive", "/model/covariance_trace/adaptive",
-                     "/events/adaptive", "/scenario"):
+    for expected in (
+        "/world/earth",
+        "/world/adaptive/truth",
+        "/world/fixed/plan",
+        "/nmpc/solve_time/adaptive",
+        "/model/coefficients/drag/deployed/adaptive",
+        "/model/covariance_trace/adaptive",
+        "/events/adaptive",
+        "/scenario",
+    ):
         assert expected in entities
 
 
@@ -116,8 +129,9 @@ def test_render_of_the_run_is_not_blank(both, tmp_path):
 def test_fmi2_plant_gives_the_fmi3_trajectory(tmp_path, truth_fmu2, truth_fmu3):
     runs = {}
     for version, path in (("fmi3", truth_fmu3), ("fmi2", truth_fmu2)):
-        runs[version] = cosim.run(SHORT, mode="fixed", plant=path, duration_h=0.5, out_dir=tmp_path / version,
-                                  progress=False, record=False)
+        runs[version] = cosim.run(
+            SHORT, mode="fixed", plant=path, duration_h=0.5, out_dir=tmp_path / version, progress=False, record=False
+        )
     r3 = runs["fmi3"].series["fixed"].arrays()["r_true"]
     r2 = runs["fmi2"].series["fixed"].arrays()["r_true"]
     assert r3.shape == r2.shape
@@ -180,8 +194,19 @@ def test_interrupted_run_leaves_a_readable_recording(tmp_path, truth_fmu3):
 
 def test_modes_in_parallel_processes_give_the_sequential_run(tmp_path, truth_fmu3):
     """The same run flown with the modes in forked processes and one after the other, record for record."""
-    runs = {flag: cosim.run(SHORT, mode="both", plant=truth_fmu3, duration_h=1.0, out_dir=tmp_path / str(flag),
-                            progress=False, record=False, parallel=flag) for flag in (True, False)}
+    runs = {
+        flag: cosim.run(
+            SHORT,
+            mode="both",
+            plant=truth_fmu3,
+            duration_h=1.0,
+            out_dir=tmp_path / str(flag),
+            progress=False,
+            record=False,
+            parallel=flag,
+        )
+        for flag in (True, False)
+    }
     for mode in ("adaptive", "fixed"):
         parallel, sequential = (runs[flag].series[mode].arrays() for flag in (True, False))
         for name in ("r_true", "r_estimate", "thrust_rtn", "delta_v", "coefficients"):
@@ -201,14 +226,18 @@ def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fm
     assert old_nav in base and "gravity_degree = 8" in base and "96.6" in base
     velocity_error = {}
     for name, nav in (
-        ("absorbed", "reference_gravity = false\nunmodelled_acceleration_sigma_m_s2 = 1e-4\n"
-                     "unmodelled_correlation_time_s = 300.0"),
+        (
+            "absorbed",
+            "reference_gravity = false\nunmodelled_acceleration_sigma_m_s2 = 1e-4\n"
+            "unmodelled_correlation_time_s = 300.0",
+        ),
         ("fed", "unmodelled_acceleration_sigma_m_s2 = 1e-5\nunmodelled_correlation_time_s = 2700.0"),
     ):
         path = tmp_path / f"{name}.toml"
         path.write_text(base.replace(old_nav, nav).replace('name = "short-250km"', f'name = "{name}"'))
-        result = cosim.run(path, mode="fixed", plant=truth_fmu3, duration_h=1.5, out_dir=tmp_path,
-                           progress=False, record=False)
+        result = cosim.run(
+            path, mode="fixed", plant=truth_fmu3, duration_h=1.5, out_dir=tmp_path, progress=False, record=False
+        )
         a = result.series["fixed"].arrays()
         dv = (a["v_true"] - a["v_estimate"])[30:]  # after the first half hour
         velocity_error[name] = float(np.sqrt(np.mean(np.sum(dv**2, axis=1))))
@@ -229,13 +258,16 @@ def test_circular_reference_is_held_in_a_point_mass_field(tmp_path, truth_fmu3):
     metrics = {}
     for kind in ("natural", "circular"):
         path = tmp_path / f"{kind}.toml"
-        path.write_text(text.replace("[adaptation]", f"[reference]\nkind = \"{kind}\"\n\n[adaptation]"))
-        result = cosim.run(path, mode="adaptive", plant=truth_fmu3, out_dir=tmp_path / kind, progress=False,
-                           record=False)
+        path.write_text(text.replace("[adaptation]", f'[reference]\nkind = "{kind}"\n\n[adaptation]'))
+        result = cosim.run(
+            path, mode="adaptive", plant=truth_fmu3, out_dir=tmp_path / kind, progress=False, record=False
+        )
         metrics[kind] = result.metrics["adaptive"]
     natural, circular = metrics["natural"], metrics["circular"]
-    print(f"natural {natural.mean_position_error_after_approach_m:.2f} m, {natural.delta_v_ratio:.3f}; "
-          f"circular {circular.mean_position_error_after_approach_m:.2f} m, {circular.delta_v_ratio:.3f}")
+    print(
+        f"natural {natural.mean_position_error_after_approach_m:.2f} m, {natural.delta_v_ratio:.3f}; "
+        f"circular {circular.mean_position_error_after_approach_m:.2f} m, {circular.delta_v_ratio:.3f}"
+    )
     assert circular.nmpc_failures == 0
     assert circular.mean_position_error_after_approach_m < 1.5 * natural.mean_position_error_after_approach_m + 0.5
     assert circular.delta_v_ratio < natural.delta_v_ratio + 0.05

@@ -122,8 +122,9 @@ def test_outlier_nan_and_outage_against_truth_fmu(fmu_truth_two_orbits):
     for k in np.searchsorted(t, [3000.0, 3600.0, 3610.0]):
         fixes[k] = GnssFix(fixes[k].t, np.full(6, np.nan), fixes[k].sigma)
     k_outlier = int(np.searchsorted(t, 4000.0))
-    fixes[k_outlier] = GnssFix(fixes[k_outlier].t, fixes[k_outlier].z + np.r_[0.0, 0.0, 1000.0, 0, 0, 0],
-                               fixes[k_outlier].sigma)
+    fixes[k_outlier] = GnssFix(
+        fixes[k_outlier].t, fixes[k_outlier].z + np.r_[0.0, 0.0, 1000.0, 0, 0, 0], fixes[k_outlier].sigma
+    )
     nav = NavigationFilter()
     estimates = _run(nav, sensor, t, x, fixes=fixes)
     err = _position_errors(estimates, x)
@@ -138,7 +139,7 @@ def test_outlier_nan_and_outage_against_truth_fmu(fmu_truth_two_orbits):
     assert err[k_end] < 3.0 * math.sqrt(np.trace(estimates[k_end].P[:3, :3]))
     # ...the first fix after the outage is accepted (not gated) and accuracy is back within 2 minutes.
     assert estimates[k_end + 1].accepted
-    assert err[k_end + 13:k_end + 100].max() < normal * 1.5
+    assert err[k_end + 13 : k_end + 100].max() < normal * 1.5
 
 
 # --- configuration and process noise -------------------------------------------------------------------
@@ -336,8 +337,9 @@ def test_outlier_nan_and_outage_are_rejected_or_bridged(two_body_j2_truth):
     k_nan = int(np.searchsorted(t, 1800.0))
     fixes[k_nan] = GnssFix(fixes[k_nan].t, np.full(6, np.nan), fixes[k_nan].sigma)
     k_partial = k_nan + 3
-    fixes[k_partial] = GnssFix(fixes[k_partial].t, np.r_[fixes[k_partial].z[:3], np.full(3, np.nan)],
-                               fixes[k_partial].sigma)
+    fixes[k_partial] = GnssFix(
+        fixes[k_partial].t, np.r_[fixes[k_partial].z[:3], np.full(3, np.nan)], fixes[k_partial].sigma
+    )
 
     nav = NavigationFilter()
     estimates = _run(nav, sensor, t, x, u, fixes)
@@ -382,7 +384,7 @@ def test_wrong_initialisation_triggers_divergence_reset_and_recovery(two_body_j2
     err = _position_errors(estimates, x)
     assert err[1:n_gate].min() > 900.0  # stuck on the outlier until the reset...
     assert err[n_gate + 1] < 5.0  # ...then restarted from two good fixes that agree (1 m per axis)
-    assert err[n_gate + 12:].max() < 3.0  # and tracking normally within 2 minutes
+    assert err[n_gate + 12 :].max() < 3.0  # and tracking normally within 2 minutes
 
 
 @pytest.mark.parametrize("offset", [1e9, 1e300])

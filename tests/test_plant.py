@@ -62,9 +62,14 @@ def test_unknown_parameter_names_are_rejected_with_the_known_ones(truth_fmu3):
         FmuPlant(truth_fmu3, {"drag_coef": 2.2})
 
 
-@pytest.mark.parametrize("parameters, match", [({"r0": [1.0, 2.0]}, "'r0' needs 3 value"),
-                                               ({"gravity_degree": 2.5}, "integer parameter"),
-                                               ({"altitude": 1.0}, "causality 'output'")])
+@pytest.mark.parametrize(
+    "parameters, match",
+    [
+        ({"r0": [1.0, 2.0]}, "'r0' needs 3 value"),
+        ({"gravity_degree": 2.5}, "integer parameter"),
+        ({"altitude": 1.0}, "causality 'output'"),
+    ],
+)
 def test_badly_shaped_parameters_are_rejected(truth_fmu3, parameters, match):
     with pytest.raises(PlantParameterError, match=match):
         FmuPlant(truth_fmu3, parameters)
@@ -86,8 +91,9 @@ def test_outputs_right_after_initialization_hold_the_initial_state(truth_fmu3):
         np.testing.assert_array_equal(out.v, v0)
         assert out.mass == 321.0 and out.delta_v == 0.0
         # the natural acceleration is the sum of its parts
-        np.testing.assert_allclose(out.a_natural, out.a_gravity + out.a_drag + out.a_srp + out.a_third_body,
-                                   rtol=1e-15, atol=1e-18)
+        np.testing.assert_allclose(
+            out.a_natural, out.a_gravity + out.a_drag + out.a_srp + out.a_third_body, rtol=1e-15, atol=1e-18
+        )
         assert np.linalg.norm(out.a_gravity) == pytest.approx(3.986e14 / 7.0e6**2, rel=3e-3)
 
 
@@ -123,8 +129,7 @@ def test_independent_instances_do_not_interfere(truth_fmu3, truth_fmu2):
     low = dict(NO_PERTURBATIONS, r0=[6378137.0 + 300e3, 0.0, 0.0], v0=[0.0, 7725.8, 0.0])
     with FmuPlant(truth_fmu3, NO_PERTURBATIONS) as alone:
         reference = alone.propagate(10, 60.0)
-    with FmuPlant(truth_fmu3, NO_PERTURBATIONS) as a, FmuPlant(truth_fmu3, low) as b, \
-            FmuPlant(truth_fmu2, low) as c:
+    with FmuPlant(truth_fmu3, NO_PERTURBATIONS) as a, FmuPlant(truth_fmu3, low) as b, FmuPlant(truth_fmu2, low) as c:
         for _ in range(10):
             a.step(60.0, [0.0, 0.0, 0.0])
             b.step(60.0, [1e-4, 0.0, 0.0])

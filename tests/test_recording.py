@@ -36,7 +36,10 @@ def _signals(n_steps: int = N_STEPS, seed: int = 2024) -> dict[str, list]:
 
 def _recorder(path, **kwargs) -> Recorder:
     return Recorder(
-        path, modes=MODES, coefficient_names=COEFFICIENT_NAMES, theoretical_coefficients=THEORETICAL_COEFFICIENTS,
+        path,
+        modes=MODES,
+        coefficient_names=COEFFICIENT_NAMES,
+        theoretical_coefficients=THEORETICAL_COEFFICIENTS,
         **kwargs,
     )
 
@@ -86,10 +89,17 @@ def test_expected_entities_exist(recorded):
     entities = _entities(path)
     for mode in MODES:
         expected = {
-            f"/world/{mode}/truth", f"/world/{mode}/reference", f"/world/{mode}/estimate", f"/world/{mode}/plan",
-            f"/state/truth/{mode}", f"/metrics/navigation_error/position/{mode}",
-            f"/metrics/navigation_error/velocity/{mode}", f"/control/delta_v/actual/{mode}",
-            f"/control/delta_v/lower_bound/{mode}", f"/nmpc/solve_time/{mode}", f"/nmpc/status/{mode}",
+            f"/world/{mode}/truth",
+            f"/world/{mode}/reference",
+            f"/world/{mode}/estimate",
+            f"/world/{mode}/plan",
+            f"/state/truth/{mode}",
+            f"/metrics/navigation_error/position/{mode}",
+            f"/metrics/navigation_error/velocity/{mode}",
+            f"/control/delta_v/actual/{mode}",
+            f"/control/delta_v/lower_bound/{mode}",
+            f"/nmpc/solve_time/{mode}",
+            f"/nmpc/status/{mode}",
             f"/events/{mode}",
         }
         expected |= {f"/metrics/position_error/{c}/{mode}" for c in (*RTN_COMPONENTS, "norm")}
@@ -104,7 +114,9 @@ def test_expected_entities_exist(recorded):
 def test_one_row_per_step_with_both_timelines(recorded, mode):
     path, _ = recorded
     for entity in (
-        f"/metrics/position_error/norm/{mode}", f"/control/delta_v/actual/{mode}", f"/nmpc/solve_time/{mode}",
+        f"/metrics/position_error/norm/{mode}",
+        f"/control/delta_v/actual/{mode}",
+        f"/nmpc/solve_time/{mode}",
         f"/model/coefficients/drag/deployed/{mode}",
     ):
         steps, times, values = _scalars(path, entity)
@@ -154,8 +166,11 @@ def test_optional_series_only_where_they_exist(recorded):
     steps, _, candidate = _scalars(path, "/model/coefficients/j2/candidate/adaptive")
     np.testing.assert_array_equal(steps, np.arange(N_STEPS))
     np.testing.assert_array_equal(candidate, [s.candidate_coefficients[1] for s in signals["adaptive"]])
-    for entity in ("/model/coefficients/j2/candidate/fixed", "/model/covariance_trace/fixed",
-                   "/model/prediction_gap/gap/fixed"):
+    for entity in (
+        "/model/coefficients/j2/candidate/fixed",
+        "/model/covariance_trace/fixed",
+        "/model/prediction_gap/gap/fixed",
+    ):
         steps, _, _ = _scalars(path, entity)
         assert steps.size == 0, f"{entity} should have no rows: the fixed mode has no candidate"
     _, _, threshold = _scalars(path, "/model/prediction_gap/threshold/adaptive")
@@ -187,7 +202,8 @@ def test_events_and_scenario(recorded):
         texts += [row[0] for row in batch.column("TextLog:text").to_pylist()]
         levels += [row[0] for row in batch.column("TextLog:level").to_pylist()]
     assert sorted(zip(levels, texts, strict=True)) == [
-        ("INFO", "[model_update] deployed the candidate"), ("WARN", "[solver_fallback] kept the previous plan"),
+        ("INFO", "[model_update] deployed the candidate"),
+        ("WARN", "[solver_fallback] kept the previous plan"),
     ]
     chunk = RrdReader(path).stream().filter(content="/scenario").to_chunks()[0]
     assert chunk.is_static

@@ -28,8 +28,13 @@ SHORT = Path(__file__).parent / "data" / "short-250km.toml"
 
 def _tiny(tmp_path: Path, name: str = "tiny", **changes) -> Path:
     """The short scenario, cut down, with dotted-key changes; written as a TOML file."""
-    base = {"scenario.name": name, "commissioning.samples": 400, "commissioning.warmup_samples": 30,
-            "scenario.duration_h": 0.75, "orbit.approach_h": 0.5}
+    base = {
+        "scenario.name": name,
+        "commissioning.samples": 400,
+        "commissioning.warmup_samples": 30,
+        "scenario.duration_h": 0.75,
+        "orbit.approach_h": 0.5,
+    }
     sc = load_scenario(SHORT).replace({**base, **changes})
     path = tmp_path / f"{name}.toml"
     path.write_text(sc.to_toml(), encoding="utf-8")
@@ -95,8 +100,14 @@ def test_runs_of_different_length_never_share_a_folder(tmp_path, truth_fmu3):
 def _start_cli(tmp_path: Path, scenario: Path, out: Path) -> subprocess.Popen:
     env = dict(os.environ, TMPDIR=str(tmp_path / "tmp"), PYTHONUNBUFFERED="1")
     (tmp_path / "tmp").mkdir(exist_ok=True)
-    return subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(scenario), "--out", str(out)],
-                            cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-m", "cosim.cli", "run", str(scenario), "--out", str(out)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _wait_for_operations(process: subprocess.Popen, mode: str = "fixed") -> None:
@@ -109,8 +120,9 @@ def _wait_for_operations(process: subprocess.Popen, mode: str = "fixed") -> None
 
 def _rrd_verifies(path: Path) -> bool:
     rerun = Path(sys.executable).parent / "rerun"
-    done = subprocess.run([str(rerun if rerun.exists() else "rerun"), "rrd", "verify", str(path)],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        [str(rerun if rerun.exists() else "rerun"), "rrd", "verify", str(path)], capture_output=True, text=True
+    )
     return done.returncode == 0
 
 
@@ -151,9 +163,11 @@ def test_sigkill_loses_at_most_the_last_seconds(tmp_path, truth_fmu3):
     assert json.loads((salvaged / "metrics.json").read_text())["run"]["complete"] is False
     assert _rrd_verifies(salvaged / "recording.rrd")
     entity = "/metrics/position_error/norm/fixed"
-    steps = [s for chunk in RrdReader(salvaged / "recording.rrd").stream().filter(content=entity,
-                                                                                    is_static=False).to_chunks()
-             for s in chunk.to_record_batch().column("step").to_pylist()]
+    steps = [
+        s
+        for chunk in RrdReader(salvaged / "recording.rrd").stream().filter(content=entity, is_static=False).to_chunks()
+        for s in chunk.to_record_batch().column("step").to_pylist()
+    ]
     # The recorder writes at least every 2 s of wall time: after 4 s of operations, steps are on disk.
     assert len(steps) > 10
 
@@ -191,8 +205,7 @@ def test_a_gnss_gap_at_the_start_of_operations_does_not_break_commissioning(tmp_
     import cosim
 
     scenario = _tiny(tmp_path, **{"sensor.gaps_h": [[0.0, 0.1]]})
-    result = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False,
-                       record=False)
+    result = cosim.run(scenario, mode="fixed", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False, record=False)
     assert result.commissioning is not None and result.commissioning.dataset_size == 400
     assert result.metrics["fixed"].complete
 
@@ -249,23 +262,27 @@ def test_binary_or_empty_scenario_files_are_refused(tmp_path, capsys, content):
 @pytest.mark.slow
 def test_a_run_that_loses_station_says_so_and_exits_3(tmp_path, capsys, truth_fmu3):
     # One SQP iteration per step cannot hold the 250 km orbit: every step falls back.
-    scenario = _tiny(tmp_path, **{"control.max_iterations": 1, "orbit.max_error_after_approach_m": 5.0,
-                                  "scenario.duration_h": 1.0})
+    scenario = _tiny(
+        tmp_path, **{"control.max_iterations": 1, "orbit.max_error_after_approach_m": 5.0, "scenario.duration_h": 1.0}
+    )
     assert _run(scenario, "--mode", "fixed", "--plant", truth_fmu3, "--out", tmp_path / "out") == EXIT_STATION_LOST
     out = capsys.readouterr().out
     assert "STATION LOST (fixed)" in out
     (folder,) = (tmp_path / "out").iterdir()
     doc = json.loads((folder / "metrics.json").read_text())
-    assert doc["fixed"]["station_kept"] is False and "orbit.max_error_after_approach_m" in doc["fixed"][
-        "station_kept_reason"]
+    assert (
+        doc["fixed"]["station_kept"] is False
+        and "orbit.max_error_after_approach_m" in doc["fixed"]["station_kept_reason"]
+    )
     assert doc["fixed"]["fallback_fraction"] > 0.5
 
 
 def test_metrics_json_is_strict_json(tmp_path, truth_fmu3):
     import cosim
 
-    result = cosim.run(_tiny(tmp_path), mode="fixed", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False,
-                       record=False)
+    result = cosim.run(
+        _tiny(tmp_path), mode="fixed", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False, record=False
+    )
 
     def refuse(token: str):
         raise ValueError(f"bare {token} in metrics.json")
@@ -311,6 +328,7 @@ def test_broken_plant_fmus_are_refused_before_the_run(tmp_path, capsys, truth_fm
     if kind == "not-a-zip":
         bad.write_bytes(b"this is not an FMU")
     elif kind in ("truncated-binary", "missing-binary"):
+
         def edit(name: str, data: bytes):
             if name.endswith(".so"):
                 return data[: len(data) // 3] if kind == "truncated-binary" else None
@@ -345,8 +363,9 @@ def test_an_fmu_without_density_scale_or_isp_runs_and_one_without_r0_is_refused(
             if name != "modelDescription.xml":
                 return data
             text = data.decode()
-            match = re.search(rf'<Float64 name="{variable}"[^>]*?valueReference="(\d+)"[^>]*?(/>|>.*?</Float64>)',
-                              text, flags=re.S)
+            match = re.search(
+                rf'<Float64 name="{variable}"[^>]*?valueReference="(\d+)"[^>]*?(/>|>.*?</Float64>)', text, flags=re.S
+            )
             text = text.replace(match.group(0), "")
             return re.sub(rf'<(Output|InitialUnknown)[^>]*valueReference="{match.group(1)}"[^>]*/>', "", text).encode()
 
@@ -354,8 +373,9 @@ def test_an_fmu_without_density_scale_or_isp_runs_and_one_without_r0_is_refused(
 
     plain = _edited_fmu(truth_fmu3, tmp_path / "plain.fmu", without("density_scale"))
     plain = _edited_fmu(plain, tmp_path / "plainer.fmu", without("isp"))
-    result = cosim.run(_tiny(tmp_path), mode="fixed", plant=plain, out_dir=tmp_path / "out", progress=False,
-                       record=False)
+    result = cosim.run(
+        _tiny(tmp_path), mode="fixed", plant=plain, out_dir=tmp_path / "out", progress=False, record=False
+    )
     assert result.metrics["fixed"].complete
     no_r0 = _edited_fmu(truth_fmu3, tmp_path / "no-r0.fmu", without("r0"))
     assert _run(_tiny(tmp_path), "--plant", no_r0, "--out", tmp_path / "out2") == EXIT_BAD_INPUT
@@ -380,7 +400,7 @@ def test_the_exit_status_table_in_the_readme_matches_the_cli():
     from cosim import cli
 
     readme = (ROOT / "README.md").read_text()
-    table = readme[readme.index("## Exit statuses and failures"):]
+    table = readme[readme.index("## Exit statuses and failures") :]
     for status in (0, cli.EXIT_BAD_INPUT, cli.EXIT_STATION_LOST, cli.EXIT_INTERRUPTED, 143, 129):
         assert f"| {status} |" in table, status
 
@@ -393,8 +413,7 @@ def test_no_temporary_plant_folders_are_left(tmp_path, truth_fmu3, monkeypatch):
     temp = tmp_path / "tmp"
     temp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(temp))
-    cosim.run(_tiny(tmp_path), mode="both", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False,
-              record=False)
+    cosim.run(_tiny(tmp_path), mode="both", plant=truth_fmu3, out_dir=tmp_path / "out", progress=False, record=False)
     assert not list(temp.glob("fmuplant-*"))
     shutil.rmtree(temp)
 

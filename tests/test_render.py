@@ -26,8 +26,9 @@ FIXED_ORANGE = np.array([255, 127, 14])
 
 def _synthetic_recording(path, n_steps: int = 200) -> None:
     rng = np.random.default_rng(11)
-    with Recorder(path, modes=MODES, coefficient_names=COEFFICIENT_NAMES,
-                  theoretical_coefficients=THEORETICAL_COEFFICIENTS) as recorder:
+    with Recorder(
+        path, modes=MODES, coefficient_names=COEFFICIENT_NAMES, theoretical_coefficients=THEORETICAL_COEFFICIENTS
+    ) as recorder:
         recorder.log_scenario("# Render test\nSynthetic signals, two modes.")
         for k in range(n_steps):
             for i, mode in enumerate(MODES):
@@ -62,7 +63,7 @@ def test_render_shows_the_recording(tmp_path):
     assert image.std() > 10.0
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 500
     # Both modes' series are painted in their legend colours (below the top bar, whose warnings are orange).
-    views = image[image.shape[0] // 12:]
+    views = image[image.shape[0] // 12 :]
     assert _pixels_near(views, ADAPTIVE_BLUE) > 200
     assert _pixels_near(views, FIXED_ORANGE) > 200
     assert not _viewer_children(), "the viewer process outlived the render"

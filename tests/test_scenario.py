@@ -52,9 +52,9 @@ def _write(tmp_path, text):
         ("[orbit]\naltitude_km = 80.0\n", "orbit.altitude_km: 80.0 is below the minimum 100"),
         ("[orbit]\naltitude_m = 250000.0\n", "orbit.altitude_m: unknown key (did you mean altitude_km?)"),
         ("[spacecraft]\nmass_kg = -5.0\n", "spacecraft.mass_kg: -5.0 is not above the minimum 0"),
-        ("[spacecraft]\nmass_kg = \"heavy\"\n", "spacecraft.mass_kg: expected a number"),
+        ('[spacecraft]\nmass_kg = "heavy"\n', "spacecraft.mass_kg: expected a number"),
         ("[control]\nhorizon_steps = 2.5\n", "control.horizon_steps: expected an integer"),
-        ("[reference]\nkind = \"spiral\"\n", "reference.kind: 'spiral' is not one of"),
+        ('[reference]\nkind = "spiral"\n', "reference.kind: 'spiral' is not one of"),
         ("[orbitt]\naltitude_km = 300.0\n", "orbitt: unknown table"),
         ("[orbit]\ninitial_offset_rtn_m = [1.0, 2.0]\n", "orbit.initial_offset_rtn_m: expected 3 elements"),
         ("[[space_weather]]\nstart_h = 5.0\nend_h = 2.0\ndensity_scale = 2.0\n", "end_h (2.0) must be after"),
@@ -65,12 +65,14 @@ def _write(tmp_path, text):
         ("[spacecraft]\nmax_thrust_n = 0.001\n", "cannot cancel the expected drag at 250 km"),
         ("[orbit\naltitude_km = 300.0\n", "not valid TOML"),
         ("[control]\neffort_axis_weights = [10.0, 0.0, 10.0]\n", "control.effort_axis_weights[1]: 0.0 is not above"),
-        ("[control]\neffort = \"l1\"\neffort_axis_weights = [10.0, 1.0, 10.0]\n",
-         "control.effort_axis_weights: must be equal with effort"),
-        ("[control]\neffort = \"l1\"\nterminal_cost = \"lqr\"\n", "control.terminal_cost: \"lqr\" needs effort"),
-        ("[control]\nterminal_cost = \"riccati\"\n", "control.terminal_cost: 'riccati' is not one of"),
+        (
+            '[control]\neffort = "l1"\neffort_axis_weights = [10.0, 1.0, 10.0]\n',
+            "control.effort_axis_weights: must be equal with effort",
+        ),
+        ('[control]\neffort = "l1"\nterminal_cost = "lqr"\n', 'control.terminal_cost: "lqr" needs effort'),
+        ('[control]\nterminal_cost = "riccati"\n', "control.terminal_cost: 'riccati' is not one of"),
         # J2 at 250 km is 1.36e-2 m/s^2 on the equator, 68 times the 2e-4 m/s^2 bound.
-        ("[reference]\nkind = \"circular\"\n", "holding it against J2 at 250 km takes at least 0.0136 m/s^2"),
+        ('[reference]\nkind = "circular"\n', "holding it against J2 at 250 km takes at least 0.0136 m/s^2"),
     ],
 )
 def test_bad_scenarios_name_key_and_file(tmp_path, text, fragment):

@@ -72,7 +72,11 @@ def test_no_white_noise_returns_truth_and_zero_sigma():
 def test_gauss_markov_bias_has_stationary_sigma_and_correlation_time():
     tau = 100.0
     cfg = SensorConfig(
-        fix_interval=10.0, white_noise=False, bias=True, position_bias_sigma=2.0, velocity_bias_sigma=0.02,
+        fix_interval=10.0,
+        white_noise=False,
+        bias=True,
+        position_bias_sigma=2.0,
+        velocity_bias_sigma=0.02,
         bias_correlation_time=tau,
     )
     sensor, z = _run(cfg, 20000)
@@ -118,8 +122,9 @@ def test_scheduled_gap_removes_exactly_the_fixes_inside_it():
 
 
 def test_outliers_jump_by_the_configured_magnitude():
-    cfg = SensorConfig(white_noise=False, outlier_probability=0.05, outlier_position_magnitude=1000.0,
-                       outlier_velocity_magnitude=2.0)
+    cfg = SensorConfig(
+        white_noise=False, outlier_probability=0.05, outlier_position_magnitude=1000.0, outlier_velocity_magnitude=2.0
+    )
     sensor, z = _run(cfg, 4000)
     err = z - np.concatenate([R_TRUE, V_TRUE])
     jumped = np.linalg.norm(err[:, :3], axis=1) > 1.0

@@ -108,8 +108,9 @@ def test_assessed_terms_judge_only_the_drag_for_a_differential_controller(orbit_
     commissioned = SindyModel.from_terms(library, {"gravity": -1.00125, "drag": right.coefficient("drag")})
     _, accepted_all = run(library, states, accel, commissioned)
     assert len(accepted_all) == 1
-    drag_only, accepted_drag = run(library, states, accel, commissioned,
-                                   SupervisorConfig(assessed_terms=("drag", "dummy")))
+    drag_only, accepted_drag = run(
+        library, states, accel, commissioned, SupervisorConfig(assessed_terms=("drag", "dummy"))
+    )
     assert accepted_drag == [], [e.message for e in drag_only.events]
     assert drag_only.prediction_gap < drag_only.prediction_gap_threshold
     # And a drag-less deployed model is still replaced when only the drag is judged.

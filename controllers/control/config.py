@@ -143,14 +143,23 @@ class NmpcConfig:
                 problems.append((name, f"must be a positive finite number, got {value!r}"))
         axes = tuple(self.effort_axis_weights) if np.ndim(self.effort_axis_weights) == 1 else ()
         if len(axes) != 3 or not all(isinstance(a, (int, float)) and math.isfinite(a) and a > 0.0 for a in axes):
-            problems.append(("effort_axis_weights",
-                             f"must be three positive finite numbers (R, T, N), got {self.effort_axis_weights!r}"))
+            problems.append(
+                (
+                    "effort_axis_weights",
+                    f"must be three positive finite numbers (R, T, N), got {self.effort_axis_weights!r}",
+                )
+            )
         elif self.effort == "l1" and self.bound == "norm" and len(set(axes)) != 1:
-            problems.append(("effort_axis_weights",
-                             "must be equal with effort = \"l1\" and bound = \"norm\" (one fuel slack bounds |u|)"))
+            problems.append(
+                (
+                    "effort_axis_weights",
+                    'must be equal with effort = "l1" and bound = "norm" (one fuel slack bounds |u|)',
+                )
+            )
         if self.terminal_cost == "lqr" and self.effort != "l2":
-            problems.append(("terminal_cost",
-                             "\"lqr\" needs effort = \"l2\" (the Riccati equation prices a quadratic effort)"))
+            problems.append(
+                ("terminal_cost", '"lqr" needs effort = "l2" (the Riccati equation prices a quadratic effort)')
+            )
         choices = {
             "bound": ("norm", "box"),
             "effort": ("l2", "l1"),

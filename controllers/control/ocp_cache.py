@@ -124,8 +124,11 @@ def compile_cached(
             loaded = {f.name(): ca.external(f.name(), str(library_path), {"enable_fd": True}) for f in functions}
         except RuntimeError as exc:  # a library that passed its hash but does not load: compile it again
             if attempt == 1:
-                warnings.warn(f"the compiled library {library_path} does not load ({exc}); running uncompiled",
-                              NmpcCompilationWarning, stacklevel=3)
+                warnings.warn(
+                    f"the compiled library {library_path} does not load ({exc}); running uncompiled",
+                    NmpcCompilationWarning,
+                    stacklevel=3,
+                )
                 return None
             cache_hit = False
             continue
@@ -144,11 +147,15 @@ def _check_trusted(path: Path, *, sticky_ok: bool = False) -> None:
     if sticky_ok and info.st_mode & stat.S_ISVTX:
         return
     if hasattr(os, "getuid") and info.st_uid != os.getuid():
-        raise CompileCacheError(f"refusing the compile cache {path}: it is owned by uid {info.st_uid}, not by this "
-                                f"user (uid {os.getuid()}); set ORBIT_COSIM_CACHE to a directory of your own")
+        raise CompileCacheError(
+            f"refusing the compile cache {path}: it is owned by uid {info.st_uid}, not by this "
+            f"user (uid {os.getuid()}); set ORBIT_COSIM_CACHE to a directory of your own"
+        )
     if info.st_mode & 0o022:
-        raise CompileCacheError(f"refusing the compile cache {path}: group or others can write it "
-                                f"(mode {oct(info.st_mode & 0o777)}); another user could plant a library there")
+        raise CompileCacheError(
+            f"refusing the compile cache {path}: group or others can write it "
+            f"(mode {oct(info.st_mode & 0o777)}); another user could plant a library there"
+        )
 
 
 def _make_private_dir(directory: Path) -> None:

@@ -288,8 +288,7 @@ class BatchSindy:
             columns = columns[keep]
         else:
             warnings.warn(
-                f"STLSQ did not settle within {self.max_iterations} iterations "
-                f"(active columns: {columns.tolist()})",
+                f"STLSQ did not settle within {self.max_iterations} iterations (active columns: {columns.tolist()})",
                 ConvergenceWarning,
                 stacklevel=2,
             )
@@ -411,9 +410,7 @@ class SelectionResult:
         head = f"{'terms':<28} {'held-out [m/s^2]':>16} {'cond':>9}  " + " ".join(f"{n:>13}" for n in names)
         lines = [head, "-" * len(head)]
         for c in self.candidates:
-            coefs = " ".join(
-                f"{v:>13.{precision}g}" if v != 0.0 else f"{'.':>13}" for v in c.model.coefficients
-            )
+            coefs = " ".join(f"{v:>13.{precision}g}" if v != 0.0 else f"{'.':>13}" for v in c.model.coefficients)
             verdict = "SELECTED" if c.selected else c.rejection
             lines.append(
                 f"{'+'.join(c.terms):<28} {c.heldout_error:>16.4e} {c.condition_number:>9.2e}  {coefs}  {verdict}"
@@ -552,9 +549,7 @@ class TermProjection:
         return cls(term, coefficient, relative)
 
 
-def transfer_model(
-    model: SindyModel, library: CandidateLibrary, reset_terms: Sequence[str] = ("drag",)
-) -> SindyModel:
+def transfer_model(model: SindyModel, library: CandidateLibrary, reset_terms: Sequence[str] = ("drag",)) -> SindyModel:
     """Move a model onto another library with the same terms and units (e.g. 900 km -> 250 km).
 
     Gravity-field coefficients mean the same in both libraries, so they carry over. A drag coefficient

@@ -129,8 +129,11 @@ class NavigationConfig:
 
     def __post_init__(self) -> None:
         positive = (
-            "unmodelled_acceleration_sigma", "unmodelled_correlation_time", "time_constant",
-            "max_integration_step", "divergence_nis_ratio",
+            "unmodelled_acceleration_sigma",
+            "unmodelled_correlation_time",
+            "time_constant",
+            "max_integration_step",
+            "divergence_nis_ratio",
         )
         for name in positive:
             value = getattr(self, name)
@@ -529,8 +532,14 @@ def _build_functions(library: CandidateLibrary, active: tuple[bool, ...], frame:
     s_next = rk4_step(rate, s, h)
     stm = ca.densify(ca.jacobian(s_next, s))  # exact derivative of the discrete RK4 map
     p_next = ca.mtimes(ca.mtimes(stm, p), stm.T) + q
-    predict = ca.Function(f"nav_predict_{tag}", [s, p.T, u, xi_full, h, tau, q.T], [s_next, stm.T, p_next.T],
-                          ["s", "p_t", "u", "xi", "h", "tau", "q_t"], ["s_next", "f_t", "p_next_t"], {"cse": True})
+    predict = ca.Function(
+        f"nav_predict_{tag}",
+        [s, p.T, u, xi_full, h, tau, q.T],
+        [s_next, stm.T, p_next.T],
+        ["s", "p_t", "u", "xi", "h", "tau", "q_t"],
+        ["s_next", "f_t", "p_next_t"],
+        {"cse": True},
+    )
 
     m = _N_MEAS
     z = ca.SX.sym("z", m)
@@ -546,14 +555,25 @@ def _build_functions(library: CandidateLibrary, active: tuple[bool, ...], frame:
     nis = ca.dot(y, solved[:, n])
     i_kh = ca.SX.eye(n) - ca.horzcat(gain, ca.SX.zeros(n, n - m))
     p_post = ca.mtimes(ca.mtimes(i_kh, p), i_kh.T) + ca.mtimes(gain @ ca.diag(r), gain.T)
-    update = ca.Function(f"nav_update_{tag}", [s, p.T, z, r, sel],
-                         [nis, _all_positive(pivots), s + gain @ y, p_post.T],
-                         ["s", "p_t", "z", "r", "mask"], ["nis", "gain_valid", "s_post", "p_post_t"], {"cse": True})
+    update = ca.Function(
+        f"nav_update_{tag}",
+        [s, p.T, z, r, sel],
+        [nis, _all_positive(pivots), s + gain @ y, p_post.T],
+        ["s", "p_t", "z", "r", "mask"],
+        ["nis", "gain_valid", "s_post", "p_post_t"],
+        {"cse": True},
+    )
 
     p_sym = 0.5 * (p + p.T)
     asymmetry = ca.mmax(ca.fabs(p - p.T)) / ca.fmax(ca.mmax(ca.fabs(ca.diag(p))), 1e-300)
-    check = ca.Function(f"nav_check_{tag}", [p.T], [p_sym.T, asymmetry, _all_positive(_cholesky_sx(p_sym)[1])],
-                        ["p_t"], ["p_sym_t", "asymmetry", "positive_definite"], {"cse": True})
+    check = ca.Function(
+        f"nav_check_{tag}",
+        [p.T],
+        [p_sym.T, asymmetry, _all_positive(_cholesky_sx(p_sym)[1])],
+        ["p_t"],
+        ["p_sym_t", "asymmetry", "positive_definite"],
+        {"cse": True},
+    )
 
     x_si = s * scale
     w_eci = empirical_eci(x_si)
@@ -561,8 +581,14 @@ def _build_functions(library: CandidateLibrary, active: tuple[bool, ...], frame:
     jac = ca.densify(ca.jacobian(a_nat, s))
     p_a = ca.mtimes(ca.mtimes(jac, p), jac.T)
     p_a = 0.5 * (p_a + p_a.T)
-    natural = ca.Function(f"nav_natural_{tag}", [s, p.T, xi_full], [a_nat, w_eci, p_a.T],
-                          ["s", "p_t", "xi"], ["a_natural", "w_eci", "p_a_t"], {"cse": True})
+    natural = ca.Function(
+        f"nav_natural_{tag}",
+        [s, p.T, xi_full],
+        [a_nat, w_eci, p_a.T],
+        ["s", "p_t", "xi"],
+        ["a_natural", "w_eci", "p_a_t"],
+        {"cse": True},
+    )
     return _compiled(predict, update, check, natural)
 
 
@@ -572,8 +598,12 @@ def _compiled(*functions: ca.Function) -> tuple[ca.Function, ...]:
         warnings.simplefilter("ignore", NmpcCompilationWarning)  # its text is about the NMPC; ours follows
         compiled = compile_cached(functions, cache_dir=default_cache_dir().parent / "navigation", prefix="navigation")
     if compiled is None:
-        warnings.warn("could not compile the navigation filter's CasADi functions (no C compiler, or it failed); "
-                      "running them uncompiled: the same results, slower", NavigationCompilationWarning, stacklevel=5)
+        warnings.warn(
+            "could not compile the navigation filter's CasADi functions (no C compiler, or it failed); "
+            "running them uncompiled: the same results, slower",
+            NavigationCompilationWarning,
+            stacklevel=5,
+        )
         return functions
     return tuple(compiled.functions[f.name()] for f in functions)
 
@@ -734,7 +764,8 @@ class NavigationFilter:
     def _functions_for(model: SindyModel, config: NavigationConfig) -> _FilterFunctions:
         # Buffers are per filter instance (they hold the argument arrays); the compiled functions are shared.
         functions = _FilterFunctions(
-            _filter_functions(model.library, tuple(bool(a) for a in model.active), config.dmc_frame))
+            _filter_functions(model.library, tuple(bool(a) for a in model.active), config.dmc_frame)
+        )
         functions.xi[:] = functions.natural_xi[:] = np.asarray(model.coefficients, dtype=float)
         functions.tau[0] = config.time_constant
         return functions
@@ -778,8 +809,9 @@ class NavigationFilter:
         bound = self._gate_bounds[dof]
         self._event(fix.t, "outlier_rejected", f"fix gated out: NIS {nis:.3g} > {bound:.3g} (dof {dof})")
         if self._consecutive_rejections >= self.config.max_consecutive_rejections:
-            self._declare_divergence(fix, f"{self._consecutive_rejections} consecutive fixes gated out",
-                                     fix_was_rejected=True)
+            self._declare_divergence(
+                fix, f"{self._consecutive_rejections} consecutive fixes gated out", fix_was_rejected=True
+            )
 
     def _watch_nis(self, fix: GnssFix, nis_per_dof: float) -> None:
         self._nis_window.append(nis_per_dof)
@@ -796,8 +828,13 @@ class NavigationFilter:
         self._initialized = False
         self._candidate = fix if fix_was_rejected and fix.available else None
         restart_now = fix.available and not fix_was_rejected
-        source = ("this fix" if restart_now else
-                  "two consecutive fixes that agree" if fix_was_rejected else "the next complete fix")
+        source = (
+            "this fix"
+            if restart_now
+            else "two consecutive fixes that agree"
+            if fix_was_rejected
+            else "the next complete fix"
+        )
         message = f"filter diverged ({reason}); re-initialising from {source}"
         self._event(fix.t, "divergence_reset", message)
         if self.counters.resets == 1:  # later resets are reported as events only, not as a warning storm
@@ -812,11 +849,14 @@ class NavigationFilter:
         radius, speed = float(np.linalg.norm(r)), float(np.linalg.norm(v))
         units = self._model.library.units  # mu and the body's length scale
         mu = units.mu
-        plausible = (0.1 * units.length_unit < radius < _MAX_RADIUS_M and speed < 1.2 * math.sqrt(2.0 * mu / radius))
+        plausible = 0.1 * units.length_unit < radius < _MAX_RADIUS_M and speed < 1.2 * math.sqrt(2.0 * mu / radius)
         if not plausible:
             self.counters.refused_initializations += 1
-            self._event(fix.t, "initialization_refused",
-                        f"fix refused as a starting point: |r| = {radius:.4g} m, |v| = {speed:.4g} m/s is not an orbit")
+            self._event(
+                fix.t,
+                "initialization_refused",
+                f"fix refused as a starting point: |r| = {radius:.4g} m, |v| = {speed:.4g} m/s is not an orbit",
+            )
             return False
         if self._candidate is None or not self._candidate.available:
             ok = self._candidate is None
@@ -827,8 +867,10 @@ class NavigationFilter:
         dt = float(fix.t - previous.t)
         r0, v0 = np.asarray(previous.z[:3], float), np.asarray(previous.z[3:6], float)
         predicted = r0 + v0 * dt - 0.5 * mu * r0 / float(np.linalg.norm(r0)) ** 3 * dt * dt
-        sigma = math.sqrt(float(np.sum(np.square(fix.sigma[:3]) + np.square(previous.sigma[:3])))
-                          + float(np.sum(np.square(previous.sigma[3:6]))) * dt * dt)
+        sigma = math.sqrt(
+            float(np.sum(np.square(fix.sigma[:3]) + np.square(previous.sigma[:3])))
+            + float(np.sum(np.square(previous.sigma[3:6]))) * dt * dt
+        )
         agree = float(np.linalg.norm(r - predicted)) < 6.0 * sigma + 10.0
         if agree:
             self._candidate = None
@@ -911,13 +953,33 @@ class NavigationFilter:
         if not self._initialized:
             nan6, nan3 = np.full(6, np.nan), np.full(3, np.nan)
             return NavigationEstimate(
-                t, nan6, np.full((6, 6), np.nan), nan3, np.full((3, 3), np.nan), nis, accepted, events,
-                nan3.copy(), np.full((9, 9), np.nan), measured_components, False,
+                t,
+                nan6,
+                np.full((6, 6), np.nan),
+                nan3,
+                np.full((3, 3), np.nan),
+                nis,
+                accepted,
+                events,
+                nan3.copy(),
+                np.full((9, 9), np.nan),
+                measured_components,
+                False,
             )
         x = self.state
         p_full = self.covariance
         a_nat, w_eci, p_a = self._natural_si()  # P_a = J P J^T, J = d a_natural / d s, symmetrised
         return NavigationEstimate(
-            t, x[:6], p_full[:6, :6], a_nat, p_a, nis, accepted, events,
-            w_eci, p_full, measured_components, True,
+            t,
+            x[:6],
+            p_full[:6, :6],
+            a_nat,
+            p_a,
+            nis,
+            accepted,
+            events,
+            w_eci,
+            p_full,
+            measured_components,
+            True,
         )

@@ -422,8 +422,9 @@ class FmuPlant:
         self._messages.clear()
         self._time = self._start_time
         if self.fmi_version == 3:
-            self._fmi_call("fmi3EnterInitializationMode",
-                           lambda: self._slave.enterInitializationMode(startTime=self._start_time))
+            self._fmi_call(
+                "fmi3EnterInitializationMode", lambda: self._slave.enterInitializationMode(startTime=self._start_time)
+            )
         else:
             self._fmi_call("fmi2SetupExperiment", lambda: self._slave.setupExperiment(startTime=self._start_time))
             self._fmi_call("fmi2EnterInitializationMode", self._slave.enterInitializationMode)
@@ -543,8 +544,7 @@ class FmuPlant:
     def _read_outputs(self) -> PlantOutputs:
         if self._closed:
             raise PlantError("the plant is closed")
-        status = self._calls.get_real(self._instance, self._out_vrs, self._out_nvr, self._out_values,
-                                      self._out_count)
+        status = self._calls.get_real(self._instance, self._out_vrs, self._out_nvr, self._out_values, self._out_count)
         if status > _STATUS_WARNING:
             raise PlantStepError(f"fmi{self.fmi_version}GetFloat64", self._time, status, self.last_message)
         return PlantOutputs(self._time, self._out_view.copy(), self._layout)
@@ -668,8 +668,11 @@ def probe_here(path: str | Path, parameters: Mapping[str, object]) -> dict:
             if missing:
                 raise FmuInterfaceError(f"{path} has no parameter(s) {', '.join(missing)} for the initial state")
             plant.reset(parameters={k: v for k, v in parameters.items() if k in known})  # type: ignore[misc]
-            return {"parameters": sorted(known), "inputs": list(plant.input_names),
-                    "has_density_scale": plant.has_density_scale}
+            return {
+                "parameters": sorted(known),
+                "inputs": list(plant.input_names),
+                "has_density_scale": plant.has_density_scale,
+            }
     except (FmuInterfaceError, PlantParameterError, PlantError, FileNotFoundError) as exc:
         return {"error": type(exc).__name__, "message": str(exc)}
 
@@ -691,14 +694,20 @@ def probe_fmu(path: str | Path, parameters: Mapping[str, object], *, isolate: bo
     else:
         root = Path(__file__).resolve().parents[2]
         try:
-            done = subprocess.run([sys.executable, "-c", _PROBE_CODE, str(path), json.dumps(dict(parameters))],
-                                  capture_output=True, text=True, timeout=timeout_s, cwd=root)
+            done = subprocess.run(
+                [sys.executable, "-c", _PROBE_CODE, str(path), json.dumps(dict(parameters))],
+                capture_output=True,
+                text=True,
+                timeout=timeout_s,
+                cwd=root,
+            )
         except subprocess.TimeoutExpired:
             raise FmuInterfaceError(f"loading {path} did not finish within {timeout_s:g} s") from None
         if done.returncode < 0:
             name = signal.Signals(-done.returncode).name
-            raise FmuInterfaceError(f"loading {path} crashed a test process ({name}): its binary is damaged or "
-                                    "not built for this platform")
+            raise FmuInterfaceError(
+                f"loading {path} crashed a test process ({name}): its binary is damaged or not built for this platform"
+            )
         try:
             result = json.loads(done.stdout.strip().splitlines()[-1])
         except (ValueError, IndexError):

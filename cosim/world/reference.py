@@ -44,7 +44,8 @@ class ReferenceTrajectory:
         """States at nodes k .. k + n_steps (n_steps + 1 rows) for an NMPC horizon."""
         if k < 0 or k + n_steps >= len(self):
             raise IndexError(
-                f"reference has {len(self)} nodes; the horizon at node {k} needs nodes up to {k + n_steps}")
+                f"reference has {len(self)} nodes; the horizon at node {k} needs nodes up to {k + n_steps}"
+            )
         return self.states[k : k + n_steps + 1]
 
     def at(self, k: int) -> np.ndarray:
@@ -126,8 +127,11 @@ class ApproachGovernor:
             return 0.0, 0.0, 0.0
         w = math.pi / self.duration_s
         d0 = self.along_track_offset_m
-        return (0.5 * d0 * (1.0 + math.cos(w * t_s)), -0.5 * d0 * w * math.sin(w * t_s),
-                -0.5 * d0 * w * w * math.cos(w * t_s))
+        return (
+            0.5 * d0 * (1.0 + math.cos(w * t_s)),
+            -0.5 * d0 * w * math.sin(w * t_s),
+            -0.5 * d0 * w * w * math.cos(w * t_s),
+        )
 
     def shaped(self, state: np.ndarray, t_s: float) -> np.ndarray:
         """The reference state at t, moved to the governed relative position (unchanged after T)."""

@@ -78,8 +78,14 @@ VARIABLES: tuple[Variable, ...] = (
     _f("r", "output", "continuous", "Position, ECI", unit="m", size=3),
     _f("v", "output", "continuous", "Velocity, ECI", unit="m/s", size=3),
     _f("a_natural", "output", "continuous", "Total natural (non-thrust) acceleration, ECI", unit="m/s2", size=3),
-    _f("a_gravity", "output", "continuous", "Earth gravity acceleration (point mass + harmonics), ECI",
-       unit="m/s2", size=3),
+    _f(
+        "a_gravity",
+        "output",
+        "continuous",
+        "Earth gravity acceleration (point mass + harmonics), ECI",
+        unit="m/s2",
+        size=3,
+    ),
     _f("a_drag", "output", "continuous", "Atmospheric drag acceleration, ECI", unit="m/s2", size=3),
     _f("a_srp", "output", "continuous", "Solar radiation pressure acceleration, ECI", unit="m/s2", size=3),
     _f("a_third_body", "output", "continuous", "Sun + Moon third-body acceleration, ECI", unit="m/s2", size=3),
@@ -87,8 +93,13 @@ VARIABLES: tuple[Variable, ...] = (
     _f("density", "output", "continuous", "Atmospheric density (after density_scale)", unit="kg/m3"),
     _f("mass", "output", "continuous", "Spacecraft mass", unit="kg"),
     _f("delta_v", "output", "continuous", "Integral of |u| dt", unit="m/s"),
-    _f("gravity_potential", "output", "continuous",
-       "Gravity potential U (a_gravity = grad U) of the selected degree/order", unit="m2/s2"),
+    _f(
+        "gravity_potential",
+        "output",
+        "continuous",
+        "Gravity potential U (a_gravity = grad U) of the selected degree/order",
+        unit="m2/s2",
+    ),
     # constants of the gravity model in force
     _f("mu", "output", "constant", "Gravitational parameter of the gravity model", unit="m3/s2"),
     _f("equatorial_radius", "output", "constant", "Reference radius of the gravity model", unit="m"),
@@ -97,34 +108,46 @@ VARIABLES: tuple[Variable, ...] = (
     _f("rotation_rate", "output", "constant", "Earth rotation rate about ECI z", unit="rad/s"),
     # parameters
     _f("r0", "parameter", "fixed", "Initial position, ECI", (_R0, 0.0, 0.0), "m", 3),
-    _f("v0", "parameter", "fixed", "Initial velocity, ECI",
-       (0.0, _V0 * math.cos(_INC), _V0 * math.sin(_INC)), "m/s", 3),
+    _f(
+        "v0", "parameter", "fixed", "Initial velocity, ECI", (0.0, _V0 * math.cos(_INC), _V0 * math.sin(_INC)), "m/s", 3
+    ),
     _f("mass0", "parameter", "fixed", "Initial spacecraft mass", (1000.0,), "kg"),
     _f("drag_coefficient", "parameter", "fixed", "Drag coefficient Cd", (2.2,)),
     _f("drag_area", "parameter", "fixed", "Drag reference area", (10.0,), "m2"),
     _f("reflectivity_coefficient", "parameter", "fixed", "SRP reflectivity coefficient Cr", (1.3,)),
     _f("srp_area", "parameter", "fixed", "SRP cross-section area", (10.0,), "m2"),
     _f("isp", "parameter", "fixed", "Specific impulse; 0 means no mass flow", (0.0,), "s"),
-    _f("epoch_jd", "parameter", "fixed",
-       "Epoch of time = 0 as a Julian date (UT1, UTC and TT not distinguished); 2451545.0 = J2000.0",
-       (2451545.0,)),
+    _f(
+        "epoch_jd",
+        "parameter",
+        "fixed",
+        "Epoch of time = 0 as a Julian date (UT1, UTC and TT not distinguished); 2451545.0 = J2000.0",
+        (2451545.0,),
+    ),
     _f("rtol", "parameter", "fixed", "Relative tolerance of the DOP853 integrator", (1e-10,)),
-    _f("atol", "parameter", "fixed", "Absolute tolerance of the DOP853 integrator (SI units of each state)",
-       (1e-6,)),
-    _f("min_altitude", "parameter", "fixed", "Re-entry floor: doStep fails below this geodetic altitude",
-       (80e3,), "m"),
-    _f("harris_priester_exponent", "parameter", "fixed",
-       "Harris-Priester bulge exponent n (2 low inclination ... 6 polar)", (4.0,)),
+    _f("atol", "parameter", "fixed", "Absolute tolerance of the DOP853 integrator (SI units of each state)", (1e-6,)),
+    _f("min_altitude", "parameter", "fixed", "Re-entry floor: doStep fails below this geodetic altitude", (80e3,), "m"),
+    _f(
+        "harris_priester_exponent",
+        "parameter",
+        "fixed",
+        "Harris-Priester bulge exponent n (2 low inclination ... 6 polar)",
+        (4.0,),
+    ),
     Variable("enable_drag", "Boolean", "parameter", "fixed", "Atmospheric drag on", (True,)),
     Variable("enable_srp", "Boolean", "parameter", "fixed", "Solar radiation pressure on", (True,)),
     Variable("enable_third_body", "Boolean", "parameter", "fixed", "Sun and Moon point masses on", (True,)),
-    Variable("gravity_degree", "Int32", "parameter", "fixed", "Spherical-harmonic degree (0 = point mass)",
-             (8,)),
+    Variable("gravity_degree", "Int32", "parameter", "fixed", "Spherical-harmonic degree (0 = point mass)", (8,)),
     Variable("gravity_order", "Int32", "parameter", "fixed", "Spherical-harmonic order (<= degree)", (8,)),
-    Variable("density_model", "Int32", "parameter", "fixed",
-             "1 = piecewise exponential (Vallado 8-4), 2 = Harris-Priester", (1,)),
-    Variable("shadow_model", "Int32", "parameter", "fixed", "0 = no shadow, 1 = cylindrical, 2 = conical",
-             (2,)),
+    Variable(
+        "density_model",
+        "Int32",
+        "parameter",
+        "fixed",
+        "1 = piecewise exponential (Vallado 8-4), 2 = Harris-Priester",
+        (1,),
+    ),
+    Variable("shadow_model", "Int32", "parameter", "fixed", "0 = no shadow, 1 = cylindrical, 2 = conical", (2,)),
 )
 
 # Constants are written from the gravity table so the XML and the C code cannot disagree.
@@ -198,8 +221,13 @@ def render_fmi3(variables: list[Variable]) -> str:
         "  <ModelVariables>",
     ]
     for vr, var in enumerate(variables):
-        attrs = [f'name="{var.name}"', f'valueReference="{vr}"', f'causality="{var.causality}"',
-                 f'variability="{var.variability}"', f'description="{escape(var.description)}"']
+        attrs = [
+            f'name="{var.name}"',
+            f'valueReference="{vr}"',
+            f'causality="{var.causality}"',
+            f'variability="{var.variability}"',
+            f'description="{escape(var.description)}"',
+        ]
         if var.type == "Float64" and var.unit:
             attrs.append(f'unit="{var.unit}"')
         if _needs_start(var):
@@ -223,17 +251,19 @@ def render_fmi3(variables: list[Variable]) -> str:
 
 def render_fmi3_build_description() -> str:
     files = "\n".join(f'      <SourceFile name="{name}"/>' for name in (*SOURCE_FILES, FMI3_WRAPPER))
-    return "\n".join([
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        '<fmiBuildDescription fmiVersion="3.0">',
-        f'  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}">',
-        '    <SourceFileSet language="C99">',
-        files,
-        "    </SourceFileSet>",
-        "  </BuildConfiguration>",
-        "</fmiBuildDescription>",
-        "",
-    ])
+    return "\n".join(
+        [
+            '<?xml version="1.0" encoding="UTF-8"?>',
+            '<fmiBuildDescription fmiVersion="3.0">',
+            f'  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}">',
+            '    <SourceFileSet language="C99">',
+            files,
+            "    </SourceFileSet>",
+            "  </BuildConfiguration>",
+            "</fmiBuildDescription>",
+            "",
+        ]
+    )
 
 
 _FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
@@ -269,14 +299,19 @@ def render_fmi2(variables: list[Variable]) -> str:
             index += 1
             name = f"{var.name}[{k + 1}]" if var.size == 3 else var.name
             vr = FMI2_ELEMENTS_PER_ID * vid + k
-            attrs = [f'name="{name}"', f'valueReference="{vr}"', f'causality="{var.causality}"',
-                     f'variability="{var.variability}"', f'description="{escape(var.description)}"']
+            attrs = [
+                f'name="{name}"',
+                f'valueReference="{vr}"',
+                f'causality="{var.causality}"',
+                f'variability="{var.variability}"',
+                f'description="{escape(var.description)}"',
+            ]
             if var.causality == "output" and var.variability == "continuous":
                 outputs.append(index)
                 initial_unknowns.append(index)
             elif var.causality == "output":
                 outputs.append(index)
-            elem = [f"unit=\"{var.unit}\""] if (var.type == "Float64" and var.unit) else []
+            elem = [f'unit="{var.unit}"'] if (var.type == "Float64" and var.unit) else []
             if _needs_start(var):
                 elem.append(f'start="{_fmt(var.start[k])}"')
             lines.append(f"    <ScalarVariable {' '.join(attrs)}>")
@@ -291,8 +326,12 @@ def render_fmi2(variables: list[Variable]) -> str:
 
 
 _C_TYPES = {"Float64": "ORBIT_FLOAT64", "Int32": "ORBIT_INT32", "Boolean": "ORBIT_BOOLEAN"}
-_C_ACCESS = {"independent": "ORBIT_READ_ONLY", "output": "ORBIT_READ_ONLY", "input": "ORBIT_INPUT",
-             "parameter": "ORBIT_PARAMETER"}
+_C_ACCESS = {
+    "independent": "ORBIT_READ_ONLY",
+    "output": "ORBIT_READ_ONLY",
+    "input": "ORBIT_INPUT",
+    "parameter": "ORBIT_PARAMETER",
+}
 
 
 def render_c_header(variables: list[Variable]) -> str:
@@ -304,8 +343,9 @@ def render_c_header(variables: list[Variable]) -> str:
         offset = offsets[var.type]
         defines.append(f"#define VR_{upper} {vid}")
         defines.append(f"#define OFF_{upper} {offset}")
-        table.append(f"    {{{vid}, {_C_TYPES[var.type]}, {_C_ACCESS[var.causality]}, {var.size}, {offset}}}, "
-                     f"/* {var.name} */")
+        table.append(
+            f"    {{{vid}, {_C_TYPES[var.type]}, {_C_ACCESS[var.causality]}, {var.size}, {offset}}}, /* {var.name} */"
+        )
         values = var.start if var.start else (0,) * var.size
         for value in values:
             if var.type == "Float64":
@@ -313,43 +353,45 @@ def render_c_header(variables: list[Variable]) -> str:
             else:
                 starts[var.type].append(str(int(value)))
         offsets[var.type] += var.size
-    return "\n".join([
-        "/* Variable table of the OrbitTruth FMU. Generated by fmu/tools/make_interface.py; do not edit. */",
-        "#ifndef ORBIT_VARIABLES_H",
-        "#define ORBIT_VARIABLES_H",
-        "",
-        f'#define ORBIT_MODEL_IDENTIFIER "{MODEL_IDENTIFIER}"',
-        f'#define ORBIT_INSTANTIATION_TOKEN "{INSTANTIATION_TOKEN}"',
-        f"#define ORBIT_FMI2_ELEMENTS_PER_ID {FMI2_ELEMENTS_PER_ID}",
-        f"#define ORBIT_N_VARIABLES {len(variables)}",
-        f"#define ORBIT_N_FLOAT64 {offsets['Float64']}",
-        f"#define ORBIT_N_INT32 {offsets['Int32']}",
-        f"#define ORBIT_N_BOOLEAN {offsets['Boolean']}",
-        "",
-        "typedef enum { ORBIT_FLOAT64, ORBIT_INT32, ORBIT_BOOLEAN } OrbitVariableType;",
-        "typedef enum { ORBIT_READ_ONLY, ORBIT_INPUT, ORBIT_PARAMETER } OrbitVariableAccess;",
-        "",
-        "typedef struct {",
-        "    unsigned int id;",
-        "    OrbitVariableType type;",
-        "    OrbitVariableAccess access;",
-        "    int size;",
-        "    int offset; /* into the value store of its type */",
-        "} OrbitVariable;",
-        "",
-        *defines,
-        "",
-        "static const OrbitVariable ORBIT_VARIABLES[ORBIT_N_VARIABLES] = {",
-        *table,
-        "};",
-        "",
-        "static const double ORBIT_FLOAT64_START[ORBIT_N_FLOAT64] = {" + ", ".join(starts["Float64"]) + "};",
-        "static const int ORBIT_INT32_START[ORBIT_N_INT32] = {" + ", ".join(starts["Int32"]) + "};",
-        "static const int ORBIT_BOOLEAN_START[ORBIT_N_BOOLEAN] = {" + ", ".join(starts["Boolean"]) + "};",
-        "",
-        "#endif",
-        "",
-    ])
+    return "\n".join(
+        [
+            "/* Variable table of the OrbitTruth FMU. Generated by fmu/tools/make_interface.py; do not edit. */",
+            "#ifndef ORBIT_VARIABLES_H",
+            "#define ORBIT_VARIABLES_H",
+            "",
+            f'#define ORBIT_MODEL_IDENTIFIER "{MODEL_IDENTIFIER}"',
+            f'#define ORBIT_INSTANTIATION_TOKEN "{INSTANTIATION_TOKEN}"',
+            f"#define ORBIT_FMI2_ELEMENTS_PER_ID {FMI2_ELEMENTS_PER_ID}",
+            f"#define ORBIT_N_VARIABLES {len(variables)}",
+            f"#define ORBIT_N_FLOAT64 {offsets['Float64']}",
+            f"#define ORBIT_N_INT32 {offsets['Int32']}",
+            f"#define ORBIT_N_BOOLEAN {offsets['Boolean']}",
+            "",
+            "typedef enum { ORBIT_FLOAT64, ORBIT_INT32, ORBIT_BOOLEAN } OrbitVariableType;",
+            "typedef enum { ORBIT_READ_ONLY, ORBIT_INPUT, ORBIT_PARAMETER } OrbitVariableAccess;",
+            "",
+            "typedef struct {",
+            "    unsigned int id;",
+            "    OrbitVariableType type;",
+            "    OrbitVariableAccess access;",
+            "    int size;",
+            "    int offset; /* into the value store of its type */",
+            "} OrbitVariable;",
+            "",
+            *defines,
+            "",
+            "static const OrbitVariable ORBIT_VARIABLES[ORBIT_N_VARIABLES] = {",
+            *table,
+            "};",
+            "",
+            "static const double ORBIT_FLOAT64_START[ORBIT_N_FLOAT64] = {" + ", ".join(starts["Float64"]) + "};",
+            "static const int ORBIT_INT32_START[ORBIT_N_INT32] = {" + ", ".join(starts["Int32"]) + "};",
+            "static const int ORBIT_BOOLEAN_START[ORBIT_N_BOOLEAN] = {" + ", ".join(starts["Boolean"]) + "};",
+            "",
+            "#endif",
+            "",
+        ]
+    )
 
 
 def main() -> None:
