@@ -43,6 +43,15 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, default=None, help="override the scenario's random seed")
     run.add_argument("--duration", type=float, default=None, metavar="H", help="override the operations duration [h]")
     run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="TABLE.KEY=VALUE",
+        help="override one scenario key, validated like the file (repeatable); VALUE is TOML "
+        "(3.0, true, [0, 10, 0]) or a bare string",
+    )
+    run.add_argument(
         "--out",
         type=Path,
         default=Path("recordings"),
@@ -65,6 +74,27 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parse_overrides(items: list[str]) -> dict[str, object]:
+    """``["sensor.sigma_position_m=3", "reference.kind=circular"]`` -> a dict of TOML-typed values."""
+    from cosim.scenario import ScenarioError, tomllib
+
+    out: dict[str, object] = {}
+    problems = []
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            problems.append(f"--set {item!r}: expected TABLE.KEY=VALUE")
+            continue
+        try:
+            value: object = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = text.strip()  # a bare word is a string (reference.kind=circular)
+        out[key.strip()] = value
+    if problems:
+        raise ScenarioError("--set", problems)
+    return out
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from cosim.runner import run
 
@@ -74,6 +104,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         plant=args.plant,
         seed=args.seed,
         duration_h=args.duration,
+        overrides=parse_overrides(args.overrides),
         out_dir=args.out,
         progress=not args.quiet,
     )

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -99,6 +99,7 @@ def run(
     plant: str | Path | None = None,
     seed: int | None = None,
     duration_h: float | None = None,
+    overrides: Mapping[str, object] | None = None,
     out_dir: str | Path = "recordings",
     progress: bool = True,
     callback: Callable[[ProgressInfo], None] | None = None,
@@ -112,6 +113,8 @@ def run(
         mode: ``adaptive``, ``fixed`` or ``both``.
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
+        overrides: dotted ``table.key`` overrides, validated like the file (see :meth:`Scenario.replace`),
+            e.g. ``{"sensor.sigma_position_m": 3.0}``.
         out_dir: where the run folder ``<scenario>-<mode>-seed<N>-<hash>/`` is made, holding
             ``recording.rrd``, ``metrics.json`` and ``scenario.toml`` (the effective scenario, which
             ``orbit-cosim run`` reruns); see :mod:`cosim.output`.
@@ -127,7 +130,7 @@ def run(
     from fmu.build import build_fmu
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    sc = sc.with_overrides(duration_h=duration_h, seed=seed)
+    sc = sc.replace(overrides or {}).with_overrides(duration_h=duration_h, seed=seed)
     if mode not in (*MODES, "both"):
         raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
     modes = MODES if mode == "both" else (mode,)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from cosim.cli import main
@@ -37,3 +39,58 @@ def test_unknown_mode_is_refused_by_the_parser():
     with pytest.raises(SystemExit) as info:
         main(["run", "--mode", "sometimes"])
     assert info.value.code == 2
+
+
+def test_set_overrides_are_validated_like_the_file(capsys):
+    assert (
+        main(
+            [
+                "run",
+                "vleo-250km",
+                "--set",
+                "sensor.sigma_position_m=-3",
+                "--set",
+                "orbit.nothing=1",
+                "--set",
+                "broken",
+                "--quiet",
+            ]
+        )
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert "sensor.sigma_position_m: -3 is below the minimum 0" in err and "orbit.nothing: unknown key" in err
+
+
+def test_set_overrides_reach_the_run_and_its_stored_scenario(tmp_path, truth_fmu3):
+    from cosim.cli import parse_overrides
+    from cosim.scenario import load_scenario
+
+    assert parse_overrides(["reference.kind=circular", "orbit.initial_offset_rtn_m=[0, 10, 0]", "jit=true"]) == {
+        "reference.kind": "circular",
+        "orbit.initial_offset_rtn_m": [0, 10, 0],
+        "jit": True,
+    }
+    short = Path(__file__).parent / "data" / "short-250km.toml"
+    assert (
+        main(
+            [
+                "run",
+                str(short),
+                "--mode",
+                "fixed",
+                "--duration",
+                "0.6",
+                "--plant",
+                str(truth_fmu3),
+                "--set",
+                "sensor.sigma_position_m=2.5",
+                "--out",
+                str(tmp_path),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    (folder,) = tmp_path.iterdir()
+    assert load_scenario(folder / "scenario.toml").sensor.sigma_position_m == 2.5
