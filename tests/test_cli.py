@@ -42,24 +42,12 @@ def test_unknown_mode_is_refused_by_the_parser():
 
 
 def test_set_overrides_are_validated_like_the_file(capsys):
-    assert (
-        main(
-            [
-                "run",
-                "vleo-250km",
-                "--set",
-                "sensor.sigma_position_m=-3",
-                "--set",
-                "orbit.nothing=1",
-                "--set",
-                "broken",
-                "--quiet",
-            ]
-        )
-        == 2
-    )
+    args = ["run", "vleo-250km", "--set", "sensor.sigma_position_m=-3", "--set", "orbit.nothing=1", "--quiet"]
+    assert main(args) == 2
     err = capsys.readouterr().err
     assert "sensor.sigma_position_m: -3 is below the minimum 0" in err and "orbit.nothing: unknown key" in err
+    assert main(["run", "vleo-250km", "--set", "broken", "--quiet"]) == 2
+    assert "expected TABLE.KEY=VALUE" in capsys.readouterr().err
 
 
 def test_set_overrides_reach_the_run_and_its_stored_scenario(tmp_path, truth_fmu3):
