@@ -11,6 +11,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from cosim.campaign import cli as campaign_cli
+
 __all__ = ["main"]
 
 DEFAULT_SCENARIO = "vleo-250km"
@@ -71,6 +73,7 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
+    campaign_cli.add_parser(sub)
     return parser
 
 
@@ -136,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     from cosim.errors import USER_ERRORS
 
     args = _parser().parse_args(argv)
-    commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios}
+    commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios, "campaign": campaign_cli.run}
     try:
         return commands[args.command](args)
     except KeyboardInterrupt as exc:
