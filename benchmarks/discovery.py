@@ -7,7 +7,7 @@ Prints a compact table:
 * the time of model selection over all 31 subsets of the five-term library on 24,000 samples (thesis:
   2.5 s; aim < 0.1 s), with and without the library evaluation, shared and per-axis coefficients;
 * the time of one RSINDy update (aim < 50 us) and of one supervisor step;
-* on truth-FMU data (unless ``--no-fmu``): the Table 2 selection at 900 km, and the RSINDy convergence at
+* on truth-FMU data (unless ``--no-fmu``): the Table 1 selection and the Table 2 full library at 900 km, and the RSINDy convergence at
   250 km / 51.6 deg from the gravity-only model (orbits until J2 is within 0.5 % of theory and drag within
   5 % of the RLS-weighted projection of the truth's drag, staying there).
 """
@@ -105,7 +105,8 @@ def timing_rows(repeats: int) -> list[tuple[str, float, str]]:
 
 def fmu_rows(path) -> list[tuple[str, str]]:
     rows = []
-    # Table 2: 900 km equatorial, J2-corrected circular speed, noise 1e-7 m/s^2.
+    # The thesis's Tables 1 and 2: 900 km equatorial, J2-corrected circular speed, noise 1e-7 m/s^2. Table 1 is
+    # the selected gravity-only model, Table 2 the ill-conditioned full library.
     radius = R + 900e3
     absorbed = -(1.0 + 1.5 * EARTH.j2 * (R / radius) ** 2)
     d = _propagate(path, [radius, 0, 0], [0, math.sqrt(-absorbed * EARTH.mu / radius), 0], N_SAMPLES)
@@ -115,13 +116,13 @@ def fmu_rows(path) -> list[tuple[str, str]]:
     chosen, full = result.selected, result.candidate("gravity", "j2", "drag", "j3", "dummy")
     rows.append(
         (
-            "Table 2 selection (900 km, sigma 1e-7)",
+            "Table 1 selection (900 km, sigma 1e-7)",
             f"{'+'.join(chosen.terms)}, c_g = {chosen.model.coefficient('gravity'):.8f} (theory {absorbed:.8f})",
         )
     )
     rows.append(
         (
-            "Table 1 full library",
+            "Table 2 full library",
             f"cond {full.condition_number:.2e}, c_g {full.model.coefficient('gravity'):.6f}, "
             f"c_J2 {full.model.coefficient('j2'):.5e} (theory 1.62394e-03)",
         )
