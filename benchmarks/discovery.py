@@ -7,9 +7,9 @@ Prints a compact table:
 * the time of model selection over all 31 subsets of the five-term library on 24,000 samples (thesis:
   2.5 s; aim < 0.1 s), with and without the library evaluation, shared and per-axis coefficients;
 * the time of one RSINDy update (aim < 50 us) and of one supervisor step;
-* on truth-FMU data (unless ``--no-fmu``): the Table 1 selection and the Table 2 full library at 900 km, and the RSINDy convergence at
-  250 km / 51.6 deg from the gravity-only model (orbits until J2 is within 0.5 % of theory and drag within
-  5 % of the RLS-weighted projection of the truth's drag, staying there).
+* on truth-FMU data (unless ``--no-fmu``): the Table 1 selection and the Table 2 full library at 900 km,
+  and the RSINDy convergence at 250 km / 51.6 deg from the gravity-only model (orbits until J2 is
+  within 0.5 % of theory and drag within 5 % of the RLS-weighted projection of the truth's drag, staying there).
 """
 
 from __future__ import annotations
