@@ -362,19 +362,13 @@ class _DmcExtendedKalmanFilter(ExtendedKalmanFilter):
 
         The thrust, coefficients and step are the inputs already written to ``functions`` (``u`` unused).
         """
-        fn = self.functions
-        np.copyto(fn.s, self.x)
-        np.copyto(fn.p, self.P)
-        np.copyto(fn.q, self.Q)
-        fn.predict()
-        np.copyto(self.x, fn.s_next)
-        np.copyto(self.F, fn.f)
-        np.copyto(self.P, fn.p_next)
+        self.predict_x(u)
+        np.copyto(self.P, self.functions.p_next)
         np.copyto(self.x_prior, self.x)
         np.copyto(self.P_prior, self.P)
 
     def predict_x(self, u=0) -> None:
-        """x = f(x) and F = df/dx only (filterpy's hook; :meth:`predict` does not use it)."""
+        """x = f(x) and F = df/dx (filterpy's hook); the same call also leaves F P F^T + Q in ``p_next``."""
         fn = self.functions
         np.copyto(fn.s, self.x)
         np.copyto(fn.p, self.P)
