@@ -1,7 +1,8 @@
 """The ``orbit-cosim`` command: a thin layer over :func:`cosim.run` and :func:`cosim.render.render_recording`.
 
 orbit-cosim run [SCENARIO] [--mode adaptive|fixed|both] [--plant FMU] [--seed N] [--duration H] [--out DIR]
-orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS]
+orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS] [--tab NAME|all] [--width W --height H]
+orbit-cosim report RUN_DIR [--out DIR] [--dpi N]
 orbit-cosim scenarios
 """
 
@@ -60,6 +61,14 @@ def _parser() -> argparse.ArgumentParser:
         help="output directory for the .rrd recording and metrics.json (default: recordings/)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument(
+        "--no-report", action="store_true", help="no report figures (series.npz is saved; `report` makes them later)"
+    )
+
+    report = sub.add_parser("report", help="(re)make a run folder's report (report.md and PNGs) from its saved series")
+    report.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder (holding series.npz)")
+    report.add_argument("--out", type=Path, default=None, help="where to write the report (default: RUN_DIR)")
+    report.add_argument("--dpi", type=int, default=None, help="figure resolution (default: 80, 960 x 600 pixels)")
 
     render = sub.add_parser("render", help="screenshot a recording in the headless Rerun viewer")
     render.add_argument("recording", type=Path)
@@ -70,6 +79,22 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         metavar="SECONDS",
         help="sim_time to show (default: the end of the recording)",
+    )
+    render.add_argument("--width", type=int, default=1600, help="image width in pixels (default: 1600)")
+    render.add_argument("--height", type=int, default=900, help="image height in pixels (default: 900)")
+    render.add_argument(
+        "--palette",
+        type=int,
+        default=None,
+        metavar="N",
+        help="reduce the PNG to N colours (2-256), for a small file to commit (needs Pillow)",
+    )
+    render.add_argument(
+        "--tab",
+        default=None,
+        metavar="NAME",
+        help="the tab to show: tracking, cost, learning, trajectory, or 'all' for one PNG per tab "
+        "(OUT-<tab>.png); default: the recording's first tab",
     )
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
@@ -110,18 +135,60 @@ def _cmd_run(args: argparse.Namespace) -> int:
         overrides=parse_overrides(args.overrides),
         out_dir=args.out,
         progress=not args.quiet,
+        report=not args.no_report,
     )
     print(result.table())
+    headline = result.headline()
+    if headline:
+        print(f"\n{headline}")
     print(f"\nrecording: {result.recording_path}\nmetrics:   {result.metrics_path}")
+    if result.report_path is not None:
+        print(f"report:    {result.report_path}")
     lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
     return EXIT_STATION_LOST if lost else 0
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from cosim.render import render_recording
+    from cosim.render import TAB_NAMES, render_recording, render_tabs
 
-    png = render_recording(args.recording, args.out, sim_time_s=args.time)
+    if args.tab == "all":
+        out = Path(args.out)
+        shots: dict[int | str | None, Path] = {
+            name: out.with_name(f"{out.stem}-{name}{out.suffix or '.png'}") for name in TAB_NAMES
+        }
+        for png in render_tabs(args.recording, shots, sim_time_s=args.time, width=args.width, height=args.height):
+            _reduce_palette(png, args.palette)
+            print(f"wrote {png}")
+        return 0
+    png = render_recording(
+        args.recording, args.out, sim_time_s=args.time, tab=args.tab, width=args.width, height=args.height
+    )
+    _reduce_palette(png, args.palette)
     print(f"wrote {png}")
+    return 0
+
+
+def _reduce_palette(png: Path, colors: int | None) -> None:
+    if colors is None:
+        return
+    if not 2 <= colors <= 256:
+        raise ValueError(f"--palette must be 2 to 256 colours, got {colors}")
+    from PIL import Image
+
+    with Image.open(png) as image:
+        reduced = image.convert("RGB").quantize(colors)
+    reduced.save(png, optimize=True)
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from cosim.report import write_report
+
+    if not args.run_dir.is_dir():
+        raise FileNotFoundError(f"no run folder at {args.run_dir}")
+    report = write_report(args.run_dir, args.out, dpi=args.dpi)
+    for figure in report.figures.values():
+        print(f"wrote {figure.path}")
+    print(f"wrote {report.path} ({report.elapsed_s:.2f} s)")
     return 0
 
 
@@ -140,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = _parser().parse_args(argv)
     commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios, "campaign": campaign_cli.run}
+    commands["report"] = _cmd_report
     try:
         return commands[args.command](args)
     except KeyboardInterrupt as exc:

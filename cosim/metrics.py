@@ -4,6 +4,11 @@ Definitions (SI units; each key names its unit):
 
 * position error: |r_truth - r_reference| at every control node. Errors are truth minus reference, never
   estimate minus reference. "After the approach" means t >= ``approach_h`` of the scenario.
+* ``max_position_error_after_approach_m``: the largest of those errors over every control node with
+  t >= ``approach_h`` (the node at ``approach_h`` included, the end of the run included). It is the truth's
+  error, so it includes what the navigation noise makes the controller do, the settling after each model
+  update and any outlier step; it is not a percentile. It is what the station-keeping verdict compares with
+  ``orbit.max_error_after_approach_m``.
 * ``delta_v_m_s``: the plant's own integral of |u| dt (the truth FMU output ``delta_v``).
 * ``delta_v_lower_bound_m_s``: for the natural reference, the integral of |a_drag + a_srp| dt along the
   flight, from the plant's own outputs (trapezoidal rule over the sensor sub-steps): the thrust that exactly
@@ -16,14 +21,25 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from cosim.step import ModeSeries
 
-__all__ = ["ModeMetrics", "RunContext", "compute_metrics", "format_table", "write_metrics_json", "peak_memory_mb"]
+__all__ = [
+    "ModeMetrics",
+    "RunContext",
+    "TIMING_KEYS",
+    "compute_metrics",
+    "format_table",
+    "format_markdown_table",
+    "metrics_from_json",
+    "write_metrics_json",
+    "peak_memory_mb",
+]
 
 
 @dataclass(frozen=True)
@@ -171,49 +187,63 @@ def compute_metrics(
 
 
 _ROWS = (
-    ("Delta-v [m/s]", "delta_v_m_s", "{:.4f}"),
-    ("Delta-v lower bound [m/s]", "delta_v_lower_bound_m_s", "{:.4f}"),
-    ("Delta-v / lower bound", "delta_v_ratio", "{:.4f}"),
-    ("  after approach", "delta_v_ratio_after_approach", "{:.4f}"),
-    ("Mean position error [m]", "mean_position_error_m", "{:.2f}"),
-    ("Max position error [m]", "max_position_error_m", "{:.2f}"),
+    # After the approach first: the station-keeping questions (how close, at what cost against the bound).
     ("Mean pos. error after approach [m]", "mean_position_error_after_approach_m", "{:.3f}"),
     ("Max pos. error after approach [m]", "max_position_error_after_approach_m", "{:.3f}"),
+    ("Delta-v / lower bound after approach", "delta_v_ratio_after_approach", "{:.4f}"),
+    ("Station kept", "station_kept", "{}"),
+    ("Accepted model updates", "accepted_model_updates", "{:d}"),
+    # The whole run, approach included.
+    ("Delta-v [m/s]", "delta_v_m_s", "{:.4f}"),
+    ("Delta-v lower bound [m/s]", "delta_v_lower_bound_m_s", "{:.4f}"),
+    ("Delta-v / lower bound (whole run)", "delta_v_ratio", "{:.4f}"),
+    ("Mean position error, whole run [m]", "mean_position_error_m", "{:.2f}"),
+    ("Max position error, whole run [m]", "max_position_error_m", "{:.2f}"),
     ("RMS navigation error [m]", "rms_navigation_position_error_m", "{:.3f}"),
     ("Avg. NMPC time [ms]", "nmpc_time_mean_ms", "{:.3f}"),
     ("Median NMPC time [ms]", "nmpc_time_median_ms", "{:.3f}"),
     ("p95 NMPC time [ms]", "nmpc_time_p95_ms", "{:.3f}"),
     ("NMPC failures (fallbacks)", "nmpc_failures", "{:d}"),
-    ("Station kept", "station_kept", "{}"),
     ("Model discovery time [s]", "model_discovery_time_s", "{:.4f}"),
     ("Dataset size [samples]", "dataset_size_samples", "{:d}"),
     ("Dataset memory [MB]", "dataset_memory_mb", "{:.2f}"),
     ("Process peak memory [MB]", "process_peak_memory_mb", "{:.0f}"),
     ("Simulated time [h]", "simulated_time_h", "{:.2f}"),
     ("Wall time [s]", "wall_time_s", "{:.1f}"),
-    ("Accepted model updates", "accepted_model_updates", "{:d}"),
+)
+# The rows whose values are wall-clock or memory measurements (they move between identical runs).
+TIMING_KEYS = frozenset(
+    {
+        "nmpc_time_mean_ms",
+        "nmpc_time_median_ms",
+        "nmpc_time_p95_ms",
+        "nmpc_time_p99_ms",
+        "nmpc_time_max_ms",
+        "model_discovery_time_s",
+        "process_peak_memory_mb",
+        "wall_time_s",
+    }
 )
 
 
+def _cell(metrics: ModeMetrics, key: str, fmt: str) -> str:
+    value = getattr(metrics, key)
+    if isinstance(value, bool):
+        return "yes" if value else "NO"
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "nan"
+    return fmt.format(value)
+
+
 def format_table(results: Mapping[str, ModeMetrics]) -> str:
-    """The side-by-side table of the modes (thesis Tables 3-4 layout)."""
+    """The side-by-side table of the modes: the after-approach rows first, then the whole run and the timings."""
     modes = list(results)
     width = max(len(r[0]) for r in _ROWS) + 2
     col = max(12, *(len(m) + 2 for m in modes))
     head = "Metric".ljust(width) + "".join(m.rjust(col) for m in modes)
     lines = [head, "-" * len(head)]
     for label, key, fmt in _ROWS:
-        cells = []
-        for m in modes:
-            value = getattr(results[m], key)
-            if isinstance(value, bool):
-                text = "yes" if value else "NO"
-            elif isinstance(value, float) and math.isnan(value):
-                text = "nan"
-            else:
-                text = fmt.format(value)
-            cells.append(text.rjust(col))
-        lines.append(label.ljust(width) + "".join(cells))
+        lines.append(label.ljust(width) + "".join(_cell(results[m], key, fmt).rjust(col) for m in modes))
     incomplete = [m for m in modes if not results[m].complete]
     if incomplete:
         lines.append(f"INCOMPLETE run (interrupted or failed): {', '.join(incomplete)}")
@@ -221,6 +251,27 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
         if results[m].complete and not results[m].station_kept:
             lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
     return "\n".join(lines)
+
+
+def format_markdown_table(results: Mapping[str, ModeMetrics]) -> str:
+    """The same rows as :func:`format_table`, as a Markdown table (the report's)."""
+    modes = list(results)
+    lines = ["| Metric | " + " | ".join(modes) + " |", "| --- |" + " ---: |" * len(modes)]
+    for label, key, fmt in _ROWS:
+        lines.append(f"| {label} | " + " | ".join(_cell(results[m], key, fmt) for m in modes) + " |")
+    return "\n".join(lines)
+
+
+def metrics_from_json(doc: Mapping) -> dict[str, ModeMetrics]:
+    """The modes' metrics back from a ``metrics.json`` document (null, an empty statistic, becomes NaN)."""
+    names = {f.name for f in fields(ModeMetrics)}
+    out = {}
+    for mode, values in doc.items():
+        if mode == "run" or not isinstance(values, Mapping):
+            continue
+        known: dict[str, Any] = {k: (math.nan if v is None else v) for k, v in values.items() if k in names}
+        out[mode] = ModeMetrics(**known)
+    return out
 
 
 def write_metrics_json(path: str | Path, results: Mapping[str, ModeMetrics], extra: Mapping | None = None) -> Path:

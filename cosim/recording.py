@@ -30,7 +30,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from controllers.kernel.frames import to_rtn
 from cosim.errors import RecorderClosedError, RecordingError
+from cosim.render import TAB_NAMES
 from cosim.step import RunEvent, StepRecord
 
 __all__ = [
@@ -44,6 +46,8 @@ __all__ = [
     "RecorderClosedError",
     "ModePaths",
     "theory_path",
+    "THRUST_BOUND_PATHS",
+    "TAB_NAMES",
     "Recorder",
     "default_blueprint",
 ]
@@ -90,13 +94,21 @@ class ModePaths:
     state_estimate: str
     state_reference: str
     position_error: dict[str, str]
+    position_error_log10: str
+    relative_truth: str
+    relative_estimate: str
+    relative_reference: str
     navigation_position_error: str
     navigation_velocity_error: str
     thrust: dict[str, str]
     delta_v: str
     delta_v_lower_bound: str
+    delta_v_excess: str
+    delta_v_ratio: str
     deployed: dict[str, str]
     candidate: dict[str, str]
+    coefficient_update: dict[str, str]
+    gap_update: str
     covariance_trace: str
     prediction_gap: str
     prediction_gap_threshold: str
@@ -117,13 +129,21 @@ class ModePaths:
             state_estimate=f"/state/estimate/{mode}",
             state_reference=f"/state/reference/{mode}",
             position_error={c: f"/metrics/position_error/{c}/{mode}" for c in components},
+            position_error_log10=f"/metrics/position_error/log10/{mode}",
+            relative_truth=f"/relative/{mode}/truth",
+            relative_estimate=f"/relative/{mode}/estimate",
+            relative_reference=f"/relative/{mode}/reference",
             navigation_position_error=f"/metrics/navigation_error/position/{mode}",
             navigation_velocity_error=f"/metrics/navigation_error/velocity/{mode}",
             thrust={c: f"/control/thrust/{c}/{mode}" for c in components},
             delta_v=f"/control/delta_v/actual/{mode}",
             delta_v_lower_bound=f"/control/delta_v/lower_bound/{mode}",
+            delta_v_excess=f"/control/delta_v/excess/{mode}",
+            delta_v_ratio=f"/control/delta_v/ratio/{mode}",
             deployed={n: f"/model/coefficients/{n}/deployed/{mode}" for n in coefficient_names},
             candidate={n: f"/model/coefficients/{n}/candidate/{mode}" for n in coefficient_names},
+            coefficient_update={n: f"/model/coefficients/{n}/update/{mode}" for n in coefficient_names},
+            gap_update=f"/model/prediction_gap/update/{mode}",
             covariance_trace=f"/model/covariance_trace/{mode}",
             prediction_gap=f"/model/prediction_gap/gap/{mode}",
             prediction_gap_threshold=f"/model/prediction_gap/threshold/{mode}",
@@ -138,6 +158,9 @@ def theory_path(coefficient_name: str) -> str:
     return f"/model/coefficients/{coefficient_name}/theory"
 
 
+THRUST_BOUND_PATHS = ("/control/thrust_bound/upper", "/control/thrust_bound/lower")  # +- the norm bound
+
+
 # --- blueprint -----------------------------------------------------------------------------------
 
 
@@ -147,81 +170,154 @@ def default_blueprint(
     *,
     trail_duration_s: float = 5400.0,
     active_tab: int | str = 0,
+    approach_s: float = 0.0,
 ) -> rrb.Blueprint:
-    """The embedded layout: three tabs answering "is it tracking?", "what did it learn?", "what did it cost?".
+    """The embedded layout: one tab per question, every mode in its own view, side by side.
+
+    Tabs (see :data:`TAB_NAMES`): **tracking** (how far from the reference: the error's log10 over the
+    whole run, then the error and its RTN components after the approach, where the axis fits the
+    station-keeping error), **cost** (what it spends against the bound: delta-v above the lower bound, their
+    ratio, the thrust per RTN axis with the bound), **learning** (when and how the model changed: each
+    coefficient deployed, candidate and theory with the updates as points, the prediction gap against its
+    threshold) and **trajectory** (the truth and the estimate relative to the reference, in its RTN (Hill)
+    frame). Below the tabs: the event log of all modes and the scenario.
 
     Args:
         modes: the mode names, in recording order.
-        coefficient_names: one time-series view per coefficient (deployed, candidate and theory).
-        trail_duration_s: how much past trajectory the 3D view shows behind the time cursor [s].
-        active_tab: the tab shown first (0, 1, 2 or its name).
+        coefficient_names: one time-series view per coefficient and mode.
+        trail_duration_s: how much past trajectory the 3D views show behind the time cursor [s].
+        active_tab: the tab shown first (its index, its :data:`TAB_NAMES` name or its title).
+        approach_s: the end of the approach [s]; the after-the-approach views start there.
     """
     if not trail_duration_s > 0.0:
         raise ValueError(f"trail_duration_s must be positive, got {trail_duration_s!r}")
+    if not (math.isfinite(approach_s) and approach_s >= 0.0):
+        raise ValueError(f"approach_s must be a finite time >= 0, got {approach_s!r}")
+    if isinstance(active_tab, str) and active_tab in TAB_NAMES:
+        active_tab = TAB_NAMES.index(active_tab)
     trail = rrb.VisibleTimeRange(
         SIM_TIME_TIMELINE,
         start=rrb.TimeRangeBoundary.cursor_relative(seconds=-float(trail_duration_s)),
         end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
     )
-    tracking = rrb.Horizontal(
-        rrb.Spatial3DView(
-            origin="/world",
-            name="Orbit (truth, reference, estimate, plan)",
-            time_ranges=trail,
-            line_grid=rrb.LineGrid3D(visible=False),
-            # Look at the Earth's centre from about 4 Earth radii, north up.
-            eye_controls=rrb.EyeControls3D(position=_EYE_POSITION, look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]),
-        ),
-        rrb.Vertical(
-            _series_view(origin="/metrics/position_error/norm", name="Position error |truth - reference| [m]"),
-            *[_rtn_view("/metrics/position_error", mode, "Position error RTN [m]") for mode in modes],
-            _series_view(origin="/metrics/navigation_error", name="Navigation error [m, m/s]"),
-        ),
-        column_shares=[3, 2],
-        name="Is it tracking?",
+    # Only the data after the approach is queried, so the y axis fits the station-keeping error.
+    after = rrb.VisibleTimeRange(
+        SIM_TIME_TIMELINE,
+        start=rrb.TimeRangeBoundary.absolute(seconds=float(approach_s)),
+        end=rrb.TimeRangeBoundary.infinite(),
     )
-    learning = rrb.Horizontal(
-        rrb.Grid(
+    approach = f"the {approach_s / 3600.0:g} h approach"
+    paths = {mode: ModePaths.for_mode(mode, coefficient_names) for mode in modes}
+
+    def side_by_side(make, name: str | None = None) -> rrb.Horizontal:
+        return rrb.Horizontal(*[make(mode) for mode in modes], name=name)
+
+    tracking = rrb.Vertical(
+        side_by_side(
+            lambda m: _series_view(
+                origin="/metrics/position_error",
+                contents=[paths[m].position_error_log10],
+                name=f"{m}: log10 |truth - reference| [log10 m], whole run ({approach} first)",
+            )
+        ),
+        side_by_side(
+            lambda m: _series_view(
+                origin="/metrics/position_error",
+                contents=[paths[m].position_error["norm"]],
+                name=f"{m}: |truth - reference| after {approach} [m]",
+                time_ranges=after,
+            )
+        ),
+        side_by_side(
+            lambda m: _series_view(
+                origin="/metrics/position_error",
+                contents=[paths[m].position_error[c] for c in RTN_COMPONENTS],
+                name=f"{m}: error RTN after {approach} [m]",
+                time_ranges=after,
+            )
+        ),
+        name="Tracking: how far from the reference?",
+    )
+    cost = rrb.Vertical(
+        side_by_side(
+            lambda m: _series_view(
+                origin="/control/delta_v",
+                contents=[paths[m].delta_v_excess],
+                name=f"{m}: delta-v - lower bound [m/s] ({approach} first)",
+            )
+        ),
+        side_by_side(
+            lambda m: _series_view(
+                origin="/control/delta_v",
+                contents=[paths[m].delta_v_ratio],
+                name=f"{m}: delta-v / lower bound, after {approach}",
+                time_ranges=after,
+            )
+        ),
+        side_by_side(
+            lambda m: _series_view(
+                origin="/control",
+                contents=[*(paths[m].thrust[c] for c in RTN_COMPONENTS), *THRUST_BOUND_PATHS],
+                name=f"{m}: thrust per RTN axis and the bound [m/s^2]",
+            )
+        ),
+        name="Cost: what does it spend against the bound?",
+    )
+    learning = side_by_side(
+        lambda m: rrb.Grid(
             *[
-                _series_view(origin=f"/model/coefficients/{n}", name=f"{n}: deployed, candidate, theory")
+                _series_view(
+                    origin=f"/model/coefficients/{n}",
+                    contents=[
+                        paths[m].deployed[n],
+                        paths[m].candidate[n],
+                        paths[m].coefficient_update[n],
+                        theory_path(n),
+                    ],
+                    name=f"{m}: {n} deployed, candidate, theory",
+                )
                 for n in coefficient_names
             ],
-        ),
-        rrb.Vertical(
-            _series_view(origin="/model/prediction_gap", name="Prediction gap vs threshold"),
-            _series_view(origin="/model/covariance_trace", name="RLS covariance trace"),
-        ),
-        column_shares=[3, 2],
-        name="What did it learn?",
-    )
-    cost = rrb.Grid(
-        _series_view(origin="/control/thrust/norm", name="Thrust |a| [m/s^2]"),
-        *[_rtn_view("/control/thrust", mode, "Thrust RTN [m/s^2]") for mode in modes],
-        _series_view(origin="/control/delta_v", name="Cumulative delta-v vs lower bound [m/s]"),
-        _series_view(origin="/nmpc/solve_time", name="NMPC solve time [s]"),
-        _series_view(origin="/nmpc/status", name="NMPC status (0 ok, 1 fallback, 2 failed)"),
-        name="What did it cost?",
-    )
-    side = rrb.Vertical(
-        rrb.TextLogView(
-            origin="/",
-            contents=["/events/**", "/recorder/**"],
-            name="Events",
-            # sim_time, level and text; the entity path (which mode) stays a click away in the selection panel.
-            columns=rrb.TextLogColumns(
-                timeline_columns=[rrb.encodings.TimelineColumn(timeline=SIM_TIME_TIMELINE, visible=True)],
-                text_log_columns=[
-                    rrb.encodings.TextLogColumn(kind="LogLevel", visible=True),
-                    rrb.encodings.TextLogColumn(kind="EntityPath", visible=False),
-                    rrb.encodings.TextLogColumn(kind="Body", visible=True),
-                ],
+            _series_view(
+                origin="/model/prediction_gap",
+                contents=[paths[m].prediction_gap, paths[m].prediction_gap_threshold, paths[m].gap_update],
+                name=f"{m}: prediction gap vs threshold (points: updates)",
             ),
+            grid_columns=2,
         ),
-        rrb.TextDocumentView(origin=SCENARIO_PATH, name="Scenario"),
-        row_shares=[3, 1],
+        "Learning: when and how did the model change?",
     )
+    trajectory = side_by_side(
+        lambda m: rrb.Spatial3DView(
+            origin=f"/relative/{m}",
+            name=f"{m}: truth and estimate relative to the reference, RTN (Hill) frame [m]",
+            time_ranges=trail,
+            line_grid=rrb.LineGrid3D(visible=True),
+        ),
+        "Trajectory: relative to the reference (RTN)",
+    )
+    events = rrb.TextLogView(
+        origin="/",
+        contents=["/events/**", "/recorder/**"],
+        name="Events (mode, time in hours, text)",
+        # The text starts with the mode, the time in hours and the kind (a narrow entity-path column hid the mode).
+        columns=rrb.TextLogColumns(
+            timeline_columns=[rrb.encodings.TimelineColumn(timeline=SIM_TIME_TIMELINE, visible=False)],
+            text_log_columns=[
+                rrb.encodings.TextLogColumn(kind="EntityPath", visible=False),
+                rrb.encodings.TextLogColumn(kind="LogLevel", visible=True),
+                rrb.encodings.TextLogColumn(kind="Body", visible=True),
+            ],
+        ),
+        format_options=rrb.TextLogFormat(monospace_body=True),
+    )
+    tabs = rrb.Tabs(tracking, cost, learning, trajectory, active_tab=active_tab)
     return rrb.Blueprint(
-        rrb.Horizontal(rrb.Tabs(tracking, learning, cost, active_tab=active_tab), side, column_shares=[3, 1]),
+        rrb.Vertical(
+            tabs,
+            rrb.Horizontal(events, rrb.TextDocumentView(origin=SCENARIO_PATH, name="Scenario"), column_shares=[3, 1]),
+            row_shares=[4, 1],
+        ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(state="collapsed"),
@@ -231,14 +327,6 @@ def default_blueprint(
 def _series_view(**kwargs) -> rrb.TimeSeriesView:
     """A time-series view that shows the whole run, not the viewer's default window around the cursor."""
     return rrb.TimeSeriesView(axis_x=rrb.TimeAxis(view_range=_WHOLE_RUN), **kwargs)
-
-
-def _rtn_view(parent: str, mode: str, title: str) -> rrb.TimeSeriesView:
-    return _series_view(
-        origin=parent,
-        contents=[f"{parent}/{c}/{mode}" for c in RTN_COMPONENTS],
-        name=f"{title} ({mode})",
-    )
 
 
 # --- buffering -----------------------------------------------------------------------------------
@@ -254,6 +342,9 @@ _VECTOR_FIELDS = (
     "thrust_rtn",
 )
 _SCALAR_FIELDS = (
+    "position_error_log10",  # StepRecord properties, derived from its fields
+    "delta_v_excess",
+    "delta_v_ratio",
     "navigation_position_error",
     "navigation_velocity_error",
     "delta_v",
@@ -362,6 +453,10 @@ class Recorder:
         plan_every: log the NMPC plan every this many steps of a mode.
         max_plan_points: thin each plan to at most this many nodes.
         trail_duration_s: trajectory history shown in the 3D view of the default blueprint [s].
+        approach_s: the end of the approach [s]: the default blueprint's after-the-approach views start there,
+            and each mode gets an ``approach`` event when it passes it (none if 0).
+        max_thrust_acceleration: the norm bound on the thrust [m/s^2], drawn as +- lines with the thrust
+            (none if NaN).
         blueprint: a layout to embed instead of :func:`default_blueprint`.
         recording_id: a Rerun recording id (default: a fresh random one).
     """
@@ -379,6 +474,8 @@ class Recorder:
         plan_every: int = 1,
         max_plan_points: int = 64,
         trail_duration_s: float = 5400.0,
+        approach_s: float = 0.0,
+        max_thrust_acceleration: float = math.nan,
         blueprint: rrb.Blueprint | None = None,
         recording_id: str | None = None,
     ) -> None:
@@ -405,8 +502,14 @@ class Recorder:
             mode: _ModeBuffer(flush_every, theory.size, plan_every, max_plan_points) for mode in self.modes
         }
         self._closed = False
+        self.approach_s = float(approach_s)
+        self.max_thrust_acceleration = float(max_thrust_acceleration)
+        self._approach_marked = {mode: self.approach_s <= 0.0 for mode in self.modes}
+        self._last_threshold = dict.fromkeys(self.modes, math.nan)
         if blueprint is None:
-            blueprint = default_blueprint(self.modes, self.coefficient_names, trail_duration_s=trail_duration_s)
+            blueprint = default_blueprint(
+                self.modes, self.coefficient_names, trail_duration_s=trail_duration_s, approach_s=self.approach_s
+            )
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
         try:
@@ -426,6 +529,17 @@ class Recorder:
         """
         buffer = self._buffer(mode)
         buffer.append(record)
+        if not self._approach_marked[mode] and record.time_s >= self.approach_s:
+            self._approach_marked[mode] = True
+            self.log_event(
+                mode,
+                record.step,
+                record.time_s,
+                "approach",
+                f"the approach ends: station keeping is judged from here (|error| {record.position_error:.3g} m)",
+            )
+        if math.isfinite(record.prediction_gap_threshold):
+            self._last_threshold[mode] = record.prediction_gap_threshold
         if buffer.full:
             self._flush_mode(mode)
         if time.monotonic() - self._flushed_at > self.flush_seconds:
@@ -439,6 +553,23 @@ class Recorder:
 
     def on_event(self, event: RunEvent) -> None:
         self.log_event(event.mode, event.step, event.time_s, event.kind, event.message, event.level)
+        if event.kind == "model_update" and event.coefficients is not None:
+            self.log_model_update(event.mode, event.step, event.time_s, event.coefficients)
+
+    def log_model_update(self, mode: str, step: int, sim_time_s: float, coefficients: np.ndarray) -> None:
+        """Mark an accepted model update: a point at each new coefficient, and one on the gap threshold."""
+        self._buffer(mode)
+        values = np.asarray(coefficients, dtype=float).reshape(-1)
+        if values.size != len(self.coefficient_names):
+            raise ValueError(f"a model update has {values.size} coefficients for {len(self.coefficient_names)}")
+        paths, rec = self._paths[mode], self._rec
+        rec.set_time(STEP_TIMELINE, sequence=int(step))
+        rec.set_time(SIM_TIME_TIMELINE, duration=float(sim_time_s))
+        for name, value in zip(self.coefficient_names, values, strict=True):
+            rec.log(paths.coefficient_update[name], rr.Scalars(value))
+        if math.isfinite(self._last_threshold[mode]):
+            rec.log(paths.gap_update, rr.Scalars(self._last_threshold[mode]))
+        rec.reset_time()
 
     def log_event(self, mode: str, step: int, sim_time_s: float, kind: str, message: str, level: str = "INFO") -> None:
         """Log a discrete event (model update, rejected measurement, solver fallback, ...) as a text line.
@@ -455,7 +586,8 @@ class Recorder:
         level_name = str(level).upper()
         if level_name not in EVENT_LEVELS:
             raise ValueError(f"level must be one of {', '.join(EVENT_LEVELS)}, got {level!r}")
-        self._log_text_at(self._paths[mode].events, step, sim_time_s, f"[{kind}] {message}", level_name)
+        text = f"{mode}  t = {sim_time_s / 3600.0:6.2f} h  [{kind}] {message}"
+        self._log_text_at(self._paths[mode].events, step, sim_time_s, text, level_name)
 
     def log_scenario(self, text: str) -> None:
         """Log a static Markdown description of the run (scenario, parameters, versions) at ``/scenario``."""
@@ -466,9 +598,12 @@ class Recorder:
         """Send every buffered step to the file now (also done every ``flush_every`` steps, every
         ``flush_seconds`` and on close)."""
         self._require_open()
-        for mode in self.modes:
-            self._flush_mode(mode)
-        self._rec.flush()
+        try:
+            for mode in self.modes:
+                self._flush_mode(mode)
+            self._rec.flush()
+        except Exception as exc:  # rerun raises plain exceptions for I/O problems (a full disk)
+            raise RecordingError(f"cannot write the recording {self.path}: {exc}") from exc
         self._flushed_at = time.monotonic()
 
     def close(self, error: BaseException | None = None) -> None:
@@ -548,8 +683,13 @@ class Recorder:
         ):
             state = np.hstack((buffer.vectors[r][:n], buffer.vectors[v][:n]))
             send(entity, index, rr.Scalars.columns(scalars=state.reshape(-1)).partition([6] * n))
-        self._send_rtn(paths.position_error, index, buffer.vectors["position_error_rtn"][:n])
+        error_rtn = buffer.vectors["position_error_rtn"][:n]
+        self._send_rtn(paths.position_error, index, error_rtn)
         self._send_rtn(paths.thrust, index, buffer.vectors["thrust_rtn"][:n])
+        r_ref, v_ref = buffer.vectors["r_reference"][:n], buffer.vectors["v_reference"][:n]
+        estimate_rtn = to_rtn(buffer.vectors["r_estimate"][:n] - r_ref, r_ref, v_ref)
+        send(paths.relative_truth, index, rr.Points3D.columns(positions=error_rtn))
+        send(paths.relative_estimate, index, rr.Points3D.columns(positions=estimate_rtn))
         scalars = buffer.scalars
         for entity, name in (
             (paths.navigation_position_error, "navigation_position_error"),
@@ -558,6 +698,8 @@ class Recorder:
             (paths.delta_v_lower_bound, "delta_v_lower_bound"),
             (paths.nmpc_solve_time, "nmpc_solve_time"),
             (paths.nmpc_status, "nmpc_status"),
+            (paths.position_error_log10, "position_error_log10"),
+            (paths.delta_v_excess, "delta_v_excess"),
         ):
             send(entity, index, rr.Scalars.columns(scalars=scalars[name][:n]))
         for k, name in enumerate(self.coefficient_names):
@@ -568,6 +710,7 @@ class Recorder:
             (paths.covariance_trace, "covariance_trace"),
             (paths.prediction_gap, "prediction_gap"),
             (paths.prediction_gap_threshold, "prediction_gap_threshold"),
+            (paths.delta_v_ratio, "delta_v_ratio"),
         ):
             self._send_finite(entity, steps, times, scalars[name][:n])
         self._send_theory(steps, times)
@@ -593,6 +736,10 @@ class Recorder:
         for name, value in zip(self.coefficient_names, self.theoretical_coefficients, strict=True):
             if math.isfinite(value):
                 self._rec.send_columns(theory_path(name), index, rr.Scalars.columns(scalars=[value, value]))
+        bound = self.max_thrust_acceleration
+        if math.isfinite(bound):
+            for entity, value in zip(THRUST_BOUND_PATHS, (bound, -bound), strict=True):
+                self._rec.send_columns(entity, index, rr.Scalars.columns(scalars=[value, value]))
 
     def _send_plans(self, entity: str, buffer: _ModeBuffer, steps: np.ndarray, times: np.ndarray) -> None:
         if not buffer.plans:
@@ -617,6 +764,8 @@ class Recorder:
         )
         for name in self.coefficient_names:
             log(theory_path(name), rr.SeriesLines(colors=[_THEORY_COLOR], names=["theory"]), static=True)
+        for entity in THRUST_BOUND_PATHS:
+            log(entity, rr.SeriesLines(colors=[_THRESHOLD_COLOR], names=["bound"], widths=[1.5]), static=True)
         for index, mode in enumerate(self.modes):
             self._log_mode_styles(self._paths[mode], _MODE_COLORS[index % len(_MODE_COLORS)])
 
@@ -631,6 +780,25 @@ class Recorder:
         log(paths.reference, rr.Points3D.from_fields(colors=[_REFERENCE_COLOR], radii=[-1.5]), static=True)
         log(paths.estimate, rr.Points3D.from_fields(colors=[light], radii=[-1.5]), static=True)
         log(paths.plan, rr.LineStrips3D.from_fields(colors=[_PLAN_COLOR], radii=[-1.0]), static=True)
+        log(paths.relative_truth, rr.Points3D.from_fields(colors=[color], radii=[-2.5]), static=True)
+        log(paths.relative_estimate, rr.Points3D.from_fields(colors=[light], radii=[-1.5]), static=True)
+        log(
+            paths.relative_reference,
+            rr.Points3D([[0.0, 0.0, 0.0]], colors=[_REFERENCE_COLOR], radii=[-6.0], labels=["reference"]),
+            static=True,
+        )
+        log(paths.position_error_log10, rr.SeriesLines(colors=[color], names=[f"log10 |error| {mode}"]), static=True)
+        line(paths.delta_v_excess, f"excess {mode}")
+        line(paths.delta_v_ratio, f"ratio {mode}")
+        for name in self.coefficient_names:
+            log(
+                paths.coefficient_update[name],
+                rr.SeriesPoints(colors=[_THRESHOLD_COLOR], names=[f"update {mode}"], marker_sizes=[6.0]),
+                static=True,
+            )
+        log(
+            paths.gap_update, rr.SeriesPoints(colors=[color], names=[f"update {mode}"], marker_sizes=[6.0]), static=True
+        )
         for entity in (paths.state_truth, paths.state_estimate, paths.state_reference):
             log(entity, rr.SeriesLines(names=[f"{s} {mode}" for s in STATE_NAMES]), static=True)
         for group in (paths.position_error, paths.thrust):

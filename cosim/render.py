@@ -15,7 +15,7 @@ import socket
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -29,12 +29,17 @@ __all__ = [
     "ViewerStartError",
     "GraphicsUnavailableError",
     "ViewerCrashedError",
+    "TAB_NAMES",
     "find_viewer_binary",
     "render_recording",
+    "render_tabs",
 ]
 
 LOOPBACK = "127.0.0.1"
+# The default blueprint's tabs (cosim.recording.default_blueprint), in order, by the name `render --tab` takes.
+TAB_NAMES = ("tracking", "cost", "learning", "trajectory")
 _NOTIFICATION_SETTLE_S = 5.0
+_TAB_SETTLE_S = 1.5  # the viewer repaints after a blueprint change
 # Log lines of a viewer that has no usable GPU driver (no Vulkan at all; Vulkan missing and GL failing).
 _GRAPHICS_FAILURES = (
     "No graphics adapter",
@@ -96,6 +101,7 @@ def render_recording(
     height: int = 900,
     timeout_s: float = 60.0,
     viewer_binary: str | Path | None = None,
+    tab: int | str | None = None,
 ) -> Path:
     """Screenshot a recording, with its embedded blueprint, in the headless Rerun viewer.
 
@@ -106,17 +112,49 @@ def render_recording(
         width, height: the viewer's window size in logical points (the PNG has that many pixels).
         timeout_s: the most the whole render may take [s].
         viewer_binary: a viewer executable to use instead of the bundled one.
+        tab: show this tab of the blueprint first (its index or its name, see
+            :data:`TAB_NAMES`); default: the blueprint's active tab.
 
     Returns:
         The absolute path of the written PNG.
 
     Raises:
         FileNotFoundError: ``rrd`` does not exist.
-        ValueError: a bad size or timeout.
+        ValueError: a bad size, timeout or tab.
         ViewerNotFoundError, GraphicsUnavailableError, ViewerStartError, ViewerCrashedError, RenderError.
     """
+    shots = render_tabs(
+        rrd,
+        {tab: png},
+        sim_time_s=sim_time_s,
+        width=width,
+        height=height,
+        timeout_s=timeout_s,
+        viewer_binary=viewer_binary,
+    )
+    return shots[0]
+
+
+def render_tabs(
+    rrd: str | Path,
+    shots: Mapping[int | str | None, str | Path],
+    *,
+    sim_time_s: float | None = None,
+    width: int = 1600,
+    height: int = 900,
+    timeout_s: float = 90.0,
+    viewer_binary: str | Path | None = None,
+) -> list[Path]:
+    """Screenshot several tabs of a recording in one viewer session: ``shots`` maps a tab to its PNG.
+
+    A tab is its index, its name in :data:`TAB_NAMES` (``tracking``, ``cost``,
+    ``learning``, ``trajectory``), or ``None`` for the blueprint's own active tab. Returns the PNGs' absolute
+    paths, in the order given. Raises as :func:`render_recording`.
+    """
     rrd_path = Path(rrd).resolve()
-    png_path = Path(png).resolve()
+    targets = [(_tab_index(tab), Path(png).resolve()) for tab, png in shots.items()]
+    if not targets:
+        raise ValueError("no tab to render")
     if not rrd_path.is_file():
         raise FileNotFoundError(f"no recording at {rrd_path}")
     for name, value in (("width", width), ("height", height)):
@@ -126,13 +164,23 @@ def render_recording(
         raise ValueError(f"timeout_s must be a positive number of seconds, got {timeout_s!r}")
     binary = find_viewer_binary(viewer_binary)
     deadline = time.monotonic() + timeout_s
-    png_path.parent.mkdir(parents=True, exist_ok=True)
+    for _, png_path in targets:
+        png_path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="orbit-cosim-render-") as tmp:
         with _headless_viewer(binary, width, height, Path(tmp), deadline) as viewer:
-            viewer.screenshot(rrd_path, png_path, sim_time_s, deadline)
-    if not (png_path.is_file() and png_path.stat().st_size > 0):
-        raise RenderError(f"the viewer reported success but wrote no image at {png_path}")
-    return png_path
+            viewer.screenshots(rrd_path, targets, sim_time_s, deadline)
+    for _, png_path in targets:
+        if not (png_path.is_file() and png_path.stat().st_size > 0):
+            raise RenderError(f"the viewer reported success but wrote no image at {png_path}")
+    return [png for _, png in targets]
+
+
+def _tab_index(tab: int | str | None) -> int | None:
+    if tab is None or (isinstance(tab, int) and not isinstance(tab, bool) and 0 <= tab < len(TAB_NAMES)):
+        return tab
+    if isinstance(tab, str) and tab.lower() in TAB_NAMES:
+        return TAB_NAMES.index(tab.lower())
+    raise ValueError(f"unknown tab {tab!r}; tabs: {', '.join(TAB_NAMES)} (or their index)")
 
 
 # --- internals -----------------------------------------------------------------------------------
@@ -202,7 +250,9 @@ class _Viewer:
             raise RenderError("the Rerun viewer client is not connected (wait_until_serving was not called)")
         return self._client
 
-    def screenshot(self, rrd: Path, png: Path, sim_time_s: float | None, deadline: float) -> None:
+    def screenshots(
+        self, rrd: Path, targets: list[tuple[int | None, Path]], sim_time_s: float | None, deadline: float
+    ) -> None:
         try:
             self.client.open(str(rrd))
             recording = self._wait_until_loaded(deadline)
@@ -211,11 +261,32 @@ class _Viewer:
             # the top right corner for a few seconds; wait them out, within the deadline.
             settle = self.started + _NOTIFICATION_SETTLE_S - time.monotonic()
             time.sleep(max(0.0, min(settle, _remaining(deadline) - 1.0)))
-            self.client.save_screenshot(str(png))
+            for tab, png in targets:
+                if tab is not None:
+                    self._show_tab(tab)
+                    time.sleep(max(0.0, min(_TAB_SETTLE_S, _remaining(deadline) - 1.0)))
+                self.client.save_screenshot(str(png))
         except RenderError:
             raise
         except (ConnectionError, TimeoutError, RuntimeError) as exc:  # what ViewerClient raises
             raise self.failure(f"showing {rrd.name}", ViewerCrashedError) from exc
+
+    def _show_tab(self, index: int) -> None:
+        """Make the ``index``-th tab of the blueprint's tab container the active one."""
+        current = self.client.get_blueprint()
+        tree = current.blueprint
+        tabs = [
+            value["ContainerBlueprint"]
+            for value in tree.values()
+            if isinstance(value, dict) and value.get("ContainerBlueprint", {}).get("container_kind") == "Tabs"
+        ]
+        if not tabs:
+            raise RenderError("the recording's blueprint has no tabs to choose from")
+        contents = tabs[0]["contents"]
+        if index >= len(contents):
+            raise RenderError(f"the recording's blueprint has {len(contents)} tabs, not {index + 1}")
+        tabs[0]["active_tab"] = contents[index]
+        self.client.set_blueprint(tree, store_id=current.store_id)
 
     def _wait_until_loaded(self, deadline: float):
         """Poll until nothing is loading and the timelines stop growing; returns the active recording."""

@@ -8,17 +8,22 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import cast
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
 from cosim.loop import MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
 from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
+from cosim.report import format_coefficients
 from cosim.scenario import Scenario, load_scenario
+from cosim.series_io import SERIES_FILE, RunSeries, save_series
 from cosim.signals import terminating_signals_raise
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
@@ -27,6 +32,7 @@ from cosim.world.plant import FmuInterfaceError, probe_fmu
 __all__ = ["run", "RunResult", "ProgressInfo", "MODES"]
 
 RECORDING, METRICS = "recording.rrd", "metrics.json"
+COMPILE_NOTICE = "compiling the NMPC (first run only) ..."
 
 
 # --- results -----------------------------------------------------------------------------------------
@@ -41,9 +47,33 @@ class RunResult:
     recording_path: Path
     metrics_path: Path
     complete: bool
+    report_path: Path | None = None
 
     def table(self) -> str:
         return format_table(self.metrics)
+
+    def headline(self) -> str:
+        """The answer of this scenario in a few lines: the modes compared after the approach, and for the
+        commissioning scenario the thesis's Table 1 (full library) against Table 2 (the selected model)."""
+        lines = []
+        if len(self.metrics) > 1 and self.scenario.scenario.duration_h > self.scenario.orbit.approach_h:
+            m = self.metrics
+            vs = " vs ".join(m)
+
+            def cells(key: str, fmt: str) -> str:
+                return " vs ".join(fmt.format(getattr(x, key)) for x in m.values())
+
+            lines.append(
+                f"{vs} after the {self.scenario.orbit.approach_h:g} h approach: mean error "
+                f"{cells('mean_position_error_after_approach_m', '{:.2f}')} m, max "
+                f"{cells('max_position_error_after_approach_m', '{:.2f}')} m, delta-v / bound "
+                f"{cells('delta_v_ratio_after_approach', '{:.4f}')}, model updates "
+                f"{cells('accepted_model_updates', '{:d}')}"
+            )
+        headline = _HEADLINES.get(self.scenario.name)
+        if headline is not None and self.commissioning is not None:
+            lines.append(headline(self))
+        return "\n".join(lines)
 
 
 @dataclass(frozen=True)
@@ -58,17 +88,34 @@ class ProgressInfo:
 
 
 class _Progress:
-    """The console listener: a line every 5 % of a mode, and the user's per-step callback."""
+    """The console listener: commissioning progress, a line every 5 % of a mode with an ETA, a line per
+    accepted model update, and the user's per-step callback."""
 
-    def __init__(self, enabled: bool, callback: Callable[[ProgressInfo], None] | None, n_steps: int = 0):
+    def __init__(
+        self,
+        enabled: bool,
+        callback: Callable[[ProgressInfo], None] | None,
+        n_steps: int = 0,
+        coefficient_names: Sequence[str] = (),
+    ):
         self.enabled, self.callback, self.n_steps = enabled, callback, n_steps
+        self.coefficient_names = tuple(coefficient_names)
         self.t0 = time.perf_counter()
+        self.mode_started: dict[str, float] = {}
+        self.updates: dict[str, int] = {}
 
     def say(self, text: str) -> None:
         if self.enabled:
             print(f"[{time.perf_counter() - self.t0:7.1f} s] {text}", file=sys.stderr, flush=True)
 
+    def commissioning(self, done: int, total: int, started: float) -> None:
+        """A commissioning progress line: ``done`` of ``total`` navigation samples, with the time left."""
+        elapsed = time.perf_counter() - started
+        left = elapsed * (total - done) / done if done else math.nan
+        self.say(f"commissioning {100 * done / total:5.1f} %  {done:6d} / {total} samples  ETA {left:5.1f} s")
+
     def on_step(self, mode: str, record: StepRecord) -> None:
+        now = time.perf_counter()
         info = ProgressInfo(
             mode,
             record.step,
@@ -76,19 +123,96 @@ class _Progress:
             record.time_s,
             record.position_error,
             record.delta_v,
-            time.perf_counter() - self.t0,
+            now - self.t0,
         )
         if self.callback is not None:
             self.callback(info)
+        started = self.mode_started.setdefault(mode, now)
         every = max(1, info.n_steps // 20)
         if self.enabled and (info.step % every == 0 or info.step == info.n_steps):
+            done = info.step / info.n_steps if info.n_steps else 1.0
+            eta = f"ETA {(now - started) * (1 - done) / done:5.1f} s" if done > 0 else "ETA   ... "
             self.say(
-                f"{mode:8s} {100 * info.step / info.n_steps:5.1f} %  t = {info.sim_time_s / 3600:6.2f} h  "
-                f"|r - r_ref| = {info.position_error_m:9.3f} m  delta-v = {info.delta_v_m_s:7.3f} m/s"
+                f"{mode:8s} {100 * done:5.1f} %  t = {info.sim_time_s / 3600:6.2f} h  "
+                f"|r - r_ref| = {info.position_error_m:9.3f} m  delta-v = {info.delta_v_m_s:7.3f} m/s  {eta}"
             )
 
     def on_event(self, event: RunEvent) -> None:
-        pass
+        if event.kind != "model_update":
+            return
+        n = self.updates[event.mode] = self.updates.get(event.mode, 0) + 1
+        coefficients = (
+            format_coefficients(self.coefficient_names, event.coefficients)
+            if event.coefficients is not None and len(self.coefficient_names) == len(event.coefficients)
+            else event.message.splitlines()[0]
+        )
+        self.say(f"{event.mode:8s} model update #{n} at t = {event.time_s / 3600:6.2f} h: {coefficients}")
+
+
+class _CountingSensor:
+    """The commissioning sensor, counting its measurements for the progress lines (nothing else changes)."""
+
+    def __init__(self, sensor, tick: Callable[[], None]):
+        self._sensor, self._tick = sensor, tick
+
+    def measure(self, *args, **kwargs):
+        self._tick()
+        return self._sensor.measure(*args, **kwargs)
+
+    def __getattr__(self, name: str):
+        return getattr(self._sensor, name)
+
+
+class _WatchedMission:
+    """The mission as :func:`commission` sees it, with a counting sensor: commissioning progress without a
+    hook in the loop. Everything else is the mission's."""
+
+    def __init__(self, mission: Mission, reporter: _Progress):
+        self._mission, self._reporter = mission, reporter
+        c = mission.scenario.commissioning
+        self._total = c.warmup_samples + c.samples + 1
+        self._every = self._total // 5 + 1  # lines at 20, 40, 60 and 80 %
+        self._count = 0
+        self._started = time.perf_counter()
+
+    def _tick(self) -> None:
+        self._count += 1
+        if self._count % self._every == 0 and self._count < self._total:
+            self._reporter.commissioning(self._count, self._total, self._started)
+
+    def commissioning_parts(self):
+        parts = self._mission.commissioning_parts()
+        self._started = time.perf_counter()
+        return replace(parts, sensor=_CountingSensor(parts.sensor, self._tick))
+
+    def __getattr__(self, name: str):
+        return getattr(self._mission, name)
+
+
+def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
+    """The NMPC, with a notice before its C code is compiled (the first run of a configuration only)."""
+    config = mission.nmpc_config()
+    timer = None
+    if config.jit:
+        from controllers.control.ocp_cache import default_cache_dir
+
+        cache = Path(config.cache_dir) if config.cache_dir is not None else default_cache_dir()
+        if not any(cache.glob("nmpc_*.so")):
+            say(COMPILE_NOTICE)
+        else:  # another configuration is cached; this one may not be: say so if the build takes a while
+            timer = threading.Timer(1.5, say, [COMPILE_NOTICE.replace("first run only", "new configuration")])
+            timer.daemon = True
+            timer.start()
+    try:
+        nmpc = Nmpc(mission.library, config)
+    finally:
+        if timer is not None:
+            timer.cancel()
+            timer.join()
+    compiled = nmpc.compiled
+    if compiled is not None and not compiled.cache_hit:
+        say(f"NMPC compiled in {compiled.compile_time_s:.1f} s (cached in {compiled.library_path.parent})")
+    return nmpc
 
 
 # --- the run -----------------------------------------------------------------------------------------
@@ -105,6 +229,7 @@ def run(
     callback: Callable[[ProgressInfo], None] | None = None,
     record: bool = True,
     parallel: bool | None = None,
+    report: bool = True,
 ) -> RunResult:
     """Run a scenario: commissioning once, then the operations phase in each mode.
 
@@ -122,6 +247,9 @@ def run(
         callback: called with a :class:`ProgressInfo` after every control step (notebooks, tests).
         record: write the Rerun recording.
         parallel: fly the modes in parallel processes; default: where there are two cores and ``fork``.
+        report: write the static report (``report.md`` and its PNG figures, :mod:`cosim.report`) beside
+            ``metrics.json``. Each mode's series is saved as ``series.npz`` either way, so that
+            ``orbit-cosim report RUN_DIR`` can make the report later.
 
     On an exception, Ctrl-C, SIGTERM or SIGHUP the recording is flushed and closed, partial metrics
     (``"complete": false``) are written to ``<run folder>.incomplete/``, a previous complete result stays as it
@@ -142,7 +270,7 @@ def run(
     )
     if sc.space_weather and not plant_info["has_density_scale"]:
         raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
-    reporter = _Progress(progress, callback, mission.n_steps)
+    reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
     identity = {
         "scenario": sc.to_dict(),
         "mode": mode,
@@ -154,6 +282,14 @@ def run(
 
     series = {m: ModeSeries(m) for m in modes}
     outcomes: dict[str, ModeOutcome] = {}
+    preloading: list[threading.Thread] = []
+
+    def mode_done(mode: str, outcome: ModeOutcome) -> None:
+        outcomes[mode] = outcome
+        if report and not preloading:  # a core is free once a mode is done: import matplotlib meanwhile
+            preloading.append(threading.Thread(target=_preload_report, name="report-preload", daemon=True))
+            preloading[0].start()
+
     commissioning: CommissioningResult | None = None
     recorder = None
 
@@ -177,17 +313,28 @@ def run(
             if len(series[m])
         }
 
+    def run_series() -> RunSeries:
+        return RunSeries.from_series(
+            series,
+            coefficient_names=mission.library.coefficient_names,
+            theory=mission.theory,
+            approach_s=sc.orbit.approach_h * 3600.0,
+            max_thrust_acceleration=sc.max_thrust_acceleration,
+            max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
+            scenario=sc.name,
+        )
+
     try:
         with terminating_signals_raise():
-            commissioning = commission(mission, reporter.say)
+            commissioning = commission(cast(Mission, _WatchedMission(mission, reporter)), reporter.say)
             reference = mission.reference()
-            nmpc = Nmpc(mission.library, mission.nmpc_config())
+            nmpc = _build_nmpc(mission, reporter.say)
             ops = Operations(mission, commissioning.model, reference, nmpc, reporter.say)
             use_processes = parallel_available(len(modes)) if parallel is None else parallel and len(modes) > 1
             if record:
                 recorder = _open_recorder(folder.path / RECORDING, mission, modes, commissioning)
             listeners = [*series.values(), *([recorder] if recorder else []), reporter]
-            run_modes(modes, ops.fly, listeners, parallel=use_processes, on_done=outcomes.__setitem__)
+            run_modes(modes, ops.fly, listeners, parallel=use_processes, on_done=mode_done)
             if recorder is not None:
                 recorder.close()
     except BaseException as exc:
@@ -195,13 +342,90 @@ def run(
         _write_metrics(
             folder.path / METRICS, metrics(False), _run_info(sc, plant_path, complete=False, error=repr(exc))
         )
+        _save_series_after_failure(folder.path / SERIES_FILE, run_series(), exc)
         where = folder.keep_incomplete()
         exc.add_note(f"partial metrics: {where / METRICS}" + (f"; recording: {where / RECORDING}" if recorder else ""))
         raise
     result = metrics(True)
     write_metrics_json(folder.path / METRICS, result, _run_info(sc, plant_path, complete=True))
+    for thread in preloading:
+        thread.join()
+    report_written = _save_and_report(folder.path, run_series(), result, reporter.say) if report else None
+    if not report:
+        save_series(folder.path / SERIES_FILE, run_series())
     final = folder.commit()
-    return RunResult(sc, result, series, commissioning, final / RECORDING, final / METRICS, complete=True)
+    return RunResult(
+        sc,
+        result,
+        series,
+        commissioning,
+        final / RECORDING,
+        final / METRICS,
+        complete=True,
+        report_path=final / report_written.name if report_written is not None else None,
+    )
+
+
+def _save_and_report(
+    path: Path, saved: RunSeries, metrics: Mapping[str, ModeMetrics], say: Callable[[str], None]
+) -> Path | None:
+    """Save the series and write the report; a report that fails is a warning, never a failed run."""
+    from cosim.report import make_report
+
+    save_series(path / SERIES_FILE, saved)
+    try:
+        report = make_report(saved, metrics, path, processes=3 if parallel_available(2) else 1)
+    except Exception as exc:  # matplotlib missing or broken: the run's results stand without the figures
+        warnings.warn(f"the report could not be written ({type(exc).__name__}: {exc})", RuntimeWarning, stacklevel=3)
+        return None
+    say(f"report: {len(report.figures)} figures and {report.path.name} in {report.elapsed_s:.2f} s")
+    return report.path
+
+
+def _preload_report() -> None:
+    try:
+        from cosim.report import preload
+
+        preload()
+    except Exception:
+        pass
+
+
+def _save_series_after_failure(path: Path, saved: RunSeries, exc: BaseException) -> None:
+    try:
+        save_series(path, saved)
+    except Exception as save_error:  # the run's own error is the one to report
+        exc.add_note(f"the series could not be saved: {save_error}")
+
+
+def _selection_headline(result: RunResult) -> str:
+    """Table 1 (every term, fitted together) against Table 2 (the selected model), with condition numbers."""
+    assert result.commissioning is not None
+    selection = result.commissioning.selection
+    full = max(selection.candidates, key=lambda c: c.n_terms)
+    chosen = selection.selected
+    bound = selection.config.condition_bound
+
+    def row(label: str, c) -> str:
+        terms = format_coefficients(c.model.library.coefficient_names, c.model.coefficients)
+        return f"  {label:<34} cond {c.condition_number:9.3g}  held-out {c.heldout_error:.3e} m/s^2  {terms}" + (
+            "" if c.selected else f"  ({c.rejection})"
+        )
+
+    lines = [
+        f"Commissioning model selection (thesis Table 1 vs Table 2; condition bound {bound:g}):",
+        row(f"Table 1, full library ({'+'.join(full.terms)})", full),
+        row(f"Table 2, selected ({'+'.join(chosen.terms)})", chosen),
+    ]
+    if full.condition_number > bound:
+        lines.append(
+            f"  the full library's condition number {full.condition_number:.3g} exceeds {bound:g}: its split "
+            "between collinear terms is arbitrary, and the selection keeps the simplest well-conditioned model"
+        )
+    return "\n".join(lines)
+
+
+_HEADLINES: dict[str, Callable[[RunResult], str]] = {"commissioning-900km": _selection_headline}
 
 
 def _close_after_failure(recorder, exc: BaseException) -> None:
@@ -224,8 +448,14 @@ def _write_metrics(path: Path, metrics: dict[str, ModeMetrics], info: dict) -> N
 def _open_recorder(path: Path, mission: Mission, modes, commissioning: CommissioningResult):
     from cosim.recording import Recorder
 
+    sc = mission.scenario
     recorder = Recorder(
-        path, modes=modes, coefficient_names=mission.library.coefficient_names, theoretical_coefficients=mission.theory
+        path,
+        modes=modes,
+        coefficient_names=mission.library.coefficient_names,
+        theoretical_coefficients=mission.theory,
+        approach_s=sc.orbit.approach_h * 3600.0,
+        max_thrust_acceleration=sc.max_thrust_acceleration,
     )
     recorder.log_scenario(
         _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"

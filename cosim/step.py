@@ -3,7 +3,9 @@
 The loop produces one :class:`StepRecord` per control node of a mode and one :class:`RunEvent` per discrete
 event (a model update, a rejected fix, a solver fallback). It hands both to its listeners, in order: the
 mode's :class:`ModeSeries` (from which the metrics are computed), the recorder, the progress display. Adding a
-signal means adding one field here; the series exposes it as a column and the recorder logs it.
+signal means adding one field here; the series exposes it as a column and the recorder logs it. Signals
+derived from the fields alone (the error's log10, the delta-v excess and ratio) are properties, so the loop
+does not compute them.
 """
 
 from __future__ import annotations
@@ -73,6 +75,21 @@ class StepRecord:
     def position_error(self) -> float:
         """|r_true - r_reference| [m] (the norm is the same in RTN and inertial axes)."""
         return float(np.linalg.norm(self.position_error_rtn))
+
+    @property
+    def position_error_log10(self) -> float:
+        """log10 of :attr:`position_error` [log10 m], floored at 1 mm (the recording's log-scale view)."""
+        return math.log10(max(self.position_error, 1e-3))
+
+    @property
+    def delta_v_excess(self) -> float:
+        """delta_v - delta_v_lower_bound so far [m/s]: what was spent beyond the non-gravitational forces."""
+        return self.delta_v - self.delta_v_lower_bound
+
+    @property
+    def delta_v_ratio(self) -> float:
+        """delta_v / delta_v_lower_bound so far (nan while the bound is still zero)."""
+        return self.delta_v / self.delta_v_lower_bound if self.delta_v_lower_bound > 0 else math.nan
 
 
 FIELDS = tuple(f.name for f in fields(StepRecord))

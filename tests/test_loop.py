@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import zipfile
+from contextlib import redirect_stderr
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +14,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 import cosim
-from cosim.runner import ProgressInfo
+import cosim.assembly
+from cosim.runner import ProgressInfo, _selection_headline
 from cosim.scenario import load_scenario
 from cosim.world.plant import FmuInterfaceError
 
@@ -22,18 +25,36 @@ SHORT = Path(__file__).parent / "data" / "short-250km.toml"
 @pytest.fixture(scope="module")
 def both(tmp_path_factory, truth_fmu3):
     out = tmp_path_factory.mktemp("both")
-    return cosim.run(SHORT, mode="both", plant=truth_fmu3, out_dir=out, progress=False)
+    console = io.StringIO()
+    with redirect_stderr(console):  # the progress display prints to stderr; keep it for the console test
+        result = cosim.run(SHORT, mode="both", plant=truth_fmu3, out_dir=out, progress=True)
+    result.console = console.getvalue()
+    return result
+
+
+def test_console_prints_a_line_for_each_model_update(both):
+    from cosim.report import format_coefficients
+
+    names = cosim.assembly.Mission.assemble(both.scenario, Path("unused.fmu")).library.coefficient_names
+    lines = [line for line in both.console.splitlines() if "model update #" in line]
+    updates = both.series["adaptive"].model_updates
+    assert len(updates) >= 1 and len(lines) == len(updates)
+    for n, ((t, coefficients), line) in enumerate(zip(updates, lines, strict=True), start=1):
+        assert f"adaptive model update #{n} at t = {t / 3600:6.2f} h: " in line
+        assert line.endswith(format_coefficients(names, coefficients))
+    assert "commissioning  20.0 %" in both.console and "ETA" in both.console
 
 
 def _scalars(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
-    steps, values = [], []
+    steps: list[int] = []
+    values: list[float] = []
     stream = RrdReader(path).stream().filter(content=entity, is_static=False, components="Scalars:scalars")
     for chunk in stream.to_chunks():
         batch = chunk.to_record_batch()
         steps.extend(batch.column("step").to_pylist())
         values.extend(np.concatenate([np.atleast_1d(v) for v in batch.column("Scalars:scalars").to_pylist()]))
     order = np.argsort(steps)
-    return np.asarray(steps)[order], np.asarray(values, dtype=float)[order]
+    return np.asarray(steps)[order], np.array(values, dtype=np.float64)[order]
 
 
 def test_both_modes_run_and_hold_station(both):
@@ -66,6 +87,42 @@ def test_adaptive_mode_learns_the_drag_and_tracks_better(both):
     assert -7e-6 < drag < -3.5e-6
     # Feedforward of the learned drag beats feedback on the unmodelled drag.
     assert adaptive.mean_position_error_after_approach_m < 0.8 * fixed.mean_position_error_after_approach_m
+
+
+def test_headline_compares_the_modes_after_the_approach(both):
+    headline = both.headline()
+    adaptive, fixed = both.metrics["adaptive"], both.metrics["fixed"]
+    assert headline.startswith("adaptive vs fixed after the 0.5 h approach: mean error ")
+    assert (
+        f"{adaptive.mean_position_error_after_approach_m:.2f} vs {fixed.mean_position_error_after_approach_m:.2f} m"
+        in headline
+    )
+    assert "Table 1" not in headline  # only the commissioning scenario shows the selection
+
+
+def test_commissioning_headline_shows_table_1_against_table_2(both):
+    text = _selection_headline(both)
+    assert "Table 1, full library (gravity+j2+drag+j3+dummy)" in text
+    selected = both.commissioning.selection.selected
+    assert f"Table 2, selected ({'+'.join(selected.terms)})" in text
+    assert f"cond {selected.condition_number:9.3g}" in text
+
+
+def test_the_run_folder_holds_the_report_and_the_series(both):
+    from cosim.report import FIGURES
+    from cosim.series_io import load_series
+
+    folder = both.metrics_path.parent
+    assert both.report_path == folder / "report.md"
+    assert all((folder / f"{name}.png").is_file() for name in FIGURES)
+    saved = load_series(folder / "series.npz")
+    for mode in ("adaptive", "fixed"):
+        np.testing.assert_array_equal(
+            saved.signals[mode]["position_error_m"], both.series[mode].column("position_error")
+        )
+    np.testing.assert_array_equal(
+        saved.update_times_s["adaptive"], [t for t, _ in both.series["adaptive"].model_updates]
+    )
 
 
 def test_metrics_json_has_one_object_per_mode_in_si_units(both):

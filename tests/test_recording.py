@@ -17,6 +17,7 @@ from cosim.recording import (
     default_blueprint,
     theory_path,
 )
+from cosim.step import RunEvent
 
 MODES = ("adaptive", "fixed")
 N_STEPS = 200
@@ -202,8 +203,8 @@ def test_events_and_scenario(recorded):
         texts += [row[0] for row in batch.column("TextLog:text").to_pylist()]
         levels += [row[0] for row in batch.column("TextLog:level").to_pylist()]
     assert sorted(zip(levels, texts, strict=True)) == [
-        ("INFO", "[model_update] deployed the candidate"),
-        ("WARN", "[solver_fallback] kept the previous plan"),
+        ("INFO", "adaptive  t =   2.00 h  [model_update] deployed the candidate"),
+        ("WARN", "fixed  t =   2.50 h  [solver_fallback] kept the previous plan"),
     ]
     chunk = RrdReader(path).stream().filter(content="/scenario").to_chunks()[0]
     assert chunk.is_static
@@ -302,10 +303,63 @@ def test_bad_steps_are_rejected_with_the_field_name(tmp_path):
             recorder.log_event("adaptive", 0, 0.0, "model_update", "x", level="LOUD")
 
 
-def test_blueprint_has_the_three_questions():
-    blueprint = default_blueprint(MODES, COEFFICIENT_NAMES)
+def _views(container) -> list:
+    """Every view under a blueprint container, depth first."""
+    out = []
+    for item in container.contents:
+        out += _views(item) if hasattr(item, "contents") and not hasattr(item, "origin") else [item]
+    return out
+
+
+def test_blueprint_answers_the_questions_with_the_modes_side_by_side():
+    blueprint = default_blueprint(MODES, COEFFICIENT_NAMES, approach_s=1800.0)
     tabs = blueprint.root_container.contents[0]
-    assert [tab.name for tab in tabs.contents] == ["Is it tracking?", "What did it learn?", "What did it cost?"]
+    assert [tab.name for tab in tabs.contents] == [
+        "Tracking: how far from the reference?",
+        "Cost: what does it spend against the bound?",
+        "Learning: when and how did the model change?",
+        "Trajectory: relative to the reference (RTN)",
+    ]
+    for tab in tabs.contents:
+        views = _views(tab)
+        assert views, tab.name
+        # No view mixes the modes: each one's name starts with its mode, and the modes have as many views.
+        counts = {mode: sum(str(v.name).startswith(f"{mode}:") for v in views) for mode in MODES}
+        assert counts["adaptive"] == counts["fixed"] == len(views) // 2, (tab.name, counts)
+    titles = [str(v.name) for v in _views(tabs)]
+    assert any("after the 0.5 h approach" in t for t in titles)
+    assert "adaptive: truth and estimate relative to the reference, RTN (Hill) frame [m]" in titles
+    with pytest.raises(ValueError, match="approach_s"):
+        default_blueprint(MODES, COEFFICIENT_NAMES, approach_s=-1.0)
+
+
+def test_derived_signals_markers_and_the_relative_trajectory(tmp_path):
+    path = tmp_path / "derived.rrd"
+    signals = _signals(100)
+    with _recorder(path, flush_every=64, approach_s=1800.0, max_thrust_acceleration=2e-4) as recorder:
+        for k in range(100):
+            for mode in MODES:
+                recorder.log_step(mode, signals[mode][k])
+        recorder.on_event(
+            RunEvent("adaptive", 40, 2400.0, "model_update", "update", coefficients=THEORETICAL_COEFFICIENTS * 2)
+        )
+    rows = signals["adaptive"]
+    _, _, log10 = _scalars(path, "/metrics/position_error/log10/adaptive")
+    np.testing.assert_allclose(log10, [np.log10(np.linalg.norm(s.position_error_rtn)) for s in rows])
+    _, _, excess = _scalars(path, "/control/delta_v/excess/adaptive")
+    np.testing.assert_allclose(excess, [s.delta_v - s.delta_v_lower_bound for s in rows])
+    steps, _, _ = _scalars(path, "/control/delta_v/ratio/adaptive")
+    np.testing.assert_array_equal(steps, np.arange(1, 100))  # the bound is zero at step 0: no ratio there
+    steps, _, upper = _scalars(path, "/control/thrust_bound/upper")
+    assert steps.min() == 0 and steps.max() == 99 and np.all(upper == 2e-4)
+    steps, times, drag = _scalars(path, "/model/coefficients/drag/update/adaptive")
+    assert steps.tolist() == [40] and times.tolist() == [2400.0] and drag[0] == 2 * THEORETICAL_COEFFICIENTS[2]
+    _, _, points = _series(path, "/relative/adaptive/truth", "Points3D:positions")
+    np.testing.assert_allclose(np.array([p[0] for p in points]), [s.position_error_rtn for s in rows], atol=1e-4)
+    texts = []
+    for chunk in RrdReader(path).stream().filter(content="/events/fixed", is_static=False).to_chunks():
+        texts += [row[0] for row in chunk.to_record_batch().column("TextLog:text").to_pylist()]
+    assert len(texts) == 1 and texts[0].startswith("fixed  t =   0.50 h  [approach] the approach ends")
 
 
 # --- cost ----------------------------------------------------------------------------------------

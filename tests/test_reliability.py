@@ -50,7 +50,7 @@ def _folders(out: Path) -> dict[str, Path]:
 
 
 # --- 1, 3, 4: the run folder ---------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["../../x", "/tmp/abs", "a" * 300, "has space", ".hidden"])
+@pytest.mark.parametrize("name", ["../../x", "/tmp/abs", "a" * 300, "has space", ".hidden", "nul\u0000byte"])
 def test_unsafe_scenario_names_are_refused(tmp_path, capsys, name):
     path = tmp_path / "bad.toml"
     path.write_text(SHORT.read_text().replace('name = "short-250km"', f"name = {json.dumps(name)}"))
@@ -463,3 +463,34 @@ def test_a_cache_others_can_write_or_own_is_refused(tmp_path, capsys, truth_fmu3
         os.chown(mine, 65534, 65534)
         with pytest.raises(CompileCacheError, match="owned by uid 65534"):
             compile_cached([_tiny_function()], mine, prefix="probe")
+
+
+# --- 5: a full disk ------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_a_full_disk_still_gives_the_metrics_and_a_clear_message(tmp_path, capsys, truth_fmu3, monkeypatch):
+    """Rerun's file sink fails with "No space left on device" while the run goes on: the run stops with exit
+    2 and a message naming the problem, and the metrics of what was flown are written."""
+    import rerun as rr
+
+    def full(self, *args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", full)
+    out = tmp_path / "out"
+    # Long enough for the recorder's periodic (2 s) flush to hit the full disk during the run, not at its end.
+    scenario = _tiny(tmp_path, **{"scenario.duration_h": 30.0})
+    assert _run(scenario, "--mode", "fixed", "--plant", truth_fmu3, "--out", out) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "No space left on device" in err and "Traceback" not in err
+    (incomplete,) = [p for p in out.iterdir() if p.name.endswith(".incomplete")]
+    doc = json.loads((incomplete / "metrics.json").read_text())
+    assert doc["run"]["complete"] is False and "No space left" in doc["run"]["error"]
+
+
+@pytest.mark.slow
+def test_a_long_gnss_outage_that_loses_station_is_reported(tmp_path, capsys, truth_fmu3):
+    # Six hours without fixes after the approach: the filter coasts on its force model and the NMPC follows
+    # it; the drag it does not know carries the truth kilometres away. Exit 3, not a quiet success.
+    scenario = _tiny(tmp_path, **{"scenario.duration_h": 7.0, "sensor.gaps_h": [[0.75, 6.75]]})
+    assert _run(scenario, "--mode", "fixed", "--plant", truth_fmu3, "--out", tmp_path / "out") == EXIT_STATION_LOST
+    assert "STATION LOST (fixed)" in capsys.readouterr().out

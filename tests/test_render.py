@@ -10,13 +10,14 @@ import psutil
 import pytest
 
 from benchmarks.recording_cost import COEFFICIENT_NAMES, THEORETICAL_COEFFICIENTS, synthetic_signals
-from cosim.recording import Recorder
+from cosim.recording import TAB_NAMES, Recorder
 from cosim.render import (
     GraphicsUnavailableError,
     ViewerNotFoundError,
     ViewerStartError,
     find_viewer_binary,
     render_recording,
+    render_tabs,
 )
 
 MODES = ("adaptive", "fixed")
@@ -67,6 +68,43 @@ def test_render_shows_the_recording(tmp_path):
     assert _pixels_near(views, ADAPTIVE_BLUE) > 200
     assert _pixels_near(views, FIXED_ORANGE) > 200
     assert not _viewer_children(), "the viewer process outlived the render"
+
+
+@pytest.mark.slow
+@pytest.mark.viewer
+def test_every_tab_renders_with_content_and_differs_from_the_others(tmp_path):
+    from PIL import Image
+
+    rrd = tmp_path / "run.rrd"
+    _synthetic_recording(rrd)
+    shots = {name: tmp_path / f"run-{name}.png" for name in TAB_NAMES}
+    try:
+        written = render_tabs(rrd, shots, sim_time_s=6000.0, width=1280, height=720, timeout_s=120.0)
+    except (GraphicsUnavailableError, ViewerNotFoundError) as exc:
+        if os.environ.get("ORBIT_COSIM_REQUIRE_VIEWER") == "1":
+            pytest.fail(f"ORBIT_COSIM_REQUIRE_VIEWER=1 but the viewer cannot run: {exc}")
+        pytest.skip(f"the Rerun viewer cannot run here (install mesa-vulkan-drivers): {exc}")
+    assert written == [p.resolve() for p in shots.values()]
+    images = {name: np.asarray(Image.open(png).convert("RGB")).astype(int) for name, png in shots.items()}
+    for name, image in images.items():
+        # The tab area (below the tab bar, above the event log) shows content: both modes' colours.
+        area = image[image.shape[0] // 12 : image.shape[0] * 3 // 4]
+        assert area.std() > 10.0, name
+        assert _pixels_near(area, ADAPTIVE_BLUE) > 100, name
+        assert _pixels_near(area, FIXED_ORANGE) > 100, name
+    names = list(images)
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            changed = np.any(images[a] != images[b], axis=-1).mean()
+            assert changed > 0.05, f"the {a} and {b} tabs look the same ({changed:.1%} of pixels differ)"
+    assert not _viewer_children(), "the viewer process outlived the render"
+
+
+def test_unknown_tab_is_refused(tmp_path):
+    rrd = tmp_path / "x.rrd"
+    rrd.write_bytes(b"")
+    with pytest.raises(ValueError, match="unknown tab 'orbit'; tabs: tracking, cost, learning, trajectory"):
+        render_recording(rrd, tmp_path / "out.png", tab="orbit")
 
 
 def test_missing_viewer_binary_is_a_clear_error(tmp_path):

@@ -1,0 +1,384 @@
+"""Running a campaign: one Dask task per run, results appended as runs finish, resume, the summary.
+
+The client (this process) expands and validates the campaign, writes each run's effective scenario to
+``runs/<run_id>/scenario.toml``, skips the runs whose part file already exists (resume), and submits one
+task per remaining run (``retries=1``) to an embedded :class:`distributed.LocalCluster` (processes, one
+thread each) or to an existing scheduler. A task calls :func:`cosim.run` with ``progress=False,
+parallel=False`` and returns the metrics; the client writes ``results/<run_id>.parquet`` as each run
+finishes. A failed run (an exception, a lost station) is a row with its error; a run whose worker died is
+retried once on another worker by the scheduler (``allowed-failures``), and then recorded as failed.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import secrets
+import socket
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.campaign import results as res
+from cosim.campaign.spec import Campaign, RunSpec, expand
+
+__all__ = ["RunTask", "execute_run", "run_campaign", "CampaignOutcome", "reproduce_command"]
+
+CAMPAIGN_FILE, SUMMARY = "campaign.toml", "summary.md"
+_ALLOWED_FAILURES = 1  # a run whose worker dies is tried once more on another worker, then recorded failed
+
+
+# --- the task (runs on a worker) ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class RunTask:
+    """What a worker needs for one run: small, plain, and the same on any machine."""
+
+    run_id: str
+    scenario_toml: str
+    scenario_path: str
+    mode: str  # "adaptive", "fixed" or "both"
+    out_dir: str
+    record: bool
+    record_failures: bool
+    timeout_s: float = 1800.0
+
+
+class RunTimeout(RuntimeError):
+    """A run went over the campaign's ``run_timeout_s``: stopped, and recorded as failed."""
+
+
+def _deadline(timeout_s: float):
+    """A per-step callback for cosim.run that stops the run once its wall-clock budget is spent.
+
+    A Dask task runs in a worker thread, where no signal can interrupt it; the loop calls this after every
+    control step, so a run that slows to a crawl (an NMPC solve of seconds, every step) ends within a step.
+    """
+    start = time.perf_counter()
+
+    def check(info) -> None:
+        elapsed = time.perf_counter() - start
+        if elapsed > timeout_s:
+            raise RunTimeout(
+                f"the run took more than run_timeout_s = {timeout_s:g} s (at {info.mode} step "
+                f"{info.step} of {info.n_steps}, t = {info.sim_time_s / 3600:.2f} h)"
+            )
+
+    return check
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return f"{get_worker().address} pid {os.getpid()}"
+    except (ImportError, ValueError):
+        return f"{socket.gethostname()} pid {os.getpid()}"
+
+
+def _describe(exc: BaseException) -> str:
+    text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    notes = [n for n in getattr(exc, "__notes__", []) if n not in text]
+    return "; ".join([text, *notes])
+
+
+def execute_run(task: RunTask) -> dict[str, Any]:
+    """Run one campaign run (in a Dask worker): :func:`cosim.run`, one core, no progress lines.
+
+    Returns ``{"metrics": {mode: ModeMetrics dict}, "error": str, "note": str, "worker": str,
+    "wall_time_s": float, "run_folder": str}``. Exceptions of the run are caught and returned as ``error``;
+    a failed or lost run is run again with the recording on when ``record_failures`` (and not ``record``).
+    """
+    import cosim
+    from cosim.scenario import parse_scenario, tomllib
+
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {"metrics": {}, "error": "", "note": "", "worker": _worker_name(), "run_folder": ""}
+    # One core per task (parallel=False), no console, no per-run static report (the campaign has its own).
+    kwargs = dict(mode=task.mode, out_dir=task.out_dir, progress=False, parallel=False, report=False)
+    failed, sc = True, None
+    try:
+        sc = parse_scenario(tomllib.loads(task.scenario_toml), source=task.scenario_path)
+        result = cosim.run(sc, record=task.record, callback=_deadline(task.timeout_s), **kwargs)
+        out["metrics"] = {m: v.as_dict() for m, v in result.metrics.items()}
+        out["run_folder"] = str(result.metrics_path.parent)
+        failed = not all(v.station_kept for v in result.metrics.values())
+    except Exception as exc:
+        out["error"] = _describe(exc)
+        timed_out = isinstance(exc, RunTimeout)
+    else:
+        timed_out = False
+    # A run that timed out would only time out again: it is not re-run for its recording.
+    if failed and sc is not None and task.record_failures and not task.record and not timed_out:
+        try:  # the same inputs again, recorded: the failure is deterministic for a seed
+            again = cosim.run(sc, record=True, callback=_deadline(task.timeout_s), **kwargs)
+            out["note"] = f"recorded again: {again.recording_path}"
+        except Exception as exc:
+            notes = [n for n in getattr(exc, "__notes__", []) if "recording:" in n]
+            out["note"] = f"recorded again: {notes[0]}" if notes else f"could not record: {_describe(exc)}"
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+# --- rows ---------------------------------------------------------------------------------------------
+def _rows(run: RunSpec, outcome: dict[str, Any]) -> list[dict[str, Any]]:
+    rows = []
+    for mode in run.modes:
+        metrics = dict(outcome.get("metrics", {}).get(mode) or {})
+        metrics.pop("mode", None)
+        error = outcome.get("error", "")
+        if not metrics:
+            status = "failed"
+            error = error or "the run produced no metrics for this mode"
+        elif not metrics.get("complete", False):
+            status = "failed"
+        else:
+            status = "ok" if metrics.get("station_kept") else "lost-station"
+            if status == "lost-station" and not error:
+                error = str(metrics.get("station_kept_reason", ""))
+        rows.append(
+            {
+                "run_id": run.run_id,
+                "run_index": run.index,
+                "grid_point": run.grid_point,
+                "grid_label": run.grid_label,
+                "seed": run.seed,
+                "mode": mode,
+                "status": status,
+                "error": error,
+                "run_wall_time_s": outcome.get("wall_time_s"),
+                "worker": outcome.get("worker", ""),
+                "attempt_note": outcome.get("note", ""),
+                "run_folder": outcome.get("run_folder", ""),
+                **run.params,
+                **metrics,
+            }
+        )
+    return rows
+
+
+def reproduce_command(folder: Path, run: RunSpec, mode: str) -> str:
+    return f"orbit-cosim run {folder / 'runs' / run.run_id / 'scenario.toml'} --mode {mode}"
+
+
+# --- the client ---------------------------------------------------------------------------------------
+@dataclass
+class CampaignOutcome:
+    folder: Path
+    runs: list[RunSpec]
+    rows: list[dict[str, Any]]
+    summary: list[dict[str, Any]]
+    skipped: int = 0
+    submitted: int = 0
+    figures: list[Path] = field(default_factory=list)
+
+    def count(self, status: str) -> int:
+        return len({r["run_id"] for r in self.rows if r["status"] == status})
+
+    @property
+    def all_ok(self) -> bool:
+        finished = {r["run_id"] for r in self.rows}
+        return len(finished) == len(self.runs) and all(r["status"] == "ok" for r in self.rows)
+
+
+def _cores() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+@contextmanager
+def _client(workers: int | None, scheduler: str | None, n_tasks: int, say: Callable[[str], None]) -> Iterator[Any]:
+    import importlib.util
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        with Client(scheduler, timeout="30s") as client:
+            n = len(client.scheduler_info().get("workers", {}))
+            say(f"scheduler {scheduler}: {n} worker(s); dashboard: {client.dashboard_link or 'none'}")
+            yield client
+        return
+    n = max(1, min(workers or _cores(), n_tasks))
+    dashboard = ":0" if importlib.util.find_spec("bokeh") else None
+    with (
+        dask.config.set({"distributed.scheduler.allowed-failures": _ALLOWED_FAILURES}),
+        LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=dashboard,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        link = client.dashboard_link if dashboard else "none (pip install bokeh for the Dask dashboard)"
+        say(f"local cluster: {n} worker process(es), 1 thread each; dashboard: {link}")
+        yield client
+
+
+def _prepare(folder: Path, campaign: Campaign, runs: list[RunSpec]) -> None:
+    (folder / "results").mkdir(parents=True, exist_ok=True)
+    for stale in (folder / "results").glob(".*.tmp"):  # a part file cut off by an interruption
+        stale.unlink(missing_ok=True)
+    if campaign.text:
+        (folder / CAMPAIGN_FILE).write_text(campaign.text, encoding="utf-8")
+    for run in runs:
+        path = folder / "runs" / run.run_id / "scenario.toml"
+        if not path.is_file() or path.read_text(encoding="utf-8") != run.scenario_toml:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(run.scenario_toml, encoding="utf-8")
+
+
+def _finished(folder: Path, runs: list[RunSpec]) -> dict[str, set[str]]:
+    table = res.read_results(folder / "results", [r.run_id for r in runs])
+    statuses: dict[str, set[str]] = {}
+    if table is not None:
+        for run_id, status in zip(table.column("run_id").to_pylist(), table.column("status").to_pylist(), strict=True):
+            statuses.setdefault(run_id, set()).add(status)
+    return statuses
+
+
+def run_campaign(
+    campaign: Campaign,
+    *,
+    out_root: str | Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    retry_failed: bool = False,
+    echo: Callable[[str], None] | None = None,
+) -> CampaignOutcome:
+    """Run (or resume) a campaign into ``<out_root>/<name>/`` and write its summary; returns the outcome."""
+    say = echo or (lambda text: print(text, file=sys.stderr, flush=True))
+    runs = expand(campaign)  # every run validated before anything is submitted
+    folder = Path(out_root).resolve() / campaign.name
+    _prepare(folder, campaign, runs)
+    columns = res.param_types(r.params for r in runs)
+    done = _finished(folder, runs)
+    todo = [r for r in runs if r.run_id not in done or (retry_failed and "failed" in done[r.run_id])]
+    skipped = len(runs) - len(todo)
+    say(
+        f"campaign {campaign.name}: {len(runs)} runs x {len(campaign.modes)} mode(s) into {folder}"
+        + (f"; {skipped} already finished (skipped)" if skipped else "")
+    )
+    if todo:
+        _submit_all(campaign, folder, todo, columns, workers, scheduler, say)
+    table = res.read_results(folder / "results", [r.run_id for r in runs])
+    rows = table.to_pylist() if table is not None else []
+    summary = res.robustness_table(rows)
+    outcome = CampaignOutcome(folder, runs, rows, summary, skipped=skipped, submitted=len(todo))
+    outcome.figures = res.write_figures(
+        folder, rows, [k for k in campaign.grid_keys if columns.get(k) == "float64"], campaign.dispersed_keys
+    )
+    _write_summary(campaign, outcome)
+    return outcome
+
+
+def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, scheduler, say) -> None:
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    t0 = time.perf_counter()
+    with _client(workers, scheduler, len(todo), say) as client:
+        futures = {}
+        for run in todo:
+            task = RunTask(
+                run_id=run.run_id,
+                scenario_toml=run.scenario_toml,
+                scenario_path=str(folder / "runs" / run.run_id / "scenario.toml"),
+                mode=campaign.mode_arg,
+                out_dir=str(folder / "runs" / run.run_id),
+                record=campaign.record,
+                record_failures=campaign.record_failures,
+                timeout_s=campaign.run_timeout_s,
+            )
+            key = f"orbit-cosim-{campaign.name}-{run.run_id}-{secrets.token_hex(3)}"
+            futures[client.submit(execute_run, task, key=key, retries=1, pure=False)] = run
+        n_done = n_failed = 0
+        for future in as_completed(futures):
+            run = futures.pop(future)
+            try:
+                outcome = future.result()
+            except KilledWorker as exc:
+                outcome = {"error": f"the worker died while running it, twice (KilledWorker: {exc})"}
+            except Exception as exc:  # a failure outside cosim.run: the task could not be run at all
+                outcome = {"error": f"the task failed: {_describe(exc)}"}
+            rows = _rows(run, outcome)
+            res.write_part(folder / "results", run.run_id, rows, columns)
+            n_done += 1
+            n_failed += any(r["status"] != "ok" for r in rows)
+            elapsed = time.perf_counter() - t0
+            eta = elapsed / n_done * (len(todo) - n_done)
+            states = ", ".join(f"{r['mode']} {r['status']}" for r in rows)
+            say(
+                f"[{elapsed:7.1f} s] {n_done}/{len(todo)} done, {min(len(futures), _running(client))} running, "
+                f"{n_failed} failed or lost; ETA {_duration(eta)}  (run {run.run_id} {run.grid_label}, "
+                f"seed {run.seed}: {states})"
+            )
+            future.release()
+
+
+def _running(client) -> int:
+    """Runs executing now: the tasks on the workers, at most one per worker thread."""
+    try:
+        threads = sum(w.get("nthreads", 1) for w in client.scheduler_info()["workers"].values())
+        return min(threads, sum(len(keys) for keys in client.processing().values()))
+    except Exception:  # progress is best effort
+        return 0
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def _write_summary(campaign: Campaign, outcome: CampaignOutcome) -> None:
+    folder = outcome.folder
+    by_id = {r.run_id: r for r in outcome.runs}
+    finished = {r["run_id"] for r in outcome.rows}
+    lines = [
+        f"# Campaign `{campaign.name}`",
+        "",
+        campaign.description,
+        "",
+        f"* base scenario: `{campaign.base_name}` ({campaign.base.scenario.duration_h:g} h of operations)",
+        f"* {len(outcome.runs)} runs ({len(finished)} finished: {outcome.count('ok')} ok, "
+        f"{outcome.count('lost-station')} lost station, {outcome.count('failed')} failed), "
+        f"modes: {', '.join(campaign.modes)}, seeds: {len(campaign.seeds)}",
+        f"* varied: {', '.join([*campaign.grid_keys, *campaign.dispersed_keys]) or 'the seed only'}",
+        f"* results: `{folder / 'results'}` (one Parquet part file per run; read with `pyarrow.dataset.dataset(path)`)",
+        "",
+        "Error: mean position error after the approach; Δv ratio: delta-v over its lower bound after the "
+        "approach; both over the runs that completed. Success: the run completed (no exception, no dead "
+        "worker); station kept: the error after the approach stayed within `orbit.max_error_after_approach_m`.",
+        "",
+        res.format_markdown_table(outcome.summary) if outcome.summary else "(no finished runs)",
+        "",
+    ]
+    bad = [r for r in outcome.rows if r["status"] != "ok"]
+    if bad:
+        lines += ["## Failed and lost runs", ""]
+        for r in bad:
+            run = by_id[r["run_id"]]
+            lines.append(
+                f"* `{r['run_id']}` {r['mode']} **{r['status']}** ({run.grid_label}, seed {run.seed}): "
+                f"{r['error'] or '-'}{'; ' + r['attempt_note'] if r['attempt_note'] else ''}\n"
+                f"  reproduce: `{reproduce_command(folder, run, r['mode'])}`"
+            )
+        lines.append("")
+    missing = [r for r in outcome.runs if r.run_id not in finished]
+    if missing:
+        lines += [f"{len(missing)} run(s) not finished: rerun the same command to resume.", ""]
+    if outcome.runs:
+        first = outcome.runs[0]
+        command = reproduce_command(folder, first, campaign.mode_arg).replace(first.run_id, "<run_id>")
+        lines += [f"Any run alone, from its effective scenario: `{command}`", ""]
+    if outcome.figures:
+        lines += ["## Figures", "", *(f"![{p.stem}]({p.name})" for p in outcome.figures), ""]
+    (folder / SUMMARY).write_text("\n".join(lines), encoding="utf-8")

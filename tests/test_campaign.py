@@ -1,0 +1,359 @@
+"""Campaigns: validation in one round, deterministic expansion, measured noise-robustness properties,
+resume after SIGTERM, an external Dask cluster, and a worker killed during a run.
+
+Every campaign here runs tests/data/short-250km.toml with a small commissioning (600 samples), 1 h of
+operations and a 0.5 h approach, on 2 workers.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from cosim.campaign.results import VOLATILE_COLUMNS, read_results
+from cosim.campaign.spec import expand, load_campaign
+from cosim.cli import main
+
+SHORT = Path(__file__).resolve().parent / "data" / "short-250km.toml"
+BASE = """
+[base]
+"commissioning.samples" = 600
+"scenario.duration_h" = 1.0
+"orbit.approach_h" = 0.5
+"""
+
+
+def _campaign(tmp: Path, name: str, body: str, *, seeds: str = "2", extra: str = "") -> Path:
+    path = tmp / f"{name}.toml"
+    path.write_text(
+        f'[campaign]\nname = "{name}"\nbase = "{SHORT}"\nseeds = {seeds}\nseed = 5\n{extra}\n{BASE}\n{body}',
+        encoding="utf-8",
+    )
+    return path
+
+
+SMALL_GRID = """
+[[grid]]
+"sensor.sigma_position_m" = [0.1, 10.0]
+"sensor.sigma_velocity_m_s" = [0.001, 0.1]
+"""
+
+
+def _rows(folder: Path) -> list[dict]:
+    """The rows without what legitimately differs between two executions (timings, worker, folders)."""
+    table = read_results(folder / "results")
+    assert table is not None
+    return [{k: v for k, v in row.items() if k not in VOLATILE_COLUMNS} for row in table.to_pylist()]
+
+
+# --- validation and expansion (fast) -----------------------------------------------------------------
+def test_bad_campaign_is_refused_in_one_round_naming_every_key(tmp_path, capsys):
+    path = _campaign(
+        tmp_path,
+        "bad",
+        """
+[[grid]]
+"sensor.sigma_positon_m" = [1.0, 2.0]
+
+[[dispersion]]
+key = "spacecraft.drag_coefficient"
+distribution = "normal"
+mean = 1.0
+sigma = -0.1
+relative = true
+
+[[dispersion]]
+key = "spacecraft.mass_kg"
+distribution = "uniform"
+min = 120.0
+max = 80.0
+
+[[dispersion]]
+key = "spacecraft.nothing"
+distribution = "gaussian"
+""",
+        extra="workers = 3",
+    )
+    assert main(["campaign", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert str(path.resolve()) in err
+    assert "campaign.workers: unknown key" in err
+    assert "sensor.sigma_positon_m" in err and "did you mean sensor.sigma_position_m" in err
+    assert "dispersion[0].sigma: -0.1 is negative" in err
+    assert "dispersion[1]: min (120) is above max (80)" in err
+    assert "dispersion[2].key: 'spacecraft.nothing' is not a key" in err
+    assert "dispersion[2].distribution: 'gaussian'" in err
+    assert not (tmp_path / "out").exists()  # nothing was started
+
+
+def test_an_invalid_run_is_refused_before_anything_is_submitted(tmp_path, capsys):
+    # A thrust bound of 2 mN cannot cancel the drag at 250 km: that grid point is refused by the scenario
+    # validator, under the run's grid point and the scenario key.
+    path = _campaign(tmp_path, "weak", '[[grid]]\n"spacecraft.max_thrust_n" = [0.02, 0.002]\n')
+    assert main(["campaign", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "grid point 1 (max_thrust_n=0.002): spacecraft.max_thrust_n" in err and "infeasible" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_expansion_is_deterministic_and_draws_stay_in_bounds(tmp_path):
+    path = _campaign(
+        tmp_path,
+        "mc",
+        """
+[[grid]]
+"sensor.sigma_position_m" = [1.0, 3.0]
+
+[[dispersion]]
+key = "spacecraft.drag_coefficient"
+distribution = "uniform"
+min = 0.7
+max = 1.3
+relative = true
+
+[[dispersion]]
+key = "orbit.initial_offset_rtn_m[0]"
+distribution = "normal"
+mean = 0.0
+sigma = 50.0
+min = -100.0
+max = 100.0
+""",
+        seeds="[3, 4, 9]",
+    )
+    a, b = expand(load_campaign(path)), expand(load_campaign(path))
+    assert [r.run_id for r in a] == [r.run_id for r in b] and [r.params for r in a] == [r.params for r in b]
+    assert len(a) == 6 and [r.seed for r in a] == [3, 4, 9, 3, 4, 9]
+    assert len({r.params["spacecraft.drag_coefficient"] for r in a}) == 6  # every run its own draw
+    for run in a:
+        assert 0.7 * 2.2 <= run.params["spacecraft.drag_coefficient"] <= 1.3 * 2.2
+        assert -100.0 <= run.params["orbit.initial_offset_rtn_m[0]"] <= 100.0
+        assert f"drag_coefficient = {run.params['spacecraft.drag_coefficient']!r}" in run.scenario_toml
+        offset = f"initial_offset_rtn_m = [{run.params['orbit.initial_offset_rtn_m[0]']!r}, -60.0, 0.0]"
+        assert offset in run.scenario_toml  # the vector's other elements are the base's
+        assert "samples = 600" in run.scenario_toml  # the [base] overrides
+
+
+def test_shipped_campaigns_load_and_expand():
+    noise = expand(load_campaign("noise-robustness"))
+    assert len(noise) == 100 and {r.params["sensor.sigma_position_m"] for r in noise} == {0.1, 0.3, 1.0, 3.0, 10.0}
+    assert all(r.params["sensor.sigma_velocity_m_s"] == r.params["sensor.sigma_position_m"] / 100 for r in noise)
+    dispersions = expand(load_campaign("dispersions"))
+    assert len(dispersions) == 100 and len(dispersions[0].params) == 8
+
+
+# --- the noise sweep: measured properties --------------------------------------------------------------
+# "No worse": the adaptive median error is at most 5 % + 0.1 m above the fixed one at each noise level.
+NO_WORSE_REL, NO_WORSE_ABS_M = 0.05, 0.1
+# "Grows no faster than the navigation error": between consecutive noise levels the median position error
+# rises by at most the rise of the median RMS navigation error, plus 0.25 m (seed-to-seed scatter).
+GROWTH_SLACK_M = 0.25
+
+
+@pytest.fixture(scope="module")
+def noise_sweep(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("noise")
+    path = _campaign(
+        tmp,
+        "noise",
+        """
+[[grid]]
+"sensor.sigma_position_m" = [0.1, 1.0, 3.0, 10.0]
+"sensor.sigma_velocity_m_s" = [0.001, 0.01, 0.03, 0.1]
+""",
+        seeds="3",
+    )
+    assert main(["campaign", str(path), "--out", str(tmp / "out"), "--workers", "2"]) == 0
+    from cosim.campaign.results import robustness_table
+
+    table = read_results(tmp / "out" / "noise" / "results")
+    rows = table.to_pylist()
+    return rows, {(t["grid_label"], t["mode"]): t for t in robustness_table(rows)}
+
+
+@pytest.mark.slow
+def test_noise_sweep_no_run_diverges_up_to_10_m(noise_sweep):
+    rows, summary = noise_sweep
+    assert len(rows) == 4 * 3 * 2
+    assert all(r["status"] == "ok" and r["station_kept"] for r in rows), [r["error"] for r in rows]
+    assert all(r["max_position_error_after_approach_m"] < 50.0 for r in rows)
+    print("\n".join(f"{k}: {v}" for k, v in sorted(summary.items())))
+
+
+@pytest.mark.slow
+def test_noise_sweep_adaptive_is_no_worse_than_fixed(noise_sweep):
+    _, summary = noise_sweep
+    labels = sorted({label for label, _ in summary})
+    for label in labels:
+        adaptive, fixed = summary[label, "adaptive"]["error_median_m"], summary[label, "fixed"]["error_median_m"]
+        assert adaptive <= fixed * (1 + NO_WORSE_REL) + NO_WORSE_ABS_M, (label, adaptive, fixed)
+
+
+@pytest.mark.slow
+def test_noise_sweep_error_grows_no_faster_than_navigation_error(noise_sweep):
+    rows, summary = noise_sweep
+    sigmas = sorted({r["sensor.sigma_position_m"] for r in rows})
+    for mode in ("adaptive", "fixed"):
+        levels = []
+        for sigma in sigmas:
+            prefix = f"sigma_position_m={sigma:g},"
+            t = next(v for (label, m), v in summary.items() if m == mode and label.startswith(prefix))
+            levels.append((t["error_median_m"], t["navigation_error_median_m"]))
+        for (e0, n0), (e1, n1) in itertools.pairwise(levels):
+            assert e1 - e0 <= (n1 - n0) + GROWTH_SLACK_M, (mode, levels)
+        assert levels[-1][1] > levels[0][1]  # the navigation error does grow with the noise
+
+
+# --- execution: resume, external cluster, a killed worker ------------------------------------------------
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The small campaign, uninterrupted, on the embedded cluster."""
+    tmp = tmp_path_factory.mktemp("reference")
+    path = _campaign(tmp, "small", SMALL_GRID)
+    assert main(["campaign", str(path), "--out", str(tmp / "out"), "--workers", "2"]) == 0
+    folder = tmp / "out" / "small"
+    assert (folder / "summary.md").is_file() and list(folder.glob("error_vs_*.png"))
+    return path, folder, _rows(folder)
+
+
+@pytest.mark.slow
+def test_outputs_of_a_campaign(reference):
+    path, folder, rows = reference
+    assert len(rows) == 4 * 2 and {r["status"] for r in rows} == {"ok"}
+    summary = (folder / "summary.md").read_text()
+    assert "| sigma_position_m=10, sigma_velocity_m_s=0.1 | adaptive | 2 | 100 % | 100 % |" in summary
+    run_ids = sorted({r["run_id"] for r in rows})
+    for run_id in run_ids:
+        assert (folder / "runs" / run_id / "scenario.toml").is_file()
+    assert "orbit-cosim run " + str(folder / "runs" / "<run_id>" / "scenario.toml") + " --mode both" in summary
+    # Rerunning the same command skips every finished run.
+    t0 = {p: p.stat().st_mtime_ns for p in (folder / "results").glob("*.parquet")}
+    assert main(["campaign", str(path), "--out", str(folder.parent)]) == 0
+    assert t0 == {p: p.stat().st_mtime_ns for p in (folder / "results").glob("*.parquet")}
+
+
+@pytest.mark.slow
+def test_a_campaign_stopped_with_sigterm_resumes_to_the_same_rows(reference, tmp_path):
+    path, _, expected = reference
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "cosim.cli", "campaign", str(path), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    results = out / "small" / "results"
+    deadline = time.monotonic() + 120
+    while not list(results.glob("*.parquet")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "Traceback" not in err
+    before = {p: p.stat().st_mtime_ns for p in results.glob("*.parquet")}
+    assert 1 <= len(before) < 4, "SIGTERM came too late to interrupt the campaign"
+    assert main(["campaign", str(path), "--out", str(out), "--workers", "2"]) == 0
+    assert _rows(out / "small") == expected
+    assert all(p.stat().st_mtime_ns == t for p, t in before.items())  # finished runs were not rerun
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def external_cluster(tmp_path_factory):
+    """A `dask scheduler` and a `dask worker` (2 processes, 1 thread each) on 127.0.0.1, stopped at the end."""
+    from distributed import Client
+
+    dask_cli = str(Path(sys.executable).parent / "dask")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = tmp_path_factory.mktemp("dask")
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
+    procs = [
+        subprocess.Popen(
+            [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=(log / "scheduler.log").open("w"),
+            env=env,
+        )
+    ]
+    try:
+        procs.append(
+            subprocess.Popen(
+                [
+                    *(dask_cli, "worker", address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1"),
+                    *("--no-dashboard", "--local-directory", str(log)),
+                ],
+                stdout=subprocess.DEVNULL,
+                stderr=(log / "worker.log").open("w"),
+                env=env,
+            )
+        )
+        with Client(address, timeout="60s") as client:
+            client.wait_for_workers(2, timeout=120)
+        yield address
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in reversed(procs):
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.mark.slow
+def test_an_external_cluster_gives_the_same_rows(reference, external_cluster, tmp_path):
+    path, _, expected = reference
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--out", str(out), "--scheduler", external_cluster]) == 0
+    assert _rows(out / "small") == expected
+
+
+@pytest.mark.slow
+def test_a_worker_killed_during_a_run_is_retried_or_recorded_and_the_campaign_finishes(external_cluster, tmp_path):
+    path = _campaign(tmp_path, "kill", SMALL_GRID, seeds="1")
+    out = tmp_path / "out"
+    killed: list[int] = []
+
+    def kill_the_first_run_in_flight():
+        # A run in flight has a hidden .<name>.partial-<host>-<pid>-<token> folder: <pid> is its worker.
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not killed:
+            for partial in (out / "kill" / "runs").glob("*/.*.partial-*"):
+                pid = int(partial.name.rsplit("-", 2)[-2])
+                os.kill(pid, signal.SIGKILL)
+                killed.append(pid)
+                return
+            time.sleep(0.02)
+
+    killer = threading.Thread(target=kill_the_first_run_in_flight)
+    killer.start()
+    status = main(["campaign", str(path), "--out", str(out), "--scheduler", external_cluster])
+    killer.join()
+    assert killed, "no run was seen in flight"
+    rows = read_results(out / "kill" / "results").to_pylist()
+    assert len(rows) == 2 * 2  # the campaign finished: every run has its rows
+    for row in rows:
+        assert row["status"] == "ok" or (row["status"] == "failed" and "worker died" in row["error"]), row
+    assert status == (0 if all(r["status"] == "ok" for r in rows) else 3)
+
+
+def test_a_run_over_its_time_budget_is_stopped_and_recorded_failed(tmp_path):
+    """A run that slows to a crawl must not block its campaign: run_timeout_s stops it within a step."""
+    path = _campaign(tmp_path, "slow", "", seeds="1", extra='run_timeout_s = 0.5\nmodes = ["fixed"]')
+    out = tmp_path / "out"
+    assert main(["campaign", str(path), "--out", str(out), "--workers", "1"]) == 3
+    (row,) = read_results(out / "slow" / "results").to_pylist()
+    assert row["status"] == "failed" and "run_timeout_s = 0.5" in row["error"], row
