@@ -274,14 +274,17 @@ def default_blueprint(
                         paths[m].coefficient_update[n],
                         theory_path(n),
                     ],
-                    name=f"{m}: {n} deployed, candidate, theory",
+                    # Small views: a legend would cover the lines, so the title says which line is which.
+                    name=f"{m}: {n}, deployed (dark), candidate (light), theory (grey)",
+                    plot_legend=rrb.PlotLegend(visible=False),
                 )
                 for n in coefficient_names
             ],
             _series_view(
                 origin="/model/prediction_gap",
                 contents=[paths[m].prediction_gap, paths[m].prediction_gap_threshold, paths[m].gap_update],
-                name=f"{m}: prediction gap vs threshold (points: updates)",
+                name=f"{m}: prediction gap vs threshold (red; points: updates)",
+                plot_legend=rrb.PlotLegend(visible=False),
             ),
             grid_columns=2,
         ),
