@@ -276,24 +276,37 @@ def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fm
     # 1e-4 m/s^2. Absorbed by the empirical accelerations (sigma 1e-4 m/s^2, 300 s) it leaves ~4 mm/s of
     # velocity error; fed to the filter from the natural reference, only the drag is left to absorb
     # (sigma 1e-5 m/s^2, 2700 s).
-    base = SHORT.read_text().replace("gravity_degree = 2\ngravity_order = 0", "gravity_degree = 8\ngravity_order = 8")
-    base = base.replace("enable_third_body = false", "enable_third_body = true")
-    base = base.replace("inclination_deg = 0.0\ninitial_offset", "inclination_deg = 96.6\ninitial_offset")
-    old_nav = "unmodelled_acceleration_sigma_m_s2 = 2.5e-5\nunmodelled_correlation_time_s = 2700.0"
-    assert old_nav in base and "gravity_degree = 8" in base and "96.6" in base
+    base = load_scenario(SHORT).replace(
+        {
+            "plant.gravity_degree": 8,
+            "plant.gravity_order": 8,
+            "plant.enable_third_body": True,
+            "orbit.inclination_deg": 96.6,
+        }
+    )
     velocity_error = {}
     for name, nav in (
         (
             "absorbed",
-            "reference_gravity = false\nunmodelled_acceleration_sigma_m_s2 = 1e-4\n"
-            "unmodelled_correlation_time_s = 300.0",
+            {
+                "navigation.reference_gravity": False,
+                "navigation.unmodelled_acceleration_sigma_m_s2": 1e-4,
+                "navigation.unmodelled_correlation_time_s": 300.0,
+            },
         ),
-        ("fed", "unmodelled_acceleration_sigma_m_s2 = 1e-5\nunmodelled_correlation_time_s = 2700.0"),
+        (
+            "fed",
+            {"navigation.unmodelled_acceleration_sigma_m_s2": 1e-5, "navigation.unmodelled_correlation_time_s": 2700.0},
+        ),
     ):
-        path = tmp_path / f"{name}.toml"
-        path.write_text(base.replace(old_nav, nav).replace('name = "short-250km"', f'name = "{name}"'))
         result = cosim.run(
-            path, mode="fixed", plant=truth_fmu3, duration_h=1.5, out_dir=tmp_path, progress=False, record=False
+            base.replace({**nav, "scenario.name": name}),
+            mode="fixed",
+            plant=truth_fmu3,
+            duration_h=1.5,
+            out_dir=tmp_path,
+            progress=False,
+            record=False,
         )
         a = result.series["fixed"].arrays()
         dv = (a["v_true"] - a["v_estimate"])[30:]  # after the first half hour
@@ -309,15 +322,23 @@ def test_circular_reference_is_held_in_a_point_mass_field(tmp_path, truth_fmu3):
     # the thrust bound, which the scenario check refuses). There it is the same orbit as the natural
     # reference, so the circular path (absolute prediction, all terms judged) must hold it as well as the
     # natural one (differential prediction, drag judged).
-    text = SHORT.read_text().replace("gravity_degree = 2\ngravity_order = 0", "gravity_degree = 0\ngravity_order = 0")
-    text = text.replace("[commissioning]\n", "[commissioning]\ngravity_degree = 0\ngravity_order = 0\n")
-    assert text.count("gravity_degree = 0") == 2
+    point_mass = load_scenario(SHORT).replace(
+        {
+            "plant.gravity_degree": 0,
+            "plant.gravity_order": 0,
+            "commissioning.gravity_degree": 0,
+            "commissioning.gravity_order": 0,
+        }
+    )
     metrics = {}
     for kind in ("natural", "circular"):
-        path = tmp_path / f"{kind}.toml"
-        path.write_text(text.replace("[adaptation]", f'[reference]\nkind = "{kind}"\n\n[adaptation]'))
         result = cosim.run(
-            path, mode="adaptive", plant=truth_fmu3, out_dir=tmp_path / kind, progress=False, record=False
+            point_mass.replace({"reference.kind": kind}),
+            mode="adaptive",
+            plant=truth_fmu3,
+            out_dir=tmp_path / kind,
+            progress=False,
+            record=False,
         )
         metrics[kind] = result.metrics["adaptive"]
     natural, circular = metrics["natural"], metrics["circular"]
