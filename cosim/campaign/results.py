@@ -19,7 +19,7 @@ from typing import Any, get_type_hints
 
 import numpy as np
 
-from cosim.metrics import ModeMetrics
+from cosim.metrics import TIMING_KEYS, ModeMetrics
 
 __all__ = [
     "ROW_COLUMNS",
@@ -57,20 +57,9 @@ METRIC_COLUMNS: dict[str, str] = {
     if f.name != "mode"
 }
 # What differs between two runs of the same inputs: timings, memory, and where the run went.
-VOLATILE_COLUMNS = (
-    "run_wall_time_s",
-    "worker",
-    "attempt_note",
-    "run_folder",
-    "wall_time_s",
-    "nmpc_time_mean_ms",
-    "nmpc_time_median_ms",
-    "nmpc_time_p95_ms",
-    "nmpc_time_p99_ms",
-    "nmpc_time_max_ms",
-    "model_discovery_time_s",
-    "process_peak_memory_mb",
-)
+# What legitimately differs between two executions of the same run: where and how long it ran, and the
+# metrics that are wall-clock or memory measurements (cosim.metrics.TIMING_KEYS, defined once there).
+VOLATILE_COLUMNS = ("run_wall_time_s", "worker", "attempt_note", "run_folder", *sorted(TIMING_KEYS))
 
 
 def param_types(params: Iterable[Mapping[str, Any]]) -> dict[str, str]:
