@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -431,3 +432,58 @@ def test_degree_2_potential_matches_an_independent_evaluation_at_the_epoch_rotat
     u_ref = field.mu / rn * (1.0 + (field.radius / rn) ** 2 * harmonic)
     # The C22 part is ~200 m^2/s^2: a rotation-angle error of 1e-8 rad would show as 4e-6 m^2/s^2.
     assert abs(u_fmu - u_ref) < 1e-6
+
+
+# --- the Sun ephemeris against an independent reference ---------------------------------------------------
+@pytest.fixture(scope="module")
+def ephemeris_library(tmp_path_factory):
+    """fmu/sources/ephemeris.c compiled alone, so its Sun is tested without the integrator in between."""
+    import ctypes
+    import shutil
+    import subprocess
+
+    compiler = shutil.which("gcc") or shutil.which("cc")
+    if compiler is None:
+        pytest.skip("no C compiler")
+    sources = Path(__file__).resolve().parent.parent / "fmu" / "sources"
+    library = tmp_path_factory.mktemp("ephemeris") / "ephemeris.so"
+    subprocess.run(
+        [
+            compiler,
+            "-O2",
+            "-shared",
+            "-fPIC",
+            "-I",
+            str(sources),
+            str(sources / "ephemeris.c"),
+            "-o",
+            str(library),
+            "-lm",
+        ],
+        check=True,
+    )
+    lib = ctypes.CDLL(str(library))
+    lib.sun_position.argtypes = [ctypes.c_double, ctypes.POINTER(ctypes.c_double * 3)]
+    lib.sun_position.restype = None
+
+    def sun(t_j2000: float) -> np.ndarray:
+        out = (ctypes.c_double * 3)()
+        lib.sun_position(t_j2000, ctypes.byref(out))
+        return np.array(out[:])
+
+    return sun
+
+
+@pytest.mark.parametrize("jd", [2447892.5, 2453536.5, 2461010.5, 2469885.5, 2480000.5])  # 1990 ... 2077
+def test_the_sun_ephemeris_is_within_a_minute_of_arc_of_erfa(ephemeris_library, jd):
+    """The geocentric Sun (mean equator and equinox of J2000) against ERFA's epv00 (SOFA; a few km over
+    1900-2100), for dates decades apart: within 0.7 arcmin in direction and 2e-4 in distance. Before the
+    perihelion's precession was added the error was 4.9 arcmin in 2025 and grew 0.19 arcmin a year."""
+    erfa = pytest.importorskip("erfa")
+    heliocentric, _ = erfa.epv00(jd, 0.0)  # the Earth about the Sun, au (BCRS, ICRS axes ~ J2000 within 0.02")
+    reference = -np.asarray(heliocentric["p"] if heliocentric.dtype.names else heliocentric[0]) * ASTRONOMICAL_UNIT
+    ours = ephemeris_library((jd - 2451545.0) * 86400.0)
+    angle = math.acos(min(1.0, float(ours @ reference / np.linalg.norm(ours) / np.linalg.norm(reference))))
+    print(f"JD {jd}: {math.degrees(angle) * 60:.3f} arcmin")
+    assert math.degrees(angle) * 60.0 < 0.7
+    assert abs(np.linalg.norm(ours) / np.linalg.norm(reference) - 1.0) < 2e-4

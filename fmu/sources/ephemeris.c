@@ -25,7 +25,10 @@ void sun_position(double t_j2000, double r_sun[3])
 {
     const double T = t_j2000 / SECONDS_PER_CENTURY;
     const double M = (357.5256 + 35999.049 * T) * DEG; /* mean anomaly */
-    const double lon = 282.9400 * DEG + M + 6892.0 * ARCSEC * sin(M) + 72.0 * ARCSEC * sin(2.0 * M);
+    /* Longitude of perihelion 282.9400 deg at J2000, advancing 0.3225 deg per century against the fixed J2000
+     * equinox (Simon et al. 1994: 1.7195 deg/cy of date, less 1.3970 of general precession). Held fixed, the
+     * error grew 0.19 arcmin a year (4.9 arcmin by 2025); with it, < 0.6 arcmin over 1990-2089 (test). */
+    const double lon = (282.9400 + 0.3225 * T) * DEG + M + 6892.0 * ARCSEC * sin(M) + 72.0 * ARCSEC * sin(2.0 * M);
     const double distance = (149.619 - 2.499 * cos(M) - 0.021 * cos(2.0 * M)) * 1e9;
     ecliptic_to_equatorial(lon, 0.0, distance, r_sun);
 }
