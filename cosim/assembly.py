@@ -343,6 +343,20 @@ class Mission:
         )
         return UpdateSupervisor(config, rsindy)
 
+    def prior_terms(self, model0: SindyModel | None) -> frozenset[str]:
+        """The library terms the navigation prior contains: its force model's (two-body + J2, or the deployed
+        commissioning model), and every gravitational term when the reference's field is fed to the filter.
+        Identification regresses on the filter's acceleration estimate, which carries these: what it reports
+        for them was given, not learned."""
+        lib = self.library
+        if self.scenario.navigation.force_model == "fixed" or model0 is None:
+            terms = {"gravity", "j2"} if self.policy.field_has_j2 else {"gravity"}
+        else:
+            terms = {t.name for t, on in zip(lib.terms, model0.active, strict=True) if on}
+        if self.policy.reference_gravity:
+            terms |= {t.name for t in lib.terms if t.gravitational}
+        return frozenset(terms & set(lib.term_names))
+
     def mode_parts(self, mode: str, model0: SindyModel, reference: ReferenceTrajectory) -> ModeParts:
         sc, o = self.scenario, self.scenario.orbit
         x0 = _offset_state(reference.at(0), o.initial_offset_rtn_m, o.initial_velocity_offset_rtn_m_s)

@@ -195,6 +195,7 @@ class _ModeFlight:
             prediction_gap=self.gap,
             prediction_gap_threshold=math.nan if supervisor is None else supervisor.prediction_gap_threshold,
             nmpc_plan=None if solution is None else solution.plan_x_si[:, :3],
+            a_natural_true=truth.a_natural,
         )
 
     def between_nodes(self, k: int, u: np.ndarray, distance: float) -> None:

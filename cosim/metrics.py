@@ -21,12 +21,14 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from controllers.kernel.library import CandidateLibrary
+from cosim.identification_report import format_identification, identification_report
 from cosim.step import ModeSeries
 
 __all__ = [
@@ -76,6 +78,7 @@ class ModeMetrics:
     fallback_fraction: float = math.nan
     station_kept: bool = False
     station_kept_reason: str = ""
+    identification: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -105,6 +108,11 @@ class RunContext:
     dataset_bytes: int = 0
     # the station-keeping verdict's tolerance (orbit.max_error_after_approach_m)
     max_error_after_approach_m: float = 50.0
+    # for the identification report (cosim.identification_report): the library, its theoretical
+    # coefficients and the terms the navigation prior contains; without a library there is no report
+    library: CandidateLibrary | None = None
+    theory: np.ndarray | None = None
+    prior_terms: frozenset[str] = frozenset()
 
 
 def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
@@ -183,6 +191,11 @@ def compute_metrics(
         fallback_fraction=failures / times_ms.size if times_ms.size else math.nan,
         station_kept=kept,
         station_kept_reason=reason,
+        identification=(
+            identification_report(series, context.library, context.theory, context.prior_terms, context.approach_s)
+            if context.library is not None and context.theory is not None
+            else {}
+        ),
     )
 
 
@@ -250,7 +263,8 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
     for m in modes:
         if results[m].complete and not results[m].station_kept:
             lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
-    return "\n".join(lines)
+    learned = format_identification({m: results[m].identification for m in modes}, modes)
+    return "\n".join(lines) + ("\n\n" + learned if learned else "")
 
 
 def format_markdown_table(results: Mapping[str, ModeMetrics]) -> str:

@@ -300,6 +300,9 @@ def run(
             mission.library.coefficient_names,
             *((c.discovery_time_s, c.dataset_size, c.dataset_bytes) if c else (math.nan, 0, 0)),
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
+            library=mission.library,
+            theory=mission.theory,
+            prior_terms=mission.prior_terms(c.model if c else None),
         )
         return {
             m: compute_metrics(

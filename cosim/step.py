@@ -46,6 +46,8 @@ class StepRecord:
         prediction_gap: candidate-versus-deployed prediction gap (nan if not applicable).
         prediction_gap_threshold: the supervisor's threshold on that gap (nan if not applicable).
         nmpc_plan: the NMPC's predicted positions [m], shape (N+1, 3), or None.
+        a_natural_true: the plant's own natural acceleration at the node [m/s^2] (truth: for the metrics'
+            identification report, never for the flight software), or None.
     """
 
     step: int
@@ -70,6 +72,7 @@ class StepRecord:
     prediction_gap: float = math.nan
     prediction_gap_threshold: float = math.nan
     nmpc_plan: np.ndarray | None = None
+    a_natural_true: np.ndarray | None = None
 
     @property
     def position_error(self) -> float:
@@ -93,6 +96,7 @@ class StepRecord:
 
 
 FIELDS = tuple(f.name for f in fields(StepRecord))
+_OPTIONAL = ("candidate_coefficients", "nmpc_plan", "a_natural_true")
 
 
 @dataclass(frozen=True)
@@ -160,12 +164,17 @@ class ModeSeries:
         if name not in FIELDS:
             raise KeyError(f"no step signal {name!r}; signals: {', '.join(FIELDS)}")
         values = [getattr(r, name) for r in self.records]
-        if name in ("candidate_coefficients", "nmpc_plan"):
+        if name in ("candidate_coefficients", "nmpc_plan") or any(v is None for v in values):
             return np.array(values, dtype=object)
         return np.asarray(values)
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """Every numeric signal as an array keyed by its name, plus ``position_error_m`` (row k is node k)."""
-        out = {name: self.column(name) for name in FIELDS if name not in ("candidate_coefficients", "nmpc_plan")}
+        """Every numeric signal as an array keyed by its name, plus ``position_error_m`` (row k is node k).
+
+        The optional signals (the RSINDy candidate, the plan, the truth's acceleration) are left out, except the
+        truth's acceleration where every record has it."""
+        out = {name: self.column(name) for name in FIELDS if name not in _OPTIONAL}
+        if self.records and all(r.a_natural_true is not None for r in self.records):
+            out["a_natural_true"] = self.column("a_natural_true")
         out["position_error_m"] = self.column("position_error")
         return out

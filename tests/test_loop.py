@@ -349,3 +349,21 @@ def test_circular_reference_is_held_in_a_point_mass_field(tmp_path, truth_fmu3):
     assert circular.nmpc_failures == 0
     assert circular.mean_position_error_after_approach_m < 1.5 * natural.mean_position_error_after_approach_m + 0.5
     assert circular.delta_v_ratio < natural.delta_v_ratio + 0.05
+
+
+def test_metrics_say_what_was_learned_and_what_was_given(both):
+    """Each deployed coefficient is held against the truth's own acceleration along the flown trajectory,
+    and flagged as given when the navigation prior contains it (two-body + J2 and the reference's field)."""
+    doc = json.loads(both.metrics_path.read_text())
+    for mode in ("adaptive", "fixed"):
+        terms = doc[mode]["identification"]["terms"]
+        assert terms["gravity"]["learned_from_data"] is False
+        assert terms["gravity"]["theory"] == pytest.approx(-1.0)
+    drag = doc["adaptive"]["identification"]["terms"]["drag"]
+    assert drag["learned_from_data"] is True
+    # The truth's drag comes from the same exponential density as the theory, so its projection lies within
+    # a per cent of it; the deployed value is measured against that projection (the DMC's bias shows here).
+    assert drag["truth_projection"] == pytest.approx(drag["theory"], rel=0.01)
+    assert drag["identified"] == pytest.approx(drag["truth_projection"], rel=0.15)
+    assert "drag" not in doc["fixed"]["identification"]["terms"]  # the commissioning model has no drag term
+    assert "learned from the data" in both.table() and "given by the navigation prior" in both.table()
