@@ -68,12 +68,19 @@ class CommissioningResult:
 
 
 # --- commissioning -----------------------------------------------------------------------------------
-def commission(mission: Mission, say: Callable[[str], None]) -> CommissioningResult:
-    """Fly the commissioning orbit without thrust, estimate, and select the first model."""
+def commission(
+    mission: Mission, say: Callable[[str], None], progress: Callable[[int, int], None] | None = None
+) -> CommissioningResult:
+    """Fly the commissioning orbit without thrust, estimate, and select the first model.
+
+    ``progress(done, total)`` is called at every fifth of the navigation samples (the console's ETA).
+    """
     c = mission.scenario.commissioning
     parts = mission.commissioning_parts()
     sensor, nav = parts.sensor, parts.navigation
     n, zero = c.samples, np.zeros(3)
+    total = c.warmup_samples + n
+    every = total // 5 + 1
     states, accelerations = np.empty((n, 6)), np.empty((n, 3))
     say(f"commissioning: {n} samples every {c.sample_interval_s:g} s at {c.altitude_km:g} km")
     with open_plant(mission.plant_path, parts.plant_parameters, "commissioning", say) as plant:
@@ -82,6 +89,8 @@ def commission(mission: Mission, say: Callable[[str], None]) -> CommissioningRes
         for i in range(c.warmup_samples + n):
             truth = plant.step(c.sample_interval_s, zero)
             estimate = nav.step(sensor.measure(truth.time, truth.r, truth.v), zero)
+            if progress is not None and (i + 1) % every == 0:
+                progress(i + 1, total)
             if i >= c.warmup_samples:
                 states[i - c.warmup_samples] = estimate.x
                 accelerations[i - c.warmup_samples] = estimate.a_natural

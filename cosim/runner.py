@@ -12,9 +12,8 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
@@ -147,46 +146,6 @@ class _Progress:
             else event.message.splitlines()[0]
         )
         self.say(f"{event.mode:8s} model update #{n} at t = {event.time_s / 3600:6.2f} h: {coefficients}")
-
-
-class _CountingSensor:
-    """The commissioning sensor, counting its measurements for the progress lines (nothing else changes)."""
-
-    def __init__(self, sensor, tick: Callable[[], None]):
-        self._sensor, self._tick = sensor, tick
-
-    def measure(self, *args, **kwargs):
-        self._tick()
-        return self._sensor.measure(*args, **kwargs)
-
-    def __getattr__(self, name: str):
-        return getattr(self._sensor, name)
-
-
-class _WatchedMission:
-    """The mission as :func:`commission` sees it, with a counting sensor: commissioning progress without a
-    hook in the loop. Everything else is the mission's."""
-
-    def __init__(self, mission: Mission, reporter: _Progress):
-        self._mission, self._reporter = mission, reporter
-        c = mission.scenario.commissioning
-        self._total = c.warmup_samples + c.samples + 1
-        self._every = self._total // 5 + 1  # lines at 20, 40, 60 and 80 %
-        self._count = 0
-        self._started = time.perf_counter()
-
-    def _tick(self) -> None:
-        self._count += 1
-        if self._count % self._every == 0 and self._count < self._total:
-            self._reporter.commissioning(self._count, self._total, self._started)
-
-    def commissioning_parts(self):
-        parts = self._mission.commissioning_parts()
-        self._started = time.perf_counter()
-        return replace(parts, sensor=_CountingSensor(parts.sensor, self._tick))
-
-    def __getattr__(self, name: str):
-        return getattr(self._mission, name)
 
 
 def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
@@ -329,7 +288,10 @@ def run(
 
     try:
         with terminating_signals_raise():
-            commissioning = commission(cast(Mission, _WatchedMission(mission, reporter)), reporter.say)
+            started = time.perf_counter()
+            commissioning = commission(
+                mission, reporter.say, lambda done, total: reporter.commissioning(done, total, started)
+            )
             reference = mission.reference()
             nmpc = _build_nmpc(mission, reporter.say)
             ops = Operations(mission, commissioning.model, reference, nmpc, reporter.say)
