@@ -232,7 +232,7 @@ def default_blueprint(
             lambda m: _series_view(
                 origin="/metrics/position_error",
                 contents=[paths[m].position_error[c] for c in RTN_COMPONENTS],
-                name=f"{m}: error RTN after {approach} [m]",
+                name=f"{m}: error after {approach} [m]: radial red, along-track green, normal blue",
                 time_ranges=after,
             )
         ),
@@ -258,7 +258,7 @@ def default_blueprint(
             lambda m: _series_view(
                 origin="/control",
                 contents=[*(paths[m].thrust[c] for c in RTN_COMPONENTS), *THRUST_BOUND_PATHS],
-                name=f"{m}: thrust per RTN axis and the bound [m/s^2]",
+                name=f"{m}: thrust [m/s^2]: radial red, along-track green, normal blue; grey the bound",
             )
         ),
         name="Cost: what does it spend against the bound?",
@@ -328,7 +328,11 @@ def default_blueprint(
 
 
 def _series_view(**kwargs) -> rrb.TimeSeriesView:
-    """A time-series view that shows the whole run, not the viewer's default window around the cursor."""
+    """A time-series view that shows the whole run, not the viewer's default window around the cursor.
+
+    No legend: in views this small it covers the lines, so each view's title names its lines and colours.
+    """
+    kwargs.setdefault("plot_legend", rrb.PlotLegend(visible=False))
     return rrb.TimeSeriesView(axis_x=rrb.TimeAxis(view_range=_WHOLE_RUN), **kwargs)
 
 
@@ -768,7 +772,8 @@ class Recorder:
         for name in self.coefficient_names:
             log(theory_path(name), rr.SeriesLines(colors=[_THEORY_COLOR], names=["theory"]), static=True)
         for entity in THRUST_BOUND_PATHS:
-            log(entity, rr.SeriesLines(colors=[_THRESHOLD_COLOR], names=["bound"], widths=[1.5]), static=True)
+            # grey, like the theory lines: the radial thrust is drawn in red
+            log(entity, rr.SeriesLines(colors=[_THEORY_COLOR], names=["bound"], widths=[1.5]), static=True)
         for index, mode in enumerate(self.modes):
             self._log_mode_styles(self._paths[mode], _MODE_COLORS[index % len(_MODE_COLORS)])
 
