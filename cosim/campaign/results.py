@@ -231,11 +231,7 @@ def write_figures(
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
             ax.legend()
-            fig.tight_layout()
-            path = folder / f"{stem}_vs_{_safe(key)}.png"
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-            written.append(path)
+            written.append(_save(fig, folder / f"{stem}_vs_{_safe(key)}.png"))
     for key in dispersed_keys:
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
         for ax, (metric, label, _) in zip(axes, _METRICS_PLOTTED, strict=True):
@@ -248,9 +244,15 @@ def write_figures(
             ax.set_ylabel(label)
             ax.grid(True, alpha=0.3)
             ax.legend()
-        fig.tight_layout()
-        path = folder / f"scatter_{_safe(key)}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        written.append(path)
+        written.append(_save(fig, folder / f"scatter_{_safe(key)}.png"))
     return written
+
+
+def _save(fig, path: Path) -> Path:
+    """Lay out, write and free one campaign figure."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
