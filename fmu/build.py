@@ -1,10 +1,19 @@
-"""Build the OrbitTruth source FMUs (FMI 3.0 and FMI 2.0) with fmpy's CMake tooling.
+"""Build the truth source FMUs (FMI 3.0 and FMI 2.0) with fmpy's CMake tooling.
 
-``python -m fmu.build [--fmi-version 3|2|all] [--force]`` or :func:`build_fmu`. Each build stages the
-model description and the shared C sources into a temporary directory, compiles the platform binary
-with ``fmpy.build.build_platform_binary`` and zips the result to ``fmu/_build/fmi<version>/OrbitTruth.fmu``.
-A stamp file beside the archive holds the hash of every input, so a build only runs when the sources
-changed; writes go through temporary files and an atomic rename, so concurrent builds are safe.
+``python -m fmu.build [--model orbit|smallbody|all] [--fmi-version 3|2|all] [--force]`` or
+:func:`build_fmu`. Two models share this machinery:
+
+* ``orbit`` (the default): ``OrbitTruth``, the Earth orbit, from ``fmu/sources`` and the committed model
+  descriptions in ``fmu/model2``, ``fmu/model3``;
+* ``smallbody``: ``SmallBodyTruth``, a 433 Eros-like body with polyhedron gravity, from ``fmu/smallbody``
+  plus the shared integrator and FMI wrappers of ``fmu/sources``; its mesh, C headers and model
+  descriptions are generated into the staging directory by ``fmu/tools/smallbody_interface.py``.
+
+Each build stages the model description and the C sources into a temporary directory, compiles the
+platform binary with ``fmpy.build.build_platform_binary`` and zips the result to
+``fmu/_build/fmi<version>/<ModelIdentifier>.fmu``. A stamp file beside the archive holds the hash of every
+input, so a build only runs when the sources changed; writes go through temporary files and an atomic
+rename, so concurrent builds are safe.
 """
 
 from __future__ import annotations
@@ -20,13 +29,30 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-__all__ = ["FmuBuildError", "build_fmu", "source_hash", "PACKAGE_DIR", "DEFAULT_BUILD_DIR", "MODEL_IDENTIFIER"]
+__all__ = [
+    "FmuBuildError",
+    "build_fmu",
+    "source_hash",
+    "PACKAGE_DIR",
+    "DEFAULT_BUILD_DIR",
+    "MODEL_IDENTIFIER",
+    "MODELS",
+    "DEFAULT_MODEL",
+]
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 SOURCES_DIR = PACKAGE_DIR / "sources"
+SMALLBODY_DIR = PACKAGE_DIR / "smallbody"
+TOOLS_DIR = PACKAGE_DIR / "tools"
 DEFAULT_BUILD_DIR = PACKAGE_DIR / "_build"
 MODEL_IDENTIFIER = "OrbitTruth"
+#: Model name -> model identifier (the archive's file name).
+MODELS = {"orbit": MODEL_IDENTIFIER, "smallbody": "SmallBodyTruth"}
+DEFAULT_MODEL = "orbit"
 SUPPORTED_VERSIONS = (2, 3)
+# Files of fmu/sources that the small-body FMU shares, and the generators whose output it compiles.
+_SMALLBODY_SHARED = ("integrator.c", "integrator.h", "dop853_coefficients.h", "fmi3_wrapper.c", "fmi2_wrapper.c")
+_SMALLBODY_GENERATORS = ("polyhedron.py", "smallbody_interface.py", "make_interface.py")
 # libm must come after the objects on the link line; CMAKE_SHARED_LINKER_FLAGS would put it before.
 CMAKE_OPTIONS = {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}
 SOURCE_SUFFIXES = (".c", ".h")
@@ -40,16 +66,30 @@ def _model_dir(fmi_version: int) -> Path:
     return PACKAGE_DIR / f"model{fmi_version}"
 
 
-def _inputs(fmi_version: int) -> list[Path]:
+def _check_model(model: str) -> str:
+    if model not in MODELS:
+        raise FmuBuildError(f"model must be one of {tuple(MODELS)}, got {model!r}")
+    return MODELS[model]
+
+
+def _inputs(fmi_version: int, model: str = DEFAULT_MODEL) -> list[Path]:
+    _check_model(model)
+    if model == "smallbody":
+        files = [SOURCES_DIR / name for name in _SMALLBODY_SHARED]
+        files += sorted(p for p in SMALLBODY_DIR.iterdir() if p.suffix in SOURCE_SUFFIXES)
+        files += [TOOLS_DIR / name for name in _SMALLBODY_GENERATORS]
+        return [*files, Path(__file__).resolve()]
     files = sorted(p for p in SOURCES_DIR.iterdir() if p.suffix in SOURCE_SUFFIXES)
     files += sorted(p for p in _model_dir(fmi_version).iterdir() if p.suffix == ".xml")
     return [*files, Path(__file__).resolve()]
 
 
-def source_hash(fmi_version: int = 3) -> str:
+def source_hash(fmi_version: int = 3, model: str = DEFAULT_MODEL) -> str:
     """SHA-256 over the file names and contents that go into one FMU build."""
     digest = hashlib.sha256()
-    for path in _inputs(fmi_version):
+    if model != DEFAULT_MODEL:
+        digest.update(f"fmi{fmi_version}".encode())  # one generator writes both versions' descriptions
+    for path in _inputs(fmi_version, model):
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
@@ -64,10 +104,20 @@ def _check_toolchain(env: dict[str, str]) -> None:
         )
 
 
-def _stage(fmi_version: int, staging: Path) -> None:
+def _stage(fmi_version: int, staging: Path, model: str = DEFAULT_MODEL) -> None:
     """Lay out an unpacked source FMU: modelDescription.xml and sources/ (with buildDescription.xml)."""
     sources = staging / "sources"
     sources.mkdir(parents=True)
+    if model == "smallbody":
+        from fmu.tools.smallbody_interface import write_generated
+
+        for name in _SMALLBODY_SHARED:
+            shutil.copy2(SOURCES_DIR / name, sources / name)
+        for path in SMALLBODY_DIR.iterdir():
+            if path.suffix in SOURCE_SUFFIXES:
+                shutil.copy2(path, sources / path.name)
+        write_generated(staging, fmi_version)
+        return
     for path in SOURCES_DIR.iterdir():
         if path.suffix in SOURCE_SUFFIXES:
             shutil.copy2(path, sources / path.name)
@@ -132,27 +182,32 @@ def _atomic_write(path: Path, write) -> None:
             os.unlink(tmp)
 
 
-def build_fmu(fmi_version: int = 3, build_dir: Path | None = None, force: bool = False) -> Path:
-    """Build (or reuse) the OrbitTruth FMU.
+def build_fmu(
+    fmi_version: int = 3, build_dir: Path | None = None, force: bool = False, model: str = DEFAULT_MODEL
+) -> Path:
+    """Build (or reuse) a truth FMU: OrbitTruth by default, SmallBodyTruth with ``model="smallbody"``.
 
     Args:
         fmi_version: 3 (arrays, ``sources/buildDescription.xml``) or 2 (scalarised ``r[1]`` ... names).
         build_dir: output root; default ``fmu/_build``. The archive goes to ``<build_dir>/fmi<version>/``.
         force: rebuild even if the stamp matches the current sources.
+        model: ``"orbit"`` (OrbitTruth, the Earth orbit) or ``"smallbody"`` (SmallBodyTruth).
 
     Returns:
         Absolute path to the ``.fmu`` archive (a zip with the sources and the compiled binary).
 
     Raises:
-        FmuBuildError: unsupported version, missing cmake/compiler, or a compilation error.
+        FmuBuildError: unsupported version or model, missing cmake/compiler, or a compilation error.
     """
     if fmi_version not in SUPPORTED_VERSIONS:
         raise FmuBuildError(f"fmi_version must be one of {SUPPORTED_VERSIONS}, got {fmi_version!r}")
+    identifier = _check_model(model)
     out_dir = (Path(build_dir) if build_dir is not None else DEFAULT_BUILD_DIR).resolve() / f"fmi{fmi_version}"
     out_dir.mkdir(parents=True, exist_ok=True)
-    archive = out_dir / f"{MODEL_IDENTIFIER}.fmu"
-    stamp = out_dir / f"{MODEL_IDENTIFIER}.fmu.sha256"
-    digest = source_hash(fmi_version)
+    archive = out_dir / f"{identifier}.fmu"
+    stamp = out_dir / f"{identifier}.fmu.sha256"
+    log = out_dir / ("build.log" if model == DEFAULT_MODEL else f"{identifier}.build.log")
+    digest = source_hash(fmi_version, model)
     if not force and archive.exists() and stamp.exists() and stamp.read_text().strip() == digest:
         return archive
 
@@ -160,22 +215,25 @@ def build_fmu(fmi_version: int = 3, build_dir: Path | None = None, force: bool =
         staging = Path(tmp) / "fmu"
         cmake_dir = Path(tmp) / "cmake"
         cmake_dir.mkdir()
-        _stage(fmi_version, staging)
-        _compile(staging, cmake_dir, out_dir / "build.log")
+        _stage(fmi_version, staging, model)
+        _compile(staging, cmake_dir, log)
         _atomic_write(archive, lambda p: _zip(staging, p))
     _atomic_write(stamp, lambda p: p.write_text(digest + "\n"))
     return archive
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description="Build the OrbitTruth truth-orbit FMUs.")
+    parser = argparse.ArgumentParser(description="Build the truth FMUs (OrbitTruth, SmallBodyTruth).")
+    parser.add_argument("--model", choices=[*MODELS, "all"], default=DEFAULT_MODEL)
     parser.add_argument("--fmi-version", choices=["2", "3", "all"], default="all")
     parser.add_argument("--build-dir", type=Path, default=None)
     parser.add_argument("--force", action="store_true", help="rebuild even if the sources did not change")
     args = parser.parse_args(argv)
     versions = SUPPORTED_VERSIONS if args.fmi_version == "all" else (int(args.fmi_version),)
-    for version in versions:
-        print(build_fmu(version, build_dir=args.build_dir, force=args.force))
+    models = tuple(MODELS) if args.model == "all" else (args.model,)
+    for model in models:
+        for version in versions:
+            print(build_fmu(version, build_dir=args.build_dir, force=args.force, model=model))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,379 @@
+"""The small-body shape: a deterministic Eros-like mesh, its exact mass properties and harmonic coefficients.
+
+Everything here is exact arithmetic on the mesh (no sampling):
+
+* :func:`geodesic_sphere` — a class-I geodesic subdivision of the icosahedron (``20 n^2`` faces).
+* :func:`eros_like_mesh` — that sphere mapped onto a triaxial ellipsoid with deterministic low-order radial
+  bumps and one concave dent, then translated so the centre of mass (uniform density) is the origin and
+  rotated so the principal axes are the coordinate axes: x = minimum inertia (long axis), z = maximum
+  inertia (the spin axis).
+* :func:`mass_properties` — volume, centroid, second- and third-moment tensors by decomposing the
+  polyhedron into tetrahedra (origin, face); each tetrahedron's moments are closed-form in its vertices
+  (barycentric monomial integrals, ``∫ λ^α dV = 3! V α! / (3 + |α|)!``).
+* :func:`harmonic_coefficients` — the degree-2 and degree-3 spherical-harmonic coefficients of the
+  constant-density polyhedron, **unnormalised**, geodesy convention (no Condon–Shortley phase):
+  ``U = GM/r Σ (R/r)^n P_nm(sin φ) (C_nm cos mλ + S_nm sin mλ)``, relative to a stated reference radius
+  ``R``. :func:`normalisation` converts to the fully normalised ``C̄_nm = C_nm / N_nm``.
+* :func:`write_c_headers` — the mesh and its constants as C headers for the small-body FMU (written into
+  the build's staging directory; never committed).
+
+Run ``python -m fmu.tools.polyhedron`` for a summary of the default mesh.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "GRAVITATIONAL_CONSTANT",
+    "EROS_GM",
+    "EROS_MASS",
+    "EROS_BULK_DENSITY",
+    "EROS_SEMI_AXES",
+    "EROS_REFERENCE_RADIUS",
+    "EROS_ROTATION_PERIOD",
+    "EROS_POLE_RA_DEG",
+    "EROS_POLE_DEC_DEG",
+    "DEFAULT_SUBDIVISION",
+    "Mesh",
+    "MassProperties",
+    "geodesic_sphere",
+    "eros_like_mesh",
+    "mass_properties",
+    "harmonic_coefficients",
+    "normalisation",
+    "inertia_tensor",
+    "body_constants",
+    "write_c_headers",
+]
+
+GRAVITATIONAL_CONSTANT = 6.67430e-11  # m^3 kg^-1 s^-2 (CODATA 2018)
+#: NEAR-Shoemaker (Yeomans et al. 2000, Science 289; Miller et al. 2002, Icarus 155).
+EROS_MASS = 6.687e15  # kg
+EROS_GM = 4.463e5  # m^3/s^2 (G * M = 4.4631e5)
+EROS_BULK_DENSITY = 2670.0  # kg/m^3
+EROS_ROTATION_PERIOD = 5.27 * 3600.0  # s
+EROS_POLE_RA_DEG = 11.37
+EROS_POLE_DEC_DEG = 17.22
+#: Semi-axes of the base ellipsoid [m] (34 x 11.2 x 10.8 km): b slightly larger than c so that the spin axis
+#: z is unambiguously the axis of maximum inertia.
+EROS_SEMI_AXES = (17.0e3, 5.6e3, 5.4e3)
+#: Reference radius of the harmonic coefficients [m]; 16 km is the one of the NEAR gravity solutions.
+EROS_REFERENCE_RADIUS = 16.0e3
+#: 20 n^2 faces: n = 10 gives 2000 faces, 1002 vertices, 3000 edges.
+DEFAULT_SUBDIVISION = 10
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A closed triangle mesh, faces counter-clockwise seen from outside (outward normals)."""
+
+    vertices: np.ndarray  # (nv, 3) [m]
+    faces: np.ndarray  # (nf, 3) int
+
+    @property
+    def n_edges(self) -> int:
+        return len(self.faces) * 3 // 2
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Exact volume integrals of a closed mesh (uniform density)."""
+
+    volume: float  # m^3
+    centroid: np.ndarray  # (3,) m
+    second_moments: np.ndarray  # (3, 3): ∫ x_i x_j dV / V  [m^2]
+    third_moments: np.ndarray  # (3, 3, 3): ∫ x_i x_j x_k dV / V [m^3]
+
+
+# --- the mesh ---------------------------------------------------------------------------------------------
+
+
+def _icosahedron() -> tuple[np.ndarray, np.ndarray]:
+    p = (1.0 + math.sqrt(5.0)) / 2.0
+    v = np.array(
+        [
+            *([-1, p, 0], [1, p, 0], [-1, -p, 0], [1, -p, 0]),
+            *([0, -1, p], [0, 1, p], [0, -1, -p], [0, 1, -p]),
+            *([p, 0, -1], [p, 0, 1], [-p, 0, -1], [-p, 0, 1]),
+        ],
+        dtype=float,
+    )
+    f = np.array(
+        [
+            *([0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4]),
+            *([11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8]),
+            *([3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]),
+        ],
+        dtype=int,
+    )
+    return v / np.linalg.norm(v, axis=1, keepdims=True), f
+
+
+def geodesic_sphere(n: int) -> Mesh:
+    """Unit sphere: each icosahedron face split into n^2 triangles, points projected radially.
+
+    Shared vertices on the icosahedron's edges are merged exactly (by their integer lattice coordinates),
+    so the mesh is closed with ``10 n^2 + 2`` vertices and ``20 n^2`` faces.
+    """
+    if n < 1:
+        raise ValueError(f"subdivision must be >= 1, got {n}")
+    ico_v, ico_f = _icosahedron()
+    index: dict[tuple, int] = {}
+    points: list[np.ndarray] = []
+
+    def vertex(face, i, j) -> int:
+        # barycentric lattice point (n-i-j, i, j)/n of the face; the key is canonical across faces
+        a, b, c = ico_f[face]
+        weights = {a: n - i - j, b: i, c: j}
+        key = tuple(sorted((k, w) for k, w in weights.items() if w))
+        if key not in index:
+            p = sum(w * ico_v[k] for k, w in key)
+            index[key] = len(points)
+            points.append(np.asarray(p, float) / np.linalg.norm(p))
+        return index[key]
+
+    faces = []
+    for face in range(len(ico_f)):
+        for i in range(n):
+            for j in range(n - i):
+                v0, v1, v2 = vertex(face, i, j), vertex(face, i + 1, j), vertex(face, i, j + 1)
+                faces.append((v0, v1, v2))
+                if i + j < n - 1:
+                    faces.append((v1, vertex(face, i + 1, j + 1), v2))
+    return Mesh(np.array(points), np.array(faces, dtype=int))
+
+
+def _radial_factor(d: np.ndarray) -> np.ndarray:
+    """Deterministic low-order lumps of the unit direction d (shape (n, 3)); mean about 1, range about ±12 %."""
+    x, y, z = d[:, 0], d[:, 1], d[:, 2]
+    lon = np.arctan2(y, x)
+    f = (
+        1.0
+        + 0.06 * x**3  # one end fatter than the other
+        + 0.05 * x * y  # a twist of the long axis in the equatorial plane
+        + 0.05 * z * (x * x - y * y)  # a north-south asymmetry of the ends (C32-like)
+        + 0.04 * 0.5 * (5.0 * z**3 - 3.0 * z)  # pear shape along the spin axis (C30)
+        + 0.03 * (1.0 - z * z) * np.cos(4.0 * lon + 0.7)
+    )
+    # a saddle-like dent on the -y flank, a little off-centre (Eros's Himeros is on one side)
+    centre = np.array([0.25, -1.0, 0.15]) / np.linalg.norm([0.25, -1.0, 0.15])
+    f -= 0.10 * np.exp(-np.sum((d - centre) ** 2, axis=1) / 0.12)
+    return f
+
+
+def inertia_tensor(props: MassProperties) -> np.ndarray:
+    """Inertia tensor per unit mass about the centroid [m^2]."""
+    c = props.centroid
+    s = props.second_moments - np.outer(c, c)
+    return np.trace(s) * np.eye(3) - s
+
+
+def eros_like_mesh(
+    subdivision: int = DEFAULT_SUBDIVISION, semi_axes: tuple[float, float, float] = EROS_SEMI_AXES
+) -> Mesh:
+    """The elongated, lumpy Eros-like mesh, centred on its centre of mass and aligned with its principal axes.
+
+    The vertices are ``f(d) * (a d_x, b d_y, c d_z)`` for the unit directions d of
+    :func:`geodesic_sphere`, with the radial factor ``f`` of :func:`_radial_factor` (star-shaped, hence
+    closed and outward-oriented like the sphere). The result is translated to its uniform-density centre of
+    mass and rotated onto its principal axes (x: minimum inertia, z: maximum), a proper rotation chosen
+    closest to the identity.
+    """
+    sphere = geodesic_sphere(subdivision)
+    d = sphere.vertices
+    v = _radial_factor(d)[:, None] * d * np.asarray(semi_axes, float)
+    props = mass_properties(v, sphere.faces)
+    v = v - props.centroid
+    props = mass_properties(v, sphere.faces)
+    inertia = inertia_tensor(props)
+    _, vectors = np.linalg.eigh(inertia)  # ascending: x = minimum inertia, z = maximum
+    for k in range(3):  # columns point along +x, +y, +z as far as possible
+        if vectors[np.argmax(np.abs(vectors[:, k])), k] < 0.0:
+            vectors[:, k] = -vectors[:, k]
+    if np.linalg.det(vectors) < 0.0:
+        vectors[:, 1] = -vectors[:, 1]
+    v = v @ vectors  # coordinates in the principal frame
+    # one more exact re-centring pass removes the last rounding of the translation
+    v = v - mass_properties(v, sphere.faces).centroid
+    return Mesh(v, sphere.faces.copy())
+
+
+# --- exact volume integrals ---------------------------------------------------------------------------
+
+
+def mass_properties(vertices: np.ndarray, faces: np.ndarray) -> MassProperties:
+    """Volume, centroid and second/third moments of a closed, outward-oriented mesh (uniform density).
+
+    Each face (a, b, c) spans a tetrahedron with the origin of signed volume ``a·(b×c)/6``; with
+    ``s = a + b + c`` (the origin contributes nothing) the exact tetrahedron integrals are
+
+    * ``∫ x dV = V s / 4``,
+    * ``∫ x_i x_j dV = V/20 (s_i s_j + Σ_p p_i p_j)``,
+    * ``∫ x_i x_j x_k dV = V/120 (s_i s_j s_k + Σ_p (p_i p_j s_k + p_i s_j p_k + s_i p_j p_k) + 2 Σ_p p_i p_j p_k)``,
+
+    p running over a, b, c. The signed sum over faces is exact for any closed polyhedron.
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, int)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+    s = a + b + c
+    volume = float(vol.sum())
+    first = (vol[:, None] * s).sum(axis=0) / 4.0
+    pp = sum(np.einsum("ni,nj->nij", p, p) for p in (a, b, c))
+    second = np.einsum("n,nij->ij", vol, np.einsum("ni,nj->nij", s, s) + pp) / 20.0
+    ppp = sum(np.einsum("ni,nj,nk->nijk", p, p, p) for p in (a, b, c))
+    cross = sum(
+        np.einsum("ni,nj,nk->nijk", p, p, s)
+        + np.einsum("ni,nj,nk->nijk", p, s, p)
+        + np.einsum("ni,nj,nk->nijk", s, p, p)
+        for p in (a, b, c)
+    )
+    third = np.einsum("n,nijk->ijk", vol, np.einsum("ni,nj,nk->nijk", s, s, s) + cross + 2.0 * ppp) / 120.0
+    return MassProperties(volume, first / volume, second / volume, third / volume)
+
+
+def normalisation(n: int, m: int) -> float:
+    """N_nm with C_nm = N_nm C̄_nm (fully normalised, geodesy convention): sqrt((2-δ_m0)(2n+1)(n-m)!/(n+m)!)."""
+    return math.sqrt((1 if m == 0 else 2) * (2 * n + 1) * math.factorial(n - m) / math.factorial(n + m))
+
+
+def harmonic_coefficients(
+    vertices: np.ndarray, faces: np.ndarray, reference_radius: float = EROS_REFERENCE_RADIUS
+) -> dict[str, float]:
+    """Unnormalised C_nm, S_nm (n = 1 ... 3) of the uniform-density polyhedron about the origin.
+
+    ``C_nm = (2-δ_m0) (n-m)!/(n+m)! / (M R^n) ∫ ρ r^n P_nm(sin φ) cos(mλ) dV`` (S with sin), evaluated
+    from the exact moments of :func:`mass_properties` with the Cartesian solid harmonics (no
+    Condon–Shortley phase):
+
+    * n = 1: ``C10 = z̄/R, C11 = x̄/R, S11 = ȳ/R`` (zero for a centred mesh),
+    * n = 2: ``C20 = (⟨z²⟩ - (⟨x²⟩+⟨y²⟩)/2)/R², C21 = ⟨xz⟩/R², S21 = ⟨yz⟩/R², C22 = (⟨x²⟩-⟨y²⟩)/(4R²),
+      S22 = ⟨xy⟩/(2R²)``,
+    * n = 3: ``C30 = ⟨z(2z² - 3x² - 3y²)⟩/(2R³), C31 = ⟨x(4z² - x² - y²)⟩/(4R³)`` (S31 with y),
+      ``C32 = ⟨z(x² - y²)⟩/(4R³), S32 = ⟨xyz⟩/(2R³), C33 = ⟨x³ - 3xy²⟩/(24R³), S33 = ⟨3x²y - y³⟩/(24R³)``,
+
+    where ⟨·⟩ is the volume average. Keys are ``"C20"``, ``"S22"``, ...; also ``"J2" = -C20``, ``"J3" = -C30``.
+    """
+    p = mass_properties(vertices, faces)
+    R = float(reference_radius)
+    m1, m2, m3 = p.centroid, p.second_moments, p.third_moments
+    X, Y, Z = 0, 1, 2
+    out = {
+        "C10": m1[Z] / R,
+        "C11": m1[X] / R,
+        "S11": m1[Y] / R,
+        "C20": (m2[Z, Z] - 0.5 * (m2[X, X] + m2[Y, Y])) / R**2,
+        "C21": m2[X, Z] / R**2,
+        "S21": m2[Y, Z] / R**2,
+        "C22": (m2[X, X] - m2[Y, Y]) / (4.0 * R**2),
+        "S22": m2[X, Y] / (2.0 * R**2),
+        "C30": (2.0 * m3[Z, Z, Z] - 3.0 * m3[X, X, Z] - 3.0 * m3[Y, Y, Z]) / (2.0 * R**3),
+        "C31": (4.0 * m3[X, Z, Z] - m3[X, X, X] - m3[X, Y, Y]) / (4.0 * R**3),
+        "S31": (4.0 * m3[Y, Z, Z] - m3[X, X, Y] - m3[Y, Y, Y]) / (4.0 * R**3),
+        "C32": (m3[X, X, Z] - m3[Y, Y, Z]) / (4.0 * R**3),
+        "S32": m3[X, Y, Z] / (2.0 * R**3),
+        "C33": (m3[X, X, X] - 3.0 * m3[X, Y, Y]) / (24.0 * R**3),
+        "S33": (3.0 * m3[X, X, Y] - m3[Y, Y, Y]) / (24.0 * R**3),
+    }
+    out = {k: float(v) for k, v in out.items()}
+    out["J2"] = -out["C20"]
+    out["J3"] = -out["C30"]
+    return out
+
+
+# --- the C header -------------------------------------------------------------------------------------
+
+
+def body_constants(mesh: Mesh, gm: float = EROS_GM, reference_radius: float = EROS_REFERENCE_RADIUS) -> dict:
+    """The constants the FMU is built with: GM, density, G*rho, harmonics, bounding radius, counts."""
+    props = mass_properties(mesh.vertices, mesh.faces)
+    coeffs = harmonic_coefficients(mesh.vertices, mesh.faces, reference_radius)
+    density = gm / (GRAVITATIONAL_CONSTANT * props.volume)
+    return {
+        "gm": gm,
+        "volume": props.volume,
+        "density": density,
+        "g_rho": gm / props.volume,
+        "reference_radius": reference_radius,
+        "bounding_radius": float(np.linalg.norm(mesh.vertices, axis=1).max()),
+        "rotation_rate": 2.0 * math.pi / EROS_ROTATION_PERIOD,
+        "n_vertices": len(mesh.vertices),
+        "n_faces": len(mesh.faces),
+        "n_edges": mesh.n_edges,
+        "extent": (mesh.vertices.max(axis=0) - mesh.vertices.min(axis=0)).tolist(),
+        **coeffs,
+    }
+
+
+def write_c_headers(directory: Path, mesh: Mesh, constants: dict) -> list[Path]:
+    """Write ``smallbody_constants.h`` (the body constants) and ``smallbody_mesh.h`` (vertex and face arrays).
+
+    Doubles are written with ``repr`` (round-trip exact), so the C code flies exactly this mesh.
+    """
+    directory = Path(directory)
+    header = "Generated at build time by fmu/tools/polyhedron.py; do not edit."
+    defines = [
+        f"/* The small body's constants. {header} */",
+        "#ifndef SMALLBODY_CONSTANTS_H",
+        "#define SMALLBODY_CONSTANTS_H",
+        "",
+        f"#define SMALLBODY_N_VERTICES {len(mesh.vertices)}",
+        f"#define SMALLBODY_N_FACES {len(mesh.faces)}",
+        f"#define SMALLBODY_GM {constants['gm']!r} /* m^3/s^2 */",
+        f"#define SMALLBODY_G_RHO {constants['g_rho']!r} /* G * density [1/s^2] = GM / volume */",
+        f"#define SMALLBODY_DENSITY {constants['density']!r} /* kg/m^3 that gives GM with G = 6.67430e-11 */",
+        f"#define SMALLBODY_REFERENCE_RADIUS {constants['reference_radius']!r} /* m */",
+        f"#define SMALLBODY_BOUNDING_RADIUS {constants['bounding_radius']!r} /* m, max vertex distance */",
+        f"#define SMALLBODY_ROTATION_RATE {constants['rotation_rate']!r} /* rad/s */",
+        f"#define SMALLBODY_POLE_RA_DEG {EROS_POLE_RA_DEG!r}",
+        f"#define SMALLBODY_POLE_DEC_DEG {EROS_POLE_DEC_DEG!r}",
+        f"#define SMALLBODY_C20 {constants['C20']!r} /* unnormalised, R = SMALLBODY_REFERENCE_RADIUS */",
+        f"#define SMALLBODY_C22 {constants['C22']!r} /* unnormalised */",
+        "",
+        "#endif",
+        "",
+    ]
+    arrays = [
+        f"/* The small-body mesh (faces counter-clockwise from outside). {header} */",
+        "#ifndef SMALLBODY_MESH_H",
+        "#define SMALLBODY_MESH_H",
+        "",
+        '#include "smallbody_constants.h"',
+        "",
+        "static const double SMALLBODY_VERTICES[3 * SMALLBODY_N_VERTICES] = {",
+        *(f"    {x!r}, {y!r}, {z!r}," for x, y, z in mesh.vertices.tolist()),
+        "};",
+        "",
+        "static const int SMALLBODY_FACES[3 * SMALLBODY_N_FACES] = {",
+        *(f"    {a}, {b}, {c}," for a, b, c in mesh.faces.tolist()),
+        "};",
+        "",
+        "#endif",
+        "",
+    ]
+    paths = [directory / "smallbody_constants.h", directory / "smallbody_mesh.h"]
+    paths[0].write_text("\n".join(defines))
+    paths[1].write_text("\n".join(arrays))
+    return paths
+
+
+def main() -> None:
+    mesh = eros_like_mesh()
+    k = body_constants(mesh)
+    ex, ey, ez = (e / 1e3 for e in k["extent"])
+    print(f"faces {k['n_faces']}, vertices {k['n_vertices']}, edges {k['n_edges']}")
+    print(f"extent {ex:.2f} x {ey:.2f} x {ez:.2f} km, bounding radius {k['bounding_radius'] / 1e3:.3f} km")
+    print(f"volume {k['volume'] / 1e9:.1f} km^3, density {k['density']:.1f} kg/m^3 (published {EROS_BULK_DENSITY:.0f})")
+    print(f"R = {k['reference_radius'] / 1e3:g} km (unnormalised):")
+    for name in ("C20", "C21", "S21", "C22", "S22", "C30", "C31", "S31", "C32", "S32", "C33", "S33"):
+        print(f"  {name} = {k[name]: .6e}")
+
+
+if __name__ == "__main__":
+    main()
