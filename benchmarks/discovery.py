@@ -120,6 +120,15 @@ def fmu_rows(path) -> list[tuple[str, str]]:
             f"{'+'.join(chosen.terms)}, c_g = {chosen.model.coefficient('gravity'):.8f} (theory {absorbed:.8f})",
         )
     )
+    ties = " | ".join("+".join(t) for t in result.indistinguishable)
+    rows.append(
+        (
+            "  indistinguishable within the noise",
+            f"{ties} (cond of their union {result.indistinguishable_condition_number:.2e})"
+            if result.tie_broken_by_priority
+            else f"none: the data single out {'+'.join(chosen.terms)}",
+        )
+    )
     rows.append(
         (
             "Table 2 full library",

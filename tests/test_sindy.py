@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from controllers.identification.sindy import (
+    TERM_PRIORITY,
     BatchSindy,
     ConvergenceWarning,
     IdentificationError,
@@ -17,7 +18,7 @@ from controllers.identification.sindy import (
     select_model,
     transfer_model,
 )
-from controllers.kernel.library import SindyModel, default_library
+from controllers.kernel.library import SindyModel, default_library, default_terms
 from controllers.kernel.units import EARTH
 from tests.truth_data import propagate
 
@@ -36,7 +37,7 @@ def absorbed_gravity_coefficient(radius):
 
 @pytest.fixture(scope="module")
 def circular_900km(truth_fmu3):
-    """Table 2 situation: 900 km, equatorial, started at the J2-corrected circular speed (exact circle)."""
+    """Tables 1-2 situation: 900 km, equatorial, started at the J2-corrected circular speed (exact circle)."""
     v = math.sqrt(-absorbed_gravity_coefficient(R_900) * EARTH.mu / R_900)
     d = propagate(truth_fmu3, [R_900, 0.0, 0.0], [0.0, v, 0.0], N_SAMPLES, STEP)
     return np.hstack([d["r"], d["v"]]), d["a_natural"]
@@ -54,7 +55,7 @@ def noisy(accelerations, sigma, seed):
     return accelerations + sigma * np.random.default_rng(seed).standard_normal(accelerations.shape)
 
 
-def test_table2_selection_picks_gravity_only_with_absorbed_j2(circular_900km):
+def test_table1_selection_picks_gravity_only_with_absorbed_j2(circular_900km):
     states, accel = circular_900km
     library = default_library(R_900, H_900)
     result = select_model(library, states, noisy(accel, NOISE_SIGMA, seed=1))
@@ -70,7 +71,7 @@ def test_table2_selection_picks_gravity_only_with_absorbed_j2(circular_900km):
     assert "SELECTED" in result.table()
 
 
-def test_table1_full_library_is_ill_conditioned_and_its_split_meaningless(circular_900km):
+def test_table2_full_library_is_ill_conditioned_and_its_split_meaningless(circular_900km):
     states, accel = circular_900km
     library = default_library(R_900, H_900)
     j2_theory = library.theoretical_coefficients()[library.index("j2")]
@@ -111,6 +112,103 @@ def test_per_axis_library_selects_gravity_only_and_leaves_z_unexcited(circular_9
     assert gx == pytest.approx(-1.001247, abs=1e-6)
     assert gy == pytest.approx(-1.001247, abs=1e-6)
     assert gz == 0.0  # z never moves on an equatorial orbit: unidentifiable, kept at zero
+
+
+def _library(per_axis, reversed_terms, radius=R_900, scale_height=H_900):
+    terms = default_terms()
+    return default_library(radius, scale_height, per_axis=per_axis, terms=terms[::-1] if reversed_terms else terms)
+
+
+@pytest.fixture(scope="module")
+def navigation_900km(truth_fmu3):
+    """Thesis Table 1 data: the commissioning of the default study, navigation estimates (EKF over GNSS fixes)."""
+    from cosim.assembly import Mission, open_plant
+    from cosim.scenario import load_scenario
+
+    mission = Mission.assemble(load_scenario("vleo-250km"), truth_fmu3)
+    c, parts = mission.scenario.commissioning, mission.commissioning_parts()
+    states, accelerations, zero = np.empty((c.samples, 6)), np.empty((c.samples, 3)), np.zeros(3)
+    with open_plant(mission.plant_path, parts.plant_parameters, "commissioning", lambda _: None) as plant:
+        truth = plant.outputs()
+        parts.navigation.step(parts.sensor.measure(truth.time, truth.r, truth.v), zero)
+        for i in range(c.warmup_samples + c.samples):
+            truth = plant.step(c.sample_interval_s, zero)
+            estimate = parts.navigation.step(parts.sensor.measure(truth.time, truth.r, truth.v), zero)
+            if i >= c.warmup_samples:
+                states[i - c.warmup_samples] = estimate.x
+                accelerations[i - c.warmup_samples] = estimate.a_natural
+    return mission, states, accelerations
+
+
+@pytest.mark.parametrize("reversed_terms", [False, True], ids=["library-order", "reversed-order"])
+def test_table1_per_axis_from_navigation_is_gravity_only_and_z_not_excited(navigation_900km, reversed_terms):
+    """Table 1 from navigation estimates: gravity only on x and y, z not excited, whatever the term order.
+
+    The z estimates are noise (not zero), so only a statistical excitation test can leave z out; and gravity
+    and J2 fit the equatorial circle equally well, so the choice between them is physical priority's.
+    """
+    mission, states, accelerations = navigation_900km
+    library = _library(True, reversed_terms, *_reference(mission))
+    result = select_model(library, states, accelerations, mission.selection_config())
+    chosen = result.selected
+    assert chosen.terms == ("gravity",), result.table()
+    gx, gy, gz = chosen.model.coefficient("gravity")
+    assert gx == pytest.approx(absorbed_gravity_coefficient(R_900), abs=1e-7)
+    assert gy == pytest.approx(absorbed_gravity_coefficient(R_900), abs=1e-7)
+    assert gz == 0.0
+    assert result.unexcited_axes == ("z",)
+    assert result.tie_broken_by_priority and result.indistinguishable[:2] == (("gravity",), ("j2",))
+    assert result.indistinguishable_condition_number > 1e6
+    assert "indistinguishable from gravity" in result.candidate("j2").rejection
+
+
+def _reference(mission):
+    context, units = mission.library.context, mission.library.units
+    radius = (context.reference_altitude + context.equatorial_radius) * units.length_unit
+    return radius, context.scale_height * units.length_unit
+
+
+@pytest.mark.parametrize("reversed_terms", [False, True], ids=["library-order", "reversed-order"])
+@pytest.mark.parametrize("per_axis", [False, True], ids=["shared", "per-axis"])
+def test_equal_fits_are_reported_indistinguishable_and_priority_breaks_the_tie(per_axis, reversed_terms):
+    """On an exact circle the gravity and J2 fields are proportional: the data cannot choose, priority does."""
+    library = _library(per_axis, reversed_terms)
+    n, w = 3000, math.sqrt(EARTH.mu / R_900**3)
+    t = np.arange(n) * STEP
+    c, s = np.cos(w * t), np.sin(w * t)
+    states = np.column_stack([R_900 * c, R_900 * s, 0 * t, -R_900 * w * s, R_900 * w * c, 0 * t])
+    truth = SindyModel.from_terms(library, {"gravity": -1.0, "j2": 1.6e-3})
+    result = select_model(library, states, noisy(truth.predict_si(states), NOISE_SIGMA, seed=3))
+    assert result.selected.terms == ("gravity",), result.table()
+    assert result.indistinguishable[:2] == (("gravity",), ("j2",))
+    assert result.indistinguishable_condition_number > 1e8  # the two columns are collinear to round-off
+    assert result.candidate("j2").rejection == "indistinguishable from gravity; lower physical priority"
+    assert "indistinguishable within the noise: gravity | j2" in result.summary()
+    assert TERM_PRIORITY[:2] == ("gravity", "j2")
+
+
+@pytest.fixture(scope="module")
+def equatorial_250km(truth_fmu3):
+    """11 orbits at 250 km, equatorial, two-body start (radius span ~20 km, so J2 separates from gravity)."""
+    r0 = R + 250e3
+    d = propagate(truth_fmu3, [r0, 0.0, 0.0], [0.0, math.sqrt(EARTH.mu / r0), 0.0], 6000, STEP)
+    return np.hstack([d["r"], d["v"]]), d["a_natural"]
+
+
+def test_dummy_is_not_selected_on_truth_data_at_250km(equatorial_250km):
+    """The drag-shape error is systematic: the dummy absorbs some of it, but not significantly (replicated on the
+    held-out block, correlation time of the residual accounted for), and without it J2 comes out at theory."""
+    states, accel = equatorial_250km
+    library = default_library(R + 250e3, 45.546e3)
+    result = select_model(library, states, accel)
+    assert result.selected.terms == ("gravity", "j2", "drag"), result.table()
+    j2 = library.theoretical_coefficients()[library.index("j2")]
+    assert result.model.coefficient("j2") == pytest.approx(j2, rel=1e-3)
+    assert result.noise is not None and result.noise.correlation_time[0] > 10.0  # systematic, not white
+    # The first rule (5 % held-out tolerance) took the dummy, and J2 moved 1.3 % off theory.
+    tolerance = select_model(library, states, accel, SelectionConfig(rule="tolerance"))
+    assert "dummy" in tolerance.selected.terms
+    assert abs(tolerance.model.coefficient("j2") / j2 - 1.0) > 0.01
 
 
 def test_batch_sindy_threshold_drops_terms_below_their_contribution(circular_900km):
@@ -180,6 +278,8 @@ def test_everything_below_threshold_warns_and_gives_empty_model():
         ({"condition_bound": 0.5}, "condition_bound"),
         ({"holdout_fraction": 1.0}, "holdout_fraction"),
         ({"max_terms": 0}, "max_terms"),
+        ({"rule": "aic"}, "rule"),
+        ({"significance": 0.0}, "significance"),
     ],
 )
 def test_selection_config_rejects_bad_values(kwargs, field):
