@@ -8,6 +8,7 @@ two-body + J2 integration (the filter's own model, with a known thrust arc) for 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -16,7 +17,13 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.integrate import solve_ivp
 from scipy.stats import chi2
 
-from benchmarks.navigation_accuracy import ORBIT_PERIOD_250KM, fmu_truth, run_filter, sensor_config
+from benchmarks.navigation_accuracy import (
+    ORBIT_PERIOD_250KM,
+    fmu_truth,
+    orbit_averaged_along_track_rms,
+    run_filter,
+    sensor_config,
+)
 from controllers.kernel.frames import rtn_basis
 from controllers.kernel.integrators import rk4_step
 from controllers.kernel.library import SindyModel
@@ -28,6 +35,7 @@ from controllers.navigation.filter import (
     NavigationDivergenceWarning,
     NavigationError,
     NavigationFilter,
+    dmc_bias_process_noise,
     dmc_process_noise,
     two_body_j2_model,
 )
@@ -109,7 +117,14 @@ def test_consistent_against_truth_fmu_with_one_tuning(fmu_truth_two_orbits, posi
     idx = np.searchsorted(truth.t, runs[0].t)
     missed = truth.a_natural[idx] - two_body_j2_model().predict_si(truth.x[idx])
     a_rms = np.sqrt(np.mean([np.sum(r.acceleration_error**2, axis=1) for r in runs]))
-    assert a_rms < np.sqrt(np.mean(np.sum(missed**2, axis=1)))
+    if position_sigma < 10.0:
+        assert a_rms < np.sqrt(np.mean(np.sum(missed**2, axis=1)))
+    else:
+        # At 10 m the instantaneous estimate is about as good as the force model alone (the random walk:
+        # 1 % worse over these 2 orbits, the one-orbit Gauss-Markov model 1 % better); what the DMC states do
+        # there is remove the orbit-mean part (drag) that identification regresses on.
+        along = [orbit_averaged_along_track_rms(truth, r.t, r.acceleration_error) for r in runs]
+        assert np.mean(along) < 0.5 * orbit_averaged_along_track_rms(truth, runs[0].t, missed)
 
 
 def test_outlier_nan_and_outage_against_truth_fmu(fmu_truth_two_orbits):
@@ -153,6 +168,9 @@ def test_outlier_nan_and_outage_against_truth_fmu(fmu_truth_two_orbits):
         ("gate_probability", 1.0),
         ("max_consecutive_rejections", 0),
         ("max_integration_step", math.nan),
+        ("empirical_model", "first-order"),
+        ("bias_change_time", 0.0),
+        ("initial_bias_sigma", -1e-5),
     ],
 )
 def test_invalid_config_names_the_field(field, value):
@@ -174,6 +192,31 @@ def test_process_noise_matches_the_analytic_dmc_formulas():
     expected[2, 2] = q / (2 * b) * (1 - e2)
     expected = np.triu(expected) + np.triu(expected, 1).T
     np.testing.assert_allclose(dmc_process_noise(dt, tau, q), expected, rtol=1e-6)
+
+
+def test_random_walk_model_takes_no_time_constant():
+    with pytest.raises(ValueError, match="time_constant"):
+        NavigationConfig(empirical_model="random-walk", time_constant=5400.0)
+    assert NavigationConfig().gauss_markov_time_constant == math.inf
+    assert NavigationConfig(empirical_model="gauss-markov").gauss_markov_time_constant == 5400.0
+    assert NavigationConfig(empirical_model="bias+gauss-markov", unmodelled_correlation_time=450.0).n_states == 12
+
+
+def test_bias_and_random_walk_process_noise_match_the_closed_forms():
+    """The random walk (tau = inf) of :func:`dmc_process_noise` and the bias block of
+    :func:`dmc_bias_process_noise` against the closed form of white noise through three integrators, and the
+    Gauss-Markov block of the latter against :func:`dmc_process_noise`."""
+    dt, q, tau = 10.0, 3e-13, 450.0
+    walk = q * np.array(
+        [[dt**5 / 20, dt**4 / 8, dt**3 / 6], [dt**4 / 8, dt**3 / 3, dt**2 / 2], [dt**3 / 6, dt**2 / 2, dt]]
+    )
+    np.testing.assert_allclose(dmc_process_noise(dt, math.inf, q), walk, rtol=1e-9)
+    q4 = dmc_bias_process_noise(dt, tau, 0.0, q)
+    np.testing.assert_allclose(q4[np.ix_([0, 1, 3], [0, 1, 3])], walk, rtol=1e-9)
+    np.testing.assert_allclose(q4[2], 0.0, rtol=0, atol=1e-12 * walk.max())
+    q4 = dmc_bias_process_noise(dt, tau, q, 0.0)
+    np.testing.assert_allclose(q4[:3, :3], dmc_process_noise(dt, tau, q), rtol=1e-9)
+    np.testing.assert_allclose(q4[3], 0.0, rtol=0, atol=1e-12 * walk.max())
 
 
 def test_two_body_j2_model_has_theoretical_coefficients():
@@ -220,27 +263,32 @@ def test_perfect_model_estimates_are_accurate_and_consistent(two_body_j2_truth):
 
 
 # --- the compiled prediction and update against their definitions ------------------------------------
-def _settled_filter(two_body_j2_truth, n_fixes=40):
+def _settled_filter(two_body_j2_truth, n_fixes=40, config=None):
     """A filter after ``n_fixes`` fixes (a realistic, non-diagonal P), its sensor, and the truth."""
     t, x, u = two_body_j2_truth
-    nav, sensor = NavigationFilter(), GnssSensor(SensorConfig(), seed=6)
+    nav, sensor = NavigationFilter(config or NavigationConfig()), GnssSensor(SensorConfig(), seed=6)
     _run(nav, sensor, t[:n_fixes], x[:n_fixes], u[:n_fixes])
     return nav, sensor, (t, x, u)
 
 
-def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth):
+@pytest.mark.parametrize("empirical_model", navigation_filter.EMPIRICAL_MODELS)
+def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth, empirical_model):
     """One compiled call gives x = RK4 step of the DMC dynamics, F = its STM and P = F P F^T + Q."""
-    nav, _, (t, _, u) = _settled_filter(two_body_j2_truth)
+    config = NavigationConfig(empirical_model=empirical_model)
+    nav, _, (t, _, u) = _settled_filter(two_body_j2_truth, config=config)
     k = 40
     s0, p0 = nav._ekf.x.copy(), nav._ekf.P.copy()
+    n = s0.size
+    assert n == config.n_states == (12 if empirical_model == "bias+gauss-markov" else 9)
     nav.predict(t[k], u[k])
-    ekf, scale, tau = nav._ekf, navigation_filter._STATE_SCALE, NavigationConfig().time_constant
+    ekf, scale, tau = nav._ekf, navigation_filter._STATE_SCALE[:n], config.gauss_markov_time_constant
     model = nav.force_model
 
-    def rate(s):  # the DMC dynamics in NumPy, on the scaled state (RTN empirical acceleration)
+    def rate(s):  # the DMC dynamics in NumPy, on the scaled state (RTN empirical acceleration w (+ bias b))
         y = s * scale
-        a = model.predict_si(y[None, :6])[0] + rtn_basis(y[:3], y[3:6]).T @ y[6:] + u[k]
-        return np.concatenate([y[3:6], a, -y[6:] / tau]) / scale
+        w = y[6:9] + (y[9:12] if n == 12 else 0.0)
+        a = model.predict_si(y[None, :6])[0] + rtn_basis(y[:3], y[3:6]).T @ w + u[k]
+        return np.concatenate([y[3:6], a, -y[6:9] / tau, np.zeros(n - 9)]) / scale
 
     np.testing.assert_allclose(ekf.x, rk4_step(rate, s0, t[k] - t[k - 1]), rtol=1e-13, atol=1e-9)
     expected_p = ekf.F @ p0 @ ekf.F.T + ekf.Q
@@ -248,12 +296,12 @@ def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth
     # F is the STM of the step (not its transpose): central differences of the compiled step itself, with
     # steps of one internal unit (1 m, 1 mm/s, 1 um/s^2).
     columns = []
-    for i in range(9):
-        ds = np.zeros(9)
+    for i in range(n):
+        ds = np.zeros(n)
         ds[i] = 1.0
         ends = []
         for sign in (1.0, -1.0):
-            probe = NavigationFilter()
+            probe = NavigationFilter(config)
             probe._ekf.x, probe._ekf.P = s0 + sign * ds, p0.copy()
             probe._ekf.Q = ekf.Q
             probe._functions.u[:] = u[k]
@@ -277,9 +325,10 @@ def test_measurement_update_is_filterpys_joseph_update(two_body_j2_truth, measur
     z_si = fix.z if mask is None else np.where(mask, fix.z, np.nan)
     idx = np.arange(6) if mask is None else np.flatnonzero(mask)
     r = nav._measurement_noise(fix)
-    reference = ExtendedKalmanFilter(dim_x=9, dim_z=idx.size)
+    n = ekf.x.size
+    reference = ExtendedKalmanFilter(dim_x=n, dim_z=idx.size)
     reference.x, reference.P = ekf.x.copy(), ekf.P.copy()
-    h, z, r_matrix = np.eye(9)[idx], z_si[idx] / scale[idx], np.diag(r[idx])
+    h, z, r_matrix = np.eye(n)[idx], z_si[idx] / scale[idx], np.diag(r[idx])
     y = z - ekf.x[idx]
     nis_expected = y @ np.linalg.solve(ekf.P[np.ix_(idx, idx)] + r_matrix, y)
     reference.update(z, HJacobian=lambda _x: h, Hx=lambda s: h @ s, R=r_matrix)
@@ -434,9 +483,10 @@ def test_missing_fixes_before_initialisation_and_time_order():
         nav.predict(5.0)
 
 
-def test_set_force_model_keeps_the_natural_acceleration_continuous(two_body_j2_truth):
+@pytest.mark.parametrize("empirical_model", ["random-walk", "bias+gauss-markov"])
+def test_set_force_model_keeps_the_natural_acceleration_continuous(two_body_j2_truth, empirical_model):
     t, x, u = two_body_j2_truth
-    nav = NavigationFilter()
+    nav = NavigationFilter(NavigationConfig(empirical_model=empirical_model))
     before = _run(nav, GnssSensor(SensorConfig(), seed=4), t[:60], x[:60], u[:60])[-1]
     base = two_body_j2_model()
     with_drag = SindyModel.from_terms(
@@ -449,3 +499,88 @@ def test_set_force_model_keeps_the_natural_acceleration_continuous(two_body_j2_t
     np.testing.assert_allclose(after.empirical_acceleration, before.empirical_acceleration - drag_si, atol=1e-12)
     assert after.events[0].kind == "force_model_changed" and "identified" in after.events[0].message
     assert nav.force_model is with_drag
+
+
+# --- the empirical acceleration: no shrinking of a constant force, a consistent P_a ---------------------
+def _truth_with_rtn_acceleration(duration, acceleration_rtn):
+    """Two-body + J2 at 250 km, 51.6 deg, plus an acceleration given in RTN: ``acceleration_rtn(t)`` (3,)."""
+    model = two_body_j2_model()
+
+    def rhs(t, y):
+        return np.concatenate(
+            [y[3:], model.predict_si(y[None, :])[0] + rtn_basis(y[:3], y[3:]).T @ acceleration_rtn(t)]
+        )
+
+    t = np.arange(0.0, duration + 1e-9, FIX_INTERVAL)
+    y0 = circular_state(250e3, inclination_deg=51.6)
+    sol = solve_ivp(rhs, (0.0, t[-1]), y0, t_eval=t, method="DOP853", rtol=1e-11, atol=1e-6, first_step=1.0)
+    x = sol.y.T
+    a_natural = np.array(
+        [
+            model.predict_si(xk[None, :])[0] + rtn_basis(xk[:3], xk[3:]).T @ acceleration_rtn(tk)
+            for tk, xk in zip(t, x, strict=True)
+        ]
+    )
+    return t, x, a_natural
+
+
+# The shipped VLEO tuning's correlation time; sigma_m the size of the force the model misses (the rule).
+_CONSTANT_FORCE = 5e-6  # m/s^2 along track: drag at 250 km for a dense spacecraft
+_CONSTANT_FORCE_CONFIG = NavigationConfig(
+    unmodelled_acceleration_sigma=_CONSTANT_FORCE, unmodelled_correlation_time=2700.0
+)
+
+
+@pytest.fixture(scope="module")
+def constant_force_truth():
+    """24 h of two-body + J2 with a constant 5e-6 m/s^2 along-track force the filter's model lacks."""
+    return _truth_with_rtn_acceleration(86400.0, lambda _t: np.array([0.0, _CONSTANT_FORCE, 0.0]))
+
+
+@pytest.mark.slow
+def test_a_constant_force_is_recovered_without_shrinking(constant_force_truth):
+    """1 m / 1 cm/s fixes every 10 s: the mean along-track a_natural error over the last 12 h, averaged over
+    8 seeds (the noise of one 12-h mean is about 1 % of the force), is below 1 % of the force. The
+    Gauss-Markov model (tau = one orbit) shrinks the same force by several per cent, which the test sees."""
+    t, x, a_natural = constant_force_truth
+    last = t >= 43200.0
+    along = rtn_basis(x[last, :3], x[last, 3:])[:, 1, :]
+
+    def relative_bias(empirical_model: str) -> float:
+        config = dataclasses.replace(_CONSTANT_FORCE_CONFIG, empirical_model=empirical_model)
+        means = []
+        for seed in range(1, 9):
+            estimates = _run(NavigationFilter(config), GnssSensor(SensorConfig(), seed=seed), t, x)
+            err = np.array([e.a_natural for e in np.array(estimates)[last]]) - a_natural[last]
+            means.append(np.mean(np.einsum("nj,nj->n", along, err)))
+        return float(np.mean(means)) / _CONSTANT_FORCE
+
+    assert abs(relative_bias("random-walk")) < 0.01
+    assert relative_bias("gauss-markov") < -0.05
+
+
+@pytest.mark.slow
+def test_acceleration_covariance_is_consistent_when_the_force_follows_the_model():
+    """The missed acceleration is a random walk of the PSD the filter assumes (sigma_m = 2.5e-5 m/s^2,
+    tau_m = 2700 s, as in the VLEO scenarios) on top of a constant: the acceleration NEES (3 dof), averaged
+    over 12 h (after 1 h) and 2 seeds, is within [0.8, 1.25] x 3. The samples are correlated over a few
+    hundred seconds, so the run holds about 100-200 independent ones: the chi-square 95 % bounds of their
+    mean are about [0.85, 1.2] x 3, and the bounds used here are a little looser."""
+    config = NavigationConfig(unmodelled_acceleration_sigma=2.5e-5, unmodelled_correlation_time=2700.0)
+    rng = np.random.default_rng(7)
+    nodes = np.arange(0.0, 43200.0 + FIX_INTERVAL, FIX_INTERVAL)
+    walk = np.cumsum(rng.normal(0.0, math.sqrt(config.process_noise_psd * FIX_INTERVAL), (nodes.size, 3)), axis=0)
+    walk += np.array([2e-6, -4e-5, 1e-6])
+
+    def acceleration_rtn(t):
+        return np.array([np.interp(t, nodes, walk[:, i]) for i in range(3)])
+
+    t, x, a_natural = _truth_with_rtn_acceleration(43200.0, acceleration_rtn)
+    settled = t >= 3600.0
+    nees = []
+    for seed in (1, 2):
+        estimates = np.array(_run(NavigationFilter(config), GnssSensor(SensorConfig(), seed=seed), t, x))[settled]
+        err = np.array([e.a_natural for e in estimates]) - a_natural[settled]
+        nees.append([ek @ np.linalg.solve(e.P_a, ek) for ek, e in zip(err, estimates, strict=True)])
+    mean_nees = float(np.mean(nees))
+    assert 0.8 * 3.0 < mean_nees < 1.25 * 3.0, f"mean acceleration NEES {mean_nees:.2f} (3 expected)"

@@ -1,16 +1,19 @@
 """Orbit navigation: an extended Kalman filter with dynamic model compensation (DMC).
 
-State (9): position r [m], velocity v [m/s] and an empirical acceleration w [m/s^2] modelled as a
-first-order Gauss-Markov process per axis of the RTN frame (or ECI) (Tapley, Schutz & Born, *Statistical
-Orbit Determination*, sec. 4.9):
+State (9): position r [m], velocity v [m/s] and an empirical acceleration w [m/s^2] per axis of the RTN
+frame (or ECI), dynamic model compensation (Tapley, Schutz & Born, *Statistical Orbit Determination*,
+sec. 4.9):
 
     dr/dt = v
     dv/dt = a_model(r, v) + C(r, v) w + u  u: commanded thrust acceleration, known, piecewise constant
-    dw/dt = -w / tau + eta,                eta: white noise of PSD q; C: RTN -> ECI (or identity)
+    dw/dt = eta                            eta: white noise of PSD q; C: RTN -> ECI (or identity)
 
 q = 2 sigma_m^2 / tau_m comes from the size sigma_m and correlation time tau_m of the acceleration the force
-model misses; tau (one orbit) is longer than tau_m so that the orbit-mean part (drag) is not shrunk toward
-zero (see :class:`NavigationConfig` and ``docs/navigation.md``).
+model misses. By default w is a random walk: nothing pulls it toward zero, so a constant or orbit-mean force
+(drag) is not shrunk, as it was by the Gauss-Markov decay dw/dt = -w / tau + eta (``empirical_model =
+"gauss-markov"``, tau one orbit: -6.7 % on the default study's drag coefficient). ``"bias+gauss-markov"``
+(12 states) models w as Gauss-Markov with tau = tau_m plus a random-walk bias b, a_emp = C (w + b). See
+:class:`NavigationConfig` and ``docs/navigation.md`` for the measured trade.
 
 ``a_model`` is a :class:`controllers.kernel.library.SindyModel` - by default two-body + J2 with the theoretical
 coefficients, or the currently deployed identified model (:meth:`NavigationFilter.set_force_model`). Its
@@ -28,10 +31,11 @@ one call), the Joseph-form update with its NIS, the covariance check and a_natur
 They are called through their buffer interface on arrays bound once, so a step is a handful of copies and
 four C calls (about 20 us); without a C compiler they run uncompiled, with the same results.
 
-The natural acceleration handed to identification is ``a_natural = a_model(x) + C w`` (no thrust), with
-its covariance propagated through its Jacobian.
+The natural acceleration handed to identification is ``a_natural = a_model(x) + C w`` (+ C b; no thrust),
+with its covariance propagated through its Jacobian.
 
-Internally the state is scaled (m, mm/s, um/s^2) so that the covariance entries are of order one;
+Internally the state is scaled (m, mm/s, um/s^2, and um/s^2 for b) so that the covariance entries are of
+order one;
 everything public is SI.
 """
 
@@ -69,14 +73,24 @@ __all__ = [
     "NavigationFilter",
     "two_body_j2_model",
     "dmc_process_noise",
+    "dmc_bias_process_noise",
+    "EMPIRICAL_MODELS",
 ]
 
-# SI value of one internal unit for [r, v, w]: m, mm/s, um/s^2.
-_STATE_SCALE = np.array([1.0] * 3 + [1e-3] * 3 + [1e-6] * 3)
-_N_STATES = 9
+# Empirical-acceleration models (NavigationConfig.empirical_model) and their state dimensions.
+EMPIRICAL_MODELS = ("random-walk", "bias+gauss-markov", "gauss-markov")
+_N_STATES = 12  # [r, v, w, b]: the "bias+gauss-markov" model
+_N_STATES_GAUSS_MARKOV = 9  # [r, v, w]: the "random-walk" and "gauss-markov" models
+# SI value of one internal unit for [r, v, w, b]: m, mm/s, um/s^2, um/s^2 (a 9-state filter uses the first 9).
+_STATE_SCALE = np.array([1.0] * 3 + [1e-3] * 3 + [1e-6] * 6)
 _N_MEAS = 6
 _MAX_RADIUS_M = 1.0e8  # a fix farther than this from the body's centre is not a starting point for an orbit
 _STATE_SCALE_OUTER = np.outer(_STATE_SCALE, _STATE_SCALE)
+_ONE_ORBIT_S = 5400.0  # the Gauss-Markov time constant of the "gauss-markov" model when none is given
+
+
+def _n_states(empirical_model: str) -> int:
+    return _N_STATES if empirical_model == "bias+gauss-markov" else _N_STATES_GAUSS_MARKOV
 
 
 class NavigationError(RuntimeError):
@@ -91,17 +105,31 @@ class NavigationDivergenceWarning(UserWarning):
 class NavigationConfig:
     """Tuning of the navigation filter (SI units). Defaults: see ``docs/navigation.md`` for the reasoning.
 
-    The DMC process noise comes from what the force model misses, described by two numbers, and is not
-    tuned to the sensor: its driving-noise PSD is q = 2 sigma_m^2 / tau_m. The Gauss-Markov decay time is a
-    separate, longer constant so that slowly varying parts of the missed acceleration (drag's orbit mean)
-    are not shrunk toward zero.
+    The empirical acceleration w (what the force model misses, per axis) is driven by white noise of PSD
+    q = 2 sigma_m^2 / tau_m, from the size sigma_m and correlation time tau_m of the missed acceleration, not
+    tuned to the sensor. ``empirical_model`` chooses how w behaves between fixes:
+
+    * ``"random-walk"`` (default, 9 states): dw/dt = eta. Nothing pulls w toward zero, so a constant or
+      orbit-mean force is not shrunk (a Gauss-Markov tau of one orbit shrank the default study's drag
+      coefficient by -6.7 %; this model: within the identification window's noise, see docs/navigation.md).
+    * ``"gauss-markov"`` (9 states): dw/dt = -w / tau + eta, the model before; tau defaults to one orbit.
+    * ``"bias+gauss-markov"`` (12 states): w Gauss-Markov with tau = tau_m (stationary RMS sigma_m) plus a
+      random-walk bias b for what persists, db/dt = eta_b, PSD q_b = bias_change_sigma^2 / bias_change_time.
+      Its P_a is closer to the error where the missed acceleration is Gauss-Markov, but it follows
+      orbit-scale variations less well (docs/navigation.md has the measured trade).
 
     Attributes:
         unmodelled_acceleration_sigma: sigma_m, RMS per axis of the acceleration the navigation force model
             misses [m/s^2] (two-body + J2 against a degree-8 field + drag at 250 km: about 1e-4).
         unmodelled_correlation_time: tau_m, the 1/e correlation time of that acceleration [s] (about 300 s:
             harmonics up to degree 8 change sign several times per orbit).
-        time_constant: Gauss-Markov decay time of the DMC states [s]; one orbit by default.
+        empirical_model: ``"random-walk"``, ``"gauss-markov"`` or ``"bias+gauss-markov"`` (see above).
+        time_constant: Gauss-Markov decay time tau of w [s] (not for ``"random-walk"``). Default (None): tau_m
+            with the bias (w then has the stationary RMS sigma_m the rule describes), one orbit (5,400 s)
+            without it.
+        bias_change_sigma: RMS change of the bias over ``bias_change_time`` [m/s^2]; default sigma_m.
+        bias_change_time: the time over which the bias may change by ``bias_change_sigma`` [s] (one day).
+        initial_bias_sigma: initial 1-sigma of the bias [m/s^2]; default sigma_m.
         dmc_frame: ``"rtn"`` (radial, along-track, cross-track: drag is nearly constant there) or
             ``"inertial"``.
         gate_probability: the innovation gate accepts NIS below the chi-square quantile of this
@@ -110,14 +138,18 @@ class NavigationConfig:
         divergence_window: number of accepted fixes over which the mean NIS is watched.
         divergence_nis_ratio: mean NIS / dof above this over a full window declares divergence.
         max_integration_step: longest RK4 step [s]; longer intervals are split.
-        initial_acceleration_sigma: initial 1-sigma of the DMC states [m/s^2]; default sigma_m.
+        initial_acceleration_sigma: initial 1-sigma of the Gauss-Markov states [m/s^2]; default sigma_m.
         measurement_sigma_floor: smallest 1-sigma used for a position / velocity component [m, m/s], so a
             receiver claiming zero noise cannot make the innovation covariance singular.
     """
 
     unmodelled_acceleration_sigma: float = 1.0e-4
     unmodelled_correlation_time: float = 300.0
-    time_constant: float = 5400.0
+    empirical_model: str = "random-walk"
+    time_constant: float | None = None
+    bias_change_sigma: float | None = None
+    bias_change_time: float = 86400.0
+    initial_bias_sigma: float | None = None
     dmc_frame: str = "rtn"
     gate_probability: float = 0.9999
     max_consecutive_rejections: int = 6
@@ -131,14 +163,21 @@ class NavigationConfig:
         positive = (
             "unmodelled_acceleration_sigma",
             "unmodelled_correlation_time",
-            "time_constant",
+            "bias_change_time",
             "max_integration_step",
             "divergence_nis_ratio",
         )
-        for name in positive:
+        optional_positive = ("time_constant", "bias_change_sigma", "initial_bias_sigma", "initial_acceleration_sigma")
+        for name in positive + optional_positive:
             value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
+            if value is None and name in optional_positive:
+                continue
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be positive and finite, got {value!r}")
+        if self.empirical_model not in EMPIRICAL_MODELS:
+            raise ValueError(f"empirical_model must be one of {EMPIRICAL_MODELS}, got {self.empirical_model!r}")
+        if self.empirical_model == "random-walk" and self.time_constant is not None:
+            raise ValueError("time_constant is the Gauss-Markov decay time: the random-walk model has none")
         if self.dmc_frame not in ("rtn", "inertial"):
             raise ValueError(f"dmc_frame must be 'rtn' or 'inertial', got {self.dmc_frame!r}")
         if not (0.0 < self.gate_probability < 1.0):
@@ -147,22 +186,48 @@ class NavigationConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if self.initial_acceleration_sigma is not None and not self.initial_acceleration_sigma > 0.0:
-            raise ValueError(f"initial_acceleration_sigma must be positive, got {self.initial_acceleration_sigma!r}")
         if len(self.measurement_sigma_floor) != 2 or not all(s > 0.0 for s in self.measurement_sigma_floor):
             raise ValueError(
                 f"measurement_sigma_floor must be two positive sigmas, got {self.measurement_sigma_floor!r}"
             )
 
     @property
+    def has_bias(self) -> bool:
+        """The empirical acceleration has the random-walk bias states (``empirical_model``)."""
+        return self.empirical_model == "bias+gauss-markov"
+
+    @property
+    def n_states(self) -> int:
+        """Filter state dimension: 12 (r, v, w, b) with the bias, 9 (r, v, w) without."""
+        return _n_states(self.empirical_model)
+
+    @property
+    def gauss_markov_time_constant(self) -> float:
+        """tau [s]: infinite for the random walk, else ``time_constant`` or its default (tau_m with the bias,
+        one orbit without)."""
+        if self.empirical_model == "random-walk":
+            return math.inf
+        if self.time_constant is not None:
+            return self.time_constant
+        return self.unmodelled_correlation_time if self.has_bias else _ONE_ORBIT_S
+
+    @property
     def process_noise_psd(self) -> float:
-        """PSD q of the DMC driving noise [m^2/s^5]: q = 2 sigma_m^2 / tau_m."""
+        """PSD q of the Gauss-Markov driving noise [m^2/s^5]: q = 2 sigma_m^2 / tau_m."""
         return 2.0 * self.unmodelled_acceleration_sigma**2 / self.unmodelled_correlation_time
 
     @property
+    def bias_process_noise_psd(self) -> float:
+        """PSD q_b of the bias's random walk [m^2/s^5]: bias_change_sigma^2 / bias_change_time (0 without)."""
+        if not self.has_bias:
+            return 0.0
+        sigma = self.bias_change_sigma if self.bias_change_sigma is not None else self.unmodelled_acceleration_sigma
+        return sigma**2 / self.bias_change_time
+
+    @property
     def stationary_acceleration_sigma(self) -> float:
-        """Stationary 1-sigma of a DMC state [m/s^2]: sqrt(q tau / 2) = sigma_m sqrt(tau / tau_m)."""
-        return math.sqrt(0.5 * self.process_noise_psd * self.time_constant)
+        """Stationary 1-sigma of a Gauss-Markov state [m/s^2]: sqrt(q tau / 2) = sigma_m sqrt(tau / tau_m)."""
+        return math.sqrt(0.5 * self.process_noise_psd * self.gauss_markov_time_constant)
 
 
 @dataclass(frozen=True)
@@ -186,13 +251,16 @@ class NavigationEstimate:
         t: epoch [s].
         x: position and velocity (6,) [m, m/s] (NaN before initialisation).
         P: covariance of ``x`` (6, 6).
-        a_natural: natural (non-thrust) acceleration a_model(x) + C w (3,) [m/s^2], ECI, for identification.
+        a_natural: natural (non-thrust) acceleration a_model(x) + C (w + b) (3,) [m/s^2], ECI, for
+            identification.
         P_a: covariance of ``a_natural`` (3, 3).
         nis: normalised innovation squared of this fix (NaN when no fix was processed).
         accepted: the fix was used (initialisation or update).
         events: what happened since the previous estimate.
-        empirical_acceleration: the DMC acceleration C w (3,) [m/s^2], rotated to ECI.
-        P_full: covariance of [r, v, w] (9, 9), w in the DMC frame (RTN by default).
+        empirical_acceleration: the DMC acceleration C (w + b) (3,) [m/s^2], rotated to ECI (b = 0 without
+            the bias states).
+        P_full: covariance of the filter state [r, v, w, b] (12, 12), or [r, v, w] (9, 9) for the
+            ``"gauss-markov"`` model; w and b in the DMC frame (RTN by default).
         measured_components: number of finite fix components (0 for a missing fix); the NIS dof.
         initialized: False until the first complete fix.
     """
@@ -275,6 +343,38 @@ def dmc_process_noise(dt: float, time_constant: float, psd: float) -> np.ndarray
     return _dmc_process_noise_cached(float(dt), float(time_constant), float(psd))
 
 
+@lru_cache(maxsize=64)
+def _dmc_bias_process_noise_cached(dt: float, time_constant: float, psd: float, bias_psd: float) -> np.ndarray:
+    beta = 1.0 / time_constant
+    a = np.zeros((4, 4))  # [r, v, w, b]: r' = v, v' = w + b, w' = -beta w + eta, b' = eta_b
+    a[0, 1] = a[1, 2] = a[1, 3] = 1.0
+    a[2, 2] = -beta
+    noise = np.diag([0.0, 0.0, psd, bias_psd])
+    m = np.zeros((8, 8))
+    m[:4, :4] = -a
+    m[:4, 4:] = noise
+    m[4:, 4:] = a.T
+    e = scipy.linalg.expm(m * dt)
+    q = e[4:, 4:].T @ e[:4, 4:]
+    q = 0.5 * (q + q.T)
+    q.setflags(write=False)
+    return q
+
+
+def dmc_bias_process_noise(dt: float, time_constant: float, psd: float, bias_psd: float) -> np.ndarray:
+    """Discrete process noise of one axis' [r, v, w, b] over ``dt`` (4, 4), SI: the DMC model of
+    :func:`dmc_process_noise` with a random-walk bias added to the acceleration, v' = w + b, b' = eta_b,
+    E[eta_b eta_b] = bias_psd * delta, independent of eta (Van Loan's method).
+
+    Args:
+        dt: interval [s].
+        time_constant: Gauss-Markov decay time tau [s].
+        psd: q of the Gauss-Markov part [m^2/s^5].
+        bias_psd: q_b of the bias [m^2/s^5].
+    """
+    return _dmc_bias_process_noise_cached(float(dt), float(time_constant), float(psd), float(bias_psd))
+
+
 class NavigationCompilationWarning(RuntimeWarning):
     """The filter's CasADi functions could not be compiled; they run in CasADi's virtual machine (slower)."""
 
@@ -351,10 +451,10 @@ class _DmcExtendedKalmanFilter(ExtendedKalmanFilter):
     before the posterior is taken. filterpy's own :meth:`update` remains for a non-positive-definite S.
     """
 
-    def __init__(self, functions: _FilterFunctions) -> None:
-        super().__init__(dim_x=_N_STATES, dim_z=_N_MEAS)
-        self.x = np.zeros(_N_STATES)
-        self.x_prior, self.x_post = np.zeros(_N_STATES), np.zeros(_N_STATES)
+    def __init__(self, functions: _FilterFunctions, n_states: int = _N_STATES) -> None:
+        super().__init__(dim_x=n_states, dim_z=_N_MEAS)
+        self.x = np.zeros(n_states)
+        self.x_prior, self.x_post = np.zeros(n_states), np.zeros(n_states)
         self.functions = functions
 
     def predict(self, u=0) -> None:
@@ -463,23 +563,29 @@ def _all_positive(values: Sequence[ca.SX]) -> ca.SX:
 _FUNCTION_CACHE: dict[tuple, tuple[ca.Function, ...]] = {}
 
 
-def _filter_functions(library: CandidateLibrary, active: tuple[bool, ...], frame: str) -> tuple[ca.Function, ...]:
-    """:func:`_build_functions`, once per process for each model expression, active set and DMC frame.
+def _filter_functions(
+    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True
+) -> tuple[ca.Function, ...]:
+    """:func:`_build_functions`, once per process for each model expression, active set, DMC frame and
+    empirical model (with or without the bias states).
 
     The key is the library's serialised CasADi acceleration (and its units), not the library object, so that
     libraries built alike (every :func:`two_body_j2_model` call builds a new one) share the functions.
     """
-    key = (library.casadi_function().serialize(), library.units, active, frame)
+    key = (library.casadi_function().serialize(), library.units, active, frame, bias)
     functions = _FUNCTION_CACHE.get(key)
     if functions is None:
         if len(_FUNCTION_CACHE) >= 16:
             _FUNCTION_CACHE.clear()
-        functions = _FUNCTION_CACHE[key] = _build_functions(library, active, frame)
+        functions = _FUNCTION_CACHE[key] = _build_functions(library, active, frame, bias)
     return functions
 
 
-def _build_functions(library: CandidateLibrary, active: tuple[bool, ...], frame: str) -> tuple[ca.Function, ...]:
-    """The filter's four CasADi functions on the scaled state, compiled (:func:`_compiled`).
+def _build_functions(
+    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True
+) -> tuple[ca.Function, ...]:
+    """The filter's four CasADi functions on the scaled state s = [r, v, w, b] (or [r, v, w] without the
+    bias), compiled (:func:`_compiled`).
 
     * predict(s, P^T, u_si, xi, h, tau, Q^T) -> (s_next, F^T, (F P F^T + Q)^T): one RK4 step, its exact
       derivative F (the STM) and the covariance propagation, in one call.
@@ -495,9 +601,9 @@ def _build_functions(library: CandidateLibrary, active: tuple[bool, ...], frame:
     Matrices are passed transposed because the buffers are C-ordered (:class:`_Buffered`). Inactive terms get
     a constant zero coefficient, so CasADi drops them from the graph; ``xi`` keeps its full length.
     """
-    n = _N_STATES
+    n = _N_STATES if bias else _N_STATES_GAUSS_MARKOV
     units = library.units
-    scale = ca.DM(_STATE_SCALE)
+    scale = ca.DM(_STATE_SCALE[:n])
     s = ca.SX.sym("s", n)
     p = ca.SX.sym("p_t", n, n).T
     q = ca.SX.sym("q_t", n, n).T
@@ -508,20 +614,21 @@ def _build_functions(library: CandidateLibrary, active: tuple[bool, ...], frame:
     xi_used = xi_full * mask
     h = ca.SX.sym("h")
     tau = ca.SX.sym("tau")
-    tag = "_".join([frame, "".join("1" if a else "0" for a in active)])
+    tag = "_".join([frame + ("_bias" if bias else ""), "".join("1" if a else "0" for a in active)])
 
     def model_acceleration(x_si):
         x_c = ca.vertcat(x_si[0:3] / units.length_unit, x_si[3:6] / units.velocity_unit)
         return library.casadi_acceleration(x_c, xi_used) * units.acceleration_unit
 
     def empirical_eci(x_si):
-        return rtn_matrix(x_si) @ x_si[6:9] if frame == "rtn" else x_si[6:9]
+        w = x_si[6:9] + x_si[9:12] if bias else x_si[6:9]  # Gauss-Markov part + random-walk bias
+        return rtn_matrix(x_si) @ w if frame == "rtn" else w
 
     def rate(s_):
         x_si = s_ * scale
         a = model_acceleration(x_si) + empirical_eci(x_si) + u
-        dx_si = ca.vertcat(x_si[3:6], a, -x_si[6:9] / tau)
-        return dx_si / scale
+        parts = [x_si[3:6], a, -x_si[6:9] / tau] + ([ca.SX.zeros(3)] if bias else [])
+        return ca.vertcat(*parts) / scale
 
     s_next = rk4_step(rate, s, h)
     stm = ca.densify(ca.jacobian(s_next, s))  # exact derivative of the discrete RK4 map
@@ -620,8 +727,11 @@ class NavigationFilter:
         self.config = config
         self.counters = NavigationCounters()
         self._model = force_model or two_body_j2_model()
+        self._n = config.n_states
+        self._scale = _STATE_SCALE[: self._n]
+        self._scale_outer = _STATE_SCALE_OUTER[: self._n, : self._n]
         self._functions = self._functions_for(self._model, config)
-        self._ekf = _DmcExtendedKalmanFilter(self._functions)
+        self._ekf = _DmcExtendedKalmanFilter(self._functions, self._n)
         self._t: float | None = None
         self._initialized = False
         self._consecutive_rejections = 0
@@ -631,7 +741,7 @@ class NavigationFilter:
         self._nis_window: deque[float] = deque(maxlen=config.divergence_window)
         self._pending_events: list[NavigationEvent] = []
         self._gate_bounds = {k: float(chi2.ppf(config.gate_probability, k)) for k in range(1, _N_MEAS + 1)}
-        self._q_scale = np.outer(1.0 / _STATE_SCALE, 1.0 / _STATE_SCALE)
+        self._q_scale = np.outer(1.0 / self._scale, 1.0 / self._scale)
         self._q_cache: dict[float, np.ndarray] = {}
         self._sigma_floor = np.repeat(np.asarray(config.measurement_sigma_floor, float), 3)
         self._noise_cache: dict[bytes, np.ndarray] = {}
@@ -652,13 +762,14 @@ class NavigationFilter:
 
     @property
     def state(self) -> np.ndarray:
-        """[r, v, w] (9,) in SI; w in the DMC frame (``config.dmc_frame``)."""
-        return self._ekf.x * _STATE_SCALE
+        """[r, v, w, b] (12,) in SI, or [r, v, w] (9,) without the bias; w and b in the DMC frame
+        (``config.dmc_frame``)."""
+        return self._ekf.x * self._scale
 
     @property
     def covariance(self) -> np.ndarray:
-        """Covariance of [r, v, w] (9, 9) in SI; w in the DMC frame."""
-        return self._ekf.P * _STATE_SCALE_OUTER
+        """Covariance of :attr:`state` (12, 12) or (9, 9) in SI; w and b in the DMC frame."""
+        return self._ekf.P * self._scale_outer
 
     def gate_bound(self, dof: int = _N_MEAS) -> float:
         """The NIS acceptance bound for ``dof`` measured components."""
@@ -669,7 +780,8 @@ class NavigationFilter:
         """Navigate with ``model`` from now on (e.g. the newly deployed identified model).
 
         The empirical acceleration is shifted by the change of the model acceleration at the current state,
-        so that a_natural stays continuous and the DMC state keeps meaning "what the model misses".
+        so that a_natural stays continuous and the DMC state keeps meaning "what the model misses". The shift
+        goes to the bias where there is one (a model change is persistent), else to the Gauss-Markov state.
         """
         a_old = self._model_acceleration_si() if self._initialized else None
         self._functions = self._functions_for(model, self.config)
@@ -680,18 +792,23 @@ class NavigationFilter:
             if self.config.dmc_frame == "rtn":
                 x = self.state
                 shift = rtn_basis(x[:3], x[3:6]) @ shift
-            self._ekf.x[6:9] += shift / _STATE_SCALE[6:9]
+            empirical = slice(9, 12) if self.config.has_bias else slice(6, 9)
+            self._ekf.x[empirical] += shift / _STATE_SCALE[empirical]
         when = self._t if t is None else float(t)
         self._event(when if when is not None else math.nan, "force_model_changed", f"navigation model: {model.label}")
 
     # --- filter steps --------------------------------------------------------------------------------
     def initialize(self, fix: GnssFix) -> None:
-        """Start from a complete fix: x = z, w = 0, P from the fix sigmas and the DMC prior."""
+        """Start from a complete fix: x = z, w = b = 0, P from the fix sigmas and the DMC prior."""
         if not fix.available:
             raise NavigationError(f"cannot initialise from an incomplete fix at t = {fix.t} s")
-        sigma_w = self.config.initial_acceleration_sigma or self.config.unmodelled_acceleration_sigma
-        sigma = np.concatenate([self._measurement_sigma(fix), np.full(3, sigma_w)]) / _STATE_SCALE
-        self._ekf.x = np.concatenate([np.asarray(fix.z, float), np.zeros(3)]) / _STATE_SCALE
+        config = self.config
+        sigma_w = config.initial_acceleration_sigma or config.unmodelled_acceleration_sigma
+        sigmas = [self._measurement_sigma(fix), np.full(3, sigma_w)]
+        if config.has_bias:
+            sigmas.append(np.full(3, config.initial_bias_sigma or config.unmodelled_acceleration_sigma))
+        sigma = np.concatenate(sigmas) / self._scale
+        self._ekf.x = np.concatenate([np.asarray(fix.z, float), np.zeros(self._n - _N_MEAS)]) / self._scale
         self._ekf.P = np.diag(sigma**2)
         self._t = float(fix.t)
         self._initialized = True
@@ -758,10 +875,10 @@ class NavigationFilter:
     def _functions_for(model: SindyModel, config: NavigationConfig) -> _FilterFunctions:
         # Buffers are per filter instance (they hold the argument arrays); the compiled functions are shared.
         functions = _FilterFunctions(
-            _filter_functions(model.library, tuple(bool(a) for a in model.active), config.dmc_frame)
+            _filter_functions(model.library, tuple(bool(a) for a in model.active), config.dmc_frame, config.has_bias)
         )
         functions.xi[:] = functions.natural_xi[:] = np.asarray(model.coefficients, dtype=float)
-        functions.tau[0] = config.time_constant
+        functions.tau[0] = config.gauss_markov_time_constant
         return functions
 
     def _gated_update(self, fix: GnssFix, measured: np.ndarray | None, n_measured: int) -> tuple[float, bool]:
@@ -787,7 +904,7 @@ class NavigationFilter:
             self._reject(fix, nis, n_measured)
             return nis, False
         if fallback:
-            h = np.eye(_N_STATES)[idx]
+            h = np.eye(self._n)[idx]
             ekf.update(z, HJacobian=lambda _x: h, Hx=lambda x: h @ x, R=r_matrix)
         else:
             ekf.accept(z_si)
@@ -901,10 +1018,15 @@ class NavigationFilter:
         return q
 
     def _assemble_process_noise(self, h: float) -> np.ndarray:
-        q_axis = dmc_process_noise(h, self.config.time_constant, self.config.process_noise_psd)
-        q = np.zeros((_N_STATES, _N_STATES))
+        c = self.config
+        tau, psd = c.gauss_markov_time_constant, c.process_noise_psd
+        if c.has_bias:
+            q_axis = dmc_bias_process_noise(h, tau, psd, c.bias_process_noise_psd)
+        else:
+            q_axis = dmc_process_noise(h, tau, psd)
+        q = np.zeros((self._n, self._n))
         for axis in range(3):
-            idx = [axis, axis + 3, axis + 6]
+            idx = list(range(axis, self._n, 3))  # [r, v, w(, b)] of this axis
             q[np.ix_(idx, idx)] = q_axis
         return q * self._q_scale
 
@@ -956,7 +1078,7 @@ class NavigationFilter:
                 accepted,
                 events,
                 nan3.copy(),
-                np.full((9, 9), np.nan),
+                np.full((self._n, self._n), np.nan),
                 measured_components,
                 False,
             )
