@@ -8,18 +8,21 @@ the ratio of the default 1 m / 1 cm/s receiver) the script prints, after a 30-mi
 * RMS position, velocity and natural-acceleration errors (3D),
 * mean NEES (6 dof: r, v), mean NIS (6 dof) and mean acceleration NEES (3 dof),
 * what the acceleration error does to drag identification: the least-squares projection of the error onto
-  the library's drag field, relative to the projection of the FMU's true drag onto the same field, and the
-  orbit-averaged along-track error,
+  the library's drag field, relative to the projection of the FMU's true drag onto the same field (signed
+  mean over the runs: the bias; and RMS), and the orbit-averaged along-track error,
+* the consistency of P_a: the mean acceleration NEES (3 expected) and the ratio of the mean squared error
+  to the mean trace of P_a (1 expected),
 * the median cost of one filter step (``NavigationFilter.step`` alone: propagation, gate, update and the
   estimate, not the sensor),
 
-and, at the end, the median cost of a filter step over all levels and of one approach-governor window
-(``ApproachGovernor.window``, the shaped reference the NMPC gets at each control step during the approach).
+and, at the end, the median cost of a filter step over all levels and of one guidance command during a
+planned transfer (``Guidance.command``: the target the NMPC gets at each control step of the approach).
 
 The same :class:`controllers.navigation.filter.NavigationConfig` (the default tuning) is used at every noise level.
 
-Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3]``; ``--timing`` prints only the two
-costs (``--timing --orbits 1 --runs 5``: 5 runs of 537 fixes, a few seconds).
+Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3] [--model random-walk]``; ``--model``
+picks the empirical-acceleration model (:data:`controllers.navigation.filter.EMPIRICAL_MODELS`); ``--timing``
+prints only the two costs (``--timing --orbits 1 --runs 5``: 5 runs of 537 fixes, a few seconds).
 """
 
 from __future__ import annotations
@@ -33,8 +36,14 @@ import numpy as np
 from controllers.kernel.frames import rtn_basis
 from controllers.kernel.library import CandidateLibrary
 from controllers.kernel.orbits import circular_state
-from controllers.navigation.filter import NavigationConfig, NavigationEstimate, NavigationFilter, two_body_j2_model
-from cosim.world.reference import ApproachGovernor, circular_reference
+from controllers.navigation.filter import (
+    EMPIRICAL_MODELS,
+    NavigationConfig,
+    NavigationEstimate,
+    NavigationFilter,
+    two_body_j2_model,
+)
+from cosim.world.reference import circular_reference
 from cosim.world.sensor import GnssSensor, SensorConfig
 
 ORBIT_PERIOD_250KM = 5370.0  # s
@@ -78,7 +87,7 @@ def fmu_truth(
     from cosim.world.plant import FmuPlant
 
     x0 = circular_state(altitude, inclination_deg=inclination_deg)
-    parameters = {
+    parameters: dict[str, float | list[float] | bool | int] = {
         "r0": list(x0[:3]),
         "v0": list(x0[3:]),
         "mass0": mass,
@@ -111,6 +120,7 @@ class RunStatistics:
     acceleration_error: np.ndarray  # (K, 3) m/s^2
     nees: np.ndarray  # (K,) 6 dof
     nees_acceleration: np.ndarray  # (K,) 3 dof
+    trace_p_a: np.ndarray  # (K,) trace of P_a [m^2/s^4]
     nis: np.ndarray  # (K,) NaN where no fix was processed
     step_seconds: np.ndarray  # (N,) wall time of each step
     rejected: int
@@ -142,8 +152,9 @@ def run_filter(
     nees = np.array([e @ np.linalg.solve(estimates[k].P, e) for e, k in zip(err, keep, strict=True)])
     nees_a = np.array([e @ np.linalg.solve(estimates[k].P_a, e) for e, k in zip(a_err, keep, strict=True)])
     nis = np.array([estimates[k].nis for k in keep])
+    trace_p_a = np.array([np.trace(estimates[k].P_a) for k in keep])
     return RunStatistics(
-        truth.t[keep], err[:, :3], err[:, 3:], a_err, nees, nees_a, nis, durations, nav.counters.rejected
+        truth.t[keep], err[:, :3], err[:, 3:], a_err, nees, nees_a, trace_p_a, nis, durations, nav.counters.rejected
     )
 
 
@@ -152,26 +163,42 @@ def filter_step_cost_us(runs: list[RunStatistics], skip: int = 10) -> float:
     return 1e6 * float(np.median(np.concatenate([s.step_seconds[skip:] for s in runs])))
 
 
-def governor_window_cost_ms(
+def guidance_command_cost_ms(
     along_track_offset_m: float = -2000.0,
     approach_s: float = 6 * 3600.0,
     step_s: float = 60.0,
     horizon_steps: int = 20,
     repeats: int = 3,
 ) -> float:
-    """Median wall time of one :meth:`ApproachGovernor.window` call [ms] during the approach.
+    """Median wall time of one :meth:`Guidance.command` call [ms] during a planned transfer (the plan itself,
+    made once, excluded).
 
     Defaults as in the ``vleo-250km`` scenario: 2 km behind the reference, a 6 h approach, 60 s nodes and a
     20-node horizon; the reference is a circular orbit at 250 km (the cost does not depend on its kind).
     """
+    from controllers.guidance.guidance import Guidance, GuidanceConfig
+    from controllers.guidance.transfer import TransferConfig
+    from controllers.kernel.frames import from_rtn
+    from controllers.kernel.library import SindyModel, default_library
+
     n_windows = int(approach_s / step_s)
     reference = circular_reference(circular_state(250e3, inclination_deg=51.6), step_s, n_windows + horizon_steps + 1)
-    governor = ApproachGovernor(along_track_offset_m, approach_s)
+    from controllers.kernel.units import EARTH
+
+    library = default_library(EARTH.equatorial_radius + 250e3, 45.546e3)
+    model = SindyModel.from_terms(library, {"gravity": -1.0})
+    x_ref = reference.at(0)
+    x0 = x_ref + np.concatenate([from_rtn(np.array([0.0, along_track_offset_m, 0.0]), x_ref[:3], x_ref[3:]), [0, 0, 0]])
+    covariance = np.diag([0.25] * 3 + [1e-6] * 3)
     durations = []
     for _ in range(repeats):
-        for k in range(n_windows):
+        guidance = Guidance(
+            GuidanceConfig(transfer=TransferConfig(duration_s=approach_s)), 2e-4, reference.states, step_s
+        )
+        guidance.command(0, x0, covariance, model, horizon_steps)  # plans
+        for k in range(1, n_windows):
             t0 = time.perf_counter()
-            governor.window(reference, k, horizon_steps)
+            guidance.command(k, reference.at(k), covariance, model, horizon_steps)
             durations.append(time.perf_counter() - t0)
     return 1e3 * float(np.median(durations))
 
@@ -180,7 +207,7 @@ def _print_costs(runs: list[RunStatistics]) -> None:
     steps = sum(s.step_seconds.size for s in runs)
     print(
         f"cost: filter step median {filter_step_cost_us(runs):.1f} us ({steps} steps, {len(runs)} runs); "
-        f"approach governor window median {governor_window_cost_ms():.3f} ms (20-node horizon)"
+        f"guidance command median {guidance_command_cost_ms():.3f} ms (20-node horizon, during a transfer)"
     )
 
 
@@ -211,22 +238,23 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--orbits", type=float, default=4.0, help="length of each run in orbits")
     parser.add_argument("--runs", type=int, default=3, help="noise seeds per level")
+    parser.add_argument("--model", choices=EMPIRICAL_MODELS, default=NavigationConfig().empirical_model)
     parser.add_argument(
         "--timing",
         action="store_true",
-        help="only the costs of a filter step (1 m fixes, --runs seeds) and of a governor window",
+        help="only the costs of a filter step (1 m fixes, --runs seeds) and of a guidance command",
     )
     args = parser.parse_args(argv)
 
     from fmu.build import build_fmu
 
     truth = fmu_truth(build_fmu(fmi_version=3), duration=args.orbits * ORBIT_PERIOD_250KM)
+    config = NavigationConfig(empirical_model=args.model)
     if args.timing:
-        runs = [run_filter(truth, GnssSensor(sensor_config(1.0), seed=100 + i)) for i in range(args.runs)]
+        runs = [run_filter(truth, GnssSensor(sensor_config(1.0), seed=100 + i), config) for i in range(args.runs)]
         _print_costs(runs)
         return
     library = two_body_j2_model().library
-    config = NavigationConfig()
     settled = truth.t >= SETTLING_TIME
     missed = truth.a_natural - two_body_j2_model().predict_si(truth.x)
     drag_ref = drag_projection(library, truth, truth.t[settled], truth.a_drag[settled])
@@ -237,13 +265,14 @@ def main(argv: list[str] | None = None) -> None:
     )
     print(
         f"tuning: sigma_m = {config.unmodelled_acceleration_sigma:g} m/s^2, tau_m = "
-        f"{config.unmodelled_correlation_time:g} s, GM time constant {config.time_constant:g} s, "
+        f"{config.unmodelled_correlation_time:g} s, {config.empirical_model} model (GM time constant "
+        f"{config.gauss_markov_time_constant:g} s), "
         f"{config.dmc_frame} frame; "
         f"{args.runs} runs per level; drag coefficient of the true drag: {drag_ref:.3e} (canonical)"
     )
     header = (
         f"{'sigma_r':>8} {'sigma_v':>8} | {'rms r':>7} {'rms v':>8} {'rms a':>8} | {'NEES':>5} {'NIS':>5} "
-        f"{'NEES_a':>6} | {'drag err':>8} {'orb-avg a_t':>11} | {'step':>6}"
+        f"{'NEES_a':>6} {'e2/trP_a':>8} | {'drag bias':>9} {'drag rms':>8} {'orb-avg a_t':>11} | {'step':>6}"
     )
     print(header)
     print("-" * len(header))
@@ -257,16 +286,19 @@ def main(argv: list[str] | None = None) -> None:
         drag_err = [drag_projection(library, truth, s.t, s.acceleration_error) / drag_ref for s in runs]
         along = [orbit_averaged_along_track_rms(truth, s.t, s.acceleration_error) for s in runs]
         step_us = filter_step_cost_us(runs)
+        p_a_ratio = np.mean(np.sum(a_err**2, axis=1)) / np.mean(np.concatenate([s.trace_p_a for s in runs]))
         print(
             f"{sigma_r:8.1f} {VELOCITY_TO_POSITION_SIGMA * sigma_r:8.3f} | {_rms3(r_err):7.3f} {_rms3(v_err):8.2e} "
             f"{_rms3(a_err):8.2e} | {np.mean([s.nees.mean() for s in runs]):5.2f} "
             f"{np.mean([np.nanmean(s.nis) for s in runs]):5.2f} "
-            f"{np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} | "
-            f"{np.sqrt(np.mean(np.square(drag_err))):8.1%} {np.mean(along):11.2e} | {step_us:4.0f}us"
+            f"{np.mean([s.nees_acceleration.mean() for s in runs]):6.2f} {p_a_ratio:8.2f} | "
+            f"{np.mean(drag_err):+9.1%} {np.sqrt(np.mean(np.square(drag_err))):8.1%} {np.mean(along):11.2e} | "
+            f"{step_us:4.0f}us"
         )
     print(
-        "units: m, m/s, m/s^2; 'drag err' = RMS over runs of the drag-coefficient error caused by the "
-        "acceleration error, relative to the true drag; NEES/NIS expected 6, NEES_a expected 3"
+        "units: m, m/s, m/s^2; 'drag bias' / 'drag rms' = mean / RMS over runs of the drag-coefficient error "
+        "caused by the acceleration error, relative to the true drag; NEES/NIS expected 6, NEES_a expected 3, "
+        "e2/trP_a (mean squared acceleration error / mean trace of P_a) expected 1"
     )
     _print_costs(all_runs)
 

@@ -1,6 +1,6 @@
 """Where the default study's time goes: per-part timers over one run, and the whole study's wall time.
 
-Wraps the per-step calls of each part (navigation filter, approach governor, NMPC, sensor, plant FMU, RSINDy
+Wraps the per-step calls of each part (navigation filter, guidance, NMPC, sensor, plant FMU, RSINDy
 with the supervisor, recorder) with a timer, runs one mode in-process (no parallel children, so that every
 call is seen), and prints each part's total, its share of the operations phase, and its cost per call. The
 shares add up to less than 100 %: the rest is the loop itself and the step record.
@@ -21,17 +21,17 @@ from collections import defaultdict
 
 import cosim
 from controllers.control.nmpc import Nmpc
+from controllers.guidance.guidance import Guidance
 from controllers.identification.supervisor import UpdateSupervisor
 from controllers.navigation.filter import NavigationFilter
 from cosim import runner
 from cosim.recording import Recorder
 from cosim.world.plant import FmuPlant
-from cosim.world.reference import ApproachGovernor
 from cosim.world.sensor import GnssSensor
 
 PARTS = (
     ("navigation filter", NavigationFilter, "step"),
-    ("approach governor", ApproachGovernor, "window"),
+    ("guidance", Guidance, "command"),
     ("NMPC solve()", Nmpc, "solve"),
     ("sensor", GnssSensor, "measure"),
     ("plant FMU step", FmuPlant, "step"),

@@ -17,6 +17,8 @@ from typing import Literal
 import numpy as np
 
 from controllers.control.nmpc import NmpcConfig
+from controllers.guidance.guidance import Guidance, GuidanceConfig
+from controllers.guidance.transfer import TransferConfig
 from controllers.identification.recursive import RecursiveSindy, RlsConfig
 from controllers.identification.sindy import SelectionConfig
 from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
@@ -28,7 +30,7 @@ from controllers.navigation.filter import NavigationConfig, NavigationFilter, tw
 from cosim.scenario import Scenario
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.plant import FmuInterfaceError, FmuPlant
-from cosim.world.reference import ApproachGovernor, ReferenceTrajectory, circular_reference, natural_reference
+from cosim.world.reference import ReferenceTrajectory, circular_reference, natural_reference
 from cosim.world.sensor import GnssSensor, SensorConfig
 
 __all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "open_plant"]
@@ -49,8 +51,12 @@ class Policy:
         natural_reference: the reference is a natural orbit of the gravity field (``reference.kind``).
         prediction: the NMPC predicts the deviation from a natural reference (``"differential"``), so the
             model's gravity error cancels between the two trajectories; else the absolute motion.
+        prior: the navigation prior (``navigation.prior``): "known-field", "two-body" or "deployed".
+        known_field: degree and order of the field declared known (``navigation.known_field_degree/_order``,
+            default the plant's); (0, 0) unless the prior is "known-field".
         reference_gravity: the filter is fed what its force model misses of the natural reference's gravity
-            field as a known acceleration (needs a natural reference and ``navigation.reference_gravity``).
+            field as a known acceleration: the known field is the plant's whole field, and the reference,
+            propagated in it, carries it (a natural reference and ``prior = "known-field"``).
         judge_non_gravitational_only: the supervisor judges candidates on the terms the differential
             prediction uses (drag, dummy), not on gravity that cancels there.
         field_has_j2: the plant's field has J2 (``plant.gravity_degree >= 2``): the navigation flies
@@ -60,6 +66,8 @@ class Policy:
 
     natural_reference: bool
     prediction: Literal["differential", "absolute"]
+    prior: Literal["known-field", "two-body", "deployed"]
+    known_field: tuple[int, int]
     reference_gravity: bool
     judge_non_gravitational_only: bool
     field_has_j2: bool
@@ -67,10 +75,20 @@ class Policy:
     @classmethod
     def from_scenario(cls, sc: Scenario) -> Policy:
         natural = sc.reference.kind == "natural"
+        nav, plant = sc.navigation, sc.plant
+        known = (0, 0)
+        if nav.prior == "known-field":
+            known = (
+                plant.gravity_degree if nav.known_field_degree is None else nav.known_field_degree,
+                plant.gravity_order if nav.known_field_order is None else nav.known_field_order,
+            )
+        whole_field = known == (plant.gravity_degree, plant.gravity_order)
         return cls(
             natural_reference=natural,
             prediction="differential" if natural else "absolute",
-            reference_gravity=natural and sc.navigation.reference_gravity,
+            prior=nav.prior,
+            known_field=known,
+            reference_gravity=natural and nav.prior == "known-field" and whole_field,
             judge_non_gravitational_only=natural,
             field_has_j2=sc.plant.gravity_degree >= 2,
         )
@@ -131,12 +149,12 @@ class ModeParts:
     navigation: NavigationFilter
     known_acceleration: Callable[[float], np.ndarray] | None
     supervisor: UpdateSupervisor | None
-    governor: ApproachGovernor
+    guidance: Guidance
     actuator: Actuator
 
     def deploy(self, mission: Mission, model: SindyModel, reference: ReferenceTrajectory, t_s: float) -> None:
         """A new model is deployed: a filter that flies the deployed model switches to it."""
-        if mission.scenario.navigation.force_model == "deployed":
+        if mission.policy.prior == "deployed":
             self.navigation.set_force_model(model, t_s)
             self.known_acceleration = mission.field_residual(reference, model)
 
@@ -162,6 +180,15 @@ class Mission:
         return cls(sc, Path(plant_path), Policy.from_scenario(sc), library)
 
     # --- derived quantities ---------------------------------------------------------------------
+    @property
+    def _prior_has_j2(self) -> bool:
+        """A "known-field" prior of degree >= 2 carries J2 (a "deployed" prior starts from the same model)."""
+        return (
+            self.policy.prior != "two-body"
+            and self.policy.field_has_j2
+            and (self.policy.prior == "deployed" or self.policy.known_field[0] >= 2)
+        )
+
     @property
     def theory(self) -> np.ndarray:
         """Theoretical coefficients: the constants, and the drag at the library's reference altitude."""
@@ -222,6 +249,7 @@ class Mission:
         return NavigationConfig(
             unmodelled_acceleration_sigma=n.unmodelled_acceleration_sigma_m_s2,
             unmodelled_correlation_time=n.unmodelled_correlation_time_s,
+            empirical_model=n.empirical_model,
         )
 
     def selection_config(self) -> SelectionConfig:
@@ -263,8 +291,10 @@ class Mission:
             dataclasses.replace(self.sensor_config(), fix_interval=c.sample_interval_s, scheduled_gaps=()),
             seed=self.scenario.scenario.seed,
         )
+        # No model is deployed yet: a "deployed" prior commissions on two-body + J2, like "known-field".
+        include_j2 = c.gravity_degree >= 2 and self.policy.prior != "two-body"
         nav = NavigationFilter(
-            self.navigation_config(), force_model=two_body_j2_model(self.library, include_j2=c.gravity_degree >= 2)
+            self.navigation_config(), force_model=two_body_j2_model(self.library, include_j2=include_j2)
         )
         return CommissioningParts(x0, self.plant_parameters(x0, commissioning=True), sensor, nav)
 
@@ -295,8 +325,9 @@ class Mission:
     ) -> Callable[[float], np.ndarray] | None:
         """What the filter's force model misses of the gravity field along the natural reference, a(t) [m/s^2].
 
-        A natural reference presupposes a known gravity field: it is propagated in it. The filter flies a
-        two-body + J2 model; the rest of the field (degree 8 and the Sun and Moon in vleo-sso, up to 1e-4
+        A natural reference presupposes a known gravity field: it is propagated in it. With ``prior =
+        "known-field"`` and the plant's whole field declared known, the filter flies its library part (two-body
+        + J2); the rest of the field (degree 8 and the Sun and Moon in vleo-sso, up to 1e-4
         m/s^2) would otherwise go to its empirical accelerations, whose noise then sets the velocity error.
         Along the reference it is known, and within kilometres of it it changes by less than 1e-6 m/s^2, so
         it is fed to the filter as a known acceleration, like the thrust. It is natural acceleration, but
@@ -344,28 +375,51 @@ class Mission:
         return UpdateSupervisor(config, rsindy)
 
     def prior_terms(self, model0: SindyModel | None) -> frozenset[str]:
-        """The library terms the navigation prior contains: its force model's (two-body + J2, or the deployed
-        commissioning model), and every gravitational term when the reference's field is fed to the filter.
-        Identification regresses on the filter's acceleration estimate, which carries these: what it reports
-        for them was given, not learned."""
+        """The library terms the navigation prior contains (``navigation.prior``): central gravity for
+        "two-body"; gravity and J2 for a "known-field" of degree >= 2, and every gravitational term when the
+        plant's whole field is declared known and fed from the reference; the deployed commissioning model's
+        active terms for "deployed". Identification regresses on the filter's acceleration estimate, which
+        carries these: what it reports for them was given, not learned."""
         lib = self.library
-        if self.scenario.navigation.force_model == "fixed" or model0 is None:
-            terms = {"gravity", "j2"} if self.policy.field_has_j2 else {"gravity"}
-        else:
+        if self.policy.prior == "deployed" and model0 is not None:
             terms = {t.name for t, on in zip(lib.terms, model0.active, strict=True) if on}
+        else:
+            terms = {"gravity", "j2"} if self._prior_has_j2 else {"gravity"}
         if self.policy.reference_gravity:
             terms |= {t.name for t in lib.terms if t.gravitational}
         return frozenset(terms & set(lib.term_names))
 
+    def guidance(self, reference: ReferenceTrajectory) -> Guidance:
+        """The mode's guidance: the transfer planner and the noise-aware effort rule (fresh per mode)."""
+        sc, g = self.scenario, self.scenario.guidance
+        config = GuidanceConfig(
+            transfer=TransferConfig(
+                duration_s=max(sc.orbit.approach_h * 3600.0, g.plan_step_s),
+                plan_step_s=g.plan_step_s,
+                thrust_fraction=g.thrust_fraction,
+            ),
+            plan_transfer=g.plan_transfer and sc.orbit.approach_h > 0.0,
+            replan_distance_m=g.replan_distance_m,
+            min_replan_interval_s=g.min_replan_interval_h * 3600.0,
+            # The first plan waits for the filter to settle, but never for more than a tenth of the approach:
+            # a half-hour approach cannot give up ten minutes (60 m of phasing needs 21 min at 80 % of 20 mN).
+            settle_s=min(GuidanceConfig.settle_s, 0.1 * sc.orbit.approach_h * 3600.0),
+            noise_aware=g.noise_aware,
+            noise_sigma_multiple=g.noise_sigma_multiple,
+            position_tolerance_m=sc.control.position_tolerance_m,
+            velocity_tolerance_m_s=sc.control.velocity_tolerance_m_s,
+        )
+        return Guidance(config, sc.max_thrust_acceleration, reference.states, reference.step_s)
+
     def mode_parts(self, mode: str, model0: SindyModel, reference: ReferenceTrajectory) -> ModeParts:
         sc, o = self.scenario, self.scenario.orbit
         x0 = _offset_state(reference.at(0), o.initial_offset_rtn_m, o.initial_velocity_offset_rtn_m_s)
-        # "fixed": two-body + J2, or two-body alone in a point-mass world (the plant's field sets the physics
-        # the navigation designer assumes, not its coefficients).
+        # The prior (navigation.prior): the known field's library part (two-body + J2 with the theoretical
+        # coefficients; two-body alone in a point-mass world), two-body alone, or the deployed model.
         nav_model = (
-            two_body_j2_model(self.library, include_j2=self.policy.field_has_j2)
-            if sc.navigation.force_model == "fixed"
-            else model0
+            model0
+            if self.policy.prior == "deployed"
+            else two_body_j2_model(self.library, include_j2=self._prior_has_j2)
         )
         return ModeParts(
             mode=mode,
@@ -375,7 +429,7 @@ class Mission:
             navigation=NavigationFilter(self.navigation_config(), force_model=nav_model),
             known_acceleration=self.field_residual(reference, nav_model),
             supervisor=self.supervisor(model0) if mode == "adaptive" else None,
-            governor=ApproachGovernor(o.initial_offset_rtn_m[1], o.approach_h * 3600.0 if o.shaped_approach else 0.0),
+            guidance=self.guidance(reference),
             actuator=Actuator(sc.spacecraft.min_thrust_n / sc.spacecraft.mass_kg),
         )
 

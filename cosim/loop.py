@@ -50,6 +50,8 @@ MODES = ("adaptive", "fixed")
 _WARN_KINDS = frozenset(
     {
         "nmpc_fallback",
+        "guidance_transfer_stretched",
+        "guidance_transfer_infeasible",
         "no_estimate",
         "navigation_outlier_rejected",
         "navigation_divergence_reset",
@@ -146,9 +148,9 @@ class _ModeFlight:
         self.lower_bound = 0.0
         self.accepted = 0
 
-    def event(self, step: int, t: float, kind: str, message: str) -> None:
+    def event(self, step: int, t: float, kind: str, message: str, values: dict | None = None) -> None:
         level = "WARN" if kind in _WARN_KINDS else "INFO"
-        self.listener.on_event(RunEvent(self.parts.mode, step, t, kind, message, level))
+        self.listener.on_event(RunEvent(self.parts.mode, step, t, kind, message, level, values=values))
 
     def run(self) -> None:
         ops, parts, n_steps = self.ops, self.parts, self.ops.mission.n_steps
@@ -161,22 +163,33 @@ class _ModeFlight:
         for k in range(n_steps + 1):
             t, estimate = k * self.dt, self.estimate
             # ---- control: from the estimate and the deployed model only -------------------------------
-            solution, u = None, zero
+            solution, u, command = None, zero, None
             if k < n_steps and estimate.initialized:
+                command = parts.guidance.command(
+                    k, estimate.x, estimate.P, self.deployed, horizon, estimate.empirical_acceleration
+                )
+                for gev in command.events:
+                    self.event(k, gev.t, f"guidance_{gev.kind}", gev.message, gev.values)
                 solution = ops.nmpc.solve(
-                    t, estimate.x, parts.governor.window(ops.reference, k, horizon), self.deployed
+                    t,
+                    estimate.x,
+                    ops.reference.window(k, horizon),
+                    self.deployed,
+                    target_si=command.target_si,
+                    thrust_target_rtn_si=command.thrust_target_rtn,
+                    effort_scale=command.effort_scale,
                 )
                 if solution.fallback:
                     self.event(k, t, "nmpc_fallback", f"NMPC fallback at t = {t:.0f} s: {solution.status}")
                 u = parts.actuator(solution.u_si)
             elif k < n_steps:
                 self.event(k, t, "no_estimate", "navigation not initialised: thrust off for this step")
-            self.listener.on_step(parts.mode, self.record(k, u, solution))
+            self.listener.on_step(parts.mode, self.record(k, u, solution, command))
             if k == n_steps:
                 break
             self.between_nodes(k, u, float(np.linalg.norm(estimate.x[:3] - ops.reference.at(k)[:3])))
 
-    def record(self, k: int, u: np.ndarray, solution) -> StepRecord:
+    def record(self, k: int, u: np.ndarray, solution, command) -> StepRecord:
         """The record of node k: the truth and the estimate now, the thrust decided for [t_k, t_k+1]."""
         truth, estimate, x_ref = self.truth, self.estimate, self.ops.reference.at(k)
         supervisor = self.parts.supervisor
@@ -205,6 +218,11 @@ class _ModeFlight:
             prediction_gap_threshold=math.nan if supervisor is None else supervisor.prediction_gap_threshold,
             nmpc_plan=None if solution is None else solution.plan_x_si[:, :3],
             a_natural_true=truth.a_natural,
+            a_nongravitational_true=truth.a_drag + truth.a_srp,
+            guidance_target_rtn=np.zeros(3)
+            if command is None or command.target_si is None
+            else to_rtn(command.target_si[0, :3], x_ref[:3], x_ref[3:]),
+            effort_scale=1.0 if command is None else command.effort_scale,
         )
 
     def between_nodes(self, k: int, u: np.ndarray, distance: float) -> None:

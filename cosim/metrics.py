@@ -79,6 +79,7 @@ class ModeMetrics:
     station_kept: bool = False
     station_kept_reason: str = ""
     identification: dict = field(default_factory=dict)
+    guidance: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -113,6 +114,9 @@ class RunContext:
     library: CandidateLibrary | None = None
     theory: np.ndarray | None = None
     prior_terms: frozenset[str] = frozenset()
+    # for the approach's independent lower bound (guidance_report): the thrust bound and the planning step
+    max_thrust_accel: float = 0.0
+    plan_step_s: float = 300.0
 
 
 def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
@@ -196,7 +200,67 @@ def compute_metrics(
             if context.library is not None and context.theory is not None
             else {}
         ),
+        guidance=guidance_report(series, context, t, dv),
     )
+
+
+def guidance_report(series: ModeSeries, context: RunContext, t: np.ndarray, dv: np.ndarray) -> dict:
+    """The planned transfers, and what the approach cost against an independent lower bound.
+
+    The approach runs from the first plan's start to the end of the last plan that replaced it before it
+    ended (the guidance remakes its first plan once the navigation has converged); ``approach_delta_v_m_s`` is
+    the delta-v flown over it (between the control nodes nearest to its ends).
+
+    ``approach_lower_bound_m_s`` is computed here, apart from the flight software, with the truth: the
+    guidance's planning problem (:func:`controllers.guidance.transfer.plan_transfer`) from the *true* relative
+    state at the start, over the same time, with the *truth's* drag and SRP along the reference, solved with
+    the full thrust bound. No transfer within the bound in that time costs less (in the planner's HCW model;
+    where drag does the work, an orbit too high, it is below the drag integral). ``approach_delta_v_ratio``
+    is the ratio of the two.
+    """
+    from controllers.guidance.transfer import TransferConfig, plan_transfer
+    from controllers.kernel.frames import rtn_basis
+    from controllers.kernel.relative_motion import orbital_rate, to_hcw
+
+    transfers = series.transfers
+    out: dict = {"transfers": [dict(x) for x in transfers]}
+    if not transfers or not dv.size:
+        return out
+    first = last = transfers[0]
+    for later in transfers[1:]:
+        if later["t0_s"] < last["t_end_s"]:
+            last = later
+    i0 = int(np.searchsorted(t, first["t0_s"] - 1e-6))
+    i1 = int(np.searchsorted(t, last["t_end_s"] - 1e-6))
+    if i1 >= t.size:
+        out["approach_complete"] = False
+        return out
+    flown = float(dv[i1] - dv[i0])
+    out.update(approach_complete=True, approach_end_h=float(t[i1] / 3600.0), approach_delta_v_m_s=flown)
+    records = series.records
+    if any(r.a_nongravitational_true is None for r in records[i0:i1]) or context.max_thrust_accel <= 0.0:
+        return out
+    ref = np.array([np.concatenate([r.r_reference, r.v_reference]) for r in records[i0 : i1 + 1]])
+    truth = np.array([np.concatenate([r.r_true, r.v_true]) for r in records[i0 : i1 + 1]])
+    a_ng = np.array([r.a_nongravitational_true for r in records[i0 : i1 + 1]])
+    d_rtn = np.einsum("kij,kj->ki", rtn_basis(ref[:, :3], ref[:, 3:]), a_ng)
+    step = float(t[1] - t[0]) if t.size > 1 else 60.0
+    plan_step = float(context.plan_step_s)
+    stride = max(1, round(plan_step / step))
+    m = max(1, (i1 - i0) // stride)
+    # The mean truth disturbance over each planning step (the planner holds it constant there).
+    d_plan = np.array([d_rtn[j * stride : (j + 1) * stride].mean(axis=0) for j in range(m)])
+    config = TransferConfig(duration_s=m * stride * step, plan_step_s=stride * step, max_duration_factor=1.0)
+    s0 = to_hcw(truth[0] - ref[0], ref[0])[0]
+    plan, messages = plan_transfer(
+        float(t[i0]), s0, float(orbital_rate(ref[:1])[0]), context.max_thrust_accel, d_plan, config
+    )
+    if plan is None or not math.isfinite(plan.delta_v_lower_bound):
+        out["approach_lower_bound_note"] = "; ".join(messages) or "no bound"
+        return out
+    bound = plan.delta_v_lower_bound
+    out.update(approach_lower_bound_m_s=bound, approach_delta_v_ratio=flown / bound if bound > 0 else math.nan)
+    return out
 
 
 _ROWS = (

@@ -2,8 +2,9 @@
 
 A scenario file has one table per part of the loop (``[scenario]``, ``[spacecraft]``, ``[plant]``,
 ``[commissioning]``, ``[identification]``, ``[orbit]``, ``[reference]``, ``[sensor]``, ``[navigation]``,
-``[control]``, ``[adaptation]``) and an optional array of ``[[space_weather]]`` events. Every key carries its
-unit in its name (``altitude_km``, ``max_thrust_n``, ``interval_s``); a key with a wrong unit is an unknown key.
+``[control]``, ``[guidance]``, ``[adaptation]``) and an optional array of ``[[space_weather]]`` events. Every
+key carries its unit in its name (``altitude_km``, ``max_thrust_n``, ``interval_s``); a key with a wrong unit is
+an unknown key.
 
 Validation collects *all* problems of a file and raises one :class:`ScenarioError` that names the file and
 each key path, e.g. ``vleo.toml: orbit.altitude_km: 80.0 is below the minimum 100``.
@@ -43,6 +44,7 @@ __all__ = [
     "SensorSettings",
     "NavigationSettings",
     "ControlSettings",
+    "GuidanceSettings",
     "AdaptationSettings",
     "SpaceWeatherEvent",
     "load_scenario",
@@ -180,8 +182,9 @@ class OrbitConfig:
     argument_of_latitude_deg: float = _p(0.0, lo=-360.0, hi=360.0)
     initial_offset_rtn_m: tuple[float, float, float] = _p((0.0, 2000.0, 0.0), doc="truth - reference at t0")
     initial_velocity_offset_rtn_m_s: tuple[float, float, float] = _p((0.0, 0.0, 0.0))
-    approach_h: float = _p(6.0, lo=0.0, doc="approach duration, and start of the after-approach metrics [h]")
-    shaped_approach: bool = _p(True, doc="remove the along-track offset by a slow phasing (ApproachGovernor)")
+    approach_h: float = _p(
+        6.0, lo=0.0, doc="approach duration (the guidance's transfer time), and start of the after-approach metrics [h]"
+    )
     max_error_after_approach_m: float = _p(
         50.0, lo=0.0, lo_open=True, doc="station is kept when the error after the approach stays below this [m]"
     )
@@ -208,14 +211,28 @@ class SensorSettings:
 
 @dataclass(frozen=True)
 class NavigationSettings:
-    force_model: Literal["fixed", "deployed"] = _p("fixed", doc="two-body + J2, or the deployed SINDy model")
-    reference_gravity: bool = _p(
-        True, doc="feed the filter what its force model misses of the natural reference's gravity field"
+    """The navigation filter. ``prior`` is what the filter's force model is given before any data
+    (docs/navigation.md, "The navigation prior"); identification reports every term the prior contains as
+    given by it, not learned."""
+
+    prior: Literal["known-field", "two-body", "deployed"] = _p(
+        "known-field",
+        doc="the filter's force model: a gravity field declared known (known_field_degree/_order), two-body "
+        "alone, or the deployed identified model",
+    )
+    known_field_degree: int | None = _p(
+        None, lo=2, hi=20, doc='degree of the known field (prior = "known-field"); default: the plant\'s'
+    )
+    known_field_order: int | None = _p(
+        None, lo=0, hi=20, doc='order of the known field (prior = "known-field"); default: the plant\'s'
     )
     unmodelled_acceleration_sigma_m_s2: float = _p(
         1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)"
     )
     unmodelled_correlation_time_s: float = _p(300.0, lo=0.0, lo_open=True)
+    empirical_model: Literal["random-walk", "gauss-markov", "bias+gauss-markov"] = _p(
+        "random-walk", doc="how the filter's empirical acceleration evolves (docs/navigation.md)"
+    )
 
 
 @dataclass(frozen=True)
@@ -253,6 +270,24 @@ class ControlSettings:
 
 
 @dataclass(frozen=True)
+class GuidanceSettings:
+    """The guidance (:mod:`controllers.guidance`): a planned transfer to the station, and noise-aware effort."""
+
+    plan_transfer: bool = _p(
+        True,
+        doc="plan a fuel-optimal transfer to the station (in orbit.approach_h) at the start and after large deviations",
+    )
+    plan_step_s: float = _p(300.0, lo=0.0, lo_open=True, doc="planning step (a multiple of control.interval_s) [s]")
+    thrust_fraction: float = _p(
+        0.8, lo=0.0, lo_open=True, hi=1.0, doc="fraction of the thrust bound the plan may use (the rest is margin)"
+    )
+    replan_distance_m: float = _p(200.0, lo=0.0, lo_open=True, doc="replan when the estimate is this far off the plan")
+    min_replan_interval_h: float = _p(1.5, lo=0.0, doc="at least this long between two plans [h]")
+    noise_aware: bool = _p(True, doc="scale the NMPC's effort weight with the navigation covariance")
+    noise_sigma_multiple: float = _p(1.0, lo=0.0, lo_open=True, doc="k: errors within k sigma are priced as noise")
+
+
+@dataclass(frozen=True)
 class AdaptationSettings:
     forgetting_factor: float = _p(0.9999, lo=0.0, lo_open=True, hi=1.0)
     activation_distance_m: float = _p(100.0, lo=0.0, lo_open=True)
@@ -286,6 +321,7 @@ class Scenario:
     sensor: SensorSettings = field(default_factory=SensorSettings)
     navigation: NavigationSettings = field(default_factory=NavigationSettings)
     control: ControlSettings = field(default_factory=ControlSettings)
+    guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
     adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
     space_weather: tuple[SpaceWeatherEvent, ...] = ()
     source: str = "<defaults>"
@@ -450,6 +486,14 @@ def _check_value(path: str, value: Any, hint: Any, meta: dict, problems: list[st
     raise TypeError(f"unsupported schema type {hint!r} at {path}")  # a bug in the schema, not user input
 
 
+# Keys that were replaced, and what replaces them (refused with that message rather than "unknown key").
+_RENAMED_KEYS = {
+    "navigation.force_model": 'replaced by navigation.prior ("known-field", "two-body" or "deployed")',
+    "navigation.reference_gravity": 'replaced by navigation.prior = "known-field", whose field '
+    "(navigation.known_field_degree/_order, default the plant's) is fed to the filter",
+}
+
+
 def _build_section(cls: type, name: str, table: Any, problems: list[str]) -> Any:
     if not isinstance(table, dict):
         problems.append(f"{name}: expected a table, got {type(table).__name__}")
@@ -460,6 +504,9 @@ def _build_section(cls: type, name: str, table: Any, problems: list[str]) -> Any
     for key, value in table.items():
         path = f"{name}.{key}"
         if key not in known:
+            if path in _RENAMED_KEYS:
+                problems.append(f"{path}: no longer a key: {_RENAMED_KEYS[path]}")
+                continue
             close = [k for k in known if k.split("_")[0] == key.split("_")[0]]
             hint = f" (did you mean {', '.join(close)}?)" if close else ""
             problems.append(f"{path}: unknown key{hint}")
@@ -542,6 +589,7 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
         problems.append("plant.gravity_order: must not exceed plant.gravity_degree")
     if sc.commissioning.gravity_order > sc.commissioning.gravity_degree:
         problems.append("commissioning.gravity_order: must not exceed commissioning.gravity_degree")
+    problems += _known_field_problems(sc)
     if sc.sensor.interval_s > sc.control.interval_s:
         problems.append(
             f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed "
@@ -549,6 +597,38 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
         )
     elif abs(sc.control.interval_s / sc.sensor.interval_s - round(sc.control.interval_s / sc.sensor.interval_s)) > 1e-9:
         problems.append("sensor.interval_s: must divide control.interval_s into a whole number of sub-steps")
+    ratio = sc.guidance.plan_step_s / sc.control.interval_s
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        problems.append(
+            f"guidance.plan_step_s: {sc.guidance.plan_step_s:g} s must be a whole multiple of "
+            f"control.interval_s ({sc.control.interval_s:g} s)"
+        )
+
+
+def _known_field_problems(sc: Scenario) -> list[str]:
+    """navigation.known_field_degree/_order: a field the filter can be given. Its zonal part up to J2 is in the
+    library (the force model carries it); beyond that only the plant's whole field is available, along the
+    natural reference that is propagated in it."""
+    n, plant = sc.navigation, sc.plant
+    given = [k for k in ("known_field_degree", "known_field_order") if getattr(n, k) is not None]
+    if n.prior != "known-field":
+        return [f'navigation.{k}: only for prior = "known-field" (prior is {n.prior!r})' for k in given]
+    degree = plant.gravity_degree if n.known_field_degree is None else n.known_field_degree
+    order = plant.gravity_order if n.known_field_order is None else n.known_field_order
+    if order > degree:
+        return [f"navigation.known_field_order: {order} must not exceed the known field's degree {degree}"]
+    if degree > plant.gravity_degree or order > plant.gravity_order:
+        return [
+            f"navigation.known_field_degree: a known field of degree/order {degree}/{order} exceeds the plant's "
+            f"({plant.gravity_degree}/{plant.gravity_order}): the mission cannot know more than there is"
+        ]
+    if (degree, order) not in ((2, 0), (plant.gravity_degree, plant.gravity_order)):
+        return [
+            f"navigation.known_field_degree: degree/order {degree}/{order} cannot be fed to the filter: "
+            f"2/0 (two-body + J2, the library's terms) or the plant's {plant.gravity_degree}/"
+            f"{plant.gravity_order} (the field the natural reference is propagated in)"
+        ]
+    return []
 
 
 def _j2_acceleration(sc: Scenario) -> float:

@@ -48,6 +48,11 @@ class StepRecord:
         nmpc_plan: the NMPC's predicted positions [m], shape (N+1, 3), or None.
         a_natural_true: the plant's own natural acceleration at the node [m/s^2] (truth: for the metrics'
             identification report, never for the flight software), or None.
+        a_nongravitational_true: the plant's drag + SRP at the node [m/s^2] (truth, for the metrics' independent
+            lower bound of the approach), or None.
+        guidance_target_rtn: the guidance's planned position deviation from the reference at the node, in
+            its RTN frame [m] (zero in station keeping).
+        effort_scale: the noise-aware multiplier of the NMPC's effort weight at this step (1 = as tuned).
     """
 
     step: int
@@ -73,6 +78,9 @@ class StepRecord:
     prediction_gap_threshold: float = math.nan
     nmpc_plan: np.ndarray | None = None
     a_natural_true: np.ndarray | None = None
+    a_nongravitational_true: np.ndarray | None = None
+    guidance_target_rtn: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    effort_scale: float = 1.0
 
     @property
     def position_error(self) -> float:
@@ -96,7 +104,7 @@ class StepRecord:
 
 
 FIELDS = tuple(f.name for f in fields(StepRecord))
-_OPTIONAL = ("candidate_coefficients", "nmpc_plan", "a_natural_true")
+_OPTIONAL = ("candidate_coefficients", "nmpc_plan", "a_natural_true", "a_nongravitational_true")
 
 
 @dataclass(frozen=True)
@@ -110,6 +118,7 @@ class RunEvent:
     message: str
     level: str = "INFO"
     coefficients: np.ndarray | None = None  # the new model's, on a ``model_update``
+    values: dict | None = None  # numbers of the event (a planned transfer's delta-v, ...), SI
 
 
 class StepListener(Protocol):
@@ -133,6 +142,7 @@ class ModeSeries:
     model_updates: list[tuple[float, np.ndarray]] = field(default_factory=list)
     events: deque[RunEvent] = field(default_factory=lambda: deque(maxlen=EVENT_HISTORY))
     event_counts: Counter[str] = field(default_factory=Counter)
+    transfers: list[dict] = field(default_factory=list)  # every planned transfer (guidance), in order
 
     def on_step(self, mode: str, record: StepRecord) -> None:
         if mode == self.mode:
@@ -149,6 +159,8 @@ class ModeSeries:
                     f"a model_update event of the {event.mode} mode at step {event.step} carries no coefficients"
                 )
             self.model_updates.append((event.time_s, event.coefficients))
+        if event.kind == "guidance_transfer_planned" and event.values is not None:
+            self.transfers.append(dict(event.values))
 
     def __len__(self) -> int:
         return len(self.records)

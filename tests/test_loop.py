@@ -289,7 +289,8 @@ def test_reference_gravity_lets_the_filter_fly_the_full_field(tmp_path, truth_fm
         (
             "absorbed",
             {
-                "navigation.reference_gravity": False,
+                "navigation.known_field_degree": 2,
+                "navigation.known_field_order": 0,
                 "navigation.unmodelled_acceleration_sigma_m_s2": 1e-4,
                 "navigation.unmodelled_correlation_time_s": 300.0,
             },

@@ -222,7 +222,12 @@ class Nmpc:
         self._p_states = p[: N_STATE * (n + 2)]  # [x0 | x_ref,0..N]
         self._p_x0 = p[:N_STATE]
         self._p_ref = p[N_STATE : N_STATE * (n + 2)].reshape(n + 1, N_STATE)
-        self._p_xi = p[N_STATE * (n + 2) :]
+        self._p_xi = p[N_STATE * (n + 2) : N_STATE * (n + 2) + layout.n_coefficients]
+        i_target = N_STATE * (n + 2) + layout.n_coefficients
+        self._p_target = p[i_target : i_target + N_STATE * (n + 1)].reshape(n + 1, N_STATE)
+        self._p_target_w = p[i_target + N_STATE * (n + 1) : -1].reshape(n, N_CONTROL)
+        self._p_effort = p[-1:]
+        self._p_effort[0] = 1.0
         self._z0_dx = z0[:n_dx].reshape(n + 1, N_STATE)
         self._z0_w = z0[n_dx : n_dx + n_w].reshape(n, N_CONTROL)
         self._z0_s = z0[n_dx + n_w :].reshape(n, layout.slacks_per_stage)
@@ -302,14 +307,30 @@ class Nmpc:
             raise ValueError(f"plan_u_si must have {self.config.horizon_steps} rows, got {plan_c.shape[0]}")
         return u.state_to_si(self._rollout_c(x0_c, plan_c, model.coefficients))
 
-    def solve(self, t: float, x0_si: np.ndarray, reference_si: np.ndarray, model: SindyModel) -> NmpcSolution:
+    def solve(
+        self,
+        t: float,
+        x0_si: np.ndarray,
+        reference_si: np.ndarray,
+        model: SindyModel,
+        *,
+        target_si: np.ndarray | None = None,
+        thrust_target_rtn_si: np.ndarray | None = None,
+        effort_scale: float = 1.0,
+    ) -> NmpcSolution:
         """One NMPC step.
 
         Args:
             t: current time [s]; the warm start shifts by the control steps elapsed since the last plan.
             x0_si: state estimate [r, v] (6,) [m, m/s].
-            reference_si: reference states at t, t + step, ..., t + N step, shape (N+1, 6) [m, m/s].
+            reference_si: reference states at t, t + step, ..., t + N step, shape (N+1, 6) [m, m/s]. With
+                ``prediction='differential'`` it must be a natural orbit of the model's gravity field.
             model: the prediction model (its library must match the controller's).
+            target_si: the deviation from the reference to track at those nodes, (N+1, 6) inertial
+                [m, m/s] (a guidance plan); None tracks the reference itself.
+            thrust_target_rtn_si: the thrust that flies that deviation, (N, 3) [m/s^2] in the reference's
+                RTN frame; the effort is priced on the difference from it. None: zero.
+            effort_scale: multiplier (> 0) of the effort weight for this step (the noise-aware rule).
 
         Returns:
             The checked solution; ``u_si`` is safe to apply for one control step.
@@ -320,6 +341,7 @@ class Nmpc:
         """
         t = float(t)
         x0_c, ref_c = self._canonical_inputs(x0_si, reference_si)  # views of the parameter vector p
+        self._set_target(target_si, thrust_target_rtn_si, effort_scale)
         self._check_model(model)
         xi = self._p_xi
         xi[:] = model.coefficients
@@ -415,6 +437,29 @@ class Nmpc:
         if not np.isfinite(self._p_states).all():
             raise ValueError("x0_si and reference_si must be finite")
         return x0_c, ref_c
+
+    def _set_target(self, target_si: np.ndarray | None, thrust_rtn_si: np.ndarray | None, effort_scale: float) -> None:
+        """Writes the scaled target deviation and thrust and the effort scale into p (checked)."""
+        scale = float(effort_scale)
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise ValueError(f"effort_scale must be a positive finite number, got {effort_scale!r}")
+        self._p_effort[0] = scale
+        if thrust_rtn_si is None:
+            self._p_target_w.fill(0.0)
+        else:
+            thrust = np.asarray(thrust_rtn_si, dtype=float)
+            if thrust.shape != self._p_target_w.shape or not np.isfinite(thrust).all():
+                raise ValueError(f"thrust_target_rtn_si must be finite with shape {self._p_target_w.shape}")
+            np.divide(thrust, self._thrust_scale[0] * self._thrust_scale[1], out=self._p_target_w)
+        if target_si is None:
+            self._p_target.fill(0.0)
+            return
+        target = np.asarray(target_si, dtype=float)
+        if target.shape != self._p_target.shape:
+            raise ValueError(f"target_si must have shape {self._p_target.shape}, got {target.shape}")
+        if not np.isfinite(target).all():
+            raise ValueError("target_si must be finite")
+        np.divide(target, self._state_units * self._d, out=self._p_target)
 
     def _check_model(self, model: SindyModel) -> None:
         lib = model.library

@@ -32,10 +32,19 @@ Constraints g(z, p):
     sqrt(|w_k|^2 + eps^2) - eps - s_k <= 0                    (effort='l1', bound='norm')
     -s_k <= w_k <= s_k  (per axis)                            (effort='l1', bound='box')
 
-Cost (already in the tolerances' units, so its Hessian is constant):
+Cost (already in the tolerances' units, so its Hessian is constant in z):
 
-    sum_{k=0}^{N} c_k (|dr_k|^2 + (s_v/sigma_v)^2 |dv_k|^2)  +  rho sum_k w_k^T A w_k  (effort='l2')
-                                                             +  rho sum_k a^T s_k    (effort='l1')
+    sum_{k=0}^{N} c_k (|dr_k - r*_k|^2 + (s_v/sigma_v)^2 |dv_k - v*_k|^2)
+                                  +  kappa rho sum_k (w_k - w*_k)^T A (w_k - w*_k)  (effort='l2')
+                                  +  kappa rho sum_k a^T s_k                        (effort='l1')
+
+where [r*_k, v*_k] is a target deviation from the reference and w*_k the thrust that flies it (the
+guidance's planned transfer, see :mod:`controllers.guidance`; zero in station keeping: following the plan
+exactly then costs nothing, so the NMPC flies the plan's fuel-optimal thrust and only corrects what the
+plan did not foresee), and kappa > 0 a runtime effort scale (the
+noise-aware rule of :mod:`controllers.guidance.noise`; 1 by default). Both are parameters, so the
+reference stays the natural orbit that ``prediction='differential'`` needs while the controller tracks an
+offset from it.
 
 with A = diag(a_R, a_T, a_N) the ``effort_axis_weights`` (the l1/norm slack bounds |w| as a whole, so
 there the weights must be equal).
@@ -48,7 +57,8 @@ the HCW coordinates of the reference's rotating RTN frame (see :func:`hcw_cost_t
 than the orbit then still prices what a state will cost later (an energy deficit that becomes an
 along-track drift half an orbit on), which a weak thruster needs (the k = 0 term is a constant, dx_0 being
 fixed, and is kept only to make the QP Hessian positive definite). The NLP parameters are
-p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients)], all canonical.
+p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients), target dx_0..N (6(N+1)), target w_0..N-1 (3N),
+kappa (1)], canonical (the targets in the scaled units of dx and w).
 
 Because the cost is quadratic in z and the bound constraints are convex, the Gauss-Newton Hessian of
 the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
@@ -62,12 +72,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
+from scipy.linalg import solve_discrete_are
 
 from controllers.control.config import NmpcConfig
 from controllers.kernel.frames import rtn_matrix
 from controllers.kernel.integrators import rk4
 from controllers.kernel.library import CandidateLibrary
+from controllers.kernel.relative_motion import hcw_discrete
 
 __all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function", "plan_thrust_function"]
 
@@ -132,13 +143,30 @@ class OcpLayout:
     def n_g(self) -> int:
         return N_STATE + self.n_defects + self.n_bound_rows
 
-    # --- p = [x0 (6) | x_ref (6(N+1)) | xi] -------------------------------------------------------
+    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | effort scale (1)] -------
     @property
     def n_p(self) -> int:
-        return N_STATE + N_STATE * (self.horizon_steps + 1) + self.n_coefficients
+        return (
+            N_STATE + 2 * N_STATE * (self.horizon_steps + 1) + self.n_coefficients + N_CONTROL * self.horizon_steps + 1
+        )
 
-    def pack_p(self, x0_c: np.ndarray, reference_c: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients)])
+    def pack_p(
+        self,
+        x0_c: np.ndarray,
+        reference_c: np.ndarray,
+        coefficients: np.ndarray,
+        target_dx: np.ndarray | None = None,
+        target_w: np.ndarray | None = None,
+        effort_scale: float = 1.0,
+    ) -> np.ndarray:
+        """The parameter vector; ``target_dx`` (N+1, 6) is the scaled deviation to track and ``target_w``
+        (N, 3) the scaled RTN thrust it needs (zeros by default)."""
+        n_nodes = self.horizon_steps + 1
+        target = np.zeros(N_STATE * n_nodes) if target_dx is None else np.ravel(target_dx)
+        thrust = np.zeros(N_CONTROL * self.horizon_steps) if target_w is None else np.ravel(target_w)
+        return np.concatenate(
+            [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, [float(effort_scale)]]
+        )
 
 
 @dataclass(frozen=True)
@@ -341,19 +369,11 @@ def hcw_cost_to_go(library: CandidateLibrary, config: NmpcConfig, scaling: OcpSc
     ctx, units = library.context, library.units
     radius = ctx.equatorial_radius + ctx.reference_altitude  # DU
     n = radius**-1.5  # mu = 1 in canonical units
-    a = np.zeros((6, 6))
-    a[0:3, 3:6] = np.eye(3)
-    a[3, 0], a[5, 2] = 3.0 * n * n, -n * n
-    a[3, 4], a[4, 3] = 2.0 * n, -2.0 * n
-    b = np.zeros((6, 3))
-    b[3:6, :] = np.eye(3) * (scaling.thrust / scaling.velocity)  # w -> scaled velocity rate
-    h = units.time_to_canonical(config.step_s)
-    block = np.zeros((9, 9))
-    block[:6, :6], block[:6, 6:] = a * h, b * h
-    phi = expm(block)
+    h = float(units.time_to_canonical(config.step_s))
+    phi, gamma = hcw_discrete(n, h, b_scale=scaling.thrust / scaling.velocity)  # w -> scaled velocity rate
     q = np.diag(_stage_weights(library, config, scaling))
     r = config.effort_weight * np.diag(np.asarray(config.effort_axis_weights, dtype=float))
-    p = solve_discrete_are(phi[:6, :6], phi[:6, 6:], q, r)
+    p = solve_discrete_are(phi, gamma, q, r)
     return 0.5 * (p + p.T)
 
 
@@ -397,29 +417,26 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
 
     # Symbolic layout: z and p as MX, split into their blocks.
     n_dx, n_w = N_STATE * (n + 1), N_CONTROL * n
-    n_p = N_STATE * (n + 2) + library.n_coefficients
-    z = ca.MX.sym("z", n_dx + n_w + slacks * n)
-    p = ca.MX.sym("p", n_p)
+    bounds_fn = _stage_bound_function(config, slacks)
+    rows_per_stage = bounds_fn.size1_out(0)
+    layout = OcpLayout(n, library.n_coefficients, slacks, rows_per_stage)
+    z = ca.MX.sym("z", layout.n_z)
+    p = ca.MX.sym("p", layout.n_p)
     dx = ca.reshape(z[:n_dx], N_STATE, n + 1)
     w = ca.reshape(z[n_dx : n_dx + n_w], N_CONTROL, n)
     s = ca.reshape(z[n_dx + n_w :], slacks, n)
-    x0 = p[:N_STATE]
-    ref = ca.reshape(p[N_STATE : N_STATE + N_STATE * (n + 1)], N_STATE, n + 1)
-    xi = p[N_STATE + N_STATE * (n + 1) :]
+    x0, ref, xi, target, target_w, effort_scale = _split_p(p, layout)
 
     d = ca.DM(scaling.state)
     g_initial = dx[:, 0] - (x0 - ref[:, 0]) / d
     stage_args = (dx[:, :n], w, ref[:, :n], ref[:, 1:], ca.repmat(xi, 1, n))
     defects = stage.map(n)(*stage_args) - dx[:, 1:]
     defects_for_jacobian, stage_jac = stage_with_jacobian.map(n)(*stage_args)
-    bounds_fn = _stage_bound_function(config, slacks)
-    rows_per_stage = bounds_fn.size1_out(0)
     if rows_per_stage:
         g_bounds, bound_jac = bounds_fn.map(n)(w, s)
         g_bounds = ca.vec(g_bounds)
     else:
         g_bounds, bound_jac = ca.MX(0, 1), ca.MX(0, 1)
-    layout = OcpLayout(n, library.n_coefficients, slacks, rows_per_stage)
 
     g = ca.vertcat(g_initial, ca.vec(defects), g_bounds)
     g_for_jacobian = ca.vertcat(g_initial, ca.vec(defects_for_jacobian - dx[:, 1:]), g_bounds)
@@ -430,13 +447,20 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
         # One slack per stage (norm bound, equal axis weights) or one per RTN axis (box bound).
         axis = np.asarray(config.effort_axis_weights, dtype=float)[:slacks]
         linear_cost[layout.n_dx + layout.n_w :] = config.effort_weight * np.tile(axis, n)
-    f = 0.5 * ca.dot(ca.DM(h_cost) * z, z) + ca.dot(ca.DM(linear_cost), z)
-    grad_f = ca.DM(h_cost) * z + ca.DM(linear_cost)
+    # The tracking terms act on dx - target (the guidance's planned deviation from the reference, zero by
+    # default), the effort terms are multiplied by the runtime effort scale: f = 0.5 e^T H e + c^T z with
+    # e = z - [target | 0 | 0] and the effort rows of H and c scaled. The Hessian stays diagonal.
+    h_diag = _scaled_cost_diagonal(layout, h_cost, effort_scale)
+    c_lin = ca.DM(linear_cost) * effort_scale
+    e = z - ca.vertcat(ca.vec(target), ca.vec(target_w), ca.MX.zeros(layout.n_s))
+    f = 0.5 * ca.dot(h_diag * e, e) + ca.dot(c_lin, z)
+    grad_f = h_diag * e + c_lin
     terminal = None
     if config.terminal_cost == "lqr":
         terminal = _terminal_cost_function(hcw_cost_to_go(library, config, scaling))
-        f = f + terminal(dx[:, n], ref[:, n])
-        grad_f = grad_f + ca.gradient(terminal(dx[:, n], ref[:, n]), z)
+        terminal_term = terminal(dx[:, n] - target[:, n], ref[:, n])
+        f = f + terminal_term
+        grad_f = grad_f + ca.gradient(terminal_term, z)
 
     nlp = ca.Function("nmpc_nlp", [z, p], [f, g], ["x", "p"], ["f", "g"])
     jac_fg = ca.Function(
@@ -457,6 +481,32 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
         lbg[N_STATE + layout.n_defects :] = np.tile(lower, n)
         ubg[N_STATE + layout.n_defects :] = np.tile(upper, n)
     return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg)
+
+
+def _split_p(p, layout: OcpLayout):
+    """The blocks of p (MX or SX): x0 (6), x_ref (6 x N+1), xi, target dx (6 x N+1), target w (3 x N), kappa."""
+    n_nodes = layout.horizon_steps + 1
+    i_ref = N_STATE
+    i_xi = i_ref + N_STATE * n_nodes
+    i_target = i_xi + layout.n_coefficients
+    i_thrust = i_target + N_STATE * n_nodes
+    i_scale = i_thrust + N_CONTROL * layout.horizon_steps
+    return (
+        p[:N_STATE],
+        ca.reshape(p[i_ref:i_xi], N_STATE, n_nodes),
+        p[i_xi:i_target],
+        ca.reshape(p[i_target:i_thrust], N_STATE, n_nodes),
+        ca.reshape(p[i_thrust:i_scale], N_CONTROL, layout.horizon_steps),
+        p[i_scale],
+    )
+
+
+def _scaled_cost_diagonal(layout: OcpLayout, h_cost: np.ndarray, effort_scale):
+    """The cost Hessian's diagonal with its effort rows (w, and nothing else) multiplied by ``effort_scale``."""
+    w_rows = np.zeros(layout.n_z)
+    w_rows[layout.n_dx : layout.n_dx + layout.n_w] = 1.0
+    fixed = np.where(w_rows > 0.0, 0.0, h_cost)
+    return ca.DM(fixed) + ca.DM(h_cost * w_rows) * effort_scale
 
 
 def _hessian_of_lagrangian(
@@ -480,7 +530,9 @@ def _hessian_of_lagrangian(
         lagrangian += lam_f * terminal(z[N_STATE * n : N_STATE * (n + 1)], ref_n)
     for k in range(n if rows else 0):
         lagrangian += ca.dot(lam[:, k], bounds_fn(w[:, k], s[:, k])[0])
-    hess = lam_f * ca.SX(ca.DM(ca.Sparsity.diag(layout.n_z), h_cost)) + ca.hessian(lagrangian, z)[0]
+    effort_scale = _split_p(p, layout)[5]
+    diagonal = _scaled_cost_diagonal(layout, h_cost, effort_scale)
+    hess = lam_f * ca.diag(diagonal) + ca.hessian(lagrangian, z)[0]
     return ca.Function("nmpc_hess_lag", [z, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
 
 

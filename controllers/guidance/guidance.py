@@ -1,0 +1,300 @@
+"""Guidance: what the NMPC tracks (a planned transfer, then the station) and how much it may spend on noise.
+
+One :class:`Guidance` per mode, called once per control step with the navigation estimate:
+
+* **Transfer.** At the first estimate, and again whenever the estimate is farther than
+  ``replan_distance_m`` from what is being tracked (an outage, a storm, a collision-avoidance manoeuvre), it
+  plans a fuel-optimal transfer to the station (:func:`controllers.guidance.transfer.plan_transfer`) and
+  hands the NMPC the plan's deviation from the reference as a cost target. After the transfer the target is
+  zero: station keeping.
+* **Noise-aware effort** (see :func:`noise_effort_scale`): the NMPC's effort weight grows when the
+  navigation covariance says the state is known less well than the controller's tolerances.
+
+Everything here sees only the estimate, its covariance, the deployed model and the reference (the station,
+which the flight software is given); nothing of the truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from controllers.guidance.transfer import TransferConfig, TransferPlan, plan_transfer
+from controllers.kernel.frames import rtn_basis
+from controllers.kernel.library import SindyModel
+from controllers.kernel.relative_motion import from_hcw, hcw_discrete, orbital_rate, to_hcw
+
+__all__ = ["GuidanceConfig", "GuidanceCommand", "GuidanceEvent", "Guidance", "noise_effort_scale"]
+
+
+def noise_effort_scale(
+    covariance: np.ndarray, position_tolerance_m: float, velocity_tolerance_m_s: float, sigma_multiple: float
+) -> float:
+    """kappa = max(1, (k sigma_r / tol_r)^2, (k sigma_v / tol_v)^2): the NMPC's effort-weight multiplier.
+
+    The NMPC prices an error of one tolerance like one unit of effort. A deviation of the estimate within
+    k sigma of the navigation's own uncertainty cannot be told from noise, so the controller should not
+    pay more to remove it than it pays for an error of one tolerance. Pricing the tracking error with the
+    effective tolerance tol_eff = max(tol, k sigma) (per block, sigma the RMS per axis of the filter's
+    position or velocity covariance) scales every tracking weight by (tol / tol_eff)^2; the optimiser's
+    solution depends only on the ratio of tracking to effort weights, so that is the same as multiplying
+    the effort weight by the largest (tol_eff / tol)^2 of the two blocks. While the navigation is better
+    than the tolerances (the shipped studies at 1 m) kappa = 1 and nothing changes.
+    """
+    p = np.asarray(covariance, dtype=float)
+    sigma_r = math.sqrt(max(float(np.trace(p[:3, :3])) / 3.0, 0.0))
+    sigma_v = math.sqrt(max(float(np.trace(p[3:6, 3:6])) / 3.0, 0.0))
+    k = float(sigma_multiple)
+    scale = max(1.0, (k * sigma_r / position_tolerance_m) ** 2, (k * sigma_v / velocity_tolerance_m_s) ** 2)
+    return scale if math.isfinite(scale) else 1.0
+
+
+@dataclass(frozen=True)
+class GuidanceConfig:
+    """Settings of the guidance (SI units).
+
+    Attributes:
+        transfer: the planner's settings (duration, step, thrust fraction, ...).
+        plan_transfer: plan a transfer at the start and after large deviations; False tracks the reference
+            from the first step (the NMPC alone).
+        replan_distance_m: a new transfer is planned when the estimate is farther than this from the
+            tracked target; well above the station-keeping error, well below what a storm or an outage does.
+        min_replan_interval_s: at least this long between two plans.
+        refine_after_s: the first plan is remade this long after it, once, with the converged navigation's
+            estimate of the unmodelled acceleration (see :meth:`Guidance.command`).
+        settle_s: the first plan waits this long for the filter to settle (a plan from the first, noisy fix
+            chases a velocity error that is not there: 0.1 m/s at sigma_r = 10 m); until then the NMPC holds
+            the free relative motion of the estimate (it only cancels the modelled drag). The first plan
+            still arrives at the end of the transfer time counted from the start.
+        noise_aware: scale the NMPC's effort weight with the navigation covariance (:func:`noise_effort_scale`).
+        noise_sigma_multiple: k of that rule.
+        position_tolerance_m, velocity_tolerance_m_s: the NMPC's tolerances, which the rule compares with.
+    """
+
+    transfer: TransferConfig = field(default_factory=TransferConfig)
+    plan_transfer: bool = True
+    replan_distance_m: float = 200.0
+    min_replan_interval_s: float = 5400.0
+    refine_after_s: float = 1800.0
+    settle_s: float = 600.0
+    noise_aware: bool = True
+    noise_sigma_multiple: float = 1.0
+    position_tolerance_m: float = 1.0
+    velocity_tolerance_m_s: float = 0.05
+
+
+@dataclass(frozen=True)
+class GuidanceEvent:
+    t: float
+    kind: str  # "transfer_planned", "transfer_stretched", "transfer_infeasible"
+    message: str
+    values: dict | None = None  # a planned transfer's numbers (SI): t0_s, t_end_s, delta_v_m_s, ...
+
+
+@dataclass(frozen=True)
+class GuidanceCommand:
+    """What the NMPC gets for one step: the target deviation (N+1, 6) [m, m/s] inertial and the thrust that flies
+    it (N, 3) [m/s^2] in the reference's RTN frame (both None in station keeping), and kappa."""
+
+    target_si: np.ndarray | None
+    effort_scale: float
+    events: tuple[GuidanceEvent, ...] = ()
+    thrust_target_rtn: np.ndarray | None = None
+
+
+class Guidance:
+    """Plans transfers and turns them into NMPC targets; see the module docstring.
+
+    Args:
+        config: the settings.
+        max_thrust_accel: the thrust bound u_max [m/s^2].
+        reference_states: the reference (the station) at the control nodes, (M, 6) [m, m/s].
+        step_s: the control step [s] (the spacing of ``reference_states``).
+    """
+
+    def __init__(
+        self, config: GuidanceConfig, max_thrust_accel: float, reference_states: np.ndarray, step_s: float
+    ) -> None:
+        self.config = config
+        self.max_thrust_accel = float(max_thrust_accel)
+        self.reference_states = np.asarray(reference_states, dtype=float)
+        self.step_s = float(step_s)
+        self.plan: TransferPlan | None = None
+        self.plans: list[TransferPlan] = []  # every plan made, for the run's metrics
+        self._last_plan_t = -math.inf
+        self._refined = False
+        self._plan_k0 = 0
+        self._grid = np.zeros((0, 6))
+        self._grid_thrust = np.zeros((0, 3))
+        self._coast_transitions: dict[tuple[float, int], np.ndarray] = {}
+
+    @property
+    def in_transfer(self) -> bool:
+        return self.plan is not None
+
+    def command(
+        self,
+        k: int,
+        x_estimate: np.ndarray,
+        covariance: np.ndarray,
+        model: SindyModel,
+        horizon_steps: int,
+        empirical_acceleration: np.ndarray | None = None,
+    ) -> GuidanceCommand:
+        """The NMPC's target and effort scale at control node k (time k step_s).
+
+        ``empirical_acceleration`` (3,) [m/s^2], inertial, is the navigation's estimate of what the force
+        model misses (the DMC states): added to the model's non-gravitational acceleration it is the
+        disturbance the planner expects, so that a plan made with a drag-free model (the commissioning model
+        at 900 km) still knows the drag. Once the filter has converged (``refine_after_s``) the first plan is
+        remade with it."""
+        cfg = self.config
+        t = k * self.step_s
+        events: list[GuidanceEvent] = []
+        if self.plan is not None and t >= self.plan.t_end:
+            self.plan = None  # arrived: station keeping from here
+        coasting = cfg.plan_transfer and self._last_plan_t == -math.inf and t < cfg.settle_s
+        if cfg.plan_transfer and not coasting:
+            first = self._last_plan_t == -math.inf
+            refine = not self._refined and self.plan is not None and t - self._last_plan_t >= cfg.refine_after_s
+            if first or refine or t - self._last_plan_t >= cfg.min_replan_interval_s:
+                deviation = self._deviation_from_target(k, x_estimate)
+                if first or refine or deviation > cfg.replan_distance_m:
+                    self._refined = self._refined or refine
+                    if first:
+                        why = "initial state"
+                    elif refine:
+                        why = "converged navigation"
+                    else:
+                        why = f"deviation {deviation:.0f} m > {cfg.replan_distance_m:.0f} m"
+                    # The refinement keeps the arrival time; a replan after a deviation takes the full time.
+                    if refine and self.plan is not None:
+                        duration = self.plan.t_end - t
+                    elif first:
+                        duration = cfg.transfer.duration_s - t
+                    else:
+                        duration = cfg.transfer.duration_s
+                    events.extend(self._plan(k, x_estimate, model, why, empirical_acceleration, duration))
+        kappa = (
+            noise_effort_scale(
+                covariance, cfg.position_tolerance_m, cfg.velocity_tolerance_m_s, cfg.noise_sigma_multiple
+            )
+            if cfg.noise_aware
+            else 1.0
+        )
+        target = thrust = None
+        if coasting:
+            target, thrust = self._coast(k, x_estimate, model, horizon_steps)
+        elif self.plan is not None:
+            window = self.reference_states[k : k + horizon_steps + 1]
+            target = from_hcw(self._planned(k, horizon_steps + 1), window)
+            thrust = self._planned(k, horizon_steps, self._grid_thrust)
+        return GuidanceCommand(target, kappa, tuple(events), thrust)
+
+    def _coast(
+        self, k: int, x_estimate: np.ndarray, model: SindyModel, horizon_steps: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Target and thrust of the free relative motion from the estimate (HCW, the modelled drag cancelled)."""
+        window = self.reference_states[k : k + horizon_steps + 1]
+        ref = window[0]
+        s0 = to_hcw(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
+        n = float(orbital_rate(ref[None, :])[0])
+        key = (round(n, 12), horizon_steps)
+        if key not in self._coast_transitions:
+            phi, _ = hcw_discrete(n, self.step_s)
+            powers = [np.eye(6)]
+            for _ in range(horizon_steps):
+                powers.append(phi @ powers[-1])
+            self._coast_transitions[key] = np.array(powers)
+        states = self._coast_transitions[key] @ s0
+        lib = model.library
+        xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
+        a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(ref[None, :]), xi))[0]
+        thrust = np.tile(-(rtn_basis(ref[:3], ref[3:]) @ a_si), (horizon_steps, 1))
+        return from_hcw(states, window), thrust
+
+    def _planned(self, k: int, count: int, grid: np.ndarray | None = None) -> np.ndarray:
+        """Rows k .. k + count - 1 of the plan on the control nodes (its states, or ``grid``), zero past its end."""
+        grid = self._grid if grid is None else grid
+        out = np.zeros((count, grid.shape[1]))
+        j0 = k - self._plan_k0
+        rows = grid[max(j0, 0) : j0 + count]
+        out[: len(rows)] = rows
+        return out
+
+    def _deviation_from_target(self, k: int, x_estimate: np.ndarray) -> float:
+        ref = self.reference_states[k]
+        rel = to_hcw(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
+        target = self._planned(k, 1)[0] if self.plan is not None else np.zeros(6)
+        return float(np.linalg.norm(rel[:3] - target[:3]))
+
+    def _plan(
+        self,
+        k: int,
+        x_estimate: np.ndarray,
+        model: SindyModel,
+        why: str,
+        empirical: np.ndarray | None,
+        duration_s: float,
+    ) -> list[GuidanceEvent]:
+        cfg, t = self.config, k * self.step_s
+        ref = self.reference_states[k]
+        s0 = to_hcw(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
+        n = float(orbital_rate(ref[None, :])[0])
+        transfer = replace(cfg.transfer, duration_s=max(duration_s, cfg.transfer.plan_step_s))
+        modelled = disturbance = self._disturbance(k, model, transfer)
+        if empirical is not None and np.isfinite(empirical).all():
+            basis = rtn_basis(ref[:3], ref[3:])
+            disturbance = disturbance + basis @ np.asarray(empirical, dtype=float)
+        plan, messages = plan_transfer(t, s0, n, self.max_thrust_accel, disturbance, transfer)
+        self._last_plan_t = t
+        events = [GuidanceEvent(t, "transfer_stretched", m) for m in messages if m.startswith("transfer stretched")]
+        if plan is None:
+            self.plan = None
+            events.append(
+                GuidanceEvent(t, "transfer_infeasible", f"no transfer from the {why}: " + "; ".join(messages))
+            )
+            return events
+        self.plan = plan
+        self.plans.append(plan)
+        self._plan_k0 = k
+        self._grid = plan.sampled(self.step_s)  # the plan on the control nodes, once
+        # The thrust that flies the plan in the NMPC's own prediction model, whose non-gravitational
+        # acceleration is the deployed model's (``modelled``), not the planner's (which adds the navigation's
+        # empirical estimate): s' = A s + u + d_plan = A s + u' + d_model gives u' = u + d_plan - d_model.
+        # The NMPC's feedback then answers the difference, as it does in station keeping.
+        per_node = round(plan.step_s / self.step_s)
+        consistent = plan.thrust + plan.disturbance - modelled[: len(plan.thrust)]
+        self._grid_thrust = np.repeat(consistent, per_node, axis=0)  # RTN, over each control step
+        offset = np.linalg.norm(s0[:3])
+        events.append(
+            GuidanceEvent(
+                t,
+                "transfer_planned",
+                f"transfer planned from the {why} ({offset:.0f} m): {plan.duration_s / 3600.0:.2f} h, "
+                f"delta-v {plan.delta_v:.3f} m/s (lower bound {plan.delta_v_lower_bound:.3f} m/s)",
+                values={
+                    "t0_s": plan.t0,
+                    "t_end_s": plan.t_end,
+                    "offset_m": float(offset),
+                    "delta_v_m_s": plan.delta_v,
+                    "delta_v_lower_bound_m_s": plan.delta_v_lower_bound,
+                    "modelled_drag_impulse_m_s": float(np.linalg.norm(plan.disturbance, axis=1).sum() * plan.step_s),
+                    "stretched": plan.stretched,
+                },
+            )
+        )
+        return events
+
+    def _disturbance(self, k: int, model: SindyModel, tc: TransferConfig) -> np.ndarray:
+        """The model's non-gravitational acceleration along the reference, RTN, per planning step (M_max, 3)."""
+        m_max = math.ceil(tc.duration_s * tc.max_duration_factor / tc.plan_step_s)
+        stride = tc.plan_step_s / self.step_s
+        nodes = np.minimum(k + np.round(np.arange(m_max) * stride).astype(int), len(self.reference_states) - 1)
+        states = self.reference_states[nodes]
+        lib = model.library
+        xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
+        a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(states), xi))
+        return np.einsum("kij,kj->ki", rtn_basis(states[:, :3], states[:, 3:]), a_si)
