@@ -114,6 +114,8 @@ class ModePaths:
     prediction_gap_threshold: str
     nmpc_solve_time: str
     nmpc_status: str
+    guidance_target: dict[str, str]
+    effort_scale: str
     events: str
 
     @classmethod
@@ -149,6 +151,8 @@ class ModePaths:
             prediction_gap_threshold=f"/model/prediction_gap/threshold/{mode}",
             nmpc_solve_time=f"/nmpc/solve_time/{mode}",
             nmpc_status=f"/nmpc/status/{mode}",
+            guidance_target={c: f"/guidance/target/{c}/{mode}" for c in components},
+            effort_scale=f"/guidance/effort_scale/{mode}",
             events=f"/events/{mode}",
         )
 
@@ -234,6 +238,16 @@ def default_blueprint(
                 contents=[paths[m].position_error[c] for c in RTN_COMPONENTS],
                 name=f"{m}: error after {approach} [m]: radial red, along-track green, normal blue",
                 time_ranges=after,
+            )
+        ),
+        side_by_side(
+            lambda m: _series_view(
+                origin="/",
+                contents=[
+                    *(paths[m].position_error[c] for c in RTN_COMPONENTS),
+                    *(paths[m].guidance_target[c] for c in RTN_COMPONENTS),
+                ],
+                name=f"{m}: the approach: error (thick) against the guidance's planned transfer (thin), RTN [m]",
             )
         ),
         name="Tracking: how far from the reference?",
@@ -347,6 +361,7 @@ _VECTOR_FIELDS = (
     "v_reference",
     "position_error_rtn",
     "thrust_rtn",
+    "guidance_target_rtn",
 )
 _SCALAR_FIELDS = (
     "position_error_log10",  # StepRecord properties, derived from its fields
@@ -361,6 +376,7 @@ _SCALAR_FIELDS = (
     "prediction_gap_threshold",
     "nmpc_solve_time",
     "nmpc_status",
+    "effort_scale",
 )
 
 
@@ -693,6 +709,7 @@ class Recorder:
         error_rtn = buffer.vectors["position_error_rtn"][:n]
         self._send_rtn(paths.position_error, index, error_rtn)
         self._send_rtn(paths.thrust, index, buffer.vectors["thrust_rtn"][:n])
+        self._send_rtn(paths.guidance_target, index, buffer.vectors["guidance_target_rtn"][:n])
         r_ref, v_ref = buffer.vectors["r_reference"][:n], buffer.vectors["v_reference"][:n]
         estimate_rtn = to_rtn(buffer.vectors["r_estimate"][:n] - r_ref, r_ref, v_ref)
         send(paths.relative_truth, index, rr.Points3D.columns(positions=error_rtn))
@@ -707,6 +724,7 @@ class Recorder:
             (paths.nmpc_status, "nmpc_status"),
             (paths.position_error_log10, "position_error_log10"),
             (paths.delta_v_excess, "delta_v_excess"),
+            (paths.effort_scale, "effort_scale"),
         ):
             send(entity, index, rr.Scalars.columns(scalars=scalars[name][:n]))
         for k, name in enumerate(self.coefficient_names):
@@ -813,6 +831,10 @@ class Recorder:
             for component, rtn_color in zip(RTN_COMPONENTS, _RTN_COLORS, strict=True):
                 line(group[component], f"{component} {mode}", rtn_color)
             line(group["norm"], mode)
+        for component, rtn_color in zip(RTN_COMPONENTS, _RTN_COLORS, strict=True):
+            line(paths.guidance_target[component], f"planned {component} {mode}", rtn_color, width=0.75)
+        line(paths.guidance_target["norm"], f"planned {mode}", width=0.75)
+        line(paths.effort_scale, f"effort scale {mode}")
         line(paths.navigation_position_error, f"position {mode} [m]")
         line(paths.navigation_velocity_error, f"velocity {mode} [m/s]", light)
         line(paths.delta_v, mode)
