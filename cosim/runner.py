@@ -6,14 +6,18 @@ phases (:mod:`cosim.loop`) with the listeners (the series, the recorder, the con
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import math
 import sys
 import threading
 import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
@@ -28,7 +32,17 @@ from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
 from cosim.world.plant import FmuInterfaceError, probe_fmu
 
-__all__ = ["run", "RunResult", "ProgressInfo", "MODES"]
+__all__ = [
+    "run",
+    "RunResult",
+    "ProgressInfo",
+    "MODES",
+    "run_commissioning",
+    "commissioning_inputs",
+    "commissioning_digest",
+    "CommissioningWithInputs",
+    "CommissioningMismatchError",
+]
 
 RECORDING, METRICS = "recording.rrd", "metrics.json"
 COMPILE_NOTICE = "compiling the NMPC (first run only) ..."
@@ -174,6 +188,105 @@ def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
     return nmpc
 
 
+# --- commissioning inputs (a commissioning shared between runs) -------------------------------------
+# What commission() reads (cosim.loop.commission, cosim.assembly.Mission.commissioning_parts, plant_parameters
+# with commissioning=True, sensor_config, navigation_config, selection_config, the library and the theory):
+# the [commissioning] and [identification] tables whole, the seed, and the other tables but for the keys
+# listed here, which only the operations phase reads. The commissioning sensor takes its interval from
+# commissioning.sample_interval_s and has no scheduled gaps; the commissioning plant takes its force switches
+# from [commissioning]; the thrust bounds act only on thrust, and there is none. A key added to a table later
+# counts as an input until it is listed here (a false "differs" costs a commissioning, a false "same" a result);
+# [navigation] counts whole (its prior sets the commissioning filter's force model). Guarded by
+# tests/test_campaign.py::test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it.
+_NOT_COMMISSIONING = {
+    "spacecraft": frozenset({"max_thrust_n", "min_thrust_n"}),
+    "plant": frozenset({"gravity_degree", "gravity_order", "enable_drag", "enable_srp", "enable_third_body"}),
+    "sensor": frozenset({"interval_s", "gaps_h"}),
+}
+_COMMISSIONING_TABLES = ("commissioning", "identification", "spacecraft", "plant", "sensor", "navigation")
+
+
+def commissioning_inputs(sc: Scenario, plant_sha256: str | None = None) -> dict[str, Any]:
+    """Every input of the commissioning of ``sc``, by scenario key (``plant_sha256``: the plant FMU's digest).
+
+    ``identification.reference_altitude_km`` is the effective one (unset: ``orbit.altitude_km``), the only
+    operations key the commissioning reads (the library's drag shape and the theoretical coefficients).
+    """
+    inputs: dict[str, Any] = {"scenario.seed": sc.scenario.seed}
+    for table in _COMMISSIONING_TABLES:
+        values = getattr(sc, table)
+        for f in dataclasses.fields(values):
+            if f.name not in _NOT_COMMISSIONING.get(table, ()):
+                value = getattr(values, f.name)
+                inputs[f"{table}.{f.name}"] = list(value) if isinstance(value, tuple) else value
+    inputs["identification.reference_altitude_km"] = sc.identification.reference_altitude_km or sc.orbit.altitude_km
+    if plant_sha256 is not None:
+        inputs["plant_sha256"] = plant_sha256
+    return inputs
+
+
+def commissioning_digest(inputs: Mapping[str, Any]) -> str:
+    """The SHA-256 of commissioning inputs (:func:`commissioning_inputs`): equal inputs, equal digests."""
+    return hashlib.sha256(json.dumps(dict(inputs), sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class CommissioningWithInputs(CommissioningResult):
+    """A commissioning result with the inputs it was made from: what :func:`run` accepts as ``commissioning``."""
+
+    inputs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def digest(self) -> str:
+        return commissioning_digest(self.inputs)
+
+
+class CommissioningMismatchError(ValueError):
+    """``run(commissioning=...)`` was given a commissioning made from other inputs than the run's."""
+
+
+def _check_commissioning(given: CommissioningResult, inputs: Mapping[str, Any]) -> None:
+    made_from = getattr(given, "inputs", None)
+    if not isinstance(made_from, Mapping):
+        raise CommissioningMismatchError(
+            "commissioning: this CommissioningResult does not say which inputs it was made from; pass "
+            "RunResult.commissioning or the result of cosim.runner.run_commissioning"
+        )
+    differ = [k for k in sorted({*inputs, *made_from}) if inputs.get(k) != made_from.get(k)]
+    if differ:
+        shown = "; ".join(f"{k}: {made_from.get(k)!r} in the commissioning, {inputs.get(k)!r} here" for k in differ)
+        raise CommissioningMismatchError(
+            f"commissioning: made from other inputs than this run's ({len(differ)} differ: {shown})"
+        )
+
+
+def run_commissioning(
+    scenario: str | Path | Scenario = "vleo-250km",
+    *,
+    plant: str | Path | None = None,
+    seed: int | None = None,
+    overrides: Mapping[str, object] | None = None,
+    progress: bool = False,
+) -> CommissioningWithInputs:
+    """The commissioning of a scenario alone, with its inputs: ``run(..., commissioning=...)`` of every
+    scenario with the same commissioning inputs (:func:`commissioning_inputs`) can use it."""
+    from fmu.build import build_fmu
+
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    sc = sc.replace(overrides or {}).with_overrides(seed=seed)
+    plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3)
+    mission = Mission.assemble(sc, plant_path)
+    reporter = _Progress(progress, None)
+    started = time.perf_counter()
+    result = commission(mission, reporter.say, lambda done, total: reporter.commissioning(done, total, started))
+    return _with_inputs(result, commissioning_inputs(sc, file_digest(plant_path)))
+
+
+def _with_inputs(result: CommissioningResult, inputs: dict[str, Any]) -> CommissioningWithInputs:
+    fields = {f.name: getattr(result, f.name) for f in dataclasses.fields(CommissioningResult)}
+    return CommissioningWithInputs(**fields, inputs=inputs)
+
+
 # --- the run -----------------------------------------------------------------------------------------
 def run(
     scenario: str | Path | Scenario = "vleo-250km",
@@ -189,6 +302,7 @@ def run(
     record: bool = True,
     parallel: bool | None = None,
     report: bool = True,
+    commissioning: CommissioningResult | None = None,
 ) -> RunResult:
     """Run a scenario: commissioning once, then the operations phase in each mode.
 
@@ -209,6 +323,10 @@ def run(
         report: write the static report (``report.md`` and its PNG figures, :mod:`cosim.report`) beside
             ``metrics.json``. Each mode's series is saved as ``series.npz`` either way, so that
             ``orbit-cosim report RUN_DIR`` can make the report later.
+        commissioning: a commissioning made before (:func:`run_commissioning`, or ``RunResult.commissioning``
+            of another run) from the same commissioning inputs (:func:`commissioning_inputs`), used instead
+            of commissioning again; other inputs raise :class:`CommissioningMismatchError` naming them. Its
+            discovery time and data set are reported, and ``metrics.json`` says ``"commissioning_shared": true``.
 
     On an exception, Ctrl-C, SIGTERM or SIGHUP the recording is flushed and closed, partial metrics
     (``"complete": false``) are written to ``<run folder>.incomplete/``, a previous complete result stays as it
@@ -230,11 +348,15 @@ def run(
     if sc.space_weather and not plant_info["has_density_scale"]:
         raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
-    identity = {
-        "scenario": sc.to_dict(),
-        "mode": mode,
-        "plant": str(plant_path),
-        "plant_sha256": file_digest(plant_path),
+    plant_sha256 = file_digest(plant_path)
+    identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}
+    inputs = commissioning_inputs(sc, plant_sha256)
+    shared = commissioning
+    if shared is not None:
+        _check_commissioning(shared, inputs)
+    run_info: dict[str, Any] = {
+        "commissioning_shared": shared is not None,
+        "commissioning_digest": commissioning_digest(inputs),
     }
     folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
     (folder.path / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
@@ -249,7 +371,7 @@ def run(
             preloading.append(threading.Thread(target=_preload_report, name="report-preload", daemon=True))
             preloading[0].start()
 
-    commissioning: CommissioningResult | None = None
+    commissioning = None  # until the commissioning is done or taken from ``shared``
     recorder = None
 
     def metrics(complete: bool) -> dict[str, ModeMetrics]:
@@ -262,6 +384,8 @@ def run(
             library=mission.library,
             theory=mission.theory,
             prior_terms=mission.prior_terms(c.model if c else None),
+            max_thrust_accel=sc.max_thrust_acceleration,
+            plan_step_s=sc.guidance.plan_step_s,
         )
         return {
             m: compute_metrics(
@@ -289,9 +413,14 @@ def run(
     try:
         with terminating_signals_raise():
             started = time.perf_counter()
-            commissioning = commission(
-                mission, reporter.say, lambda done, total: reporter.commissioning(done, total, started)
-            )
+            if shared is None:
+                commissioning = _with_inputs(
+                    commission(mission, reporter.say, lambda done, total: reporter.commissioning(done, total, started)),
+                    inputs,
+                )
+            else:
+                commissioning = shared
+                reporter.say(f"commissioning: shared ({run_info['commissioning_digest'][:12]}), not run again")
             reference = mission.reference()
             nmpc = _build_nmpc(mission, reporter.say)
             ops = Operations(mission, commissioning.model, reference, nmpc, reporter.say)
@@ -305,14 +434,16 @@ def run(
     except BaseException as exc:
         _close_after_failure(recorder, exc)
         _write_metrics(
-            folder.path / METRICS, metrics(False), _run_info(sc, plant_path, complete=False, error=repr(exc))
+            folder.path / METRICS,
+            metrics(False),
+            _run_info(sc, plant_path, complete=False, error=repr(exc), **run_info),
         )
         _save_series_after_failure(folder.path / SERIES_FILE, run_series(), exc)
         where = folder.keep_incomplete()
         exc.add_note(f"partial metrics: {where / METRICS}" + (f"; recording: {where / RECORDING}" if recorder else ""))
         raise
     result = metrics(True)
-    write_metrics_json(folder.path / METRICS, result, _run_info(sc, plant_path, complete=True))
+    write_metrics_json(folder.path / METRICS, result, _run_info(sc, plant_path, complete=True, **run_info))
     for thread in preloading:
         thread.join()
     report_written = _save_and_report(folder.path, run_series(), result, reporter.say) if report else None
@@ -429,7 +560,7 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
     return recorder
 
 
-def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | None = None) -> dict:
+def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | None = None, **extra: Any) -> dict:
     info = {
         "scenario": sc.name,
         "source": sc.source,
@@ -437,6 +568,7 @@ def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | No
         "plant": str(plant_path),
         "duration_h": sc.scenario.duration_h,
         "complete": complete,
+        **extra,  # commissioning_shared, commissioning_digest
     }
     if error:
         info["error"] = error

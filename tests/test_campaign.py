@@ -366,3 +366,100 @@ def test_a_run_over_its_time_budget_is_stopped_and_recorded_failed(tmp_path):
     assert main(["campaign", str(path), "--out", str(out), "--workers", "1"]) == 3
     (row,) = read_results(out / "slow" / "results").to_pylist()
     assert row["status"] == "failed" and "run_timeout_s = 0.5" in row["error"], row
+
+
+# --- shared commissioning (share_commissioning) --------------------------------------------------------
+SHARE_GRID = """
+[[grid]]
+"orbit.initial_offset_rtn_m[1]" = [-60.0, -30.0]
+
+[[grid]]
+"commissioning.samples" = [600, 700]
+"""
+
+
+def test_a_grid_over_a_commissioning_key_makes_separate_groups(tmp_path):
+    from cosim.campaign.execute import commissioning_groups
+    from cosim.campaign.spec import CampaignError
+
+    path = _campaign(tmp_path, "groups", SHARE_GRID, extra="share_commissioning = true")
+    campaign = load_campaign(path)
+    assert campaign.share_commissioning
+    groups = list(commissioning_groups(expand(campaign)).values())
+    # 2 samples x 2 seeds: 4 groups, each of the 2 offsets (not a commissioning input) of one (samples, seed).
+    assert len(groups) == 4 and all(len(g) == 2 for g in groups)
+    for g in groups:
+        assert len({(r.params["commissioning.samples"], r.seed) for r in g}) == 1
+        assert {r.params["orbit.initial_offset_rtn_m[1]"] for r in g} == {-60.0, -30.0}
+    with pytest.raises(CampaignError, match=r"campaign\.share_commissioning: expected true or false"):
+        load_campaign(_campaign(tmp_path, "bad-share", "", extra='share_commissioning = "yes"'))
+
+
+def test_run_refuses_a_commissioning_of_other_inputs(tmp_path):
+    import dataclasses
+
+    import cosim
+    from cosim.loop import CommissioningResult
+    from cosim.runner import CommissioningMismatchError, commissioning_inputs, run_commissioning
+    from cosim.scenario import load_scenario
+
+    sc = load_scenario(SHORT).replace({"commissioning.samples": 600})
+    made = run_commissioning(sc)
+    assert made.inputs["commissioning.samples"] == 600 and made.inputs["scenario.seed"] == sc.scenario.seed
+    # The operations-only keys are not commissioning inputs; the seed and the sensor noise are.
+    inputs = commissioning_inputs(sc)
+    assert commissioning_inputs(sc.replace({"spacecraft.max_thrust_n": 0.03, "sensor.interval_s": 5.0})) == inputs
+    assert commissioning_inputs(sc.replace({"sensor.sigma_position_m": 2.0})) != inputs
+    other = sc.replace({"commissioning.samples": 700, "scenario.seed": 12})
+    with pytest.raises(CommissioningMismatchError, match=r"2 differ: commissioning\.samples: 600 .* 700 here; "):
+        cosim.run(other, commissioning=made, out_dir=tmp_path, progress=False, record=False, report=False)
+    bare = CommissioningResult(**{f.name: getattr(made, f.name) for f in dataclasses.fields(CommissioningResult)})
+    with pytest.raises(CommissioningMismatchError, match="does not say which inputs"):
+        cosim.run(sc, commissioning=bare, out_dir=tmp_path, progress=False, record=False, report=False)
+    assert not any(tmp_path.iterdir())  # refused before anything was written
+
+
+@pytest.mark.slow
+def test_shared_commissioning_gives_the_same_rows_as_commissioning_every_run(tmp_path):
+    import json
+
+    folders = {}
+    for share in (False, True):
+        tmp = tmp_path / f"share-{share}"
+        tmp.mkdir()
+        path = _campaign(tmp, "share", SHARE_GRID, seeds="1", extra=f"share_commissioning = {str(share).lower()}")
+        assert main(["campaign", str(path), "--out", str(tmp / "out"), "--workers", "2"]) == 0
+        folders[share] = tmp / "out" / "share"
+    assert _rows(folders[True]) == _rows(folders[False])
+    for share, folder in folders.items():
+        docs = [json.loads(p.read_text())["run"] for p in folder.glob("runs/*/*/metrics.json")]
+        assert len(docs) == 4 and {d["commissioning_shared"] for d in docs} == {share}
+        digests = [d["commissioning_digest"] for d in docs]
+        assert sorted(digests.count(d) for d in set(digests)) == [2, 2]  # two groups (samples), two runs each
+
+
+def test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it():
+    import numpy as np
+
+    from cosim.runner import _NOT_COMMISSIONING, commissioning_inputs, run_commissioning
+    from cosim.scenario import load_scenario
+
+    sc = load_scenario(SHORT).replace({"commissioning.samples": 600})
+    changed = {
+        "spacecraft.max_thrust_n": 0.03,
+        "spacecraft.min_thrust_n": 0.001,
+        "plant.gravity_degree": 4,
+        "plant.gravity_order": 4,
+        "plant.enable_drag": False,
+        "plant.enable_srp": True,
+        "plant.enable_third_body": True,
+        "sensor.interval_s": 5.0,
+        "sensor.gaps_h": [[0.1, 0.2]],
+    }
+    assert set(changed) == {f"{t}.{k}" for t, keys in _NOT_COMMISSIONING.items() for k in keys}
+    other = sc.replace(changed)
+    assert commissioning_inputs(other) == commissioning_inputs(sc)
+    a, b = run_commissioning(sc), run_commissioning(other)
+    assert np.array_equal(a.model.coefficients, b.model.coefficients) and a.selection.table() == b.selection.table()
+    c = run_commissioning(sc.replace({"sensor.sigma_position_m": 1.5}))  # an input: the test can tell
+    assert not np.array_equal(a.model.coefficients, c.model.coefficients)

@@ -7,6 +7,11 @@ thread each) or to an existing scheduler. A task calls :func:`cosim.run` with ``
 parallel=False`` and returns the metrics; the client writes ``results/<run_id>.parquet`` as each run
 finishes. A failed run (an exception, a lost station) is a row with its error; a run whose worker died is
 retried once on another worker by the scheduler (``allowed-failures``), and then recorded as failed.
+
+With ``share_commissioning`` the runs to do are grouped by the digest of their commissioning inputs
+(:func:`cosim.runner.commissioning_inputs`); a group of two or more runs gets one commissioning task, an
+argument of each of its run tasks (a Dask dependency: the scheduler runs it first, moves its result to the
+workers that need it, and computes it again if the worker holding it dies).
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import socket
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +32,16 @@ from typing import Any
 from cosim.campaign import results as res
 from cosim.campaign.spec import Campaign, RunSpec, expand
 
-__all__ = ["RunTask", "execute_run", "run_campaign", "CampaignOutcome", "reproduce_command"]
+__all__ = [
+    "RunTask",
+    "CommissioningTask",
+    "execute_run",
+    "execute_commissioning",
+    "commissioning_groups",
+    "run_campaign",
+    "CampaignOutcome",
+    "reproduce_command",
+]
 
 CAMPAIGN_FILE, SUMMARY = "campaign.toml", "summary.md"
 _ALLOWED_FAILURES = 1  # a run whose worker dies is tried once more on another worker, then recorded failed
@@ -46,6 +60,16 @@ class RunTask:
     record: bool
     record_failures: bool
     timeout_s: float = 1800.0
+
+
+@dataclass(frozen=True)
+class CommissioningTask:
+    """The commissioning shared by a group of runs: the effective scenario of the group's first run."""
+
+    group: str  # the digest of the group's commissioning inputs (without the plant)
+    scenario_toml: str
+    scenario_path: str
+    runs: int
 
 
 class RunTimeout(RuntimeError):
@@ -86,24 +110,71 @@ def _describe(exc: BaseException) -> str:
     return "; ".join([text, *notes])
 
 
-def execute_run(task: RunTask) -> dict[str, Any]:
+def execute_commissioning(task: CommissioningTask) -> dict[str, Any]:
+    """The shared commissioning of a group of runs (in a Dask worker): :func:`cosim.runner.run_commissioning`.
+
+    Returns ``{"commissioning": CommissioningWithInputs or None, "error": str, "worker": str,
+    "wall_time_s": float}``; an exception is returned as ``error`` (each run then commissions alone and
+    records the error as it would without sharing).
+    """
+    from cosim.runner import run_commissioning
+    from cosim.scenario import parse_scenario, tomllib
+
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {"commissioning": None, "error": "", "worker": _worker_name()}
+    try:
+        sc = parse_scenario(tomllib.loads(task.scenario_toml), source=task.scenario_path)
+        out["commissioning"] = run_commissioning(sc)
+    except Exception as exc:
+        out["error"] = _describe(exc)
+    out["wall_time_s"] = time.perf_counter() - t0
+    return out
+
+
+def commissioning_groups(runs: Sequence[RunSpec]) -> dict[str, list[RunSpec]]:
+    """The runs by the digest of their commissioning inputs (:func:`cosim.runner.commissioning_inputs`,
+    without the plant: a campaign's runs share it), each group in run order."""
+    from cosim.runner import commissioning_digest, commissioning_inputs
+    from cosim.scenario import parse_scenario, tomllib
+
+    groups: dict[str, list[RunSpec]] = {}
+    for run in runs:
+        sc = parse_scenario(tomllib.loads(run.scenario_toml))
+        groups.setdefault(commissioning_digest(commissioning_inputs(sc)), []).append(run)
+    return groups
+
+
+def execute_run(task: RunTask, shared: dict[str, Any] | None = None) -> dict[str, Any]:
     """Run one campaign run (in a Dask worker): :func:`cosim.run`, one core, no progress lines.
 
+    ``shared``: the result of :func:`execute_commissioning` of the run's group (share_commissioning).
     Returns ``{"metrics": {mode: ModeMetrics dict}, "error": str, "note": str, "worker": str,
     "wall_time_s": float, "run_folder": str}``. Exceptions of the run are caught and returned as ``error``;
     a failed or lost run is run again with the recording on when ``record_failures`` (and not ``record``).
     """
     import cosim
+    from cosim.runner import CommissioningMismatchError
     from cosim.scenario import parse_scenario, tomllib
 
     t0 = time.perf_counter()
     out: dict[str, Any] = {"metrics": {}, "error": "", "note": "", "worker": _worker_name(), "run_folder": ""}
+    notes: list[str] = []
     # One core per task (parallel=False), no console, no per-run static report (the campaign has its own).
-    kwargs = dict(mode=task.mode, out_dir=task.out_dir, progress=False, parallel=False, report=False)
+    kwargs: dict[str, Any] = dict(mode=task.mode, out_dir=task.out_dir, progress=False, parallel=False, report=False)
+    if shared is not None and shared.get("commissioning") is not None:
+        kwargs["commissioning"] = shared["commissioning"]
+        notes.append(f"commissioning shared ({shared['wall_time_s']:.1f} s on {shared['worker']})")
+    elif shared is not None:  # commissioning alone gives this run's own error, as without sharing
+        notes.append(f"the shared commissioning failed ({shared['error']}): commissioned alone")
     failed, sc = True, None
     try:
         sc = parse_scenario(tomllib.loads(task.scenario_toml), source=task.scenario_path)
-        result = cosim.run(sc, record=task.record, callback=_deadline(task.timeout_s), **kwargs)
+        try:
+            result = cosim.run(sc, record=task.record, callback=_deadline(task.timeout_s), **kwargs)
+        except CommissioningMismatchError as exc:  # another plant on this worker: commission here
+            notes.append(f"not shared: {exc}")
+            kwargs.pop("commissioning")
+            result = cosim.run(sc, record=task.record, callback=_deadline(task.timeout_s), **kwargs)
         out["metrics"] = {m: v.as_dict() for m, v in result.metrics.items()}
         out["run_folder"] = str(result.metrics_path.parent)
         failed = not all(v.station_kept for v in result.metrics.values())
@@ -116,10 +187,11 @@ def execute_run(task: RunTask) -> dict[str, Any]:
     if failed and sc is not None and task.record_failures and not task.record and not timed_out:
         try:  # the same inputs again, recorded: the failure is deterministic for a seed
             again = cosim.run(sc, record=True, callback=_deadline(task.timeout_s), **kwargs)
-            out["note"] = f"recorded again: {again.recording_path}"
+            notes.append(f"recorded again: {again.recording_path}")
         except Exception as exc:
-            notes = [n for n in getattr(exc, "__notes__", []) if "recording:" in n]
-            out["note"] = f"recorded again: {notes[0]}" if notes else f"could not record: {_describe(exc)}"
+            where = [n for n in getattr(exc, "__notes__", []) if "recording:" in n]
+            notes.append(f"recorded again: {where[0]}" if where else f"could not record: {_describe(exc)}")
+    out["note"] = "; ".join(notes)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -282,9 +354,32 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
     from distributed.scheduler import KilledWorker
 
     t0 = time.perf_counter()
+    # share_commissioning: one commissioning task per group of two or more runs to do (a resumed campaign
+    # commissions again the groups with unfinished runs); a run alone in its group commissions in its task.
+    group_of: dict[str, str] = {}
+    left: dict[str, int] = {}
+    if campaign.share_commissioning:
+        groups = commissioning_groups(todo)
+        left = {g: len(rs) for g, rs in groups.items() if len(rs) > 1}
+        group_of = {r.run_id: g for g, rs in groups.items() if len(rs) > 1 for r in rs}
+        say(
+            f"share_commissioning: {len(groups)} set(s) of commissioning inputs among {len(todo)} runs; "
+            f"{len(left)} commissioning task(s) shared by {len(group_of)} runs"
+        )
     with _client(workers, scheduler, len(todo), say) as client:
         futures = {}
+        shared: dict[str, Any] = {}  # group -> the future of its commissioning, until its last run is done
         for run in todo:
+            group = group_of.get(run.run_id)
+            if group is not None and group not in shared:  # submitted before the group's runs: it goes first
+                task0 = CommissioningTask(
+                    group=group,
+                    scenario_toml=run.scenario_toml,
+                    scenario_path=str(folder / "runs" / run.run_id / "scenario.toml"),
+                    runs=left[group],
+                )
+                key0 = f"orbit-cosim-{campaign.name}-commissioning-{group[:12]}-{secrets.token_hex(3)}"
+                shared[group] = client.submit(execute_commissioning, task0, key=key0, retries=1, pure=False)
             task = RunTask(
                 run_id=run.run_id,
                 scenario_toml=run.scenario_toml,
@@ -296,16 +391,20 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
                 timeout_s=campaign.run_timeout_s,
             )
             key = f"orbit-cosim-{campaign.name}-{run.run_id}-{secrets.token_hex(3)}"
-            futures[client.submit(execute_run, task, key=key, retries=1, pure=False)] = run
+            args = (task,) if group is None else (task, shared[group])  # a future: the task depends on it
+            futures[client.submit(execute_run, *args, key=key, retries=1, pure=False)] = run
         n_done = n_failed = 0
         for future in as_completed(futures):
             run = futures.pop(future)
+            group = group_of.get(run.run_id)
             try:
                 outcome = future.result()
-            except KilledWorker as exc:
-                outcome = {"error": f"the worker died while running it, twice (KilledWorker: {exc})"}
-            except Exception as exc:  # a failure outside cosim.run: the task could not be run at all
-                outcome = {"error": f"the task failed: {_describe(exc)}"}
+            except Exception as exc:
+                outcome = {"error": _task_error(exc, shared.get(group) if group else None, KilledWorker)}
+            if group is not None:
+                left[group] -= 1
+                if not left[group]:
+                    shared.pop(group).release()
             rows = _rows(run, outcome)
             res.write_part(folder / "results", run.run_id, rows, columns)
             n_done += 1
@@ -319,6 +418,15 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
                 f"seed {run.seed}: {states})"
             )
             future.release()
+
+
+def _task_error(exc: Exception, commissioning_future, killed_worker: type) -> str:
+    """The error of a run task that raised: its shared commissioning's, a dead worker's, or its own."""
+    if commissioning_future is not None and commissioning_future.status == "error":
+        return f"the shared commissioning task failed: {_describe(commissioning_future.exception())}"
+    if isinstance(exc, killed_worker):
+        return f"the worker died while running it, twice (KilledWorker: {exc})"
+    return f"the task failed: {_describe(exc)}"  # a failure outside cosim.run: the task could not be run at all
 
 
 def _running(client) -> int:

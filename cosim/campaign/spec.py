@@ -60,6 +60,7 @@ _CAMPAIGN_KEYS = {
     "record": "write each run's Rerun recording (default false)",
     "record_failures": "record a failed or lost run again, to keep its recording (default true)",
     "run_timeout_s": "wall-clock budget of one run [s]; a run over it is stopped and recorded failed (default 1800)",
+    "share_commissioning": "compute the commissioning once per group of runs with the same inputs (default false)",
 }
 _DISPERSION_KEYS = ("key", "distribution", "mean", "sigma", "min", "max", "relative")
 _TOP = ("campaign", "base", "grid", "dispersion")
@@ -129,6 +130,7 @@ class Campaign:
     record: bool = False
     record_failures: bool = True
     run_timeout_s: float = 1800.0
+    share_commissioning: bool = False  # the runs with equal commissioning inputs share one commissioning task
     description: str = ""
     text: str = ""  # the file's text, kept in the campaign folder
 
@@ -295,7 +297,7 @@ def parse_campaign(data: Mapping[str, Any], *, source: str = "<dict>", text: str
         problems.append(f"campaign.seed: {seed!r} must be an integer >= 0")
         seed = 0
     flags = {}
-    for flag, default in (("record", False), ("record_failures", True)):
+    for flag, default in (("record", False), ("record_failures", True), ("share_commissioning", False)):
         flags[flag] = info.get(flag, default)
         if not isinstance(flags[flag], bool):
             problems.append(f"campaign.{flag}: expected true or false, got {flags[flag]!r}")
@@ -367,6 +369,7 @@ def parse_campaign(data: Mapping[str, Any], *, source: str = "<dict>", text: str
         record=flags["record"],
         record_failures=flags["record_failures"],
         run_timeout_s=float(timeout),
+        share_commissioning=flags["share_commissioning"],
         description=description,
         text=text,
     )
