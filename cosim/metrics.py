@@ -161,6 +161,14 @@ def compute_metrics(
     failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
     max_after = _nan_stat(np.max, err[after])
     kept, reason = verdict(complete, max_after, int(after.sum()), context.max_error_after_approach_m)
+    guidance = guidance_report(series, context, t, dv)
+    arrival_h = guidance.get("approach_end_h", math.nan)
+    if not kept and arrival_h > context.approach_s / 3600.0 + 1e-9:
+        # Say why: the planned transfer itself arrives after the approach time (none exists within it).
+        reason += (
+            f"; the guidance's transfer arrived only at {arrival_h:.2f} h, after the {context.approach_s / 3600.0:g} h "
+            "approach (no transfer exists in that time within the thrust margin: see the guidance events)"
+        )
     nav = series.column("navigation_position_error").astype(float) if len(series) else np.empty(0)
     nav = nav[np.isfinite(nav)]
     coefficients = series.records[-1].coefficients if len(series) else np.full(len(context.coefficient_names), np.nan)
@@ -200,7 +208,7 @@ def compute_metrics(
             if context.library is not None and context.theory is not None
             else {}
         ),
-        guidance=guidance_report(series, context, t, dv),
+        guidance=guidance,
     )
 
 

@@ -297,6 +297,28 @@ def test_lqr_terminal_cost_lets_a_weak_thruster_hold_the_orbit(library, model):
     assert dv_lqr < min(dv_w, 1.1 * floor)
 
 
+def test_lqr_cost_to_go_follows_the_reference_orbit_not_the_library_radius(model):
+    """A library referenced at 900 km flying a 250 km reference: the terminal matrix is the HCW cost-to-go of
+    the 250 km orbit (the reference's own rate), recomputed without a rebuild, not that of 900 km."""
+    from controllers.control.ocp import hcw_cost_to_go
+
+    high = default_library(EARTH.equatorial_radius + 900e3, SCALE_HEIGHT)
+    high_model = SindyModel.from_terms(high, {"gravity": -1.0})
+    config = _config(max_thrust_accel=THRUST_BOUND, terminal_cost="lqr", prediction="differential", jit=False)
+    nmpc = Nmpc(high, config)
+    reference = ModelPlant(high, high_model).coast(circular_state(51.6), config.horizon_steps + 1)
+    nmpc.solve(0.0, reference[0], reference[: config.horizon_steps + 1], high_model)
+    rate_250 = math.sqrt(EARTH.mu / RADIUS**3) * high.units.time_unit  # canonical
+    expected = hcw_cost_to_go(high, config, nmpc._problem.scaling, mean_motion=rate_250)
+    at_900 = hcw_cost_to_go(high, config, nmpc._problem.scaling)
+    used = nmpc._p_lqr.reshape(6, 6)
+    np.testing.assert_allclose(used, expected, rtol=1e-8, atol=1e-12)
+    # The two orbits' P differ by 3e-4 of the largest entry (60 s steps: the weights dominate the mean motion),
+    # far beyond the agreement above, so the test tells them apart.
+    assert np.abs(used - at_900).max() > 1e-5 * np.abs(at_900).max()
+    assert nmpc.build_count == 1
+
+
 def test_lqr_terminal_cost_needs_the_l2_effort():
     with pytest.raises(ValueError, match='terminal_cost: "lqr" needs effort = "l2"'):
         _config(terminal_cost="lqr", effort="l1")

@@ -36,7 +36,7 @@ import casadi as ca
 import numpy as np
 
 from controllers.control.config import QP_OPTIONS, NmpcConfig
-from controllers.control.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, plan_thrust_function
+from controllers.control.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, hcw_cost_to_go, plan_thrust_function
 from controllers.control.ocp_cache import CompiledFunctions, NmpcCompilationWarning, compile_cached
 from controllers.kernel.frames import rtn_matrices
 from controllers.kernel.library import CandidateLibrary, SindyModel
@@ -225,7 +225,10 @@ class Nmpc:
         self._p_xi = p[N_STATE * (n + 2) : N_STATE * (n + 2) + layout.n_coefficients]
         i_target = N_STATE * (n + 2) + layout.n_coefficients
         self._p_target = p[i_target : i_target + N_STATE * (n + 1)].reshape(n + 1, N_STATE)
-        self._p_target_w = p[i_target + N_STATE * (n + 1) : -1].reshape(n, N_CONTROL)
+        i_thrust = i_target + N_STATE * (n + 1)
+        self._p_target_w = p[i_thrust : i_thrust + N_CONTROL * n].reshape(n, N_CONTROL)
+        self._p_lqr = p[i_thrust + N_CONTROL * n : -1]  # the LQR cost-to-go P, row-major (see _set_cost_to_go)
+        self._lqr_rate = math.nan  # the mean motion P was computed for (canonical)
         self._p_effort = p[-1:]
         self._p_effort[0] = 1.0
         self._z0_dx = z0[:n_dx].reshape(n + 1, N_STATE)
@@ -342,6 +345,8 @@ class Nmpc:
         t = float(t)
         x0_c, ref_c = self._canonical_inputs(x0_si, reference_si)  # views of the parameter vector p
         self._set_target(target_si, thrust_target_rtn_si, effort_scale)
+        if self.config.terminal_cost == "lqr":
+            self._set_cost_to_go(ref_c[-1])
         self._check_model(model)
         xi = self._p_xi
         xi[:] = model.coefficients
@@ -460,6 +465,20 @@ class Nmpc:
         if not np.isfinite(target).all():
             raise ValueError("target_si must be finite")
         np.divide(target, self._state_units * self._d, out=self._p_target)
+
+    def _set_cost_to_go(self, ref_c: np.ndarray) -> None:
+        """The LQR terminal matrix at the reference's own orbital rate |r x v| / |r|^2 at the horizon's end,
+        recomputed only when that rate moves by more than 1e-6 (relative): a circular reference never does."""
+        r, v = ref_c[0:3], ref_c[3:6]
+        h = np.cross(r, v)
+        rate = math.sqrt(float(h @ h)) / float(r @ r)
+        if not (math.isfinite(rate) and rate > 0.0):
+            raise ValueError("the reference's orbital rate at the horizon's end is not a positive number")
+        if abs(rate - self._lqr_rate) <= 1e-6 * rate:
+            return
+        p = hcw_cost_to_go(self.library, self.config, self._problem.scaling, mean_motion=rate)
+        self._p_lqr[:] = p.ravel()
+        self._lqr_rate = rate
 
     def _check_model(self, model: SindyModel) -> None:
         lib = model.library

@@ -143,12 +143,11 @@ class OcpLayout:
     def n_g(self) -> int:
         return N_STATE + self.n_defects + self.n_bound_rows
 
-    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | effort scale (1)] -------
+    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | P (36) | effort scale (1)] ---
     @property
     def n_p(self) -> int:
-        return (
-            N_STATE + 2 * N_STATE * (self.horizon_steps + 1) + self.n_coefficients + N_CONTROL * self.horizon_steps + 1
-        )
+        n = self.horizon_steps
+        return N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + N_CONTROL * n + N_STATE * N_STATE + 1
 
     def pack_p(
         self,
@@ -158,15 +157,17 @@ class OcpLayout:
         target_dx: np.ndarray | None = None,
         target_w: np.ndarray | None = None,
         effort_scale: float = 1.0,
+        cost_to_go: np.ndarray | None = None,
     ) -> np.ndarray:
-        """The parameter vector; ``target_dx`` (N+1, 6) is the scaled deviation to track and ``target_w``
-        (N, 3) the scaled RTN thrust it needs (zeros by default)."""
+        """The parameter vector; ``target_dx`` (N+1, 6) is the scaled deviation to track, ``target_w`` (N, 3)
+        the scaled RTN thrust it needs (zeros by default) and ``cost_to_go`` the LQR terminal matrix P (6, 6)
+        (zeros: no terminal LQR term)."""
         n_nodes = self.horizon_steps + 1
         target = np.zeros(N_STATE * n_nodes) if target_dx is None else np.ravel(target_dx)
         thrust = np.zeros(N_CONTROL * self.horizon_steps) if target_w is None else np.ravel(target_w)
-        return np.concatenate(
-            [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, [float(effort_scale)]]
-        )
+        p_lqr = np.zeros(N_STATE * N_STATE) if cost_to_go is None else np.ravel(cost_to_go)
+        parts = [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, p_lqr]
+        return np.concatenate([*parts, [float(effort_scale)]])
 
 
 @dataclass(frozen=True)
@@ -356,19 +357,22 @@ def _cost_hessian_diagonal(layout: OcpLayout, stage: np.ndarray, config: NmpcCon
     return np.concatenate([h_dx, h_w, h_s])
 
 
-def hcw_cost_to_go(library: CandidateLibrary, config: NmpcConfig, scaling: OcpScaling) -> np.ndarray:
+def hcw_cost_to_go(
+    library: CandidateLibrary, config: NmpcConfig, scaling: OcpScaling, mean_motion: float | None = None
+) -> np.ndarray:
     """P (6 x 6): the LQR cost-to-go of the HCW relative motion in the OCP's scaled units.
 
-    Relative state [x, y, z, x', y', z'] in the rotating RTN frame of a circular orbit at the library's
-    reference radius (mean motion n), divided by the position and velocity scales; the thrust is the
-    scaled RTN w. Continuous dynamics x'' = 3 n^2 x + 2 n y' + a_R, y'' = -2 n x' + a_T,
+    Relative state [x, y, z, x', y', z'] in the rotating RTN frame of a circular orbit of mean motion n
+    (canonical; by default that of the library's reference radius; the NMPC passes its reference's own
+    rate, see :meth:`controllers.control.nmpc.Nmpc.solve`), divided by the position and velocity scales;
+    the thrust is the scaled RTN w. Continuous dynamics x'' = 3 n^2 x + 2 n y' + a_R, y'' = -2 n x' + a_T,
     z'' = -n^2 z + a_N, discretised exactly with a zero-order hold over the control step. Stage cost
     x^T Q x + w^T R w with Q = diag(1, 1, 1, q_v, q_v, q_v) and R = rho diag(effort_axis_weights), as
     in the OCP.
     """
     ctx, units = library.context, library.units
     radius = ctx.equatorial_radius + ctx.reference_altitude  # DU
-    n = radius**-1.5  # mu = 1 in canonical units
+    n = radius**-1.5 if mean_motion is None else float(mean_motion)  # mu = 1 in canonical units
     h = float(units.time_to_canonical(config.step_s))
     phi, gamma = hcw_discrete(n, h, b_scale=scaling.thrust / scaling.velocity)  # w -> scaled velocity rate
     q = np.diag(_stage_weights(library, config, scaling))
@@ -377,8 +381,11 @@ def hcw_cost_to_go(library: CandidateLibrary, config: NmpcConfig, scaling: OcpSc
     return 0.5 * (p + p.T)
 
 
-def _terminal_cost_function(p_hcw: np.ndarray) -> ca.Function:
-    """(dx_N, x_ref,N) -> dx_N^T T^T P T dx_N, with T the map to the reference's rotating RTN frame.
+def _terminal_cost_function() -> ca.Function:
+    """(dx_N, x_ref,N, P) -> dx_N^T T^T P T dx_N, with T the map to the reference's rotating RTN frame.
+
+    P is a runtime parameter (:func:`hcw_cost_to_go` at the reference's own mean motion), so a run far from
+    the library's reference radius still gets the cost-to-go of its own orbit, without a rebuild.
 
     Position and velocity share one scale, so T acts on the scaled deviation directly:
     [dr_rtn, dv_rot] = [M^T dr, M^T dv - omega x M^T dr], omega = (0, 0, |r x v| / |r|^2).
@@ -391,7 +398,8 @@ def _terminal_cost_function(p_hcw: np.ndarray) -> ca.Function:
     dr = ca.mtimes(frame.T, dx[0:3])
     dv = ca.mtimes(frame.T, dx[3:6]) - rate * ca.vertcat(-dr[1], dr[0], 0.0)
     e = ca.vertcat(dr, dv)
-    return ca.Function("terminal_cost", [dx, ref], [ca.mtimes([e.T, ca.DM(p_hcw), e])])
+    p_lqr = ca.SX.sym("P", N_STATE, N_STATE)
+    return ca.Function("terminal_cost", [dx, ref, p_lqr], [ca.mtimes([e.T, p_lqr, e])])
 
 
 def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
@@ -425,7 +433,7 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
     dx = ca.reshape(z[:n_dx], N_STATE, n + 1)
     w = ca.reshape(z[n_dx : n_dx + n_w], N_CONTROL, n)
     s = ca.reshape(z[n_dx + n_w :], slacks, n)
-    x0, ref, xi, target, target_w, effort_scale = _split_p(p, layout)
+    x0, ref, xi, target, target_w, p_lqr, effort_scale = _split_p(p, layout)
 
     d = ca.DM(scaling.state)
     g_initial = dx[:, 0] - (x0 - ref[:, 0]) / d
@@ -457,8 +465,8 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
     grad_f = h_diag * e + c_lin
     terminal = None
     if config.terminal_cost == "lqr":
-        terminal = _terminal_cost_function(hcw_cost_to_go(library, config, scaling))
-        terminal_term = terminal(dx[:, n] - target[:, n], ref[:, n])
+        terminal = _terminal_cost_function()
+        terminal_term = terminal(dx[:, n] - target[:, n], ref[:, n], p_lqr)
         f = f + terminal_term
         grad_f = grad_f + ca.gradient(terminal_term, z)
 
@@ -484,19 +492,22 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
 
 
 def _split_p(p, layout: OcpLayout):
-    """The blocks of p (MX or SX): x0 (6), x_ref (6 x N+1), xi, target dx (6 x N+1), target w (3 x N), kappa."""
+    """The blocks of p (MX or SX): x0 (6), x_ref (6 x N+1), xi, target dx (6 x N+1), target w (3 x N),
+    P (6 x 6), kappa."""
     n_nodes = layout.horizon_steps + 1
     i_ref = N_STATE
     i_xi = i_ref + N_STATE * n_nodes
     i_target = i_xi + layout.n_coefficients
     i_thrust = i_target + N_STATE * n_nodes
-    i_scale = i_thrust + N_CONTROL * layout.horizon_steps
+    i_lqr = i_thrust + N_CONTROL * layout.horizon_steps
+    i_scale = i_lqr + N_STATE * N_STATE
     return (
         p[:N_STATE],
         ca.reshape(p[i_ref:i_xi], N_STATE, n_nodes),
         p[i_xi:i_target],
         ca.reshape(p[i_target:i_thrust], N_STATE, n_nodes),
-        ca.reshape(p[i_thrust:i_scale], N_CONTROL, layout.horizon_steps),
+        ca.reshape(p[i_thrust:i_lqr], N_CONTROL, layout.horizon_steps),
+        ca.reshape(p[i_lqr:i_scale], N_STATE, N_STATE).T,  # P, row-major in p
         p[i_scale],
     )
 
@@ -527,10 +538,10 @@ def _hessian_of_lagrangian(
     lagrangian = ca.SX(0)
     if terminal is not None:  # quadratic in dx_N, with a matrix that depends on x_ref,N (in p)
         ref_n = p[N_STATE + N_STATE * n : N_STATE + N_STATE * (n + 1)]
-        lagrangian += lam_f * terminal(z[N_STATE * n : N_STATE * (n + 1)], ref_n)
+        lagrangian += lam_f * terminal(z[N_STATE * n : N_STATE * (n + 1)], ref_n, _split_p(p, layout)[5])
     for k in range(n if rows else 0):
         lagrangian += ca.dot(lam[:, k], bounds_fn(w[:, k], s[:, k])[0])
-    effort_scale = _split_p(p, layout)[5]
+    effort_scale = _split_p(p, layout)[6]
     diagonal = _scaled_cost_diagonal(layout, h_cost, effort_scale)
     hess = lam_f * ca.diag(diagonal) + ca.hessian(lagrangian, z)[0]
     return ca.Function("nmpc_hess_lag", [z, p, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])

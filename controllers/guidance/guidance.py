@@ -174,8 +174,9 @@ class Guidance:
                         duration = self.plan.t_end - t
                     elif first:
                         duration = cfg.transfer.duration_s - t
-                    else:
-                        duration = cfg.transfer.duration_s
+                    else:  # never ask a replan to arrive before the plan it replaces would have
+                        remaining = self.plan.t_end - t if self.plan is not None else 0.0
+                        duration = max(cfg.transfer.duration_s, remaining)
                     events.extend(self._plan(k, x_estimate, model, why, empirical_acceleration, duration))
         kappa = (
             noise_effort_scale(
