@@ -210,10 +210,7 @@ class Guidance:
                 powers.append(phi @ powers[-1])
             self._coast_transitions[key] = np.array(powers)
         states = self._coast_transitions[key] @ s0
-        lib = model.library
-        xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
-        a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(ref[None, :]), xi))[0]
-        thrust = np.tile(-(rtn_basis(ref[:3], ref[3:]) @ a_si), (horizon_steps, 1))
+        thrust = np.tile(-_non_gravitational_rtn(model, ref[None, :])[0], (horizon_steps, 1))
         return from_hcw(states, window), thrust
 
     def _planned(self, k: int, count: int, grid: np.ndarray | None = None) -> np.ndarray:
@@ -294,8 +291,12 @@ class Guidance:
         m_max = math.ceil(tc.duration_s * tc.max_duration_factor / tc.plan_step_s)
         stride = tc.plan_step_s / self.step_s
         nodes = np.minimum(k + np.round(np.arange(m_max) * stride).astype(int), len(self.reference_states) - 1)
-        states = self.reference_states[nodes]
-        lib = model.library
-        xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
-        a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(states), xi))
-        return np.einsum("kij,kj->ki", rtn_basis(states[:, :3], states[:, 3:]), a_si)
+        return _non_gravitational_rtn(model, self.reference_states[nodes])
+
+
+def _non_gravitational_rtn(model: SindyModel, states: np.ndarray) -> np.ndarray:
+    """The model's non-gravitational acceleration (drag, dummy, ...) at SI states (n, 6), in their RTN frames."""
+    lib = model.library
+    xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
+    a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(states), xi))
+    return np.einsum("kij,kj->ki", rtn_basis(states[:, :3], states[:, 3:]), a_si)
