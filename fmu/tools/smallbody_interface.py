@@ -18,25 +18,28 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from xml.sax.saxutils import escape
 
 from fmu.tools import polyhedron
-from fmu.tools.make_interface import UNITS, Variable, _f, _fmt, _needs_start
+from fmu.tools.make_interface import (
+    UNITS,
+    ModelIdentity,
+    Variable,
+    _f,
+    render_c_header,
+    render_fmi2,
+    render_fmi3,
+    render_fmi3_build_description,
+)
 
 MODEL_IDENTIFIER = "SmallBodyTruth"
-MODEL_NAME = "SmallBodyTruth"
 INSTANTIATION_TOKEN = "{5b1f0c3e-7e7a-4d43-9f1e-433e405b0d1a}"
-FMI2_ELEMENTS_PER_ID = 10
 DESCRIPTION = (
     "Small-body truth orbit (433 Eros-like): constant-density polyhedron gravity (Werner-Scheeres), "
     "rotation about the pole, SRP with the mesh's shadow, solar tide, thrust; DOP853 integration"
 )
 
-#: Small-body C sources (fmu/smallbody) and the shared ones (fmu/sources) compiled into the FMU.
+#: C sources compiled into the FMU with the shared FMI wrapper (fmu/build.py stages the shared ones).
 SOURCE_FILES = ("polyhedron.c", "smallbody_core.c", "smallbody_instance.c", "integrator.c")
-SHARED_FILES = ("integrator.c", "integrator.h", "dop853_coefficients.h", "fmi3_wrapper.c", "fmi2_wrapper.c")
-FMI3_WRAPPER = "fmi3_wrapper.c"
-FMI2_WRAPPER = "fmi2_wrapper.c"
 
 # Default orbit: 40 km circular (point-mass speed), equatorial and prograde in the inertial frame N.
 _R0 = 40.0e3
@@ -148,201 +151,19 @@ def variables(constants: dict) -> tuple[Variable, ...]:
     )
 
 
-def _model_description_head(fmi_version: int) -> list[str]:
-    token_attr = "instantiationToken" if fmi_version == 3 else "guid"
-    return [
-        '<?xml version="1.0" encoding="UTF-8"?>',
-        f'<fmiModelDescription fmiVersion="{fmi_version}.0" modelName="{MODEL_NAME}" '
-        f'{token_attr}="{INSTANTIATION_TOKEN}"',
-        f'  description="{escape(DESCRIPTION)}"',
-        '  generationTool="fmu/tools/smallbody_interface.py" variableNamingConvention="structured"'
-        + ("" if fmi_version == 3 else '\n  numberOfEventIndicators="0"')
-        + ">",
-    ]
-
-
-def _units() -> list[str]:
-    lines = ["  <UnitDefinitions>"]
-    for name, base in _UNITS.items():
-        attrs = " ".join(f'{k}="{v}"' for k, v in base.items())
-        lines.append(f'    <Unit name="{name}"><BaseUnit {attrs}/></Unit>')
-    lines.append("  </UnitDefinitions>")
-    return lines
-
-
-_TAIL = [
-    "  <LogCategories>",
-    '    <Category name="logStatusError" description="Failed steps and bad states"/>',
-    "  </LogCategories>",
-    '  <DefaultExperiment startTime="0" stopTime="75600" stepSize="60"/>',
-    "  <ModelVariables>",
-]
-
-
-def render_fmi3(table: tuple[Variable, ...]) -> str:
-    lines = [
-        *_model_description_head(3),
-        f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"',
-        '    canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="false"',
-        '    canSerializeFMUState="false" hasEventMode="false" providesIntermediateUpdate="false"/>',
-        *_units(),
-        *_TAIL,
-    ]
-    for vr, var in enumerate(table):
-        attrs = [
-            f'name="{var.name}"',
-            f'valueReference="{vr}"',
-            f'causality="{var.causality}"',
-            f'variability="{var.variability}"',
-            f'description="{escape(var.description)}"',
-        ]
-        if var.type == "Float64" and var.unit:
-            attrs.append(f'unit="{var.unit}"')
-        if _needs_start(var):
-            attrs.append(f'start="{" ".join(_fmt(v) for v in var.start)}"')
-        if var.size == 3:
-            lines.append(f'    <{var.type} {" ".join(attrs)}><Dimension start="3"/></{var.type}>')
-        else:
-            lines.append(f"    <{var.type} {' '.join(attrs)}/>")
-    lines += ["  </ModelVariables>", "  <ModelStructure>"]
-    lines += [f'    <Output valueReference="{vr}"/>' for vr, var in enumerate(table) if var.causality == "output"]
-    lines += [
-        f'    <InitialUnknown valueReference="{vr}"/>'
-        for vr, var in enumerate(table)
-        if var.causality == "output" and var.variability != "constant"
-    ]
-    lines += ["  </ModelStructure>", "</fmiModelDescription>", ""]
-    return "\n".join(lines)
-
-
-def render_fmi3_build_description() -> str:
-    files = "\n".join(f'      <SourceFile name="{name}"/>' for name in (*SOURCE_FILES, FMI3_WRAPPER))
-    return "\n".join(
-        [
-            '<?xml version="1.0" encoding="UTF-8"?>',
-            '<fmiBuildDescription fmiVersion="3.0">',
-            f'  <BuildConfiguration modelIdentifier="{MODEL_IDENTIFIER}">',
-            '    <SourceFileSet language="C99">',
-            files,
-            "    </SourceFileSet>",
-            "  </BuildConfiguration>",
-            "</fmiBuildDescription>",
-            "",
-        ]
-    )
-
-
-_FMI2_TYPES = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
-
-
-def render_fmi2(table: tuple[Variable, ...]) -> str:
-    lines = [
-        *_model_description_head(2),
-        f'  <CoSimulation modelIdentifier="{MODEL_IDENTIFIER}" canHandleVariableCommunicationStepSize="true"',
-        '    canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUstate="false"',
-        '    canSerializeFMUstate="false">',
-        "    <SourceFiles>",
-        *(f'      <File name="{name}"/>' for name in (*SOURCE_FILES, FMI2_WRAPPER)),
-        "    </SourceFiles>",
-        "  </CoSimulation>",
-        *_units(),
-        *_TAIL,
-    ]
-    index = 0
-    outputs, initial_unknowns = [], []
-    for vid, var in enumerate(table):
-        if var.causality == "independent":
-            continue  # FMI 2.0 has no explicit time variable
-        for k in range(var.size):
-            index += 1
-            name = f"{var.name}[{k + 1}]" if var.size == 3 else var.name
-            attrs = [
-                f'name="{name}"',
-                f'valueReference="{FMI2_ELEMENTS_PER_ID * vid + k}"',
-                f'causality="{var.causality}"',
-                f'variability="{var.variability}"',
-                f'description="{escape(var.description)}"',
-            ]
-            if var.causality == "output":
-                outputs.append(index)
-                if var.variability == "continuous":
-                    initial_unknowns.append(index)
-            elem = [f'unit="{var.unit}"'] if (var.type == "Float64" and var.unit) else []
-            if _needs_start(var):
-                elem.append(f'start="{_fmt(var.start[k])}"')
-            lines.append(f"    <ScalarVariable {' '.join(attrs)}>")
-            lines.append(f"      <{_FMI2_TYPES[var.type]} {' '.join(elem)}/>")
-            lines.append("    </ScalarVariable>")
-    lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
-    lines += [f'      <Unknown index="{i}"/>' for i in outputs]
-    lines += ["    </Outputs>", "    <InitialUnknowns>"]
-    lines += [f'      <Unknown index="{i}"/>' for i in initial_unknowns]
-    lines += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
-    return "\n".join(lines)
-
-
-_C_TYPES = {"Float64": "ORBIT_FLOAT64", "Int32": "ORBIT_INT32", "Boolean": "ORBIT_BOOLEAN"}
-_C_ACCESS = {
-    "independent": "ORBIT_READ_ONLY",
-    "output": "ORBIT_READ_ONLY",
-    "input": "ORBIT_INPUT",
-    "parameter": "ORBIT_PARAMETER",
-}
-
-
-def render_c_header(table: tuple[Variable, ...]) -> str:
-    """The variable table with the ``ORBIT_*`` names that the shared FMI wrappers expect."""
-    offsets = {"Float64": 0, "Int32": 0, "Boolean": 0}
-    defines, rows = [], []
-    starts: dict[str, list[str]] = {"Float64": [], "Int32": [], "Boolean": []}
-    for vid, var in enumerate(table):
-        upper, offset = var.name.upper(), offsets[var.type]
-        defines += [f"#define VR_{upper} {vid}", f"#define OFF_{upper} {offset}"]
-        rows.append(
-            f"    {{{vid}, {_C_TYPES[var.type]}, {_C_ACCESS[var.causality]}, {var.size}, {offset}}}, /* {var.name} */"
-        )
-        for value in var.start if var.start else (0,) * var.size:
-            starts[var.type].append(repr(float(value)) if var.type == "Float64" else str(int(value)))
-        offsets[var.type] += var.size
-    return "\n".join(
-        [
-            "/* Variable table of SmallBodyTruth, generated at build time by fmu/tools/smallbody_interface.py */",
-            "#ifndef SMALLBODY_VARIABLES_H",
-            "#define SMALLBODY_VARIABLES_H",
-            "",
-            f'#define ORBIT_MODEL_IDENTIFIER "{MODEL_IDENTIFIER}"',
-            f'#define ORBIT_INSTANTIATION_TOKEN "{INSTANTIATION_TOKEN}"',
-            f"#define ORBIT_FMI2_ELEMENTS_PER_ID {FMI2_ELEMENTS_PER_ID}",
-            f"#define ORBIT_N_VARIABLES {len(table)}",
-            f"#define ORBIT_N_FLOAT64 {offsets['Float64']}",
-            f"#define ORBIT_N_INT32 {offsets['Int32']}",
-            f"#define ORBIT_N_BOOLEAN {offsets['Boolean']}",
-            "",
-            "typedef enum { ORBIT_FLOAT64, ORBIT_INT32, ORBIT_BOOLEAN } OrbitVariableType;",
-            "typedef enum { ORBIT_READ_ONLY, ORBIT_INPUT, ORBIT_PARAMETER } OrbitVariableAccess;",
-            "",
-            "typedef struct {",
-            "    unsigned int id;",
-            "    OrbitVariableType type;",
-            "    OrbitVariableAccess access;",
-            "    int size;",
-            "    int offset; /* into the value store of its type */",
-            "} OrbitVariable;",
-            "",
-            *defines,
-            "",
-            "static const OrbitVariable ORBIT_VARIABLES[ORBIT_N_VARIABLES] = {",
-            *rows,
-            "};",
-            "",
-            "static const double ORBIT_FLOAT64_START[ORBIT_N_FLOAT64] = {" + ", ".join(starts["Float64"]) + "};",
-            "static const int ORBIT_INT32_START[ORBIT_N_INT32] = {" + ", ".join(starts["Int32"]) + "};",
-            "static const int ORBIT_BOOLEAN_START[ORBIT_N_BOOLEAN] = {" + ", ".join(starts["Boolean"]) + "};",
-            "",
-            "#endif",
-            "",
-        ]
-    )
+SMALLBODY_TRUTH = ModelIdentity(
+    identifier=MODEL_IDENTIFIER,
+    token=INSTANTIATION_TOKEN,
+    description=DESCRIPTION,
+    generator="fmu/tools/smallbody_interface.py",
+    source_files=SOURCE_FILES,
+    units=_UNITS,
+    stop_time="75600",
+    header_guard="SMALLBODY_VARIABLES_H",
+    header_comment=(
+        "/* Variable table of SmallBodyTruth, generated at build time by fmu/tools/smallbody_interface.py */"
+    ),
+)
 
 
 def write_generated(staging: Path, fmi_version: int) -> dict:
@@ -354,14 +175,14 @@ def write_generated(staging: Path, fmi_version: int) -> dict:
     constants = polyhedron.body_constants(mesh)
     polyhedron.write_c_headers(sources, mesh, constants)
     table = variables(constants)
-    (sources / "smallbody_variables.h").write_text(render_c_header(table))
+    (sources / "smallbody_variables.h").write_text(render_c_header(table, SMALLBODY_TRUTH))
     (sources / "orbit_instance.h").write_text(
         "/* The shared FMI wrappers include orbit_instance.h; for SmallBodyTruth it is this (generated) file. */\n"
         '#include "smallbody_instance.h"\n'
     )
     if fmi_version == 3:
-        (staging / "modelDescription.xml").write_text(render_fmi3(table))
-        (sources / "buildDescription.xml").write_text(render_fmi3_build_description())
+        (staging / "modelDescription.xml").write_text(render_fmi3(table, SMALLBODY_TRUTH))
+        (sources / "buildDescription.xml").write_text(render_fmi3_build_description(SMALLBODY_TRUTH))
     else:
-        (staging / "modelDescription.xml").write_text(render_fmi2(table))
+        (staging / "modelDescription.xml").write_text(render_fmi2(table, SMALLBODY_TRUTH))
     return constants
