@@ -7,30 +7,38 @@ By default the loop starts on the reference (station keeping, the main scenario:
 cancels drag continuously at ~25 % of the bound); ``--offset 1000`` starts 1 km along track, so the
 timings include a saturated acquisition of about 3 h.
 
-For each horizon and each way of calling the solver (``--call``: ``buffer``, the default path, a
-preallocated :meth:`casadi.Function.buffer`; ``kwargs``, CasADi's keyword call, which allocates and zeroes
-the solver's work vector every call; ``both``, the default) it reports, over all closed-loop steps:
+For each horizon and each variant of the step (``--variants``):
 
-* ``solver``: the CasADi solver call alone (what the solver's speed is),
+* ``riccati``: the default path: the Riccati step (``NmpcConfig.riccati_step``), sqpmethod where it is
+  not kept, through a preallocated :meth:`casadi.Function.buffer`;
+* ``sqp``: sqpmethod at every step, through the buffer;
+* ``kwargs``: sqpmethod through CasADi's keyword call, which allocates and zeroes the solver's work
+  vector every call;
+
+it reports, over all closed-loop steps:
+
+* ``solver``: the solver call alone (the Riccati step and, where it is not kept, sqpmethod),
 * ``solve()``: the whole :meth:`Nmpc.solve` (unit conversion, warm start, independent feasibility and
   bound checks): what a closed loop pays,
 
-as median / p95 / max, plus the iteration count, the fallbacks and the hold accuracy; then the ratio of the
-``solve()`` medians between the largest and the smallest horizon, and, with ``both``, the kwargs/buffer
-ratios and whether the two paths applied the same thrust at every step (they must: same solver, same
-inputs). Each (horizon, call) runs its own closed loop, so the paths do not disturb each other's caches.
-The baseline builds a fresh IPOPT NLP (uncompiled) at every step and solves it cold, as a naive
-implementation would; its time includes the build. ``speed-up`` = baseline median / ``solve()`` median
-(``--baseline-steps 0`` skips it).
+as median / p95 / max, plus the iteration count, the share of steps the Riccati step produced, the
+fallbacks and the hold accuracy; then the ratio of the ``solve()`` medians between the largest and the
+smallest horizon, the ratios of the variants' medians, and how far their applied thrusts are apart (``sqp``
+and ``kwargs`` must agree exactly: same solver, same inputs; ``riccati`` and ``sqp`` to rounding, since
+the kept Riccati step is the step sqpmethod takes). Each (horizon, variant) runs its own closed loop, so
+they do not disturb each other's caches. The baseline builds a fresh IPOPT NLP (uncompiled) at every step
+and solves it cold, as a naive implementation would; its time includes the build. ``speed-up`` =
+baseline median / ``solve()`` median of the first variant (``--baseline-steps 0`` skips it).
 
 Run: ``python -m benchmarks.nmpc_timing [--steps 600] [--baseline-steps 30] [--horizons 20 80]
-[--call both|buffer|kwargs]``. Compiled code goes to the usual cache (``$ORBIT_COSIM_CACHE`` or
+[--variants riccati sqp kwargs]``. Compiled code goes to the usual cache (``$ORBIT_COSIM_CACHE`` or
 ~/.cache/orbit-cosim); the first run of a horizon compiles for a few seconds (reported), later runs reuse it.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 import warnings
@@ -51,6 +59,7 @@ MASS, AREA, CD = 100.0, 1.0, 2.2
 MODEL_PLANT_TUNING = {"effort_weight": 1e-2, "velocity_tolerance_m_s": 1e-3}
 THRUST_BOUND = 2e-4
 STEP = 60.0
+VARIANTS = ("riccati", "sqp", "kwargs")
 
 
 def _initial_state() -> np.ndarray:
@@ -91,15 +100,16 @@ def run_closed_loop(
     reference: np.ndarray,
     steps: int,
     offset_m: float,
-    solver_call: str = "buffer",
+    variant: str = "riccati",
 ) -> dict:
     """Closed loop of ``steps`` steps; returns timing lists, the applied thrust and accuracy figures."""
     build_start = time.perf_counter()
-    nmpc = Nmpc(library, config, solver_call=solver_call)
+    config = dataclasses.replace(config, riccati_step=variant == "riccati")
+    nmpc = Nmpc(library, config, solver_call="kwargs" if variant == "kwargs" else "buffer")
     build_s = time.perf_counter() - build_start
     n = config.horizon_steps
     x = _along_track(reference[0], offset_m)
-    solver_s, call_s, iterations, errors, thrust, fallbacks = [], [], [], [], [], 0
+    solver_s, call_s, iterations, errors, thrust, fallbacks, riccati = [], [], [], [], [], 0, 0
     with FmuPlant(fmu_path, _fmu_parameters(x, drag=True)) as plant, warnings.catch_warnings():
         warnings.simplefilter("ignore", NmpcFallbackWarning)
         for k in range(steps):
@@ -110,13 +120,14 @@ def run_closed_loop(
             iterations.append(solution.iterations)
             thrust.append(solution.u_si)
             fallbacks += solution.fallback
+            riccati += solution.method == "riccati"
             out = plant.step(STEP, solution.u_si)
             x = np.concatenate([out.r, out.v])
             errors.append(float(np.linalg.norm(out.r - reference[k + 1, :3])))
     compiled = nmpc.compiled
     return dict(
         solver_s=solver_s, call_s=call_s, iterations=iterations, errors=np.array(errors), thrust=np.array(thrust),
-        fallbacks=fallbacks, build_s=build_s, build_count=nmpc.build_count,
+        fallbacks=fallbacks, riccati_share=riccati / steps, build_s=build_s, build_count=nmpc.build_count,
         cache_hit=None if compiled is None else compiled.cache_hit,
         compile_s=0.0 if compiled is None else compiled.compile_time_s,
     )  # fmt: skip
@@ -149,13 +160,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--horizons", type=int, nargs="+", default=[20, 80])
     parser.add_argument("--offset", type=float, default=0.0, help="initial along-track offset [m]")
     parser.add_argument(
-        "--call",
-        choices=("both", "buffer", "kwargs"),
-        default="both",
-        help="how solve() calls the solver: buffer (the default path), kwargs (CasADi's keyword call), or both",
+        "--variants",
+        nargs="+",
+        choices=VARIANTS,
+        default=list(VARIANTS),
+        help="riccati (the default path), sqp (sqpmethod every step), kwargs (sqpmethod, keyword call)",
     )
     args = parser.parse_args(argv)
-    calls = ("buffer", "kwargs") if args.call == "both" else (args.call,)
+    variants = tuple(args.variants)
 
     library = default_library(RADIUS, SCALE_HEIGHT)
     spacecraft = SpacecraftProperties(ballistic_coefficient=CD * AREA / MASS, reference_density=DENSITY)
@@ -168,47 +180,48 @@ def main(argv: list[str] | None = None) -> None:
     reference = np.hstack([history["r"], history["v"]])
 
     print(f"NMPC closed loop vs truth FMU: {args.steps} steps of {STEP:.0f} s, start {args.offset:.0f} m along track; "
-          "sqpmethod + qrqp, compiled; times in ms")  # fmt: skip
+          "compiled; times in ms")  # fmt: skip
     results: dict[tuple[int, str], dict] = {}
     for horizon in args.horizons:
         config = NmpcConfig(horizon_steps=horizon, max_thrust_accel=THRUST_BOUND, **MODEL_PLANT_TUNING)
-        for call in calls:
-            result = results[horizon, call] = run_closed_loop(
-                fmu_path, library, model, config, reference, args.steps, args.offset, call
+        for variant in variants:
+            result = results[horizon, variant] = run_closed_loop(
+                fmu_path, library, model, config, reference, args.steps, args.offset, variant
             )
-            print(f"  N = {horizon} {call}: build {result['build_s']:.2f} s, compile {result['compile_s']:.2f} s, "
+            print(f"  N = {horizon} {variant}: build {result['build_s']:.2f} s, compile {result['compile_s']:.2f} s, "
                   f"cache hit {result['cache_hit']}, builds {result['build_count']}")  # fmt: skip
 
-    print(f"\n{'N':>4} {'call':<7} {'solver median / p95 / max':>26} {'solve() median / p95 / max':>28} "
-          f"{'iter':>5} {'fallbacks':>9} {'max err [m]':>11} {'last hour [cm]':>14}")  # fmt: skip
-    for (horizon, call), r in results.items():
+    print(f"\n{'N':>4} {'variant':<8} {'solver median / p95 / max':>26} {'solve() median / p95 / max':>28} "
+          f"{'iter':>5} {'Riccati':>7} {'fallbacks':>9} {'max err [m]':>11} {'last hour [cm]':>14}")  # fmt: skip
+    for (horizon, variant), r in results.items():
         errors = r["errors"]
-        print(f"{horizon:4d} {call:<7} {_percentiles(r['solver_s']):>26} {_percentiles(r['call_s']):>28} "
-              f"{np.mean(r['iterations']):5.2f} {r['fallbacks']:9d} {np.max(errors):11.3f} "
+        print(f"{horizon:4d} {variant:<8} {_percentiles(r['solver_s']):>26} {_percentiles(r['call_s']):>28} "
+              f"{np.mean(r['iterations']):5.2f} {r['riccati_share']:7.1%} {r['fallbacks']:9d} {np.max(errors):11.3f} "
               f"{np.max(errors[-60:]) * 100:14.2f}")  # fmt: skip
 
     smallest, largest = min(args.horizons), max(args.horizons)
     if largest != smallest:
         ratios = ", ".join(
-            f"{call} {np.median(results[largest, call]['call_s']) / np.median(results[smallest, call]['call_s']):.1f}x"
-            for call in calls
+            f"{v} {np.median(results[largest, v]['call_s']) / np.median(results[smallest, v]['call_s']):.1f}x"
+            for v in variants
         )
         print(f"solve() median, N = {largest} / N = {smallest}: {ratios}")
-    if len(calls) == 2:
-        for horizon in args.horizons:
-            buffered, keyword = results[horizon, "buffer"], results[horizon, "kwargs"]
-            same = np.array_equal(buffered["thrust"], keyword["thrust"])
-            solver_ratio = np.median(keyword["solver_s"]) / np.median(buffered["solver_s"])
-            call_ratio = np.median(keyword["call_s"]) / np.median(buffered["call_s"])
-            print(f"N = {horizon}: kwargs / buffer medians: solver {solver_ratio:.1f}x, solve() {call_ratio:.1f}x; "
-                  f"applied thrust identical at every step: {same}")  # fmt: skip
+    for horizon in args.horizons:
+        first = results[horizon, variants[0]]
+        for other in variants[1:]:
+            r = results[horizon, other]
+            gap = np.abs(r["thrust"] - first["thrust"]).max() / np.abs(first["thrust"]).max()
+            print(f"N = {horizon}: {other} / {variants[0]} medians: solver "
+                  f"{np.median(r['solver_s']) / np.median(first['solver_s']):.1f}x, solve() "
+                  f"{np.median(r['call_s']) / np.median(first['call_s']):.1f}x; applied thrust apart by at most "
+                  f"{gap:.1e} of its largest value")  # fmt: skip
 
     if args.baseline_steps > 0:
         for horizon in args.horizons:
             baseline = run_rebuilt_ipopt(fmu_path, library, model, horizon, reference, args.baseline_steps, args.offset)
-            speedup = np.median(baseline) / np.median(results[horizon, calls[0]]["call_s"])
+            speedup = np.median(baseline) / np.median(results[horizon, variants[0]]["call_s"])
             print(f"N = {horizon}: IPOPT rebuilt every step ({args.baseline_steps} steps) median / p95 / max "
-                  f"{_percentiles(baseline)} ms; speed-up over {calls[0]} solve(): {speedup:.0f}x")  # fmt: skip
+                  f"{_percentiles(baseline)} ms; speed-up over {variants[0]} solve(): {speedup:.0f}x")  # fmt: skip
 
 
 if __name__ == "__main__":

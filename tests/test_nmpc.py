@@ -132,6 +132,7 @@ def run_closed_loop(nmpc, plant, reference, x0, model, n_steps):
         ("solver", "snopt"),
         ("qp_solver", "quadprog"),
         ("max_iter", -1),
+        ("riccati_step", 1),
         ("effort_axis_weights", (1.0, 0.0, 1.0)),
         ("effort_axis_weights", (1.0, 1.0)),
     ],
@@ -455,7 +456,8 @@ def test_forced_failure_applies_the_shifted_plan_then_recovers(library, model):
 
 @pytest.mark.parametrize("solver_call", ["buffer", "kwargs"])
 def test_a_solution_over_the_thrust_bound_is_never_applied(library, model, solver_call):
-    nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False), solver_call=solver_call)
+    config = _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False, riccati_step=False)
+    nmpc = Nmpc(library, config, solver_call=solver_call)
     real_run = nmpc._run_solver
     layout = nmpc._problem.layout
 
@@ -475,7 +477,7 @@ def test_a_solution_over_the_thrust_bound_is_never_applied(library, model, solve
 
 
 def test_a_non_finite_solution_is_rejected(library, model):
-    nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
+    nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False, riccati_step=False))
     real_run = nmpc._run_solver
 
     def nan_solver():
@@ -489,6 +491,90 @@ def test_a_non_finite_solution_is_rejected(library, model):
         solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
     assert solution.fallback and solution.primal_infeasibility == math.inf
     assert np.all(solution.u_si == 0.0)
+
+
+# --- the Riccati step ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "fields, offset_m",
+    [
+        ({}, 0.0),  # holding: drag cancelled at about a quarter of the bound
+        ({"terminal_cost": "lqr", "prediction": "differential", "effort_weight": 300.0}, 30.0),  # the study's form
+        ({"bound": "box"}, 0.0),  # no inequality rows, only the variable box
+    ],
+)
+def test_the_kept_riccati_step_is_the_step_sqpmethod_takes(library, model, cache_dir, fields, offset_m):
+    """Same warm start, same parameters: the Riccati step and sqpmethod's QP step must agree to rounding,
+    primal and dual, at every step of a closed loop where the Riccati step is kept."""
+    config = _config(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir, **fields)
+    nmpc = Nmpc(library, config)
+    n = config.horizon_steps
+    plant = ModelPlant(library, model)
+    reference = plant.coast(circular_state(51.6), 40 + n)
+    x = along_track(reference[0], offset_m)
+    kept = 0
+    for k in range(40):
+        solution = nmpc.solve(k * STEP, x, reference[k : k + n + 1], model)
+        assert solution.success and not solution.fallback
+        if solution.method == "riccati":
+            kept += 1
+            riccati = {name: out.copy() for name, out in nmpc._outputs.items()}
+            nmpc._run_solver()  # sqpmethod from the same inputs, into the same arrays
+            assert nmpc._solver_buffer.stats()["iter_count"] == 1
+            scale = np.abs(riccati["x"]).max()
+            np.testing.assert_allclose(nmpc._outputs["x"], riccati["x"], rtol=0, atol=1e-10 * scale)
+            lam_scale = np.abs(riccati["lam_g"]).max()
+            np.testing.assert_allclose(nmpc._outputs["lam_g"], riccati["lam_g"], rtol=0, atol=1e-9 * lam_scale)
+            np.testing.assert_array_equal(nmpc._outputs["lam_x"], 0.0)
+        x = plant.step(x, solution.u_si)
+    assert kept >= 35  # the comparison covered the steady state, not only the warm-up
+
+
+def test_a_saturated_plan_is_left_to_sqpmethod(library, model, cache_dir):
+    """1 km along track: the first plans saturate the thrust, which the Riccati step cannot represent; they
+    must come from sqpmethod, and the Riccati step take over once the plan is inside the bound."""
+    config = _config(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir)
+    nmpc = Nmpc(library, config)
+    n = config.horizon_steps
+    plant = ModelPlant(library, model)
+    reference = plant.coast(circular_state(51.6), 200 + n)
+    x = along_track(reference[0], 1000.0)
+    methods, peaks = [], []
+    for k in range(200):
+        solution = nmpc.solve(k * STEP, x, reference[k : k + n + 1], model)
+        assert not solution.fallback
+        methods.append(solution.method)
+        peaks.append(np.linalg.norm(solution.plan_u_si, axis=1).max() / THRUST_BOUND)
+        x = plant.step(x, solution.u_si)
+    methods, peaks = np.array(methods), np.array(peaks)
+    assert methods[0] == "sqpmethod" and peaks[0] > 1.0 - 1e-6  # a saturated first plan, from sqpmethod
+    assert np.all(peaks[methods == "riccati"] < 1.0)  # the Riccati step only ever produced unsaturated plans
+    assert np.all(methods[-50:] == "riccati")  # and holds the orbit once there
+
+
+def test_a_riccati_step_over_the_bound_is_not_kept(library, model):
+    """A Riccati step that breaks an inequality (here forced) is replaced by sqpmethod's solution, never applied."""
+    nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
+    layout = nmpc._problem.layout
+    real_step = nmpc._riccati_trigger
+
+    def overshooting_step():
+        real_step()
+        nmpc._outputs["x"][layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
+
+    nmpc._riccati_trigger = overshooting_step
+    reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", NmpcFallbackWarning)
+        solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
+    assert solution.method == "sqpmethod" and solution.success and not solution.fallback
+    assert np.linalg.norm(solution.u_si) < THRUST_BOUND
+
+
+def test_the_riccati_step_needs_the_l2_effort_and_sqp():
+    assert _config().uses_riccati_step
+    assert not _config(effort="l1").uses_riccati_step  # the fuel slacks are always active
+    assert not _config(solver="ipopt").uses_riccati_step
+    assert not _config(riccati_step=False).uses_riccati_step
 
 
 # --- the buffered solver call ----------------------------------------------------------------------------

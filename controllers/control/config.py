@@ -82,6 +82,12 @@ class NmpcConfig:
             from it with the model, so that the model's gravity errors cancel; see ``controllers.control.ocp``).
         solver: 'sqp' (sqpmethod, Gauss-Newton Hessian, qrqp QPs; the fast default) or 'ipopt'
             (exact Hessian; the reference for checking).
+        riccati_step: with solver='sqp' and effort='l2', first take the SQP step whose QP has no active
+            inequality, solved exactly by a Riccati recursion, and keep it when the NLP check at the new
+            point finds every bound and inequality satisfied and the defects within sqpmethod's own
+            tolerance; otherwise (a saturated plan, an active multiplier in the warm start) run
+            sqpmethod. Where it is kept it is the step sqpmethod takes (to rounding), at a fraction of
+            the cost (see ``controllers.control.ocp``).
         max_iter: solver iteration limit; None -> 20 for 'sqp', 200 for 'ipopt'.
         feasibility_tolerance: largest constraint violation accepted on a solution, in scaled units
             (1 = one position tolerance of shooting defect).
@@ -107,6 +113,7 @@ class NmpcConfig:
     prediction: PredictionKind = "absolute"
     solver: SolverKind = "sqp"
     qp_solver: QpSolverKind = "qrqp"
+    riccati_step: bool = True
     max_iter: int | None = None
     feasibility_tolerance: float = 1e-3
     bound_tolerance: float = 1e-6
@@ -156,6 +163,8 @@ class NmpcConfig:
                     'must be equal with effort = "l1" and bound = "norm" (one fuel slack bounds |u|)',
                 )
             )
+        if not isinstance(self.riccati_step, bool):
+            problems.append(("riccati_step", f"must be true or false, got {self.riccati_step!r}"))
         if self.terminal_cost == "lqr" and self.effort != "l2":
             problems.append(
                 ("terminal_cost", '"lqr" needs effort = "l2" (the Riccati equation prices a quadratic effort)')
@@ -172,6 +181,11 @@ class NmpcConfig:
             if getattr(self, name) not in allowed:
                 problems.append((name, f"must be one of {allowed}, got {getattr(self, name)!r}"))
         return problems
+
+    @property
+    def uses_riccati_step(self) -> bool:
+        """Whether :meth:`Nmpc.solve` tries the Riccati step first (it needs sqpmethod's QP without slacks)."""
+        return self.riccati_step and self.solver == "sqp" and self.effort == "l2"
 
     @property
     def iteration_limit(self) -> int:

@@ -80,6 +80,8 @@ class NmpcSolution:
         success: the solver's own verdict.
         solve_time_s: wall time of the solver call [s].
         iterations: solver iterations.
+        method: what produced the solution: 'riccati' (the Riccati step, see ``NmpcConfig.riccati_step``),
+            'sqpmethod' or 'ipopt'.
         fallback: True if this step applies the shifted previous plan (or zero thrust).
         primal_infeasibility: largest constraint violation of the returned iterate, re-evaluated here,
             in scaled units (1 = one position tolerance).
@@ -98,6 +100,7 @@ class NmpcSolution:
     iterations: int
     fallback: bool
     primal_infeasibility: float
+    method: str = "sqpmethod"
     clipped: bool = False
     bound_excess: float = 0.0
     t: float = 0.0
@@ -175,14 +178,19 @@ class Nmpc:
         problem = build_ocp(self.library, cfg)
         self._problem: OcpProblem = problem
         functions = [problem.nlp, problem.jac_fg, problem.hess_lag, problem.shooting, problem.deviation_step]
+        riccati = problem.riccati_step if cfg.uses_riccati_step else None
+        if riccati is not None:
+            functions.append(riccati)
         if cfg.jit:
             self.compiled = compile_cached(functions, cfg.cache_dir)
             if self.compiled is not None:
                 functions = [self.compiled.functions[f.name()] for f in functions]
-        nlp, jac_fg, hess_lag, shooting, deviation_step = functions
+        nlp, jac_fg, hess_lag, shooting, deviation_step = functions[:5]
+        self._riccati = functions[5] if riccati is not None else None
         self._check_function = nlp
         self._deviation_step = deviation_step
         self._solver = self._make_solver(problem, nlp, jac_fg, hess_lag)
+        self._method = "ipopt" if cfg.solver == "ipopt" else "sqpmethod"
         self._rollout = shooting.mapaccum(cfg.horizon_steps)
         self._deviation_rollout = deviation_step.mapaccum(cfg.horizon_steps)
         self._bounds = {  # converted once: the bounds never change (keyword call)
@@ -238,6 +246,19 @@ class Nmpc:
         self._z_w = z[n_dx : n_dx + n_w].reshape(n, N_CONTROL)
         self._z_s = z[n_dx + n_w :].reshape(n, layout.slacks_per_stage)
 
+        # The Riccati step reads the same x0 and p as the solver and writes its x and lam_g; it is tried only
+        # when the warm start has no active inequality (zero multipliers on the bound rows and the box),
+        # so that its QP is the one sqpmethod would solve.
+        if self._riccati is not None:
+            self._riccati_buffer, self._riccati_trigger = self._riccati.buffer()
+            _bind_arg(self._riccati_buffer, 0, z0)
+            _bind_arg(self._riccati_buffer, 1, p)
+            _bind_res(self._riccati_buffer, 0, z)
+            _bind_res(self._riccati_buffer, 1, self._outputs["lam_g"])
+            self._lam_g0_bounds = self._inputs["lam_g0"][N_STATE + layout.n_defects :]
+        # sqpmethod's own stopping tolerance on the primal infeasibility (see _make_solver).
+        self._tol_pr = 1e-3 * self.config.feasibility_tolerance
+
         # Independent feasibility check: the oracle (x, p) -> (f, g) at the solver's z.
         self._f_check = np.zeros(1)
         self._check_buffer, self._check_trigger = nlp.buffer()
@@ -285,7 +306,7 @@ class Nmpc:
             "hess_lag": hess_lag,
             "jac_fg": jac_fg,
             "max_iter": cfg.iteration_limit,
-            "tol_pr": 1e-3 * cfg.feasibility_tolerance,  # converge well inside the acceptance check
+            "tol_pr": 1e-3 * cfg.feasibility_tolerance,  # converge well inside the acceptance check (= _tol_pr)
             "tol_du": 1e-6,
             "max_iter_ls": 3,
             "print_header": False,
@@ -352,12 +373,17 @@ class Nmpc:
         xi[:] = model.coefficients
         self._initial_guess(t, x0_c, ref_c, xi)  # written into the solver's x0, lam_x0, lam_g0
 
-        solve_time, stats = self._run_solver()
-        status = str(stats.get("return_status", "unknown"))
-        success = bool(stats.get("success", False))
-        iterations = int(stats.get("iter_count", -1))
-
-        infeasibility = self._primal_infeasibility()
+        solve_time, infeasibility = self._run_riccati_step()
+        if math.isnan(infeasibility):  # not tried, or not kept: the full solver from the same warm start
+            sqp_time, stats = self._run_solver()
+            solve_time += sqp_time
+            status = str(stats.get("return_status", "unknown"))
+            success = bool(stats.get("success", False))
+            iterations = int(stats.get("iter_count", -1))
+            method = self._method
+            infeasibility = self._primal_infeasibility()
+        else:
+            status, success, iterations, method = "Solve_Succeeded", True, 1, "riccati"
         # A non-finite z makes the violation NaN or inf, so a finite infeasibility proves z finite.
         finite = math.isfinite(infeasibility) or bool(np.isfinite(self._outputs["x"]).all())
         w = self._z_w.copy()
@@ -368,7 +394,9 @@ class Nmpc:
             # A rejected iterate is never applied, but it is the best warm start: the next step continues
             # the iterations from it (otherwise a hard cold start would fail forever).
             self._warm = iterate
-            return self._fallback(t, reason, status, success, solve_time, iterations, infeasibility, x0_c, ref_c, xi)
+            return self._fallback(
+                t, reason, status, success, solve_time, iterations, infeasibility, x0_c, ref_c, xi, method
+            )
 
         # An excess within bound_tolerance is the solver's own tolerance on an active bound: project it
         # onto the bound and report it in the solution (routine while saturated, so no warning).
@@ -388,12 +416,34 @@ class Nmpc:
             iterations=iterations,
             fallback=False,
             primal_infeasibility=infeasibility,
+            method=method,
             clipped=clipped,
             bound_excess=excess,
             t=t,
         )
 
     # --- the solver call ------------------------------------------------------------------------
+    def _run_riccati_step(self) -> tuple[float, float]:
+        """Try the Riccati step from ``_inputs`` into ``_outputs``; returns its wall time [s] and the primal
+        infeasibility of its point, or NaN when it was not tried or not kept.
+
+        It is kept when the NLP, re-evaluated at the new point, satisfies every bound and inequality row
+        and has its defects within sqpmethod's own tolerance: then it is the step sqpmethod would take,
+        and where sqpmethod would stop (its QP at the warm start has the same solution, with the
+        inequalities inactive). The dual residual at the new point, (J(z+) - J(z))^T lam, is not
+        evaluated; it is second order in the step (the cost is quadratic, so its gradient is exact).
+        """
+        if self._riccati is None or self._inputs["lam_x0"].any() or self._lam_g0_bounds.any():
+            return 0.0, math.nan
+        start = time.perf_counter()
+        self._riccati_trigger()
+        solve_time = time.perf_counter() - start
+        infeasibility = self._primal_infeasibility()
+        if not infeasibility <= self._tol_pr:  # (NaN too)
+            return solve_time, math.nan
+        self._outputs["lam_x"].fill(0.0)
+        return solve_time, infeasibility
+
     def _run_solver(self) -> tuple[float, dict]:
         """Solve from ``_inputs`` into ``_outputs``; returns the wall time of the call [s] and the solver's stats."""
         if self.solver_call == "buffer":
@@ -661,7 +711,7 @@ class Nmpc:
 
     # --- failure path ---------------------------------------------------------------------------
     def _fallback(
-        self, t, reason, status, success, solve_time, iterations, infeasibility, x0_c, ref_c, xi
+        self, t, reason, status, success, solve_time, iterations, infeasibility, x0_c, ref_c, xi, method
     ) -> NmpcSolution:
         """Apply the shifted previous plan, zero thrust once it runs out; record and warn."""
         n = self.config.horizon_steps
@@ -688,6 +738,7 @@ class Nmpc:
             iterations=iterations,
             fallback=True,
             primal_infeasibility=infeasibility,
+            method=method,
             t=float(t),
         )
 

@@ -64,6 +64,16 @@ Because the cost is quadratic in z and the bound constraints are convex, the Gau
 the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
 :func:`build_ocp` returns that Hessian and the Jacobians as CasADi functions so that they can be compiled
 (see :mod:`controllers.control.ocp_cache`) and handed to ``sqpmethod``.
+
+In station keeping no inequality is active (the thrust holds drag at a fraction of the bound), and the QP
+of an SQP iteration is then an equality-constrained linear-quadratic control problem. With effort='l2',
+:func:`build_ocp` also returns that step solved by a Riccati recursion, in O(N) and in one compiled
+function with the Jacobian (``riccati_step``): where the NLP re-evaluated at its point satisfies every
+bound and inequality, and the defects are within sqpmethod's tolerance, it is the step (and the stopping
+point) of sqpmethod, at a third of the cost; elsewhere sqpmethod solves the full problem (see
+:meth:`controllers.control.nmpc.Nmpc.solve`). This is the structure that OCP-specific QP solvers (HPIPM,
+the Riccati-based interior-point methods of Rao, Wright & Rawlings 1998) exploit; here only the
+inactive-set case is needed, so it is written out.
 """
 
 from __future__ import annotations
@@ -195,6 +205,9 @@ class OcpProblem:
         shooting: (x_c (6), u_c (3), xi) -> x_c at the next control step, the prediction integrator.
         deviation_step: (dx_k, w_k, x_ref,k, x_ref,k+1, xi) -> dx_k+1, the prediction in decision units
             (what the shooting constraints impose, for either ``prediction``).
+        riccati_step: (x, p) -> (x_plus, lam_g), one SQP step with no inequality active, solved by a
+            Riccati recursion (see :func:`_riccati_step_function`); None with L1 slacks (effort='l1'),
+            whose rows are always active.
     """
 
     layout: OcpLayout
@@ -208,6 +221,7 @@ class OcpProblem:
     ubz: np.ndarray
     lbg: np.ndarray
     ubg: np.ndarray
+    riccati_step: ca.Function | None = None
 
 
 def rk4_step_function(library: CandidateLibrary, step: float, substeps: int, name: str = "shooting") -> ca.Function:
@@ -402,6 +416,12 @@ def _terminal_cost_function() -> ca.Function:
     return ca.Function("terminal_cost", [dx, ref, p_lqr], [ca.mtimes([e.T, p_lqr, e])])
 
 
+def _terminal_hessian_function(terminal: ca.Function) -> ca.Function:
+    """(dx_N, x_ref,N, P) -> the 6 x 6 Hessian of the terminal cost in dx_N (constant in dx_N: it is quadratic)."""
+    dx, ref, p_lqr = ca.SX.sym("dx", N_STATE), ca.SX.sym("ref", N_STATE), ca.SX.sym("P", N_STATE, N_STATE)
+    return ca.Function("terminal_hessian", [dx, ref, p_lqr], [ca.hessian(terminal(dx, ref, p_lqr), dx)[0]])
+
+
 def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
     """Build the scaled multiple-shooting NLP for ``library`` and an :class:`~controllers.control.config.NmpcConfig`.
 
@@ -479,6 +499,12 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
         ["f", "grad_f_x", "g", "jac_g_x"],
     )
     hess_lag = _hessian_of_lagrangian(layout, h_cost, bounds_fn, terminal)
+    riccati = None
+    if not slacks:
+        terminal_hessian = None
+        if terminal is not None:
+            terminal_hessian = _terminal_hessian_function(terminal)(dx[:, n] - target[:, n], ref[:, n], p_lqr)
+        riccati = _riccati_step_function(layout, z, p, g_for_jacobian, stage_jac, grad_f, h_diag, terminal_hessian)
     lbz, ubz = _variable_bounds(layout, config)
     lbg = np.zeros(layout.n_g)
     ubg = np.zeros(layout.n_g)
@@ -488,7 +514,110 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
         )
         lbg[N_STATE + layout.n_defects :] = np.tile(lower, n)
         ubg[N_STATE + layout.n_defects :] = np.tile(upper, n)
-    return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg)
+    return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg, riccati)
+
+
+def _riccati_backward_function() -> ca.Function:
+    """One backward step of the LQ Riccati recursion (SX): the value function V_k(x) = x^T P_k x / 2 + p_k^T x.
+
+    Stage k of the step's QP: min x^T Q x / 2 + q^T x + u^T R u / 2 + r^T u + V_k+1(A x + B u + c), with Q and R
+    diagonal (the cost Hessian; node k's tracking weights and the effort). Setting the gradient in u to zero
+    (with h = P_k+1 c + p_k+1 and G = R + B^T P_k+1 B, positive definite because R is):
+
+        u = K x + k,   K = -G^-1 B^T P_k+1 A,   k = -G^-1 (r + B^T h)
+        P_k = Q + A^T P_k+1 (A + B K),   p_k = q + A^T (h + P_k+1 B k)
+
+    (Rawlings, Mayne & Diehl, *Model Predictive Control*, 2nd ed., section 1.3; Rao, Wright & Rawlings,
+    J. Optim. Theory Appl. 99, 1998). P_k is symmetrised, so rounding cannot make it drift from symmetry.
+    """
+    p_next = ca.SX.sym("P", N_STATE, N_STATE)
+    p_lin = ca.SX.sym("p", N_STATE)
+    ab = ca.SX.sym("AB", N_STATE, N_STATE + N_CONTROL)
+    c = ca.SX.sym("c", N_STATE)
+    q_diag, r_diag = ca.SX.sym("Q", N_STATE), ca.SX.sym("R", N_CONTROL)
+    q, r = ca.SX.sym("q", N_STATE), ca.SX.sym("r", N_CONTROL)
+    a, b = ab[:, :N_STATE], ab[:, N_STATE:]
+    pb = ca.mtimes(p_next, b)
+    h = ca.mtimes(p_next, c) + p_lin
+    gain_matrix = ca.diag(r_diag) + ca.mtimes(b.T, pb)
+    rhs = ca.horzcat(ca.mtimes(pb.T, a), r + ca.mtimes(b.T, h))
+    solved = -ca.solve(gain_matrix, rhs)  # 3 x 3, symbolic: exact Gaussian elimination
+    gain, feedforward = solved[:, :N_STATE], solved[:, N_STATE]
+    p_k = ca.diag(q_diag) + ca.mtimes(a.T, ca.mtimes(p_next, a) + ca.mtimes(pb, gain))
+    p_lin_k = q + ca.mtimes(a.T, h + ca.mtimes(pb, feedforward))
+    return ca.Function(
+        "riccati_backward",
+        [p_next, p_lin, ab, c, q_diag, r_diag, q, r],
+        [0.5 * (p_k + p_k.T), p_lin_k, gain, feedforward],
+    )
+
+
+def _riccati_step_function(
+    layout: OcpLayout,
+    z: ca.MX,
+    p: ca.MX,
+    g: ca.MX,
+    stage_jac: ca.MX,
+    grad_f: ca.MX,
+    h_diag: ca.MX,
+    terminal_hessian: ca.MX | None,
+) -> ca.Function:
+    """(z, p) -> (z + dz, lam_g): the step of one SQP iteration whose QP has no active inequality.
+
+    The QP of an SQP iteration at z (the Gauss-Newton Hessian H of the module docstring with zero bound
+    multipliers, the constraint Jacobian J) restricted to its equality rows is
+
+        min dz^T H dz / 2 + grad_f^T dz   s.t.   dx_0 = -g_init,   dx_k+1 = A_k dx_k + B_k w_k + c_k
+
+    with [A_k B_k] the stage Jacobian and c_k the defect at z: a linear-quadratic control problem, solved
+    exactly in O(N) by the Riccati recursion (:func:`_riccati_backward_function`) and a forward rollout of
+    u = K x + k. If its solution satisfies every inequality row and variable bound (the caller checks, on
+    the NLP itself at z + dz), it is also the solution of the full QP that ``sqpmethod`` would solve (the
+    equality-constrained QP is a relaxation of it, and its minimiser is feasible), with zero multipliers
+    on the inequalities.
+
+    The defect multipliers are the costates lam_k = P_k+1 dx_k+1 + p_k+1 (the gradient of the value
+    function: stationarity of the Lagrangian f + lam^T g in dx_k+1), and the initial-state row's is
+    -(P_0 dx_0 + p_0); the bound rows' are zero. They are what ``sqpmethod`` would return.
+    """
+    n = layout.horizon_steps
+    n_dx = layout.n_dx
+    backward = _riccati_backward_function()
+    g_init, defects = g[:N_STATE], ca.reshape(g[N_STATE : N_STATE + layout.n_defects], N_STATE, n)
+    q_nodes = ca.reshape(grad_f[:n_dx], N_STATE, n + 1)
+    r_stages = ca.reshape(grad_f[n_dx : n_dx + layout.n_w], N_CONTROL, n)
+    qd_nodes = ca.reshape(h_diag[:n_dx], N_STATE, n + 1)
+    rd_stages = ca.reshape(h_diag[n_dx : n_dx + layout.n_w], N_CONTROL, n)
+    jac = [stage_jac[:, (N_STATE + N_CONTROL) * k : (N_STATE + N_CONTROL) * (k + 1)] for k in range(n)]
+
+    p_value = ca.diag(qd_nodes[:, n])
+    if terminal_hessian is not None:
+        p_value = p_value + terminal_hessian
+    p_lin = q_nodes[:, n]
+    values: list[tuple[ca.MX, ca.MX]] = [(p_value, p_lin)]  # V_N, then V_N-1 .. V_0
+    policies: list[tuple[ca.MX, ca.MX]] = []
+    for k in reversed(range(n)):
+        p_value, p_lin, gain, feedforward = backward(
+            p_value, p_lin, jac[k], defects[:, k], qd_nodes[:, k], rd_stages[:, k], q_nodes[:, k], r_stages[:, k]
+        )
+        values.append((p_value, p_lin))
+        policies.append((gain, feedforward))
+    values.reverse()  # values[k] = (P_k, p_k)
+    policies.reverse()
+
+    dx = -g_init
+    dx_list, w_list, costates = [dx], [], []
+    for k in range(n):
+        gain, feedforward = policies[k]
+        w = ca.mtimes(gain, dx) + feedforward
+        dx = ca.mtimes(jac[k], ca.vertcat(dx, w)) + defects[:, k]
+        w_list.append(w)
+        dx_list.append(dx)
+        costates.append(ca.mtimes(values[k + 1][0], dx) + values[k + 1][1])
+    lam_initial = -(ca.mtimes(values[0][0], dx_list[0]) + values[0][1])
+    dz = ca.vertcat(*dx_list, *w_list)
+    lam_g = ca.vertcat(lam_initial, *costates, ca.MX.zeros(layout.n_bound_rows))
+    return ca.Function("nmpc_riccati_step", [z, p], [z + dz, lam_g], ["x", "p"], ["x_plus", "lam_g"])
 
 
 def _split_p(p, layout: OcpLayout):
