@@ -44,6 +44,7 @@ from controllers.kernel.library import CandidateLibrary, SindyModel, SpacecraftP
 from controllers.kernel.orbits import circular_state
 from controllers.kernel.units import EARTH
 from controllers.navigation.filter import NavigationConfig, NavigationFilter, two_body_j2_model
+from controllers.navigation.smoother import rts_smooth
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.sensor import GnssSensor, SensorConfig
 
@@ -54,6 +55,7 @@ SETTLING_S = 1800.0
 NOISE_LEVELS_M = (0.1, 1.0, 10.0)
 INCLINATIONS_DEG = (51.6, 0.0)
 PRIORS = ("two-body", "known-field", "deployed")
+ESTIMATES = ("filtered", "smoothed")  # what identification regresses on (controllers.navigation.smoother)
 # DMC tuning per prior (docs/navigation.md's rule: sigma_m the RMS of what the force model misses).
 TWO_BODY_DMC = NavigationConfig(unmodelled_acceleration_sigma=3e-3, unmodelled_correlation_time=1300.0)
 KNOWN_FIELD_DMC = NavigationConfig(unmodelled_acceleration_sigma=2.5e-5, unmodelled_correlation_time=2700.0)
@@ -104,16 +106,25 @@ def prior_model(lib: CandidateLibrary, prior: str, j2_scale: float = 1.0) -> Sin
 
 
 def navigate(
-    truth: Truth, position_sigma: float, model: SindyModel, config: NavigationConfig, seed: int = 1
+    truth: Truth,
+    position_sigma: float,
+    model: SindyModel,
+    config: NavigationConfig,
+    seed: int = 1,
+    estimates: str = "filtered",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Run a fresh filter over GNSS fixes of the truth: settled estimated states (K, 6) and a_natural (K, 3)."""
+    """Run a fresh filter over GNSS fixes of the truth: settled estimated states (K, 6) and a_natural (K, 3),
+    the forward filter's (``estimates="filtered"``) or the RTS-smoothed record's (``"smoothed"``)."""
     sensor = GnssSensor(SensorConfig(position_sigma=position_sigma, velocity_sigma=position_sigma / 100.0), seed=seed)
     nav = NavigationFilter(config, force_model=model)
-    estimates = [nav.step(sensor.measure(t, x[:3], x[3:])) for t, x in zip(truth.t, truth.x, strict=True)]
+    if estimates == "smoothed":
+        nav.record_history()
+    steps = [nav.step(sensor.measure(t, x[:3], x[3:])) for t, x in zip(truth.t, truth.x, strict=True)]
     keep = truth.t >= SETTLING_S
-    states = np.array([e.x for e, k in zip(estimates, keep, strict=True) if k])
-    accel = np.array([e.a_natural for e, k in zip(estimates, keep, strict=True) if k])
-    return states, accel
+    if estimates == "smoothed":
+        smoothed = rts_smooth(nav)
+        return smoothed.x[keep], smoothed.a_natural[keep]
+    return np.array([e.x for e in steps])[keep], np.array([e.a_natural for e in steps])[keep]
 
 
 def truth_projection(lib: CandidateLibrary, truth: Truth, terms: tuple[str, ...]) -> dict[str, float]:
@@ -139,6 +150,7 @@ class Row:
     inclination_deg: float
     sigma_m: float
     prior: str
+    estimates: str  # "filtered" or "smoothed"
     selected: tuple[str, ...]
     coefficients: dict[str, float]
     projection: dict[str, float]
@@ -153,7 +165,9 @@ def identify(lib: CandidateLibrary, states: np.ndarray, accel: np.ndarray) -> Se
     return select_model(lib, states, accel)
 
 
-def run_case(fmu_path, inclination_deg: float, sigma_m: float, hours: float = 12.0, seed: int = 1) -> list[Row]:
+def run_case(
+    fmu_path, inclination_deg: float, sigma_m: float, hours: float = 12.0, seed: int = 1, estimates: str = "filtered"
+) -> list[Row]:
     """The three priors on one truth trajectory and one noise level."""
     lib = library()
     truth = fmu_truth(fmu_path, inclination_deg, hours)
@@ -166,7 +180,7 @@ def run_case(fmu_path, inclination_deg: float, sigma_m: float, hours: float = 12
         else:
             model = prior_model(lib, prior)
             config = TWO_BODY_DMC if prior == "two-body" else KNOWN_FIELD_DMC
-        states, accel = navigate(truth, sigma_m, model, config, seed)
+        states, accel = navigate(truth, sigma_m, model, config, seed, estimates)
         result = identify(lib, states, accel)
         if prior == "two-body":
             first = result
@@ -181,7 +195,8 @@ def run_case(fmu_path, inclination_deg: float, sigma_m: float, hours: float = 12
         j2_source = "n/s" if not separable else ("prior" if prior == "known-field" else "data")
         rows.append(
             Row(
-                inclination_deg, sigma_m, prior, selected, coefficients, truth_projection(lib, truth, selected),
+                inclination_deg, sigma_m, prior, estimates, selected, coefficients,
+                truth_projection(lib, truth, selected),
                 j2_source, "data", condition, result.indistinguishable, result.indistinguishable_condition_number,
             )
         )  # fmt: skip
@@ -199,7 +214,8 @@ def format_rows(rows: list[Row], lib: CandidateLibrary) -> str:
     radius = EARTH.equatorial_radius + ALTITUDE_KM * 1e3
     absorbed = -(1.0 + 1.5 * EARTH.j2 * (EARTH.equatorial_radius / radius) ** 2)
     head = (
-        f"{'incl.':>5} {'sigma_r':>7} {'prior':<11} {'c_J2 vs th.':>12} {'vs proj.':>10} {'J2 from':>8} "
+        f"{'incl.':>5} {'sigma_r':>7} {'prior':<11} {'estimates':<9} {'c_J2 vs th.':>12} {'vs proj.':>10} "
+        f"{'J2 from':>8} "
         f"{'c_drag vs th.':>13} {'vs proj.':>10} {'cond(g,J2)':>10}  selected"
     )
     lines = [head, "-" * len(head)]
@@ -215,14 +231,16 @@ def format_rows(rows: list[Row], lib: CandidateLibrary) -> str:
         if r.prior == "deployed" and r.j2_source != "n/s":
             j2_pr = "(pass 1)"
         lines.append(
-            f"{r.inclination_deg:5.1f} {r.sigma_m:6.1f}m {r.prior:<11} {j2_th:>12} {j2_pr:>10} {r.j2_source:>8} "
+            f"{r.inclination_deg:5.1f} {r.sigma_m:6.1f}m {r.prior:<11} {r.estimates:<9} {j2_th:>12} {j2_pr:>10} "
+            f"{r.j2_source:>8} "
             f"{_relative(drag, c['drag']):>13} {_relative(drag, r.projection.get('drag', math.nan)):>10} "
             f"{r.condition:10.3g}  {'+'.join(r.selected)}"
         )
         if r.j2_source == "n/s" and "gravity" in r.coefficients:
             ties = " | ".join("+".join(t) for t in r.indistinguishable)
             notes.append(
-                f"  {r.inclination_deg:.1f} deg, {r.sigma_m:g} m, {r.prior}: gravity and J2 not separable "
+                f"  {r.inclination_deg:.1f} deg, {r.sigma_m:g} m, {r.prior}, {r.estimates}: "
+                "gravity and J2 not separable "
                 f"(cond {r.condition:.3g}; selection's indistinguishable: {ties}, "
                 f"cond {r.indistinguishable_condition:.3g}); "
                 f"c_g = {r.coefficients['gravity']:.7f} (absorbed J2 theory {absorbed:.7f})"
@@ -238,6 +256,13 @@ def format_rows(rows: list[Row], lib: CandidateLibrary) -> str:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hours", type=float, default=12.0, help="length of the fix record [h]")
+    parser.add_argument(
+        "--estimates",
+        nargs="+",
+        choices=ESTIMATES,
+        default=list(ESTIMATES),
+        help="regress on the forward filter's estimates, the RTS-smoothed ones, or both",
+    )
     args = parser.parse_args(argv)
     from fmu.build import build_fmu
 
@@ -245,7 +270,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for inclination in INCLINATIONS_DEG:
         for seed, sigma in enumerate(NOISE_LEVELS_M, start=1):
-            rows += run_case(path, inclination, sigma, args.hours, seed)
+            for estimates in args.estimates:
+                rows += run_case(path, inclination, sigma, args.hours, seed, estimates)
     print(
         f"Identification accuracy, {args.hours:g} h of GNSS fixes every {FIX_INTERVAL_S:g} s at {ALTITUDE_KM:g} km "
         "(truth: gravity + J2 + drag; c vs theory and vs the truth projection; n/s: not separable)"

@@ -37,6 +37,7 @@ from controllers.control.nmpc import Nmpc, NmpcFallbackWarning
 from controllers.identification.sindy import SelectionResult, select_model
 from controllers.kernel.frames import to_rtn
 from controllers.kernel.library import SindyModel
+from controllers.navigation.smoother import rts_smooth
 from cosim.assembly import Mission, ModeParts, open_plant
 from cosim.errors import CommissioningError
 from cosim.step import RunEvent, StepListener, StepRecord
@@ -84,7 +85,13 @@ def commission(
     total = c.warmup_samples + n
     every = total // 5 + 1
     states, accelerations = np.empty((n, 6)), np.empty((n, 3))
-    say(f"commissioning: {n} samples every {c.sample_interval_s:g} s at {c.altitude_km:g} km")
+    smoothed = c.estimates == "smoothed"
+    say(
+        f"commissioning: {n} samples every {c.sample_interval_s:g} s at {c.altitude_km:g} km"
+        + (" (identification on the smoothed estimates)" if smoothed else "")
+    )
+    if smoothed:
+        nav.record_history()
     with open_plant(mission.plant_path, parts.plant_parameters, "commissioning", say) as plant:
         truth = plant.outputs()
         nav.step(sensor.measure(truth.time, truth.r, truth.v), zero)
@@ -96,6 +103,10 @@ def commission(
             if i >= c.warmup_samples:
                 states[i - c.warmup_samples] = estimate.x
                 accelerations[i - c.warmup_samples] = estimate.a_natural
+    if smoothed:
+        # The record holds the initial fix and then one epoch per sample: the samples are its last n.
+        record = rts_smooth(nav)
+        states, accelerations = record.x[-n:], record.a_natural[-n:]
     missing = int(np.sum(~np.isfinite(accelerations).all(axis=1) | ~np.isfinite(states).all(axis=1)))
     if missing:
         raise CommissioningError(

@@ -157,6 +157,11 @@ class CommissioningConfig:
     warmup_samples: int = _p(
         60, lo=0, hi=MAX_COMMISSIONING_SAMPLES, doc="navigation fixes discarded while the filter converges"
     )
+    estimates: Literal["smoothed", "filtered"] = _p(
+        "smoothed",
+        doc="what batch SINDy regresses on: the Rauch-Tung-Striebel smoothed estimates of the whole "
+        "commissioning record, or the forward filter's (see controllers.navigation.smoother)",
+    )
 
 
 @dataclass(frozen=True)

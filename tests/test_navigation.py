@@ -291,7 +291,12 @@ def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth
         return np.concatenate([y[3:6], a, -y[6:9] / tau, np.zeros(n - 9)]) / scale
 
     np.testing.assert_allclose(ekf.x, rk4_step(rate, s0, t[k] - t[k - 1]), rtol=1e-13, atol=1e-9)
-    expected_p = ekf.F @ p0 @ ekf.F.T + ekf.Q
+    # Q's per-axis blocks act on (M^T r, M^T v, w) with w in RTN: T = diag(M, M, I) maps them to ECI, with
+    # M = [R T N] at the start of the step (the noise driving radial w enters r and v radially).
+    y0 = s0 * scale
+    frame = np.eye(n)
+    frame[0:3, 0:3] = frame[3:6, 3:6] = rtn_basis(y0[:3], y0[3:6]).T
+    expected_p = ekf.F @ p0 @ ekf.F.T + frame @ ekf.Q @ frame.T
     np.testing.assert_allclose(ekf.P, expected_p, rtol=0, atol=1e-13 * np.abs(expected_p).max())
     # F is the STM of the step (not its transpose): central differences of the compiled step itself, with
     # steps of one internal unit (1 m, 1 mm/s, 1 um/s^2).

@@ -71,6 +71,7 @@ __all__ = [
     "NavigationEstimate",
     "NavigationCounters",
     "NavigationFilter",
+    "FilterHistory",
     "two_body_j2_model",
     "dmc_process_noise",
     "dmc_bias_process_noise",
@@ -581,14 +582,35 @@ def _filter_functions(
     return functions
 
 
+def _frame_process_noise(q: ca.SX, x_si: ca.SX, frame: str, n: int) -> ca.SX:
+    """The discrete process noise with the empirical acceleration in its own frame: T Q T^T.
+
+    Q (:meth:`NavigationFilter._assemble_process_noise`) places the per-axis DMC block on the triples
+    (r_i, v_i, w_i), which is exact when w is inertial. With w in RTN, the noise that drives w along the
+    radial axis enters r and v along the radial direction, not along inertial x: in the coordinates
+    (M^T r, M^T v, w) the per-axis blocks are exact, and T = diag(M, M, I) maps them back, M = [R T N] the
+    frame at the start of the step (it turns 0.6 deg in 10 s at 250 km; held constant, as the Van Loan
+    block already neglects the gravity gradient). The r-r and v-v blocks are isotropic and do not change;
+    the r-w and v-w cross-covariances do. Without this the filter's constant along-track acceleration was
+    biased by 2e-5 m/s^2 (40 % of the drag) with a two-body prior (docs/navigation.md).
+    """
+    if frame != "rtn":
+        return q
+    frame_matrix = rtn_matrix(x_si[0:6])  # the per-block scales are isotropic, so T acts on scaled states too
+    t = ca.SX.eye(n)
+    t[0:3, 0:3] = frame_matrix
+    t[3:6, 3:6] = frame_matrix
+    return ca.mtimes(ca.mtimes(t, q), t.T)
+
+
 def _build_functions(
     library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True
 ) -> tuple[ca.Function, ...]:
     """The filter's four CasADi functions on the scaled state s = [r, v, w, b] (or [r, v, w] without the
     bias), compiled (:func:`_compiled`).
 
-    * predict(s, P^T, u_si, xi, h, tau, Q^T) -> (s_next, F^T, (F P F^T + Q)^T): one RK4 step, its exact
-      derivative F (the STM) and the covariance propagation, in one call.
+    * predict(s, P^T, u_si, xi, h, tau, Q^T) -> (s_next, F^T, (F P F^T + T Q T^T)^T): one RK4 step, its exact
+      derivative F (the STM) and the covariance propagation (T: :func:`_frame_process_noise`), in one call.
     * update(s, P^T, z_si, r, mask) -> (nis, S positive definite, s_post, P_post^T): the Joseph-form EKF
       update for H = the rows of the identity selected by ``mask`` (1 = measured; z must be finite there
       and is ignored elsewhere), R = diag(r): S = H P H^T + R, K = P H^T S^-1 (by Cholesky), y = z - H x,
@@ -632,7 +654,7 @@ def _build_functions(
 
     s_next = rk4_step(rate, s, h)
     stm = ca.densify(ca.jacobian(s_next, s))  # exact derivative of the discrete RK4 map
-    p_next = ca.mtimes(ca.mtimes(stm, p), stm.T) + q
+    p_next = ca.mtimes(ca.mtimes(stm, p), stm.T) + _frame_process_noise(q, s * scale, frame, n)
     predict = ca.Function(
         f"nav_predict_{tag}",
         [s, p.T, u, xi_full, h, tau, q.T],
@@ -709,6 +731,63 @@ def _compiled(*functions: ca.Function) -> tuple[ca.Function, ...]:
     return tuple(compiled.functions[f.name()] for f in functions)
 
 
+class FilterHistory:
+    """The filter's record, epoch by epoch, of what a fixed-interval smoother needs (scaled units).
+
+    One entry per :meth:`NavigationFilter.step`: the prior (after the prediction to the fix epoch) and the
+    transition matrix Phi of that prediction (the product of the RK4 steps' STMs since the previous epoch),
+    the posterior, and the force model. ``linked[k]`` is False where epoch k does not follow from epoch k-1
+    by the filter's dynamics: the first epoch, a (re)initialisation, a step without an estimate, and a
+    change of force model (:meth:`NavigationFilter.set_force_model` shifts the empirical state). Epochs
+    without an estimate have ``valid[k]`` False. Memory: three n x n matrices an epoch (about 2 kB for the
+    9-state filter).
+    """
+
+    def __init__(self, n_states: int) -> None:
+        self.n_states = n_states
+        self.t: list[float] = []
+        self.x_prior: list[np.ndarray] = []
+        self.p_prior: list[np.ndarray] = []
+        self.transition: list[np.ndarray] = []
+        self.x: list[np.ndarray] = []
+        self.p: list[np.ndarray] = []
+        self.linked: list[bool] = []
+        self.valid: list[bool] = []
+        self.models: list[SindyModel] = []
+        self.model_index: list[int] = []
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def _model_index(self, model: SindyModel) -> int:
+        if not self.models or self.models[-1] is not model:
+            self.models.append(model)
+        return len(self.models) - 1
+
+    def append(
+        self,
+        t: float,
+        prior: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+        posterior: tuple[np.ndarray, np.ndarray] | None,
+        model: SindyModel,
+    ) -> None:
+        """Record one epoch; ``prior`` = (x, P, Phi) or None if it does not follow from the last epoch."""
+        n = self.n_states
+        nan_vector, nan_matrix = np.full(n, np.nan), np.full((n, n), np.nan)
+        linked = prior is not None and bool(self.valid) and self.valid[-1]
+        x_prior, p_prior, transition = prior if prior is not None else (nan_vector, nan_matrix, nan_matrix)
+        x, p = posterior if posterior is not None else (nan_vector, nan_matrix)
+        self.t.append(float(t))
+        self.x_prior.append(x_prior)
+        self.p_prior.append(p_prior)
+        self.transition.append(transition)
+        self.x.append(x)
+        self.p.append(p)
+        self.linked.append(linked)
+        self.valid.append(posterior is not None)
+        self.model_index.append(self._model_index(model))
+
+
 class NavigationFilter:
     """EKF with dynamic model compensation on GNSS position/velocity fixes.
 
@@ -745,6 +824,32 @@ class NavigationFilter:
         self._q_cache: dict[float, np.ndarray] = {}
         self._sigma_floor = np.repeat(np.asarray(config.measurement_sigma_floor, float), 3)
         self._noise_cache: dict[bytes, np.ndarray] = {}
+        self._history: FilterHistory | None = None
+        self._transition: np.ndarray | None = None  # Phi since the last epoch, accumulated while recording
+        self._unlinked = True  # the next epoch does not follow from the last recorded one
+
+    # --- history (for a fixed-interval smoother) ---------------------------------------------------------
+    def record_history(self) -> FilterHistory:
+        """Start recording every following epoch (see :class:`FilterHistory`); returns the record."""
+        self._history = FilterHistory(self._n)
+        self._unlinked = True
+        return self._history
+
+    @property
+    def history(self) -> FilterHistory | None:
+        """The record started by :meth:`record_history`, or None."""
+        return self._history
+
+    def natural_at(self, x: np.ndarray, p: np.ndarray, model: SindyModel | None = None) -> tuple[np.ndarray, ...]:
+        """a_natural (3,), the empirical acceleration in ECI (3,) and P_a (3, 3), SI, of a *scaled* state ``x``
+        with covariance ``p`` (as :class:`FilterHistory` holds them) under ``model`` (default: the filter's)."""
+        functions = (
+            self._functions if model is None or model is self._model else self._functions_for(model, self.config)
+        )
+        np.copyto(functions.natural_s, x)
+        np.copyto(functions.natural_p, p)
+        functions.natural()
+        return functions.a_natural.copy(), functions.w_eci.copy(), functions.p_a.copy()
 
     # --- properties ----------------------------------------------------------------------------------
     @property
@@ -771,6 +876,11 @@ class NavigationFilter:
         """Covariance of :attr:`state` (12, 12) or (9, 9) in SI; w and b in the DMC frame."""
         return self._ekf.P * self._scale_outer
 
+    @property
+    def state_scale(self) -> np.ndarray:
+        """SI value of one internal unit of each state component (the internal state is scaled)."""
+        return self._scale.copy()
+
     def gate_bound(self, dof: int = _N_MEAS) -> float:
         """The NIS acceptance bound for ``dof`` measured components."""
         return self._gate_bounds[dof]
@@ -794,6 +904,7 @@ class NavigationFilter:
                 shift = rtn_basis(x[:3], x[3:6]) @ shift
             empirical = slice(9, 12) if self.config.has_bias else slice(6, 9)
             self._ekf.x[empirical] += shift / _STATE_SCALE[empirical]
+        self._unlinked = True  # the empirical state jumped: a smoother must not run across this change
         when = self._t if t is None else float(t)
         self._event(when if when is not None else math.nan, "force_model_changed", f"navigation model: {model.label}")
 
@@ -812,6 +923,7 @@ class NavigationFilter:
         self._ekf.P = np.diag(sigma**2)
         self._t = float(fix.t)
         self._initialized = True
+        self._unlinked = True
         self._consecutive_rejections = 0
         self._nis_window.clear()
         self._event(fix.t, "initialized", "filter initialised from a GNSS fix")
@@ -838,6 +950,8 @@ class NavigationFilter:
         functions.h[0] = h  # xi and tau were written when the functions were bound
         for _ in range(n_sub):
             self._ekf.predict()
+            if self._transition is not None:
+                self._transition = self._ekf.F @ self._transition
         self._t = float(t)
 
     def step(self, fix: GnssFix, thrust_acceleration: Sequence[float] | np.ndarray | None = None) -> NavigationEstimate:
@@ -849,11 +963,18 @@ class NavigationFilter:
         if not self._initialized:
             if fix.available and self._may_start_from(fix):
                 self.initialize(fix)
-                return self._estimate(math.nan, True, _N_MEAS)
+                return self._recorded(fix.t, None, self._estimate(math.nan, True, _N_MEAS))
             self._t = float(fix.t) if self._t is None else max(self._t, float(fix.t))
-            return self._estimate(math.nan, False, int(np.isfinite(fix.z).sum()))
+            return self._recorded(fix.t, None, self._estimate(math.nan, False, int(np.isfinite(fix.z).sum())))
 
+        recording = self._history is not None and not self._unlinked
+        if recording:
+            self._transition = np.eye(self._n)
         self.predict(fix.t, thrust_acceleration)
+        prior = None
+        if recording and self._transition is not None:
+            prior = (self._ekf.x.copy(), self._ekf.P.copy(), self._transition)
+        self._transition = None
         finite = np.isfinite(fix.z)
         if finite.all():
             measured, n_measured = None, _N_MEAS
@@ -862,9 +983,21 @@ class NavigationFilter:
             if n_measured == 0:
                 self.counters.missing += 1
                 self._check_covariance()
-                return self._estimate(math.nan, False, 0)
+                return self._recorded(fix.t, prior, self._estimate(math.nan, False, 0))
+        resets = self.counters.resets
         nis, accepted = self._gated_update(fix, measured, n_measured)
-        return self._estimate(nis, accepted, n_measured)
+        if self.counters.resets != resets:  # diverged in this step: the state is a restart (or none)
+            prior = None
+        return self._recorded(fix.t, prior, self._estimate(nis, accepted, n_measured))
+
+    def _recorded(self, t: float, prior, estimate: NavigationEstimate) -> NavigationEstimate:
+        """Append this epoch to the history (if recording) and hand the estimate through."""
+        history = self._history
+        if history is not None:
+            posterior = (self._ekf.x.copy(), self._ekf.P.copy()) if self._initialized else None
+            history.append(t, prior, posterior, self._model)
+            self._unlinked = posterior is None
+        return estimate
 
     def current_estimate(self) -> NavigationEstimate:
         """The estimate at the current epoch without new data (pending events are handed out with it)."""
@@ -1009,7 +1142,8 @@ class NavigationFilter:
             self._event(self._t, "covariance_repaired", f"covariance repaired: {problem}")
 
     def _process_noise(self, h: float) -> np.ndarray:
-        """Q over one RK4 step in scaled units: the per-axis DMC block placed on the x, y, z triples."""
+        """Q over one RK4 step in scaled units: the per-axis DMC block placed on the x, y, z triples (the
+        predict function turns it into the empirical acceleration's frame, see :func:`_frame_process_noise`)."""
         q = self._q_cache.get(h)
         if q is None:
             if len(self._q_cache) > 64:
