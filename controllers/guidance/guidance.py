@@ -43,9 +43,10 @@ def noise_effort_scale(
     the effort weight by the largest (tol_eff / tol)^2 of the two blocks. While the navigation is better
     than the tolerances (the shipped studies at 1 m) kappa = 1 and nothing changes.
     """
-    p = np.asarray(covariance, dtype=float)
-    sigma_r = math.sqrt(max(float(np.trace(p[:3, :3])) / 3.0, 0.0))
-    sigma_v = math.sqrt(max(float(np.trace(p[3:6, 3:6])) / 3.0, 0.0))
+    d = np.asarray(covariance, dtype=float).diagonal()
+    # The traces summed in np.trace's order (the same bits), without its call overhead: this runs every step.
+    sigma_r = math.sqrt(max(float(d[0] + d[1] + d[2]) / 3.0, 0.0))
+    sigma_v = math.sqrt(max(float(d[3] + d[4] + d[5]) / 3.0, 0.0))
     k = float(sigma_multiple)
     scale = max(1.0, (k * sigma_r / position_tolerance_m) ** 2, (k * sigma_v / velocity_tolerance_m_s) ** 2)
     return scale if math.isfinite(scale) else 1.0
@@ -126,7 +127,7 @@ class Guidance:
         self._last_plan_t = -math.inf
         self._refined = False
         self._plan_k0 = 0
-        self._grid = np.zeros((0, 6))
+        self._grid_si = np.zeros((0, 6))
         self._grid_thrust = np.zeros((0, 3))
         self._coast_transitions: dict[tuple[float, int], np.ndarray] = {}
 
@@ -189,8 +190,7 @@ class Guidance:
         if coasting:
             target, thrust = self._coast(k, x_estimate, model, horizon_steps)
         elif self.plan is not None:
-            window = self.reference_states[k : k + horizon_steps + 1]
-            target = from_hcw(self._planned(k, horizon_steps + 1), window)
+            target = self._planned(k, horizon_steps + 1, self._grid_si)
             thrust = self._planned(k, horizon_steps, self._grid_thrust)
         return GuidanceCommand(target, kappa, tuple(events), thrust)
 
@@ -213,9 +213,8 @@ class Guidance:
         thrust = np.tile(-_non_gravitational_rtn(model, ref[None, :])[0], (horizon_steps, 1))
         return from_hcw(states, window), thrust
 
-    def _planned(self, k: int, count: int, grid: np.ndarray | None = None) -> np.ndarray:
-        """Rows k .. k + count - 1 of the plan on the control nodes (its states, or ``grid``), zero past its end."""
-        grid = self._grid if grid is None else grid
+    def _planned(self, k: int, count: int, grid: np.ndarray) -> np.ndarray:
+        """Rows k .. k + count - 1 of a grid of the plan on the control nodes, zero past its end."""
         out = np.zeros((count, grid.shape[1]))
         j0 = k - self._plan_k0
         rows = grid[max(j0, 0) : j0 + count]
@@ -223,10 +222,13 @@ class Guidance:
         return out
 
     def _deviation_from_target(self, k: int, x_estimate: np.ndarray) -> float:
-        ref = self.reference_states[k]
-        rel = to_hcw(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
-        target = self._planned(k, 1)[0] if self.plan is not None else np.zeros(6)
-        return float(np.linalg.norm(rel[:3] - target[:3]))
+        """|M^T dr - s_target| in the reference's RTN frame, computed as |dr - M s_target| (the rotation M keeps
+        lengths) from the inertial plan: no frame per step, and on station (no target) it is |dr|."""
+        dr = np.asarray(x_estimate, dtype=float)[:3] - self.reference_states[k, :3]
+        j = k - self._plan_k0
+        if self.plan is not None and 0 <= j < len(self._grid_si):
+            dr = dr - self._grid_si[j, :3]
+        return float(np.linalg.norm(dr))
 
     def _plan(
         self,
@@ -258,7 +260,10 @@ class Guidance:
         self.plan = plan
         self.plans.append(plan)
         self._plan_k0 = k
-        self._grid = plan.sampled(self.step_s)  # the plan on the control nodes, once
+        # The plan on the control nodes as the NMPC's inertial target, once (from_hcw is row by row, so each
+        # step's window is a slice of it; past the reference's end there is nothing to track).
+        grid = plan.sampled(self.step_s)[: len(self.reference_states) - k]
+        self._grid_si = from_hcw(grid, self.reference_states[k : k + len(grid)])
         # The thrust that flies the plan in the NMPC's own prediction model, whose non-gravitational
         # acceleration is the deployed model's (``modelled``), not the planner's (which adds the navigation's
         # empirical estimate): s' = A s + u + d_plan = A s + u' + d_model gives u' = u + d_plan - d_model.
