@@ -17,7 +17,9 @@ second-order cone programme (a sum of Euclidean norms under linear equalities), 
 IPOPT finds is the global one; see :func:`_solve` for the form it is solved in and the checks.
 
 The same programme with the full thrust bound (f = 1) gives the guidance's **delta-v lower bound** of the
-approach in the planning model: no transfer within the thrust bound in that time costs less. The
+approach in the planning model: no transfer within the thrust bound in that time costs less. It is the
+value of the programme's Lagrange dual (:func:`_dual_lower_bound`), a bound by weak duality whatever the
+solver's accuracy, and equal to the optimum at the dual's maximum. The
 zero-order hold at h over-estimates the continuous optimum slightly, and the HCW model ignores the nonlinearity
 (dr/r ~ 1e-4 for a km at 250 km) and the differential J2 over the transfer. The NMPC then tracks the plan's
 states as a cost target (:meth:`controllers.control.nmpc.Nmpc.solve`, ``target_si``), with the reference
@@ -26,12 +28,13 @@ itself left natural so that the differential prediction stays exact.
 If no transfer exists in the requested time (too weak a thruster), the duration is stretched by
 ``duration_growth`` up to ``max_duration_factor`` times, and the plan says so.
 
-Units: SI at the interface; the NLP is scaled (positions by the initial offset, velocities by that times
-n, thrust by f u_max) so that its entries are of order one.
+Units: SI at the interface; the NLPs are scaled (positions by the initial offset, velocities by that times
+n, thrust by u_max) so that their entries are of order one.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -98,7 +101,8 @@ class TransferPlan:
         mean_motion: n of the HCW model [rad/s].
         delta_v: sum |u_k| h of the plan [m/s].
         delta_v_lower_bound: a certified lower bound of the delta-v of any transfer within the full thrust
-            bound in the planning model, over the same duration [m/s] (see :func:`_solve`).
+            bound in the planning model, over the same duration [m/s] (see :func:`_dual_lower_bound`; NaN
+            if that solve failed).
         requested_duration_s: T as asked; ``duration_s`` may be longer (stretched).
         status: IPOPT's return status of the accepted solve.
     """
@@ -210,6 +214,15 @@ def plan_transfer(
 
 _ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _TERMINAL_TOLERANCE = 1e-6  # terminal miss, in units of the offset (positions) and offset x n (velocities)
+_IPOPT_OPTIONS: dict[str, bool | int | float | str] = {
+    "print_time": False,
+    "error_on_fail": False,
+    "ipopt.print_level": 0,
+    "ipopt.sb": "yes",
+    "ipopt.tol": 1e-10,
+    "ipopt.max_iter": 1000,
+    "ipopt.mu_strategy": "adaptive",
+}
 
 
 def _solve(
@@ -227,12 +240,13 @@ def _solve(
 
         minimise sum_k sigma_k h u_max   subject to   s_M(u) = 0,   |w_k|^2 <= sigma_k^2,   0 <= sigma_k <= c
 
-    with u_k = u_max w_k: a second-order cone programme. IPOPT solves it in this epigraph form, whose
-    constraint functions are smooth (unlike |w_k| at 0). The optimum is often degenerate (an along-track
-    phasing is free: the drag-cancelling thrust is merely redistributed in time), where IPOPT stops at its
-    acceptable level; so every solution is checked here, whatever the status: the terminal miss and the
-    bound. It is solved twice: with c = f (the plan, which leaves the tracking controller its margin) and
-    with c = 1 (the full bound: the delta-v lower bound of any transfer in this model and time).
+    with u_k = u_max w_k and c = f (the plan, which leaves the tracking controller its margin): a second-order
+    cone programme. IPOPT solves it in this epigraph form, whose constraint functions are smooth (unlike
+    |w_k| at 0). The optimum is often degenerate (an along-track phasing is free: the drag-cancelling thrust
+    is merely redistributed in time), where IPOPT stops at its acceptable level; so the solution is checked
+    here, whatever the status: the terminal miss and the bound. The same programme with c = 1 and no
+    smoothing term is the delta-v lower bound of any transfer in this model and time, computed from its
+    dual (:func:`_dual_lower_bound`).
     """
     h = config.plan_step_s
     phi, gamma = hcw_discrete(n, h)
@@ -250,58 +264,45 @@ def _solve(
     terminal_rows = 100.0 * x  # weighted so that IPOPT's constraint tolerance is 1e-2 of the check's
     # A small quadratic term picks, among the plans of (nearly) equal fuel, the smoothest: the along-track
     # optimum is degenerate, and a tracking controller follows a smooth plan more cheaply than a spiky one.
-    # It is zero in the lower-bound solve, which stays the cone programme's optimum.
-    smoothing = ca.SX.sym("smoothing")
-    objective = ca.sum1(sigma) + smoothing * ca.sumsqr(w)
     nlp = {
         "x": ca.vertcat(ca.vec(w), sigma),
-        "p": smoothing,
-        "f": objective,
+        "f": ca.sum1(sigma) + config.smoothness * ca.sumsqr(w),
         "g": ca.vertcat(terminal_rows, *cones),
     }
-    solver = ca.nlpsol(
-        "transfer",
-        "ipopt",
-        nlp,
-        {
-            "print_time": False,
-            "error_on_fail": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            "ipopt.tol": 1e-10,
-            "ipopt.max_iter": 1000,
-            "ipopt.mu_strategy": "adaptive",
-        },
-    )
+    solver = ca.nlpsol("transfer", "ipopt", nlp, _IPOPT_OPTIONS)
     # Start from the thrust that cancels the modelled disturbance (clipped).
     w0 = np.clip(-d[:m] / u_max, -1.0, 1.0)
-    z0 = np.concatenate([w0.ravel(), np.linalg.norm(w0, axis=1) + 0.1])
+    bound = config.thrust_fraction
+    result = solver(
+        x0=np.concatenate([w0.ravel(), np.linalg.norm(w0, axis=1) + 0.1]),
+        lbx=[-bound] * (3 * m) + [0.0] * m,
+        ubx=[bound] * (4 * m),
+        lbg=[0.0] * 6 + [-np.inf] * m,
+        ubg=[0.0] * (6 + m),
+    )
+    status = str(solver.stats().get("return_status", "unknown"))
+    w_opt = np.asarray(result["x"][: 3 * m]).reshape(m, 3)
+    miss = float(np.abs(np.asarray(result["g"][:6])).max()) / 100.0
+    if not np.isfinite(w_opt).all():
+        return None, f"{status}: non-finite solution"
+    if miss > _TERMINAL_TOLERANCE:
+        return None, f"{status}: misses the station by {miss:.1e} of the offset"
+    if np.linalg.norm(w_opt, axis=1).max() > bound * (1.0 + 1e-6):
+        return None, f"{status}: exceeds the thrust bound"
+    us = w_opt * u_max
 
-    def run(bound: float, smooth: float) -> tuple[np.ndarray | None, str]:
-        result = solver(
-            x0=z0,
-            p=smooth,
-            lbx=[-bound] * (3 * m) + [0.0] * m,
-            ubx=[bound] * (4 * m),
-            lbg=[0.0] * 6 + [-np.inf] * m,
-            ubg=[0.0] * (6 + m),
-        )
-        status = str(solver.stats().get("return_status", "unknown"))
-        w_opt = np.asarray(result["x"][: 3 * m]).reshape(m, 3)
-        miss = float(np.abs(np.asarray(result["g"][:6])).max()) / 100.0
-        if not np.isfinite(w_opt).all():
-            return None, f"{status}: non-finite solution"
-        if miss > _TERMINAL_TOLERANCE:
-            return None, f"{status}: misses the station by {miss:.1e} of the offset"
-        if np.linalg.norm(w_opt, axis=1).max() > bound * (1.0 + 1e-6):
-            return None, f"{status}: exceeds the thrust bound"
-        return w_opt * u_max, status
-
-    us, status = run(config.thrust_fraction, config.smoothness)
-    if us is None:
-        return None, status
-    bound_thrust, bound_status = run(1.0, 0.0)
-    lower_bound = math.nan if bound_thrust is None else float(np.linalg.norm(bound_thrust, axis=1).sum() * h)
+    # The lower bound's programme: s_M = s_free + sum_k Phi^(m-1-k) Gamma u_max w_k = 0 (s_free: the drift with no
+    # thrust), i.e. sum_k G_k w_k = r with G_k = S^-1 Phi^(m-1-k) Gamma u_max, r = -S^-1 s_free (S: state_scale).
+    free = s0
+    for k in range(m):
+        free = phi @ free + gamma @ d[k]
+    gains = np.empty((m, 6, 3))
+    gain = gamma * u_max
+    for k in range(m - 1, -1, -1):
+        gains[k] = gain
+        gain = phi @ gain
+    bound_value, bound_status = _dual_lower_bound(gains / state_scale[None, :, None], -free / state_scale)
+    lower_bound = bound_value * u_max * h
     states = np.empty((m + 1, 6))
     states[0] = s0
     for k in range(m):
@@ -316,6 +317,60 @@ def _solve(
         delta_v=float(np.linalg.norm(us, axis=1).sum() * h),
         delta_v_lower_bound=min(lower_bound, float(np.linalg.norm(us, axis=1).sum() * h)),
         requested_duration_s=config.duration_s,
-        status=status if bound_thrust is not None else f"{status}; lower bound: {bound_status}",
+        status=status if math.isfinite(lower_bound) else f"{status}; lower bound: {bound_status}",
     )
     return plan, status
+
+
+def _dual_lower_bound(gains: np.ndarray, target: np.ndarray) -> tuple[float, str]:
+    """min sum_k |w_k|  subject to  sum_k G_k w_k = r,  |w_k| <= 1, from below: the value of its Lagrange dual.
+
+    ``gains`` are the G_k (m, 6, 3), ``target`` is r (6,). Minimising the Lagrangian sum_k (|w_k| - lambda^T G_k
+    w_k) + lambda^T r over each ball |w_k| <= 1 apart gives, for any lambda in R^6,
+
+        D(lambda) = lambda^T r - sum_k max(|G_k^T lambda| - 1, 0)  <=  the optimum            (weak duality)
+
+    with equality at the dual's maximum (the feasible set is compact: no duality gap). IPOPT maximises D in
+    epigraph form, lambda^T r - sum_k t_k subject to |G_k^T lambda|^2 <= (1 + t_k)^2, t_k >= 0: 6 + m unknowns,
+    and constraints whose gradients never vanish (1 + t_k >= 1): some 10 to 20 iterations. (The primal in the
+    form of :func:`_solve`, whose cones lose their gradient at the apex w_k = 0 and whose optimum is degenerate
+    without the smoothing term, took IPOPT hundreds of iterations, up to its limit, and stopped as much as 2e-4
+    above the optimum.) D is evaluated here at IPOPT's lambda, so the bound holds whatever the solver's
+    accuracy; it is NaN, with the status, if IPOPT did not converge (D would still be a bound, maybe a loose one).
+    """
+    m = len(gains)
+    solver = _dual_solver(m)
+    matrix = gains.transpose(1, 0, 2).reshape(6, 3 * m)  # [G_0 ... G_m-1]
+    result = solver(
+        x0=np.zeros(6 + m),
+        p=np.concatenate([matrix.ravel(order="F"), target]),
+        lbx=[-np.inf] * 6 + [0.0] * m,
+        ubx=np.inf,
+        lbg=-np.inf,
+        ubg=0.0,
+    )
+    status = str(solver.stats().get("return_status", "unknown"))
+    lam = np.asarray(result["x"][:6]).reshape(6)
+    primer = np.linalg.norm(np.einsum("kij,i->kj", gains, lam), axis=1)  # |G_k^T lambda|
+    value = float(lam @ target - np.maximum(primer - 1.0, 0.0).sum())
+    if status not in _ACCEPTED_STATUS or not math.isfinite(value):
+        return math.nan, status
+    return value, status
+
+
+@functools.lru_cache(maxsize=8)
+def _dual_solver(m: int) -> ca.Function:
+    """The dual of :func:`_dual_lower_bound` for m steps, its data (the G_k, r) parameters: built once per m,
+    in MX, whose derivatives stay matrix products (in SX, the Hessian's sum over the G_k alone took 30 ms)."""
+    lam = ca.MX.sym("lam", 6)
+    t = ca.MX.sym("t", m)
+    gains = ca.MX.sym("gains", 6, 3 * m)
+    target = ca.MX.sym("target", 6)
+    projected = ca.reshape(gains.T @ lam, 3, m)  # column k: G_k^T lambda
+    nlp = {
+        "x": ca.vertcat(lam, t),
+        "p": ca.vertcat(ca.vec(gains), target),
+        "f": ca.sum1(t) - ca.dot(target, lam),
+        "g": ca.sum1(projected**2).T - (1.0 + t) ** 2,
+    }
+    return ca.nlpsol("transfer_bound", "ipopt", nlp, _IPOPT_OPTIONS)
