@@ -3,7 +3,9 @@
 Wraps the per-step calls of each part (navigation filter, guidance, NMPC, sensor, plant FMU, RSINDy
 with the supervisor, recorder) with a timer, runs one mode in-process (no parallel children, so that every
 call is seen), and prints each part's total, its share of the operations phase, and its cost per call. The
-shares add up to less than 100 %: the rest is the loop itself and the step record.
+guidance's transfer plans (a few per run, each an IPOPT solve) are timed apart from its per-step command,
+whose row is then without them. The shares add up to less than 100 %: the rest is the loop itself and the
+step record.
 
 Then, unless ``--no-study``, it times the whole study as a user runs it (``cosim.run`` with both modes, in
 parallel where there are cores, recording on), the figure the README quotes.
@@ -21,6 +23,7 @@ from collections import defaultdict
 
 import cosim
 from controllers.control.nmpc import Nmpc
+from controllers.guidance import guidance
 from controllers.guidance.guidance import Guidance
 from controllers.identification.supervisor import UpdateSupervisor
 from controllers.navigation.filter import NavigationFilter
@@ -31,13 +34,17 @@ from cosim.world.sensor import GnssSensor
 
 PARTS = (
     ("navigation filter", NavigationFilter, "step"),
-    ("guidance", Guidance, "command"),
+    ("guidance per step", Guidance, "command"),
+    ("guidance plans", guidance, "plan_transfer"),  # called within Guidance.command
     ("NMPC solve()", Nmpc, "solve"),
     ("sensor", GnssSensor, "measure"),
     ("plant FMU step", FmuPlant, "step"),
     ("RSINDy + supervisor", UpdateSupervisor, "step"),
     ("recorder", Recorder, "log_step"),
 )
+
+# A part timed within another (child: parent): its time is taken out of the parent's, so none counts twice.
+NESTED = {"guidance plans": "guidance per step"}
 
 
 def _instrument(totals: dict, counts: dict):
@@ -103,6 +110,8 @@ def main(argv: list[str] | None = None) -> int:
             if k != "commissioning":
                 totals[k] -= total
                 counts[k] -= count
+        for child, parent in NESTED.items():
+            totals[parent] -= totals[child]
         operations = result.metrics[args.mode].wall_time_s
         print(
             f"\n{args.scenario}, {args.mode}, {args.duration:g} h: operations phase {operations:.2f} s; "
