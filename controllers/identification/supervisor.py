@@ -198,6 +198,7 @@ class UpdateSupervisor:
         if unknown:
             raise ValueError(f"assessed_terms {unknown} are not terms of the library {library.term_names}")
         self._assessed_terms = np.array([t in assessed for t in library.term_names], dtype=float)
+        self._estimated_terms = np.array([library.index(t) for t in rsindy.terms])
         per_estimated = np.array([t in assessed for t in rsindy.terms], dtype=float)
         self._assessed_estimated = np.repeat(per_estimated, 3) if library.per_axis else per_estimated
         if self._assessed_estimated.size != n_est:
@@ -210,6 +211,7 @@ class UpdateSupervisor:
         self._pending_since: float | None = None
         self._samples_since_check = 0
         self._last = (math.nan, math.nan)  # (deployed, candidate) RMS errors of the last check [m/s^2]
+        self._deployed: tuple[SindyModel, np.ndarray] | None = None  # (model, its coefficient matrix)
 
     @property
     def prediction_gap_threshold(self) -> float:
@@ -276,11 +278,10 @@ class UpdateSupervisor:
             self._lapse(t_s, "candidate not stable", events)
             return self._decision(t_s, accepted, math.nan, math.nan, None, events)
 
-        candidate = self.rsindy.model(label=f"RSINDy t={t_s:.0f} s")
-        gap, err_dep, err_cand = self._compare(deployed, candidate)
+        gap, err_dep, err_cand = self._compare(deployed)
         self.prediction_gap = gap
         self._last = (err_dep, err_cand)
-        new_model = self._apply_patience(t_s, gap, err_dep, err_cand, candidate, events)
+        new_model = self._apply_patience(t_s, gap, err_dep, err_cand, events)
         return self._decision(t_s, accepted, err_dep, err_cand, new_model, events)
 
     # --- the checks --------------------------------------------------------------------------------
@@ -295,7 +296,7 @@ class UpdateSupervisor:
             # changes no prediction.
             deltas = (history.view() - self.rsindy.estimated_coefficients) * self._assessed_estimated
             gram = self._field_gram()
-            change = float(np.sqrt(max(np.max(np.einsum("wi,ij,wj->w", deltas, gram, deltas)), 0.0)))
+            change = math.sqrt(max(float(np.einsum("wi,ij,wj->w", deltas, gram, deltas).max()), 0.0))
             stable = change <= self.config.stability_tolerance
         if stable != self._stable:
             kind = CANDIDATE_STABLE if stable else CANDIDATE_UNSTABLE
@@ -314,30 +315,35 @@ class UpdateSupervisor:
 
     def _field_gram(self) -> np.ndarray:
         """Mean over the window of F^T F, F the (3 x n_estimated) field matrix of a sample (canonical)."""
-        fields = self._fields.view()  # (n, K, 3)
-        terms = [self._library.index(t) for t in self.rsindy.terms]
-        sub = fields[:, terms, :]  # (n, m, 3)
+        sub = self._fields.view()[:, self._estimated_terms, :]  # (n, m, 3)
         if not self._library.per_axis:
             return np.einsum("nka,nla->kl", sub, sub) / sub.shape[0]
         # Per-axis: the coefficient of (term k, axis a) multiplies f_k,a on axis a only.
-        m = len(terms)
+        m = self._estimated_terms.size
         gram = np.zeros((m, 3, m, 3))
         for a in range(3):
             gram[:, a, :, a] = sub[:, :, a].T @ sub[:, :, a] / sub.shape[0]
         return gram.reshape(3 * m, 3 * m)
 
-    def _compare(self, deployed: SindyModel, candidate: SindyModel) -> tuple[float, float, float]:
-        """(RMS gap [canonical], deployed RMS error [m/s^2], candidate RMS error [m/s^2]) on the window."""
+    def _compare(self, deployed: SindyModel) -> tuple[float, float, float]:
+        """(RMS gap [canonical], deployed RMS error [m/s^2], candidate RMS error [m/s^2]) on the window.
+
+        The candidate is the current estimate (``rsindy.coefficients``, the coefficients its model would have).
+        """
         fields = self._fields.view()
         measured = self._accelerations.view()
         lib = self._library
-        c_dep, c_cand = lib.coefficient_matrix(deployed.coefficients), lib.coefficient_matrix(candidate.coefficients)
+        if self._deployed is None or self._deployed[0] is not deployed:  # models are immutable: cache per model
+            self._deployed = (deployed, lib.coefficient_matrix(deployed.coefficients))
+        c_dep = self._deployed[1]
+        c_cand = lib.coefficient_matrix(self.rsindy.coefficients)
         a_dep = np.einsum("nkj,kj->nj", fields, c_dep)
         a_cand = np.einsum("nkj,kj->nj", fields, c_cand)
         gap = np.einsum("nkj,kj->nj", fields, (c_cand - c_dep) * self._assessed_terms[:, None])
 
         def rms(d: np.ndarray) -> float:
-            return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+            # sqrt(mean(sum(d^2, axis=1))) with the reductions np.mean would run, without its overhead
+            return math.sqrt((d * d).sum(axis=1).sum() / d.shape[0])
 
         return rms(gap), rms(measured - a_dep) * self._acc_unit, rms(measured - a_cand) * self._acc_unit
 
@@ -347,7 +353,6 @@ class UpdateSupervisor:
         gap: float,
         err_dep: float,
         err_cand: float,
-        candidate: SindyModel,
         events: list[SupervisorEvent],
     ) -> SindyModel | None:
         cfg = self.config
@@ -380,6 +385,7 @@ class UpdateSupervisor:
             return None
         self._pending_since = None
         self.n_replacements += 1
+        candidate = self.rsindy.model(label=f"RSINDy t={t_s:.0f} s")
         events.append(
             self._event(
                 t_s,
