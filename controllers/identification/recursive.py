@@ -33,6 +33,15 @@ squares; when it is poor, forgetting stops rather than winding up.
 Outlier gate. The normalised innovation squared ``nu^T S^-1 nu`` is chi-square with 3 degrees of freedom
 when the model and ``measurement_sigma`` are right. A sample above the ``1 - gate_probability`` quantile
 is rejected (theta and P are left untouched) and counted.
+
+Speed. A step is one CasADi function of the sample, theta and P (the library's fields, the innovation and
+the Joseph-form update), called through its buffer interface on arrays bound once: about 2 us a sample,
+where the field evaluation with ``math`` and two dozen NumPy operations on 3 x 3 matrices took about 34.
+The equations are the same, but S^-1 comes from CasADi's symbolic L D L^T factorisation rather than
+LAPACK's LU, and the sums run in another order, so the results differ by round-off, which the conditioning
+of the problem (a near-circular orbit hardly excites the gravity/J2 split) amplifies to 5e-8 relative in
+the least determined coefficient of the default study. The function runs in CasADi's virtual machine:
+compiled to C it would save under 1 us a call, not worth a compiler and a cache.
 """
 
 from __future__ import annotations
@@ -40,11 +49,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
+import casadi as ca
 import numpy as np
 from scipy.stats import chi2
 
-from controllers.kernel.library import SindyModel
+from controllers.kernel.library import CandidateLibrary, SindyModel
 
 __all__ = ["RlsConfig", "RecursiveSindy"]
 
@@ -79,6 +90,62 @@ class RlsConfig:
             raise ValueError(f"gate_probability must be in (0, 1) or None, got {self.gate_probability!r}")
         if self.max_normalized_trace is not None and not self.max_normalized_trace > 0.0:
             raise ValueError(f"max_normalized_trace must be positive or None, got {self.max_normalized_trace!r}")
+
+
+@lru_cache(maxsize=16)
+def _step_function(library: CandidateLibrary, coef_idx: tuple[int, ...]) -> ca.Function:
+    """One sample's RLS step (the module docstring's equations) as a CasADi function.
+
+    (state_si, accel_si, theta, P^T, scale, fixed, r_var, forgetting, bound) -> (nis, theta+, P+^T, fields):
+    the sample [m, m/s, m/s^2]; theta and P normalised; the prior standard deviations; the full coefficient
+    vector with zeros at the estimated entries; sigma^2 (canonical); lambda_f and the trace bound. The
+    caller keeps theta+ and P+ only if the gate passes. ``fields`` (3, n_terms) are the sample's canonical
+    term fields, column k term k's.
+
+    Arrays bound to the buffer are C-ordered, so a (rows, cols) array is the column-major storage of its
+    transpose: P is passed as P^T (the same matrix, as P is symmetric, but the prior need only be so to
+    round-off), and ``fields`` reads as the (n_terms, 3) array of :meth:`CandidateLibrary.evaluate`.
+    """
+    units = library.units
+    n = len(coef_idx)
+    state = ca.SX.sym("state_si", 6)
+    accel = ca.SX.sym("accel_si", 3)
+    theta = ca.SX.sym("theta", n)
+    p = ca.SX.sym("p_t", n, n).T
+    scale = ca.SX.sym("scale", n)
+    fixed = ca.SX.sym("fixed", library.n_coefficients)
+    r_var = ca.SX.sym("r_var")
+    forgetting = ca.SX.sym("forgetting")
+    bound = ca.SX.sym("bound")
+    fields = library.casadi_fields(
+        ca.vertcat(state[:3] * (1.0 / units.length_unit), state[3:] * (1.0 / units.velocity_unit))
+    )
+    # The three rows of the regression matrix; per axis, coefficient 3k + i multiplies f_k,i on axis i only.
+    rows = ca.horzcat(*(ca.diag(fields[:, k]) for k in range(library.n_terms))) if library.per_axis else fields
+    y = accel * (1.0 / units.acceleration_unit) - rows @ fixed  # minus the fixed terms' contribution
+    h = rows[:, list(coef_idx)] @ ca.diag(scale)  # regressors of the normalised coefficients
+    lam = ca.fmin(1.0, ca.fmax(forgetting, ca.trace(p) / bound))  # lambda_eff, the wind-up guard
+    p_prior = p * (1.0 / lam)
+    ph = p_prior @ h.T
+    nu = y - h @ theta
+    # S^-1 = L^-T D^-1 L^-1 from S = L D L^T (unit lower L, no reordering, no square roots). S is positive
+    # definite in exact arithmetic, but round-off in a poorly excited P can make it slightly indefinite: a
+    # Cholesky factor then does not exist and the filter stalls, while LDL^T, like LU, carries on.
+    d, l_t, _ = ca.ldl(h @ ph + r_var * ca.SX.eye(3), False)  # False: no AMD reordering; l_t: L^T - I
+    low = l_t.T + ca.SX.eye(3)
+    s_inv = ca.solve(low.T, ca.diag(1.0 / d) @ ca.solve(low, ca.SX.eye(3)))
+    w = s_inv @ nu
+    gain = ph @ s_inv
+    a = ca.SX.eye(n) - gain @ h
+    p_next = a @ p_prior @ a.T + r_var * (gain @ gain.T)
+    return ca.Function(
+        "rsindy_step",
+        [state, accel, theta, p.T, scale, fixed, r_var, forgetting, bound],
+        [ca.dot(nu, w), theta + ph @ w, (0.5 * (p_next + p_next.T)).T, fields],
+        ["state_si", "accel_si", "theta", "p_t", "scale", "fixed", "r_var", "forgetting", "bound"],
+        ["nis", "theta_next", "p_next_t", "fields"],
+        {"cse": True},
+    )
 
 
 class RecursiveSindy:
@@ -131,17 +198,25 @@ class RecursiveSindy:
         fixed[self._coef_idx] = False
         self._fixed_coefficients = np.where(fixed, model.coefficients, 0.0)
 
-        units = library.units
-        self._pos_scale = 1.0 / units.length_unit
-        self._vel_scale = 1.0 / units.velocity_unit
-        self._acc_scale = 1.0 / units.acceleration_unit
-        sigma_c = config.measurement_sigma * self._acc_scale
-        self._r_var = sigma_c * sigma_c
+        sigma_c = config.measurement_sigma * (1.0 / library.units.acceleration_unit)
         self._gate = math.inf if config.gate_probability is None else float(chi2.isf(config.gate_probability, 3))
         bound = config.max_normalized_trace
-        self._trace_bound = float(self._p.trace()) if bound is None else float(bound)
-        self._lambda = config.forgetting_factor
-        self._eye = np.eye(n)
+        trace_bound = float(self._p.trace()) if bound is None else float(bound)
+        # The step's arguments and results, bound once to its buffer, which reads and writes these arrays'
+        # memory (so they live as long as it does): theta_n and P are the estimator's state and the step's
+        # inputs at once. A call copies the sample in and, if the gate passes, theta and P out.
+        self._state_in, self._accel_in = np.zeros(6), np.zeros(3)
+        state = [self._state_in, self._accel_in, self._theta_n, self._p, self._scale, self._fixed_coefficients]
+        constants = [np.array([v]) for v in (sigma_c * sigma_c, config.forgetting_factor, trace_bound)]
+        self._step_args = state + constants
+        self._nis, self._theta_next, self._p_next = np.zeros(1), np.zeros(n), np.zeros((n, n))
+        self._fields_out = np.zeros((library.n_terms, 3))
+        self._step_results = [self._nis, self._theta_next, self._p_next, self._fields_out]
+        self._step_buffer, self._step = _step_function(library, tuple(int(i) for i in self._coef_idx)).buffer()
+        for i, arr in enumerate(self._step_args):
+            self._step_buffer.set_arg(i, arr.data)  # type: ignore[call-arg]  # casadi's stub lists the size the buffer carries
+        for i, arr in enumerate(self._step_results):
+            self._step_buffer.set_res(i, arr.data)  # type: ignore[call-arg]
         self.n_accepted = 0
         self.n_rejected = 0
         self.last_nis = math.nan
@@ -210,49 +285,16 @@ class RecursiveSindy:
         Returns:
             True if the sample was accepted, False if the chi-square gate rejected it.
         """
-        ps, vs = self._pos_scale, self._vel_scale
-        state_c = (
-            state_si[0] * ps, state_si[1] * ps, state_si[2] * ps,
-            state_si[3] * vs, state_si[4] * vs, state_si[5] * vs,
-        )  # fmt: skip
-        fields = self._library.evaluate_one(state_c)  # (n_terms, 3)
-        self.last_fields = fields
-        # Natural acceleration minus the fixed terms' contribution, canonical units.
-        rows = self._regressor_rows(fields)
-        y = np.asarray(accel_si, dtype=float) * self._acc_scale - rows @ self._fixed_coefficients
-        return self._assimilate(rows[:, self._coef_idx] * self._scale, y)
-
-    def _regressor_rows(self, fields: np.ndarray) -> np.ndarray:
-        """The three rows of the regression matrix for one sample, (3, n_coefficients)."""
-        if not self._library.per_axis:
-            return fields.T
-        h = np.zeros((3, 3 * fields.shape[0]))
-        for i in range(3):
-            h[i, i::3] = fields[:, i]
-        return h
-
-    def _assimilate(self, h: np.ndarray, y: np.ndarray) -> bool:
-        """One Kalman-form RLS step on normalised coefficients; h (3, n), y (3,) canonical."""
-        # Forgetting with the bounded-trace wind-up guard: P- = P / lambda_eff.
-        trace = self._p.trace()
-        lam = min(1.0, max(self._lambda, trace / self._trace_bound))
-        p_prior = self._p if lam == 1.0 else self._p * (1.0 / lam)
-        ph = p_prior @ h.T  # P- H^T, (n, 3)
-        s = h @ ph  # S = H P- H^T + R
-        s.flat[::4] += self._r_var
-        nu = y - h @ self._theta_n
-        s_inv = np.linalg.inv(s)
-        w = s_inv @ nu
-        nis = float(nu @ w)  # normalised innovation squared, chi-square(3)
+        self._state_in[...] = state_si
+        self._accel_in[...] = accel_si
+        self._step()
+        self.last_fields = self._fields_out.copy()
+        nis = float(self._nis[0])  # normalised innovation squared, chi-square(3)
         self.last_nis = nis
         if not nis <= self._gate:  # also rejects NaN
             self.n_rejected += 1
             return False
-        gain = ph @ s_inv  # K = P- H^T S^-1
-        self._theta_n = self._theta_n + ph @ w  # theta += K nu
-        # Joseph form: P = (I - K H) P- (I - K H)^T + K R K^T, then symmetrised.
-        a = self._eye - gain @ h
-        p = a @ p_prior @ a.T + self._r_var * (gain @ gain.T)
-        self._p = 0.5 * (p + p.T)
+        self._theta_n[...] = self._theta_next
+        self._p[...] = self._p_next
         self.n_accepted += 1
         return True

@@ -7,8 +7,8 @@ Each candidate term is a vector field f_k(x) of the canonical state x = [r, v] (
     a_i(x) = sum_k xi_{k,i} f_{k,i}(x), i = x, y, z    (per-axis variant, as in the thesis's Tables 1-2).
 
 A term's field is one Python function of the six state components and an array namespace ``xp``
-(``numpy``, ``math`` or ``casadi``), so identification (NumPy over many samples), recursive updates
-(``math`` on one sample) and the NMPC/EKF (CasADi SX) all evaluate the *same* definition.
+(``numpy``, ``math`` or ``casadi``), so identification (NumPy over many samples), single samples
+(``math``) and the recursive updates, NMPC and EKF (CasADi SX) all evaluate the *same* definition.
 
 The built-in terms and their theoretical coefficients (canonical units, mu = 1, R in DU):
 
@@ -267,6 +267,13 @@ class CandidateLibrary:
                 cx = cy = cz = coefficients[k]
             ax, ay, az = ax + cx * fx, ay + cy * fy, az + cz * fz
         return ca.vertcat(ax, ay, az)
+
+    def casadi_fields(self, state):
+        """Term fields as a CasADi expression of a canonical 6-state -> (3, n_terms), column k term k's field."""
+        import casadi as ca
+
+        comps = [state[i] for i in range(6)]
+        return ca.horzcat(*(ca.vertcat(*term.field(*comps, self.context, ca)) for term in self.terms))
 
     def casadi_function(self, name: str = "model_acceleration"):
         """``ca.Function(name, [x(6), xi(n_coefficients)], [a(3)])`` in canonical units."""
