@@ -45,6 +45,8 @@ PENDING = "replacement_pending"
 ACCEPTED = "replacement_accepted"
 REJECTED = "replacement_rejected"
 
+_EYE3 = np.eye(3)
+
 
 @dataclass(frozen=True)
 class SupervisorConfig:
@@ -62,7 +64,7 @@ class SupervisorConfig:
         improvement_ratio: the candidate's RMS error must be at most this fraction of the deployed model's.
         patience: time the candidate must stay stable and significantly better before it is accepted [s].
         check_interval: run the stability and significance checks every this many accepted samples (the
-            checks cost about 0.2 ms; the windows are hundreds of samples long, so checking every sample
+            checks cost about 0.07 ms; the windows are hundreds of samples long, so checking every sample
             adds nothing but time).
         assessed_terms: the terms whose accelerations the stability and gap checks measure (None: all).
             A controller that predicts the deviation from a natural reference (prediction='differential')
@@ -159,17 +161,19 @@ class _RingBuffer:
 
     def __init__(self, capacity: int, shape: Sequence[int]) -> None:
         self._data = np.zeros((capacity, *shape))
+        self._capacity = capacity
         self._next = 0
         self.size = 0
 
     def push(self, value: np.ndarray) -> None:
         self._data[self._next] = value
-        self._next = (self._next + 1) % self._data.shape[0]
-        self.size = min(self.size + 1, self._data.shape[0])
+        self._next = (self._next + 1) % self._capacity
+        if self.size < self._capacity:
+            self.size += 1
 
     @property
     def full(self) -> bool:
-        return self.size == self._data.shape[0]
+        return self.size == self._capacity
 
     def view(self) -> np.ndarray:
         return self._data[: self.size]
@@ -296,7 +300,7 @@ class UpdateSupervisor:
             # changes no prediction.
             deltas = (history.view() - self.rsindy.estimated_coefficients) * self._assessed_estimated
             gram = self._field_gram()
-            change = math.sqrt(max(float(np.einsum("wi,ij,wj->w", deltas, gram, deltas).max()), 0.0))
+            change = math.sqrt(max(float(np.einsum("wi,wi->w", deltas @ gram, deltas).max()), 0.0))
             stable = change <= self.config.stability_tolerance
         if stable != self._stable:
             kind = CANDIDATE_STABLE if stable else CANDIDATE_UNSTABLE
@@ -337,13 +341,16 @@ class UpdateSupervisor:
             self._deployed = (deployed, lib.coefficient_matrix(deployed.coefficients))
         c_dep = self._deployed[1]
         c_cand = lib.coefficient_matrix(self.rsindy.coefficients)
-        a_dep = np.einsum("nkj,kj->nj", fields, c_dep)
-        a_cand = np.einsum("nkj,kj->nj", fields, c_cand)
-        gap = np.einsum("nkj,kj->nj", fields, (c_cand - c_dep) * self._assessed_terms[:, None])
+        # The accelerations sum_k f_k,j c_k,j of the deployed model, the candidate and the assessed part of their
+        # difference at every sample, as one product: the fields (n, 3K) times the (3K, 9) block matrix
+        # B[(k, i), (m, j)] = c_m[k, j] delta_ij of the three coefficient matrices c_m.
+        c = np.stack([c_dep, c_cand, (c_cand - c_dep) * self._assessed_terms[:, None]])  # (3, K, 3)
+        blocks = (c.transpose(1, 2, 0)[:, :, :, None] * _EYE3[None, :, None, :]).reshape(-1, 9)
+        n = fields.shape[0]
+        a_dep, a_cand, gap = (fields.reshape(n, -1) @ blocks).reshape(n, 3, 3).transpose(1, 0, 2)
 
-        def rms(d: np.ndarray) -> float:
-            # sqrt(mean(sum(d^2, axis=1))) with the reductions np.mean would run, without its overhead
-            return math.sqrt((d * d).sum(axis=1).sum() / d.shape[0])
+        def rms(d: np.ndarray) -> float:  # sqrt(mean_n |d_n|^2), d (n, 3)
+            return math.sqrt((d * d).sum() / n)
 
         return rms(gap), rms(measured - a_dep) * self._acc_unit, rms(measured - a_cand) * self._acc_unit
 
