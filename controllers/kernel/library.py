@@ -215,11 +215,6 @@ class CandidateLibrary:
             out[:, k, 2] = fz
         return out
 
-    def evaluate_one(self, state: Sequence[float]) -> np.ndarray:
-        """Term fields at one canonical state, evaluated with ``math`` (fast for scalars) -> (n_terms, 3)."""
-        x, y, z, vx, vy, vz = (float(c) for c in state)
-        return np.array([t.field(x, y, z, vx, vy, vz, self.context, math) for t in self.terms])
-
     def regression_matrix(self, states: np.ndarray) -> np.ndarray:
         """The regression matrix Theta for stacked samples.
 
