@@ -9,8 +9,15 @@ orbit-cosim scenarios
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
+
+# Set before NumPy loads OpenBLAS. The per-step work multiplies matrices of 3 x 3 to 9 x 9, where OpenBLAS's
+# worker threads add only wake-up latency, and the two modes (or a campaign's runs) already use the cores
+# as processes. Measured on the 2-core machine: the default study 10.95-11.49 s against 11.45-12.88 s with
+# the default threads, with identical metrics. A value the user set wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from cosim.campaign import cli as campaign_cli
 

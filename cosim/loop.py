@@ -105,7 +105,7 @@ def commission(
                 accelerations[i - c.warmup_samples] = estimate.a_natural
     if smoothed:
         # The record holds the initial fix and then one epoch per sample: the samples are its last n.
-        record = rts_smooth(nav)
+        record = rts_smooth(nav, covariance=False)
         states, accelerations = record.x[-n:], record.a_natural[-n:]
     missing = int(np.sum(~np.isfinite(accelerations).all(axis=1) | ~np.isfinite(states).all(axis=1)))
     if missing:

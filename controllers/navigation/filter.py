@@ -745,6 +745,11 @@ class FilterHistory:
 
     def __init__(self, n_states: int) -> None:
         self.n_states = n_states
+        self._nan_vector, self._nan_matrix = np.full(n_states, np.nan), np.full((n_states, n_states), np.nan)
+        self._nan_vector.setflags(write=False)  # shared by every entry without an estimate
+        self._nan_matrix.setflags(write=False)
+        self.identity = np.eye(n_states)
+        self.identity.setflags(write=False)
         self.t: list[float] = []
         self.x_prior: list[np.ndarray] = []
         self.p_prior: list[np.ndarray] = []
@@ -772,8 +777,7 @@ class FilterHistory:
         model: SindyModel,
     ) -> None:
         """Record one epoch; ``prior`` = (x, P, Phi) or None if it does not follow from the last epoch."""
-        n = self.n_states
-        nan_vector, nan_matrix = np.full(n, np.nan), np.full((n, n), np.nan)
+        nan_vector, nan_matrix = self._nan_vector, self._nan_matrix
         linked = prior is not None and bool(self.valid) and self.valid[-1]
         x_prior, p_prior, transition = prior if prior is not None else (nan_vector, nan_matrix, nan_matrix)
         x, p = posterior if posterior is not None else (nan_vector, nan_matrix)
@@ -968,8 +972,8 @@ class NavigationFilter:
             return self._recorded(fix.t, None, self._estimate(math.nan, False, int(np.isfinite(fix.z).sum())))
 
         recording = self._history is not None and not self._unlinked
-        if recording:
-            self._transition = np.eye(self._n)
+        if recording and self._history is not None:
+            self._transition = self._history.identity  # read-only: predict() replaces it, never writes it
         self.predict(fix.t, thrust_acceleration)
         prior = None
         if recording and self._transition is not None:

@@ -59,8 +59,13 @@ class SmoothedEstimates:
     segments: int
 
 
-def rts_smooth(navigation: NavigationFilter, history: FilterHistory | None = None) -> SmoothedEstimates:
+def rts_smooth(
+    navigation: NavigationFilter, history: FilterHistory | None = None, *, covariance: bool = True
+) -> SmoothedEstimates:
     """Smooth the record of ``navigation`` (started with :meth:`NavigationFilter.record_history`).
+
+    ``covariance=False`` skips the covariance recursion when only the smoothed states and accelerations are
+    needed, as in batch identification; ``covariance`` and ``p_a`` are then NaN.
 
     Raises:
         ValueError: nothing was recorded.
@@ -79,13 +84,16 @@ def rts_smooth(navigation: NavigationFilter, history: FilterHistory | None = Non
     if pairs.size:
         gains[pairs - 1] = np.swapaxes(np.linalg.solve(p_p[pairs], phi[pairs] @ p_f[pairs - 1]), 1, 2)
 
-    x_s, p_s = x_f.copy(), p_f.copy()
+    x_s = x_f.copy()
+    p_s = p_f.copy() if covariance else np.zeros_like(p_f)
     for k in range(m - 2, -1, -1):
         if linked[k + 1]:
             c = gains[k]
             x_s[k] = x_f[k] + c @ (x_s[k + 1] - x_p[k + 1])
-            p_s[k] = p_f[k] + c @ (p_s[k + 1] - p_p[k + 1]) @ c.T
-    p_s = 0.5 * (p_s + np.swapaxes(p_s, 1, 2))
+            if covariance:
+                p_s[k] = p_f[k] + c @ (p_s[k + 1] - p_p[k + 1]) @ c.T
+    if covariance:
+        p_s = 0.5 * (p_s + np.swapaxes(p_s, 1, 2))
 
     a_natural, p_a = np.full((m, 3), np.nan), np.full((m, 3, 3), np.nan)
     for j in np.flatnonzero(valid).tolist():
@@ -93,6 +101,12 @@ def rts_smooth(navigation: NavigationFilter, history: FilterHistory | None = Non
         a_natural[j], _, p_a[j] = navigation.natural_at(x_s[j], p_s[j], model)
     scale = navigation.state_scale
     state = x_s * scale
-    covariance = p_s * np.outer(scale, scale)
+    if covariance:
+        full_covariance = p_s * np.outer(scale, scale)
+    else:
+        full_covariance = np.full_like(p_s, np.nan)
+        p_a.fill(np.nan)
     segments = int(np.sum(valid & ~linked))
-    return SmoothedEstimates(np.array(history.t), state[:, :6], covariance[:, :6, :6], a_natural, p_a, state, segments)
+    return SmoothedEstimates(
+        np.array(history.t), state[:, :6], full_covariance[:, :6, :6], a_natural, p_a, state, segments
+    )
