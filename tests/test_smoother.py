@@ -119,3 +119,22 @@ def test_commissioning_estimates_key_is_validated():
     with pytest.raises(ScenarioError) as bad:
         sc.replace({"commissioning.estimates": "averaged"})
     assert any(p.startswith("commissioning.estimates:") for p in bad.value.problems)
+
+
+def test_the_transition_covers_predictions_between_fixes(truth):
+    """A caller may predict between fixes (a thrust change mid-interval): the recorded Phi of the next epoch
+    must span the whole interval, i.e. equal the one-call prediction's to the RK4 split's accuracy."""
+    records = []
+    for split in (False, True):
+        nav = NavigationFilter(TWO_BODY_DMC, force_model=prior_model(library(), "two-body"))
+        nav.record_history()
+        sensor = GnssSensor(SensorConfig(position_sigma=1.0, velocity_sigma=0.01), seed=4)
+        for k, (t, x) in enumerate(zip(truth.t[:40], truth.x[:40], strict=True)):
+            if split and k == 30:
+                nav.predict(t - 5.0)  # half way from the previous fix
+            nav.step(sensor.measure(t, x[:3], x[3:]))
+        records.append(nav.history)
+    whole, split = (np.asarray(h.transition[30]) for h in records)
+    # 10 s of dynamics (scaled units: 1 mm/s moves 1 cm in 10 s), not an identity or only the last 5 s
+    assert np.abs(whole - np.eye(whole.shape[0])).max() > 1e-2
+    np.testing.assert_allclose(split, whole, rtol=0, atol=1e-6 * np.abs(whole).max())

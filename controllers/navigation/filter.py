@@ -971,12 +971,9 @@ class NavigationFilter:
             self._t = float(fix.t) if self._t is None else max(self._t, float(fix.t))
             return self._recorded(fix.t, None, self._estimate(math.nan, False, int(np.isfinite(fix.z).sum())))
 
-        recording = self._history is not None and not self._unlinked
-        if recording and self._history is not None:
-            self._transition = self._history.identity  # read-only: predict() replaces it, never writes it
         self.predict(fix.t, thrust_acceleration)
         prior = None
-        if recording and self._transition is not None:
+        if self._history is not None and not self._unlinked and self._transition is not None:
             prior = (self._ekf.x.copy(), self._ekf.P.copy(), self._transition)
         self._transition = None
         finite = np.isfinite(fix.z)
@@ -1001,6 +998,9 @@ class NavigationFilter:
             posterior = (self._ekf.x.copy(), self._ekf.P.copy()) if self._initialized else None
             history.append(t, prior, posterior, self._model)
             self._unlinked = posterior is None
+            # Phi of the next epoch accumulates over every predict() until then (also the caller's own, e.g.
+            # at a thrust change between fixes). The identity is read-only: predict() replaces it.
+            self._transition = history.identity if posterior is not None else None
         return estimate
 
     def current_estimate(self) -> NavigationEstimate:
