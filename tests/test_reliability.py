@@ -129,10 +129,11 @@ def _rrd_verifies(path: Path) -> bool:
 @pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP])
 def test_sigterm_and_sighup_end_a_run_like_ctrl_c(tmp_path, truth_fmu3, signum):
-    scenario = _tiny(tmp_path, **{"scenario.duration_h": 3.0})
+    scenario = _tiny(tmp_path, **{"scenario.duration_h": 400.0})  # still flying when the signal comes
     out = tmp_path / "out"
     process = _start_cli(tmp_path, scenario, out)
     _wait_for_operations(process)
+    assert process.poll() is None, "the run ended before the signal: make it longer"
     process.send_signal(signum)
     _, err = process.communicate(timeout=120)
     assert process.returncode == 128 + signum, err
@@ -149,11 +150,14 @@ def test_sigkill_loses_at_most_the_last_seconds(tmp_path, truth_fmu3):
 
     from cosim.output import salvage_abandoned
 
-    scenario = _tiny(tmp_path, **{"scenario.duration_h": 40.0})
+    # Long enough to still be flying 4 s into the operations (40 h took under 4 s once the loop got faster);
+    # the run is killed then, so the length costs nothing.
+    scenario = _tiny(tmp_path, **{"scenario.duration_h": 400.0})
     out = tmp_path / "out"
     process = _start_cli(tmp_path, scenario, out)
     _wait_for_operations(process)
     time.sleep(4.0)
+    assert process.poll() is None, "the run ended before it could be killed: make it longer"
     process.kill()
     process.communicate(timeout=60)  # the mode processes end with their parent (PR_SET_PDEATHSIG)
     assert not [p for p in out.iterdir() if not p.name.startswith(".")], "a killed run must not look complete"
