@@ -183,6 +183,12 @@ class NmpcConfig:
         return problems
 
     @property
+    def primal_tolerance(self) -> float:
+        """sqpmethod's stopping tolerance on the primal infeasibility, well inside the acceptance check
+        (``feasibility_tolerance``); the Riccati step is kept only within it too."""
+        return 1e-3 * self.feasibility_tolerance
+
+    @property
     def uses_riccati_step(self) -> bool:
         """Whether :meth:`Nmpc.solve` tries the Riccati step first (it needs sqpmethod's QP without slacks)."""
         return self.riccati_step and self.solver == "sqp" and self.effort == "l2"

@@ -256,8 +256,6 @@ class Nmpc:
             _bind_res(self._riccati_buffer, 0, z)
             _bind_res(self._riccati_buffer, 1, self._outputs["lam_g"])
             self._lam_g0_bounds = self._inputs["lam_g0"][N_STATE + layout.n_defects :]
-        # sqpmethod's own stopping tolerance on the primal infeasibility (see _make_solver).
-        self._tol_pr = 1e-3 * self.config.feasibility_tolerance
 
         # Independent feasibility check: the oracle (x, p) -> (f, g) at the solver's z.
         self._f_check = np.zeros(1)
@@ -306,7 +304,7 @@ class Nmpc:
             "hess_lag": hess_lag,
             "jac_fg": jac_fg,
             "max_iter": cfg.iteration_limit,
-            "tol_pr": 1e-3 * cfg.feasibility_tolerance,  # converge well inside the acceptance check (= _tol_pr)
+            "tol_pr": cfg.primal_tolerance,
             "tol_du": 1e-6,
             "max_iter_ls": 3,
             "print_header": False,
@@ -439,7 +437,7 @@ class Nmpc:
         self._riccati_trigger()
         solve_time = time.perf_counter() - start
         infeasibility = self._primal_infeasibility()
-        if not infeasibility <= self._tol_pr:  # (NaN too)
+        if not infeasibility <= self.config.primal_tolerance:  # (NaN too)
             return solve_time, math.nan
         self._outputs["lam_x"].fill(0.0)
         return solve_time, infeasibility
