@@ -144,12 +144,11 @@ def test_off_axis_offsets_reach_and_keep_station(tmp_path, offset):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured, not yet met: at sigma_r = 10 m the noise-aware rule (k = 1) spends 1.40x the delta-v bound "
-    "over 12 h (1.63x without it); k = 3 gives 1.12x at 15 m of error (docs/control.md, Noise-aware effort)",
-)
 def test_ten_metre_navigation_noise_costs_at_most_1_1_times_the_bound(tmp_path):
+    """Issue 14's noise test: sigma_r = 10 m over 12 h, delta-v within 1.1x its bound after the approach, and
+    the error after the approach within the navigation error + 1 m (its benchmark goal; measured 1.041x and
+    2.78 m against 3.10 m of navigation error). With the DMC noise sized to the drag's size instead of its
+    change (sigma_m = 2.5e-5) it was 1.40x at 7.05 m."""
     import cosim
 
     result = cosim.run(
@@ -165,3 +164,4 @@ def test_ten_metre_navigation_noise_costs_at_most_1_1_times_the_bound(tmp_path):
     m = result.metrics["adaptive"]
     assert m.station_kept, m.station_kept_reason
     assert m.delta_v_ratio_after_approach <= 1.1
+    assert m.mean_position_error_after_approach_m <= m.rms_navigation_position_error_m + 1.0
