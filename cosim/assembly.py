@@ -250,6 +250,7 @@ class Mission:
             unmodelled_acceleration_sigma=n.unmodelled_acceleration_sigma_m_s2,
             unmodelled_correlation_time=n.unmodelled_correlation_time_s,
             empirical_model=n.empirical_model,
+            initial_acceleration_sigma=n.initial_acceleration_sigma_m_s2,
         )
 
     def selection_config(self) -> SelectionConfig:

@@ -235,6 +235,13 @@ class NavigationSettings:
         1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)"
     )
     unmodelled_correlation_time_s: float = _p(300.0, lo=0.0, lo_open=True)
+    initial_acceleration_sigma_m_s2: float | None = _p(
+        None,
+        lo=0.0,
+        lo_open=True,
+        doc="initial 1-sigma of the empirical acceleration (the size of the missed force, where the DMC noise "
+        "is sized to its change); default: unmodelled_acceleration_sigma_m_s2",
+    )
     empirical_model: Literal["random-walk", "gauss-markov", "bias+gauss-markov"] = _p(
         "random-walk", doc="how the filter's empirical acceleration evolves (docs/navigation.md)"
     )
