@@ -831,6 +831,7 @@ class NavigationFilter:
         self._history: FilterHistory | None = None
         self._transition: np.ndarray | None = None  # Phi since the last epoch, accumulated while recording
         self._unlinked = True  # the next epoch does not follow from the last recorded one
+        self._other_model: tuple[SindyModel, _FilterFunctions] | None = None  # see natural_at
 
     # --- history (for a fixed-interval smoother) ---------------------------------------------------------
     def record_history(self) -> FilterHistory:
@@ -847,9 +848,12 @@ class NavigationFilter:
     def natural_at(self, x: np.ndarray, p: np.ndarray, model: SindyModel | None = None) -> tuple[np.ndarray, ...]:
         """a_natural (3,), the empirical acceleration in ECI (3,) and P_a (3, 3), SI, of a *scaled* state ``x``
         with covariance ``p`` (as :class:`FilterHistory` holds them) under ``model`` (default: the filter's)."""
-        functions = (
-            self._functions if model is None or model is self._model else self._functions_for(model, self.config)
-        )
+        if model is None or model is self._model:
+            functions = self._functions
+        else:  # an earlier model of the record: bound once, not per epoch of a smoothed stretch
+            if self._other_model is None or self._other_model[0] is not model:
+                self._other_model = (model, self._functions_for(model, self.config))
+            functions = self._other_model[1]
         np.copyto(functions.natural_s, x)
         np.copyto(functions.natural_p, p)
         functions.natural()
