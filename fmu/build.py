@@ -51,7 +51,15 @@ MODELS = {"orbit": MODEL_IDENTIFIER, "smallbody": "SmallBodyTruth"}
 DEFAULT_MODEL = "orbit"
 SUPPORTED_VERSIONS = (2, 3)
 # Files of fmu/sources that the small-body FMU shares, and the generators whose output it compiles.
-_SMALLBODY_SHARED = ("integrator.c", "integrator.h", "dop853_coefficients.h", "fmi3_wrapper.c", "fmi2_wrapper.c")
+_SMALLBODY_SHARED = (
+    "integrator.c",
+    "integrator.h",
+    "dop853_coefficients.h",
+    "fmu_instance.c",
+    "fmu_instance.h",
+    "fmi3_wrapper.c",
+    "fmi2_wrapper.c",
+)
 _SMALLBODY_GENERATORS = ("polyhedron.py", "smallbody_interface.py", "make_interface.py")
 # libm must come after the objects on the link line; CMAKE_SHARED_LINKER_FLAGS would put it before.
 CMAKE_OPTIONS = {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}

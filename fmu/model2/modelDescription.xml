@@ -13,6 +13,7 @@
       <File name="gravity_table.c"/>
       <File name="integrator.c"/>
       <File name="orbit_instance.c"/>
+      <File name="fmu_instance.c"/>
       <File name="fmi2_wrapper.c"/>
     </SourceFiles>
   </CoSimulation>

@@ -8,6 +8,7 @@
       <SourceFile name="gravity_table.c"/>
       <SourceFile name="integrator.c"/>
       <SourceFile name="orbit_instance.c"/>
+      <SourceFile name="fmu_instance.c"/>
       <SourceFile name="fmi3_wrapper.c"/>
     </SourceFileSet>
   </BuildConfiguration>

@@ -1,67 +1,19 @@
-/* FMI-independent instance logic shared by both wrappers. */
+/* The Earth truth orbit's half of the instance: parameters -> force model, outputs, inputs and
+ * integration (the hooks of fmu_instance.h). */
 #include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include <string.h>
 
 #include "orbit_instance.h"
 
-static const char *MODE_NAMES[] = {"instantiated", "initialization", "step", "terminated", "error"};
-
-OrbitStatus orbit_fail(OrbitInstance *inst, OrbitStatus status, const char *format, ...)
+int plant_init(OrbitInstance *inst)
 {
-    va_list args;
-    va_start(args, format);
-    vsnprintf(inst->message, sizeof inst->message, format, args);
-    va_end(args);
-    if (status >= ORBIT_ERROR)
-        inst->mode = ORBIT_MODE_ERROR;
-    if (inst->log)
-        inst->log(inst->wrapper_data, status, "logStatusError", inst->message);
-    return status;
+    (void)inst;
+    return 0;
 }
 
-static void load_start_values(OrbitInstance *inst)
+void plant_release(OrbitInstance *inst)
 {
-    memcpy(inst->reals, ORBIT_FLOAT64_START, sizeof inst->reals);
-    memcpy(inst->ints, ORBIT_INT32_START, sizeof inst->ints);
-    memcpy(inst->bools, ORBIT_BOOLEAN_START, sizeof inst->bools);
+    (void)inst;
 }
-
-OrbitInstance *orbit_instance_new(const char *name, OrbitLogFunction log, void *wrapper_data)
-{
-    OrbitInstance *inst = (OrbitInstance *)calloc(1, sizeof(OrbitInstance));
-    if (!inst)
-        return NULL;
-    snprintf(inst->instance_name, sizeof inst->instance_name, "%s", name ? name : "OrbitTruth");
-    inst->log = log;
-    inst->wrapper_data = wrapper_data;
-    orbit_instance_reset(inst);
-    return inst;
-}
-
-void orbit_instance_free(OrbitInstance *inst)
-{
-    free(inst);
-}
-
-void orbit_instance_reset(OrbitInstance *inst)
-{
-    load_start_values(inst);
-    inst->mode = ORBIT_MODE_INSTANTIATED;
-    inst->time = 0.0;
-    inst->message[0] = '\0';
-    memset(inst->state, 0, sizeof inst->state);
-    dop853_reset(&inst->integrator, 1e-10, 1e-6);
-}
-
-int orbit_variable_size(unsigned int id)
-{
-    return id < ORBIT_N_VARIABLES ? ORBIT_VARIABLES[id].size : 0;
-}
-
-/* --- parameters -> core structures ---------------------------------------------------------------- */
 
 static void read_force_model(OrbitInstance *inst)
 {
@@ -84,7 +36,7 @@ static void read_force_model(OrbitInstance *inst)
     inst->min_altitude = p[OFF_MIN_ALTITUDE];
 }
 
-static const char *check_parameters(const OrbitInstance *inst)
+const char *plant_check_parameters(const OrbitInstance *inst)
 {
     const double *p = inst->reals;
     int i;
@@ -105,7 +57,7 @@ static const char *check_parameters(const OrbitInstance *inst)
     return orbit_check_force_model(&inst->model);
 }
 
-static void write_outputs(OrbitInstance *inst)
+void plant_write_outputs(OrbitInstance *inst)
 {
     OrbitAccelerations acc;
     double *o = inst->reals;
@@ -136,8 +88,7 @@ static void read_controls(OrbitInstance *inst)
     inst->controls.density_scale = inst->reals[OFF_DENSITY_SCALE];
 }
 
-/* Initial state and outputs from the current parameter values. */
-static void apply_parameters(OrbitInstance *inst)
+void plant_apply_parameters(OrbitInstance *inst)
 {
     int i;
     read_force_model(inst);
@@ -150,43 +101,28 @@ static void apply_parameters(OrbitInstance *inst)
     inst->state[7] = 0.0;
 }
 
-/* --- mode transitions ----------------------------------------------------------------------------- */
-
-OrbitStatus orbit_enter_initialization(OrbitInstance *inst, double start_time)
+OrbitStatus plant_check_initial_state(OrbitInstance *inst)
 {
-    if (inst->mode != ORBIT_MODE_INSTANTIATED)
-        return orbit_fail(inst, ORBIT_ERROR, "enterInitializationMode called in %s mode", MODE_NAMES[inst->mode]);
-    if (!isfinite(start_time))
-        return orbit_fail(inst, ORBIT_ERROR, "start time must be finite");
-    inst->time = start_time;
-    inst->mode = ORBIT_MODE_INITIALIZATION;
-    return ORBIT_OK;
-}
-
-OrbitStatus orbit_exit_initialization(OrbitInstance *inst)
-{
-    if (inst->mode != ORBIT_MODE_INITIALIZATION)
-        return orbit_fail(inst, ORBIT_ERROR, "exitInitializationMode called in %s mode", MODE_NAMES[inst->mode]);
-    apply_parameters(inst);
-    const char *problem = check_parameters(inst);
-    if (problem)
-        return orbit_fail(inst, ORBIT_ERROR, "invalid parameter: %s", problem);
-    dop853_reset(&inst->integrator, inst->reals[OFF_RTOL], inst->reals[OFF_ATOL]);
-    write_outputs(inst);
     if (inst->reals[OFF_ALTITUDE] < inst->min_altitude)
         return orbit_fail(inst, ORBIT_ERROR, "initial altitude %.3f km is below min_altitude %.3f km",
                           inst->reals[OFF_ALTITUDE] * 1e-3, inst->min_altitude * 1e-3);
-    inst->mode = ORBIT_MODE_STEP;
     return ORBIT_OK;
 }
 
-OrbitStatus orbit_terminate(OrbitInstance *inst)
+OrbitStatus plant_read_inputs(OrbitInstance *inst)
 {
-    inst->mode = ORBIT_MODE_TERMINATED;
+    int i;
+    read_controls(inst);
+    for (i = 0; i < 3; i++) {
+        if (!isfinite(inst->controls.u[i]))
+            return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: input u[%d] is not finite (%g)", inst->time, i + 1,
+                              inst->controls.u[i]);
+    }
+    if (!isfinite(inst->controls.density_scale) || inst->controls.density_scale < 0.0)
+        return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: input density_scale must be finite and >= 0 (got %g)",
+                          inst->time, inst->controls.density_scale);
     return ORBIT_OK;
 }
-
-/* --- stepping ------------------------------------------------------------------------------------- */
 
 static void derivative_callback(void *context, double t, const double *y, double *dydt)
 {
@@ -201,124 +137,19 @@ static int below_floor(void *context, double t, const double *y)
     return orbit_geodetic_altitude(y) < inst->min_altitude;
 }
 
-static const char *integrator_problem(Dop853Status status)
+OrbitStatus plant_integrate(OrbitInstance *inst, double t_end)
 {
-    switch (status) {
-    case DOP853_STEP_TOO_SMALL:
-        return "step size underflow";
-    case DOP853_TOO_MANY_STEPS:
-        return "too many internal steps";
-    case DOP853_NOT_FINITE:
-        return "state or derivative became non-finite";
-    default:
-        return "unknown failure";
-    }
-}
-
-OrbitStatus orbit_do_step(OrbitInstance *inst, double current_time, double step_size)
-{
-    int i;
-    if (inst->mode != ORBIT_MODE_STEP)
-        return orbit_fail(inst, ORBIT_ERROR, "doStep called in %s mode%s%s", MODE_NAMES[inst->mode],
-                          inst->mode == ORBIT_MODE_ERROR ? "; previous error: " : "",
-                          inst->mode == ORBIT_MODE_ERROR ? inst->message : "");
-    if (!(step_size > 0.0) || !isfinite(step_size))
-        return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: communication step size %g must be positive", inst->time,
-                          step_size);
-    if (fabs(current_time - inst->time) > 1e-9 * fmax(1.0, fabs(inst->time)))
-        return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: currentCommunicationPoint %.9g differs from FMU time",
-                          inst->time, current_time);
-    read_controls(inst);
-    for (i = 0; i < 3; i++) {
-        if (!isfinite(inst->controls.u[i]))
-            return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: input u[%d] is not finite (%g)", inst->time, i + 1,
-                              inst->controls.u[i]);
-    }
-    if (!isfinite(inst->controls.density_scale) || inst->controls.density_scale < 0.0)
-        return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: input density_scale must be finite and >= 0 (got %g)",
-                          inst->time, inst->controls.density_scale);
-
-    const double t_end = current_time + step_size;
     double t = inst->time;
     const Dop853Status status = dop853_integrate(&inst->integrator, derivative_callback, below_floor, inst,
                                                  ORBIT_STATE_SIZE, &t, inst->state, t_end);
     inst->time = status == DOP853_OK ? t_end : t;
-    write_outputs(inst);
+    plant_write_outputs(inst);
     if (status == DOP853_STOPPED)
         return orbit_fail(inst, ORBIT_ERROR,
                           "re-entry: geodetic altitude %.3f km fell below min_altitude %.3f km at t = %.3f s",
                           inst->reals[OFF_ALTITUDE] * 1e-3, inst->min_altitude * 1e-3, t);
     if (status != DOP853_OK)
         return orbit_fail(inst, ORBIT_ERROR, "integration failed at t = %.3f s (altitude %.3f km): %s", t,
-                          inst->reals[OFF_ALTITUDE] * 1e-3, integrator_problem(status));
-    return ORBIT_OK;
-}
-
-/* --- value access --------------------------------------------------------------------------------- */
-
-static OrbitStatus check_access(OrbitInstance *inst, unsigned int id, int element, OrbitVariableType type,
-                                int writing)
-{
-    if (id >= ORBIT_N_VARIABLES || element < 0 || element >= ORBIT_VARIABLES[id].size)
-        return orbit_fail(inst, ORBIT_ERROR, "unknown value reference %u (element %d)", id, element);
-    const OrbitVariable *var = &ORBIT_VARIABLES[id];
-    if (var->type != type)
-        return orbit_fail(inst, ORBIT_ERROR, "value reference %u has another type", id);
-    if (!writing)
-        return ORBIT_OK;
-    if (var->access == ORBIT_READ_ONLY)
-        return orbit_fail(inst, ORBIT_ERROR, "value reference %u is not settable", id);
-    if (var->access == ORBIT_PARAMETER && inst->mode != ORBIT_MODE_INSTANTIATED
-        && inst->mode != ORBIT_MODE_INITIALIZATION)
-        return orbit_fail(inst, ORBIT_ERROR, "parameter %u can only be set before exitInitializationMode", id);
-    if (inst->mode == ORBIT_MODE_ERROR || inst->mode == ORBIT_MODE_TERMINATED)
-        return orbit_fail(inst, ORBIT_ERROR, "cannot set values in %s mode", MODE_NAMES[inst->mode]);
-    return ORBIT_OK;
-}
-
-OrbitStatus orbit_get_real(OrbitInstance *inst, unsigned int id, int element, double *value)
-{
-    const OrbitStatus status = check_access(inst, id, element, ORBIT_FLOAT64, 0);
-    if (status != ORBIT_OK)
-        return status;
-    if (inst->mode == ORBIT_MODE_INITIALIZATION || inst->mode == ORBIT_MODE_INSTANTIATED) {
-        /* Outputs are valid in initialization mode: evaluate them from the current parameters. */
-        apply_parameters(inst);
-        if (!check_parameters(inst))
-            write_outputs(inst);
-    }
-    *value = inst->reals[ORBIT_VARIABLES[id].offset + element];
-    return ORBIT_OK;
-}
-
-OrbitStatus orbit_set_real(OrbitInstance *inst, unsigned int id, int element, double value)
-{
-    const OrbitStatus status = check_access(inst, id, element, ORBIT_FLOAT64, 1);
-    if (status != ORBIT_OK)
-        return status;
-    inst->reals[ORBIT_VARIABLES[id].offset + element] = value;
-    return ORBIT_OK;
-}
-
-OrbitStatus orbit_get_int(OrbitInstance *inst, unsigned int id, int element, OrbitVariableType type, int *value)
-{
-    const OrbitStatus status = check_access(inst, id, element, type, 0);
-    if (status != ORBIT_OK)
-        return status;
-    const int offset = ORBIT_VARIABLES[id].offset + element;
-    *value = type == ORBIT_INT32 ? inst->ints[offset] : inst->bools[offset];
-    return ORBIT_OK;
-}
-
-OrbitStatus orbit_set_int(OrbitInstance *inst, unsigned int id, int element, OrbitVariableType type, int value)
-{
-    const OrbitStatus status = check_access(inst, id, element, type, 1);
-    if (status != ORBIT_OK)
-        return status;
-    const int offset = ORBIT_VARIABLES[id].offset + element;
-    if (type == ORBIT_INT32)
-        inst->ints[offset] = value;
-    else
-        inst->bools[offset] = value != 0;
+                          inst->reals[OFF_ALTITUDE] * 1e-3, orbit_integrator_problem(status));
     return ORBIT_OK;
 }

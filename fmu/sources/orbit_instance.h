@@ -1,30 +1,17 @@
-/* FMI-independent instance of the truth orbit: value store, modes, stepping and error reporting.
- * The FMI 3.0 and FMI 2.0 wrappers translate their calls onto these functions. */
+/* The instance of the Earth truth orbit (OrbitTruth): its value store, force model and state. The
+ * plant-independent half (modes, access rules, stepping checks, errors) is fmu_instance.h; this file adds
+ * the struct it works on and the Earth model's hooks (orbit_instance.c). */
 #ifndef ORBIT_INSTANCE_H
 #define ORBIT_INSTANCE_H
 
 #include <stddef.h>
 
+#include "fmu_instance.h"
 #include "integrator.h"
 #include "orbit_core.h"
 #include "orbit_variables.h"
 
-/* Same numbering as fmi2Status and fmi3Status. */
-typedef enum { ORBIT_OK = 0, ORBIT_WARNING = 1, ORBIT_DISCARD = 2, ORBIT_ERROR = 3, ORBIT_FATAL = 4 } OrbitStatus;
-
-typedef enum {
-    ORBIT_MODE_INSTANTIATED,
-    ORBIT_MODE_INITIALIZATION,
-    ORBIT_MODE_STEP,
-    ORBIT_MODE_TERMINATED,
-    ORBIT_MODE_ERROR
-} OrbitMode;
-
-/* Receives every message; the wrapper forwards it to the importer's logger. */
-typedef void (*OrbitLogFunction)(void *wrapper_data, OrbitStatus status, const char *category,
-                                 const char *message);
-
-typedef struct {
+struct OrbitInstance {
     char instance_name[128];
     OrbitLogFunction log;
     void *wrapper_data;
@@ -39,27 +26,6 @@ typedef struct {
     double state[ORBIT_STATE_SIZE];
     Dop853 integrator;
     char message[512]; /* the last error, also sent to the logger */
-} OrbitInstance;
-
-OrbitInstance *orbit_instance_new(const char *name, OrbitLogFunction log, void *wrapper_data);
-void orbit_instance_free(OrbitInstance *inst);
-void orbit_instance_reset(OrbitInstance *inst);
-
-OrbitStatus orbit_enter_initialization(OrbitInstance *inst, double start_time);
-OrbitStatus orbit_exit_initialization(OrbitInstance *inst);
-OrbitStatus orbit_do_step(OrbitInstance *inst, double current_time, double step_size);
-OrbitStatus orbit_terminate(OrbitInstance *inst);
-
-/* Element-wise access: variable `id`, element `element` (0-based). The value is passed as double
- * for Float64, or as an int for Int32/Boolean. */
-OrbitStatus orbit_get_real(OrbitInstance *inst, unsigned int id, int element, double *value);
-OrbitStatus orbit_set_real(OrbitInstance *inst, unsigned int id, int element, double value);
-OrbitStatus orbit_get_int(OrbitInstance *inst, unsigned int id, int element, OrbitVariableType type, int *value);
-OrbitStatus orbit_set_int(OrbitInstance *inst, unsigned int id, int element, OrbitVariableType type, int value);
-
-/* Size of a variable (1 or 3), or 0 for an unknown id. */
-int orbit_variable_size(unsigned int id);
-
-OrbitStatus orbit_fail(OrbitInstance *inst, OrbitStatus status, const char *format, ...);
+};
 
 #endif

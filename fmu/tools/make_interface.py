@@ -28,6 +28,7 @@ SOURCE_FILES = (
     "gravity_table.c",
     "integrator.c",
     "orbit_instance.c",
+    "fmu_instance.c",
 )
 FMI3_WRAPPER = "fmi3_wrapper.c"
 FMI2_WRAPPER = "fmi2_wrapper.c"

@@ -39,7 +39,7 @@ DESCRIPTION = (
 )
 
 #: C sources compiled into the FMU with the shared FMI wrapper (fmu/build.py stages the shared ones).
-SOURCE_FILES = ("polyhedron.c", "smallbody_core.c", "smallbody_instance.c", "integrator.c")
+SOURCE_FILES = ("polyhedron.c", "smallbody_core.c", "smallbody_instance.c", "fmu_instance.c", "integrator.c")
 
 # Default orbit: 40 km circular (point-mass speed), equatorial and prograde in the inertial frame N.
 _R0 = 40.0e3
@@ -177,7 +177,8 @@ def write_generated(staging: Path, fmi_version: int) -> dict:
     table = variables(constants)
     (sources / "smallbody_variables.h").write_text(render_c_header(table, SMALLBODY_TRUTH))
     (sources / "orbit_instance.h").write_text(
-        "/* The shared FMI wrappers include orbit_instance.h; for SmallBodyTruth it is this (generated) file. */\n"
+        "/* The shared FMI wrappers and fmu_instance.c include orbit_instance.h; for SmallBodyTruth it is this\n"
+        " * (generated) file. */\n"
         '#include "smallbody_instance.h"\n'
     )
     if fmi_version == 3:
