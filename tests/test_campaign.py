@@ -208,7 +208,8 @@ def test_noise_sweep_adaptive_is_no_worse_than_fixed(noise_sweep):
     reason="measured, not yet met: with the shipped tuning the adaptive mode's error grows faster than the "
     "navigation error in the test's 3 h sweep (+0.71 m from 0.1 to 1 m against +0.45 m of navigation error). The "
     "shipped 12 h noise-robustness campaign meets it up to 3 m and misses by 0.04 m from 3 to 10 m (+1.94 m "
-    "against +1.65 m, README).",
+    "against +1.65 m, README). The controller is certainty-equivalent: at 10 m it holds the estimate itself only "
+    "to 3-4 m along track, and every quadratic weighting tried lies on one error/fuel front (docs/control.md).",
 )
 def test_noise_sweep_error_grows_no_faster_than_navigation_error(noise_sweep):
     rows, summary = noise_sweep
