@@ -251,6 +251,8 @@ class Mission:
             unmodelled_correlation_time=n.unmodelled_correlation_time_s,
             empirical_model=n.empirical_model,
             initial_acceleration_sigma=n.initial_acceleration_sigma_m_s2,
+            change_detection_sigma=n.change_detection_sigma_m_s2,
+            change_detection_threshold=n.change_detection_threshold,
         )
 
     def selection_config(self) -> SelectionConfig:

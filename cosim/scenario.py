@@ -245,6 +245,16 @@ class NavigationSettings:
     empirical_model: Literal["random-walk", "gauss-markov", "bias+gauss-markov"] = _p(
         "random-walk", doc="how the filter's empirical acceleration evolves (docs/navigation.md)"
     )
+    change_detection_sigma_m_s2: float | None = _p(
+        None,
+        lo=0.0,
+        lo_open=True,
+        doc="DMC sigma of a shadow filter whose likelihood, against this filter's, detects a sudden change of the "
+        "missed force (a CUSUM; docs/navigation.md); none by default",
+    )
+    change_detection_threshold: float = _p(
+        10.0, lo=0.0, lo_open=True, doc="the CUSUM's threshold on the log-likelihood ratio [nats]"
+    )
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,8 @@
 resume after SIGTERM, an external Dask cluster, and a worker killed during a run.
 
 Every campaign here runs tests/data/short-250km.toml with a small commissioning (600 samples), 1 h of
-operations and a 0.5 h approach, on 2 workers.
+operations and a 0.5 h approach, on 2 workers, except the noise sweep: the shipped noise-robustness campaign's
+base (vleo-250km, 12 h) on a smaller grid.
 """
 
 from __future__ import annotations
@@ -32,10 +33,12 @@ BASE = """
 """
 
 
-def _campaign(tmp: Path, name: str, body: str, *, seeds: str = "2", extra: str = "", base: str = BASE) -> Path:
+def _campaign(
+    tmp: Path, name: str, body: str, *, seeds: str = "2", extra: str = "", base: str = BASE, scenario: str = str(SHORT)
+) -> Path:
     path = tmp / f"{name}.toml"
     path.write_text(
-        f'[campaign]\nname = "{name}"\nbase = "{SHORT}"\nseeds = {seeds}\nseed = 5\n{extra}\n{base}\n{body}',
+        f'[campaign]\nname = "{name}"\nbase = "{scenario}"\nseeds = {seeds}\nseed = 5\n{extra}\n{base}\n{body}',
         encoding="utf-8",
     )
     return path
@@ -156,8 +159,8 @@ def test_shipped_campaigns_load_and_expand():
 # "No worse": the adaptive median error is at most 5 % + 0.1 m above the fixed one at each noise level.
 NO_WORSE_REL, NO_WORSE_ABS_M = 0.05, 0.1
 # "Grows no faster than the navigation error": between consecutive noise levels the median position error
-# rises by at most the rise of the median RMS navigation error, plus 0.25 m (seed-to-seed scatter).
-GROWTH_SLACK_M = 0.25
+# rises by at most the rise of the median RMS navigation error, plus 0.1 m (seed-to-seed scatter of 3 seeds).
+GROWTH_SLACK_M = 0.1
 
 
 @pytest.fixture(scope="module")
@@ -172,9 +175,11 @@ def noise_sweep(tmp_path_factory):
 "sensor.sigma_velocity_m_s" = [0.001, 0.01, 0.03, 0.1]
 """,
         seeds="3",
-        # 3 h, so that the adaptive mode has deployed its first model (about 1.5 h in with the short scenario's
-        # windows) and "adaptive against fixed" compares two different controllers.
-        base=BASE.replace('"scenario.duration_h" = 1.0', '"scenario.duration_h" = 3.0'),
+        # The shipped noise-robustness campaign's own base, vleo-250km for 12 h (the 6 h approach, then 6 h of
+        # station keeping), with 3 seeds instead of 20: the short scenario's 2.5 h after its approach are mostly
+        # the first model's settling, which does not tell how the station keeping answers noise.
+        base='[base]\n"scenario.duration_h" = 12.0',
+        scenario="vleo-250km",
     )
     assert main(["campaign", str(path), "--out", str(tmp / "out"), "--workers", "2"]) == 0
     from cosim.campaign.results import robustness_table
@@ -203,14 +208,6 @@ def test_noise_sweep_adaptive_is_no_worse_than_fixed(noise_sweep):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured, not yet met: with the shipped tuning the adaptive mode's error grows faster than the "
-    "navigation error in the test's 3 h sweep (+0.71 m from 0.1 to 1 m against +0.45 m of navigation error). The "
-    "shipped 12 h noise-robustness campaign meets it up to 3 m and misses by 0.04 m from 3 to 10 m (+1.94 m "
-    "against +1.65 m, README). The controller is certainty-equivalent: at 10 m it holds the estimate itself only "
-    "to 3-4 m along track, and every quadratic weighting tried lies on one error/fuel front (docs/control.md).",
-)
 def test_noise_sweep_error_grows_no_faster_than_navigation_error(noise_sweep):
     rows, summary = noise_sweep
     sigmas = sorted({r["sensor.sigma_position_m"] for r in rows})

@@ -589,3 +589,63 @@ def test_acceleration_covariance_is_consistent_when_the_force_follows_the_model(
         nees.append([ek @ np.linalg.solve(e.P_a, ek) for ek, e in zip(err, estimates, strict=True)])
     mean_nees = float(np.mean(nees))
     assert 0.8 * 3.0 < mean_nees < 1.25 * 3.0, f"mean acceleration NEES {mean_nees:.2f} (3 expected)"
+
+
+# --- change detection: a shadow filter and a CUSUM on the likelihood ratio ------------------------------
+_DRAG = 4.2e-5  # m/s^2 along track: the default study's drag at 250 km
+_STEP_AT = 7200.0
+
+
+def _quiet_config(**kw) -> NavigationConfig:
+    """vleo-250km's navigation: sigma_m sized to a quiet drag (2.4 % an orbit), the drag's size at the start."""
+    return NavigationConfig(
+        unmodelled_acceleration_sigma=5e-7,
+        unmodelled_correlation_time=2700.0,
+        initial_acceleration_sigma=5e-5,
+        **kw,
+    )
+
+
+@pytest.fixture(scope="module")
+def density_step_truth():
+    """4 h of two-body + J2 with a drag-like along-track force that doubles after 2 h (a density storm)."""
+    return _truth_with_rtn_acceleration(
+        4 * 3600.0, lambda t: np.array([0.0, -_DRAG * (2.0 if t >= _STEP_AT else 1.0), 0.0])
+    )
+
+
+def test_a_density_step_is_detected_and_followed_without_a_restart(density_step_truth):
+    """1 m fixes. With sigma_m sized to quiet conditions alone the filter cannot follow a doubling of the drag:
+    it gates fixes out and restarts. With the shadow (sigma_m 2e-6) the CUSUM detects the change within
+    10 minutes, never before it, and the filter follows it without a restart."""
+    t, x, a_natural = density_step_truth
+    plain = NavigationFilter(_quiet_config())
+    with pytest.warns(NavigationDivergenceWarning):
+        _run(plain, GnssSensor(SensorConfig(), seed=3), t, x)
+    assert plain.counters.resets >= 1  # it lost the state
+    assert plain.counters.changes_detected == 0
+
+    nav = NavigationFilter(_quiet_config(change_detection_sigma=2e-6))
+    estimates = _run(nav, GnssSensor(SensorConfig(), seed=3), t, x)
+    detections = [ev.time_s for e in estimates for ev in e.events if ev.kind == "force_change_detected"]
+    assert detections and _STEP_AT < detections[0] < _STEP_AT + 600.0, detections
+    assert nav.counters.resets == 0
+    # An orbit after the detection the along-track acceleration is within 10 % of the doubled drag.
+    late = t >= detections[0] + 5400.0
+    err = np.array([e.a_natural for e in np.array(estimates)[late]]) - a_natural[late]
+    along = np.einsum("nj,nj->n", rtn_basis(x[late, :3], x[late, 3:])[:, 1, :], err)
+    assert np.max(np.abs(along)) < 0.1 * 2.0 * _DRAG
+    assert np.max(_position_errors(estimates, x)[t >= _STEP_AT]) < 5.0
+
+
+@pytest.mark.parametrize("position_sigma", [1.0, 10.0])
+def test_change_detection_raises_no_false_alarm_in_quiet_flight(constant_force_truth, position_sigma):
+    """A constant force for 24 h, at 1 m and 10 m fixes: the CUSUM never alarms (threshold 10 nats), and the
+    estimate is the plain filter's to the bit (the shadow only listens)."""
+    t, x, _ = constant_force_truth
+    sensor = SensorConfig(position_sigma=position_sigma, velocity_sigma=0.01 * position_sigma)
+    plain = _run(NavigationFilter(_quiet_config()), GnssSensor(sensor, seed=4), t, x)
+    nav = NavigationFilter(_quiet_config(change_detection_sigma=2e-6))
+    shadowed = _run(nav, GnssSensor(sensor, seed=4), t, x)
+    assert nav.counters.changes_detected == 0
+    assert all(np.array_equal(a.x, b.x) for a, b in zip(plain, shadowed, strict=True))

@@ -45,7 +45,7 @@ import math
 import warnings
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Protocol, cast
 
@@ -142,6 +142,13 @@ class NavigationConfig:
         initial_acceleration_sigma: initial 1-sigma of the Gauss-Markov states [m/s^2]; default sigma_m.
         measurement_sigma_floor: smallest 1-sigma used for a position / velocity component [m, m/s], so a
             receiver claiming zero noise cannot make the innovation covariance singular.
+        change_detection_sigma: sigma_m of a second, *shadow* filter that flies beside this one with a
+            larger DMC noise (None: no shadow). A CUSUM on the log-likelihood ratio of the two filters' fixes
+            (Page 1954; Basseville & Nikiforov 1993, Sec. 2.2) says when the missed force has changed faster
+            than sigma_m allows (a density storm): the estimate is then taken from the shadow, which has been
+            following the change, and the filter goes on with its own sigma_m. So sigma_m can be sized to
+            quiet conditions without losing a sudden change.
+        change_detection_threshold: h of that CUSUM [nats] (the false-alarm rate falls as exp(-h)).
     """
 
     unmodelled_acceleration_sigma: float = 1.0e-4
@@ -159,6 +166,8 @@ class NavigationConfig:
     max_integration_step: float = 10.0
     initial_acceleration_sigma: float | None = None
     measurement_sigma_floor: tuple[float, float] = (1e-3, 1e-6)
+    change_detection_sigma: float | None = None
+    change_detection_threshold: float = 10.0
 
     def __post_init__(self) -> None:
         positive = (
@@ -167,8 +176,15 @@ class NavigationConfig:
             "bias_change_time",
             "max_integration_step",
             "divergence_nis_ratio",
+            "change_detection_threshold",
         )
-        optional_positive = ("time_constant", "bias_change_sigma", "initial_bias_sigma", "initial_acceleration_sigma")
+        optional_positive = (
+            "time_constant",
+            "bias_change_sigma",
+            "initial_bias_sigma",
+            "initial_acceleration_sigma",
+            "change_detection_sigma",
+        )
         for name in positive + optional_positive:
             value = getattr(self, name)
             if value is None and name in optional_positive:
@@ -236,7 +252,7 @@ class NavigationEvent:
     """Something the recorder should show: time [s], kind (short identifier) and a readable message.
 
     Kinds: ``initialized``, ``outlier_rejected``, ``covariance_repaired``, ``divergence_reset``,
-    ``force_model_changed``.
+    ``force_model_changed``, ``force_change_detected``.
     """
 
     time_s: float
@@ -290,6 +306,7 @@ class NavigationCounters:
     resets: int = 0
     covariance_repairs: int = 0
     refused_initializations: int = 0
+    changes_detected: int = 0
 
 
 def two_body_j2_model(
@@ -433,7 +450,7 @@ class _FilterFunctions:
         self.s, self.p, self.u, self.xi, self.h, self.tau, self.q = self.predict.args
         self.s_next, self.f, self.p_next = self.predict.results
         self.update_s, self.update_p, self.z, self.r, self.mask = self.update.args
-        self.nis, self.gain_valid, self.s_post, self.p_post = self.update.results
+        self.nis, self.gain_valid, self.s_post, self.p_post, self.log_det_s = self.update.results
         self.mask.fill(1.0)
         self.mask_full = True
         (self.check_p,) = self.check.args
@@ -564,6 +581,11 @@ def _all_positive(values: Sequence[ca.SX]) -> ca.SX:
 _FUNCTION_CACHE: dict[tuple, tuple[ca.Function, ...]] = {}
 
 
+def _no_estimate(nis: float, accepted: bool, measured_components: int) -> None:
+    """What a shadow filter's step builds instead of an estimate (see ``NavigationConfig.change_detection_sigma``)."""
+    return None
+
+
 def _filter_functions(
     library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True
 ) -> tuple[ca.Function, ...]:
@@ -611,7 +633,7 @@ def _build_functions(
 
     * predict(s, P^T, u_si, xi, h, tau, Q^T) -> (s_next, F^T, (F P F^T + T Q T^T)^T): one RK4 step, its exact
       derivative F (the STM) and the covariance propagation (T: :func:`_frame_process_noise`), in one call.
-    * update(s, P^T, z_si, r, mask) -> (nis, S positive definite, s_post, P_post^T): the Joseph-form EKF
+    * update(s, P^T, z_si, r, mask) -> (nis, S positive definite, s_post, P_post^T, log det S): the Joseph-form EKF
       update for H = the rows of the identity selected by ``mask`` (1 = measured; z must be finite there
       and is ignored elsewhere), R = diag(r): S = H P H^T + R, K = P H^T S^-1 (by Cholesky), y = z - H x,
       nis = y^T S^-1 y, s_post = s + K y, P_post = (I - K H) P (I - K H)^T + K R K^T. Unmeasured
@@ -681,9 +703,9 @@ def _build_functions(
     update = ca.Function(
         f"nav_update_{tag}",
         [s, p.T, z, r, sel],
-        [nis, _all_positive(pivots), s + gain @ y, p_post.T],
+        [nis, _all_positive(pivots), s + gain @ y, p_post.T, sum(ca.log(d) for d in pivots)],
         ["s", "p_t", "z", "r", "mask"],
-        ["nis", "gain_valid", "s_post", "p_post_t"],
+        ["nis", "gain_valid", "s_post", "p_post_t", "log_det_s"],
         {"cse": True},
     )
 
@@ -832,6 +854,17 @@ class NavigationFilter:
         self._transition: np.ndarray | None = None  # Phi since the last epoch, accumulated while recording
         self._unlinked = True  # the next epoch does not follow from the last recorded one
         self._other_model: tuple[SindyModel, _FilterFunctions] | None = None  # see natural_at
+        # The last fix's NIS and log det S (for the change detection's likelihood ratio), and the shadow filter.
+        self._last_fit: tuple[float, float] | None = None
+        self._detecting = config.change_detection_sigma is not None  # this filter or its shadow (set below)
+        self._cusum = 0.0
+        self._shadow: NavigationFilter | None = None
+        if config.change_detection_sigma is not None:
+            shadow_config = replace(
+                config, unmodelled_acceleration_sigma=config.change_detection_sigma, change_detection_sigma=None
+            )
+            self._shadow = NavigationFilter(shadow_config, self._model)
+            self._shadow._detecting = True
 
     # --- history (for a fixed-interval smoother) ---------------------------------------------------------
     def record_history(self) -> FilterHistory:
@@ -901,6 +934,8 @@ class NavigationFilter:
         so that a_natural stays continuous and the DMC state keeps meaning "what the model misses". The shift
         goes to the bias where there is one (a model change is persistent), else to the Gauss-Markov state.
         """
+        if self._shadow is not None:
+            self._shadow.set_force_model(model, t)
         a_old = self._model_acceleration_si() if self._initialized else None
         self._functions = self._functions_for(model, self.config)
         self._ekf.functions = self._functions
@@ -922,6 +957,9 @@ class NavigationFilter:
         if not fix.available:
             raise NavigationError(f"cannot initialise from an incomplete fix at t = {fix.t} s")
         config = self.config
+        if self._shadow is not None and not self._shadow.initialized:
+            self._shadow.initialize(fix)
+        self._cusum = 0.0
         sigma_w = config.initial_acceleration_sigma or config.unmodelled_acceleration_sigma
         sigmas = [self._measurement_sigma(fix), np.full(3, sigma_w)]
         if config.has_bias:
@@ -947,6 +985,8 @@ class NavigationFilter:
             raise NavigationError(f"time runs backwards: estimate at {self._t} s, asked for {t} s")
         if dt == 0.0:
             return
+        if self._shadow is not None and self._shadow.initialized:
+            self._shadow.predict(t, thrust_acceleration)
         functions = self._functions
         if thrust_acceleration is None:
             functions.u.fill(0.0)
@@ -968,12 +1008,54 @@ class NavigationFilter:
         Never raises for bad data: a missing fix is a prediction-only step, an outlier is gated out, and a
         diverged filter restarts from the next complete fix.
         """
+        # The shadow steps first: this filter's predict() then finds it already at fix.t.
+        shadow_fit = None if self._shadow is None else self._shadow._step_for_detection(fix, thrust_acceleration)
+        estimate = self._step(fix, thrust_acceleration)
+        assert estimate is not None
+        if shadow_fit is not None and self._last_fit is not None and estimate.initialized:
+            self._detect_change(fix.t, shadow_fit, self._last_fit)
+            if self._pending_events:  # the detection's event goes out with this estimate
+                estimate = replace(estimate, events=estimate.events + tuple(self._pending_events))
+                self._pending_events = []
+        return estimate
+
+    def _step_for_detection(self, fix: GnssFix, thrust_acceleration) -> tuple[float, float] | None:
+        """The shadow's step: (NIS, log det S) of the fix if it accepted it, else None (an outlier, or the
+        shadow not running); no estimate is built."""
+        accepted = self.counters.updates
+        self._step(fix, thrust_acceleration, build_estimate=False)
+        self._pending_events.clear()  # the shadow's own events (its outliers, restarts) are not reported
+        return self._last_fit if self.counters.updates > accepted else None
+
+    def _detect_change(self, t: float, shadow_fit: tuple[float, float], fit: tuple[float, float]) -> None:
+        """CUSUM of log p_shadow(z) - log p(z), with log p = -(NIS + log det S) / 2 + const for both."""
+        assert self._shadow is not None
+        self._cusum = max(0.0, self._cusum + 0.5 * ((fit[0] + fit[1]) - (shadow_fit[0] + shadow_fit[1])))
+        if self._cusum <= self.config.change_detection_threshold:
+            return
+        shadow = self._shadow
+        self._event(
+            t,
+            "force_change_detected",
+            f"the fixes favour the shadow filter (sigma_m {self.config.change_detection_sigma:.3g} m/s^2) by "
+            f"{self._cusum:.1f} nats: the missed force changed; the estimate is taken from it",
+        )
+        self.counters.changes_detected += 1
+        self._ekf.x = shadow._ekf.x.copy()
+        self._ekf.P = shadow._ekf.P.copy()
+        self._unlinked = True  # the state jumped: a smoother must not run across this
+        self._cusum = 0.0
+
+    def _step(self, fix: GnssFix, thrust_acceleration, build_estimate: bool = True) -> NavigationEstimate | None:
+        """:meth:`step` without the change detection; no estimate is built with ``build_estimate=False``."""
+        self._last_fit = None
+        estimate = self._estimate if build_estimate else _no_estimate
         if not self._initialized:
             if fix.available and self._may_start_from(fix):
                 self.initialize(fix)
-                return self._recorded(fix.t, None, self._estimate(math.nan, True, _N_MEAS))
+                return self._recorded(fix.t, None, estimate(math.nan, True, _N_MEAS))
             self._t = float(fix.t) if self._t is None else max(self._t, float(fix.t))
-            return self._recorded(fix.t, None, self._estimate(math.nan, False, int(np.isfinite(fix.z).sum())))
+            return self._recorded(fix.t, None, estimate(math.nan, False, int(np.isfinite(fix.z).sum())))
 
         self.predict(fix.t, thrust_acceleration)
         prior = None
@@ -988,14 +1070,14 @@ class NavigationFilter:
             if n_measured == 0:
                 self.counters.missing += 1
                 self._check_covariance()
-                return self._recorded(fix.t, prior, self._estimate(math.nan, False, 0))
+                return self._recorded(fix.t, prior, estimate(math.nan, False, 0))
         resets = self.counters.resets
         nis, accepted = self._gated_update(fix, measured, n_measured)
         if self.counters.resets != resets:  # diverged in this step: the state is a restart (or none)
             prior = None
-        return self._recorded(fix.t, prior, self._estimate(nis, accepted, n_measured))
+        return self._recorded(fix.t, prior, estimate(nis, accepted, n_measured))
 
-    def _recorded(self, t: float, prior, estimate: NavigationEstimate) -> NavigationEstimate:
+    def _recorded(self, t: float, prior, estimate: NavigationEstimate | None) -> NavigationEstimate | None:
         """Append this epoch to the history (if recording) and hand the estimate through."""
         history = self._history
         if history is not None:
@@ -1039,6 +1121,13 @@ class NavigationFilter:
             nis = float(y @ np.linalg.solve(ekf.P[np.ix_(idx, idx)] + r_matrix, y))
         else:
             nis = compiled_nis
+        if self._detecting and math.isfinite(nis):  # the fix's likelihood, gated out or not
+            log_det = (
+                float(np.linalg.slogdet(ekf.P[np.ix_(idx, idx)] + r_matrix)[1])
+                if fallback
+                else float(self._functions.log_det_s[0])
+            )
+            self._last_fit = (nis, log_det)
         # A NIS that is not a finite non-negative number (a fix of 1e300 m overflows to -inf) is a rejection.
         if not (math.isfinite(nis) and 0.0 <= nis <= self._gate_bounds[n_measured]):
             self._check_covariance()
