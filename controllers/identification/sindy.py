@@ -72,11 +72,13 @@ def _canonical_data(
     states_si: np.ndarray,
     accelerations_si: np.ndarray,
     known_accelerations_si: np.ndarray | None,
+    times_si: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Validate SI arrays and return (term fields (N, n_terms, 3), accelerations (N, 3)), canonical units.
 
     ``known_accelerations_si`` (e.g. the commanded thrust acceleration) is subtracted from the measured
-    acceleration, so only the natural acceleration is regressed.
+    acceleration, so only the natural acceleration is regressed. ``times_si`` (N,) [s since the library
+    epoch] are required by a time-dependent library (see :mod:`controllers.kernel.library`).
     """
     states = np.asarray(states_si, dtype=float)
     accel = np.asarray(accelerations_si, dtype=float)
@@ -92,7 +94,13 @@ def _canonical_data(
     if not (np.all(np.isfinite(states)) and np.all(np.isfinite(accel))):
         raise ValueError("states_si and accelerations_si must be finite")
     units = library.units
-    return library.evaluate(units.state_to_canonical(states)), units.acceleration_to_canonical(accel)
+    times = None
+    if times_si is not None:
+        t_si = np.asarray(times_si, dtype=float)
+        if t_si.shape != (states.shape[0],):
+            raise ValueError(f"times_si must have shape ({states.shape[0]},) [s], got {t_si.shape}")
+        times = t_si / units.time_unit
+    return library.evaluate(units.state_to_canonical(states), times), units.acceleration_to_canonical(accel)
 
 
 def _r_factor(a: np.ndarray) -> np.ndarray:
@@ -276,6 +284,7 @@ class BatchSindy:
         accelerations_si: np.ndarray,
         known_accelerations_si: np.ndarray | None = None,
         theory: np.ndarray | None = None,
+        times_si: np.ndarray | None = None,
     ) -> BatchSindy:
         """Identify the model from SI samples.
 
@@ -284,11 +293,14 @@ class BatchSindy:
             accelerations_si: (N, 3) measured accelerations [m/s^2].
             known_accelerations_si: (N, 3) known accelerations (thrust) to subtract first [m/s^2].
             theory: optional theoretical coefficients, attached to the model for printouts.
+            times_si: (N,) sample times [s since the library epoch]; required by a time-dependent library.
 
         Returns:
             self
         """
-        fields, accelerations = _canonical_data(self.library, states_si, accelerations_si, known_accelerations_si)
+        fields, accelerations = _canonical_data(
+            self.library, states_si, accelerations_si, known_accelerations_si, times_si
+        )
         problem = _ReducedProblem.from_fields(fields, accelerations, self.library.per_axis)
         n_samples = fields.shape[0]
         # RMS field magnitude of each column, in canonical units: contribution = |xi| * this * AU.
@@ -327,11 +339,11 @@ class BatchSindy:
         self.model_ = SindyModel(self.library, coefficients, theory=theory, label="batch SINDy")
         return self
 
-    def predict(self, states_si: np.ndarray) -> np.ndarray:
-        """Model acceleration [m/s^2] (N, 3) at SI states (N, 6)."""
+    def predict(self, states_si: np.ndarray, times_si: np.ndarray | None = None) -> np.ndarray:
+        """Model acceleration [m/s^2] (N, 3) at SI states (N, 6) (and times [s], for a time-dependent library)."""
         if not hasattr(self, "model_"):
             raise NotFittedError("BatchSindy.predict called before fit()")
-        return self.model_.predict_si(np.atleast_2d(states_si))
+        return self.model_.predict_si(np.atleast_2d(states_si), times_si)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -684,6 +696,7 @@ def select_model(
     config: SelectionConfig = SelectionConfig(),
     known_accelerations_si: np.ndarray | None = None,
     theory: np.ndarray | None = None,
+    times_si: np.ndarray | None = None,
 ) -> SelectionResult:
     """Fit every subset of the library terms and select the simplest one the data support.
 
@@ -717,11 +730,12 @@ def select_model(
         config: selection criteria.
         known_accelerations_si: (N, 3) known (thrust) accelerations to subtract [m/s^2].
         theory: theoretical coefficients to attach to every candidate model (for printouts).
+        times_si: (N,) sample times [s since the library epoch]; required by a time-dependent library.
 
     Returns:
         The table of all candidates with the chosen one flagged.
     """
-    fields, accelerations = _canonical_data(library, states_si, accelerations_si, known_accelerations_si)
+    fields, accelerations = _canonical_data(library, states_si, accelerations_si, known_accelerations_si, times_si)
     n_samples = fields.shape[0]
     n_train = round(n_samples * (1.0 - config.holdout_fraction))
     if n_train < library.n_coefficients or n_samples - n_train < 1:
@@ -919,6 +933,7 @@ class TermProjection:
         states_si: np.ndarray,
         accelerations_si: np.ndarray,
         weights: np.ndarray | None = None,
+        times_si: np.ndarray | None = None,
     ) -> TermProjection:
         """Project ``accelerations_si`` (N, 3) [m/s^2] onto ``term``'s field at ``states_si`` (N, 6).
 
@@ -928,9 +943,11 @@ class TermProjection:
             states_si: (N, 6) states [m, m/s].
             accelerations_si: (N, 3) the acceleration to project, e.g. the truth's drag [m/s^2].
             weights: optional (N,) non-negative sample weights.
+            times_si: (N,) sample times [s since the library epoch]; required by a time-dependent library.
         """
         units = library.units
-        fields = library.evaluate(units.state_to_canonical(np.asarray(states_si, dtype=float)))
+        times = None if times_si is None else units.time_to_canonical(np.asarray(times_si, dtype=float))
+        fields = library.evaluate(units.state_to_canonical(np.asarray(states_si, dtype=float)), times)
         f = fields[:, library.index(term), :]
         a = units.acceleration_to_canonical(np.asarray(accelerations_si, dtype=float))
         w = np.ones(f.shape[0]) if weights is None else np.asarray(weights, dtype=float)

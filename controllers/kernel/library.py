@@ -28,6 +28,30 @@ band, so the identified drag coefficient is the projection of the true drag onto
 an orbit mean, not with a pointwise value).
 
 To add a term, write its field function and register a :class:`Term` (see :func:`default_terms`).
+
+Time-dependent known kinematics (the time seam)
+-----------------------------------------------
+A field may also depend on time through kinematics the flight software knows beforehand: the rotation
+angle theta(t) = theta0 + omega t of a body-fixed gravity field (a C22 term about a small body), or the Sun
+direction s(t) of an SRP term. Such a term declares it with ``Term.needs_time``, a phrase naming what the
+time is for, and its field takes one more trailing argument, the time ``t``:
+``(x, y, z, vx, vy, vz, ctx, xp, t)``. Every evaluation entry point takes that time in **canonical units
+(TU) since the library's epoch** (the instant at which the context's angles hold, e.g. theta = theta0):
+``evaluate(states, times)``, ``regression_matrix(states, times)``, ``acceleration(states, xi, times)``,
+``casadi_acceleration(state, xi, t)``, ``casadi_fields(state, t)``, and ``casadi_function`` gains a third
+input ``t`` (after ``x`` and ``xi``, so positional calls of a time-independent library are unchanged).
+
+Why the time, and not a rotation-angle input: the time is the one independent variable all known
+kinematics share. A rotation-angle input would serve the body-fixed harmonics but not the Sun line (a second
+input, with its own convention), and it would move the body's rotation model out of the library into every
+caller (filter, NMPC, RSINDy), which would each have to agree on theta0, omega and the sign of the rotation.
+With the time, the library owns theta(t) and s(t) from its context's constants, and every consumer passes
+the one clock it already has (the filter's epoch, the NMPC's stage times, the sample times of a batch).
+
+Time-independent libraries (the Earth one) ignore the time: their fields are called exactly as before, so
+their numbers are bit-identical and existing callers need not change. A time-dependent library evaluated
+without a time raises :class:`TimeRequiredError`, naming the terms and what they need the time for; there
+is no default epoch.
 """
 
 from __future__ import annotations
@@ -35,12 +59,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
-from controllers.kernel.units import EARTH, CanonicalUnits, PlanetConstants
+from controllers.kernel.units import EARTH, CanonicalUnits, PlanetConstants, SmallBodyConstants
 
 __all__ = [
+    "TimeRequiredError",
     "SpacecraftProperties",
     "LibraryContext",
     "Term",
@@ -53,6 +79,10 @@ __all__ = [
 _INV_SQRT3 = 1.0 / math.sqrt(3.0)
 
 
+class TimeRequiredError(ValueError):
+    """A time-dependent library was evaluated without the time its terms need."""
+
+
 @dataclass(frozen=True)
 class SpacecraftProperties:
     """What the theoretical coefficients need to know about the spacecraft (SI units).
@@ -60,10 +90,12 @@ class SpacecraftProperties:
     Attributes:
         ballistic_coefficient: B = Cd * A / m [m^2/kg] (the drag-area-to-mass product, not m/(Cd A)).
         reference_density: atmospheric density at the library's reference radius [kg/m^3].
+        srp_area_to_mass: Cr * A / m [m^2/kg], the cannonball SRP product (Cr the reflectivity coefficient).
     """
 
     ballistic_coefficient: float = 0.0
     reference_density: float = 0.0
+    srp_area_to_mass: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -77,9 +109,13 @@ class LibraryContext:
     flattening: float = 1.0 / 298.257223563  # WGS-84
 
 
-# Field functions: (x, y, z, vx, vy, vz, ctx, xp) -> (fx, fy, fz). ``xp`` supplies sqrt and exp.
+# Field functions: (x, y, z, vx, vy, vz, ctx, xp[, t]) -> (fx, fy, fz). ``xp`` supplies sqrt, exp, sin, cos;
+# ``t`` (canonical time since the library epoch) is passed only to terms that declare ``needs_time``.
 FieldFunction = Callable[..., tuple]
-TheoryFunction = Callable[[PlanetConstants, CanonicalUnits, SpacecraftProperties], float]
+# The body is a PlanetConstants (Earth library) or a SmallBodyConstants (rotating-body library); each
+# library's theory functions read the attributes of their own kind.
+BodyConstants = PlanetConstants | SmallBodyConstants
+TheoryFunction = Callable[[Any, CanonicalUnits, SpacecraftProperties], float]
 
 
 def _gravity(x, y, z, vx, vy, vz, ctx, xp):
@@ -133,6 +169,10 @@ class Term:
     field: FieldFunction
     theory: TheoryFunction
     gravitational: bool = False  # part of the conservative gravity field (moves a natural reference too)
+    # None: a field of the state alone. Otherwise what the term needs the time for (named in the error
+    # when a caller passes none), e.g. "the body's rotation angle theta0 + omega t"; the field then takes
+    # the canonical time since the library epoch as its last argument.
+    needs_time: str | None = None
 
 
 def default_terms() -> tuple[Term, ...]:
@@ -172,7 +212,9 @@ class CandidateLibrary:
 
     terms: tuple[Term, ...]
     units: CanonicalUnits
-    context: LibraryContext
+    # The constants the fields read: a LibraryContext for the Earth library, a SmallBodyContext for the
+    # rotating body (controllers.kernel.small_body_library); fields are duck-typed on it.
+    context: Any
     per_axis: bool = False
 
     # --- shape ---------------------------------------------------------------------------------
@@ -200,29 +242,58 @@ class CandidateLibrary:
         except ValueError:
             raise KeyError(f"no term named {name!r} in the library (terms: {', '.join(self.term_names)})") from None
 
+    # --- time ----------------------------------------------------------------------------------
+    @property
+    def time_dependent(self) -> bool:
+        """True when some term's field depends on time (see ``Term.needs_time``)."""
+        return any(t.needs_time is not None for t in self.terms)
+
+    def _require_time(self, time, caller: str) -> None:
+        if time is None and self.time_dependent:
+            needs = "; ".join(f"{t.name!r} needs {t.needs_time}" for t in self.terms if t.needs_time is not None)
+            raise TimeRequiredError(
+                f"{caller}: this library is time-dependent ({needs}), but no time was given; pass the time "
+                "since the library epoch (canonical TU here; the SI entry points take times_si in seconds)"
+            )
+
+    def _field(self, term: Term, comps, xp, time):
+        if term.needs_time is None:
+            return term.field(*comps, self.context, xp)
+        return term.field(*comps, self.context, xp, time)
+
     # --- evaluation ----------------------------------------------------------------------------
-    def evaluate(self, states: np.ndarray) -> np.ndarray:
-        """Term fields at canonical states (N, 6) -> array (N, n_terms, 3)."""
+    def evaluate(self, states: np.ndarray, times: np.ndarray | float | None = None) -> np.ndarray:
+        """Term fields at canonical states (N, 6) -> array (N, n_terms, 3).
+
+        ``times``: canonical times since the library epoch, shape (N,) or a scalar for all samples; required
+        when the library is time-dependent, ignored otherwise.
+        """
         s = np.atleast_2d(np.asarray(states, dtype=float))
         if s.shape[-1] != 6:
             raise ValueError(f"states must have 6 columns [r, v] in canonical units, got shape {s.shape}")
+        self._require_time(times, "CandidateLibrary.evaluate")
+        t = None
+        if times is not None and self.time_dependent:
+            t = np.broadcast_to(np.asarray(times, dtype=float), (s.shape[0],)) if np.ndim(times) else float(times)
+            if not np.all(np.isfinite(t)):
+                raise ValueError("times must be finite")
         cols = (s[:, 0], s[:, 1], s[:, 2], s[:, 3], s[:, 4], s[:, 5])
         out = np.empty((s.shape[0], self.n_terms, 3))
         for k, term in enumerate(self.terms):
-            fx, fy, fz = term.field(*cols, self.context, np)
+            fx, fy, fz = self._field(term, cols, np, t)
             out[:, k, 0] = fx
             out[:, k, 1] = fy
             out[:, k, 2] = fz
         return out
 
-    def regression_matrix(self, states: np.ndarray) -> np.ndarray:
-        """The regression matrix Theta for stacked samples.
+    def regression_matrix(self, states: np.ndarray, times: np.ndarray | float | None = None) -> np.ndarray:
+        """The regression matrix Theta for stacked samples (``times`` as in :meth:`evaluate`).
 
         Shared coefficients: shape (3N, n_terms), rows ordered sample-major (x, y, z of sample 0, ...).
         Per-axis: shape (3N, 3 n_terms), block structure so that Theta @ vec(Xi) stacks the same way,
         with the coefficient of term k on axis i at column 3k + i.
         """
-        f = self.evaluate(states)  # (N, K, 3)
+        f = self.evaluate(states, times)  # (N, K, 3)
         n, k, _ = f.shape
         if not self.per_axis:
             return f.transpose(0, 2, 1).reshape(3 * n, k)
@@ -244,18 +315,22 @@ class CandidateLibrary:
             raise ValueError(f"expected {self.n_coefficients} coefficients, got {c.size}")
         return c.reshape(self.n_terms, 3) if self.per_axis else np.repeat(c[:, None], 3, axis=1)
 
-    def acceleration(self, states: np.ndarray, coefficients: np.ndarray) -> np.ndarray:
-        """Model acceleration at canonical states (N, 6) -> (N, 3), canonical units."""
-        return np.einsum("nkj,kj->nj", self.evaluate(states), self.coefficient_matrix(coefficients))
+    def acceleration(
+        self, states: np.ndarray, coefficients: np.ndarray, times: np.ndarray | float | None = None
+    ) -> np.ndarray:
+        """Model acceleration at canonical states (N, 6) -> (N, 3), canonical units (``times`` as in evaluate)."""
+        return np.einsum("nkj,kj->nj", self.evaluate(states, times), self.coefficient_matrix(coefficients))
 
-    def casadi_acceleration(self, state, coefficients):
-        """Model acceleration as a CasADi expression of a 6-state and the coefficient vector."""
+    def casadi_acceleration(self, state, coefficients, t=None):
+        """Model acceleration as a CasADi expression of a 6-state, the coefficient vector and (if the library
+        is time-dependent) the canonical time since the epoch ``t`` (a number or an SX/MX scalar)."""
         import casadi as ca
 
+        self._require_time(t, "CandidateLibrary.casadi_acceleration")
         comps = [state[i] for i in range(6)]
         ax = ay = az = 0
         for k, term in enumerate(self.terms):
-            fx, fy, fz = term.field(*comps, self.context, ca)
+            fx, fy, fz = self._field(term, comps, ca, t)
             if self.per_axis:
                 cx, cy, cz = coefficients[3 * k], coefficients[3 * k + 1], coefficients[3 * k + 2]
             else:
@@ -263,24 +338,30 @@ class CandidateLibrary:
             ax, ay, az = ax + cx * fx, ay + cy * fy, az + cz * fz
         return ca.vertcat(ax, ay, az)
 
-    def casadi_fields(self, state):
-        """Term fields as a CasADi expression of a canonical 6-state -> (3, n_terms), column k term k's field."""
+    def casadi_fields(self, state, t=None):
+        """Term fields as a CasADi expression of a canonical 6-state (and the time ``t``, if the library is
+        time-dependent) -> (3, n_terms), column k term k's field."""
         import casadi as ca
 
+        self._require_time(t, "CandidateLibrary.casadi_fields")
         comps = [state[i] for i in range(6)]
-        return ca.horzcat(*(ca.vertcat(*term.field(*comps, self.context, ca)) for term in self.terms))
+        return ca.horzcat(*(ca.vertcat(*self._field(term, comps, ca, t)) for term in self.terms))
 
     def casadi_function(self, name: str = "model_acceleration"):
-        """``ca.Function(name, [x(6), xi(n_coefficients)], [a(3)])`` in canonical units."""
+        """``ca.Function(name, [x(6), xi(n_coefficients)], [a(3)])`` in canonical units; a time-dependent
+        library has a third input ``t`` (canonical time since the epoch): ``[x, xi, t]``."""
         import casadi as ca
 
         x = ca.SX.sym("x", 6)
         xi = ca.SX.sym("xi", self.n_coefficients)
-        return ca.Function(name, [x, xi], [self.casadi_acceleration(x, xi)], ["x", "xi"], ["a"])
+        if not self.time_dependent:
+            return ca.Function(name, [x, xi], [self.casadi_acceleration(x, xi)], ["x", "xi"], ["a"])
+        t = ca.SX.sym("t")
+        return ca.Function(name, [x, xi, t], [self.casadi_acceleration(x, xi, t)], ["x", "xi", "t"], ["a"])
 
     # --- theory ---------------------------------------------------------------------------------
     def theoretical_coefficients(
-        self, body: PlanetConstants = EARTH, spacecraft: SpacecraftProperties = SpacecraftProperties()
+        self, body: BodyConstants = EARTH, spacecraft: SpacecraftProperties = SpacecraftProperties()
     ) -> np.ndarray:
         """Theoretical coefficient of each term (n_coefficients,), for the given body and spacecraft."""
         per_term = np.array([t.theory(body, self.units, spacecraft) for t in self.terms])
@@ -369,14 +450,15 @@ class SindyModel:
             c[library.index(name)] = value
         return cls(library, c.reshape(-1), **kw)
 
-    def predict(self, states: np.ndarray) -> np.ndarray:
-        """Acceleration (N, 3) at canonical states (N, 6), canonical units."""
-        return self.library.acceleration(states, self.coefficients)
+    def predict(self, states: np.ndarray, times: np.ndarray | float | None = None) -> np.ndarray:
+        """Acceleration (N, 3) at canonical states (N, 6) and times (TU since the epoch), canonical units."""
+        return self.library.acceleration(states, self.coefficients, times)
 
-    def predict_si(self, states_si: np.ndarray) -> np.ndarray:
-        """Acceleration [m/s^2] (N, 3) at SI states [m, m/s] (N, 6)."""
+    def predict_si(self, states_si: np.ndarray, times_si: np.ndarray | float | None = None) -> np.ndarray:
+        """Acceleration [m/s^2] (N, 3) at SI states [m, m/s] (N, 6) and times [s since the library epoch]."""
         u = self.library.units
-        return u.acceleration_to_si(self.predict(u.state_to_canonical(states_si)))
+        times = None if times_si is None else u.time_to_canonical(times_si)
+        return u.acceleration_to_si(self.predict(u.state_to_canonical(states_si), times))
 
     def coefficient(self, name: str) -> float | np.ndarray:
         k = self.library.index(name)

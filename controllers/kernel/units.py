@@ -12,6 +12,11 @@ With these units the central-gravity coefficient is exactly -1 in theory, the J2
 -0.5 rho_ref (Cd A/m) DU.
 
 Convert at the boundary with :meth:`CanonicalUnits.to_canonical` / :meth:`CanonicalUnits.to_si`.
+
+A small body (:class:`SmallBodyConstants`) gets the same construction with DU = the reference radius R of
+its harmonic coefficients (16 km for the Eros-like body, TU = sqrt(R^3/GM) = 3029 s, AU = 1.743 mm/s^2), so
+that the coefficients of the rotating-body library (:mod:`controllers.kernel.small_body_library`) read
+-1, C20, C22, C30 directly.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PlanetConstants", "EARTH", "CanonicalUnits"]
+__all__ = ["PlanetConstants", "EARTH", "SmallBodyConstants", "CanonicalUnits"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,42 @@ EARTH = PlanetConstants(
 
 
 @dataclass(frozen=True)
+class SmallBodyConstants:
+    """What the flight software is given about a rotating small body (SI units).
+
+    The gravity field is the body-fixed expansion ``U = GM/r [1 + sum_n (R/r)^n sum_m P_nm(sin phi)
+    (C_nm cos m lambda + S_nm sin m lambda)]``, unnormalised, geodesy convention (no Condon-Shortley phase;
+    Heiskanen & Moritz 1967, Sec. 1-14), in the body frame B of the principal axes, which turns about the pole
+    z_N = z_B by theta(t) = rotation_angle0 + rotation_rate t (r_B = R_z(-theta) r_N). C21 = S21 = S22 = 0 in
+    the principal frame. These are a priori numbers (e.g. from a shape model): identification refines them.
+
+    Attributes:
+        mu: GM [m^3/s^2].
+        equatorial_radius: reference radius R of the coefficients [m] (named like PlanetConstants's).
+        c20, c22, c30: unnormalised coefficients for the reference radius R [-].
+        c40, c42, c44: the degree-4 ones, NaN (the default) when not known (the theory then prints none).
+        rotation_rate: spin rate omega about +z_N [rad/s].
+        rotation_angle0: theta at the epoch t = 0 [rad].
+        solar_pressure: solar radiation pressure at the body's heliocentric distance [N/m^2]
+            (P_1AU (1 AU/d)^2; constant on a circular heliocentric orbit).
+        name: a label for printouts.
+    """
+
+    mu: float
+    equatorial_radius: float
+    c20: float
+    c22: float
+    rotation_rate: float
+    c30: float = 0.0
+    c40: float = math.nan
+    c42: float = math.nan
+    c44: float = math.nan
+    rotation_angle0: float = 0.0
+    solar_pressure: float = 0.0
+    name: str = "small body"
+
+
+@dataclass(frozen=True)
 class CanonicalUnits:
     """A canonical unit system: DU (length), TU = sqrt(DU^3/mu) (time).
 
@@ -68,7 +109,9 @@ class CanonicalUnits:
     length_unit: float
 
     @classmethod
-    def for_body(cls, body: PlanetConstants = EARTH, length_unit: float | None = None) -> CanonicalUnits:
+    def for_body(
+        cls, body: PlanetConstants | SmallBodyConstants = EARTH, length_unit: float | None = None
+    ) -> CanonicalUnits:
         du = body.equatorial_radius if length_unit is None else float(length_unit)
         if not (du > 0.0 and math.isfinite(du)):
             raise ValueError(f"length_unit must be a positive finite length in metres, got {length_unit!r}")
