@@ -1,0 +1,80 @@
+"""The numbers the flight software is given about the small body, filled from the truth's mesh or FMU.
+
+``controllers`` never imports ``fmu``: its rotating-body library (:mod:`controllers.kernel.small_body_library`)
+takes a :class:`~controllers.kernel.units.SmallBodyConstants` and a
+:class:`~controllers.kernel.small_body_library.SunLine`. These helpers fill them on the world side:
+
+* :func:`mesh_constants` — from the polyhedron's exact harmonic coefficients
+  (:func:`fmu.tools.polyhedron.harmonic_coefficients`), the "theory" values of the library's coefficients;
+* :func:`plant_constants` — from the constants a small-body FMU exposes (mu, R, c20, c22, j3 = -C30,
+  rotation rate) and its current rotation angle and Sun distance;
+* :func:`plant_sun_line` — the Sun line through the FMU's ``sun_direction`` now and after a coast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.kernel.small_body_library import SunLine
+from controllers.kernel.units import SmallBodyConstants
+from cosim.world.plant import FmuPlant
+from fmu.tools import polyhedron as P
+
+__all__ = ["SOLAR_PRESSURE_1AU", "ASTRONOMICAL_UNIT", "mesh_constants", "plant_constants", "plant_sun_line"]
+
+SOLAR_PRESSURE_1AU = 4.56e-6  # N/m^2, as in both FMUs
+ASTRONOMICAL_UNIT = 1.495978707e11  # m
+DEFAULT_SUN_DISTANCE = 1.458 * ASTRONOMICAL_UNIT  # the small-body FMU's circular heliocentric orbit
+
+
+def mesh_constants(
+    mesh: P.Mesh | None = None,
+    gm: float = P.EROS_GM,
+    reference_radius: float = P.EROS_REFERENCE_RADIUS,
+    rotation_angle0: float = 0.0,
+    sun_distance: float = DEFAULT_SUN_DISTANCE,
+) -> SmallBodyConstants:
+    """The body constants of a mesh (default: the FMU's Eros-like mesh) with its exact C20, C22, C30."""
+    mesh = P.eros_like_mesh() if mesh is None else mesh
+    c = P.harmonic_coefficients(mesh.vertices, mesh.faces, reference_radius)
+    return SmallBodyConstants(
+        mu=gm,
+        equatorial_radius=reference_radius,
+        c20=c["C20"],
+        c22=c["C22"],
+        c30=c["C30"],
+        rotation_rate=2.0 * np.pi / P.EROS_ROTATION_PERIOD,
+        rotation_angle0=rotation_angle0,
+        solar_pressure=SOLAR_PRESSURE_1AU * (ASTRONOMICAL_UNIT / sun_distance) ** 2,
+        name="Eros-like mesh",
+    )
+
+
+def plant_constants(plant: FmuPlant) -> SmallBodyConstants:
+    """The constants a small-body FMU flies, with its rotation angle and Sun distance at the current time.
+
+    The epoch of the returned constants is the plant's current time (rotation_angle0 = its rotation angle
+    now), so a library built from them takes times since now.
+    """
+
+    def scalar(name: str) -> float:
+        return float(plant.read(name))
+
+    return SmallBodyConstants(
+        mu=scalar("mu"),
+        equatorial_radius=scalar("equatorial_radius"),
+        c20=scalar("c20"),
+        c22=scalar("c22"),
+        c30=-scalar("j3"),
+        rotation_rate=scalar("rotation_rate"),
+        rotation_angle0=scalar("rotation_angle"),
+        solar_pressure=SOLAR_PRESSURE_1AU * (ASTRONOMICAL_UNIT / scalar("sun_distance")) ** 2,
+        name=plant.model_description.modelName,
+    )
+
+
+def plant_sun_line(directions: np.ndarray, times: np.ndarray) -> SunLine:
+    """The uniform rotation through the first and last of the FMU's ``sun_direction`` samples (N, 3) at
+    ``times`` (N,) [s]; times are then taken since ``times[0]``. Exact for the circular heliocentric orbit."""
+    d, t = np.asarray(directions, float), np.asarray(times, float)
+    return SunLine.through(d[0], d[-1], float(t[-1] - t[0]))
