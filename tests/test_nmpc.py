@@ -692,3 +692,85 @@ def test_holds_a_drag_free_reference_against_the_truth_fmu(truth_fmu3, library, 
     delta_v, drag_dv = np.sum(np.linalg.norm(thrusts, axis=1)) * STEP, np.sum(drag) * STEP
     print(f"FMU loop: max error {np.max(errors):.4f} m, delta-v {delta_v:.5f} m/s, drag {drag_dv:.5f} m/s")
     assert abs(delta_v / drag_dv - 1.0) < 0.01, (delta_v, drag_dv)
+
+
+# --- a weak thruster: no along-track braking, thrust across the track priced by its fuel -------------------
+def _weak_thruster_loop(library, model, steps: int, **fields):
+    """GOCE-like authority (drag 5.5e-6 m/s^2, bound 2e-5) against a drag-free natural reference, from noisy
+    estimates (0.3 m, 1 mm/s per axis), with the drag cancellation as the thrust target (guidance.feedforward).
+    Returns the RTN thrust (steps, 3), the drag floor [m/s] and the solutions."""
+    drag = np.array(library.term_names) == "drag"
+    weak = model.with_coefficients(np.where(drag, 0.13 * model.coefficients, model.coefficients))
+    reference = ModelPlant(library, weak.with_coefficients(np.where(drag, 0.0, weak.coefficients))).coast(
+        circular_state(96.6), steps + 21
+    )
+    config = _config(
+        max_thrust_accel=2e-5,
+        velocity_tolerance_m_s=0.05,
+        effort_weight=500.0,
+        effort_axis_weights=(3.0, 1.0, 3.0),
+        terminal_cost="lqr",
+        prediction="differential",
+        jit=False,
+        **fields,
+    )
+    nmpc, plant, rng, x = Nmpc(library, config), ModelPlant(library, weak), np.random.default_rng(3), reference[0]
+    units, n = library.units, config.horizon_steps
+    drag_only = np.where(drag, weak.coefficients, 0.0)
+    thrust_rtn, solutions, floor = [], [], 0.0
+    for k in range(steps):
+        window = reference[k : k + n + 1]
+        frames = rtn_matrices(window[:-1])
+        a_drag = units.acceleration_to_si(library.acceleration(units.state_to_canonical(window[:-1]), drag_only))
+        target = -np.einsum("kji,kj->ki", frames, a_drag)  # the drag cancellation, RTN
+        estimate = x + np.concatenate([rng.normal(0.0, 0.3, 3), rng.normal(0.0, 1e-3, 3)])
+        solution = nmpc.solve(k * STEP, estimate, window, weak, thrust_target_rtn_si=target)
+        solutions.append(solution)
+        thrust_rtn.append(frames[0].T @ solution.u_si)
+        floor += STEP * float(np.linalg.norm(a_drag[0]))
+        x = plant.step(x, solution.u_si)
+    return np.array(thrust_rtn), floor, solutions
+
+
+def test_a_weak_thruster_without_along_track_braking_spends_the_drag_and_little_more(library, model):
+    """With noisy estimates the along-track thrust swings by about its mean; every negative swing is fuel paid
+    twice (to brake, then to cancel the drag again). Without braking the along-track thrust never reverses and
+    its impulse is the drag's, and pricing the thrust across the track by its fuel keeps the rest small."""
+    outcome = {}
+    for label, fields in (("braking", {}), ("none", {"along_track_braking": False, "transverse_effort": "fuel"})):
+        thrust, floor, solutions = _weak_thruster_loop(library, model, 180, **fields)
+        assert not any(s.fallback for s in solutions)
+        braking = -STEP * np.sum(np.minimum(thrust[:, 1], 0.0))
+        outcome[label] = (STEP * np.sum(np.linalg.norm(thrust, axis=1)) / floor, braking / floor)
+    print(
+        f"delta-v / drag floor {outcome['braking'][0]:.3f} -> {outcome['none'][0]:.3f}, braking impulse / floor "
+        f"{outcome['braking'][1]:.3f} -> {outcome['none'][1]:.2e}"
+    )
+    assert outcome["braking"][1] > 0.01  # the noise does make the controller brake
+    assert outcome["none"][1] < 1e-6  # never (the bound is the solver's, to its tolerance)
+    assert outcome["none"][0] < outcome["braking"][0] - outcome["braking"][1]
+
+
+def test_fuel_priced_transverse_effort_follows_the_along_track_thrust(library, model):
+    """transverse_effort='fuel': stage k's radial and cross-track effort multipliers are clip(w*_T / w_T, 1, max)
+    of the warm start, the along-track one stays 1; with 'fixed' every multiplier is the effort scale."""
+    _, _, solutions = _weak_thruster_loop(library, model, 3, transverse_effort="fuel", transverse_effort_max_scale=50.0)
+    assert not any(s.fallback for s in solutions)
+    fixed = Nmpc(library, _config(max_thrust_accel=2e-5, jit=False))
+    assert np.all(fixed._p_effort == 1.0)
+    nmpc = Nmpc(library, _config(max_thrust_accel=2e-5, jit=False, transverse_effort="fuel"))
+    nmpc._z0_w[:] = np.array([[0.0, w, 0.0] for w in (0.3, 0.15, 0.03, 0.0, 0.6)] * 4)
+    nmpc._p_target_w[:] = np.array([0.0, 0.3, 0.0])
+    nmpc._p_effort.fill(2.0)
+    nmpc._weigh_transverse_effort()
+    expected = np.tile([1.0, 2.0, 10.0, 100.0, 1.0], 4) * 2.0
+    np.testing.assert_allclose(nmpc._p_effort[:, 0], expected)
+    np.testing.assert_allclose(nmpc._p_effort[:, 2], expected)
+    np.testing.assert_array_equal(nmpc._p_effort[:, 1], 2.0)
+
+
+def test_the_weak_thruster_options_are_checked():
+    with pytest.raises(ValueError, match='transverse_effort: "fuel" needs effort = "l2"'):
+        _config(transverse_effort="fuel", effort="l1")
+    with pytest.raises(ValueError, match="along_track_braking"):
+        _config(along_track_braking=1)

@@ -19,6 +19,7 @@ __all__ = ["NmpcConfig", "NmpcConfigError", "CompileCacheError", "QP_OPTIONS"]
 BoundKind = Literal["norm", "box"]
 TerminalCostKind = Literal["weighted", "lqr"]
 EffortKind = Literal["l2", "l1"]
+TransverseEffortKind = Literal["fixed", "fuel"]
 SolverKind = Literal["sqp", "ipopt"]
 PredictionKind = Literal["absolute", "differential"]
 _DEFAULT_MAX_ITER = {"sqp": 20, "ipopt": 200}
@@ -75,8 +76,20 @@ class NmpcConfig:
             thrust components in the reference's RTN frame. Drag is cancelled along track; thrust across
             it costs fuel without doing that job, so weighting R and N up stops the controller from
             answering navigation noise with them. Must be equal with effort='l1' and bound='norm'.
+        transverse_effort: 'fixed' (the radial and cross-track effort weights as given) or 'fuel' (at each
+            step, stage k's are multiplied by clip(w*_T,k / w_T,k, 1, ``transverse_effort_max_scale``), with
+            w_T,k the warm start's along-track thrust and w*_T,k the thrust target's, i.e. the drag
+            cancellation the weights were tuned at: thrust across the track costs |w| - w_T ~
+            |w_perp|^2 / (2 w_T) of fuel, far more where the along-track thrust is small). Needs effort='l2'
+            and a thrust target with along-track thrust (``guidance.feedforward``); elsewhere it does nothing.
+        transverse_effort_max_scale: the largest multiplier of ``transverse_effort='fuel'``.
         l1_smoothing: epsilon of the smooth norm sqrt(|w|^2 + eps^2) - eps in the l1/norm slack row,
             relative to u_max.
+        along_track_braking: whether the along-track thrust may point against the motion. False bounds it
+            below by zero in station keeping (by the guidance's planned thrust where that is lower): with a
+            drag to cancel, along-track thrust that varies above zero costs no fuel on average, while
+            every braking impulse is fuel spent twice (once to brake, once more to cancel the drag);
+            the drag itself then brakes. The bound is a solver input, so it changes nothing in the build.
         prediction: 'absolute' (track the given reference with the model's absolute motion) or
             'differential' (the reference is a natural orbit of the gravity field: predict the deviation
             from it with the model, so that the model's gravity errors cancel; see ``controllers.control.ocp``).
@@ -109,7 +122,10 @@ class NmpcConfig:
     terminal_weight: float = 10.0
     effort_weight: float = 600.0
     effort_axis_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    transverse_effort: TransverseEffortKind = "fixed"
+    transverse_effort_max_scale: float = 100.0
     l1_smoothing: float = 1e-3
+    along_track_braking: bool = True
     prediction: PredictionKind = "absolute"
     solver: SolverKind = "sqp"
     qp_solver: QpSolverKind = "qrqp"
@@ -142,6 +158,7 @@ class NmpcConfig:
             "terminal_weight": self.terminal_weight,
             "effort_weight": self.effort_weight,
             "l1_smoothing": self.l1_smoothing,
+            "transverse_effort_max_scale": self.transverse_effort_max_scale,
             "feasibility_tolerance": self.feasibility_tolerance,
             "bound_tolerance": self.bound_tolerance,
         }
@@ -163,13 +180,18 @@ class NmpcConfig:
                     'must be equal with effort = "l1" and bound = "norm" (one fuel slack bounds |u|)',
                 )
             )
+        if not isinstance(self.along_track_braking, bool):
+            problems.append(("along_track_braking", f"must be true or false, got {self.along_track_braking!r}"))
         if not isinstance(self.riccati_step, bool):
             problems.append(("riccati_step", f"must be true or false, got {self.riccati_step!r}"))
         if self.terminal_cost == "lqr" and self.effort != "l2":
             problems.append(
                 ("terminal_cost", '"lqr" needs effort = "l2" (the Riccati equation prices a quadratic effort)')
             )
+        if self.transverse_effort == "fuel" and self.effort != "l2":
+            problems.append(("transverse_effort", '"fuel" needs effort = "l2" (it reweighs the quadratic effort)'))
         choices = {
+            "transverse_effort": ("fixed", "fuel"),
             "bound": ("norm", "box"),
             "effort": ("l2", "l1"),
             "solver": ("sqp", "ipopt"),

@@ -235,10 +235,11 @@ class Nmpc:
         self._p_target = p[i_target : i_target + N_STATE * (n + 1)].reshape(n + 1, N_STATE)
         i_thrust = i_target + N_STATE * (n + 1)
         self._p_target_w = p[i_thrust : i_thrust + N_CONTROL * n].reshape(n, N_CONTROL)
-        self._p_lqr = p[i_thrust + N_CONTROL * n : -1]  # the LQR cost-to-go P, row-major (see _set_cost_to_go)
+        i_effort = p.size - N_CONTROL * n
+        self._p_lqr = p[i_thrust + N_CONTROL * n : i_effort]  # the LQR cost-to-go P, row-major (see _set_cost_to_go)
         self._lqr_rate = math.nan  # the mean motion P was computed for (canonical)
-        self._p_effort = p[-1:]
-        self._p_effort[0] = 1.0
+        self._p_effort = p[i_effort:].reshape(n, N_CONTROL)  # kappa per stage and RTN axis
+        self._p_effort.fill(1.0)
         self._z0_dx = z0[:n_dx].reshape(n + 1, N_STATE)
         self._z0_w = z0[n_dx : n_dx + n_w].reshape(n, N_CONTROL)
         self._z0_s = z0[n_dx + n_w :].reshape(n, layout.slacks_per_stage)
@@ -267,6 +268,10 @@ class Nmpc:
         self._lower = np.concatenate([problem.lbg, problem.lbz])
         self._upper = np.concatenate([problem.ubg, problem.ubz])
         self._violation = np.empty(2 * (n_g + n_z))
+        # The along-track thrust's lower bounds, in the solver's lbx and in the check's copy (strided views).
+        w_t = slice(n_dx + 1, n_dx + n_w, N_CONTROL)
+        self._lbx_along = self._inputs["lbx"][w_t]
+        self._lower_along = self._lower[n_g:][w_t]
 
         # One shooting interval of the warm start's padded tail, bound to rows of z0 and p per call.
         self._step_buffer, self._step_trigger = deviation_step.buffer()
@@ -370,6 +375,8 @@ class Nmpc:
         xi = self._p_xi
         xi[:] = model.coefficients
         self._initial_guess(t, x0_c, ref_c, xi)  # written into the solver's x0, lam_x0, lam_g0
+        if self.config.transverse_effort == "fuel":
+            self._weigh_transverse_effort()
 
         solve_time, infeasibility = self._run_riccati_step()
         if math.isnan(infeasibility):  # not tried, or not kept: the full solver from the same warm start
@@ -496,7 +503,7 @@ class Nmpc:
         scale = float(effort_scale)
         if not (math.isfinite(scale) and scale > 0.0):
             raise ValueError(f"effort_scale must be a positive finite number, got {effort_scale!r}")
-        self._p_effort[0] = scale
+        self._p_effort.fill(scale)
         if thrust_rtn_si is None:
             self._p_target_w.fill(0.0)
         else:
@@ -504,6 +511,10 @@ class Nmpc:
             if thrust.shape != self._p_target_w.shape or not np.isfinite(thrust).all():
                 raise ValueError(f"thrust_target_rtn_si must be finite with shape {self._p_target_w.shape}")
             np.divide(thrust, self._thrust_scale[0] * self._thrust_scale[1], out=self._p_target_w)
+        if not self.config.along_track_braking:
+            # No thrust against the motion, except where the guidance's plan brakes (a phasing).
+            np.minimum(self._p_target_w[:, 1], 0.0, out=self._lbx_along)
+            self._lower_along[:] = self._lbx_along
         if target_si is None:
             self._p_target.fill(0.0)
             return
@@ -513,6 +524,20 @@ class Nmpc:
         if not np.isfinite(target).all():
             raise ValueError("target_si must be finite")
         np.divide(target, self._state_units * self._d, out=self._p_target)
+
+    def _weigh_transverse_effort(self) -> None:
+        """Multiplies stage k's radial and cross-track effort by clip(w*_T,k / w_T,k, 1, max): the fuel of
+        thrust across the track is |w| - w_T ~ |w_perp|^2 / (2 w_T), so its price per unit of the l2 effort
+        grows as the along-track thrust w_T (the warm start's) falls below the target's w*_T (the drag
+        cancellation, at which the weights were tuned), and is first order, the most it can be, at w_T = 0.
+        Stages whose target has no positive along-track thrust keep their weights."""
+        along = self._z0_w[:, 1]
+        target = self._p_target_w[:, 1]
+        limit = self.config.transverse_effort_max_scale
+        ratio = np.divide(target, np.maximum(along, target / limit), out=np.ones_like(target), where=target > 0.0)
+        np.clip(ratio, 1.0, limit, out=ratio)
+        self._p_effort[:, 0] *= ratio
+        self._p_effort[:, 2] *= ratio
 
     def _set_cost_to_go(self, ref_c: np.ndarray) -> None:
         """The LQR terminal matrix at the reference's own orbital rate |r x v| / |r|^2 at the horizon's end,

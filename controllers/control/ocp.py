@@ -153,11 +153,11 @@ class OcpLayout:
     def n_g(self) -> int:
         return N_STATE + self.n_defects + self.n_bound_rows
 
-    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | P (36) | effort scale (1)] ---
+    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | P (36) | effort scale (3N)] ---
     @property
     def n_p(self) -> int:
         n = self.horizon_steps
-        return N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + N_CONTROL * n + N_STATE * N_STATE + 1
+        return N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + 2 * N_CONTROL * n + N_STATE * N_STATE
 
     def pack_p(
         self,
@@ -166,18 +166,20 @@ class OcpLayout:
         coefficients: np.ndarray,
         target_dx: np.ndarray | None = None,
         target_w: np.ndarray | None = None,
-        effort_scale: float = 1.0,
+        effort_scale: float | np.ndarray = 1.0,
         cost_to_go: np.ndarray | None = None,
     ) -> np.ndarray:
         """The parameter vector; ``target_dx`` (N+1, 6) is the scaled deviation to track, ``target_w`` (N, 3)
-        the scaled RTN thrust it needs (zeros by default) and ``cost_to_go`` the LQR terminal matrix P (6, 6)
-        (zeros: no terminal LQR term)."""
+        the scaled RTN thrust it needs (zeros by default), ``effort_scale`` the multiplier of the effort
+        weight, one number or one per stage and RTN axis (N, 3), and ``cost_to_go`` the LQR terminal matrix
+        P (6, 6) (zeros: no terminal LQR term)."""
         n_nodes = self.horizon_steps + 1
         target = np.zeros(N_STATE * n_nodes) if target_dx is None else np.ravel(target_dx)
         thrust = np.zeros(N_CONTROL * self.horizon_steps) if target_w is None else np.ravel(target_w)
         p_lqr = np.zeros(N_STATE * N_STATE) if cost_to_go is None else np.ravel(cost_to_go)
         parts = [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, p_lqr]
-        return np.concatenate([*parts, [float(effort_scale)]])
+        scale = np.broadcast_to(np.asarray(effort_scale, dtype=float), (self.horizon_steps, N_CONTROL))
+        return np.concatenate([*parts, np.ravel(scale)])
 
 
 @dataclass(frozen=True)
@@ -479,7 +481,7 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
     # default), the effort terms are multiplied by the runtime effort scale: f = 0.5 e^T H e + c^T z with
     # e = z - [target | 0 | 0] and the effort rows of H and c scaled. The Hessian stays diagonal.
     h_diag = _scaled_cost_diagonal(layout, h_cost, effort_scale)
-    c_lin = ca.DM(linear_cost) * effort_scale
+    c_lin = ca.DM(linear_cost) * _slack_scale(layout, effort_scale)
     e = z - ca.vertcat(ca.vec(target), ca.vec(target_w), ca.MX.zeros(layout.n_s))
     f = 0.5 * ca.dot(h_diag * e, e) + ca.dot(c_lin, z)
     grad_f = h_diag * e + c_lin
@@ -622,7 +624,7 @@ def _riccati_step_function(
 
 def _split_p(p, layout: OcpLayout):
     """The blocks of p (MX or SX): x0 (6), x_ref (6 x N+1), xi, target dx (6 x N+1), target w (3 x N),
-    P (6 x 6), kappa."""
+    P (6 x 6), kappa (3 x N)."""
     n_nodes = layout.horizon_steps + 1
     i_ref = N_STATE
     i_xi = i_ref + N_STATE * n_nodes
@@ -637,16 +639,29 @@ def _split_p(p, layout: OcpLayout):
         ca.reshape(p[i_target:i_thrust], N_STATE, n_nodes),
         ca.reshape(p[i_thrust:i_lqr], N_CONTROL, layout.horizon_steps),
         ca.reshape(p[i_lqr:i_scale], N_STATE, N_STATE).T,  # P, row-major in p
-        p[i_scale],
+        ca.reshape(p[i_scale:], N_CONTROL, layout.horizon_steps),  # kappa per RTN axis (rows) and stage
     )
 
 
 def _scaled_cost_diagonal(layout: OcpLayout, h_cost: np.ndarray, effort_scale):
-    """The cost Hessian's diagonal with its effort rows (w, and nothing else) multiplied by ``effort_scale``."""
+    """The cost Hessian's diagonal with its effort rows (w, and nothing else) multiplied by ``effort_scale``
+    (3 x N, one multiplier per RTN axis and stage)."""
+    w_slice = slice(layout.n_dx, layout.n_dx + layout.n_w)
+    fixed = h_cost.copy()
+    fixed[w_slice] = 0.0
+    scale = ca.vertcat(ca.DM.zeros(layout.n_dx), ca.vec(effort_scale), ca.DM.zeros(layout.n_s))
     w_rows = np.zeros(layout.n_z)
-    w_rows[layout.n_dx : layout.n_dx + layout.n_w] = 1.0
-    fixed = np.where(w_rows > 0.0, 0.0, h_cost)
-    return ca.DM(fixed) + ca.DM(h_cost * w_rows) * effort_scale
+    w_rows[w_slice] = h_cost[w_slice]
+    return ca.DM(fixed) + ca.DM(w_rows) * scale
+
+
+def _slack_scale(layout: OcpLayout, effort_scale):
+    """The effort multiplier of each L1 slack (z-shaped, zero off the slacks): the per-axis one with one slack
+    per axis (box bound), the radial one with one slack per stage (equal axis weights, where the noise rule's
+    multipliers are equal too)."""
+    slacks = layout.slacks_per_stage
+    per_slack = ca.vec(effort_scale[:slacks, :]) if slacks else ca.DM.zeros(0)
+    return ca.vertcat(ca.DM.zeros(layout.n_dx + layout.n_w), per_slack)
 
 
 def _hessian_of_lagrangian(
