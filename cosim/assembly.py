@@ -278,6 +278,9 @@ class Mission:
             effort_axis_weights=c.effort_axis_weights,
             terminal_cost=c.terminal_cost,
             terminal_weight=c.terminal_weight,
+            along_track_braking=c.along_track_braking,
+            transverse_effort=c.transverse_effort,
+            transverse_effort_max_scale=c.transverse_effort_max_scale,
             substeps=c.substeps,
             solver=c.solver,
             max_iter=c.max_iterations if c.solver == "sqp" else None,
@@ -407,6 +410,7 @@ class Mission:
             # The first plan waits for the filter to settle, but never for more than a tenth of the approach:
             # a half-hour approach cannot give up ten minutes (60 m of phasing needs 21 min at 80 % of 20 mN).
             settle_s=min(GuidanceConfig.settle_s, 0.1 * sc.orbit.approach_h * 3600.0),
+            feedforward=g.feedforward,
             noise_aware=g.noise_aware,
             noise_sigma_multiple=g.noise_sigma_multiple,
             position_tolerance_m=sc.control.position_tolerance_m,

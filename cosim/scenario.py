@@ -285,6 +285,17 @@ class ControlSettings:
         _NMPC.terminal_cost, doc="end-of-horizon cost: terminal_weight x the stage weights, or the HCW LQR cost-to-go"
     )
     terminal_weight: float = _p(_NMPC.terminal_weight, lo=0.0, lo_open=True)
+    transverse_effort: Literal["fixed", "fuel"] = _p(
+        _NMPC.transverse_effort,
+        doc="radial and cross-track effort weights as given, or raised where the along-track thrust is small (fuel)",
+    )
+    transverse_effort_max_scale: float = _p(
+        _NMPC.transverse_effort_max_scale, lo=1.0, doc="largest multiplier of the 'fuel' transverse effort rule"
+    )
+    along_track_braking: bool = _p(
+        _NMPC.along_track_braking,
+        doc="allow along-track thrust against the motion in station keeping (false: let the drag brake)",
+    )
     substeps: int = _p(_NMPC.substeps, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
     solver: Literal["sqp", "ipopt"] = _p(_NMPC.solver)
     max_iterations: int = _p(_NMPC.iteration_limit, lo=1, hi=1000, doc="solver iteration limit per step")
@@ -305,6 +316,10 @@ class GuidanceSettings:
     )
     replan_distance_m: float = _p(200.0, lo=0.0, lo_open=True, doc="replan when the estimate is this far off the plan")
     min_replan_interval_h: float = _p(1.5, lo=0.0, doc="at least this long between two plans [h]")
+    feedforward: bool = _p(
+        False,
+        doc="in station keeping, price the NMPC's effort relative to the thrust cancelling the model's drag",
+    )
     noise_aware: bool = _p(True, doc="scale the NMPC's effort weight with the navigation covariance")
     noise_sigma_multiple: float = _p(1.0, lo=0.0, lo_open=True, doc="k: errors within k sigma are priced as noise")
 

@@ -69,6 +69,13 @@ class GuidanceConfig:
             chases a velocity error that is not there: 0.1 m/s at sigma_r = 10 m); until then the NMPC holds
             the free relative motion of the estimate (it only cancels the modelled drag). The first plan
             still arrives at the end of the transfer time counted from the start.
+        feedforward: in station keeping, hand the NMPC the thrust that cancels the deployed model's
+            non-gravitational acceleration along the reference, and the along-track part of the
+            navigation's empirical acceleration, as its effort target (as the coast and the transfer do),
+            instead of zero. The effort then prices what the feedback adds to the drag cancellation, not
+            the cancellation itself, which otherwise buys a steady lag behind the station (the optimum of
+            |x|^2 + rho |w|^2 with a drag to cancel), and the drag's swing the model misses is cancelled
+            as it is estimated instead of after it has moved the orbit.
         noise_aware: scale the NMPC's effort weight with the navigation covariance (:func:`noise_effort_scale`).
         noise_sigma_multiple: k of that rule.
         position_tolerance_m, velocity_tolerance_m_s: the NMPC's tolerances, which the rule compares with.
@@ -80,6 +87,7 @@ class GuidanceConfig:
     min_replan_interval_s: float = 5400.0
     refine_after_s: float = 1800.0
     settle_s: float = 600.0
+    feedforward: bool = False
     noise_aware: bool = True
     noise_sigma_multiple: float = 1.0
     position_tolerance_m: float = 1.0
@@ -192,6 +200,15 @@ class Guidance:
         elif self.plan is not None:
             target = self._planned(k, horizon_steps + 1, self._grid_si)
             thrust = self._planned(k, horizon_steps, self._grid_thrust)
+        elif cfg.feedforward:
+            window = self.reference_states[k : k + horizon_steps]
+            thrust = np.zeros((horizon_steps, 3))
+            thrust[: len(window)] = -_non_gravitational_rtn(model, window)
+            if empirical_acceleration is not None and np.isfinite(empirical_acceleration).all():
+                # The drag the model misses (the day-night density swing) is along track; the filter's radial
+                # and cross-track empirical accelerations are mostly noise here, and chasing them cost fuel.
+                along = rtn_basis(window[0, :3], window[0, 3:])[1] @ np.asarray(empirical_acceleration, dtype=float)
+                thrust[: len(window), 1] -= along
         return GuidanceCommand(target, kappa, tuple(events), thrust)
 
     def _coast(
