@@ -58,7 +58,8 @@ than the orbit then still prices what a state will cost later (an energy deficit
 along-track drift half an orbit on), which a weak thruster needs (the k = 0 term is a constant, dx_0 being
 fixed, and is kept only to make the QP Hessian positive definite). The NLP parameters are
 p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients), target dx_0..N (6(N+1)), target w_0..N-1 (3N),
-kappa (1)], canonical (the targets in the scaled units of dx and w).
+kappa (3N, one per stage and RTN axis: the noise-aware rule times the fuel-priced transverse
+weights of NmpcConfig.transverse_effort)], canonical (the targets in the scaled units of dx and w).
 
 Because the cost is quadratic in z and the bound constraints are convex, the Gauss-Newton Hessian of
 the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
