@@ -189,6 +189,7 @@ class _ModeFlight:
                     target_si=command.target_si,
                     thrust_target_rtn_si=command.thrust_target_rtn,
                     effort_scale=command.effort_scale,
+                    disturbance_rtn_si=command.disturbance_rtn,
                 )
                 if solution.fallback:
                     self.event(k, t, "nmpc_fallback", f"NMPC fallback at t = {t:.0f} s: {solution.status}")

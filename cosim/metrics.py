@@ -226,9 +226,10 @@ def guidance_report(series: ModeSeries, context: RunContext, t: np.ndarray, dv: 
     where drag does the work, an orbit too high, it is below the drag integral). ``approach_delta_v_ratio``
     is the ratio of the two.
     """
+    from controllers.guidance.guidance import gravity_gradient_rtn
     from controllers.guidance.transfer import TransferConfig, plan_transfer
     from controllers.kernel.frames import rtn_basis
-    from controllers.kernel.relative_motion import orbital_rate, to_hcw
+    from controllers.kernel.relative_motion import orbital_rate, stiffness_from_gradient, to_curvilinear
 
     transfers = series.transfers
     out: dict = {"transfers": [dict(x) for x in transfers]}
@@ -259,9 +260,16 @@ def guidance_report(series: ModeSeries, context: RunContext, t: np.ndarray, dv: 
     # The mean truth disturbance over each planning step (the planner holds it constant there).
     d_plan = np.array([d_rtn[j * stride : (j + 1) * stride].mean(axis=0) for j in range(m)])
     config = TransferConfig(duration_s=m * stride * step, plan_step_s=stride * step, max_duration_factor=1.0)
-    s0 = to_hcw(truth[0] - ref[0], ref[0])[0]
+    s0 = to_curvilinear(truth[0] - ref[0], ref[0])[0]  # the planner's coordinates
+    # The planner's linear model with the truth's field: the library's gravitational terms at their
+    # theoretical coefficients (the truth's own gravity and J2 here), along the reference.
+    stiffness = (
+        stiffness_from_gradient(gravity_gradient_rtn(context.library, context.theory, ref[::stride][:m]))
+        if context.library is not None and context.theory is not None
+        else None
+    )
     plan, messages = plan_transfer(
-        float(t[i0]), s0, float(orbital_rate(ref[:1])[0]), context.max_thrust_accel, d_plan, config
+        float(t[i0]), s0, float(orbital_rate(ref[:1])[0]), context.max_thrust_accel, d_plan, config, stiffness
     )
     if plan is None or not math.isfinite(plan.delta_v_lower_bound):
         out["approach_lower_bound_note"] = "; ".join(messages) or "no bound"

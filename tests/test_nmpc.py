@@ -646,7 +646,7 @@ def test_warm_start_is_the_plan_shifted_by_the_elapsed_steps(library, model):
         np.testing.assert_array_equal(layout.dx(z0)[1 : 6 - age], dx[1:])
         dx0, w0 = layout.dx(z0), layout.w(z0)
         for k in range(5 - age, 5):
-            step = nmpc._deviation_step(dx0[k], w0[k], ref_c[k], ref_c[k + 1], model.coefficients)
+            step = nmpc._deviation_step(dx0[k], w0[k], ref_c[k], ref_c[k + 1], model.coefficients, np.zeros(3))
             np.testing.assert_array_equal(dx0[k + 1], np.asarray(step).ravel())
         np.testing.assert_array_equal(layout.dx(z0)[0], (x0_c - ref_c[0]) / nmpc._d)
         lam_dx = layout.dx(plan.lam_x)

@@ -235,8 +235,10 @@ class Nmpc:
         self._p_target = p[i_target : i_target + N_STATE * (n + 1)].reshape(n + 1, N_STATE)
         i_thrust = i_target + N_STATE * (n + 1)
         self._p_target_w = p[i_thrust : i_thrust + N_CONTROL * n].reshape(n, N_CONTROL)
+        i_delta = i_thrust + N_CONTROL * n
+        self._p_delta = p[i_delta : i_delta + N_CONTROL * n].reshape(n, N_CONTROL)
         i_effort = p.size - N_CONTROL * n
-        self._p_lqr = p[i_thrust + N_CONTROL * n : i_effort]  # the LQR cost-to-go P, row-major (see _set_cost_to_go)
+        self._p_lqr = p[i_delta + N_CONTROL * n : i_effort]  # the LQR cost-to-go P, row-major (see _set_cost_to_go)
         self._lqr_rate = math.nan  # the mean motion P was computed for (canonical)
         self._p_effort = p[i_effort:].reshape(n, N_CONTROL)  # kappa per stage and RTN axis
         self._p_effort.fill(1.0)
@@ -344,6 +346,7 @@ class Nmpc:
         target_si: np.ndarray | None = None,
         thrust_target_rtn_si: np.ndarray | None = None,
         effort_scale: float = 1.0,
+        disturbance_rtn_si: np.ndarray | None = None,
     ) -> NmpcSolution:
         """One NMPC step.
 
@@ -358,6 +361,8 @@ class Nmpc:
             thrust_target_rtn_si: the thrust that flies that deviation, (N, 3) [m/s^2] in the reference's
                 RTN frame; the effort is priced on the difference from it. None: zero.
             effort_scale: multiplier (> 0) of the effort weight for this step (the noise-aware rule).
+            disturbance_rtn_si: a known acceleration the model lacks, (N, 3) [m/s^2] in the reference's RTN
+                frame, added to the thrust in the prediction (a transfer's planned disturbance). None: zero.
 
         Returns:
             The checked solution; ``u_si`` is safe to apply for one control step.
@@ -369,6 +374,7 @@ class Nmpc:
         t = float(t)
         x0_c, ref_c = self._canonical_inputs(x0_si, reference_si)  # views of the parameter vector p
         self._set_target(target_si, thrust_target_rtn_si, effort_scale)
+        self._set_disturbance(disturbance_rtn_si)
         if self.config.terminal_cost == "lqr":
             self._set_cost_to_go(ref_c[-1])
         self._check_model(model)
@@ -539,6 +545,16 @@ class Nmpc:
         self._p_effort[:, 0] *= ratio
         self._p_effort[:, 2] *= ratio
 
+    def _set_disturbance(self, disturbance_rtn_si: np.ndarray | None) -> None:
+        """Writes the scaled disturbance (N, 3) RTN into p (checked); None: zero."""
+        if disturbance_rtn_si is None:
+            self._p_delta.fill(0.0)
+            return
+        dist = np.asarray(disturbance_rtn_si, dtype=float)
+        if dist.shape != self._p_delta.shape or not np.isfinite(dist).all():
+            raise ValueError(f"disturbance_rtn_si must be finite with shape {self._p_delta.shape}")
+        np.divide(dist, self._thrust_scale[0] * self._thrust_scale[1], out=self._p_delta)
+
     def _set_cost_to_go(self, ref_c: np.ndarray) -> None:
         """The LQR terminal matrix at the reference's own orbital rate |r x v| / |r|^2 at the horizon's end,
         recomputed only when that rate moves by more than 1e-6 (relative): a circular reference never does."""
@@ -586,9 +602,10 @@ class Nmpc:
         return np.vstack([x0_c, xs.T])
 
     def _rollout_dx(self, dx0: np.ndarray, w: np.ndarray, ref_c: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """Scaled deviations (N+1, 6) from dx0 under scaled thrust w (N, 3), as the shooting constraints predict."""
+        """Scaled deviations (N+1, 6) from dx0 under scaled thrust w (N, 3), as the shooting constraints predict
+        (with this step's disturbance)."""
         n = self.config.horizon_steps
-        xs = self._deviation_rollout(dx0, w.T, ref_c[:-1].T, ref_c[1:].T, np.repeat(xi[:, None], n, 1))
+        xs = self._deviation_rollout(dx0, w.T, ref_c[:-1].T, ref_c[1:].T, np.repeat(xi[:, None], n, 1), self._p_delta.T)
         return np.vstack([dx0, np.asarray(xs).T])
 
     def _initial_guess(self, t: float, x0_c: np.ndarray, ref_c: np.ndarray, xi: np.ndarray) -> None:

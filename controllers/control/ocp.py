@@ -58,8 +58,11 @@ than the orbit then still prices what a state will cost later (an energy deficit
 along-track drift half an orbit on), which a weak thruster needs (the k = 0 term is a constant, dx_0 being
 fixed, and is kept only to make the QP Hessian positive definite). The NLP parameters are
 p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients), target dx_0..N (6(N+1)), target w_0..N-1 (3N),
-kappa (3N, one per stage and RTN axis: the noise-aware rule times the fuel-priced transverse
-weights of NmpcConfig.transverse_effort)], canonical (the targets in the scaled units of dx and w).
+disturbance delta_0..N-1 (3N), P (36), kappa (3N, one per stage and RTN axis: the noise-aware rule times the
+fuel-priced transverse weights of NmpcConfig.transverse_effort)], canonical (the targets and delta in the
+scaled units of dx and w). delta_k is a known acceleration the model lacks (RTN, in units of the thrust
+bound), added to the thrust in the prediction: the guidance's planned disturbance during a transfer, so that
+the NMPC predicts with the acceleration the plan was made with (offset-free tracking); zero otherwise.
 
 Because the cost is quadratic in z and the bound constraints are convex, the Gauss-Newton Hessian of
 the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
@@ -154,11 +157,12 @@ class OcpLayout:
     def n_g(self) -> int:
         return N_STATE + self.n_defects + self.n_bound_rows
 
-    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | P (36) | effort scale (3N)] ---
+    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | disturbance (3N) | P (36)
+    #        | effort scale (3N)] ---
     @property
     def n_p(self) -> int:
         n = self.horizon_steps
-        return N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + 2 * N_CONTROL * n + N_STATE * N_STATE
+        return N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + 3 * N_CONTROL * n + N_STATE * N_STATE
 
     def pack_p(
         self,
@@ -169,16 +173,19 @@ class OcpLayout:
         target_w: np.ndarray | None = None,
         effort_scale: float | np.ndarray = 1.0,
         cost_to_go: np.ndarray | None = None,
+        disturbance_w: np.ndarray | None = None,
     ) -> np.ndarray:
         """The parameter vector; ``target_dx`` (N+1, 6) is the scaled deviation to track, ``target_w`` (N, 3)
         the scaled RTN thrust it needs (zeros by default), ``effort_scale`` the multiplier of the effort
-        weight, one number or one per stage and RTN axis (N, 3), and ``cost_to_go`` the LQR terminal matrix
-        P (6, 6) (zeros: no terminal LQR term)."""
+        weight, one number or one per stage and RTN axis (N, 3), ``cost_to_go`` the LQR terminal matrix
+        P (6, 6) (zeros: no terminal LQR term) and ``disturbance_w`` (N, 3) the scaled RTN acceleration the
+        model lacks (zeros by default)."""
         n_nodes = self.horizon_steps + 1
         target = np.zeros(N_STATE * n_nodes) if target_dx is None else np.ravel(target_dx)
         thrust = np.zeros(N_CONTROL * self.horizon_steps) if target_w is None else np.ravel(target_w)
+        dist = np.zeros(N_CONTROL * self.horizon_steps) if disturbance_w is None else np.ravel(disturbance_w)
         p_lqr = np.zeros(N_STATE * N_STATE) if cost_to_go is None else np.ravel(cost_to_go)
-        parts = [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, p_lqr]
+        parts = [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, dist, p_lqr]
         scale = np.broadcast_to(np.asarray(effort_scale, dtype=float), (self.horizon_steps, N_CONTROL))
         return np.concatenate([*parts, np.ravel(scale)])
 
@@ -270,7 +277,9 @@ def plan_thrust_function(horizon_steps: int, name: str = "plan_thrust") -> ca.Fu
 def _stage_defect_functions(
     shooting: ca.Function, scaling: OcpScaling, n_coefficients: int, prediction: str, gravitational_mask: np.ndarray
 ) -> tuple[ca.Function, ca.Function]:
-    """One shooting interval in SX: (dx_k, w_k, x_ref,k, x_ref,k+1, xi) -> predicted dx_k+1, and -> (it, jacobian).
+    """One shooting interval in SX: (dx_k, w_k, x_ref,k, x_ref,k+1, xi, delta_k) -> predicted dx_k+1, and -> (it,
+    jacobian in (dx_k, w_k)). delta_k, a known acceleration the model lacks (scaled RTN, like w), acts with
+    the thrust.
 
     prediction='absolute': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max M_k w_k; xi) - x_ref,k+1)/D.
     prediction='differential': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max M_k w_k; xi) - Phi(x_ref,k, 0; xi_grav))/D,
@@ -286,17 +295,18 @@ def _stage_defect_functions(
     ref0 = ca.SX.sym("ref0", N_STATE)
     ref1 = ca.SX.sym("ref1", N_STATE)
     xi = ca.SX.sym("xi", n_coefficients)
+    delta = ca.SX.sym("delta", N_CONTROL)
     d = ca.DM(scaling.state)
     if prediction == "differential":
         target = shooting(ref0, ca.DM.zeros(N_CONTROL), xi * ca.DM(gravitational_mask.astype(float)))
     else:
         target = ref1
-    thrust = scaling.thrust * ca.mtimes(rtn_matrix(ref0), w)
+    thrust = scaling.thrust * ca.mtimes(rtn_matrix(ref0), w + delta)
     defect = (shooting(ref0 + d * dx, thrust, xi) - target) / d
     jac = ca.densify(ca.jacobian(defect, ca.vertcat(dx, w)))
     return (
-        ca.Function("stage_defect", [dx, w, ref0, ref1, xi], [defect]),
-        ca.Function("stage_defect_jac", [dx, w, ref0, ref1, xi], [defect, jac]),
+        ca.Function("stage_defect", [dx, w, ref0, ref1, xi, delta], [defect]),
+        ca.Function("stage_defect_jac", [dx, w, ref0, ref1, xi, delta], [defect, jac]),
     )
 
 
@@ -456,11 +466,11 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
     dx = ca.reshape(z[:n_dx], N_STATE, n + 1)
     w = ca.reshape(z[n_dx : n_dx + n_w], N_CONTROL, n)
     s = ca.reshape(z[n_dx + n_w :], slacks, n)
-    x0, ref, xi, target, target_w, p_lqr, effort_scale = _split_p(p, layout)
+    x0, ref, xi, target, target_w, p_lqr, effort_scale, delta = _split_p(p, layout)
 
     d = ca.DM(scaling.state)
     g_initial = dx[:, 0] - (x0 - ref[:, 0]) / d
-    stage_args = (dx[:, :n], w, ref[:, :n], ref[:, 1:], ca.repmat(xi, 1, n))
+    stage_args = (dx[:, :n], w, ref[:, :n], ref[:, 1:], ca.repmat(xi, 1, n), delta)
     defects = stage.map(n)(*stage_args) - dx[:, 1:]
     defects_for_jacobian, stage_jac = stage_with_jacobian.map(n)(*stage_args)
     if rows_per_stage:
@@ -625,22 +635,25 @@ def _riccati_step_function(
 
 def _split_p(p, layout: OcpLayout):
     """The blocks of p (MX or SX): x0 (6), x_ref (6 x N+1), xi, target dx (6 x N+1), target w (3 x N),
-    P (6 x 6), kappa (3 x N)."""
+    P (6 x 6), kappa (3 x N), disturbance delta (3 x N; last here, though before P in p, so that the older
+    indices hold)."""
     n_nodes = layout.horizon_steps + 1
     i_ref = N_STATE
     i_xi = i_ref + N_STATE * n_nodes
     i_target = i_xi + layout.n_coefficients
     i_thrust = i_target + N_STATE * n_nodes
-    i_lqr = i_thrust + N_CONTROL * layout.horizon_steps
+    i_delta = i_thrust + N_CONTROL * layout.horizon_steps
+    i_lqr = i_delta + N_CONTROL * layout.horizon_steps
     i_scale = i_lqr + N_STATE * N_STATE
     return (
         p[:N_STATE],
         ca.reshape(p[i_ref:i_xi], N_STATE, n_nodes),
         p[i_xi:i_target],
         ca.reshape(p[i_target:i_thrust], N_STATE, n_nodes),
-        ca.reshape(p[i_thrust:i_lqr], N_CONTROL, layout.horizon_steps),
+        ca.reshape(p[i_thrust:i_delta], N_CONTROL, layout.horizon_steps),
         ca.reshape(p[i_lqr:i_scale], N_STATE, N_STATE).T,  # P, row-major in p
         ca.reshape(p[i_scale:], N_CONTROL, layout.horizon_steps),  # kappa per RTN axis (rows) and stage
+        ca.reshape(p[i_delta:i_lqr], N_CONTROL, layout.horizon_steps),
     )
 
 

@@ -23,10 +23,23 @@ import numpy as np
 
 from controllers.guidance.transfer import TransferConfig, TransferPlan, plan_transfer
 from controllers.kernel.frames import rtn_basis
-from controllers.kernel.library import SindyModel
-from controllers.kernel.relative_motion import from_hcw, hcw_discrete, orbital_rate, to_hcw
+from controllers.kernel.library import CandidateLibrary, SindyModel
+from controllers.kernel.relative_motion import (
+    from_curvilinear,
+    hcw_discrete,
+    orbital_rate,
+    stiffness_from_gradient,
+    to_curvilinear,
+)
 
-__all__ = ["GuidanceConfig", "GuidanceCommand", "GuidanceEvent", "Guidance", "noise_effort_scale"]
+__all__ = [
+    "GuidanceConfig",
+    "GuidanceCommand",
+    "GuidanceEvent",
+    "Guidance",
+    "noise_effort_scale",
+    "gravity_gradient_rtn",
+]
 
 
 def noise_effort_scale(
@@ -104,13 +117,15 @@ class GuidanceEvent:
 
 @dataclass(frozen=True)
 class GuidanceCommand:
-    """What the NMPC gets for one step: the target deviation (N+1, 6) [m, m/s] inertial and the thrust that flies
-    it (N, 3) [m/s^2] in the reference's RTN frame (both None in station keeping), and kappa."""
+    """What the NMPC gets for one step: the target deviation (N+1, 6) [m, m/s] inertial, the thrust that flies
+    it (N, 3) [m/s^2] and the acceleration the plan expects beyond the deployed model's (N, 3) [m/s^2], both in
+    the reference's RTN frame (all None in station keeping), and kappa."""
 
     target_si: np.ndarray | None
     effort_scale: float
     events: tuple[GuidanceEvent, ...] = ()
     thrust_target_rtn: np.ndarray | None = None
+    disturbance_rtn: np.ndarray | None = None
 
 
 class Guidance:
@@ -137,6 +152,7 @@ class Guidance:
         self._plan_k0 = 0
         self._grid_si = np.zeros((0, 6))
         self._grid_thrust = np.zeros((0, 3))
+        self._grid_disturbance = np.zeros((0, 3))
         self._coast_transitions: dict[tuple[float, int], np.ndarray] = {}
 
     @property
@@ -194,12 +210,13 @@ class Guidance:
             if cfg.noise_aware
             else 1.0
         )
-        target = thrust = None
+        target = thrust = disturbance = None
         if coasting:
             target, thrust = self._coast(k, x_estimate, model, horizon_steps)
         elif self.plan is not None:
             target = self._planned(k, horizon_steps + 1, self._grid_si)
             thrust = self._planned(k, horizon_steps, self._grid_thrust)
+            disturbance = self._planned(k, horizon_steps, self._grid_disturbance)
         elif cfg.feedforward:
             window = self.reference_states[k : k + horizon_steps]
             thrust = np.zeros((horizon_steps, 3))
@@ -209,7 +226,7 @@ class Guidance:
                 # and cross-track empirical accelerations are mostly noise here, and chasing them cost fuel.
                 along = rtn_basis(window[0, :3], window[0, 3:])[1] @ np.asarray(empirical_acceleration, dtype=float)
                 thrust[: len(window), 1] -= along
-        return GuidanceCommand(target, kappa, tuple(events), thrust)
+        return GuidanceCommand(target, kappa, tuple(events), thrust, disturbance)
 
     def _coast(
         self, k: int, x_estimate: np.ndarray, model: SindyModel, horizon_steps: int
@@ -217,18 +234,19 @@ class Guidance:
         """Target and thrust of the free relative motion from the estimate (HCW, the modelled drag cancelled)."""
         window = self.reference_states[k : k + horizon_steps + 1]
         ref = window[0]
-        s0 = to_hcw(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
+        s0 = to_curvilinear(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
         n = float(orbital_rate(ref[None, :])[0])
         key = (round(n, 12), horizon_steps)
         if key not in self._coast_transitions:
-            phi, _ = hcw_discrete(n, self.step_s)
+            stiffness = stiffness_from_gradient(gravity_gradient_rtn(model.library, model.coefficients, window))
+            phi, _ = hcw_discrete(n, self.step_s, stiffness=stiffness)
             powers = [np.eye(6)]
             for _ in range(horizon_steps):
                 powers.append(phi @ powers[-1])
             self._coast_transitions[key] = np.array(powers)
         states = self._coast_transitions[key] @ s0
         thrust = np.tile(-_non_gravitational_rtn(model, ref[None, :])[0], (horizon_steps, 1))
-        return from_hcw(states, window), thrust
+        return from_curvilinear(states, window), thrust
 
     def _planned(self, k: int, count: int, grid: np.ndarray) -> np.ndarray:
         """Rows k .. k + count - 1 of a grid of the plan on the control nodes, zero past its end."""
@@ -258,14 +276,20 @@ class Guidance:
     ) -> list[GuidanceEvent]:
         cfg, t = self.config, k * self.step_s
         ref = self.reference_states[k]
-        s0 = to_hcw(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
+        # Curvilinear coordinates: the optimum drifts tens of km along-track, where rectilinear HCW's tangent
+        # line is metres above the orbit and tracking it costs radial thrust (relative_motion's docstring).
+        s0 = to_curvilinear(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
         n = float(orbital_rate(ref[None, :])[0])
         transfer = replace(cfg.transfer, duration_s=max(duration_s, cfg.transfer.plan_step_s))
         modelled = disturbance = self._disturbance(k, model, transfer)
+        # The field's own linear relative motion (J2's radial gradient, absent from HCW) along the transfer.
+        stiffness = stiffness_from_gradient(
+            gravity_gradient_rtn(model.library, model.coefficients, self.reference_states[self._nodes(k, transfer)])
+        )
         if empirical is not None and np.isfinite(empirical).all():
             basis = rtn_basis(ref[:3], ref[3:])
             disturbance = disturbance + basis @ np.asarray(empirical, dtype=float)
-        plan, messages = plan_transfer(t, s0, n, self.max_thrust_accel, disturbance, transfer)
+        plan, messages = plan_transfer(t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness)
         self._last_plan_t = t
         events = [GuidanceEvent(t, "transfer_stretched", m) for m in messages if m.startswith("transfer stretched")]
         if plan is None:
@@ -277,17 +301,20 @@ class Guidance:
         self.plan = plan
         self.plans.append(plan)
         self._plan_k0 = k
-        # The plan on the control nodes as the NMPC's inertial target, once (from_hcw is row by row, so each
+        # The plan on the control nodes as the NMPC's inertial target, once (row by row, so each
         # step's window is a slice of it; past the reference's end there is nothing to track).
         grid = plan.sampled(self.step_s)[: len(self.reference_states) - k]
-        self._grid_si = from_hcw(grid, self.reference_states[k : k + len(grid)])
-        # The thrust that flies the plan in the NMPC's own prediction model, whose non-gravitational
-        # acceleration is the deployed model's (``modelled``), not the planner's (which adds the navigation's
-        # empirical estimate): s' = A s + u + d_plan = A s + u' + d_model gives u' = u + d_plan - d_model.
-        # The NMPC's feedback then answers the difference, as it does in station keeping.
+        self._grid_si = from_curvilinear(grid, self.reference_states[k : k + len(grid)])
+        # The NMPC predicts with the deployed model, whose non-gravitational acceleration (``modelled``) lacks
+        # what the planner adds from the navigation (the drag, with the commissioning model). It gets that
+        # difference as a known disturbance and the plan's own thrust as its target, so its prediction is the
+        # plan's. (Handing it u + d_plan - d_model as the thrust target instead, the old way, made its model
+        # and the truth disagree by the drag: it settled 2.5 m below the plan, where holding costs
+        # 3 n^2 x = 1e-5 m/s^2 of radial thrust, 0.3 m/s over a 10 h transfer from [300, 0, 200] m.)
         per_node = round(plan.step_s / self.step_s)
-        consistent = plan.thrust + plan.disturbance - modelled[: len(plan.thrust)]
-        self._grid_thrust = np.repeat(consistent, per_node, axis=0)  # RTN, over each control step
+        self._grid_thrust = np.repeat(plan.thrust, per_node, axis=0)  # RTN, over each control step
+        missing = plan.disturbance - modelled[: len(plan.thrust)]
+        self._grid_disturbance = np.repeat(missing, per_node, axis=0)
         offset = np.linalg.norm(s0[:3])
         events.append(
             GuidanceEvent(
@@ -308,12 +335,15 @@ class Guidance:
         )
         return events
 
-    def _disturbance(self, k: int, model: SindyModel, tc: TransferConfig) -> np.ndarray:
-        """The model's non-gravitational acceleration along the reference, RTN, per planning step (M_max, 3)."""
+    def _nodes(self, k: int, tc: TransferConfig) -> np.ndarray:
+        """The control nodes of the planning steps from node k (M_max, the longest stretch), within the reference."""
         m_max = math.ceil(tc.duration_s * tc.max_duration_factor / tc.plan_step_s)
         stride = tc.plan_step_s / self.step_s
-        nodes = np.minimum(k + np.round(np.arange(m_max) * stride).astype(int), len(self.reference_states) - 1)
-        return _non_gravitational_rtn(model, self.reference_states[nodes])
+        return np.minimum(k + np.round(np.arange(m_max) * stride).astype(int), len(self.reference_states) - 1)
+
+    def _disturbance(self, k: int, model: SindyModel, tc: TransferConfig) -> np.ndarray:
+        """The model's non-gravitational acceleration along the reference, RTN, per planning step (M_max, 3)."""
+        return _non_gravitational_rtn(model, self.reference_states[self._nodes(k, tc)])
 
 
 def _non_gravitational_rtn(model: SindyModel, states: np.ndarray) -> np.ndarray:
@@ -322,3 +352,26 @@ def _non_gravitational_rtn(model: SindyModel, states: np.ndarray) -> np.ndarray:
     xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
     a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(states), xi))
     return np.einsum("kij,kj->ki", rtn_basis(states[:, :3], states[:, 3:]), a_si)
+
+
+def gravity_gradient_rtn(library: CandidateLibrary, coefficients: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """The mean gravity gradient dg/dr (3x3) [1/s^2] of a model's gravitational terms at SI states (n, 6), in
+    each state's RTN axes: what the transfer planner's linear model takes from the field (J2 included).
+
+    Central differences of the library's acceleration over 10 m (the gradient is ~1e-6 s^-2 and its
+    change over 10 m ~1e-11 of it; the rounding, 1e-15 m/s^2 over 20 m, is far below both)."""
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    xi = np.where(library.gravitational_mask, np.asarray(coefficients, dtype=float), 0.0)
+    step = 10.0
+    columns = []
+    for j in range(3):
+        shifted = np.repeat(states[None], 2, axis=0)
+        shifted[0, :, j] += step
+        shifted[1, :, j] -= step
+        a = library.units.acceleration_to_si(
+            library.acceleration(library.units.state_to_canonical(shifted.reshape(-1, 6)), xi)
+        ).reshape(2, -1, 3)
+        columns.append((a[0] - a[1]) / (2.0 * step))
+    jacobian = np.stack(columns, axis=2)  # (n, 3, 3) inertial: d a_i / d r_j
+    basis = rtn_basis(states[:, :3], states[:, 3:])  # rows e_R, e_T, e_N
+    return np.einsum("kia,kab,kjb->kij", basis, jacobian, basis).mean(axis=0)

@@ -105,6 +105,8 @@ class TransferPlan:
             if that solve failed).
         requested_duration_s: T as asked; ``duration_s`` may be longer (stretched).
         status: IPOPT's return status of the accepted solve.
+        stiffness: the position block of the relative acceleration the plan was made with (3x3, 1/s^2);
+            None for HCW's point mass (:func:`controllers.kernel.relative_motion.hcw_system`).
     """
 
     t0: float
@@ -117,6 +119,7 @@ class TransferPlan:
     delta_v_lower_bound: float
     requested_duration_s: float
     status: str
+    stiffness: np.ndarray | None = None
 
     @property
     def duration_s(self) -> float:
@@ -152,7 +155,7 @@ class TransferPlan:
                 out[i] = self.states[k]
                 continue
             if dt not in transitions:
-                transitions[dt] = hcw_discrete(self.mean_motion, dt)
+                transitions[dt] = hcw_discrete(self.mean_motion, dt, stiffness=self.stiffness)
             phi, gamma = transitions[dt]
             out[i] = phi @ self.states[k] + gamma @ (self.thrust[k] + self.disturbance[k])
         return out
@@ -165,6 +168,7 @@ def plan_transfer(
     max_thrust_accel: float,
     disturbance: np.ndarray,
     config: TransferConfig = TransferConfig(),
+    stiffness: np.ndarray | None = None,
 ) -> tuple[TransferPlan | None, list[str]]:
     """Plan the transfer from ``initial_state`` (HCW, (6,) [m, m/s]) to the origin.
 
@@ -176,6 +180,8 @@ def plan_transfer(
         disturbance: d_k, (3,) constant or (M_max, 3) per planning step, [m/s^2] RTN; M_max covers the longest
             stretched duration (``config.duration_s * config.max_duration_factor``).
         config: planner settings.
+        stiffness: the position block of the relative acceleration (3x3, 1/s^2), e.g. with the field's J2
+            (:func:`controllers.kernel.relative_motion.stiffness_from_gradient`); None: HCW's point mass.
 
     Returns:
         The plan (None if no transfer exists within the longest duration tried) and the messages of what
@@ -193,12 +199,14 @@ def plan_transfer(
     d_all = np.broadcast_to(d_all, (m_max, 3)) if d_all.shape == (3,) else d_all
     if d_all.ndim != 2 or d_all.shape[1] != 3 or d_all.shape[0] < m_max or not np.isfinite(d_all).all():
         raise TransferError(f"disturbance must be (3,) or at least ({m_max}, 3) finite values")
+    if stiffness is not None and (np.shape(stiffness) != (3, 3) or not np.isfinite(stiffness).all()):
+        raise TransferError(f"stiffness must be a finite 3x3 matrix, got {stiffness!r}")
 
     messages: list[str] = []
     duration = config.duration_s
     while True:
         m = max(1, math.ceil(duration / config.plan_step_s - 1e-9))
-        plan, status = _solve(t0, s0, mean_motion, max_thrust_accel, d_all[:m], m, config)
+        plan, status = _solve(t0, s0, mean_motion, max_thrust_accel, d_all[:m], m, config, stiffness)
         if plan is not None:
             if m * config.plan_step_s > config.duration_s * (1.0 + 1e-9):
                 messages.append(
@@ -233,6 +241,7 @@ def _solve(
     d: np.ndarray,
     m: int,
     config: TransferConfig,
+    stiffness: np.ndarray | None = None,
 ) -> tuple[TransferPlan | None, str]:
     """The transfer in m planning steps, or None with the reason (see the module docstring).
 
@@ -249,7 +258,7 @@ def _solve(
     dual (:func:`_dual_lower_bound`).
     """
     h = config.plan_step_s
-    phi, gamma = hcw_discrete(n, h)
+    phi, gamma = hcw_discrete(n, h, stiffness=stiffness)
     length = max(float(np.linalg.norm(s0[:3])), float(np.linalg.norm(s0[3:])) / n, 1.0)
     state_scale = np.array([length] * 3 + [length * n] * 3)
     phi_s = ca.DM(phi * state_scale[None, :] / state_scale[:, None])
@@ -318,6 +327,7 @@ def _solve(
         delta_v_lower_bound=min(lower_bound, float(np.linalg.norm(us, axis=1).sum() * h)),
         requested_duration_s=config.duration_s,
         status=status if math.isfinite(lower_bound) else f"{status}; lower bound: {bound_status}",
+        stiffness=None if stiffness is None else np.array(stiffness, dtype=float).reshape(3, 3),
     )
     return plan, status
 
