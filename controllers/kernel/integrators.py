@@ -7,9 +7,9 @@ here once, for any rate function ``rate(x) -> dx/dt``; the filter and the NMPC w
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
-__all__ = ["rk4_step", "rk4"]
+__all__ = ["rk4_step", "rk4_step_timed", "rk4"]
 
 _V = TypeVar("_V", bound="VectorLike")
 
@@ -38,6 +38,17 @@ def rk4_step(rate: Callable[[X], X], x: X, h: float | X) -> X:
     k2 = rate(x + 0.5 * h * k1)
     k3 = rate(x + 0.5 * h * k2)
     k4 = rate(x + h * k3)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4_step_timed(rate: Callable[[X, Any], X], x: X, t: Any, h: Any) -> X:
+    """x(t + h) by one RK4 step of the non-autonomous dx/dt = rate(x, t): the stages at t, t + h/2 (twice)
+    and t + h (Butcher 1964). ``t`` and ``h`` are numbers or symbolic scalars."""
+    half = 0.5 * h
+    k1 = rate(x, t)
+    k2 = rate(x + half * k1, t + half)
+    k3 = rate(x + half * k2, t + half)
+    k4 = rate(x + h * k3, t + h)
     return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 

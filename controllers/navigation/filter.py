@@ -57,7 +57,7 @@ from scipy.stats import chi2
 
 from controllers.control.ocp_cache import NmpcCompilationWarning, compile_cached, default_cache_dir
 from controllers.kernel.frames import rtn_basis, rtn_matrix
-from controllers.kernel.integrators import rk4_step
+from controllers.kernel.integrators import rk4_step, rk4_step_timed
 from controllers.kernel.library import CandidateLibrary, SindyModel, default_library
 from controllers.kernel.units import EARTH, PlanetConstants
 from controllers.navigation.measurements import GnssFix
@@ -447,7 +447,11 @@ class _FilterFunctions:
 
     def __init__(self, functions: Sequence[ca.Function]) -> None:
         self.predict, self.update, self.check, self.natural = (_Buffered(f) for f in functions)
-        self.s, self.p, self.u, self.xi, self.h, self.tau, self.q = self.predict.args
+        self.s, self.p, self.u, self.xi, self.h, self.tau, self.q = self.predict.args[:7]
+        # A time-dependent force model's functions take one more input, the epoch [s since the library epoch]:
+        # the start of the RK4 step (predict) and the estimate's epoch (natural). None for a time-free model.
+        self.time_dependent = self.predict.function.n_in() == 8
+        self.t0: np.ndarray | None = self.predict.args[7] if self.time_dependent else None
         self.s_next, self.f, self.p_next = self.predict.results
         self.update_s, self.update_p, self.z, self.r, self.mask = self.update.args
         self.nis, self.gain_valid, self.s_post, self.p_post, self.log_det_s = self.update.results
@@ -455,7 +459,8 @@ class _FilterFunctions:
         self.mask_full = True
         (self.check_p,) = self.check.args
         self.p_symmetric, self.asymmetry, self.positive_definite = self.check.results
-        self.natural_s, self.natural_p, self.natural_xi = self.natural.args
+        self.natural_s, self.natural_p, self.natural_xi = self.natural.args[:3]
+        self.natural_t: np.ndarray | None = self.natural.args[3] if self.time_dependent else None
         self.a_natural, self.w_eci, self.p_a = self.natural.results
 
 
@@ -593,9 +598,10 @@ def _filter_functions(
     empirical model (with or without the bias states).
 
     The key is the library's serialised CasADi acceleration (and its units), not the library object, so that
-    libraries built alike (every :func:`two_body_j2_model` call builds a new one) share the functions.
+    libraries built alike (every :func:`two_body_j2_model` call builds a new one) share the functions, and
+    whether the library is time-dependent (the functions then take the epoch as one more input).
     """
-    key = (library.casadi_function().serialize(), library.units, active, frame, bias)
+    key = (library.casadi_function().serialize(), library.units, active, frame, bias, library.time_dependent)
     functions = _FUNCTION_CACHE.get(key)
     if functions is None:
         if len(_FUNCTION_CACHE) >= 16:
@@ -633,14 +639,17 @@ def _build_functions(
 
     * predict(s, P^T, u_si, xi, h, tau, Q^T) -> (s_next, F^T, (F P F^T + T Q T^T)^T): one RK4 step, its exact
       derivative F (the STM) and the covariance propagation (T: :func:`_frame_process_noise`), in one call.
+      A time-dependent library (``library.time_dependent``, e.g. a rotating body's C22) adds an input t0, the
+      step's start in SI seconds since the library epoch: the RK4 stages evaluate the model at t0, t0 + h/2
+      and t0 + h (:func:`~controllers.kernel.integrators.rk4_step_timed`), the time converted to TU inside.
     * update(s, P^T, z_si, r, mask) -> (nis, S positive definite, s_post, P_post^T, log det S): the Joseph-form EKF
       update for H = the rows of the identity selected by ``mask`` (1 = measured; z must be finite there
       and is ignored elsewhere), R = diag(r): S = H P H^T + R, K = P H^T S^-1 (by Cholesky), y = z - H x,
       nis = y^T S^-1 y, s_post = s + K y, P_post = (I - K H) P (I - K H)^T + K R K^T. Unmeasured
       components enter as a unit block of S and zero columns of K, which is exactly the smaller update.
     * check(P^T) -> ((P + P^T)^T / 2, max|P - P^T| / max|diag P|, (P + P^T)/2 positive definite).
-    * natural(s, P^T, xi) -> (a_natural_si, empirical acceleration in ECI, P_a^T), P_a = J P J^T
-      symmetrised, J = d a_natural / d s.
+    * natural(s, P^T, xi[, t]) -> (a_natural_si, empirical acceleration in ECI, P_a^T), P_a = J P J^T
+      symmetrised, J = d a_natural / d s; t (SI, since the library epoch) only for a time-dependent library.
 
     Matrices are passed transposed because the buffers are C-ordered (:class:`_Buffered`). Inactive terms get
     a constant zero coefficient, so CasADi drops them from the graph; ``xi`` keeps its full length.
@@ -658,30 +667,38 @@ def _build_functions(
     xi_used = xi_full * mask
     h = ca.SX.sym("h")
     tau = ca.SX.sym("tau")
+    timed = library.time_dependent
+    t0 = ca.SX.sym("t0")  # SI seconds since the library epoch (used only by a time-dependent library)
     tag = "_".join([frame + ("_bias" if bias else ""), "".join("1" if a else "0" for a in active)])
+    tag += "_t" if timed else ""
 
-    def model_acceleration(x_si):
+    def model_acceleration(x_si, t_si=None):
         x_c = ca.vertcat(x_si[0:3] / units.length_unit, x_si[3:6] / units.velocity_unit)
-        return library.casadi_acceleration(x_c, xi_used) * units.acceleration_unit
+        t_c = None if t_si is None else t_si / units.time_unit
+        return library.casadi_acceleration(x_c, xi_used, t_c) * units.acceleration_unit
 
     def empirical_eci(x_si):
         w = x_si[6:9] + x_si[9:12] if bias else x_si[6:9]  # Gauss-Markov part + random-walk bias
         return rtn_matrix(x_si) @ w if frame == "rtn" else w
 
-    def rate(s_):
+    def rate(s_, t_si=None):
         x_si = s_ * scale
-        a = model_acceleration(x_si) + empirical_eci(x_si) + u
+        a = model_acceleration(x_si, t_si) + empirical_eci(x_si) + u
         parts = [x_si[3:6], a, -x_si[6:9] / tau] + ([ca.SX.zeros(3)] if bias else [])
         return ca.vertcat(*parts) / scale
 
-    s_next = rk4_step(rate, s, h)
+    # A time-free model keeps the autonomous step (and so the very same expression graph as before the seam).
+    s_next = rk4_step_timed(rate, s, t0, h) if timed else rk4_step(rate, s, h)
     stm = ca.densify(ca.jacobian(s_next, s))  # exact derivative of the discrete RK4 map
     p_next = ca.mtimes(ca.mtimes(stm, p), stm.T) + _frame_process_noise(q, s * scale, frame, n)
+    predict_in, predict_names = [s, p.T, u, xi_full, h, tau, q.T], ["s", "p_t", "u", "xi", "h", "tau", "q_t"]
+    if timed:
+        predict_in, predict_names = predict_in + [t0], predict_names + ["t0"]
     predict = ca.Function(
         f"nav_predict_{tag}",
-        [s, p.T, u, xi_full, h, tau, q.T],
+        predict_in,
         [s_next, stm.T, p_next.T],
-        ["s", "p_t", "u", "xi", "h", "tau", "q_t"],
+        predict_names,
         ["s_next", "f_t", "p_next_t"],
         {"cse": True},
     )
@@ -722,15 +739,18 @@ def _build_functions(
 
     x_si = s * scale
     w_eci = empirical_eci(x_si)
-    a_nat = model_acceleration(x_si) + w_eci
+    a_nat = model_acceleration(x_si, t0 if timed else None) + w_eci
     jac = ca.densify(ca.jacobian(a_nat, s))
     p_a = ca.mtimes(ca.mtimes(jac, p), jac.T)
     p_a = 0.5 * (p_a + p_a.T)
+    natural_in, natural_names = [s, p.T, xi_full], ["s", "p_t", "xi"]
+    if timed:
+        natural_in, natural_names = natural_in + [t0], natural_names + ["t"]
     natural = ca.Function(
         f"nav_natural_{tag}",
-        [s, p.T, xi_full],
+        natural_in,
         [a_nat, w_eci, p_a.T],
-        ["s", "p_t", "xi"],
+        natural_names,
         ["a_natural", "w_eci", "p_a_t"],
         {"cse": True},
     )
@@ -823,15 +843,31 @@ class NavigationFilter:
         for fix, u in ...:
             estimate = nav.step(fix, u)
 
+    Around a rotating body the force model's library is time-dependent (its C22 turns with the body, see
+    :mod:`controllers.kernel.small_body_library`): the filter then evaluates it at the epochs of the
+    propagation, ``t - library_epoch`` seconds since the library's epoch (where theta = theta0). Start it
+    from a complete fix (the first one it is given) or, with position-only fixes, from an a priori state and
+    covariance (:meth:`initialize_from_prior`).
+
     Args:
         config: tuning.
         force_model: the navigation force model (default :func:`two_body_j2_model`).
+        library_epoch: the filter time [s] of the force model library's epoch (only used by a time-dependent
+            library; every later model, :meth:`set_force_model`, shares it).
     """
 
-    def __init__(self, config: NavigationConfig = NavigationConfig(), force_model: SindyModel | None = None) -> None:
+    def __init__(
+        self,
+        config: NavigationConfig = NavigationConfig(),
+        force_model: SindyModel | None = None,
+        library_epoch: float = 0.0,
+    ) -> None:
+        if not math.isfinite(library_epoch):
+            raise ValueError(f"library_epoch must be a finite time in seconds, got {library_epoch!r}")
         self.config = config
         self.counters = NavigationCounters()
         self._model = force_model or two_body_j2_model()
+        self._library_epoch = float(library_epoch)
         self._n = config.n_states
         self._scale = _STATE_SCALE[: self._n]
         self._scale_outer = _STATE_SCALE_OUTER[: self._n, : self._n]
@@ -863,7 +899,7 @@ class NavigationFilter:
             shadow_config = replace(
                 config, unmodelled_acceleration_sigma=config.change_detection_sigma, change_detection_sigma=None
             )
-            self._shadow = NavigationFilter(shadow_config, self._model)
+            self._shadow = NavigationFilter(shadow_config, self._model, library_epoch)
             self._shadow._detecting = True
 
     # --- history (for a fixed-interval smoother) ---------------------------------------------------------
@@ -878,15 +914,30 @@ class NavigationFilter:
         """The record started by :meth:`record_history`, or None."""
         return self._history
 
-    def natural_at(self, x: np.ndarray, p: np.ndarray, model: SindyModel | None = None) -> tuple[np.ndarray, ...]:
+    def natural_at(
+        self, x: np.ndarray, p: np.ndarray, model: SindyModel | None = None, t: float | None = None
+    ) -> tuple[np.ndarray, ...]:
         """a_natural (3,), the empirical acceleration in ECI (3,) and P_a (3, 3), SI, of a *scaled* state ``x``
-        with covariance ``p`` (as :class:`FilterHistory` holds them) under ``model`` (default: the filter's)."""
+        with covariance ``p`` (as :class:`FilterHistory` holds them) under ``model`` (default: the filter's),
+        at the filter time ``t`` [s] (as ``FilterHistory.t``; required when the model's library is
+        time-dependent, ignored otherwise).
+
+        Raises:
+            NavigationError: a time-dependent model and no ``t``.
+        """
         if model is None or model is self._model:
             functions = self._functions
         else:  # an earlier model of the record: bound once, not per epoch of a smoothed stretch
             if self._other_model is None or self._other_model[0] is not model:
                 self._other_model = (model, self._functions_for(model, self.config))
             functions = self._other_model[1]
+        if functions.natural_t is not None:
+            if t is None or not math.isfinite(t):
+                raise NavigationError(
+                    "natural_at: the force model's library is time-dependent (a rotating body's field), so the "
+                    f"epoch t [s] of the state is needed, got {t!r}"
+                )
+            functions.natural_t[0] = float(t) - self._library_epoch
         np.copyto(functions.natural_s, x)
         np.copyto(functions.natural_p, p)
         functions.natural()
@@ -905,6 +956,11 @@ class NavigationFilter:
     @property
     def force_model(self) -> SindyModel:
         return self._model
+
+    @property
+    def library_epoch(self) -> float:
+        """The filter time [s] of the force model library's epoch (see the class docstring)."""
+        return self._library_epoch
 
     @property
     def state(self) -> np.ndarray:
@@ -974,6 +1030,62 @@ class NavigationFilter:
         self._nis_window.clear()
         self._event(fix.t, "initialized", "filter initialised from a GNSS fix")
 
+    def initialize_from_prior(
+        self,
+        t: float,
+        state: Sequence[float] | np.ndarray,
+        covariance: np.ndarray,
+        empirical_sigma: float | None = None,
+    ) -> None:
+        """Start from an a priori estimate, e.g. the approach's orbit determination, when the fixes cannot
+        start the filter by themselves (position-only fixes, such as landmark-derived positions, have no
+        velocity): x = [r, v], w = b = 0.
+
+        Args:
+            t: epoch of the prior [s] (filter time).
+            state: [r, v] (6,) [m, m/s], inertial.
+            covariance: its covariance (6, 6) [m^2, m^2/s^2, m^2/s]; symmetric positive definite.
+            empirical_sigma: initial 1-sigma of the empirical acceleration (and bias) states [m/s^2]; default
+                ``config.initial_acceleration_sigma`` or sigma_m, as :meth:`initialize`.
+
+        Raises:
+            NavigationError: a state or covariance that is not finite, of the wrong shape, or not symmetric
+                positive definite.
+        """
+        x = np.asarray(state, float)
+        p6 = np.asarray(covariance, float)
+        if x.shape != (6,) or p6.shape != (6, 6):
+            raise NavigationError(
+                f"initialize_from_prior needs a state (6,) [r, v] and a covariance (6, 6), got {x.shape} and {p6.shape}"
+            )
+        if not (math.isfinite(t) and np.all(np.isfinite(x)) and np.all(np.isfinite(p6))):
+            raise NavigationError("initialize_from_prior: the epoch, state and covariance must be finite")
+        asymmetry = float(np.max(np.abs(p6 - p6.T))) / max(float(np.max(np.abs(np.diag(p6)))), 1e-300)
+        if asymmetry > 1e-9 or float(np.linalg.eigvalsh(0.5 * (p6 + p6.T)).min()) <= 0.0:
+            raise NavigationError("initialize_from_prior: the covariance must be symmetric positive definite")
+        if empirical_sigma is not None and not (math.isfinite(empirical_sigma) and empirical_sigma > 0.0):
+            raise NavigationError(f"empirical_sigma must be positive and finite, got {empirical_sigma!r}")
+        config = self.config
+        if self._shadow is not None:
+            self._shadow.initialize_from_prior(t, x, p6, empirical_sigma)
+        self._cusum = 0.0
+        sigma_w = empirical_sigma or config.initial_acceleration_sigma or config.unmodelled_acceleration_sigma
+        sigma_b = empirical_sigma or config.initial_bias_sigma or config.unmodelled_acceleration_sigma
+        p = np.zeros((self._n, self._n))
+        p[:6, :6] = 0.5 * (p6 + p6.T)
+        p[6:9, 6:9] = np.eye(3) * sigma_w**2
+        if config.has_bias:
+            p[9:12, 9:12] = np.eye(3) * sigma_b**2
+        self._ekf.x = np.concatenate([x, np.zeros(self._n - _N_MEAS)]) / self._scale
+        self._ekf.P = p / self._scale_outer
+        self._t = float(t)
+        self._initialized = True
+        self._unlinked = True
+        self._candidate = None
+        self._consecutive_rejections = 0
+        self._nis_window.clear()
+        self._event(t, "initialized", "filter initialised from an a priori state and covariance")
+
     def predict(self, t: float, thrust_acceleration: Sequence[float] | np.ndarray | None = None) -> None:
         """Propagate state and covariance to ``t`` [s] under a constant thrust acceleration [m/s^2]."""
         if not self._initialized:
@@ -996,10 +1108,19 @@ class NavigationFilter:
         h = dt / n_sub
         self._ekf.Q = self._process_noise(h)
         functions.h[0] = h  # xi and tau were written when the functions were bound
-        for _ in range(n_sub):
-            self._ekf.predict()
-            if self._transition is not None:
-                self._transition = self._ekf.F @ self._transition
+        t0 = functions.t0
+        if t0 is None:
+            for _ in range(n_sub):
+                self._ekf.predict()
+                if self._transition is not None:
+                    self._transition = self._ekf.F @ self._transition
+        else:  # a time-dependent model: each RK4 step starts at its own epoch (since the library epoch)
+            start = self._t - self._library_epoch
+            for i in range(n_sub):
+                t0[0] = start + i * h
+                self._ekf.predict()
+                if self._transition is not None:
+                    self._transition = self._ekf.F @ self._transition
         self._t = float(t)
 
     def step(self, fix: GnssFix, thrust_acceleration: Sequence[float] | np.ndarray | None = None) -> NavigationEstimate:
@@ -1286,6 +1407,8 @@ class NavigationFilter:
         """At the current state: a_natural (3,) and the empirical acceleration in ECI (3,) [m/s^2], and the
         covariance of a_natural (3, 3) [m^2/s^4]; fresh arrays."""
         fn = self._functions
+        if fn.natural_t is not None:
+            fn.natural_t[0] = (math.nan if self._t is None else self._t) - self._library_epoch
         np.copyto(fn.natural_s, self._ekf.x)
         np.copyto(fn.natural_p, self._ekf.P)
         fn.natural()

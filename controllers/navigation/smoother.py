@@ -13,8 +13,8 @@ Estimation*, 2006, sec. 9.4.2):
     P_k|n = P_k|k + C_k (P_k+1|n - P_k+1|k) C_k^T
 
 backwards from the last epoch of each linked stretch of the record (:class:`FilterHistory`). The smoothed
-natural acceleration is the filter's own a_natural = a_model(x) + C(x) w at x_k|n, with its covariance
-through the same Jacobian.
+natural acceleration is the filter's own a_natural = a_model(x, t_k) + C(x) w at x_k|n and the epoch t_k
+(a rotating body's model depends on it), with its covariance through the same Jacobian.
 
 Measured (``python -m benchmarks.identification_accuracy``, 12 h at 250 km, 51.6 deg, sigma_r = 1 m, two-body
 prior): the mean along-track error of the acceleration estimates falls from 5.8e-6 to 2.2e-7 m/s^2 and
@@ -98,7 +98,7 @@ def rts_smooth(
     a_natural, p_a = np.full((m, 3), np.nan), np.full((m, 3, 3), np.nan)
     for j in np.flatnonzero(valid).tolist():
         model = history.models[history.model_index[j]]
-        a_natural[j], _, p_a[j] = navigation.natural_at(x_s[j], p_s[j], model)
+        a_natural[j], _, p_a[j] = navigation.natural_at(x_s[j], p_s[j], model, history.t[j])
     scale = navigation.state_scale
     state = x_s * scale
     if covariance:
