@@ -1,0 +1,243 @@
+"""Navigation around the rotating small body: the filter's time seam, landmark fixes, and a consistent run.
+
+* the time-dependent filter's prediction is an RK4 step of the library model evaluated at the right epochs
+  (t0, t0 + h/2, t0 + h since the library epoch), and its natural acceleration is the model's at the epoch;
+* the start from an a priori state, and the plausibility check of a complete fix in the body's units;
+* the landmark sensor's statistics (white noise, Gauss-Markov bias, dropouts, darkness, seeding) and the
+  body-to-inertial conversion against the FMU's own r_bf;
+* a 12 h run around the polyhedron FMU on landmark fixes whose position errors are consistent with the
+  filter's covariance (NEES).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from controllers.kernel.library import SindyModel
+from controllers.kernel.small_body_library import small_body_library, small_body_terms
+from controllers.kernel.units import SmallBodyConstants
+from controllers.navigation.filter import NavigationConfig, NavigationError, NavigationFilter
+from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFix, landmark_to_inertial
+from controllers.navigation.smoother import rts_smooth
+from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
+from cosim.world.plant import FmuPlant
+from fmu.tools import polyhedron as P
+
+OMEGA = 2.0 * math.pi / P.EROS_ROTATION_PERIOD
+QUIET = {"enable_srp": False, "enable_third_body": False}
+BODY = SmallBodyConstants(
+    mu=P.EROS_GM, equatorial_radius=16e3, c20=-0.10, c22=0.05, rotation_rate=OMEGA, rotation_angle0=0.4
+)
+
+
+def _circular(radius: float, inclination_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    speed = math.sqrt(P.EROS_GM / radius)
+    inc = math.radians(inclination_deg)
+    return np.array([radius, 0.0, 0.0]), np.array([0.0, speed * math.cos(inc), speed * math.sin(inc)])
+
+
+def _degree2_model() -> SindyModel:
+    lib = small_body_library(BODY, terms=small_body_terms(("gravity", "c20", "c22")))
+    theory = lib.theoretical_coefficients(BODY)
+    return SindyModel.from_terms(lib, {n: float(theory[lib.index(n)]) for n in lib.term_names})
+
+
+def _prior_filter(model: SindyModel, t0: float, x0: np.ndarray, epoch: float = 0.0, **config) -> NavigationFilter:
+    nav = NavigationFilter(NavigationConfig(unmodelled_acceleration_sigma=1e-5, **config), model, library_epoch=epoch)
+    nav.initialize_from_prior(t0, x0, np.diag([100.0**2] * 3 + [0.05**2] * 3))
+    return nav
+
+
+# --- the time seam --------------------------------------------------------------------------------------
+def test_time_dependent_prediction_is_rk4_of_the_library_model_at_the_epochs():
+    """Two RK4 steps of 30 s from t = 1000 s with the library epoch at filter time 250 s: the stages see the
+    body at 750, 765, 765, 780 s (then 780 ... 810 s) since the epoch; a wrong epoch is visibly different."""
+    model = _degree2_model()
+    assert model.library.time_dependent
+    r0, v0 = _circular(40e3, 70.0)
+    x0 = np.concatenate([r0, v0])
+    nav = _prior_filter(model, 1000.0, x0, epoch=250.0, max_integration_step=30.0)
+    nav.predict(1060.0)
+
+    def rate(x, t_lib):  # w = 0 stays 0 (random walk, no noise in the mean): dx/dt = [v, a_model(r, t)]
+        return np.concatenate([x[3:], model.predict_si(x[None, :], np.array([t_lib]))[0]])
+
+    def rk4(x, t, h):
+        k1 = rate(x, t)
+        k2 = rate(x + 0.5 * h * k1, t + 0.5 * h)
+        k3 = rate(x + 0.5 * h * k2, t + 0.5 * h)
+        k4 = rate(x + h * k3, t + h)
+        return x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    expected = rk4(rk4(x0, 750.0, 30.0), 780.0, 30.0)
+    np.testing.assert_allclose(nav.state[:6], expected, rtol=0, atol=1e-9)
+    wrong_epoch = rk4(rk4(x0, 1000.0, 30.0), 1030.0, 30.0)
+    # The epoch matters at this tolerance: 250 s of rotation moves the end of the step by 6 mm (measured).
+    assert np.linalg.norm(wrong_epoch[:3] - expected[:3]) > 1e-3
+    # The natural acceleration is the model's at the estimate's epoch (w = 0), and natural_at needs the epoch.
+    a_nat = nav.current_estimate().a_natural
+    np.testing.assert_allclose(a_nat, model.predict_si(nav.state[None, :6], np.array([810.0]))[0], rtol=1e-12)
+    with pytest.raises(NavigationError, match="time-dependent"):
+        nav.natural_at(nav._ekf.x, nav._ekf.P)
+    at_t, _, _ = nav.natural_at(nav._ekf.x, nav._ekf.P, t=1060.0)
+    np.testing.assert_array_equal(at_t, a_nat)
+
+
+def test_smoother_evaluates_the_rotating_model_at_each_epoch():
+    """rts_smooth's a_natural at the last epoch (smoothed = filtered there) equals the filter's estimate."""
+    model = _degree2_model()
+    r0, v0 = _circular(40e3, 70.0)
+    nav = _prior_filter(model, 0.0, np.concatenate([r0, v0]), max_integration_step=60.0)
+    nav.record_history()
+    sigma = np.array([1.0, 1.0, 1.0, np.nan, np.nan, np.nan])
+    estimate = None
+    for k in range(1, 11):
+        nav.predict(60.0 * k - 1e-9)
+        estimate = nav.step(GnssFix(60.0 * k, np.concatenate([nav.state[:3], np.full(3, np.nan)]), sigma))
+    smoothed = rts_smooth(nav)
+    assert estimate is not None and estimate.accepted
+    np.testing.assert_allclose(smoothed.a_natural[-1], estimate.a_natural, rtol=1e-12)
+
+
+# --- starting the filter ----------------------------------------------------------------------------
+def test_prior_initialisation_then_position_only_updates():
+    model = _degree2_model()
+    nav = NavigationFilter(NavigationConfig(unmodelled_acceleration_sigma=1e-5), model)
+    fix = GnssFix(0.0, np.array([40e3, 0.0, 0.0, np.nan, np.nan, np.nan]), np.array([1.0] * 3 + [np.nan] * 3))
+    assert not nav.step(fix).initialized  # a position-only fix cannot start the filter
+    r0, v0 = _circular(40e3, 70.0)
+    p0 = np.diag([100.0**2] * 3 + [0.05**2] * 3)
+    nav.initialize_from_prior(0.0, np.concatenate([r0, v0]), p0, empirical_sigma=2e-5)
+    np.testing.assert_allclose(nav.covariance[:6, :6], p0, rtol=1e-14)
+    np.testing.assert_allclose(np.diag(nav.covariance)[6:9], (2e-5) ** 2, rtol=1e-14)
+    assert [e.kind for e in nav.current_estimate().events][-1] == "initialized"
+    estimate = nav.step(GnssFix(60.0, np.concatenate([nav.state[:3], np.full(3, np.nan)]), fix.sigma))
+    assert estimate.accepted and estimate.measured_components == 3 and nav.counters.updates == 1
+    with pytest.raises(NavigationError, match="positive definite"):
+        nav.initialize_from_prior(0.0, np.concatenate([r0, v0]), -p0)
+    with pytest.raises(NavigationError, match=r"\(6,\)"):
+        nav.initialize_from_prior(0.0, r0, p0)
+
+
+@pytest.mark.parametrize(
+    "r, v, starts",
+    [(40e3, 3.3, True), (1.0e3, 3.3, False), (40e3, 10.0, False)],
+    ids=["orbit-40km", "inside-0.1DU", "hyperbolic"],
+)
+def test_a_complete_fix_is_judged_in_the_bodys_units(r, v, starts):
+    """GM 4.46e5, DU 16 km: 40 km at 3.3 m/s is an orbit (escape 4.7 m/s); 1 km (< 0.1 DU) or 10 m/s is not."""
+    nav = NavigationFilter(NavigationConfig(unmodelled_acceleration_sigma=1e-5), _degree2_model())
+    fix = GnssFix(0.0, np.array([r, 0.0, 0.0, 0.0, v, 0.0]), np.array([1.0] * 3 + [1e-3] * 3))
+    assert nav.step(fix).initialized is starts
+    assert nav.counters.refused_initializations == (0 if starts else 1)
+
+
+# --- the landmark sensor ----------------------------------------------------------------------------
+def _fixes(config: LandmarkSensorConfig, n: int, seed: int = 3, r=(30e3, 10e3, 5e3), sun=None):
+    sensor = LandmarkSensor(config, seed=seed)
+    return sensor, [sensor.measure(60.0 * k, r, sun) for k in range(n)]
+
+
+def test_landmark_white_noise_bias_and_dropouts_have_their_statistics():
+    n, truth = 4000, np.array([30e3, 10e3, 5e3])
+    _, fixes = _fixes(LandmarkSensorConfig(position_sigma=(1.0, 2.0, 0.5)), n)
+    err = np.array([f.r_body for f in fixes]) - truth
+    # Sample std of n normal draws: relative 1-sigma 1/sqrt(2n) = 1.1 %; 5 sigma.
+    np.testing.assert_allclose(err.std(axis=0), [1.0, 2.0, 0.5], rtol=5.0 / math.sqrt(2 * n))
+    assert np.all(np.abs(err.mean(axis=0)) < 5.0 * np.array([1.0, 2.0, 0.5]) / math.sqrt(n))
+
+    tau = 1800.0
+    cfg = LandmarkSensorConfig(white_noise=False, bias=True, bias_sigma=2.0, bias_correlation_time=tau)
+    _, fixes = _fixes(cfg, n)
+    bias = np.array([f.r_body for f in fixes]) - truth
+    rho = math.exp(-60.0 / tau)
+    lag1 = np.mean(bias[1:] * bias[:-1]) / np.mean(bias * bias)
+    assert lag1 == pytest.approx(rho, abs=0.02)
+    # The std of a Gauss-Markov sample mean over n steps: effective n_eff = n (1 - rho)/(1 + rho).
+    n_eff = n * (1 - rho) / (1 + rho)
+    assert np.sqrt(np.mean(bias * bias)) == pytest.approx(2.0, rel=5.0 / math.sqrt(2 * n_eff))
+    np.testing.assert_allclose(fixes[0].sigma, 2.0)  # the stationary bias enters the reported sigma
+
+    sensor, fixes = _fixes(LandmarkSensorConfig(dropout_probability=0.1), n)
+    missing = sum(not f.available for f in fixes)
+    assert missing == sensor.counters.dropouts and sensor.counters.delivered == n - missing
+    assert missing / n == pytest.approx(0.1, abs=5.0 * math.sqrt(0.1 * 0.9 / n))
+    assert all(np.all(np.isnan(f.r_body)) for f in fixes if not f.available)
+
+
+def test_landmark_fixes_are_reproducible_and_sources_do_not_share_draws():
+    a = [f.r_body for f in _fixes(LandmarkSensorConfig(), 50, seed=7)[1]]
+    b = [f.r_body for f in _fixes(LandmarkSensorConfig(), 50, seed=7)[1]]
+    c = [f.r_body for f in _fixes(LandmarkSensorConfig(), 50, seed=8)[1]]
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    # Dropouts switched on: the delivered fixes keep the noise they had without them.
+    d = _fixes(LandmarkSensorConfig(dropout_probability=0.5), 50, seed=7)[1]
+    for with_drop, without in zip(d, a, strict=True):
+        if with_drop.available:
+            np.testing.assert_array_equal(with_drop.r_body, without)
+
+
+def test_no_landmark_fix_over_the_dark_side():
+    cfg = LandmarkSensorConfig(daylight_only=True)
+    sensor = LandmarkSensor(cfg, seed=1)
+    assert sensor.measure(0.0, [40e3, 0.0, 0.0], [1.0, 0.0, 0.0]).available
+    assert not sensor.measure(60.0, [-40e3, 0.0, 0.0], [1.0, 0.0, 0.0]).available
+    assert sensor.counters.dark_fixes == 1
+    with pytest.raises(ValueError, match="Sun direction"):
+        sensor.measure(120.0, [40e3, 0.0, 0.0])
+
+
+def test_landmark_fix_to_inertial_uses_the_known_rotation(smallbody_fmu3):
+    """The FMU's r_bf, turned by the flight side's theta0 + omega t, is the FMU's inertial r."""
+    r0, v0 = _circular(40e3, 30.0)
+    with FmuPlant(smallbody_fmu3, {**QUIET, "r0": list(r0), "v0": list(v0), "rotation_angle0": 0.7}) as plant:
+        rotation = BodyRotation(0.7, float(plant.read("rotation_rate")))
+        for _ in range(4):
+            out = plant.step(900.0)
+            fix = LandmarkFix(out.time, np.asarray(plant.read("r_bf")), np.array([1.0, 2.0, 0.5]))
+            gnss = landmark_to_inertial(fix, rotation)
+            np.testing.assert_allclose(gnss.z[:3], out.state[:3], rtol=0, atol=1e-8)
+            assert np.all(np.isnan(gnss.z[3:])) and not gnss.available
+            np.testing.assert_array_equal(gnss.sigma[:3], [2.0, 2.0, 0.5])  # max(s_x, s_y): exact for x = y
+    missing = landmark_to_inertial(LandmarkFix(5.0, np.full(3, np.nan), np.ones(3)), rotation)
+    assert np.all(np.isnan(missing.z))
+    assert BodyRotation.of(BODY, epoch=10.0).angle(10.0) == BODY.rotation_angle0
+
+
+# --- a consistent run around the polyhedron ---------------------------------------------------------
+def test_landmark_navigation_around_the_polyhedron_is_consistent(smallbody_fmu3):
+    """12 h at 40 km on 1 m landmark fixes every 60 s (2 % dropouts), a point-mass model with GM 1 % off:
+    the position NEES (3 dof) averages near 3, and few epochs exceed the 99.9 % chi-square bound."""
+    r0, v0 = _circular(40e3, 70.0)
+    sensor = LandmarkSensor(LandmarkSensorConfig(dropout_probability=0.02), seed=5)
+    wrong_gm = SmallBodyConstants(mu=P.EROS_GM * 1.01, equatorial_radius=16e3, c20=0.0, c22=0.0, rotation_rate=OMEGA)
+    lib = small_body_library(wrong_gm, terms=small_body_terms(("gravity", "c20", "c22")))
+    model = SindyModel.from_terms(lib, {"gravity": -1.0})
+    # sigma_m: a point mass misses ~ |a| 3 C (R/r)^2 / sqrt(3) for C ~ 0.1 (7.8e-6 m/s^2 at 40 km); tau_m a
+    # quarter of C22's apparent period (docs/small_body.md, "Navigation").
+    config = dict(unmodelled_correlation_time=3176.0, max_integration_step=60.0)
+    nees, errors = [], []
+    with FmuPlant(smallbody_fmu3, {**QUIET, "r0": list(r0), "v0": list(v0)}) as plant:
+        rotation = BodyRotation(float(plant.read("rotation_angle")), float(plant.read("rotation_rate")))
+        x0 = np.concatenate([r0, v0]) + np.array([100.0, -80.0, 60.0, 0.03, -0.04, 0.02])
+        nav = NavigationFilter(NavigationConfig(unmodelled_acceleration_sigma=7.8e-6, **config), model)
+        nav.initialize_from_prior(0.0, x0, np.diag([100.0**2] * 3 + [0.05**2] * 3))
+        for _ in range(720):
+            out = plant.step(60.0)
+            estimate = nav.step(landmark_to_inertial(sensor.measure(out.time, plant.read("r_bf")), rotation))
+            if out.time > 3 * 3600.0:
+                e = estimate.x[:3] - out.state[:3]
+                errors.append(np.linalg.norm(e))
+                nees.append(float(e @ np.linalg.solve(estimate.P[:3, :3], e)))
+    nees_arr = np.array(nees)
+    assert nav.counters.resets == 0 and nav.counters.rejected <= 2
+    assert np.sqrt(np.mean(np.square(errors))) < 2.0  # metres, from 1 m fixes
+    # Consecutive epochs are strongly correlated (the errors wander over tau ~ an hour), so the mean of the
+    # 540 NEES values has far fewer than 540 independent samples: a factor-of-two band around 3.
+    assert 1.5 < nees_arr.mean() < 6.0
+    assert np.mean(nees_arr > chi2.ppf(0.999, 3)) < 0.02
