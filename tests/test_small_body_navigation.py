@@ -87,6 +87,19 @@ def test_time_dependent_prediction_is_rk4_of_the_library_model_at_the_epochs():
     np.testing.assert_array_equal(at_t, a_nat)
 
 
+def test_only_a_time_dependent_library_gets_the_epoch_input():
+    """The Earth filter's compiled functions keep their inputs (the graph before the seam); a rotating-body
+    library's take t0 / t, and the two never share a cache entry."""
+    earth = NavigationFilter()._functions
+    assert not earth.time_dependent and earth.t0 is None and earth.natural_t is None
+    assert earth.predict.function.n_in() == 7 and earth.natural.function.n_in() == 3
+    body = _prior_filter(_degree2_model(), 0.0, np.ones(6))._functions
+    assert body.time_dependent and body.predict.function.name_in(7) == "t0"
+    assert body.natural.function.name_in(3) == "t"
+    zonal = small_body_library(BODY, terms=small_body_terms(("gravity", "c20")))  # no C22: time-free
+    assert not NavigationFilter(force_model=SindyModel.from_terms(zonal, {"gravity": -1.0}))._functions.time_dependent
+
+
 def test_smoother_evaluates_the_rotating_model_at_each_epoch():
     """rts_smooth's a_natural at the last epoch (smoothed = filtered there) equals the filter's estimate."""
     model = _degree2_model()

@@ -18,7 +18,8 @@ model misses. By default w is a random walk: nothing pulls it toward zero, so a 
 ``a_model`` is a :class:`controllers.kernel.library.SindyModel` - by default two-body + J2 with the theoretical
 coefficients, or the currently deployed identified model (:meth:`NavigationFilter.set_force_model`). Its
 CasADi expression comes from the library's term definitions, and CasADi differentiates one RK4 step to
-give the state transition matrix, so no force model is written twice.
+give the state transition matrix, so no force model is written twice. A time-dependent library (a rotating
+small body's C22, :mod:`controllers.kernel.small_body_library`) is evaluated at the epochs of each RK4 stage.
 
 The filter is filterpy's :class:`~filterpy.kalman.ExtendedKalmanFilter` (Joseph-form update), driven by
 :class:`NavigationFilter`, which adds what a flight filter needs: a chi-square innovation gate,
@@ -693,7 +694,7 @@ def _build_functions(
     p_next = ca.mtimes(ca.mtimes(stm, p), stm.T) + _frame_process_noise(q, s * scale, frame, n)
     predict_in, predict_names = [s, p.T, u, xi_full, h, tau, q.T], ["s", "p_t", "u", "xi", "h", "tau", "q_t"]
     if timed:
-        predict_in, predict_names = predict_in + [t0], predict_names + ["t0"]
+        predict_in, predict_names = [*predict_in, t0], [*predict_names, "t0"]
     predict = ca.Function(
         f"nav_predict_{tag}",
         predict_in,
@@ -745,7 +746,7 @@ def _build_functions(
     p_a = 0.5 * (p_a + p_a.T)
     natural_in, natural_names = [s, p.T, xi_full], ["s", "p_t", "xi"]
     if timed:
-        natural_in, natural_names = natural_in + [t0], natural_names + ["t"]
+        natural_in, natural_names = [*natural_in, t0], [*natural_names, "t"]
     natural = ca.Function(
         f"nav_natural_{tag}",
         natural_in,
