@@ -411,6 +411,12 @@ class Mission:
             # a half-hour approach cannot give up ten minutes (60 m of phasing needs 21 min at 80 % of 20 mN).
             settle_s=min(GuidanceConfig.settle_s, 0.1 * sc.orbit.approach_h * 3600.0),
             feedforward=g.feedforward,
+            margin_sigma_multiple=g.thrust_margin_sigma_multiple,
+            coast_relaxation=g.coast_relaxation,
+            # The navigation's random walk of the missed acceleration, q = 2 sigma_m^2 / tau_m per axis.
+            disturbance_drift_psd=2.0
+            * sc.navigation.unmodelled_acceleration_sigma_m_s2**2
+            / sc.navigation.unmodelled_correlation_time_s,
             noise_aware=g.noise_aware,
             noise_sigma_multiple=g.noise_sigma_multiple,
             position_tolerance_m=sc.control.position_tolerance_m,

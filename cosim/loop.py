@@ -177,7 +177,13 @@ class _ModeFlight:
             solution, u, command = None, zero, None
             if k < n_steps and estimate.initialized:
                 command = parts.guidance.command(
-                    k, estimate.x, estimate.P, self.deployed, horizon, estimate.empirical_acceleration
+                    k,
+                    estimate.x,
+                    estimate.P,
+                    self.deployed,
+                    horizon,
+                    estimate.empirical_acceleration,
+                    estimate.P_a,
                 )
                 for gev in command.events:
                     self.event(k, gev.t, f"guidance_{gev.kind}", gev.message, gev.values)

@@ -312,7 +312,24 @@ class GuidanceSettings:
     )
     plan_step_s: float = _p(300.0, lo=0.0, lo_open=True, doc="planning step (a multiple of control.interval_s) [s]")
     thrust_fraction: float = _p(
-        0.8, lo=0.0, lo_open=True, hi=1.0, doc="fraction of the thrust bound the plan may use (the rest is margin)"
+        0.8,
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+        doc="fraction of the thrust bound the plan may use (the rest is margin); with thrust_margin_sigma_multiple "
+        "> 0 the least it may use",
+    )
+    thrust_margin_sigma_multiple: float = _p(
+        3.0,
+        lo=0.0,
+        doc="k: each plan leaves the NMPC k sigma of what it does not know (the navigation's disturbance error and "
+        "drift, its velocity error over the horizon) and may use the rest of the thrust bound; 0: the fixed "
+        "thrust_fraction (docs/control.md)",
+    )
+    coast_relaxation: bool = _p(
+        True,
+        doc="on the plan's coast arcs, track to the deviation the thrust margin removes within a horizon, not to "
+        "control.position_tolerance_m (docs/control.md)",
     )
     replan_distance_m: float = _p(200.0, lo=0.0, lo_open=True, doc="replan when the estimate is this far off the plan")
     min_replan_interval_h: float = _p(1.5, lo=0.0, doc="at least this long between two plans [h]")

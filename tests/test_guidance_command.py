@@ -4,11 +4,12 @@ against the primal programme it bounds."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
-from controllers.guidance.guidance import Guidance, GuidanceConfig
+from controllers.guidance.guidance import Guidance, GuidanceConfig, plan_thrust_fraction
 from controllers.guidance.transfer import TransferConfig, plan_transfer
 from controllers.kernel.frames import rtn_basis
 from controllers.kernel.library import SindyModel, SpacecraftProperties, default_library
@@ -98,3 +99,70 @@ def test_the_transfer_target_and_the_replan_distance_are_the_curvilinear_maps_of
     assert guidance._deviation_from_target(last, reference[last] + offset * 1e-3) == pytest.approx(
         np.linalg.norm(offset[:3]) * 1e-3, abs=1e-8
     )
+
+
+def test_the_thrust_margin_is_k_sigma_of_what_the_plan_does_not_know():
+    """a_m = k (sqrt(tr P_a + 3 q T) + sigma_v / horizon), f = 1 - a_m / u_max within [least, 1]."""
+    p_a = np.diag([(0.9e-6) ** 2, (0.5e-6) ** 2, (0.4e-6) ** 2])  # the converged filter at 40 min [m^2/s^4]
+    covariance = np.diag([0.03] * 3 + [(4e-4) ** 2] * 3)  # 4e-4 m/s per axis
+    q, duration, horizon = 1.85e-16, 33600.0, 1200.0
+    fraction, margin = plan_thrust_fraction(0.8, 3.0, U_MAX, p_a, q, duration, covariance, horizon)
+    expected = 3.0 * (math.sqrt(np.trace(p_a) + 3 * q * duration) + math.sqrt(3) * 4e-4 / horizon)
+    assert margin == pytest.approx(expected, rel=1e-12)
+    assert margin == pytest.approx(1.51e-5, rel=0.01)  # the random walk's drift over the transfer dominates
+    assert fraction == pytest.approx(1.0 - expected / U_MAX, rel=1e-12)
+    # An unconverged filter (1e-5 m/s^2 per axis, at 10 min) asks for more than the largest margin: the least.
+    assert plan_thrust_fraction(0.8, 3.0, U_MAX, np.eye(3) * 1e-10, q, duration, covariance, horizon)[0] == 0.8
+    assert plan_thrust_fraction(0.8, 3.0, U_MAX, np.zeros((3, 3)), 0.0, duration, np.zeros((6, 6)), horizon)[0] == 1
+    assert plan_thrust_fraction(0.8, 0.0, U_MAX, p_a, q, duration, covariance, horizon) == (0.8, pytest.approx(4e-5))
+    assert plan_thrust_fraction(0.8, 3.0, U_MAX, None, q, duration, covariance, horizon)[0] == 0.8
+
+
+def test_near_the_minimum_time_the_fixed_margin_costs_a_quarter_more_than_the_bound():
+    """1 km radial with 9.83 h left (the minimum is 7.9 h at the full bound): the fixed 20 % margin costs 1.29x
+    the lower bound, the converged navigation's 7.6 % margin 1.06x."""
+    config = TransferConfig(duration_s=9.83 * 3600.0, max_duration_factor=1.0)
+    s0 = np.array([1000.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    fixed, _ = plan_transfer(0.0, s0, N, U_MAX, DRAG, config)
+    derived, _ = plan_transfer(0.0, s0, N, U_MAX, DRAG, replace(config, thrust_fraction=1.0 - 1.51e-5 / U_MAX))
+    assert fixed is not None and derived is not None
+    assert fixed.delta_v_lower_bound == pytest.approx(derived.delta_v_lower_bound, rel=1e-9)
+    assert fixed.delta_v / fixed.delta_v_lower_bound == pytest.approx(1.29, abs=0.01)
+    assert derived.delta_v / derived.delta_v_lower_bound == pytest.approx(1.06, abs=0.01)
+
+
+def test_coast_arcs_are_tracked_to_what_the_margin_removes_in_a_horizon(model):
+    """On a coast arc of the plan lasting two horizons ahead, the effort scale is (a_m tau^2 / 2 / tol_r)^2;
+    on a burn, and in the horizons before one, it is the noise rule's (1 here)."""
+    duration, count = 10 * 3600.0, 700
+    reference = _reference(count)
+    config = GuidanceConfig(
+        transfer=TransferConfig(duration_s=duration),
+        settle_s=0.0,
+        refine_after_s=1e9,
+        margin_sigma_multiple=3.0,
+        disturbance_drift_psd=1.85e-16,
+        coast_relaxation=True,
+    )
+    guidance = Guidance(config, U_MAX, reference, STEP)
+    offset = from_curvilinear(np.array([300.0, 0.0, 200.0, 0.0, 0.0, 0.0]), reference[0])[0]
+    covariance = np.diag([0.03] * 3 + [(4e-4) ** 2] * 3)
+    p_a = np.eye(3) * (0.6e-6) ** 2
+    first = guidance.command(0, reference[0] + offset, covariance, model, HORIZON, np.zeros(3), p_a)
+    assert [e.kind for e in first.events] == ["transfer_planned"], first.events
+    values = first.events[0].values
+    assert values is not None and guidance.plan is not None
+    margin = values["tracking_margin_m_s2"]
+    assert values["thrust_fraction"] == pytest.approx(1.0 - margin / U_MAX)
+    coast = np.abs(guidance._grid_thrust).max(axis=1) <= 1e-3 * U_MAX
+    assert coast.mean() > 0.5  # the optimum coasts for hours (drag lowers the orbit, then a burn)
+    expected = (0.5 * margin * (HORIZON * STEP) ** 2) ** 2
+    assert expected == pytest.approx(124.5, rel=0.01)  # 11.2 m of tolerance on the arc (a_m = 1.55e-5 m/s^2)
+    checked = set()
+    for k in range(1, len(coast) - 2 * HORIZON, 7):
+        x = reference[k] + from_curvilinear(guidance.plan.states_at(np.array([k * STEP])), reference[k : k + 1])[0]
+        scale = guidance.command(k, x, covariance, model, HORIZON).effort_scale
+        long_coast = bool(coast[k : k + 2 * HORIZON].all())
+        assert scale == (pytest.approx(expected) if long_coast else 1.0)
+        checked.add(long_coast)
+    assert checked == {True, False}

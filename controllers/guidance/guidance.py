@@ -38,6 +38,7 @@ __all__ = [
     "GuidanceEvent",
     "Guidance",
     "noise_effort_scale",
+    "plan_thrust_fraction",
     "gravity_gradient_rtn",
 ]
 
@@ -65,6 +66,45 @@ def noise_effort_scale(
     return scale if math.isfinite(scale) else 1.0
 
 
+def plan_thrust_fraction(
+    least: float,
+    sigma_multiple: float,
+    max_thrust_accel: float,
+    disturbance_covariance: np.ndarray | None,
+    drift_psd: float,
+    duration_s: float,
+    covariance: np.ndarray,
+    horizon_s: float,
+) -> tuple[float, float]:
+    """The fraction f of the thrust bound a plan may use, and the tracking margin a_m [m/s^2] it leaves.
+
+    The plan's thrust leaves the NMPC (1 - f) u_max to add, along the plan's thrust where it saturates. What
+    the NMPC must be able to add there is what the plan does not know, at k sigma, from the navigation's own
+    statements: the error of the disturbance it was given (the filter's covariance of the missed acceleration,
+    ``disturbance_covariance`` (3, 3) [m^2/s^4]), plus the drift of that disturbance over the transfer (the
+    filter's random-walk PSD q per axis: variance q T), plus the velocity error it must remove within its
+    horizon (sigma_v / horizon). So
+
+        a_m = k (sqrt(tr P_a + 3 q T) + sqrt(tr P_vv) / horizon),   f = 1 - a_m / u_max,
+
+    no less than ``least`` (the configured fraction: the largest margin, for a poorly known disturbance) and
+    at most 1. A fixed 20 % margin cost the plan 29 % of the fuel near the minimum transfer time (1 km radial
+    in 10 h: 4.75 m/s at 80 % against 3.69 m/s at 100 %); the converged navigation asks for 7 %. With k = 0,
+    or no covariance, the fraction is ``least``.
+    """
+    if not sigma_multiple > 0.0 or disturbance_covariance is None:
+        return least, (1.0 - least) * max_thrust_accel
+    p_a = np.asarray(disturbance_covariance, dtype=float)
+    d = np.asarray(covariance, dtype=float).diagonal()
+    variance = float(np.trace(p_a)) + 3.0 * max(drift_psd, 0.0) * max(duration_s, 0.0)
+    velocity = math.sqrt(max(float(d[3] + d[4] + d[5]), 0.0))
+    margin = sigma_multiple * (math.sqrt(max(variance, 0.0)) + velocity / max(horizon_s, 1e-9))
+    if not math.isfinite(margin):
+        return least, (1.0 - least) * max_thrust_accel
+    fraction = min(1.0, max(least, 1.0 - margin / max_thrust_accel))
+    return fraction, margin
+
+
 @dataclass(frozen=True)
 class GuidanceConfig:
     """Settings of the guidance (SI units).
@@ -89,6 +129,13 @@ class GuidanceConfig:
             the cancellation itself, which otherwise buys a steady lag behind the station (the optimum of
             |x|^2 + rho |w|^2 with a drag to cancel), and the drag's swing the model misses is cancelled
             as it is estimated instead of after it has moved the orbit.
+        margin_sigma_multiple: k of the plan's thrust margin (see :func:`plan_thrust_fraction`): each plan may
+            use all of the thrust bound but k sigma of what it does not know; 0 keeps the fixed fraction
+            ``transfer.thrust_fraction``, which is otherwise the least the plan may use (the largest margin).
+        disturbance_drift_psd: q [m^2/s^5], the navigation's PSD per axis of the random walk of the acceleration
+            its force model misses: how fast the plan's disturbance may drift from the estimate.
+        coast_relaxation: on the plan's coast arcs, price the tracking error with the tolerance the tracking
+            margin can remove within a horizon (:meth:`Guidance._coast_scale`).
         noise_aware: scale the NMPC's effort weight with the navigation covariance (:func:`noise_effort_scale`).
         noise_sigma_multiple: k of that rule.
         position_tolerance_m, velocity_tolerance_m_s: the NMPC's tolerances, which the rule compares with.
@@ -101,6 +148,9 @@ class GuidanceConfig:
     refine_after_s: float = 1800.0
     settle_s: float = 600.0
     feedforward: bool = False
+    margin_sigma_multiple: float = 0.0
+    disturbance_drift_psd: float = 0.0
+    coast_relaxation: bool = False
     noise_aware: bool = True
     noise_sigma_multiple: float = 1.0
     position_tolerance_m: float = 1.0
@@ -154,6 +204,7 @@ class Guidance:
         self._grid_thrust = np.zeros((0, 3))
         self._grid_disturbance = np.zeros((0, 3))
         self._coast_transitions: dict[tuple[float, int], np.ndarray] = {}
+        self._margin = 0.0  # the current plan's tracking margin [m/s^2]
 
     @property
     def in_transfer(self) -> bool:
@@ -167,6 +218,7 @@ class Guidance:
         model: SindyModel,
         horizon_steps: int,
         empirical_acceleration: np.ndarray | None = None,
+        disturbance_covariance: np.ndarray | None = None,
     ) -> GuidanceCommand:
         """The NMPC's target and effort scale at control node k (time k step_s).
 
@@ -174,7 +226,9 @@ class Guidance:
         model misses (the DMC states): added to the model's non-gravitational acceleration it is the
         disturbance the planner expects, so that a plan made with a drag-free model (the commissioning model
         at 900 km) still knows the drag. Once the filter has converged (``refine_after_s``) the first plan is
-        remade with it."""
+        remade with it. ``disturbance_covariance`` (3, 3) [m^2/s^4] is the filter's covariance of that estimate:
+        with the settings' ``margin_sigma_multiple`` it sets each plan's thrust margin
+        (:func:`plan_thrust_fraction`)."""
         cfg = self.config
         t = k * self.step_s
         events: list[GuidanceEvent] = []
@@ -202,7 +256,19 @@ class Guidance:
                     else:  # never ask a replan to arrive before the plan it replaces would have
                         remaining = self.plan.t_end - t if self.plan is not None else 0.0
                         duration = max(cfg.transfer.duration_s, remaining)
-                    events.extend(self._plan(k, x_estimate, model, why, empirical_acceleration, duration))
+                    fraction, margin = plan_thrust_fraction(
+                        cfg.transfer.thrust_fraction,
+                        cfg.margin_sigma_multiple,
+                        self.max_thrust_accel,
+                        disturbance_covariance,
+                        cfg.disturbance_drift_psd,
+                        duration,
+                        covariance,
+                        horizon_steps * self.step_s,
+                    )
+                    events.extend(
+                        self._plan(k, x_estimate, model, why, empirical_acceleration, duration, fraction, margin)
+                    )
         kappa = (
             noise_effort_scale(
                 covariance, cfg.position_tolerance_m, cfg.velocity_tolerance_m_s, cfg.noise_sigma_multiple
@@ -217,6 +283,8 @@ class Guidance:
             target = self._planned(k, horizon_steps + 1, self._grid_si)
             thrust = self._planned(k, horizon_steps, self._grid_thrust)
             disturbance = self._planned(k, horizon_steps, self._grid_disturbance)
+            if cfg.coast_relaxation:
+                kappa = max(kappa, self._coast_scale(k, horizon_steps))
         elif cfg.feedforward:
             window = self.reference_states[k : k + horizon_steps]
             thrust = np.zeros((horizon_steps, 3))
@@ -248,6 +316,29 @@ class Guidance:
         thrust = np.tile(-_non_gravitational_rtn(model, ref[None, :])[0], (horizon_steps, 1))
         return from_curvilinear(states, window), thrust
 
+    def _coast_scale(self, k: int, horizon_steps: int) -> float:
+        """The effort-weight multiplier on a coast arc of the plan (no planned thrust over the horizon), else 1.
+
+        On a coast arc every correction costs its full size (there is no thrust to add it to, where it would
+        cost only its component along that thrust), so the NMPC's answers to the noise and to the plan's small
+        model errors, 6-9e-6 m/s^2 at the 1 m tolerance, made most of the [300, 0, 200] m approach's excess
+        over its bound. The arc does not need 1 m: it needs the deviation kept within what the tracking margin
+        a_m can still remove within one horizon tau when the burn comes, a_m tau^2 / 2 (11 m at a_m = 1.5e-5
+        m/s^2 and 20 minutes). Pricing the error with that tolerance is multiplying the effort weight by
+        (tol_coast / tol_r)^2, as in :func:`noise_effort_scale`."""
+        # The deviation is removed in the horizon before the burn, still on the arc: the arc must last this
+        # horizon and one more (and not end the plan), else the burn starts with it, and a saturated burn's
+        # margin is for the model error.
+        ahead = self._planned(k, 2 * horizon_steps, self._grid_thrust)
+        if (
+            k - self._plan_k0 + 2 * horizon_steps > len(self._grid_thrust)
+            or np.abs(ahead).max(initial=0.0) > 1e-3 * self.max_thrust_accel
+        ):
+            return 1.0
+        tau = horizon_steps * self.step_s
+        tolerance = 0.5 * self._margin * tau**2
+        return max(1.0, (tolerance / self.config.position_tolerance_m) ** 2)
+
     def _planned(self, k: int, count: int, grid: np.ndarray) -> np.ndarray:
         """Rows k .. k + count - 1 of a grid of the plan on the control nodes, zero past its end."""
         out = np.zeros((count, grid.shape[1]))
@@ -273,6 +364,8 @@ class Guidance:
         why: str,
         empirical: np.ndarray | None,
         duration_s: float,
+        thrust_fraction: float | None = None,
+        margin: float = math.nan,
     ) -> list[GuidanceEvent]:
         cfg, t = self.config, k * self.step_s
         ref = self.reference_states[k]
@@ -281,6 +374,10 @@ class Guidance:
         s0 = to_curvilinear(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
         n = float(orbital_rate(ref[None, :])[0])
         transfer = replace(cfg.transfer, duration_s=max(duration_s, cfg.transfer.plan_step_s))
+        if thrust_fraction is not None:
+            transfer = replace(transfer, thrust_fraction=thrust_fraction)
+        if not math.isfinite(margin):
+            margin = (1.0 - transfer.thrust_fraction) * self.max_thrust_accel
         modelled = disturbance = self._disturbance(k, model, transfer)
         # The field's own linear relative motion (J2's radial gradient, absent from HCW) along the transfer.
         stiffness = stiffness_from_gradient(
@@ -299,6 +396,7 @@ class Guidance:
             )
             return events
         self.plan = plan
+        self._margin = float(margin)
         self.plans.append(plan)
         self._plan_k0 = k
         # The plan on the control nodes as the NMPC's inertial target, once (row by row, so each
@@ -321,7 +419,8 @@ class Guidance:
                 t,
                 "transfer_planned",
                 f"transfer planned from the {why} ({offset:.0f} m): {plan.duration_s / 3600.0:.2f} h, "
-                f"delta-v {plan.delta_v:.3f} m/s (lower bound {plan.delta_v_lower_bound:.3f} m/s)",
+                f"delta-v {plan.delta_v:.3f} m/s (lower bound {plan.delta_v_lower_bound:.3f} m/s) at "
+                f"{transfer.thrust_fraction:.1%} of the thrust bound",
                 values={
                     "t0_s": plan.t0,
                     "t_end_s": plan.t_end,
@@ -330,6 +429,8 @@ class Guidance:
                     "delta_v_lower_bound_m_s": plan.delta_v_lower_bound,
                     "modelled_drag_impulse_m_s": float(np.linalg.norm(plan.disturbance, axis=1).sum() * plan.step_s),
                     "stretched": plan.stretched,
+                    "thrust_fraction": transfer.thrust_fraction,
+                    "tracking_margin_m_s2": float(margin),
                 },
             )
         )
