@@ -417,6 +417,8 @@ class Mission:
             disturbance_drift_psd=2.0
             * sc.navigation.unmodelled_acceleration_sigma_m_s2**2
             / sc.navigation.unmodelled_correlation_time_s,
+            empirical_prediction=g.empirical_prediction,
+            empirical_includes_model=self.policy.prior != "deployed",
             noise_aware=g.noise_aware,
             noise_sigma_multiple=g.noise_sigma_multiple,
             position_tolerance_m=sc.control.position_tolerance_m,

@@ -166,3 +166,35 @@ def test_coast_arcs_are_tracked_to_what_the_margin_removes_in_a_horizon(model):
         assert scale == (pytest.approx(expected) if long_coast else 1.0)
         checked.add(long_coast)
     assert checked == {True, False}
+
+
+@pytest.mark.parametrize("includes_model", [True, False])
+@pytest.mark.parametrize("prediction", ["off", "constant"])
+def test_station_keeping_counts_the_drag_once(model, includes_model, prediction):
+    """The feedforward target cancels the true drag once, whatever the filter's force model holds: a filter
+    without the deployed model's drag estimates all of it (1.1 x the model's here), one flying the deployed
+    model only the missed 10 %. With the prediction the missed 10 % is the NMPC's disturbance, so that thrust,
+    disturbance and the model's drag sum to zero along track: following the target predicts no drift."""
+    states = _reference(HORIZON + 1)
+    config = GuidanceConfig(
+        plan_transfer=False,
+        feedforward=True,
+        empirical_prediction=prediction,
+        empirical_includes_model=includes_model,
+        noise_aware=False,
+    )
+    guidance = Guidance(config, U_MAX, states, STEP)
+    basis = rtn_basis(states[0, :3], states[0, 3:])
+    lib = model.library
+    xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
+    drag_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(states[:1]), xi))[0]
+    drag_t = float(basis[1] @ drag_si)
+    assert drag_t < -1e-6  # the model's drag at 250 km, along track
+    empirical = (1.1 if includes_model else 0.1) * drag_si
+    command = guidance.command(0, states[0], np.eye(6), model, HORIZON, empirical)
+    assert command.thrust_target_rtn[0, 1] == pytest.approx(-1.1 * drag_t, rel=1e-9)
+    if prediction == "off":
+        assert command.disturbance_rtn is None
+    else:
+        assert command.disturbance_rtn[:, 1] == pytest.approx(np.full(HORIZON, 0.1 * drag_t), rel=1e-9)
+        assert command.thrust_target_rtn[0, 1] + command.disturbance_rtn[0, 1] + drag_t == pytest.approx(0.0, abs=1e-12)

@@ -136,6 +136,16 @@ class GuidanceConfig:
             its force model misses: how fast the plan's disturbance may drift from the estimate.
         coast_relaxation: on the plan's coast arcs, price the tracking error with the tolerance the tracking
             margin can remove within a horizon (:meth:`Guidance._coast_scale`).
+        empirical_prediction: in station keeping, also hand the NMPC the along-track acceleration the
+            deployed model misses, from the navigation's empirical acceleration, as a known disturbance of its
+            prediction (``"constant"``: the latest estimate over the whole horizon; ``"off"``: none). With
+            feedforward's target alone the NMPC's model predicts a drift from following that target (its
+            model does not know the acceleration the target cancels), which its feedback then partly undoes.
+        empirical_includes_model: the navigation's empirical acceleration carries the deployed model's
+            non-gravitational acceleration too (its force model is the known field or two-body, not the
+            deployed model: ``navigation.prior``), so what the deployed model misses is the empirical
+            acceleration less the model's (the assembly sets it from the prior). False: the estimate is what
+            the deployed model misses (the filter flies it: prior "deployed").
         noise_aware: scale the NMPC's effort weight with the navigation covariance (:func:`noise_effort_scale`).
         noise_sigma_multiple: k of that rule.
         position_tolerance_m, velocity_tolerance_m_s: the NMPC's tolerances, which the rule compares with.
@@ -151,6 +161,8 @@ class GuidanceConfig:
     margin_sigma_multiple: float = 0.0
     disturbance_drift_psd: float = 0.0
     coast_relaxation: bool = False
+    empirical_prediction: str = "off"
+    empirical_includes_model: bool = False
     noise_aware: bool = True
     noise_sigma_multiple: float = 1.0
     position_tolerance_m: float = 1.0
@@ -285,15 +297,19 @@ class Guidance:
             disturbance = self._planned(k, horizon_steps, self._grid_disturbance)
             if cfg.coast_relaxation:
                 kappa = max(kappa, self._coast_scale(k, horizon_steps))
-        elif cfg.feedforward:
+        elif cfg.feedforward or cfg.empirical_prediction != "off":
             window = self.reference_states[k : k + horizon_steps]
-            thrust = np.zeros((horizon_steps, 3))
-            thrust[: len(window)] = -_non_gravitational_rtn(model, window)
-            if empirical_acceleration is not None and np.isfinite(empirical_acceleration).all():
-                # The drag the model misses (the day-night density swing) is along track; the filter's radial
-                # and cross-track empirical accelerations are mostly noise here, and chasing them cost fuel.
-                along = rtn_basis(window[0, :3], window[0, 3:])[1] @ np.asarray(empirical_acceleration, dtype=float)
+            modelled = _non_gravitational_rtn(model, window)
+            # The drag the model misses (the day-night density swing) is along track; the filter's radial
+            # and cross-track empirical accelerations are mostly noise here, and chasing them cost fuel.
+            along = self._missed(empirical_acceleration, window[0], modelled[0])[1]
+            if cfg.feedforward:
+                thrust = np.zeros((horizon_steps, 3))
+                thrust[: len(window)] = -modelled
                 thrust[: len(window), 1] -= along
+            if cfg.empirical_prediction == "constant":
+                disturbance = np.zeros((horizon_steps, 3))
+                disturbance[:, 1] = along
         return GuidanceCommand(target, kappa, tuple(events), thrust, disturbance)
 
     def _coast(
@@ -383,9 +399,7 @@ class Guidance:
         stiffness = stiffness_from_gradient(
             gravity_gradient_rtn(model.library, model.coefficients, self.reference_states[self._nodes(k, transfer)])
         )
-        if empirical is not None and np.isfinite(empirical).all():
-            basis = rtn_basis(ref[:3], ref[3:])
-            disturbance = disturbance + basis @ np.asarray(empirical, dtype=float)
+        disturbance = disturbance + self._missed(empirical, ref, modelled[0])
         plan, messages = plan_transfer(t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness)
         self._last_plan_t = t
         events = [GuidanceEvent(t, "transfer_stretched", m) for m in messages if m.startswith("transfer stretched")]
@@ -435,6 +449,16 @@ class Guidance:
             )
         )
         return events
+
+    def _missed(self, empirical: np.ndarray | None, ref: np.ndarray, modelled_rtn: np.ndarray) -> np.ndarray:
+        """What the deployed model misses of the non-gravitational acceleration at the reference state ref, RTN
+        [m/s^2], from the navigation's empirical acceleration (inertial); zero without a finite estimate.
+        Where the filter's force model lacks the deployed model's drag the estimate carries all of it, and
+        adding it to the model's would count the drag twice."""
+        if empirical is None or not np.isfinite(empirical).all():
+            return np.zeros(3)
+        missed = rtn_basis(ref[:3], ref[3:]) @ np.asarray(empirical, dtype=float)
+        return missed - modelled_rtn if self.config.empirical_includes_model else missed
 
     def _nodes(self, k: int, tc: TransferConfig) -> np.ndarray:
         """The control nodes of the planning steps from node k (M_max, the longest stretch), within the reference."""
