@@ -339,7 +339,7 @@ class GuidanceSettings:
     )
     empirical_prediction: Literal["off", "constant"] = _p(
         "off",
-        doc="in station keeping, add the navigation's along-track empirical acceleration to the NMPC's prediction",
+        doc="station keeping: the along-track acceleration the model misses (navigation) in the NMPC's prediction",
     )
     noise_aware: bool = _p(True, doc="scale the NMPC's effort weight with the navigation covariance")
     noise_sigma_multiple: float = _p(1.0, lo=0.0, lo_open=True, doc="k: errors within k sigma are priced as noise")

@@ -123,12 +123,12 @@ class GuidanceConfig:
             the free relative motion of the estimate (it only cancels the modelled drag). The first plan
             still arrives at the end of the transfer time counted from the start.
         feedforward: in station keeping, hand the NMPC the thrust that cancels the deployed model's
-            non-gravitational acceleration along the reference, and the along-track part of the
-            navigation's empirical acceleration, as its effort target (as the coast and the transfer do),
-            instead of zero. The effort then prices what the feedback adds to the drag cancellation, not
-            the cancellation itself, which otherwise buys a steady lag behind the station (the optimum of
-            |x|^2 + rho |w|^2 with a drag to cancel), and the drag's swing the model misses is cancelled
-            as it is estimated instead of after it has moved the orbit.
+            non-gravitational acceleration along the reference, and the along-track part of what the
+            model misses (from the navigation's empirical acceleration), as its effort target (as the
+            coast and the transfer do), instead of zero. The effort then prices what the feedback adds to
+            the drag cancellation, not the cancellation itself, which otherwise buys a steady lag behind
+            the station (the optimum of |x|^2 + rho |w|^2 with a drag to cancel), and the drag's swing the
+            model misses is cancelled as it is estimated instead of after it has moved the orbit.
         margin_sigma_multiple: k of the plan's thrust margin (see :func:`plan_thrust_fraction`): each plan may
             use all of the thrust bound but k sigma of what it does not know; 0 keeps the fixed fraction
             ``transfer.thrust_fraction``, which is otherwise the least the plan may use (the largest margin).
