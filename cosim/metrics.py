@@ -163,11 +163,24 @@ def compute_metrics(
     kept, reason = verdict(complete, max_after, int(after.sum()), context.max_error_after_approach_m)
     guidance = guidance_report(series, context, t, dv)
     arrival_h = guidance.get("approach_end_h", math.nan)
-    if not kept and arrival_h > context.approach_s / 3600.0 + 1e-9:
+    planned_h = guidance.get("approach_planned_end_h", math.nan)
+    approach_h = context.approach_s / 3600.0
+    if not kept and arrival_h > approach_h + 1e-9:
         # Say why: the planned transfer itself arrives after the approach time (none exists within it).
         reason += (
-            f"; the guidance's transfer arrived only at {arrival_h:.2f} h, after the {context.approach_s / 3600.0:g} h "
+            f"; the guidance's transfer arrived only at {arrival_h:.2f} h, after the {approach_h:g} h "
             "approach (no transfer exists in that time within the thrust margin: see the guidance events)"
+        )
+    elif not kept and planned_h > approach_h + 1e-9:
+        reason += (
+            f"; the guidance's transfer is planned to arrive at {planned_h:.2f} h, after the {approach_h:g} h "
+            "approach and after the run's end (no transfer exists in the approach time within the thrust margin: "
+            "see the guidance events)"
+        )
+    elif not kept and not guidance.get("transfers") and series.event_counts.get("guidance_transfer_infeasible"):
+        reason += (
+            "; the guidance found no transfer to the station within the thrust margin "
+            f"({series.event_counts['guidance_transfer_infeasible']} attempts: see the guidance events)"
         )
     nav = series.column("navigation_position_error").astype(float) if len(series) else np.empty(0)
     nav = nav[np.isfinite(nav)]
@@ -242,7 +255,7 @@ def guidance_report(series: ModeSeries, context: RunContext, t: np.ndarray, dv: 
     i0 = int(np.searchsorted(t, first["t0_s"] - 1e-6))
     i1 = int(np.searchsorted(t, last["t_end_s"] - 1e-6))
     if i1 >= t.size:
-        out["approach_complete"] = False
+        out.update(approach_complete=False, approach_planned_end_h=float(last["t_end_s"] / 3600.0))
         return out
     flown = float(dv[i1] - dv[i0])
     out.update(approach_complete=True, approach_end_h=float(t[i1] / 3600.0), approach_delta_v_m_s=flown)

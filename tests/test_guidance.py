@@ -165,3 +165,34 @@ def test_ten_metre_navigation_noise_costs_at_most_1_1_times_the_bound(tmp_path):
     assert m.station_kept, m.station_kept_reason
     assert m.delta_v_ratio_after_approach <= 1.1
     assert m.mean_position_error_after_approach_m <= m.rms_navigation_position_error_m + 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("approach_h", "duration_h", "why"),
+    [(1.0, 2.0, "found no transfer to the station"), (4.0, 5.0, "planned to arrive at 13.17 h")],
+)
+def test_a_transfer_beyond_the_approach_is_named_in_the_verdict(tmp_path, approach_h, duration_h, why):
+    """A 1 km radial offset (zero relative velocity: about 8 h of transfer at 20 mN) with a short approach: no
+    transfer exists within it. With 1 h the planner finds none even stretched; with 4 h it stretches one past
+    the run's end. Either way the verdict says why station was not kept, not only how far the error went."""
+    import cosim
+
+    result = cosim.run(
+        "vleo-250km",
+        mode="fixed",
+        overrides={
+            "orbit.initial_offset_rtn_m": [1000.0, 0.0, 0.0],
+            "orbit.approach_h": approach_h,
+            "scenario.duration_h": duration_h,
+            "commissioning.samples": 600,
+        },
+        out_dir=tmp_path,
+        progress=False,
+        record=False,
+        report=False,
+        parallel=False,
+    )
+    m = result.metrics["fixed"]
+    assert not m.station_kept
+    assert why in m.station_kept_reason, m.station_kept_reason
