@@ -134,13 +134,7 @@ OrbitStatus plant_check_initial_state(OrbitInstance *inst)
 
 OrbitStatus plant_read_inputs(OrbitInstance *inst)
 {
-    int i;
     read_controls(inst);
-    for (i = 0; i < 3; i++) {
-        if (!isfinite(inst->controls.u[i]))
-            return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: input u[%d] is not finite (%g)", inst->time, i + 1,
-                              inst->controls.u[i]);
-    }
     return ORBIT_OK;
 }
 

@@ -133,6 +133,12 @@ OrbitStatus orbit_do_step(OrbitInstance *inst, double current_time, double step_
     if (fabs(current_time - inst->time) > 1e-9 * fmax(1.0, fabs(inst->time)))
         return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: currentCommunicationPoint %.9g differs from FMU time",
                           inst->time, current_time);
+    int i;
+    for (i = 0; i < 3; i++) { /* the thrust input u, which every plant has */
+        if (!isfinite(inst->reals[OFF_U + i]))
+            return orbit_fail(inst, ORBIT_ERROR, "t = %.3f s: input u[%d] is not finite (%g)", inst->time, i + 1,
+                              inst->reals[OFF_U + i]);
+    }
     const OrbitStatus status = plant_read_inputs(inst);
     if (status != ORBIT_OK)
         return status;

@@ -68,7 +68,8 @@ const char *plant_check_parameters(const OrbitInstance *inst);
 void plant_write_outputs(OrbitInstance *inst);
 /* After the initial outputs are written: refuse an initial state the plant cannot start from. */
 OrbitStatus plant_check_initial_state(OrbitInstance *inst);
-/* Read the inputs for the coming step and refuse invalid ones (naming them, with the time). */
+/* Read the inputs for the coming step (the thrust u is already checked finite) and refuse invalid ones of the
+ * plant's own (naming them, with the time). */
 OrbitStatus plant_read_inputs(OrbitInstance *inst);
 /* Integrate from inst->time to t_end, update time and outputs, and report a failure with orbit_fail. */
 OrbitStatus plant_integrate(OrbitInstance *inst, double t_end);
