@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.navigation.measurements import LandmarkFix
-from cosim.world.sensor import _per_axis
+from cosim.world.sensor_errors import Availability, GaussMarkovBias, fix_epochs, per_axis_sigma
 
 __all__ = ["LandmarkSensorConfig", "LandmarkCounters", "LandmarkSensor"]
 
@@ -74,7 +74,7 @@ class LandmarkSensorConfig:
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive finite time in seconds, got {value!r}")
         for name in ("position_sigma", "bias_sigma"):
-            object.__setattr__(self, name, _per_axis(name, getattr(self, name)))
+            object.__setattr__(self, name, per_axis_sigma(name, getattr(self, name)))
         for name in ("dropout_probability", "outage_probability"):
             value = getattr(self, name)
             if not (0.0 <= value <= 1.0):
@@ -116,22 +116,18 @@ class LandmarkSensor:
         self.config = config
         self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         self._white_sigma = np.array(config.position_sigma)
-        self._bias_sigma = np.array(config.bias_sigma)
-        # The bias starts in its stationary distribution, so statistics do not depend on the start time.
-        self._bias = self._bias_sigma * self._rng.standard_normal(3) if config.bias else np.zeros(3)
-        self._last_t: float | None = None
-        self._outage_end = -math.inf
+        self._bias = GaussMarkovBias(np.array(config.bias_sigma), config.bias_correlation_time, config.bias, self._rng)
+        self._availability = Availability(config.outage_probability, config.dropout_probability)
         self.counters = LandmarkCounters()
 
     @property
     def bias(self) -> np.ndarray:
         """The current bias (3,) [m] in B (zero when switched off)."""
-        return self._bias.copy()
+        return self._bias.value.copy()
 
     def fix_times(self, t_start: float, t_end: float) -> np.ndarray:
         """Fix epochs from ``t_start`` up to and including ``t_end`` at the configured interval [s]."""
-        n = math.floor((t_end - t_start) / self.config.fix_interval + 1e-9)
-        return t_start + self.config.fix_interval * np.arange(n + 1)
+        return fix_epochs(t_start, t_end, self.config.fix_interval)
 
     def measure(
         self, t: float, r_body: Sequence[float] | np.ndarray, sun_body: Sequence[float] | np.ndarray | None = None
@@ -145,7 +141,7 @@ class LandmarkSensor:
         cfg = self.config
         if cfg.daylight_only and sun_body is None:
             raise ValueError("LandmarkSensor.measure: daylight_only needs the Sun direction in the body frame")
-        self._propagate_bias(t)
+        bias = self._bias.propagate(t)
         truth = np.asarray(r_body, float).reshape(3)
         noise = self._white_sigma * self._rng.standard_normal(3)
         u_drop, u_outage = self._rng.random(2)
@@ -154,21 +150,13 @@ class LandmarkSensor:
         sigma = cfg.sigma
         if self._missing(t, truth, sun_body, u_drop, u_outage, outage_length):
             return LandmarkFix(float(t), np.full(3, np.nan), sigma)
-        z = truth + self._bias
+        z = truth + bias
         if cfg.white_noise:
             z = z + noise
         self.counters.delivered += 1
         return LandmarkFix(float(t), z, sigma)
 
     # --- internals ---------------------------------------------------------------------------------
-    def _propagate_bias(self, t: float) -> None:
-        """Exact discrete first-order Gauss-Markov step over the time since the previous call."""
-        if self._last_t is not None and self.config.bias:
-            dt = max(0.0, float(t) - self._last_t)
-            phi = math.exp(-dt / self.config.bias_correlation_time)
-            self._bias = phi * self._bias + math.sqrt(1.0 - phi * phi) * self._bias_sigma * self._rng.standard_normal(3)
-        self._last_t = float(t)
-
     def _missing(self, t, r_body, sun_body, u_drop: float, u_outage: float, outage_length: float) -> bool:
         cfg = self.config
         if cfg.daylight_only:
@@ -177,14 +165,4 @@ class LandmarkSensor:
             if cos_sun <= cfg.min_sun_elevation_cosine:
                 self.counters.dark_fixes += 1
                 return True
-        if t < self._outage_end:
-            self.counters.outage_fixes += 1
-            return True
-        if u_outage < cfg.outage_probability:
-            self._outage_end = t + outage_length
-            self.counters.outage_fixes += 1
-            return True
-        if u_drop < cfg.dropout_probability:
-            self.counters.dropouts += 1
-            return True
-        return False
+        return self._availability.lost(t, u_outage, u_drop, outage_length, self.counters)

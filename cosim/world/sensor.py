@@ -27,18 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers.navigation.measurements import GnssFix
+from cosim.world.sensor_errors import Availability, GaussMarkovBias, fix_epochs, per_axis_sigma
 
 __all__ = ["SensorConfig", "GnssFix", "SensorCounters", "GnssSensor"]
-
-
-def _per_axis(name: str, value: float | Sequence[float]) -> tuple[float, float, float]:
-    """A scalar or 3-vector of non-negative finite sigmas as a 3-tuple; ValueError names the field."""
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)) if np.ndim(value) == 0 else np.asarray(value, float)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} must be a scalar or 3 per-axis values, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)) or np.any(arr < 0.0):
-        raise ValueError(f"{name} must be finite and non-negative, got {value!r}")
-    return float(arr[0]), float(arr[1]), float(arr[2])
 
 
 def _six(position: float | tuple[float, float, float], velocity: float | tuple[float, float, float]) -> np.ndarray:
@@ -94,7 +85,7 @@ class SensorConfig:
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive finite time in seconds, got {value!r}")
         for name in ("position_sigma", "velocity_sigma", "position_bias_sigma", "velocity_bias_sigma"):
-            object.__setattr__(self, name, _per_axis(name, getattr(self, name)))
+            object.__setattr__(self, name, per_axis_sigma(name, getattr(self, name)))
         for name in ("dropout_probability", "outage_probability", "outlier_probability"):
             value = getattr(self, name)
             if not (0.0 <= value <= 1.0):
@@ -144,24 +135,21 @@ class GnssSensor:
     def __init__(self, config: SensorConfig = SensorConfig(), seed: int | np.random.Generator | None = 0) -> None:
         self.config = config
         self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
-        self._bias_sigma = _six(config.position_bias_sigma, config.velocity_bias_sigma)
+        bias_sigma = _six(config.position_bias_sigma, config.velocity_bias_sigma)
         self._white_sigma = _six(config.position_sigma, config.velocity_sigma)
         self._outlier_scale = np.array([[config.outlier_position_magnitude], [config.outlier_velocity_magnitude]])
-        # Start the bias in its stationary distribution so that statistics do not depend on the start time.
-        self._bias = self._bias_sigma * self._rng.standard_normal(6) if config.bias else np.zeros(6)
-        self._last_t: float | None = None
-        self._outage_end = -math.inf
+        self._bias = GaussMarkovBias(bias_sigma, config.bias_correlation_time, config.bias, self._rng)
+        self._availability = Availability(config.outage_probability, config.dropout_probability)
         self.counters = SensorCounters()
 
     @property
     def bias(self) -> np.ndarray:
         """The current bias (6,) [m, m/s] (zero when the bias is switched off)."""
-        return self._bias.copy()
+        return self._bias.value.copy()
 
     def fix_times(self, t_start: float, t_end: float) -> np.ndarray:
         """Fix epochs from ``t_start`` up to and including ``t_end`` at the configured interval [s]."""
-        n = math.floor((t_end - t_start) / self.config.fix_interval + 1e-9)
-        return t_start + self.config.fix_interval * np.arange(n + 1)
+        return fix_epochs(t_start, t_end, self.config.fix_interval)
 
     def measure(self, t: float, r_true: Sequence[float], v_true: Sequence[float]) -> GnssFix:
         """The fix at time ``t`` [s] for the true position [m] and velocity [m/s] (inertial).
@@ -170,7 +158,7 @@ class GnssSensor:
         error source on does not change the noise realisation of the others.
         """
         cfg = self.config
-        self._propagate_bias(t)
+        bias = self._bias.propagate(t)
         truth = np.concatenate([np.asarray(r_true, float).reshape(3), np.asarray(v_true, float).reshape(3)])
         noise = self._white_sigma * self._rng.standard_normal(6)
         u_drop, u_outage, u_outlier = self._rng.random(3)
@@ -182,7 +170,7 @@ class GnssSensor:
         if self._missing(t, u_drop, u_outage, outage_length):
             return GnssFix(float(t), np.full(6, np.nan), sigma)
 
-        z = truth + self._bias
+        z = truth + bias
         if cfg.white_noise:
             z = z + noise
         if u_outlier < cfg.outlier_probability:
@@ -193,14 +181,6 @@ class GnssSensor:
         return GnssFix(float(t), z, sigma)
 
     # --- internals ---------------------------------------------------------------------------------
-    def _propagate_bias(self, t: float) -> None:
-        """Exact discrete first-order Gauss-Markov step over the time since the previous call."""
-        if self._last_t is not None and self.config.bias:
-            dt = max(0.0, float(t) - self._last_t)
-            phi = math.exp(-dt / self.config.bias_correlation_time)
-            self._bias = phi * self._bias + math.sqrt(1.0 - phi * phi) * self._bias_sigma * self._rng.standard_normal(6)
-        self._last_t = float(t)
-
     def _outlier_jump(self, directions: np.ndarray) -> np.ndarray:
         """A jump of the configured magnitudes along two random unit directions (position, velocity)."""
         unit = directions / np.linalg.norm(directions, axis=1, keepdims=True)
@@ -211,14 +191,4 @@ class GnssSensor:
         if any(start <= t <= end for start, end in cfg.scheduled_gaps):
             self.counters.scheduled_gap_fixes += 1
             return True
-        if t < self._outage_end:
-            self.counters.outage_fixes += 1
-            return True
-        if u_outage < cfg.outage_probability:
-            self._outage_end = t + outage_length
-            self.counters.outage_fixes += 1
-            return True
-        if u_drop < cfg.dropout_probability:
-            self.counters.dropouts += 1
-            return True
-        return False
+        return self._availability.lost(t, u_outage, u_drop, outage_length, self.counters)
