@@ -22,7 +22,8 @@ The same :class:`controllers.navigation.filter.NavigationConfig` (the default tu
 
 Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3] [--model random-walk]``; ``--model``
 picks the empirical-acceleration model (:data:`controllers.navigation.filter.EMPIRICAL_MODELS`); ``--timing``
-prints only the two costs (``--timing --orbits 1 --runs 5``: 5 runs of 537 fixes, a few seconds).
+prints only the two costs (``--timing --orbits 1 --runs 5``: 5 runs of 537 fixes, a few seconds);
+``--shadow 2e-6`` adds the change-detection shadow filter (``NavigationConfig.change_detection_sigma``).
 """
 
 from __future__ import annotations
@@ -240,6 +241,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--runs", type=int, default=3, help="noise seeds per level")
     parser.add_argument("--model", choices=EMPIRICAL_MODELS, default=NavigationConfig().empirical_model)
     parser.add_argument(
+        "--shadow",
+        type=float,
+        default=None,
+        metavar="SIGMA",
+        help="fly a change-detection shadow filter with this DMC sigma [m/s^2] (change_detection_sigma)",
+    )
+    parser.add_argument(
         "--timing",
         action="store_true",
         help="only the costs of a filter step (1 m fixes, --runs seeds) and of a guidance command",
@@ -249,7 +257,7 @@ def main(argv: list[str] | None = None) -> None:
     from fmu.build import build_fmu
 
     truth = fmu_truth(build_fmu(fmi_version=3), duration=args.orbits * ORBIT_PERIOD_250KM)
-    config = NavigationConfig(empirical_model=args.model)
+    config = NavigationConfig(empirical_model=args.model, change_detection_sigma=args.shadow)
     if args.timing:
         runs = [run_filter(truth, GnssSensor(sensor_config(1.0), seed=100 + i), config) for i in range(args.runs)]
         _print_costs(runs)
