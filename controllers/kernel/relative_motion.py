@@ -122,6 +122,14 @@ def from_hcw(states: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return np.hstack([dr, dv])
 
 
+def _reference_frame(reference: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Reference states (n, 6), their RTN matrices, radius r0, radial rate dr0/dt and orbital rate."""
+    reference = np.atleast_2d(np.asarray(reference, dtype=float))
+    r0 = np.linalg.norm(reference[:, 0:3], axis=1)
+    r0_rate = np.einsum("ij,ij->i", reference[:, 0:3], reference[:, 3:6]) / r0
+    return reference, rtn_matrices(reference), r0, r0_rate, orbital_rate(reference)
+
+
 def to_curvilinear(deviation: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Curvilinear HCW states (n, 6) of inertial deviations x - x_ref (n, 6) about reference states (n, 6).
 
@@ -133,11 +141,7 @@ def to_curvilinear(deviation: np.ndarray, reference: np.ndarray) -> np.ndarray:
     reference's orbit at any phase is (0, y, 0, 0, 0, 0) exactly. Inverse: :func:`from_curvilinear`.
     """
     deviation = np.atleast_2d(np.asarray(deviation, dtype=float))
-    reference = np.atleast_2d(np.asarray(reference, dtype=float))
-    m = rtn_matrices(reference)
-    r0 = np.linalg.norm(reference[:, 0:3], axis=1)
-    r0_rate = np.einsum("ij,ij->i", reference[:, 0:3], reference[:, 3:6]) / r0
-    w = orbital_rate(reference)
+    reference, m, r0, r0_rate, w = _reference_frame(reference)
     d = np.einsum("kji,kj->ki", m, deviation[:, 0:3])  # rho - (r0, 0, 0)
     rho = d + np.stack([r0, np.zeros_like(r0), np.zeros_like(r0)], axis=1)
     v_rtn = np.einsum("kji,kj->ki", m, reference[:, 3:6] + deviation[:, 3:6])
@@ -156,11 +160,7 @@ def from_curvilinear(states: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Inertial deviations (n, 6) of curvilinear HCW states (n, 6) about reference states (n, 6); inverse of
     :func:`to_curvilinear`."""
     states = np.atleast_2d(np.asarray(states, dtype=float))
-    reference = np.atleast_2d(np.asarray(reference, dtype=float))
-    m = rtn_matrices(reference)
-    r0 = np.linalg.norm(reference[:, 0:3], axis=1)
-    r0_rate = np.einsum("ij,ij->i", reference[:, 0:3], reference[:, 3:6]) / r0
-    w = orbital_rate(reference)
+    reference, m, r0, r0_rate, w = _reference_frame(reference)
     radius = r0 + states[:, 0]
     theta, phi = states[:, 1] / r0, states[:, 2] / r0
     radius_rate, theta_rate, phi_rate = states[:, 3] + r0_rate, states[:, 4] / r0, states[:, 5] / r0
