@@ -1136,6 +1136,7 @@ class NavigationFilter:
         assert estimate is not None
         if shadow_fit is not None and self._last_fit is not None and estimate.initialized:
             self._detect_change(fix.t, shadow_fit, self._last_fit)
+            # The estimate returned is this fix's own; a switch to the shadow's state shows from the next fix.
             if self._pending_events:  # the detection's event goes out with this estimate
                 estimate = replace(estimate, events=estimate.events + tuple(self._pending_events))
                 self._pending_events = []
