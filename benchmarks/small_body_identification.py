@@ -5,7 +5,7 @@ Samples the SmallBodyTruth FMU (polyhedron gravity, Werner & Scheeres 1997) thro
 acceleration (``a_gravity``; with SRP and the solar tide on, ``a_natural``) at every communication point,
 and fits the rotating-body library (:mod:`controllers.kernel.small_body_library`) by the project's
 :class:`~controllers.identification.sindy.BatchSindy` (threshold 0: plain least squares over the chosen
-terms). The learned GM, C20, C22, C30 are compared with the mesh's exact coefficients
+terms). The learned GM, C20, C22, C30, C40, C42, C44 are compared with the mesh's exact coefficients
 (:func:`fmu.tools.polyhedron.harmonic_coefficients`), for four libraries: degree 2 (point mass, C20, C22),
 degree 2 + C30, degree 2 + degree 4 (C40, C42, C44), and both.
 
@@ -134,7 +134,7 @@ LIBRARIES = {
     "2+4": ("gravity", "c20", "c22", "c40", "c42", "c44"),
     "2+C30+4": ("gravity", "c20", "c22", "c30", "c40", "c42", "c44"),
 }
-KEYS = ("mu", "C20", "C22", "C30")
+KEYS = ("mu", "C20", "C22", "C30", "C40", "C42", "C44")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -146,18 +146,18 @@ def main(argv: list[str] | None = None) -> None:
     mesh = P.eros_like_mesh()
     truth = P.harmonic_coefficients(mesh.vertices, mesh.faces)
     theory = mesh_constants(mesh)
-    exact = {"mu": theory.mu, "C20": truth["C20"], "C22": truth["C22"], "C30": truth["C30"]}
+    exact = {"mu": theory.mu, **{k: truth[k] for k in KEYS[1:]}}
     radii = (40e3,) if args.quick else (35e3, 40e3, 50e3)
     n_orbits, inclination = (1.0 if args.quick else 2.0), 70.0
     print(f"truth: the FMU's polyhedron (a_gravity); mesh coefficients (R = 16 km, unnormalised): GM {theory.mu:.6g},")
     print(f"  C20 {truth['C20']:.6f}, C22 {truth['C22']:.6f}, C30 {truth['C30']:.4e}; C31 {truth['C31']:.2e}, ")
-    print(f"  C33 {truth['C33']:.2e}; C4m not computed by the mesh tools (learned values shown)")
+    print(f"  C33 {truth['C33']:.2e}; C40 {truth['C40']:.4e}, C42 {truth['C42']:.4e}, C44 {truth['C44']:.4e}")
     print(f"orbits: circular start, i = {inclination:g} deg, {n_orbits:g} periods, a sample every {STEP_S:g} s")
     print()
     print("noise-free (relative errors of the learned coefficients = aliasing of the unmodelled degrees)")
     print(
         f"{'r km':>4} {'N':>5} {'library':<8} {'GM':>10} {'C20':>10} {'C22':>10} {'C30':>10} "
-        f"{'C40':>9} {'C42':>9} {'C44':>9} {'resid':>8}"
+        f"{'C40':>9} {'C42':>9} {'C44':>9} {'resid':>8}  (learned C40, C42, C44)"
     )
     samples = {}
     for radius in radii:
@@ -167,7 +167,6 @@ def main(argv: list[str] | None = None) -> None:
             model = fit(small_body_library(theory, terms=small_body_terms(names)), data, a)
             got = gravity_field(model)
             cells = [rel(got[k], exact[k]) if k in got else "-" for k in KEYS]
-            cells += [f"{got[k]:.2e}" if k in got else "-" for k in ("C40", "C42", "C44")]
             resid = rms(a - model.predict_si(data["x"], data["t"]))
             print(
                 f"{radius / 1e3:4.0f} {len(a):5d} {label:<8} "
@@ -175,6 +174,7 @@ def main(argv: list[str] | None = None) -> None:
                 + " "
                 + " ".join(f"{c:>9}" for c in cells[4:])
                 + f" {resid:8.1e}"
+                + ("  " + ", ".join(f"{got[k]:+.3e}" for k in KEYS[4:]) if "C40" in got else "")
             )
     print("  resid: rms |a - a_model| on the fitted samples [m/s^2]")
     print()

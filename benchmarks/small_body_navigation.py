@@ -17,8 +17,7 @@ Identification: BatchSindy (threshold 0) fits the rotating-body library (degree 
 to the natural-acceleration estimates a_natural = a_model + C w at their epochs: the forward filter's
 (after a settling time) and the RTS-smoothed ones (every epoch). The same fit to the FMU's *truth*
 a_gravity at the same epochs is the library's own limit (its aliasing, no navigation error). Errors are
-relative to the mesh's exact coefficients (GM, C20, C22; the degree-4 ones are not computed by the mesh
-tools, their learned values are printed).
+relative to the mesh's exact coefficients (GM, C20, C22, C40, C42, C44).
 
     python -m benchmarks.small_body_navigation [--radius 40e3] [--days 2] [--quick]
 """
@@ -188,7 +187,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     print()
     print(f"{'library':<7} {'from':<18} {'GM':>10} {'C20':>9} {'C22':>9} {'C40':>9} {'C42':>9} {'C44':>9}")
-    ref = {"mu": truth.mu, "C20": exact["C20"], "C22": exact["C22"]}
+    ref = {"mu": truth.mu, **{k: exact[k] for k in ("C20", "C22", "C40", "C42", "C44")}}
     sources = {
         "truth a_gravity": (t, x_true, a_true),
         "filter a_natural": (t[settled], nav["x"][settled], nav["a"][settled]),
@@ -200,11 +199,12 @@ def main(argv: list[str] | None = None) -> None:
             got = fit(lib, ts, xs, as_)
             cells = [f"{(got[k] - ref[k]) / abs(ref[k]):+.2%}" for k in ("mu", "C20", "C22")]
             cells[0] = f"{(got['mu'] - ref['mu']) / ref['mu']:+.1e}"
-            cells += [f"{got[k]:+.2e}" if k in got else "-" for k in ("C40", "C42", "C44")]
+            cells += [f"{(got[k] - ref[k]) / abs(ref[k]):+.1%}" if k in got else "-" for k in ("C40", "C42", "C44")]
             print(f"{label:<7} {source:<18} {cells[0]:>10} " + " ".join(f"{v:>9}" for v in cells[1:]))
     print(
         f"relative errors against the mesh: GM {truth.mu:.6g} m^3/s^2, C20 {exact['C20']:.5f}, C22 "
-        f"{exact['C22']:.5f} (R = 16 km); the a priori GM error was {args.gm_error:+.1e}"
+        f"{exact['C22']:.5f}, C40 {exact['C40']:.5f}, C42 {exact['C42']:.3e}, C44 {exact['C44']:.3e} "
+        f"(R = 16 km, unnormalised); the a priori GM error was {args.gm_error:+.1e}"
     )
     print(f"wall time {time.perf_counter() - wall:.0f} s")
 

@@ -9,6 +9,7 @@ C point-in-body test.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -231,7 +232,9 @@ def test_harmonics_equal_a_least_squares_fit_of_the_far_potential(eros, mesh, co
 
     The unmodelled degrees n > L are bounded by x^n (x = R_b / 60 km ≈ 0.30), i.e. < x^15 / (1 - x) of
     GM/r in total; their worst possible leak into one coefficient of degree n is that divided by the basis
-    function's size (R/r)^n: about 2e-7 for degree 2 and 1e-6 for degree 3 (measured: ~1e-12).
+    function's size (R/r)^n: about 2e-7 for degree 2, 1e-6 for degree 3 and 3.5e-6 for degree 4 (1 % of C44,
+    1e-4 of C40). Measured (printed with -s): |fit - theory| 1e-13 ... 6e-10 over degrees 2-4; C40, C42, C44
+    2e-11, 4e-11, 8e-14.
     """
     shell, degree, radius = 60e3, 14, P.EROS_REFERENCE_RADIUS
     points = _fibonacci_sphere(3000, shell)
@@ -253,10 +256,14 @@ def test_harmonics_equal_a_least_squares_fit_of_the_far_potential(eros, mesh, co
     x = constants["bounding_radius"] / shell
     leak = x ** (degree + 1) / (1.0 - x)
     assert fit["C00"] == pytest.approx(1.0, abs=leak)
-    for name in ("C20", "C21", "S21", "C22", "S22", "C30", "C31", "S31", "C32", "S32", "C33", "S33"):
+    names = ["C20", "C21", "S21", "C22", "S22", "C30", "C31", "S31", "C32", "S32", "C33", "S33"]
+    names += ["C40", "C41", "S41", "C42", "S42", "C43", "S43", "C44", "S44"]
+    for name in names:
         n = int(name[1])
+        print(f"{name}: theory {theory[name]:+.6e}, fit - theory {fit[name] - theory[name]:+.1e}")
         assert abs(fit[name] - theory[name]) < leak / (radius / shell) ** n, name
     assert theory["C20"] < -0.05 and theory["C22"] > 0.02  # an elongated body: large, non-trivial values
+    assert theory["C40"] > 0.02 and theory["C42"] < -1e-3 and theory["C44"] > 1e-4  # and its degree 4
     for name in ("C21", "S21", "S22", "C10", "C11", "S11"):  # principal axes and centre of mass
         assert abs(theory[name]) < 1e-12
 
@@ -264,8 +271,9 @@ def test_harmonics_equal_a_least_squares_fit_of_the_far_potential(eros, mesh, co
 @pytest.mark.slow
 def test_harmonics_equal_a_monte_carlo_integration(eros, mesh):
     """Uniform points in the bounding box, kept by the C point-in-body test (solid angle), then the sample
-    means of the degree-2 solid harmonics. Tolerance: 5 standard errors of each sample mean (the ratio
-    estimator's error, from the samples themselves); with 40,000 points that is about 2 % of C20."""
+    means of the degree-2 and degree-4 solid harmonics. Tolerance: 5 standard errors of each sample mean (the
+    ratio estimator's error, from the samples themselves); with 40,000 points one standard error is 0.9 % of
+    C20 and 1.5 % of C40, C42, C44 (measured: all within 0.9 of them)."""
     rng = np.random.default_rng(20240601)
     lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     points = lo + (hi - lo) * rng.random((40_000, 3))
@@ -276,6 +284,99 @@ def test_harmonics_equal_a_monte_carlo_integration(eros, mesh):
     volume = box_volume * len(inside) / len(points)
     volume_error = box_volume * math.sqrt(len(inside) * (1 - len(inside) / len(points))) / len(points)
     assert abs(volume - P.mass_properties(mesh.vertices, mesh.faces).volume) < 5 * volume_error
-    for name, sample in (("C20", z * z - 0.5 * (x * x + y * y)), ("C22", 0.25 * (x * x - y * y))):
+    x2, y2, z2 = x * x, y * y, z * z
+    samples = {
+        "C20": z2 - 0.5 * (x2 + y2),
+        "C22": 0.25 * (x2 - y2),
+        # r^4 P4m(sin phi) cos m lambda (2 - delta_m0) (4-m)!/(4+m)!, written independently of the module
+        "C40": (35 * z2 * z2 - 30 * z2 * (x2 + y2 + z2) + 3 * (x2 + y2 + z2) ** 2) / 8,
+        "C42": 7.5 * (7 * z2 - (x2 + y2 + z2)) * (x2 - y2) / 180,
+        "C44": 105 * (x2 * x2 - 6 * x2 * y2 + y2 * y2) / 20160,
+    }
+    for name, sample in samples.items():
         error = sample.std(ddof=1) / math.sqrt(len(sample))
+        print(f"{name}: Monte Carlo {sample.mean():+.4e} +- {error:.1e}, theory {theory[name]:+.4e}")
         assert abs(sample.mean() - theory[name]) < 5 * error, (name, sample.mean(), theory[name], error)
+
+
+def test_degree_4_leaves_degrees_2_3_unchanged_and_the_general_moments_reproduce_them(mesh):
+    """The degree-4 extension adds keys only; the multinomial moments of :func:`P.monomial_moments` give the
+    closed-form second and third moments of :func:`P.mass_properties` to rounding (measured 1.5e-16 of V R^n)."""
+    four = P.harmonic_coefficients(mesh.vertices, mesh.faces)
+    three = P.harmonic_coefficients(mesh.vertices, mesh.faces, degree=3)
+    assert {k: four[k] for k in three} == three  # bit-identical
+    assert set(four) - set(three) == {"C40", "C41", "S41", "C42", "S42", "C43", "S43", "C44", "S44", "J4"}
+    props = P.mass_properties(mesh.vertices, mesh.faces)
+    exponents = [(a, b, c) for a in range(4) for b in range(4) for c in range(4) if a + b + c <= 3]
+    moments = P.monomial_moments(mesh.vertices, mesh.faces, exponents)
+    for e, value in moments.items():
+        axes = tuple(q for q in range(3) for _ in range(e[q]))
+        tensor = {0: 1.0, 1: props.centroid, 2: props.second_moments, 3: props.third_moments}[len(axes)]
+        expected = props.volume * (tensor[axes] if axes else 1.0)
+        assert abs(value - expected) < 1e-15 * props.volume * P.EROS_REFERENCE_RADIUS ** len(axes), e
+    with pytest.raises(ValueError, match="degree"):
+        P.harmonic_coefficients(mesh.vertices, mesh.faces, degree=5)
+
+
+def _ellipsoid_coefficients(a: float, b: float, c: float, radius: float) -> dict[str, float]:
+    """The homogeneous triaxial ellipsoid (semi-axes a, b, c along x, y, z), unnormalised: from the unit-ball
+    averages <X^4> = 3/35, <X^2 Y^2> = 1/35, <X^2> = 1/5 scaled by the semi-axes (cf. Balmino 1994)."""
+    a2, b2, c2 = a * a, b * b, c * c
+    return {
+        "C20": (2 * c2 - a2 - b2) / (10 * radius**2),
+        "C22": (a2 - b2) / (20 * radius**2),
+        "C40": 3
+        * (3 * a2 * a2 + 3 * b2 * b2 + 8 * c2 * c2 + 2 * a2 * b2 - 8 * a2 * c2 - 8 * b2 * c2)
+        / (280 * radius**4),
+        "C42": (a2 - b2) * (2 * c2 - a2 - b2) / (280 * radius**4),
+        "C44": (a2 - b2) ** 2 / (2240 * radius**4),
+    }
+
+
+def test_an_ellipsoid_mesh_converges_to_the_closed_form_degree_4():
+    """A geodesic sphere (n = 10, 20, 40) stretched onto the 17 x 5.6 x 5.4 km ellipsoid (vertices on it).
+
+    Icosahedral symmetry has no invariant harmonic below degree 6, so the unit mesh's moment tensors of degree
+    2 and 4 are isotropic: the stretched mesh's C2m, C4m are *exactly* the ellipsoid's times one factor per
+    degree, <r^n>_mesh / <r^n>_ball of the unit mesh (checked to 1e-13). That factor is the discretisation:
+    1 - 0.74 %, 0.18 %, 0.046 % for degree 4, falling like 1/n^2 (error ratio 3.98, 4.00 per halving of the
+    edge); every other coefficient up to degree 4 vanishes by the mesh's reflection symmetry."""
+    radius = P.EROS_REFERENCE_RADIUS
+    exact = _ellipsoid_coefficients(*P.EROS_SEMI_AXES, radius)
+    errors = []
+    for n in (10, 20, 40):
+        sphere = P.geodesic_sphere(n)
+        unit = P.monomial_moments(sphere.vertices, sphere.faces, [(0, 0, 0), (2, 0, 0), (4, 0, 0)])
+        # isotropic: <X^2> = <r^2>/3 and <X^4> = <r^4>/5 (3/5 and 3/7 for the ball)
+        kappa = {2: unit[2, 0, 0] / unit[0, 0, 0] / (1 / 5), 4: unit[4, 0, 0] / unit[0, 0, 0] / (3 / 35)}
+        coeffs = P.harmonic_coefficients(sphere.vertices * np.asarray(P.EROS_SEMI_AXES), sphere.faces, radius)
+        for name, value in exact.items():
+            assert coeffs[name] == pytest.approx(kappa[int(name[1])] * value, rel=1e-13), (n, name)
+        for name in ("C21", "S21", "S22", "C30", "C31", "S31", "C32", "S32", "C33", "S33"):
+            assert abs(coeffs[name]) < 1e-15, (n, name)
+        for name in ("C41", "S41", "S42", "C43", "S43", "S44"):
+            assert abs(coeffs[name]) < 1e-15 * exact["C40"], (n, name)
+        errors.append(max(abs(coeffs[k] / exact[k] - 1.0) for k in ("C40", "C42", "C44")))
+        print(f"n = {n}: degree-4 relative error {errors[-1]:.2e}")
+    assert errors[0] < 1e-2
+    for coarse, fine in itertools.pairwise(errors):
+        assert 3.8 < coarse / fine < 4.2  # second order in the edge length
+
+
+def test_the_learned_degree_4_is_the_theory_within_the_aliasing(mesh):
+    """The degree-4 coefficients learned by the noise-free fits of the identification benchmark
+    (``python -m benchmarks.small_body_identification``, library 2 + C40, C42, C44 on the FMU's truth gravity;
+    unnormalised with R = 16 km, as the library's ``gravity_field`` reads them) against the mesh's. Not a
+    tight check: the degrees >= 5 the library lacks alias into them. Measured at 35, 40, 50 km: C40 -0.9 %,
+    -3.2 %, +0.2 %; C42 -2.0 %, -1.9 %, -0.9 % (in magnitude); C44 -2.4 %, -0.9 %, +0.5 %."""
+    theory = P.harmonic_coefficients(mesh.vertices, mesh.faces)
+    learned = {  # r: (C40, C42, C44), docs/small_body.md
+        35e3: (3.415e-2, -3.753e-3, 4.676e-4),
+        40e3: (3.333e-2, -3.755e-3, 4.746e-4),
+        50e3: (3.453e-2, -3.796e-3, 4.815e-4),
+    }
+    for radius, values in learned.items():
+        for name, value in zip(("C40", "C42", "C44"), values, strict=True):
+            difference = value / theory[name] - 1.0
+            print(f"{radius / 1e3:.0f} km {name}: learned {value:+.3e}, theory {theory[name]:+.4e}, {difference:+.1%}")
+            assert abs(difference) < 0.05, (radius, name)

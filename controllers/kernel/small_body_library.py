@@ -293,7 +293,7 @@ def small_body_library(
         length_unit: canonical length unit [m]; default the reference radius R.
         per_axis: one coefficient per term and axis instead of one per term.
         terms: override the term list (default: every term of :func:`small_body_terms`; the degree-4 terms'
-            theory is NaN unless the body constants give C40, C42, C44).
+            theory is NaN unless the body constants give C40, C42, C44, as mesh_constants does).
     """
     chosen = small_body_terms() if terms is None else tuple(terms)
     if sun is None and any(t.needs_time == _SUN for t in chosen):

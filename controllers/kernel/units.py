@@ -76,7 +76,9 @@ class SmallBodyConstants:
         mu: GM [m^3/s^2].
         equatorial_radius: reference radius R of the coefficients [m] (named like PlanetConstants's).
         c20, c22, c30: unnormalised coefficients for the reference radius R [-].
-        c40, c42, c44: the degree-4 ones, NaN (the default) when not known (the theory then prints none).
+        c40, c42, c44: the degree-4 ones (unnormalised, R), NaN (the default) when not known: the theory of
+            the library's c40, c42, c44 is then NaN. The mesh gives them (cosim.world.small_body.mesh_constants);
+            the small-body FMU does not expose them (plant_constants leaves them NaN).
         rotation_rate: spin rate omega about +z_N [rad/s].
         rotation_angle0: theta at the epoch t = 0 [rad].
         solar_pressure: solar radiation pressure at the body's heliocentric distance [N/m^2]

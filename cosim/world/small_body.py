@@ -7,7 +7,8 @@ takes a :class:`~controllers.kernel.units.SmallBodyConstants` and a
 * :func:`mesh_constants` — from the polyhedron's exact harmonic coefficients
   (:func:`fmu.tools.polyhedron.harmonic_coefficients`), the "theory" values of the library's coefficients;
 * :func:`plant_constants` — from the constants a small-body FMU exposes (mu, R, c20, c22, j3 = -C30,
-  rotation rate) and its current rotation angle and Sun distance;
+  rotation rate) and its current rotation angle and Sun distance; the FMU exposes no degree-4 coefficients,
+  so C40, C42, C44 stay NaN there (take them from :func:`mesh_constants` of the same mesh);
 * :func:`plant_sun_line` — the Sun line through the FMU's ``sun_direction`` now and after a coast.
 """
 
@@ -34,7 +35,7 @@ def mesh_constants(
     rotation_angle0: float = 0.0,
     sun_distance: float = DEFAULT_SUN_DISTANCE,
 ) -> SmallBodyConstants:
-    """The body constants of a mesh (default: the FMU's Eros-like mesh) with its exact C20, C22, C30."""
+    """The body constants of a mesh (default: the FMU's Eros-like mesh) with its exact C20, C22, C30, C40, C42, C44."""
     mesh = P.eros_like_mesh() if mesh is None else mesh
     c = P.harmonic_coefficients(mesh.vertices, mesh.faces, reference_radius)
     return SmallBodyConstants(
@@ -43,6 +44,9 @@ def mesh_constants(
         c20=c["C20"],
         c22=c["C22"],
         c30=c["C30"],
+        c40=c["C40"],
+        c42=c["C42"],
+        c44=c["C44"],
         rotation_rate=2.0 * np.pi / P.EROS_ROTATION_PERIOD,
         rotation_angle0=rotation_angle0,
         solar_pressure=SOLAR_PRESSURE_1AU * (ASTRONOMICAL_UNIT / sun_distance) ** 2,
@@ -54,7 +58,8 @@ def plant_constants(plant: FmuPlant) -> SmallBodyConstants:
     """The constants a small-body FMU flies, with its rotation angle and Sun distance at the current time.
 
     The epoch of the returned constants is the plant's current time (rotation_angle0 = its rotation angle
-    now), so a library built from them takes times since now.
+    now), so a library built from them takes times since now. C40, C42, C44 are NaN: the FMU does not expose
+    them (its model description has c20, c22 and j3 only); :func:`mesh_constants` has the mesh's.
     """
 
     def scalar(name: str) -> float:

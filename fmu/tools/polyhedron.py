@@ -10,7 +10,9 @@ Everything here is exact arithmetic on the mesh (no sampling):
 * :func:`mass_properties` — volume, centroid, second- and third-moment tensors by decomposing the
   polyhedron into tetrahedra (origin, face); each tetrahedron's moments are closed-form in its vertices
   (barycentric monomial integrals, ``∫ λ^α dV = 3! V α! / (3 + |α|)!``).
-* :func:`harmonic_coefficients` — the degree-2 and degree-3 spherical-harmonic coefficients of the
+* :func:`monomial_moments` — ``∫ x^a y^b z^c dV`` of any degree, from the same tetrahedra by the multinomial
+  expansion of ``x = λ1 a + λ2 b + λ3 c`` over the barycentric integrals.
+* :func:`harmonic_coefficients` — the degree-1 to degree-4 spherical-harmonic coefficients of the
   constant-density polyhedron, **unnormalised**, geodesy convention (no Condon–Shortley phase):
   ``U = GM/r Σ (R/r)^n P_nm(sin φ) (C_nm cos mλ + S_nm sin mλ)``, relative to a stated reference radius
   ``R``. :func:`normalisation` converts to the fully normalised ``C̄_nm = C_nm / N_nm``.
@@ -44,6 +46,7 @@ __all__ = [
     "geodesic_sphere",
     "eros_like_mesh",
     "mass_properties",
+    "monomial_moments",
     "harmonic_coefficients",
     "normalisation",
     "inertia_tensor",
@@ -238,28 +241,101 @@ def mass_properties(vertices: np.ndarray, faces: np.ndarray) -> MassProperties:
     return MassProperties(volume, first / volume, second / volume, third / volume)
 
 
+def _compositions(n: int) -> list[tuple[int, int, int]]:
+    """All (i, j, k) >= 0 with i + j + k = n."""
+    return [(i, j, n - i - j) for i in range(n + 1) for j in range(n + 1 - i)]
+
+
+def _multinomial(counts: tuple[int, ...]) -> int:
+    out = math.factorial(sum(counts))
+    for c in counts:
+        out //= math.factorial(c)
+    return out
+
+
+def monomial_moments(
+    vertices: np.ndarray, faces: np.ndarray, exponents: list[tuple[int, int, int]]
+) -> dict[tuple[int, int, int], float]:
+    """``∫ x^a y^b z^c dV`` over a closed, outward-oriented mesh for each (a, b, c) in ``exponents`` [m^(3+n)].
+
+    Each face (p1, p2, p3) spans a tetrahedron with the origin; a point of it is ``x = λ1 p1 + λ2 p2 + λ3 p3``
+    (λ0 = 1 − λ1 − λ2 − λ3 goes with the origin and contributes nothing). Expanding every coordinate power by
+    the multinomial theorem, ``x^a = Σ_{i1+i2+i3=a} a!/(i1! i2! i3!) Π_k (λ_k p_k,x)^{i_k}`` (y^b, z^c alike),
+    leaves barycentric monomials ``λ1^e1 λ2^e2 λ3^e3`` with ``e_k = i_k + j_k + l_k``, whose integrals are
+    exact: ``∫ λ^e dV = 3! V e1! e2! e3! / (3 + n)!``, n = a + b + c. Summed with the signed tetrahedron volumes
+    ``V = p1·(p2×p3)/6`` this is exact for any closed polyhedron (to rounding), at every degree.
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, int)
+    p = np.stack([v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]], axis=1)  # (nf, 3 vertices, 3 coordinates)
+    vol = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2])) / 6.0
+    out = {}
+    for a, b, c in exponents:
+        n = a + b + c
+        total = np.zeros(len(f))
+        for i in _compositions(a):
+            for j in _compositions(b):
+                for k in _compositions(c):
+                    e = [i[q] + j[q] + k[q] for q in range(3)]
+                    weight = _multinomial(i) * _multinomial(j) * _multinomial(k)
+                    weight *= math.factorial(e[0]) * math.factorial(e[1]) * math.factorial(e[2])
+                    term = np.full(len(f), float(weight))
+                    for q in range(3):  # vertex q carries x^i_q y^j_q z^k_q
+                        term *= p[:, q, 0] ** i[q] * p[:, q, 1] ** j[q] * p[:, q, 2] ** k[q]
+                    total += term
+        out[(a, b, c)] = float(np.sum(vol * total)) * 6.0 / math.factorial(3 + n)
+    return out
+
+
 def normalisation(n: int, m: int) -> float:
     """N_nm with C_nm = N_nm C̄_nm (fully normalised, geodesy convention): sqrt((2-δ_m0)(2n+1)(n-m)!/(n+m)!)."""
     return math.sqrt((1 if m == 0 else 2) * (2 * n + 1) * math.factorial(n - m) / math.factorial(n + m))
 
 
+#: The degree-4 coefficients as volume averages of quartic monomials x^a y^b z^c, ``{(a, b, c): weight}``:
+#: ``(2-δ_m0) (4-m)!/(4+m)! r^4 P_4m(sin φ) {cos, sin}(mλ)`` expanded (no Condon–Shortley phase), with
+#: r^4 P40 = (35z^4 - 30z^2 r^2 + 3r^4)/8, r^4 P41 cos λ = 5/2 (7z^3 - 3z r^2) x,
+#: r^4 P42 cos 2λ = 15/2 (7z^2 - r^2)(x^2 - y^2), r^4 P43 cos 3λ = 105 z (x^3 - 3xy^2),
+#: r^4 P44 cos 4λ = 105 (x^4 - 6x^2 y^2 + y^4) (sin: 2xy, 3x^2 y - y^3, 4x^3 y - 4xy^3) and the factors
+#: 1, 1/10, 1/180, 1/2520, 1/20160 for m = 0 ... 4.
+_DEGREE4: dict[str, dict[tuple[int, int, int], float]] = {
+    "C40": {(4, 0, 0): 3 / 8, (0, 4, 0): 3 / 8, (0, 0, 4): 1.0, (2, 2, 0): 6 / 8, (2, 0, 2): -3.0, (0, 2, 2): -3.0},
+    "C41": {(1, 0, 3): 1.0, (3, 0, 1): -3 / 4, (1, 2, 1): -3 / 4},
+    "S41": {(0, 1, 3): 1.0, (2, 1, 1): -3 / 4, (0, 3, 1): -3 / 4},
+    "C42": {(2, 0, 2): 1 / 4, (0, 2, 2): -1 / 4, (4, 0, 0): -1 / 24, (0, 4, 0): 1 / 24},
+    "S42": {(1, 1, 2): 1 / 2, (3, 1, 0): -1 / 12, (1, 3, 0): -1 / 12},
+    "C43": {(3, 0, 1): 1 / 24, (1, 2, 1): -1 / 8},
+    "S43": {(2, 1, 1): 1 / 8, (0, 3, 1): -1 / 24},
+    "C44": {(4, 0, 0): 1 / 192, (2, 2, 0): -1 / 32, (0, 4, 0): 1 / 192},
+    "S44": {(3, 1, 0): 1 / 48, (1, 3, 0): -1 / 48},
+}
+
+
 def harmonic_coefficients(
-    vertices: np.ndarray, faces: np.ndarray, reference_radius: float = EROS_REFERENCE_RADIUS
+    vertices: np.ndarray, faces: np.ndarray, reference_radius: float = EROS_REFERENCE_RADIUS, degree: int = 4
 ) -> dict[str, float]:
-    """Unnormalised C_nm, S_nm (n = 1 ... 3) of the uniform-density polyhedron about the origin.
+    """Unnormalised C_nm, S_nm (n = 1 ... ``degree``, 3 or 4) of the uniform-density polyhedron about the origin.
 
     ``C_nm = (2-δ_m0) (n-m)!/(n+m)! / (M R^n) ∫ ρ r^n P_nm(sin φ) cos(mλ) dV`` (S with sin), evaluated
-    from the exact moments of :func:`mass_properties` with the Cartesian solid harmonics (no
-    Condon–Shortley phase):
+    from the exact moments of :func:`mass_properties` (n ≤ 3) and :func:`monomial_moments` (n = 4) with the
+    Cartesian solid harmonics (no Condon–Shortley phase):
 
     * n = 1: ``C10 = z̄/R, C11 = x̄/R, S11 = ȳ/R`` (zero for a centred mesh),
     * n = 2: ``C20 = (⟨z²⟩ - (⟨x²⟩+⟨y²⟩)/2)/R², C21 = ⟨xz⟩/R², S21 = ⟨yz⟩/R², C22 = (⟨x²⟩-⟨y²⟩)/(4R²),
       S22 = ⟨xy⟩/(2R²)``,
     * n = 3: ``C30 = ⟨z(2z² - 3x² - 3y²)⟩/(2R³), C31 = ⟨x(4z² - x² - y²)⟩/(4R³)`` (S31 with y),
       ``C32 = ⟨z(x² - y²)⟩/(4R³), S32 = ⟨xyz⟩/(2R³), C33 = ⟨x³ - 3xy²⟩/(24R³), S33 = ⟨3x²y - y³⟩/(24R³)``,
+    * n = 4: ``C40 = ⟨3x⁴ + 3y⁴ + 8z⁴ + 6x²y² - 24x²z² - 24y²z²⟩/(8R⁴)``,
+      ``C41 = ⟨xz(4z² - 3x² - 3y²)⟩/(4R⁴)`` (S41 with y), ``C42 = ⟨(6z² - x² - y²)(x² - y²)⟩/(24R⁴)``,
+      ``S42 = ⟨(6z² - x² - y²)xy⟩/(12R⁴)``, ``C43 = ⟨z(x³ - 3xy²)⟩/(24R⁴)``, ``S43 = ⟨z(3x²y - y³)⟩/(24R⁴)``,
+      ``C44 = ⟨x⁴ - 6x²y² + y⁴⟩/(192R⁴)``, ``S44 = ⟨x³y - xy³⟩/(48R⁴)``,
 
-    where ⟨·⟩ is the volume average. Keys are ``"C20"``, ``"S22"``, ...; also ``"J2" = -C20``, ``"J3" = -C30``.
+    where ⟨·⟩ is the volume average. Keys are ``"C20"``, ``"S22"``, ...; also ``"J2" = -C20``, ``"J3" = -C30``
+    (and ``"J4" = -C40``). The degree-4 C40, C42, C44 are exactly the theory of the rotating-body library's
+    ``c40``, ``c42``, ``c44`` terms (:mod:`controllers.kernel.small_body_library`).
     """
+    if degree not in (3, 4):
+        raise ValueError(f"degree must be 3 or 4, got {degree}")
     p = mass_properties(vertices, faces)
     R = float(reference_radius)
     m1, m2, m3 = p.centroid, p.second_moments, p.third_moments
@@ -282,8 +358,15 @@ def harmonic_coefficients(
         "S33": (3.0 * m3[X, X, Y] - m3[Y, Y, Y]) / (24.0 * R**3),
     }
     out = {k: float(v) for k, v in out.items()}
+    if degree == 4:
+        monomials = sorted({e for weights in _DEGREE4.values() for e in weights})
+        m4 = monomial_moments(vertices, faces, monomials)
+        for name, weights in _DEGREE4.items():
+            out[name] = sum(w * m4[e] for e, w in weights.items()) / (p.volume * R**4)
     out["J2"] = -out["C20"]
     out["J3"] = -out["C30"]
+    if degree == 4:
+        out["J4"] = -out["C40"]
     return out
 
 
@@ -371,8 +454,11 @@ def main() -> None:
     print(f"extent {ex:.2f} x {ey:.2f} x {ez:.2f} km, bounding radius {k['bounding_radius'] / 1e3:.3f} km")
     print(f"volume {k['volume'] / 1e9:.1f} km^3, density {k['density']:.1f} kg/m^3 (published {EROS_BULK_DENSITY:.0f})")
     print(f"R = {k['reference_radius'] / 1e3:g} km (unnormalised):")
-    for name in ("C20", "C21", "S21", "C22", "S22", "C30", "C31", "S31", "C32", "S32", "C33", "S33"):
-        print(f"  {name} = {k[name]: .6e}")
+    names = ["C20", "C21", "S21", "C22", "S22", "C30", "C31", "S31", "C32", "S32", "C33", "S33"]
+    names += ["C40", "C41", "S41", "C42", "S42", "C43", "S43", "C44", "S44"]
+    for name in names:
+        n, m = int(name[1]), int(name[2])
+        print(f"  {name} = {k[name]: .6e}   (fully normalised {k[name] / normalisation(n, m): .6e})")
 
 
 if __name__ == "__main__":
