@@ -8,7 +8,6 @@ steps with what this module builds.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,22 +22,15 @@ from controllers.identification.recursive import RecursiveSindy, RlsConfig
 from controllers.identification.sindy import SelectionConfig
 from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
 from controllers.kernel.frames import from_rtn
-from controllers.kernel.library import CandidateLibrary, SindyModel, SpacecraftProperties, default_library
-from controllers.kernel.orbits import circular_state
-from controllers.kernel.units import EARTH
-from controllers.navigation.filter import NavigationConfig, NavigationFilter, two_body_j2_model
+from controllers.kernel.library import CandidateLibrary, SindyModel
+from controllers.navigation.filter import NavigationConfig, NavigationFilter
+from controllers.navigation.measurements import GnssFix
+from cosim.bodies import Body, Sensor, body_of
 from cosim.scenario import Scenario
-from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.plant import FmuInterfaceError, FmuPlant
 from cosim.world.reference import ReferenceTrajectory, circular_reference, natural_reference
-from cosim.world.sensor import GnssSensor, SensorConfig
 
 __all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "open_plant"]
-
-_DENSITY_MODELS = {"exponential": 1, "harris-priester": 2}
-_SHADOW_MODELS = {"cylindrical": 1, "conical": 2}
-# Prior 1-sigma of each coefficient RSINDy estimates (canonical): a few times its expected magnitude at VLEO.
-_RSINDY_PRIOR_SIGMA = {"gravity": 1e-2, "j2": 1e-2, "drag": 1e-4}
 
 Warn = Callable[[str], None]
 
@@ -90,7 +82,7 @@ class Policy:
             known_field=known,
             reference_gravity=natural and nav.prior == "known-field" and whole_field,
             judge_non_gravitational_only=natural,
-            field_has_j2=sc.plant.gravity_degree >= 2,
+            field_has_j2=sc.plant.body == "earth" and sc.plant.gravity_degree >= 2,
         )
 
 
@@ -130,11 +122,12 @@ def open_plant(path: Path, parameters: Mapping, name: str, warn: Warn) -> FmuPla
 
 @dataclass(frozen=True)
 class CommissioningParts:
-    """The commissioning phase: its initial state, plant parameters, sensor and filter."""
+    """The commissioning phase: its initial state, plant parameters, sensor, front end and filter."""
 
     initial_state: np.ndarray
     plant_parameters: dict
-    sensor: GnssSensor
+    sensor: Sensor
+    front_end: Callable[..., GnssFix]
     navigation: NavigationFilter
 
 
@@ -145,7 +138,8 @@ class ModeParts:
     mode: str
     initial_state: np.ndarray
     plant_parameters: dict
-    sensor: GnssSensor
+    sensor: Sensor
+    front_end: Callable[..., GnssFix]
     navigation: NavigationFilter
     known_acceleration: Callable[[float], np.ndarray] | None
     supervisor: UpdateSupervisor | None
@@ -167,17 +161,12 @@ class Mission:
     plant_path: Path
     policy: Policy
     library: CandidateLibrary
+    body: Body
 
     @classmethod
     def assemble(cls, sc: Scenario, plant_path: Path) -> Mission:
-        ref_alt_km = sc.identification.reference_altitude_km or sc.orbit.altitude_km
-        h = sc.identification.scale_height_km
-        library = default_library(
-            reference_radius=EARTH.equatorial_radius + ref_alt_km * 1e3,
-            scale_height=h * 1e3 if h else scale_height(ref_alt_km),
-            per_axis=sc.identification.per_axis,
-        )
-        return cls(sc, Path(plant_path), Policy.from_scenario(sc), library)
+        body = body_of(sc, Path(plant_path))
+        return cls(sc, Path(plant_path), Policy.from_scenario(sc), body.library(), body)
 
     # --- derived quantities ---------------------------------------------------------------------
     @property
@@ -191,11 +180,9 @@ class Mission:
 
     @property
     def theory(self) -> np.ndarray:
-        """Theoretical coefficients: the constants, and the drag at the library's reference altitude."""
-        sc = self.scenario
-        ref_alt_km = sc.identification.reference_altitude_km or sc.orbit.altitude_km
-        craft = SpacecraftProperties(sc.spacecraft.ballistic_coefficient, exponential_density(ref_alt_km))
-        return self.library.theoretical_coefficients(EARTH, craft)
+        """Theoretical coefficients: the body's constants (and, at the Earth, the drag at the library's
+        reference altitude)."""
+        return self.body.theory(self.library)
 
     @property
     def n_steps(self) -> int:
@@ -203,56 +190,25 @@ class Mission:
         return round(sc.scenario.duration_h * 3600.0 / sc.control.interval_s)
 
     def plant_parameters(self, state: np.ndarray, *, commissioning: bool) -> dict:
-        sc = self.scenario
-        forces = sc.commissioning if commissioning else sc.plant
-        craft = sc.spacecraft
-        return {
-            "r0": [float(c) for c in state[:3]],
-            "v0": [float(c) for c in state[3:6]],
-            "mass0": craft.mass_kg,
-            "drag_coefficient": craft.drag_coefficient,
-            "drag_area": craft.drag_area_m2,
-            "reflectivity_coefficient": craft.reflectivity_coefficient,
-            "srp_area": craft.srp_area_m2,
-            "isp": craft.isp_s,
-            "gravity_degree": forces.gravity_degree,
-            "gravity_order": forces.gravity_order,
-            "enable_drag": forces.enable_drag,
-            "enable_srp": forces.enable_srp,
-            "enable_third_body": forces.enable_third_body,
-            "density_model": _DENSITY_MODELS[sc.plant.density_model],
-            "shadow_model": _SHADOW_MODELS[sc.plant.shadow_model],
-            "epoch_jd": sc.plant.epoch_jd,
-            "rtol": sc.plant.rtol,
-            "atol": sc.plant.atol,
-        }
+        return self.body.plant_parameters(state, commissioning=commissioning)
 
-    def sensor_config(self) -> SensorConfig:
-        s = self.scenario.sensor
-        return SensorConfig(
-            fix_interval=s.interval_s,
-            position_sigma=s.sigma_position_m,
-            velocity_sigma=s.sigma_velocity_m_s,
-            white_noise=s.sigma_position_m > 0 or s.sigma_velocity_m_s > 0,
-            bias=s.bias_sigma_position_m > 0 or s.bias_sigma_velocity_m_s > 0,
-            position_bias_sigma=s.bias_sigma_position_m,
-            velocity_bias_sigma=s.bias_sigma_velocity_m_s,
-            bias_correlation_time=s.bias_time_constant_s,
-            dropout_probability=s.dropout_probability,
-            scheduled_gaps=tuple((a * 3600.0, b * 3600.0) for a, b in s.gaps_h),
-            outlier_probability=s.outlier_probability,
-            outlier_position_magnitude=s.outlier_magnitude_m,
-        )
-
-    def navigation_config(self) -> NavigationConfig:
+    def navigation_config(self, *, commissioning: bool = False) -> NavigationConfig:
         n = self.scenario.navigation
+        sigma_m, tau_m = n.unmodelled_acceleration_sigma_m_s2, n.unmodelled_correlation_time_s
+        if commissioning:
+            sigma_m = n.commissioning_acceleration_sigma_m_s2 or sigma_m
+            tau_m = n.commissioning_correlation_time_s or tau_m
         return NavigationConfig(
-            unmodelled_acceleration_sigma=n.unmodelled_acceleration_sigma_m_s2,
-            unmodelled_correlation_time=n.unmodelled_correlation_time_s,
+            unmodelled_acceleration_sigma=sigma_m,
+            unmodelled_correlation_time=tau_m,
             empirical_model=n.empirical_model,
             initial_acceleration_sigma=n.initial_acceleration_sigma_m_s2,
             change_detection_sigma=n.change_detection_sigma_m_s2,
             change_detection_threshold=n.change_detection_threshold,
+            # Landmark fixes come once a minute: one RK4 step per fix (the body turns 1/316 of a turn).
+            max_integration_step=self.scenario.sensor.interval_s
+            if self.body.kind == "small-body"
+            else NavigationConfig.max_integration_step,
         )
 
     def selection_config(self) -> SelectionConfig:
@@ -291,29 +247,26 @@ class Mission:
     # --- phases and modes -----------------------------------------------------------------------
     def commissioning_parts(self) -> CommissioningParts:
         c = self.scenario.commissioning
-        x0 = circular_state(c.altitude_km * 1e3, c.inclination_deg, j2_corrected=c.circular_speed == "j2")
-        # sensor.gaps_h are hours of the operations phase: commissioning has no scheduled outage.
-        sensor = GnssSensor(
-            dataclasses.replace(self.sensor_config(), fix_interval=c.sample_interval_s, scheduled_gaps=()),
-            seed=self.scenario.scenario.seed,
-        )
+        x0 = self.body.commissioning_state()
         # No model is deployed yet: a "deployed" prior commissions on two-body + J2, like "known-field".
         include_j2 = c.gravity_degree >= 2 and self.policy.prior != "two-body"
         nav = NavigationFilter(
-            self.navigation_config(), force_model=two_body_j2_model(self.library, include_j2=include_j2)
+            self.navigation_config(commissioning=True),
+            force_model=self.body.a_priori_model(self.library, include_j2=include_j2),
         )
-        return CommissioningParts(x0, self.plant_parameters(x0, commissioning=True), sensor, nav)
+        self.body.start_navigation(nav, 0.0, x0, self.scenario.scenario.seed)
+        return CommissioningParts(
+            x0,
+            self.plant_parameters(x0, commissioning=True),
+            self.body.sensor(commissioning=True, seed=self.scenario.scenario.seed),
+            self.body.front_end(),
+            nav,
+        )
 
     def reference_start(self) -> np.ndarray:
-        """The reference's initial state: a circular orbit, at the J2-balanced speed where the field has J2."""
-        o = self.scenario.orbit
-        return circular_state(
-            o.altitude_km * 1e3,
-            o.inclination_deg,
-            o.raan_deg,
-            o.argument_of_latitude_deg,
-            j2_corrected=self.policy.field_has_j2,
-        )
+        """The reference's initial state (at the Earth a circular orbit, at the J2-balanced speed where the
+        field has J2)."""
+        return self.body.reference_start(j2_corrected=self.policy.field_has_j2)
 
     def reference(self) -> ReferenceTrajectory:
         """The reference over the whole run plus one horizon."""
@@ -355,7 +308,7 @@ class Mission:
 
     def supervisor(self, model0: SindyModel) -> UpdateSupervisor:
         sc, a = self.scenario, self.scenario.adaptation
-        prior_sigma = {k: v for k, v in _RSINDY_PRIOR_SIGMA.items() if k in model0.library.term_names}
+        prior_sigma = {k: v for k, v in self.body.rsindy_prior_sigma if k in model0.library.term_names}
         rsindy = RecursiveSindy.from_prior_sigma(
             model0,
             prior_sigma,
@@ -434,14 +387,17 @@ class Mission:
         nav_model = (
             model0
             if self.policy.prior == "deployed"
-            else two_body_j2_model(self.library, include_j2=self._prior_has_j2)
+            else self.body.a_priori_model(self.library, include_j2=self._prior_has_j2)
         )
+        navigation = NavigationFilter(self.navigation_config(), force_model=nav_model)
+        self.body.start_navigation(navigation, 0.0, x0, sc.scenario.seed + 1)
         return ModeParts(
             mode=mode,
             initial_state=x0,
             plant_parameters=self.plant_parameters(x0, commissioning=False),
-            sensor=GnssSensor(self.sensor_config(), seed=sc.scenario.seed + 1),
-            navigation=NavigationFilter(self.navigation_config(), force_model=nav_model),
+            sensor=self.body.sensor(commissioning=False, seed=sc.scenario.seed + 1),
+            front_end=self.body.front_end(),
+            navigation=navigation,
             known_acceleration=self.field_residual(reference, nav_model),
             supervisor=self.supervisor(model0) if mode == "adaptive" else None,
             guidance=self.guidance(reference),

@@ -80,41 +80,46 @@ def commission(
     """
     c = mission.scenario.commissioning
     parts = mission.commissioning_parts()
-    sensor, nav = parts.sensor, parts.navigation
+    sensor, front_end, nav = parts.sensor, parts.front_end, parts.navigation
     n, zero = c.samples, np.zeros(3)
     total = c.warmup_samples + n
     every = total // 5 + 1
-    states, accelerations = np.empty((n, 6)), np.empty((n, 3))
+    states, accelerations, times = np.empty((n, 6)), np.empty((n, 3)), np.empty(n)
     smoothed = c.estimates == "smoothed"
     say(
-        f"commissioning: {n} samples every {c.sample_interval_s:g} s at {c.altitude_km:g} km"
+        f"commissioning: {n} samples every {c.sample_interval_s:g} s at "
+        + (f"r = {c.radius_km:g} km" if c.radius_km is not None else f"{c.altitude_km:g} km")
         + (" (identification on the smoothed estimates)" if smoothed else "")
     )
     if smoothed:
         nav.record_history()
     with open_plant(mission.plant_path, parts.plant_parameters, "commissioning", say) as plant:
         truth = plant.outputs()
-        nav.step(sensor.measure(truth.time, truth.r, truth.v), zero)
+        nav.step(front_end(sensor.observe(truth)), zero)
         for i in range(c.warmup_samples + n):
             truth = plant.step(c.sample_interval_s, zero)
-            estimate = nav.step(sensor.measure(truth.time, truth.r, truth.v), zero)
+            estimate = nav.step(front_end(sensor.observe(truth)), zero)
             if progress is not None and (i + 1) % every == 0:
                 progress(i + 1, total)
             if i >= c.warmup_samples:
                 states[i - c.warmup_samples] = estimate.x
                 accelerations[i - c.warmup_samples] = estimate.a_natural
+                times[i - c.warmup_samples] = estimate.t
     if smoothed:
         # The record holds the initial fix and then one epoch per sample: the samples are its last n.
         record = rts_smooth(nav, covariance=False)
-        states, accelerations = record.x[-n:], record.a_natural[-n:]
+        states, accelerations, times = record.x[-n:], record.a_natural[-n:], record.t[-n:]
     missing = int(np.sum(~np.isfinite(accelerations).all(axis=1) | ~np.isfinite(states).all(axis=1)))
     if missing:
         raise CommissioningError(
             f"commissioning: the navigation gave no estimate for {missing} of {n} samples (the filter starts on "
-            f"the first complete GNSS fix; see sensor.dropout_probability and commissioning.warmup_samples)"
+            f"the first complete fix; see sensor.dropout_probability and commissioning.warmup_samples)"
         )
     t0 = time.perf_counter()
-    selection = select_model(mission.library, states, accelerations, mission.selection_config(), theory=mission.theory)
+    # The times matter to a time-dependent library (a rotating body's field); the plant's t = 0 is its epoch.
+    selection = select_model(
+        mission.library, states, accelerations, mission.selection_config(), theory=mission.theory, times_si=times
+    )
     discovery_time = time.perf_counter() - t0
     say(
         f"model discovery: {discovery_time * 1e3:.1f} ms over {len(selection.candidates)} candidates\n{selection.model}"
@@ -169,7 +174,7 @@ class _ModeFlight:
         zero = np.zeros(3)
         # ---- truth: only the sensor and the step record read it ---------------------------------------
         self.truth = truth = self.plant.outputs()
-        self.estimate = estimate = parts.navigation.step(parts.sensor.measure(truth.time, truth.r, truth.v), zero)
+        self.estimate = estimate = parts.navigation.step(parts.front_end(parts.sensor.observe(truth)), zero)
         self.a_ng_prev = float(np.linalg.norm(truth.a_drag + truth.a_srp))
         for k in range(n_steps + 1):
             t, estimate = k * self.dt, self.estimate
@@ -254,7 +259,7 @@ class _ModeFlight:
             self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of |a_drag + a_srp|
             self.a_ng_prev = a_ng
             known = u if parts.known_acceleration is None else u + parts.known_acceleration(t + (j + 0.5) * h)
-            estimate = parts.navigation.step(parts.sensor.measure(truth.time, truth.r, truth.v), known)
+            estimate = parts.navigation.step(parts.front_end(parts.sensor.observe(truth)), known)
             for ev in estimate.events:
                 self.event(k, ev.time_s, f"navigation_{ev.kind}", ev.message)
             if parts.supervisor is not None and estimate.initialized:

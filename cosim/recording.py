@@ -49,6 +49,7 @@ __all__ = [
     "THRUST_BOUND_PATHS",
     "TAB_NAMES",
     "Recorder",
+    "CentralBody",
     "default_blueprint",
 ]
 
@@ -61,7 +62,7 @@ RTN_COMPONENTS = ("radial", "transverse", "normal")
 EVENT_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz")
 
-EARTH_PATH = "/world/earth"
+EARTH_PATH = "/world/earth"  # the central body's entity (the Earth, or a small body)
 SCENARIO_PATH = "/scenario"
 RECORDER_LOG_PATH = "/recorder/log"
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9_\-]+$")
@@ -76,6 +77,21 @@ _REFERENCE_COLOR = (230, 230, 230)
 _PLAN_COLOR = (250, 210, 40)
 _EYE_POSITION = [2.0e7, 1.4e7, 1.1e7]  # m
 _WHOLE_RUN = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+
+
+@dataclass(frozen=True)
+class CentralBody:
+    """How the 3D views draw the central body: an ellipsoid of ``half_sizes`` [m] in its body frame, which
+    turns about the inertial z axis by ``rotation_angle0 + rotation_rate t`` (0: drawn fixed, as the Earth)."""
+
+    label: str = "Earth"
+    half_sizes: tuple[float, float, float] = (
+        WGS84_SEMI_MAJOR_AXIS,
+        WGS84_SEMI_MAJOR_AXIS,
+        WGS84_SEMI_MAJOR_AXIS * (1.0 - WGS84_FLATTENING),
+    )
+    rotation_rate: float = 0.0
+    rotation_angle0: float = 0.0
 
 
 # --- entity tree ---------------------------------------------------------------------------------
@@ -501,6 +517,7 @@ class Recorder:
         max_thrust_acceleration: float = math.nan,
         blueprint: rrb.Blueprint | None = None,
         recording_id: str | None = None,
+        central_body: CentralBody = CentralBody(),
     ) -> None:
         self.modes = _validated_names("modes", modes)
         self.coefficient_names = _validated_names("coefficient_names", coefficient_names)
@@ -514,6 +531,7 @@ class Recorder:
         if not (isinstance(max_plan_points, int) and max_plan_points >= 2):
             raise ValueError(f"max_plan_points must be an integer >= 2, got {max_plan_points!r}")
         self.path = Path(path)
+        self.central_body = central_body
         self.theoretical_coefficients = theory
         self.flush_every = flush_every
         if not (isinstance(flush_seconds, (int, float)) and flush_seconds > 0):
@@ -740,6 +758,11 @@ class Recorder:
             self._send_finite(entity, steps, times, scalars[name][:n])
         self._send_theory(steps, times)
         self._send_plans(paths.plan, buffer, steps, times)
+        if self.central_body.rotation_rate != 0.0 and mode == self.modes[0]:
+            # The body turns under the orbit: its attitude about z at every step (the modes share the times).
+            half = 0.5 * (self.central_body.rotation_angle0 + self.central_body.rotation_rate * times)
+            quaternions = np.column_stack([np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)])  # xyzw
+            send(EARTH_PATH, index, rr.Transform3D.columns(quaternion=quaternions))
         buffer.clear()
 
     def _send_rtn(self, entities: dict[str, str], index: list, rtn: np.ndarray) -> None:
@@ -777,13 +800,14 @@ class Recorder:
     def _log_static_styles(self) -> None:
         """Earth, colours and legend names, logged once as static data."""
         log = self._rec.log
-        polar_radius = WGS84_SEMI_MAJOR_AXIS * (1.0 - WGS84_FLATTENING)
+        body = self.central_body
         log(
             EARTH_PATH,
             rr.Ellipsoids3D(
-                half_sizes=[[WGS84_SEMI_MAJOR_AXIS, WGS84_SEMI_MAJOR_AXIS, polar_radius]],
+                half_sizes=[list(body.half_sizes)],
                 colors=[_EARTH_COLOR],
                 fill_mode="TransparentFillMajorWireframe",
+                labels=[body.label],
             ),
             static=True,
         )

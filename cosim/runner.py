@@ -274,7 +274,7 @@ def run_commissioning(
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(seed=seed)
-    plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3)
+    plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
     mission = Mission.assemble(sc, plant_path)
     reporter = _Progress(progress, None)
     started = time.perf_counter()
@@ -339,7 +339,7 @@ def run(
     if mode not in (*MODES, "both"):
         raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
     modes = MODES if mode == "both" else (mode,)
-    plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3)
+    plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
     mission = Mission.assemble(sc, plant_path)
     # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
     plant_info = probe_fmu(
@@ -552,6 +552,7 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
         theoretical_coefficients=mission.theory,
         approach_s=sc.orbit.approach_h * 3600.0,
         max_thrust_acceleration=sc.max_thrust_acceleration,
+        central_body=mission.body.central_body(),
     )
     recorder.log_scenario(
         _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"
@@ -575,11 +576,20 @@ def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | No
     return info
 
 
+def _fmu_model(sc: Scenario) -> str:
+    """The built-in truth FMU of the scenario's body (``plant.body``)."""
+    from cosim.bodies import FMU_MODELS
+
+    return FMU_MODELS[sc.plant.body]
+
+
 def _describe(sc: Scenario, plant_path: Path) -> str:
     return (
         f"# {sc.name}\n\n{sc.scenario.description}\n\n"
-        f"* plant: `{plant_path.name}`\n* operations: {sc.orbit.altitude_km:g} km, "
-        f"{sc.orbit.inclination_deg:g} deg, {sc.scenario.duration_h:g} h, reference `{sc.reference.kind}`\n"
+        f"* plant: `{plant_path.name}`\n* operations: "
+        + (f"r = {sc.orbit.radius_km:g} km" if sc.orbit.radius_km is not None else f"{sc.orbit.altitude_km:g} km")
+        + f", {sc.orbit.plane if sc.orbit.plane == 'terminator' else f'{sc.orbit.inclination_deg:g} deg'}, "
+        f"{sc.scenario.duration_h:g} h, reference `{sc.reference.kind}`\n"
         f"* spacecraft: {sc.spacecraft.mass_kg:g} kg, Cd A/m = {sc.spacecraft.ballistic_coefficient:.4g} m^2/kg, "
         f"thrust <= {sc.spacecraft.max_thrust_n * 1e3:g} mN\n"
         f"* sensor: sigma_r = {sc.sensor.sigma_position_m:g} m, sigma_v = {sc.sensor.sigma_velocity_m_s:g} m/s "

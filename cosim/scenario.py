@@ -126,6 +126,12 @@ class SpacecraftConfig:
 class PlantConfig:
     """Truth-model settings (the plant FMU's force switches)."""
 
+    body: Literal["earth", "small-body"] = _p(
+        "earth",
+        doc="the central body: the Earth (OrbitTruth FMU, GNSS) or a rotating small body (SmallBodyTruth FMU, "
+        '433 Eros-like, landmark navigation; docs/small_body.md). For "small-body" the orbits are given by '
+        "radius_km, and the Earth-only keys (gravity_degree/_order, drag, density, space weather) do not apply",
+    )
     gravity_degree: int = _p(8, lo=0, hi=20)
     gravity_order: int = _p(8, lo=0, hi=20)
     enable_drag: bool = _p(True)
@@ -143,6 +149,9 @@ class CommissioningConfig:
     """Commissioning orbit and the data set collected there for batch SINDy."""
 
     altitude_km: float = _p(900.0, lo=MIN_ALTITUDE_KM, hi=MAX_ALTITUDE_KM)
+    radius_km: float | None = _p(
+        None, lo=0.0, lo_open=True, doc='orbit radius from the centre of mass [km] (plant.body = "small-body" only)'
+    )
     inclination_deg: float = _p(0.0, lo=0.0, hi=180.0)
     samples: int = _p(24000, lo=10, hi=MAX_COMMISSIONING_SAMPLES)
     sample_interval_s: float = _p(10.0, lo=0.0, lo_open=True)
@@ -171,6 +180,11 @@ class IdentificationConfig:
     )
     scale_height_km: float | None = _p(None, lo=1.0, doc="drag shape scale height; default: Vallado band")
     per_axis: bool = _p(False)
+    terms: tuple[str, ...] | None = _p(
+        None,
+        doc="the candidate library's terms; default: the body's whole library (Earth: gravity, j2, drag, j3, "
+        "dummy; small body: gravity, c20, c22, c40, c42, c44, srp, dummy)",
+    )
     held_out_fraction: float = _p(0.25, lo=0.0, lo_open=True, hi=0.9)
     error_tolerance: float = _p(0.05, lo=0.0, doc="relative tolerance on held-out error vs the best")
     absolute_error_tolerance_m_s2: float = _p(0.0, lo=0.0, doc="additive error slack (noise level) [m/s^2]")
@@ -182,6 +196,14 @@ class OrbitConfig:
     """Operations orbit (station keeping) and the initial offset from the reference."""
 
     altitude_km: float = _p(250.0, lo=MIN_ALTITUDE_KM, hi=MAX_ALTITUDE_KM)
+    radius_km: float | None = _p(
+        None, lo=0.0, lo_open=True, doc='orbit radius from the centre of mass [km] (plant.body = "small-body" only)'
+    )
+    plane: Literal["inclined", "terminator"] = _p(
+        "inclined",
+        doc='"inclined": inclination_deg, raan_deg and argument_of_latitude_deg; "terminator": the plane normal to '
+        "the Sun line at t0, retrograde about the body's spin (a small body's natural choice where SRP matters)",
+    )
     inclination_deg: float = _p(0.0, lo=0.0, hi=180.0)
     raan_deg: float = _p(0.0, lo=-360.0, hi=360.0)
     argument_of_latitude_deg: float = _p(0.0, lo=-360.0, hi=360.0)
@@ -235,6 +257,16 @@ class NavigationSettings:
         1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)"
     )
     unmodelled_correlation_time_s: float = _p(300.0, lo=0.0, lo_open=True)
+    commissioning_acceleration_sigma_m_s2: float | None = _p(
+        None,
+        lo=0.0,
+        lo_open=True,
+        doc="sigma_m of the commissioning filter, where the a priori model misses more than the deployed one "
+        "does in operations (a small body's point mass); default: unmodelled_acceleration_sigma_m_s2",
+    )
+    commissioning_correlation_time_s: float | None = _p(
+        None, lo=0.0, lo_open=True, doc="tau_m of the commissioning filter; default: unmodelled_correlation_time_s"
+    )
     initial_acceleration_sigma_m_s2: float | None = _p(
         None,
         lo=0.0,
@@ -254,6 +286,19 @@ class NavigationSettings:
     )
     change_detection_threshold: float = _p(
         10.0, lo=0.0, lo_open=True, doc="the CUSUM's threshold on the log-likelihood ratio [nats]"
+    )
+    a_priori_gm_relative_error: float = _p(
+        0.0,
+        lo=-0.5,
+        hi=0.5,
+        doc="small body: the a priori GM the flight software is given, relative to the truth's (from the approach); "
+        "the commissioning filter flies that point mass",
+    )
+    initial_position_sigma_m: float = _p(
+        100.0, lo=0.0, lo_open=True, doc="small body: 1-sigma per axis of the approach orbit determination [m]"
+    )
+    initial_velocity_sigma_m_s: float = _p(
+        0.05, lo=0.0, lo_open=True, doc="small body: 1-sigma per axis of the approach orbit determination [m/s]"
     )
 
 
@@ -605,6 +650,100 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
             f"scenario.name: {sc.scenario.name!r} must be 1-64 letters, digits, '.', '_' or '-', "
             "starting with a letter or digit (it names the run folder)"
         )
+    problems += _nmpc_problems(sc)
+    if sc.sensor.interval_s > sc.control.interval_s:
+        problems.append(
+            f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed "
+            f"control.interval_s ({sc.control.interval_s} s)"
+        )
+    elif abs(sc.control.interval_s / sc.sensor.interval_s - round(sc.control.interval_s / sc.sensor.interval_s)) > 1e-9:
+        problems.append("sensor.interval_s: must divide control.interval_s into a whole number of sub-steps")
+    ratio = sc.guidance.plan_step_s / sc.control.interval_s
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
+        problems.append(
+            f"guidance.plan_step_s: {sc.guidance.plan_step_s:g} s must be a whole multiple of "
+            f"control.interval_s ({sc.control.interval_s:g} s)"
+        )
+    problems += _terms_problems(sc)
+    if sc.plant.body == "small-body":
+        problems += _small_body_problems(sc)
+    else:
+        _earth_checks(sc, problems)
+
+
+def _terms_problems(sc: Scenario) -> list[str]:
+    """identification.terms: names of the body's library, each once."""
+    names = sc.identification.terms
+    if names is None:
+        return []
+    if sc.plant.body == "small-body":
+        from controllers.kernel.small_body_library import SMALL_BODY_TERM_NAMES as known
+    else:
+        from controllers.kernel.library import default_terms
+
+        known = tuple(t.name for t in default_terms())
+    problems = [
+        f"identification.terms: {n!r} is not a term of the {sc.plant.body} library ({', '.join(known)})"
+        for n in names
+        if n not in known
+    ]
+    if len(set(names)) != len(names):
+        problems.append("identification.terms: a term is named twice")
+    if not names:
+        problems.append("identification.terms: names no term")
+    elif "gravity" not in names:
+        problems.append("identification.terms: the library needs the central 'gravity' term")
+    return problems
+
+
+def _small_body_problems(sc: Scenario) -> list[str]:
+    """The small body's own checks: orbits given by radius, outside the body, below escape, no Earth keys."""
+    from cosim.world.small_body import shipped_body_limits
+
+    gm, bounding_radius = shipped_body_limits()
+    problems = []
+    for table in ("commissioning", "orbit"):
+        radius_km = getattr(sc, table).radius_km
+        if radius_km is None:
+            problems.append(f'{table}.radius_km: required with plant.body = "small-body" (the orbit radius [km])')
+        elif radius_km * 1e3 <= bounding_radius:
+            problems.append(
+                f"{table}.radius_km: {radius_km:g} km is inside the body's bounding sphere "
+                f"({bounding_radius / 1e3:.2f} km): the circular start may be inside the body"
+            )
+    if sc.orbit.radius_km is not None and sc.orbit.radius_km * 1e3 > bounding_radius:
+        radius = sc.orbit.radius_km * 1e3
+        offset = math.sqrt(sum(c * c for c in sc.orbit.initial_velocity_offset_rtn_m_s))
+        escape = math.sqrt(2.0 * gm / radius)
+        if math.sqrt(gm / radius) + offset >= escape:
+            problems.append(
+                f"orbit.initial_velocity_offset_rtn_m_s: the initial speed can reach escape ({escape:.2f} m/s at "
+                f"r = {sc.orbit.radius_km:g} km)"
+            )
+    if sc.space_weather:
+        problems.append("space_weather: a small body has no atmosphere (space weather scales the Earth's density)")
+    if sc.navigation.prior == "known-field":
+        problems.append(
+            'navigation.prior: "known-field" declares the gravity field known; about a small body only GM is '
+            'known a priori: use "two-body" (the a priori point mass) or "deployed"'
+        )
+    if sc.reference.kind == "circular":
+        problems.append(
+            'reference.kind: "circular" is a Keplerian circle, far from natural about an elongated body; use "natural"'
+        )
+    return problems
+
+
+def _earth_checks(sc: Scenario, problems: list[str]) -> None:
+    """The Earth's own checks (altitudes, drag, J2, the known field)."""
+    for key in ("orbit.radius_km", "commissioning.radius_km"):
+        table, _, name = key.partition(".")
+        if getattr(getattr(sc, table), name) is not None:
+            problems.append(
+                f'{key}: only for plant.body = "small-body" (at the Earth the orbit is given by altitude_km)'
+            )
+    if sc.orbit.plane != "inclined":
+        problems.append(f'orbit.plane: {sc.orbit.plane!r} is for plant.body = "small-body"')
     for table, forces in (("orbit", sc.plant), ("commissioning", sc.commissioning)):
         altitude = getattr(sc, table).altitude_km
         if forces.enable_drag and altitude > MAX_DRAG_ALTITUDE_KM:
@@ -642,25 +781,11 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
                 f"{sc.orbit.altitude_km:g} km takes at least {j2:.3g} m/s^2 (on the equator), more than the thrust "
                 f'bound {sc.max_thrust_acceleration:.3g} m/s^2 (spacecraft.max_thrust_n); use kind = "natural"'
             )
-    problems += _nmpc_problems(sc)
     if sc.plant.gravity_order > sc.plant.gravity_degree:
         problems.append("plant.gravity_order: must not exceed plant.gravity_degree")
     if sc.commissioning.gravity_order > sc.commissioning.gravity_degree:
         problems.append("commissioning.gravity_order: must not exceed commissioning.gravity_degree")
     problems += _known_field_problems(sc)
-    if sc.sensor.interval_s > sc.control.interval_s:
-        problems.append(
-            f"sensor.interval_s: {sc.sensor.interval_s} s must not exceed "
-            f"control.interval_s ({sc.control.interval_s} s)"
-        )
-    elif abs(sc.control.interval_s / sc.sensor.interval_s - round(sc.control.interval_s / sc.sensor.interval_s)) > 1e-9:
-        problems.append("sensor.interval_s: must divide control.interval_s into a whole number of sub-steps")
-    ratio = sc.guidance.plan_step_s / sc.control.interval_s
-    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-9:
-        problems.append(
-            f"guidance.plan_step_s: {sc.guidance.plan_step_s:g} s must be a whole multiple of "
-            f"control.interval_s ({sc.control.interval_s:g} s)"
-        )
 
 
 def _known_field_problems(sc: Scenario) -> list[str]:

@@ -23,7 +23,7 @@ import numpy as np
 
 from controllers.kernel.units import SmallBodyConstants
 
-__all__ = ["GnssFix", "LandmarkFix", "BodyRotation", "landmark_to_inertial"]
+__all__ = ["GnssFix", "LandmarkFix", "BodyRotation", "landmark_to_inertial", "gnss_front_end", "LandmarkFrontEnd"]
 
 
 @dataclass(frozen=True)
@@ -106,3 +106,19 @@ def landmark_to_inertial(fix: LandmarkFix, rotation: BodyRotation) -> GnssFix:
         return GnssFix(float(fix.t), np.full(6, np.nan), sigma)
     r_n = rotation.body_to_inertial(fix.t) @ r_body
     return GnssFix(float(fix.t), np.concatenate([r_n, np.full(3, np.nan)]), sigma)
+
+
+# --- front ends: a sensor's output -> the fix the filter takes ----------------------------------------
+def gnss_front_end(fix: GnssFix) -> GnssFix:
+    """A GNSS receiver's fix is already the filter's (inertial position and velocity)."""
+    return fix
+
+
+@dataclass(frozen=True)
+class LandmarkFrontEnd:
+    """Landmark fixes (body frame) -> the filter's inertial position-only fixes, with the known rotation."""
+
+    rotation: BodyRotation
+
+    def __call__(self, fix: LandmarkFix) -> GnssFix:
+        return landmark_to_inertial(fix, self.rotation)

@@ -129,6 +129,23 @@ class LandmarkSensor:
         """Fix epochs from ``t_start`` up to and including ``t_end`` at the configured interval [s]."""
         return fix_epochs(t_start, t_end, self.config.fix_interval)
 
+    def observe(self, truth) -> LandmarkFix:
+        """The fix for a plant output (:class:`cosim.world.plant.PlantOutputs`) of a rotating-body plant: its
+        time and ``r_bf`` (and, with ``daylight_only``, its Sun direction turned into B).
+
+        Raises:
+            ValueError: the plant has no body-fixed position output ``r_bf``.
+        """
+        if truth.r_bf is None:
+            raise ValueError("LandmarkSensor: the plant has no output 'r_bf' (the body-fixed position it measures)")
+        sun_body = None
+        if self.config.daylight_only:
+            if truth.sun_direction is None:
+                raise ValueError("LandmarkSensor: daylight_only needs the plant output 'sun_direction'")
+            # B is N turned by theta about z: the same rotation that takes r to r_bf takes the Sun direction.
+            sun_body = _same_rotation(truth.r, truth.r_bf, truth.sun_direction)
+        return self.measure(truth.time, truth.r_bf, sun_body)
+
     def measure(
         self, t: float, r_body: Sequence[float] | np.ndarray, sun_body: Sequence[float] | np.ndarray | None = None
     ) -> LandmarkFix:
@@ -166,3 +183,10 @@ class LandmarkSensor:
                 self.counters.dark_fixes += 1
                 return True
         return self._availability.lost(t, u_outage, u_drop, outage_length, self.counters)
+
+
+def _same_rotation(r_n: np.ndarray, r_b: np.ndarray, d_n: np.ndarray) -> np.ndarray:
+    """d_B = R_z(-theta) d_N, with theta the angle about z that takes r_N's equatorial part to r_B's."""
+    theta = math.atan2(r_n[1], r_n[0]) - math.atan2(r_b[1], r_b[0])
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([c * d_n[0] + s * d_n[1], -s * d_n[0] + c * d_n[1], d_n[2]])

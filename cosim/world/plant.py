@@ -63,7 +63,14 @@ REQUIRED_OUTPUTS: Mapping[str, int] = {
 }
 #: Used when the FMU has them.
 OPTIONAL_INPUTS: Mapping[str, int] = {"density_scale": 1}
-OPTIONAL_OUTPUTS: Mapping[str, int] = {"a_gravity": 3, "a_third_body": 3, "gravity_potential": 1}
+OPTIONAL_OUTPUTS: Mapping[str, int] = {
+    "a_gravity": 3,
+    "a_third_body": 3,
+    "gravity_potential": 1,
+    # A rotating body's plant (SmallBodyTruth): the body-frame position, for a body-relative sensor.
+    "r_bf": 3,
+    "sun_direction": 3,
+}
 #: Constants of the model in force, read by :meth:`FmuPlant.read_constants`.
 CONSTANT_NAMES = ("mu", "equatorial_radius", "j2", "j3", "rotation_rate")
 
@@ -125,6 +132,7 @@ class PlantOutputs:
         r, v: position [m] and velocity [m/s], shape (3,).
         a_natural: total natural acceleration [m/s^2]; a_drag, a_srp its drag and SRP parts.
         a_gravity, a_third_body: gravity and Sun/Moon parts, or None if the FMU lacks them.
+        r_bf, sun_direction: body-fixed position [m] and the unit Sun direction (inertial), or None.
         altitude: geodetic altitude [m]; density: atmospheric density [kg/m^3].
         mass: spacecraft mass [kg]; delta_v: integral of |u| dt [m/s].
     """
@@ -154,6 +162,8 @@ class PlantOutputs:
     delta_v = property(lambda self: float(self._values[18]), doc="accumulated delta-v [m/s]")
     a_gravity = property(lambda self: self._get("a_gravity"), doc="gravity acceleration [m/s^2] or None")
     a_third_body = property(lambda self: self._get("a_third_body"), doc="Sun+Moon acceleration or None")
+    r_bf = property(lambda self: self._get("r_bf"), doc="position in the body-fixed frame [m] or None")
+    sun_direction = property(lambda self: self._get("sun_direction"), doc="unit vector to the Sun (inertial) or None")
 
     @property
     def state(self) -> np.ndarray:

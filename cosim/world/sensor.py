@@ -151,6 +151,10 @@ class GnssSensor:
         """Fix epochs from ``t_start`` up to and including ``t_end`` at the configured interval [s]."""
         return fix_epochs(t_start, t_end, self.config.fix_interval)
 
+    def observe(self, truth) -> GnssFix:
+        """The fix for a plant output (:class:`cosim.world.plant.PlantOutputs`): its time, r and v."""
+        return self.measure(truth.time, truth.r, truth.v)
+
     def measure(self, t: float, r_true: Sequence[float], v_true: Sequence[float]) -> GnssFix:
         """The fix at time ``t`` [s] for the true position [m] and velocity [m/s] (inertial).
 

@@ -14,6 +14,8 @@ takes a :class:`~controllers.kernel.units.SmallBodyConstants` and a
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from controllers.kernel.small_body_library import SunLine
@@ -21,7 +23,15 @@ from controllers.kernel.units import SmallBodyConstants
 from cosim.world.plant import FmuPlant
 from fmu.tools import polyhedron as P
 
-__all__ = ["SOLAR_PRESSURE_1AU", "ASTRONOMICAL_UNIT", "mesh_constants", "plant_constants", "plant_sun_line"]
+__all__ = [
+    "shipped_body_limits",
+    "shipped_body_extent",
+    "SOLAR_PRESSURE_1AU",
+    "ASTRONOMICAL_UNIT",
+    "mesh_constants",
+    "plant_constants",
+    "plant_sun_line",
+]
 
 SOLAR_PRESSURE_1AU = 4.56e-6  # N/m^2, as in both FMUs
 ASTRONOMICAL_UNIT = 1.495978707e11  # m
@@ -83,3 +93,18 @@ def plant_sun_line(directions: np.ndarray, times: np.ndarray) -> SunLine:
     ``times`` (N,) [s]; times are then taken since ``times[0]``. Exact for the circular heliocentric orbit."""
     d, t = np.asarray(directions, float), np.asarray(times, float)
     return SunLine.through(d[0], d[-1], float(t[-1] - t[0]))
+
+
+@functools.lru_cache(maxsize=1)
+def shipped_body_limits() -> tuple[float, float]:
+    """(GM [m^3/s^2], bounding radius [m]) of the shipped Eros-like body, for the scenario's checks."""
+    mesh = P.eros_like_mesh()
+    return P.EROS_GM, float(np.linalg.norm(mesh.vertices, axis=1).max())
+
+
+@functools.lru_cache(maxsize=1)
+def shipped_body_extent() -> tuple[float, float, float]:
+    """Half the extent of the shipped mesh along its principal axes x, y, z [m] (for drawing it)."""
+    v = P.eros_like_mesh().vertices
+    half = 0.5 * (v.max(axis=0) - v.min(axis=0))
+    return float(half[0]), float(half[1]), float(half[2])
