@@ -28,7 +28,7 @@ from controllers.navigation.measurements import GnssFix
 from cosim.bodies import Body, Sensor, body_of
 from cosim.scenario import Scenario
 from cosim.world.plant import FmuInterfaceError, FmuPlant
-from cosim.world.reference import ReferenceTrajectory, circular_reference, natural_reference
+from cosim.world.reference import ReferenceTrajectory, circular_reference, hovering_reference, natural_reference
 
 __all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "open_plant"]
 
@@ -265,14 +265,20 @@ class Mission:
 
     def reference_start(self) -> np.ndarray:
         """The reference's initial state (at the Earth a circular orbit, at the J2-balanced speed where the
-        field has J2)."""
+        field has J2; about a small body a circular or terminator orbit, or the hovering point)."""
+        if self.scenario.reference.kind == "hovering":
+            return self.reference(n_nodes=1).at(0)
         return self.body.reference_start(j2_corrected=self.policy.field_has_j2)
 
-    def reference(self) -> ReferenceTrajectory:
-        """The reference over the whole run plus one horizon."""
+    def reference(self, n_nodes: int | None = None) -> ReferenceTrajectory:
+        """The reference over the whole run plus one horizon (or its first ``n_nodes``)."""
         sc = self.scenario
+        n_nodes = self.n_steps + sc.control.horizon_steps + 1 if n_nodes is None else n_nodes
+        if sc.reference.kind == "hovering":
+            angle0, rate = self.body.rotation()
+            point = np.asarray(sc.orbit.hover_point_km, dtype=float) * 1e3
+            return hovering_reference(point, angle0, rate, sc.control.interval_s, n_nodes)
         x0 = self.reference_start()
-        n_nodes = self.n_steps + sc.control.horizon_steps + 1
         if self.policy.natural_reference:
             return natural_reference(
                 self.plant_path, x0, sc.control.interval_s, n_nodes, self.plant_parameters(x0, commissioning=False)

@@ -81,6 +81,7 @@ class Body(Protocol):
     def a_priori_model(self, library: CandidateLibrary, include_j2: bool) -> SindyModel: ...
     def start_navigation(self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int) -> None: ...
     def central_body(self) -> CentralBody: ...
+    def rotation(self) -> tuple[float, float]: ...
 
 
 def body_of(sc: Scenario, plant_path: Path) -> Body:
@@ -205,6 +206,10 @@ class EarthBody:
 
     def central_body(self) -> CentralBody:
         return CentralBody()  # the WGS-84 ellipsoid, drawn in the inertial frame
+
+    def rotation(self) -> tuple[float, float]:
+        """A body-fixed reference about the Earth is not offered (the scenario refuses it)."""
+        raise ValueError('reference.kind = "hovering" is for plant.body = "small-body"')
 
 
 # --- a small body ------------------------------------------------------------------------------------
@@ -368,6 +373,10 @@ class SmallBodyBody:
         sigma = np.array([n.initial_position_sigma_m] * 3 + [n.initial_velocity_sigma_m_s] * 3)
         rng = np.random.default_rng([seed, 0xA5])
         nav.initialize_from_prior(t, np.asarray(true_state, float) + sigma * rng.standard_normal(6), np.diag(sigma**2))
+
+    def rotation(self) -> tuple[float, float]:
+        """(theta0 [rad], omega [rad/s]) of the body frame, as the truth turns it."""
+        return float(self.truth.rotation_angle0), float(self.truth.rotation_rate)
 
     def central_body(self) -> CentralBody:
         """The body drawn as the ellipsoid of the mesh's extent (its principal axes), turning with the body."""

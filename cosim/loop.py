@@ -175,7 +175,7 @@ class _ModeFlight:
         # ---- truth: only the sensor and the step record read it ---------------------------------------
         self.truth = truth = self.plant.outputs()
         self.estimate = estimate = parts.navigation.step(parts.front_end(parts.sensor.observe(truth)), zero)
-        self.a_ng_prev = float(np.linalg.norm(truth.a_drag + truth.a_srp))
+        self.a_ng_prev = self.bound_integrand(truth, 0.0)
         for k in range(n_steps + 1):
             t, estimate = k * self.dt, self.estimate
             # ---- control: from the estimate and the deployed model only -------------------------------
@@ -211,6 +211,20 @@ class _ModeFlight:
             if k == n_steps:
                 break
             self.between_nodes(k, u, float(np.linalg.norm(estimate.x[:3] - ops.reference.at(k)[:3])))
+
+    def bound_integrand(self, truth, t: float) -> float:
+        """The thrust the reference needs at least, |a| [m/s^2], from the plant's outputs: on a natural
+        reference what is not gravity, |a_drag + a_srp|; on a hovering one the body-fixed point's
+        acceleration minus the natural acceleration, |a_kin(t) - a_natural| (at the flown position, within
+        metres of the point: the field changes by ~1e-7 of itself there)."""
+        reference = self.ops.reference
+        if reference.kind != "hovering" or reference.acceleration is None:
+            return float(np.linalg.norm(truth.a_drag + truth.a_srp))
+        x = min(max(t / reference.step_s, 0.0), float(len(reference) - 1))
+        k = min(int(x), len(reference) - 2)
+        f = x - k
+        a_kin = reference.acceleration[k] * (1.0 - f) + reference.acceleration[k + 1] * f
+        return float(np.linalg.norm(a_kin - truth.a_natural))
 
     def record(self, k: int, u: np.ndarray, solution, command) -> StepRecord:
         """The record of node k: the truth and the estimate now, the thrust decided for [t_k, t_k+1]."""
@@ -255,8 +269,8 @@ class _ModeFlight:
         for j in range(self.substeps):
             scale = sc.density_scale_at(t + j * h) if self.plant.has_density_scale else None
             truth = self.plant.step(h, u, density_scale=scale)
-            a_ng = float(np.linalg.norm(truth.a_drag + truth.a_srp))
-            self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of |a_drag + a_srp|
+            a_ng = self.bound_integrand(truth, t + (j + 1) * h)
+            self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of the floor's integrand
             self.a_ng_prev = a_ng
             known = u if parts.known_acceleration is None else u + parts.known_acceleration(t + (j + 0.5) * h)
             estimate = parts.navigation.step(parts.front_end(parts.sensor.observe(truth)), known)

@@ -204,6 +204,9 @@ class OrbitConfig:
         doc='"inclined": inclination_deg, raan_deg and argument_of_latitude_deg; "terminator": the plane normal to '
         "the Sun line at t0, retrograde about the body's spin (a small body's natural choice where SRP matters)",
     )
+    hover_point_km: tuple[float, float, float] | None = _p(
+        None, doc='reference.kind = "hovering": the point held, in the body-fixed frame [km]'
+    )
     inclination_deg: float = _p(0.0, lo=0.0, hi=180.0)
     raan_deg: float = _p(0.0, lo=-360.0, hi=360.0)
     argument_of_latitude_deg: float = _p(0.0, lo=-360.0, hi=360.0)
@@ -219,7 +222,11 @@ class OrbitConfig:
 
 @dataclass(frozen=True)
 class ReferenceConfig:
-    kind: Literal["natural", "circular"] = _p("natural")
+    kind: Literal["natural", "circular", "hovering"] = _p(
+        "natural",
+        doc='"natural": the gravitational trajectory; "circular": a Keplerian circle; "hovering": a point fixed '
+        'in a rotating body\'s frame (plant.body = "small-body"; orbit.hover_point_km)',
+    )
 
 
 @dataclass(frozen=True)
@@ -702,7 +709,7 @@ def _small_body_problems(sc: Scenario) -> list[str]:
 
     gm, bounding_radius = shipped_body_limits()
     problems = []
-    for table in ("commissioning", "orbit"):
+    for table in ("commissioning", "orbit") if sc.reference.kind != "hovering" else ("commissioning",):
         radius_km = getattr(sc, table).radius_km
         if radius_km is None:
             problems.append(f'{table}.radius_km: required with plant.body = "small-body" (the orbit radius [km])')
@@ -731,6 +738,15 @@ def _small_body_problems(sc: Scenario) -> list[str]:
         problems.append(
             'reference.kind: "circular" is a Keplerian circle, far from natural about an elongated body; use "natural"'
         )
+    if sc.reference.kind == "hovering":
+        point = sc.orbit.hover_point_km
+        if point is None:
+            problems.append(
+                'orbit.hover_point_km: required with reference.kind = "hovering" ([x, y, z] km, body frame)'
+            )
+        # (A point inside the body is refused by the plant itself: "the initial position r0 is inside the body".)
+    elif sc.orbit.hover_point_km is not None:
+        problems.append('orbit.hover_point_km: only for reference.kind = "hovering"')
     return problems
 
 
@@ -744,6 +760,8 @@ def _earth_checks(sc: Scenario, problems: list[str]) -> None:
             )
     if sc.orbit.plane != "inclined":
         problems.append(f'orbit.plane: {sc.orbit.plane!r} is for plant.body = "small-body"')
+    if sc.reference.kind == "hovering" or sc.orbit.hover_point_km is not None:
+        problems.append('reference.kind: "hovering" holds a point of a rotating body (plant.body = "small-body")')
     for table, forces in (("orbit", sc.plant), ("commissioning", sc.commissioning)):
         altitude = getattr(sc, table).altitude_km
         if forces.enable_drag and altitude > MAX_DRAG_ALTITUDE_KM:

@@ -124,3 +124,53 @@ def test_listing_the_scenarios_loads_no_heavy_library():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     assert "vleo-250km" in out.stdout
     assert out.stdout.splitlines()[-1] == "heavy:", out.stdout.splitlines()[-1]
+
+
+# The small body's modules: its library, its sensor, its constants and the body's half of the assembly.
+SMALL_BODY_MODULES = (
+    "controllers.kernel.small_body_library",
+    "cosim.world.small_body",
+    "cosim.world.landmark_sensor",
+    "cosim.bodies",
+    "fmu.tools.polyhedron",
+)
+
+
+def _closure(module: str, stop: frozenset[str]) -> set[str]:
+    """The project's modules ``module`` imports, directly or not, without passing through ``stop``."""
+    seen: set[str] = set()
+    todo = [module]
+    while todo:
+        for nxt in _own_edges(todo.pop()):
+            if nxt not in seen and nxt not in stop:
+                seen.add(nxt)
+                todo.append(nxt)
+    return seen
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        "cosim.loop",
+        "cosim.step",
+        "controllers.navigation.filter",
+        "controllers.control.nmpc",
+        "controllers.identification.recursive",
+        "controllers.identification.supervisor",
+        "controllers.identification.sindy",
+        "controllers.guidance.guidance",
+    ],
+)
+def test_the_loop_and_the_flight_software_know_no_small_body(module):
+    """A second plant of another kind arrives as an FMU, a library, a sensor and a reference: the loop, the
+    navigation, identification and control run it unchanged. The loop reaches the body only where it is
+    chosen: the scenario schema (``plant.body`` and its checks) and the assembly's seam (``cosim.bodies``); and
+    the errors it reports name the FMU build's (``fmu.build``, which builds every shipped plant)."""
+    reached = _closure(module, stop=frozenset({"cosim.bodies", "cosim.scenario", "fmu.build"}))
+    leaks = sorted(m for m in reached | {module} if m in SMALL_BODY_MODULES)
+    assert not leaks, f"{module} reaches small-body modules: {leaks}"
+
+
+def test_the_assembly_reaches_the_small_body_only_through_its_seam():
+    direct = {m for m in _own_edges("cosim.assembly") if m in SMALL_BODY_MODULES}
+    assert direct == {"cosim.bodies"}

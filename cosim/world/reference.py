@@ -5,6 +5,9 @@
   sense: fly the gravitational orbit and cancel everything else. Its cost floor is the integral of
   |a_drag + a_srp|.
 * ``circular``: a Keplerian circular orbit, the simplest reference (holding it against J2 costs thrust).
+* ``hovering``: a point fixed in a rotating body's frame, r(t) = R_z(theta(t)) r_B, v = omega z x r. Thrust
+  holds it against the natural acceleration: its cost floor is the integral of |a_kin - a_natural| along it,
+  with a_kin = -omega^2 (x, y, 0) the acceleration of the body-fixed point (``acceleration`` carries a_kin).
 
 Both are computed once for the whole run plus one horizon, as an array of states, because the reference
 does not depend on what the spacecraft does.
@@ -21,7 +24,7 @@ import numpy as np
 
 from controllers.kernel.units import EARTH, PlanetConstants
 
-__all__ = ["ReferenceTrajectory", "natural_reference", "circular_reference"]
+__all__ = ["ReferenceTrajectory", "natural_reference", "circular_reference", "hovering_reference"]
 
 
 @dataclass(frozen=True)
@@ -29,7 +32,8 @@ class ReferenceTrajectory:
     """Reference states (M, 6) [m, m/s] at times ``t0 + k * step_s``.
 
     ``acceleration`` (M, 3) [m/s^2], for a natural reference, is the gravitational acceleration (field and
-    third bodies) the reference plant applied at each node; None for a reference without one.
+    third bodies) the reference plant applied at each node; for a hovering reference the kinematic
+    acceleration of the body-fixed point; None for a reference without one.
     """
 
     kind: str
@@ -99,3 +103,17 @@ def circular_reference(
     r = radius * (c * e_r + s * e_t)
     v = radius * n * (-s * e_r + c * e_t)
     return ReferenceTrajectory("circular", step_s, np.hstack([r, v]))
+
+
+def hovering_reference(
+    point_body: np.ndarray, rotation_angle0: float, rotation_rate: float, step_s: float, n_nodes: int
+) -> ReferenceTrajectory:
+    """A point ``point_body`` [m] fixed in the frame of a body that turns about the inertial z axis by
+    theta(t) = rotation_angle0 + rotation_rate t: r = R_z(theta) r_B, v = omega z x r, a = -omega^2 (x, y, 0)."""
+    p = np.asarray(point_body, dtype=float).reshape(3)
+    theta = rotation_angle0 + rotation_rate * step_s * np.arange(n_nodes)
+    c, s = np.cos(theta), np.sin(theta)
+    r = np.column_stack([c * p[0] - s * p[1], s * p[0] + c * p[1], np.full(n_nodes, p[2])])
+    v = rotation_rate * np.column_stack([-r[:, 1], r[:, 0], np.zeros(n_nodes)])
+    a = -(rotation_rate**2) * np.column_stack([r[:, 0], r[:, 1], np.zeros(n_nodes)])
+    return ReferenceTrajectory("hovering", step_s, np.hstack([r, v]), acceleration=a)

@@ -15,12 +15,15 @@ takes a :class:`~controllers.kernel.units.SmallBodyConstants` and a
 from __future__ import annotations
 
 import functools
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from controllers.kernel.small_body_library import SunLine
 from controllers.kernel.units import SmallBodyConstants
-from cosim.world.plant import FmuPlant
+
+if TYPE_CHECKING:  # only for the annotation: the scenario's checks use this module without fmpy
+    from cosim.world.plant import FmuPlant
 from fmu.tools import polyhedron as P
 
 __all__ = [
