@@ -21,6 +21,12 @@ solver's whole work vector, 4 MB at N = 20 and 54 MB at N = 80, on every call; `
 keeps that path as the reference), and so do the independent feasibility evaluation, the warm start's
 tail propagation and the rotation of the plan into inertial thrust. The numbers are the keyword call's.
 
+A time-dependent library (a rotating small body's C22, the Sun line of SRP; see the time seam of
+:mod:`controllers.kernel.library`) needs the time in every model evaluation: :meth:`Nmpc.solve` writes
+``t - library_epoch`` into the OCP's runtime parameter t0 (so a new time, like new coefficients, rebuilds
+nothing), and the rollouts, the warm start's tail, the cold start's feed-forward and :meth:`Nmpc.predict`
+evaluate each stage at its own time. A time-free (Earth) library takes none of these paths.
+
 Public interfaces are SI (m, m/s, m/s^2, s); canonical units only inside.
 """
 
@@ -39,7 +45,7 @@ from controllers.control.config import QP_OPTIONS, NmpcConfig
 from controllers.control.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, hcw_cost_to_go, plan_thrust_function
 from controllers.control.ocp_cache import CompiledFunctions, NmpcCompilationWarning, compile_cached
 from controllers.kernel.frames import rtn_matrices
-from controllers.kernel.library import CandidateLibrary, SindyModel
+from controllers.kernel.library import CandidateLibrary, SindyModel, TimeRequiredError
 
 __all__ = [
     "NmpcConfig",
@@ -143,16 +149,28 @@ class Nmpc:
             too; 'kwargs' is CasADi's keyword call ``solver(x0=..., p=..., ...)``, which converts every
             argument and allocates and zeroes the solver's whole work vector (4 MB at N = 20, 54 MB at
             N = 80) on every call. Both give the same solution; 'kwargs' is kept as the reference.
+        library_epoch: the solve time [s] of the library's epoch (where theta = theta0 for a rotating body),
+            as the navigation filter's; only a time-dependent library uses it: its model time is
+            ``t - library_epoch``.
     """
 
     def __init__(
-        self, library: CandidateLibrary, config: NmpcConfig = _DEFAULT_CONFIG, *, solver_call: SolverCall = "buffer"
+        self,
+        library: CandidateLibrary,
+        config: NmpcConfig = _DEFAULT_CONFIG,
+        *,
+        solver_call: SolverCall = "buffer",
+        library_epoch: float = 0.0,
     ) -> None:
         if not isinstance(config, NmpcConfig):
             raise TypeError(f"config must be an NmpcConfig, got {type(config).__name__}")
         if solver_call not in ("buffer", "kwargs"):
             raise ValueError(f"solver_call must be 'buffer' or 'kwargs', got {solver_call!r}")
+        if not math.isfinite(library_epoch):
+            raise ValueError(f"library_epoch must be a finite time in seconds, got {library_epoch!r}")
         self.library = library
+        self.library_epoch = float(library_epoch)
+        self._timed = library.time_dependent
         self.config = config
         self.solver_call: SolverCall = solver_call
         self.events: list[NmpcEvent] = []
@@ -237,11 +255,14 @@ class Nmpc:
         self._p_target_w = p[i_thrust : i_thrust + N_CONTROL * n].reshape(n, N_CONTROL)
         i_delta = i_thrust + N_CONTROL * n
         self._p_delta = p[i_delta : i_delta + N_CONTROL * n].reshape(n, N_CONTROL)
-        i_effort = p.size - N_CONTROL * n
+        i_effort = p.size - N_CONTROL * n - (1 if self._timed else 0)
         self._p_lqr = p[i_delta + N_CONTROL * n : i_effort]  # the LQR cost-to-go P, row-major (see _set_cost_to_go)
         self._lqr_rate = math.nan  # the mean motion P was computed for (canonical)
-        self._p_effort = p[i_effort:].reshape(n, N_CONTROL)  # kappa per stage and RTN axis
+        self._p_effort = p[i_effort : i_effort + N_CONTROL * n].reshape(n, N_CONTROL)  # kappa per stage and RTN axis
         self._p_effort.fill(1.0)
+        # A time-dependent library: t0 (p's last entry) and the stages' start times, SI since the library epoch.
+        self._p_t0 = p[p.size - 1 :] if self._timed else np.zeros(0)
+        self._stage_times = np.zeros(n)
         self._z0_dx = z0[:n_dx].reshape(n + 1, N_STATE)
         self._z0_w = z0[n_dx : n_dx + n_w].reshape(n, N_CONTROL)
         self._z0_s = z0[n_dx + n_w :].reshape(n, layout.slacks_per_stage)
@@ -326,15 +347,26 @@ class Nmpc:
         self._plan = None
         self._warm = None
 
-    def predict(self, x0_si: np.ndarray, plan_u_si: np.ndarray, model: SindyModel) -> np.ndarray:
-        """The model's prediction (N+1, 6) [m, m/s] of a thrust plan (N, 3) [m/s^2] from ``x0_si``."""
+    def predict(
+        self, x0_si: np.ndarray, plan_u_si: np.ndarray, model: SindyModel, t: float | None = None
+    ) -> np.ndarray:
+        """The model's prediction (N+1, 6) [m, m/s] of a thrust plan (N, 3) [m/s^2] from ``x0_si`` at time ``t``
+        [s] (the solve time; required for a time-dependent library, ignored otherwise)."""
         self._check_model(model)
         u = self._units
         x0_c = u.state_to_canonical(np.asarray(x0_si, dtype=float).reshape(N_STATE))
         plan_c = u.acceleration_to_canonical(np.asarray(plan_u_si, dtype=float).reshape(-1, N_CONTROL))
         if plan_c.shape[0] != self.config.horizon_steps:
             raise ValueError(f"plan_u_si must have {self.config.horizon_steps} rows, got {plan_c.shape[0]}")
-        return u.state_to_si(self._rollout_c(x0_c, plan_c, model.coefficients))
+        times = None
+        if self._timed:
+            if t is None:
+                raise TimeRequiredError(
+                    "Nmpc.predict: the library is time-dependent; pass t, the time [s] of x0_si "
+                    f"(the model time is t - library_epoch, library_epoch = {self.library_epoch} s)"
+                )
+            times = self._horizon_times(float(t))
+        return u.state_to_si(self._rollout_c(x0_c, plan_c, model.coefficients, times))
 
     def solve(
         self,
@@ -373,6 +405,9 @@ class Nmpc:
         """
         t = float(t)
         x0_c, ref_c = self._canonical_inputs(x0_si, reference_si)  # views of the parameter vector p
+        if self._timed:
+            self._stage_times[:] = self._horizon_times(t)
+            self._p_t0[0] = self._stage_times[0]
         self._set_target(target_si, thrust_target_rtn_si, effort_scale)
         self._set_disturbance(disturbance_rtn_si)
         if self.config.terminal_cost == "lqr":
@@ -596,16 +631,30 @@ class Nmpc:
             t=t,
         )
 
-    def _rollout_c(self, x0_c: np.ndarray, w_or_u_c: np.ndarray, xi: np.ndarray) -> np.ndarray:
-        """States (N+1, 6) from x0 under canonical thrust (N, 3)."""
-        xs = np.asarray(self._rollout(x0_c, w_or_u_c.T, np.repeat(xi[:, None], self.config.horizon_steps, 1)))
+    def _horizon_times(self, t: float) -> np.ndarray:
+        """The control stages' start times (N,), SI seconds since the library epoch, for a solve at ``t`` [s]."""
+        if not math.isfinite(t):
+            raise ValueError(f"t must be a finite time [s] for a time-dependent library, got {t!r}")
+        return (t - self.library_epoch) + np.arange(self.config.horizon_steps) * self.config.step_s
+
+    def _rollout_c(
+        self, x0_c: np.ndarray, w_or_u_c: np.ndarray, xi: np.ndarray, times: np.ndarray | None = None
+    ) -> np.ndarray:
+        """States (N+1, 6) from x0 under canonical thrust (N, 3) (``times``: the stages' starts, timed library)."""
+        args = [x0_c, w_or_u_c.T, np.repeat(xi[:, None], self.config.horizon_steps, 1)]
+        if self._timed:
+            args.append(np.asarray(times, dtype=float)[None, :])
+        xs = np.asarray(self._rollout(*args))
         return np.vstack([x0_c, xs.T])
 
     def _rollout_dx(self, dx0: np.ndarray, w: np.ndarray, ref_c: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Scaled deviations (N+1, 6) from dx0 under scaled thrust w (N, 3), as the shooting constraints predict
         (with this step's disturbance)."""
         n = self.config.horizon_steps
-        xs = self._deviation_rollout(dx0, w.T, ref_c[:-1].T, ref_c[1:].T, np.repeat(xi[:, None], n, 1), self._p_delta.T)
+        args = [dx0, w.T, ref_c[:-1].T, ref_c[1:].T, np.repeat(xi[:, None], n, 1), self._p_delta.T]
+        if self._timed:
+            args.append(self._stage_times[None, :])
+        xs = self._deviation_rollout(*args)
         return np.vstack([dx0, np.asarray(xs).T])
 
     def _initial_guess(self, t: float, x0_c: np.ndarray, ref_c: np.ndarray, xi: np.ndarray) -> None:
@@ -665,6 +714,8 @@ class Nmpc:
             _bind_arg(step, 1, self._z0_w[k])
             _bind_arg(step, 2, self._p_ref[k])
             _bind_arg(step, 3, self._p_ref[k + 1])
+            if self._timed:
+                _bind_arg(step, 6, self._stage_times[k : k + 1])
             _bind_res(step, 0, dx[k + 1])
             self._step_bound = k
 
@@ -698,7 +749,8 @@ class Nmpc:
     def _feedforward_w(self, ref_c: np.ndarray, xi: np.ndarray) -> np.ndarray:
         """Scaled RTN thrust (N, 3) that cancels the model's non-gravitational acceleration on the reference."""
         non_gravitational = np.where(self.library.gravitational_mask, 0.0, xi)
-        a_c = self.library.acceleration(ref_c[:-1], non_gravitational)
+        times = self._units.time_to_canonical(self._stage_times) if self._timed else None
+        a_c = self.library.acceleration(ref_c[:-1], non_gravitational, times)
         frames = rtn_matrices(ref_c[:-1])
         return -np.einsum("kji,kj->ki", frames, a_c) / self._problem.scaling.thrust
 

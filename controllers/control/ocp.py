@@ -59,10 +59,17 @@ along-track drift half an orbit on), which a weak thruster needs (the k = 0 term
 fixed, and is kept only to make the QP Hessian positive definite). The NLP parameters are
 p = [x_0 (6), x_ref,0..N (6(N+1)), xi (n_coefficients), target dx_0..N (6(N+1)), target w_0..N-1 (3N),
 disturbance delta_0..N-1 (3N), P (36), kappa (3N, one per stage and RTN axis: the noise-aware rule times the
-fuel-priced transverse weights of NmpcConfig.transverse_effort)], canonical (the targets and delta in the
-scaled units of dx and w). delta_k is a known acceleration the model lacks (RTN, in units of the thrust
+fuel-priced transverse weights of NmpcConfig.transverse_effort)[, t0 (1)]], canonical (the targets and delta in
+the scaled units of dx and w). delta_k is a known acceleration the model lacks (RTN, in units of the thrust
 bound), added to the thrust in the prediction: the guidance's planned disturbance during a transfer, so that
 the NMPC predicts with the acceleration the plan was made with (offset-free tracking); zero otherwise.
+
+t0 is in p only for a time-dependent library (``library.time_dependent``, e.g. a rotating small body's C22;
+see the time seam of :mod:`controllers.kernel.library`): the time of node 0 in SI seconds since the library's
+epoch. Stage k starts at t0 + k step, and each RK4 substep evaluates the model at its own times (t, t + h/2,
+t + h: :func:`~controllers.kernel.integrators.rk4_step_timed`), converted to TU inside. It is last in p so
+that every other block keeps its index, and absent for a time-free (Earth) library, whose problem is then the
+very same expression graph (the same compiled code) as before the seam.
 
 Because the cost is quadratic in z and the bound constraints are convex, the Gauss-Newton Hessian of
 the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
@@ -90,7 +97,7 @@ from scipy.linalg import solve_discrete_are
 
 from controllers.control.config import NmpcConfig
 from controllers.kernel.frames import rtn_matrix
-from controllers.kernel.integrators import rk4
+from controllers.kernel.integrators import rk4, rk4_step_timed
 from controllers.kernel.library import CandidateLibrary
 from controllers.kernel.relative_motion import hcw_discrete
 
@@ -111,6 +118,7 @@ class OcpLayout:
     n_coefficients: int
     slacks_per_stage: int  # 0 (effort='l2'), 1 (l1 with norm bound), 3 (l1 with box bound)
     bound_rows_per_stage: int  # convex constraint rows per stage
+    timed: bool = False  # a time-dependent library: p ends with t0 [s since the library epoch]
 
     # --- z = [dx_0..dx_N | w_0..w_N-1 | s_0..s_N-1] -------------------------------------------
     @property
@@ -158,11 +166,12 @@ class OcpLayout:
         return N_STATE + self.n_defects + self.n_bound_rows
 
     # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | disturbance (3N) | P (36)
-    #        | effort scale (3N)] ---
+    #        | effort scale (3N) | t0 (1, time-dependent library only)] ---
     @property
     def n_p(self) -> int:
         n = self.horizon_steps
-        return N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + 3 * N_CONTROL * n + N_STATE * N_STATE
+        fixed = N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + 3 * N_CONTROL * n + N_STATE * N_STATE
+        return fixed + (1 if self.timed else 0)
 
     def pack_p(
         self,
@@ -174,12 +183,14 @@ class OcpLayout:
         effort_scale: float | np.ndarray = 1.0,
         cost_to_go: np.ndarray | None = None,
         disturbance_w: np.ndarray | None = None,
+        t0_s: float | None = None,
     ) -> np.ndarray:
         """The parameter vector; ``target_dx`` (N+1, 6) is the scaled deviation to track, ``target_w`` (N, 3)
         the scaled RTN thrust it needs (zeros by default), ``effort_scale`` the multiplier of the effort
         weight, one number or one per stage and RTN axis (N, 3), ``cost_to_go`` the LQR terminal matrix
         P (6, 6) (zeros: no terminal LQR term) and ``disturbance_w`` (N, 3) the scaled RTN acceleration the
-        model lacks (zeros by default)."""
+        model lacks (zeros by default); ``t0_s`` the time of node 0 [s since the library epoch], required
+        with a time-dependent library (``timed``) and refused without one."""
         n_nodes = self.horizon_steps + 1
         target = np.zeros(N_STATE * n_nodes) if target_dx is None else np.ravel(target_dx)
         thrust = np.zeros(N_CONTROL * self.horizon_steps) if target_w is None else np.ravel(target_w)
@@ -187,7 +198,10 @@ class OcpLayout:
         p_lqr = np.zeros(N_STATE * N_STATE) if cost_to_go is None else np.ravel(cost_to_go)
         parts = [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, dist, p_lqr]
         scale = np.broadcast_to(np.asarray(effort_scale, dtype=float), (self.horizon_steps, N_CONTROL))
-        return np.concatenate([*parts, np.ravel(scale)])
+        if self.timed != (t0_s is not None):
+            raise ValueError("t0_s is required with a time-dependent library and refused without one")
+        tail = [np.array([float(t0_s)])] if t0_s is not None else []
+        return np.concatenate([*parts, np.ravel(scale), *tail])
 
 
 @dataclass(frozen=True)
@@ -212,9 +226,11 @@ class OcpProblem:
         nlp: (x, p) -> (f, g), the oracle.
         jac_fg: (x, p) -> (f, grad_f_x, g, jac_g_x), as ``sqpmethod`` expects it.
         hess_lag: (x, p, lam_f, lam_g) -> (hess_gamma_x_x), full symmetric, Gauss-Newton in the dynamics.
-        shooting: (x_c (6), u_c (3), xi) -> x_c at the next control step, the prediction integrator.
-        deviation_step: (dx_k, w_k, x_ref,k, x_ref,k+1, xi) -> dx_k+1, the prediction in decision units
-            (what the shooting constraints impose, for either ``prediction``).
+        shooting: (x_c (6), u_c (3), xi[, t]) -> x_c at the next control step, the prediction integrator.
+        deviation_step: (dx_k, w_k, x_ref,k, x_ref,k+1, xi, delta_k[, t_k]) -> dx_k+1, the prediction in
+            decision units (what the shooting constraints impose, for either ``prediction``).
+            The trailing time (SI seconds since the library epoch at the start of the control step) is an input
+            only for a time-dependent library.
         riccati_step: (x, p) -> (x_plus, lam_g), one SQP step with no inequality active, solved by a
             Riccati recursion (see :func:`_riccati_step_function`); None with L1 slacks (effort='l1'),
             whose rows are always active.
@@ -238,23 +254,38 @@ def rk4_step_function(library: CandidateLibrary, step: float, substeps: int, nam
     """Fixed-step RK4 over one control step (canonical units), thrust acceleration held constant.
 
     Args:
-        library: candidate library giving the model acceleration sum_k xi_k f_k(x).
+        library: candidate library giving the model acceleration sum_k xi_k f_k(x) (and t, if time-dependent).
         step: control step [TU].
         substeps: RK4 sub-steps per control step.
         name: CasADi function name.
 
     Returns:
-        ``ca.Function(name, [x(6), u(3), xi], [x_next(6)])`` built in SX.
+        ``ca.Function(name, [x(6), u(3), xi], [x_next(6)])`` built in SX; a time-dependent library adds a
+        fourth input ``t``, the step's start in SI seconds since the library epoch: substep i starts at
+        t + i step / substeps and its stages evaluate the model at their own times (the time in TU inside).
     """
     x = ca.SX.sym("x", N_STATE)
     u = ca.SX.sym("u", N_CONTROL)
     xi = ca.SX.sym("xi", library.n_coefficients)
+    if not library.time_dependent:  # the autonomous step: the same graph as before the time seam
 
-    def rate(state):
-        return ca.vertcat(state[3:6], library.casadi_acceleration(state, xi) + u)
+        def rate(state):
+            return ca.vertcat(state[3:6], library.casadi_acceleration(state, xi) + u)
 
-    state = rk4(rate, x, step, substeps)
-    return ca.Function(name, [x, u, xi], [state], ["x", "u", "xi"], ["x_next"])
+        state = rk4(rate, x, step, substeps)
+        return ca.Function(name, [x, u, xi], [state], ["x", "u", "xi"], ["x_next"])
+
+    t_si = ca.SX.sym("t")
+
+    def timed_rate(state, t_c):
+        return ca.vertcat(state[3:6], library.casadi_acceleration(state, xi, t_c) + u)
+
+    h = step / substeps
+    t_c = t_si * (1.0 / library.units.time_unit)
+    state = x
+    for i in range(substeps):
+        state = rk4_step_timed(timed_rate, state, t_c + i * h, h)
+    return ca.Function(name, [x, u, xi, t_si], [state], ["x", "u", "xi", "t"], ["x_next"])
 
 
 def plan_thrust_function(horizon_steps: int, name: str = "plan_thrust") -> ca.Function:
@@ -279,7 +310,8 @@ def _stage_defect_functions(
 ) -> tuple[ca.Function, ca.Function]:
     """One shooting interval in SX: (dx_k, w_k, x_ref,k, x_ref,k+1, xi, delta_k) -> predicted dx_k+1, and -> (it,
     jacobian in (dx_k, w_k)). delta_k, a known acceleration the model lacks (scaled RTN, like w), acts with
-    the thrust.
+    the thrust. A timed ``shooting`` (a time-dependent library) adds the stage's start t_k [s since the library
+    epoch] as a last input, which both trajectories of the differential prediction share.
 
     prediction='absolute': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max M_k w_k; xi) - x_ref,k+1)/D.
     prediction='differential': dx_k+1 = (Phi(x_ref,k + D dx_k, u_max M_k w_k; xi) - Phi(x_ref,k, 0; xi_grav))/D,
@@ -296,17 +328,20 @@ def _stage_defect_functions(
     ref1 = ca.SX.sym("ref1", N_STATE)
     xi = ca.SX.sym("xi", n_coefficients)
     delta = ca.SX.sym("delta", N_CONTROL)
+    timed = shooting.n_in() == 4
+    t_k = [ca.SX.sym("t")] if timed else []
     d = ca.DM(scaling.state)
     if prediction == "differential":
-        target = shooting(ref0, ca.DM.zeros(N_CONTROL), xi * ca.DM(gravitational_mask.astype(float)))
+        target = shooting(ref0, ca.DM.zeros(N_CONTROL), xi * ca.DM(gravitational_mask.astype(float)), *t_k)
     else:
         target = ref1
     thrust = scaling.thrust * ca.mtimes(rtn_matrix(ref0), w + delta)
-    defect = (shooting(ref0 + d * dx, thrust, xi) - target) / d
+    defect = (shooting(ref0 + d * dx, thrust, xi, *t_k) - target) / d
     jac = ca.densify(ca.jacobian(defect, ca.vertcat(dx, w)))
+    inputs = [dx, w, ref0, ref1, xi, delta, *t_k]
     return (
-        ca.Function("stage_defect", [dx, w, ref0, ref1, xi, delta], [defect]),
-        ca.Function("stage_defect_jac", [dx, w, ref0, ref1, xi, delta], [defect, jac]),
+        ca.Function("stage_defect", inputs, [defect]),
+        ca.Function("stage_defect_jac", inputs, [defect, jac]),
     )
 
 
@@ -395,11 +430,20 @@ def hcw_cost_to_go(
     the thrust is the scaled RTN w. Continuous dynamics x'' = 3 n^2 x + 2 n y' + a_R, y'' = -2 n x' + a_T,
     z'' = -n^2 z + a_N, discretised exactly with a zero-order hold over the control step. Stage cost
     x^T Q x + w^T R w with Q = diag(1, 1, 1, q_v, q_v, q_v) and R = rho diag(effort_axis_weights), as
-    in the OCP.
+    in the OCP. A library without a reference orbit in its context (the rotating small body's) needs
+    ``mean_motion``; mu = 1 canonical holds for every library, so the HCW model itself is the same.
     """
     ctx, units = library.context, library.units
-    radius = ctx.equatorial_radius + ctx.reference_altitude  # DU
-    n = radius**-1.5 if mean_motion is None else float(mean_motion)  # mu = 1 in canonical units
+    if mean_motion is None:
+        if not hasattr(ctx, "reference_altitude"):
+            raise ValueError(
+                f"hcw_cost_to_go: the library's context ({type(ctx).__name__}) has no reference orbit radius; "
+                "pass mean_motion (canonical), e.g. the reference's own |r x v| / |r|^2"
+            )
+        radius = ctx.equatorial_radius + ctx.reference_altitude  # DU
+        n = radius**-1.5  # mu = 1 in canonical units
+    else:
+        n = float(mean_motion)
     h = float(units.time_to_canonical(config.step_s))
     phi, gamma = hcw_discrete(n, h, b_scale=scaling.thrust / scaling.velocity)  # w -> scaled velocity rate
     q = np.diag(_stage_weights(library, config, scaling))
@@ -460,7 +504,7 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
     n_dx, n_w = N_STATE * (n + 1), N_CONTROL * n
     bounds_fn = _stage_bound_function(config, slacks)
     rows_per_stage = bounds_fn.size1_out(0)
-    layout = OcpLayout(n, library.n_coefficients, slacks, rows_per_stage)
+    layout = OcpLayout(n, library.n_coefficients, slacks, rows_per_stage, library.time_dependent)
     z = ca.MX.sym("z", layout.n_z)
     p = ca.MX.sym("p", layout.n_p)
     dx = ca.reshape(z[:n_dx], N_STATE, n + 1)
@@ -470,7 +514,10 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
 
     d = ca.DM(scaling.state)
     g_initial = dx[:, 0] - (x0 - ref[:, 0]) / d
-    stage_args = (dx[:, :n], w, ref[:, :n], ref[:, 1:], ca.repmat(xi, 1, n), delta)
+    stage_args: tuple = (dx[:, :n], w, ref[:, :n], ref[:, 1:], ca.repmat(xi, 1, n), delta)
+    if layout.timed:  # stage k starts at t0 + k step (SI seconds since the library epoch)
+        t0 = p[layout.n_p - 1]
+        stage_args = (*stage_args, t0 + ca.DM(np.arange(n, dtype=float) * config.step_s).T)
     defects = stage.map(n)(*stage_args) - dx[:, 1:]
     defects_for_jacobian, stage_jac = stage_with_jacobian.map(n)(*stage_args)
     if rows_per_stage:
@@ -636,7 +683,7 @@ def _riccati_step_function(
 def _split_p(p, layout: OcpLayout):
     """The blocks of p (MX or SX): x0 (6), x_ref (6 x N+1), xi, target dx (6 x N+1), target w (3 x N),
     P (6 x 6), kappa (3 x N), disturbance delta (3 x N; last here, though before P in p, so that the older
-    indices hold)."""
+    indices hold). A timed layout's t0, p's last entry, is not among them (see :func:`build_ocp`)."""
     n_nodes = layout.horizon_steps + 1
     i_ref = N_STATE
     i_xi = i_ref + N_STATE * n_nodes
@@ -645,6 +692,7 @@ def _split_p(p, layout: OcpLayout):
     i_delta = i_thrust + N_CONTROL * layout.horizon_steps
     i_lqr = i_delta + N_CONTROL * layout.horizon_steps
     i_scale = i_lqr + N_STATE * N_STATE
+    i_end = i_scale + N_CONTROL * layout.horizon_steps
     return (
         p[:N_STATE],
         ca.reshape(p[i_ref:i_xi], N_STATE, n_nodes),
@@ -652,7 +700,7 @@ def _split_p(p, layout: OcpLayout):
         ca.reshape(p[i_target:i_thrust], N_STATE, n_nodes),
         ca.reshape(p[i_thrust:i_delta], N_CONTROL, layout.horizon_steps),
         ca.reshape(p[i_lqr:i_scale], N_STATE, N_STATE).T,  # P, row-major in p
-        ca.reshape(p[i_scale:], N_CONTROL, layout.horizon_steps),  # kappa per RTN axis (rows) and stage
+        ca.reshape(p[i_scale:i_end], N_CONTROL, layout.horizon_steps),  # kappa per RTN axis (rows) and stage
         ca.reshape(p[i_delta:i_lqr], N_CONTROL, layout.horizon_steps),
     )
 
