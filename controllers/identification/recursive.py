@@ -42,6 +42,12 @@ LAPACK's LU, and the sums run in another order, so the results differ by round-o
 of the problem (a near-circular orbit hardly excites the gravity/J2 split) amplifies to 5e-8 relative in
 the least determined coefficient of the default study. The function runs in CasADi's virtual machine:
 compiled to C it would save under 1 us a call, not worth a compiler and a cache.
+
+Time-dependent libraries (the time seam of :mod:`controllers.kernel.library`: a rotating body's C22, the Sun
+line of SRP). Their fields need the sample's time: the step function then has one more input, the time in SI
+seconds since the library epoch (converted to TU inside), and :meth:`RecursiveSindy.update` takes the sample
+time ``t_s``, from which it subtracts ``library_epoch`` (the estimator's time of that epoch, as the navigation
+filter's). A time-free (Earth) library keeps the function's nine inputs and ignores the time.
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ import casadi as ca
 import numpy as np
 from scipy.stats import chi2
 
-from controllers.kernel.library import CandidateLibrary, SindyModel
+from controllers.kernel.library import CandidateLibrary, SindyModel, TimeRequiredError
 
 __all__ = ["RlsConfig", "RecursiveSindy"]
 
@@ -96,11 +102,12 @@ class RlsConfig:
 def _step_function(library: CandidateLibrary, coef_idx: tuple[int, ...]) -> ca.Function:
     """One sample's RLS step (the module docstring's equations) as a CasADi function.
 
-    (state_si, accel_si, theta, P^T, scale, fixed, r_var, forgetting, bound) -> (nis, theta+, P+^T, fields):
-    the sample [m, m/s, m/s^2]; theta and P normalised; the prior standard deviations; the full coefficient
-    vector with zeros at the estimated entries; sigma^2 (canonical); lambda_f and the trace bound. The
-    caller keeps theta+ and P+ only if the gate passes. ``fields`` (3, n_terms) are the sample's canonical
-    term fields, column k term k's.
+    (state_si, accel_si, theta, P^T, scale, fixed, r_var, forgetting, bound[, t_si]) -> (nis, theta+, P+^T,
+    fields): the sample [m, m/s, m/s^2]; theta and P normalised; the prior standard deviations; the full
+    coefficient vector with zeros at the estimated entries; sigma^2 (canonical); lambda_f and the trace bound;
+    for a time-dependent library (only) the sample's time [s since the library epoch]. The caller keeps theta+
+    and P+ only if the gate passes. ``fields`` (3, n_terms) are the sample's canonical term fields, column k
+    term k's. The cache key, the library, fixes whether the time is an input (``library.time_dependent``).
 
     Arrays bound to the buffer are C-ordered, so a (rows, cols) array is the column-major storage of its
     transpose: P is passed as P^T (the same matrix, as P is symmetric, but the prior need only be so to
@@ -117,8 +124,11 @@ def _step_function(library: CandidateLibrary, coef_idx: tuple[int, ...]) -> ca.F
     r_var = ca.SX.sym("r_var")
     forgetting = ca.SX.sym("forgetting")
     bound = ca.SX.sym("bound")
+    timed = library.time_dependent
+    t_si = ca.SX.sym("t_si")
     fields = library.casadi_fields(
-        ca.vertcat(state[:3] * (1.0 / units.length_unit), state[3:] * (1.0 / units.velocity_unit))
+        ca.vertcat(state[:3] * (1.0 / units.length_unit), state[3:] * (1.0 / units.velocity_unit)),
+        t_si * (1.0 / units.time_unit) if timed else None,
     )
     # The three rows of the regression matrix; per axis, coefficient 3k + i multiplies f_k,i on axis i only.
     rows = ca.horzcat(*(ca.diag(fields[:, k]) for k in range(library.n_terms))) if library.per_axis else fields
@@ -138,11 +148,15 @@ def _step_function(library: CandidateLibrary, coef_idx: tuple[int, ...]) -> ca.F
     gain = ph @ s_inv
     a = ca.SX.eye(n) - gain @ h
     p_next = a @ p_prior @ a.T + r_var * (gain @ gain.T)
+    inputs = [state, accel, theta, p.T, scale, fixed, r_var, forgetting, bound]
+    names = ["state_si", "accel_si", "theta", "p_t", "scale", "fixed", "r_var", "forgetting", "bound"]
+    if timed:
+        inputs, names = [*inputs, t_si], [*names, "t_si"]
     return ca.Function(
         "rsindy_step",
-        [state, accel, theta, p.T, scale, fixed, r_var, forgetting, bound],
+        inputs,
         [ca.dot(nu, w), theta + ph @ w, (0.5 * (p_next + p_next.T)).T, fields],
-        ["state_si", "accel_si", "theta", "p_t", "scale", "fixed", "r_var", "forgetting", "bound"],
+        names,
         ["nis", "theta_next", "p_next_t", "fields"],
         {"cse": True},
     )
@@ -159,6 +173,8 @@ class RecursiveSindy:
         prior_covariance: prior covariance of the estimated coefficients in canonical units, either the
             variances (n,) or a full symmetric positive-definite matrix (n, n).
         config: forgetting, noise and gate settings.
+        library_epoch: the sample time [s] of the library's epoch (where theta = theta0 for a rotating body),
+            as the navigation filter's; only a time-dependent library uses it.
 
     Use :meth:`from_prior_sigma` to give one prior standard deviation per term.
     """
@@ -169,10 +185,14 @@ class RecursiveSindy:
         terms: Sequence[str],
         prior_covariance: np.ndarray,
         config: RlsConfig = RlsConfig(),
+        library_epoch: float = 0.0,
     ) -> None:
         library = model.library
         if not terms:
             raise ValueError("terms must name at least one term to estimate")
+        if not math.isfinite(library_epoch):
+            raise ValueError(f"library_epoch must be a finite time in seconds, got {library_epoch!r}")
+        self.library_epoch = float(library_epoch)
         self._library = library
         self._initial_model = model
         self.terms = tuple(terms)
@@ -208,7 +228,9 @@ class RecursiveSindy:
         self._state_in, self._accel_in = np.zeros(6), np.zeros(3)
         state = [self._state_in, self._accel_in, self._theta_n, self._p, self._scale, self._fixed_coefficients]
         constants = [np.array([v]) for v in (sigma_c * sigma_c, config.forgetting_factor, trace_bound)]
-        self._step_args = state + constants
+        # A time-dependent library's step reads the sample time [s since the library epoch] from here.
+        self._time_in: np.ndarray | None = np.zeros(1) if library.time_dependent else None
+        self._step_args = state + constants + ([self._time_in] if self._time_in is not None else [])
         self._nis, self._theta_next, self._p_next = np.zeros(1), np.zeros(n), np.zeros((n, n))
         self._fields_out = np.zeros((library.n_terms, 3))
         self._step_results = [self._nis, self._theta_next, self._p_next, self._fields_out]
@@ -224,7 +246,11 @@ class RecursiveSindy:
 
     @classmethod
     def from_prior_sigma(
-        cls, model: SindyModel, prior_sigma: Mapping[str, float], config: RlsConfig = RlsConfig()
+        cls,
+        model: SindyModel,
+        prior_sigma: Mapping[str, float],
+        config: RlsConfig = RlsConfig(),
+        library_epoch: float = 0.0,
     ) -> RecursiveSindy:
         """Estimate the terms named in ``prior_sigma``, each with that prior standard deviation (canonical)."""
         per = 3 if model.library.per_axis else 1
@@ -233,7 +259,7 @@ class RecursiveSindy:
             if not (sigma > 0.0 and math.isfinite(sigma)):
                 raise ValueError(f"prior_sigma[{name!r}] must be positive and finite, got {sigma!r}")
             variances.extend([sigma * sigma] * per)
-        return cls(model, tuple(prior_sigma), np.asarray(variances), config)
+        return cls(model, tuple(prior_sigma), np.asarray(variances), config, library_epoch)
 
     # --- state ------------------------------------------------------------------------------------
     @property
@@ -275,16 +301,25 @@ class RecursiveSindy:
         return SindyModel(self._library, self.coefficients, active=active, label=label)
 
     # --- update -----------------------------------------------------------------------------------
-    def update(self, state_si: Sequence[float], accel_si: Sequence[float]) -> bool:
+    def update(self, state_si: Sequence[float], accel_si: Sequence[float], t_s: float | None = None) -> bool:
         """Assimilate one sample.
 
         Args:
             state_si: [x, y, z, vx, vy, vz] in m and m/s.
             accel_si: natural acceleration (measured minus known thrust) [m/s^2], shape (3,).
+            t_s: the sample's time [s] (the fields are evaluated at ``t_s - library_epoch``); required for a
+                time-dependent library, ignored otherwise.
 
         Returns:
             True if the sample was accepted, False if the chi-square gate rejected it.
         """
+        if self._time_in is not None:
+            if t_s is None:
+                raise TimeRequiredError(
+                    "RecursiveSindy.update: the library is time-dependent; pass t_s, the sample time [s] "
+                    f"(the fields take t_s - library_epoch, library_epoch = {self.library_epoch} s)"
+                )
+            self._time_in[0] = float(t_s) - self.library_epoch
         self._state_in[...] = state_si
         self._accel_in[...] = accel_si
         self._step()

@@ -21,6 +21,10 @@ The thesis deploys a recursively identified model only after a chain of checks, 
 
 Every decision is a :class:`SupervisorEvent` (time, kind, message, data) for the recording; events are
 emitted on transitions only, so a steady state does not flood the log.
+
+The checks never evaluate a model themselves: they reuse the term fields RSINDy evaluated at each sample (at
+the sample's time, for a time-dependent library; RSINDy's ``library_epoch`` says where that time starts), so
+the supervisor needs no clock of its own.
 """
 
 from __future__ import annotations
@@ -262,7 +266,7 @@ class UpdateSupervisor:
                 )
             )
 
-        accepted = self.rsindy.update(state_si, accel_si)
+        accepted = self.rsindy.update(state_si, accel_si, t_s)  # the time: a time-dependent library's fields
         if accepted:
             fields = self.rsindy.last_fields
             if fields is None:  # update() records the fields of every sample it sees
