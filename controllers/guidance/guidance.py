@@ -12,6 +12,10 @@ One :class:`Guidance` per mode, called once per control step with the navigation
 
 Everything here sees only the estimate, its covariance, the deployed model and the reference (the station,
 which the flight software is given); nothing of the truth.
+
+A time-dependent model (the time seam of :mod:`controllers.kernel.library`: a rotating body's C22, the Sun
+line) is evaluated at the reference nodes' times, node k at k step_s - ``library_epoch`` seconds since the
+library's epoch; a time-free (Earth) library ignores them.
 """
 
 from __future__ import annotations
@@ -198,12 +202,19 @@ class Guidance:
         max_thrust_accel: the thrust bound u_max [m/s^2].
         reference_states: the reference (the station) at the control nodes, (M, 6) [m, m/s].
         step_s: the control step [s] (the spacing of ``reference_states``).
+        library_epoch: the time [s] of the model library's epoch (only a time-dependent library uses it).
     """
 
     def __init__(
-        self, config: GuidanceConfig, max_thrust_accel: float, reference_states: np.ndarray, step_s: float
+        self,
+        config: GuidanceConfig,
+        max_thrust_accel: float,
+        reference_states: np.ndarray,
+        step_s: float,
+        library_epoch: float = 0.0,
     ) -> None:
         self.config = config
+        self.library_epoch = float(library_epoch)
         self.max_thrust_accel = float(max_thrust_accel)
         self.reference_states = np.asarray(reference_states, dtype=float)
         self.step_s = float(step_s)
@@ -215,7 +226,7 @@ class Guidance:
         self._grid_si = np.zeros((0, 6))
         self._grid_thrust = np.zeros((0, 3))
         self._grid_disturbance = np.zeros((0, 3))
-        self._coast_transitions: dict[tuple[float, int], np.ndarray] = {}
+        self._coast_transitions: dict[tuple[float, int, int | None], np.ndarray] = {}
         self._margin = 0.0  # the current plan's tracking margin [m/s^2]
 
     @property
@@ -299,7 +310,7 @@ class Guidance:
                 kappa = max(kappa, self._coast_scale(k, horizon_steps))
         elif cfg.feedforward or cfg.empirical_prediction != "off":
             window = self.reference_states[k : k + horizon_steps]
-            modelled = _non_gravitational_rtn(model, window)
+            modelled = _non_gravitational_rtn(model, window, self._times(k, len(window)))
             # The drag the model misses (the day-night density swing) is along track; the filter's radial
             # and cross-track empirical accelerations are mostly noise here, and chasing them cost fuel.
             along = self._missed(empirical_acceleration, window[0], modelled[0])[1]
@@ -317,19 +328,22 @@ class Guidance:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Target and thrust of the free relative motion from the estimate (HCW, the modelled drag cancelled)."""
         window = self.reference_states[k : k + horizon_steps + 1]
+        times = self._times(k, len(window))
         ref = window[0]
         s0 = to_curvilinear(np.asarray(x_estimate, dtype=float) - ref, ref)[0]
         n = float(orbital_rate(ref[None, :])[0])
-        key = (round(n, 12), horizon_steps)
+        # A time-dependent field's mean gradient over the window moves with the window: one per node then.
+        key = (round(n, 12), horizon_steps, k if model.library.time_dependent else None)
         if key not in self._coast_transitions:
-            stiffness = stiffness_from_gradient(gravity_gradient_rtn(model.library, model.coefficients, window))
+            gradient = gravity_gradient_rtn(model.library, model.coefficients, window, times)
+            stiffness = stiffness_from_gradient(gradient)
             phi, _ = hcw_discrete(n, self.step_s, stiffness=stiffness)
             powers = [np.eye(6)]
             for _ in range(horizon_steps):
                 powers.append(phi @ powers[-1])
             self._coast_transitions[key] = np.array(powers)
         states = self._coast_transitions[key] @ s0
-        thrust = np.tile(-_non_gravitational_rtn(model, ref[None, :])[0], (horizon_steps, 1))
+        thrust = np.tile(-_non_gravitational_rtn(model, ref[None, :], times[:1])[0], (horizon_steps, 1))
         return from_curvilinear(states, window), thrust
 
     def _coast_scale(self, k: int, horizon_steps: int) -> float:
@@ -396,8 +410,14 @@ class Guidance:
             margin = (1.0 - transfer.thrust_fraction) * self.max_thrust_accel
         modelled = disturbance = self._disturbance(k, model, transfer)
         # The field's own linear relative motion (J2's radial gradient, absent from HCW) along the transfer.
+        nodes = self._nodes(k, transfer)
         stiffness = stiffness_from_gradient(
-            gravity_gradient_rtn(model.library, model.coefficients, self.reference_states[self._nodes(k, transfer)])
+            gravity_gradient_rtn(
+                model.library,
+                model.coefficients,
+                self.reference_states[nodes],
+                nodes * self.step_s - self.library_epoch,
+            )
         )
         disturbance = disturbance + self._missed(empirical, ref, modelled[0])
         plan, messages = plan_transfer(t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness)
@@ -468,33 +488,46 @@ class Guidance:
 
     def _disturbance(self, k: int, model: SindyModel, tc: TransferConfig) -> np.ndarray:
         """The model's non-gravitational acceleration along the reference, RTN, per planning step (M_max, 3)."""
-        return _non_gravitational_rtn(model, self.reference_states[self._nodes(k, tc)])
+        nodes = self._nodes(k, tc)
+        return _non_gravitational_rtn(model, self.reference_states[nodes], nodes * self.step_s - self.library_epoch)
+
+    def _times(self, k: int, count: int) -> np.ndarray:
+        """The times of reference nodes k .. k + count - 1 [s since the library epoch]."""
+        return np.arange(k, k + count) * self.step_s - self.library_epoch
 
 
-def _non_gravitational_rtn(model: SindyModel, states: np.ndarray) -> np.ndarray:
-    """The model's non-gravitational acceleration (drag, dummy, ...) at SI states (n, 6), in their RTN frames."""
+def _non_gravitational_rtn(model: SindyModel, states: np.ndarray, times_si: np.ndarray | None = None) -> np.ndarray:
+    """The model's non-gravitational acceleration (drag, dummy, ...) at SI states (n, 6) and times [s since the
+    library epoch; a time-dependent library's SRP needs them], in their RTN frames."""
     lib = model.library
     xi = np.where(lib.gravitational_mask, 0.0, model.coefficients)
-    a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(states), xi))
+    times = None if times_si is None else lib.units.time_to_canonical(np.asarray(times_si, dtype=float))
+    a_si = lib.units.acceleration_to_si(lib.acceleration(lib.units.state_to_canonical(states), xi, times))
     return np.einsum("kij,kj->ki", rtn_basis(states[:, :3], states[:, 3:]), a_si)
 
 
-def gravity_gradient_rtn(library: CandidateLibrary, coefficients: np.ndarray, states: np.ndarray) -> np.ndarray:
+def gravity_gradient_rtn(
+    library: CandidateLibrary, coefficients: np.ndarray, states: np.ndarray, times_si: np.ndarray | None = None
+) -> np.ndarray:
     """The mean gravity gradient dg/dr (3x3) [1/s^2] of a model's gravitational terms at SI states (n, 6), in
     each state's RTN axes: what the transfer planner's linear model takes from the field (J2 included).
+    ``times_si`` (n,) [s since the library epoch]: required for a time-dependent library (a rotating C22).
 
     Central differences of the library's acceleration over 10 m (the gradient is ~1e-6 s^-2 and its
     change over 10 m ~1e-11 of it; the rounding, 1e-15 m/s^2 over 20 m, is far below both)."""
     states = np.atleast_2d(np.asarray(states, dtype=float))
     xi = np.where(library.gravitational_mask, np.asarray(coefficients, dtype=float), 0.0)
     step = 10.0
+    times = None
+    if times_si is not None and library.time_dependent:  # both shifted copies at the states' own times
+        times = np.tile(library.units.time_to_canonical(np.asarray(times_si, dtype=float).reshape(-1)), 2)
     columns = []
     for j in range(3):
         shifted = np.repeat(states[None], 2, axis=0)
         shifted[0, :, j] += step
         shifted[1, :, j] -= step
         a = library.units.acceleration_to_si(
-            library.acceleration(library.units.state_to_canonical(shifted.reshape(-1, 6)), xi)
+            library.acceleration(library.units.state_to_canonical(shifted.reshape(-1, 6)), xi, times)
         ).reshape(2, -1, 3)
         columns.append((a[0] - a[1]) / (2.0 * step))
     jacobian = np.stack(columns, axis=2)  # (n, 3, 3) inertial: d a_i / d r_j
