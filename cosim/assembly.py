@@ -383,7 +383,10 @@ class Mission:
             position_tolerance_m=sc.control.position_tolerance_m,
             velocity_tolerance_m_s=sc.control.velocity_tolerance_m_s,
         )
-        return Guidance(config, sc.max_thrust_acceleration, reference.states, reference.step_s)
+        forced = reference.acceleration if reference.kind == "hovering" else None
+        return Guidance(
+            config, sc.max_thrust_acceleration, reference.states, reference.step_s, reference_acceleration=forced
+        )
 
     def mode_parts(self, mode: str, model0: SindyModel, reference: ReferenceTrajectory) -> ModeParts:
         sc, o = self.scenario, self.scenario.orbit

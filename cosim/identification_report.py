@@ -49,7 +49,8 @@ def identification_report(
         units = library.units
         states = units.state_to_canonical(np.array([np.concatenate([r.r_true, r.v_true]) for r in records]))
         accel = units.acceleration_to_canonical(np.array([r.a_natural_true for r in records])).reshape(-1)
-        theta = library.regression_matrix(states)[:, columns]
+        times = units.time_to_canonical(np.array([r.time_s for r in records]))  # the plant's t = 0 is the epoch
+        theta = library.regression_matrix(states, times)[:, columns]
         scale = np.linalg.norm(theta, axis=0)
         scale[scale == 0.0] = 1.0
         solution, *_ = np.linalg.lstsq(theta / scale, accel, rcond=None)

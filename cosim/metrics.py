@@ -276,8 +276,9 @@ def guidance_report(series: ModeSeries, context: RunContext, t: np.ndarray, dv: 
     s0 = to_curvilinear(truth[0] - ref[0], ref[0])[0]  # the planner's coordinates
     # The planner's linear model with the truth's field: the library's gravitational terms at their
     # theoretical coefficients (the truth's own gravity and J2 here), along the reference.
+    plan_times = t[i0 : i1 + 1 : stride][:m]  # the plant's t = 0 is the library epoch
     stiffness = (
-        stiffness_from_gradient(gravity_gradient_rtn(context.library, context.theory, ref[::stride][:m]))
+        stiffness_from_gradient(gravity_gradient_rtn(context.library, context.theory, ref[::stride][:m], plan_times))
         if context.library is not None and context.theory is not None
         else None
     )

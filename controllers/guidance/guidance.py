@@ -212,8 +212,14 @@ class Guidance:
         reference_states: np.ndarray,
         step_s: float,
         library_epoch: float = 0.0,
+        reference_acceleration: np.ndarray | None = None,
     ) -> None:
         self.config = config
+        # A forced reference (hovering above a rotating body) is no natural motion: the acceleration of its
+        # nodes [m/s^2] (inertial), which the thrust and the model's whole field must give together.
+        self.reference_acceleration = (
+            None if reference_acceleration is None else np.asarray(reference_acceleration, dtype=float)
+        )
         self.library_epoch = float(library_epoch)
         self.max_thrust_accel = float(max_thrust_accel)
         self.reference_states = np.asarray(reference_states, dtype=float)
@@ -308,6 +314,10 @@ class Guidance:
             disturbance = self._planned(k, horizon_steps, self._grid_disturbance)
             if cfg.coast_relaxation:
                 kappa = max(kappa, self._coast_scale(k, horizon_steps))
+        elif self.reference_acceleration is not None and (cfg.feedforward or cfg.empirical_prediction != "off"):
+            thrust, disturbance = self._hold_forced_reference(k, model, horizon_steps, empirical_acceleration)
+            thrust = thrust if cfg.feedforward else None
+            disturbance = disturbance if cfg.empirical_prediction != "off" else None
         elif cfg.feedforward or cfg.empirical_prediction != "off":
             window = self.reference_states[k : k + horizon_steps]
             modelled = _non_gravitational_rtn(model, window, self._times(k, len(window)))
@@ -322,6 +332,33 @@ class Guidance:
                 disturbance = np.zeros((horizon_steps, 3))
                 disturbance[:, 1] = along
         return GuidanceCommand(target, kappa, tuple(events), thrust, disturbance)
+
+    def _hold_forced_reference(
+        self, k: int, model: SindyModel, horizon_steps: int, empirical: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The thrust that holds a forced reference, and the disturbance the model misses, (N, 3) RTN [m/s^2].
+
+        u_ff = a_ref - f_model(x_ref) - d: the reference's own acceleration less what the model's whole field
+        gives there, less d, the navigation's estimate of what the model misses (every axis: about a small
+        body it is gravity, not drag). Given to the NMPC as its effort target and d as its known disturbance,
+        the prediction is offset-free (Pannocchia & Rawlings 2003) and the effort is priced on the departure
+        from that thrust, so the NMPC does not sag toward less thrust at the cost of position error."""
+        if self.reference_acceleration is None:
+            raise ValueError("a forced reference needs its acceleration (Guidance(reference_acceleration=...))")
+        window = self.reference_states[k : k + horizon_steps]
+        times = self._times(k, len(window))
+        basis = rtn_basis(window[:, :3], window[:, 3:])
+        a_model = model.predict_si(window, times) if model.library.time_dependent else model.predict_si(window)
+        required = np.einsum("kij,kj->ki", basis, self.reference_acceleration[k : k + len(window)] - a_model)
+        missed = np.zeros(3)
+        # The filter's empirical acceleration is what the deployed model misses only when the filter flies it
+        # (navigation.prior = "deployed"); against another force model it is not, and d stays zero.
+        if not self.config.empirical_includes_model and empirical is not None and np.isfinite(empirical).all():
+            missed = basis[0] @ np.asarray(empirical, dtype=float)
+        thrust = np.zeros((horizon_steps, 3))
+        thrust[: len(window)] = required - missed
+        disturbance = np.tile(missed, (horizon_steps, 1))
+        return thrust, disturbance
 
     def _coast(
         self, k: int, x_estimate: np.ndarray, model: SindyModel, horizon_steps: int
