@@ -209,6 +209,10 @@ class Mission:
             max_integration_step=self.scenario.sensor.interval_s
             if self.body.kind == "small-body"
             else NavigationConfig.max_integration_step,
+            periodic_harmonics=n.periodic_harmonics,
+            periodic_change_sigma=n.periodic_change_sigma_m_s2,
+            periodic_change_time=n.periodic_change_time_s,
+            periodic_initial_sigma=n.periodic_initial_sigma_m_s2,
         )
 
     def selection_config(self) -> SelectionConfig:
@@ -378,6 +382,7 @@ class Mission:
             / sc.navigation.unmodelled_correlation_time_s,
             empirical_prediction=g.empirical_prediction,
             empirical_includes_model=self.policy.prior != "deployed",
+            periodic_forecast=g.periodic_forecast,
             noise_aware=g.noise_aware,
             noise_sigma_multiple=g.noise_sigma_multiple,
             position_tolerance_m=sc.control.position_tolerance_m,

@@ -189,6 +189,7 @@ class _ModeFlight:
                     horizon,
                     estimate.empirical_acceleration,
                     estimate.P_a,
+                    estimate.periodic_coefficients,
                 )
                 for gev in command.events:
                     self.event(k, gev.t, f"guidance_{gev.kind}", gev.message, gev.values)

@@ -307,6 +307,27 @@ class NavigationSettings:
     initial_velocity_sigma_m_s: float = _p(
         0.05, lo=0.0, lo_open=True, doc="small body: 1-sigma per axis of the approach orbit determination [m/s]"
     )
+    periodic_harmonics: int = _p(
+        0,
+        lo=0,
+        hi=3,
+        doc="once-per-revolution harmonics of the empirical acceleration: cos/sin(k u) coefficients as random-walk "
+        "states, k = 1..H, u the argument of latitude (0: none; docs/navigation.md)",
+    )
+    periodic_change_sigma_m_s2: float | None = _p(
+        None,
+        lo=0.0,
+        lo_open=True,
+        doc="RMS change of each periodic coefficient over periodic_change_time_s; default "
+        "unmodelled_acceleration_sigma_m_s2",
+    )
+    periodic_change_time_s: float = _p(5400.0, lo=0.0, lo_open=True)
+    periodic_initial_sigma_m_s2: float | None = _p(
+        None,
+        lo=0.0,
+        lo_open=True,
+        doc="initial 1-sigma of the periodic coefficients; default unmodelled_acceleration_sigma_m_s2",
+    )
 
 
 @dataclass(frozen=True)
@@ -392,6 +413,11 @@ class GuidanceSettings:
     empirical_prediction: Literal["off", "constant"] = _p(
         "off",
         doc="station keeping: the along-track acceleration the model misses (navigation) in the NMPC's prediction",
+    )
+    periodic_forecast: bool = _p(
+        False,
+        doc="station keeping: carry the navigation's periodic (once-per-rev) along-track empirical acceleration "
+        "along the horizon (needs navigation.periodic_harmonics)",
     )
     noise_aware: bool = _p(True, doc="scale the NMPC's effort weight with the navigation covariance")
     noise_sigma_multiple: float = _p(1.0, lo=0.0, lo_open=True, doc="k: errors within k sigma are priced as noise")

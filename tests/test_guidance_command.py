@@ -198,3 +198,35 @@ def test_station_keeping_counts_the_drag_once(model, includes_model, prediction)
     else:
         assert command.disturbance_rtn[:, 1] == pytest.approx(np.full(HORIZON, 0.1 * drag_t), rel=1e-9)
         assert command.thrust_target_rtn[0, 1] + command.disturbance_rtn[0, 1] + drag_t == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("forecast", [True, False])
+def test_station_keeping_carries_the_periodic_empirical_acceleration_along_the_horizon(model, forecast):
+    """With ``periodic_forecast`` the along-track acceleration the model misses, at stage j of the horizon, is
+    the estimate now plus how its periodic part changes from the argument of latitude now (u_0 = 0 on this
+    reference) to the stage's, u_j = n t_j: sum_k c_k (cos k u_j - 1) + s_k sin k u_j, in both the feedforward
+    target and the prediction's disturbance. Without it (or without coefficients) the estimate is held."""
+    states = _reference(HORIZON + 1)
+    config = GuidanceConfig(
+        plan_transfer=False,
+        feedforward=True,
+        empirical_prediction="constant",
+        periodic_forecast=forecast,
+        noise_aware=False,
+    )
+    guidance = Guidance(config, U_MAX, states, STEP)
+    basis = rtn_basis(states[0, :3], states[0, 3:])
+    missed_now = np.array([0.0, 3e-7, 0.0])
+    coefficients = np.zeros((2, 2, 3))
+    coefficients[:, :, 1] = [[1e-6, -5e-7], [3e-7, 2e-7]]  # along track: (c_1, s_1), (c_2, s_2)
+    coefficients[:, :, 0] = 9e-6  # radial: not flown
+    command = guidance.command(0, states[0], np.eye(6), model, HORIZON, basis.T @ missed_now, None, coefficients)
+    u = N * np.arange(HORIZON) * STEP
+    change = 1e-6 * (np.cos(u) - 1.0) - 5e-7 * np.sin(u) + 3e-7 * (np.cos(2 * u) - 1.0) + 2e-7 * np.sin(2 * u)
+    expected = missed_now[1] + (change if forecast else 0.0)
+    assert command.disturbance_rtn[:, 1] == pytest.approx(expected, rel=1e-6, abs=1e-13)
+    assert not np.any(command.disturbance_rtn[:, [0, 2]])
+    held = guidance.command(0, states[0], np.eye(6), model, HORIZON, basis.T @ missed_now)
+    assert command.thrust_target_rtn[:, 1] - held.thrust_target_rtn[:, 1] == pytest.approx(
+        -(expected - missed_now[1]), rel=1e-6, abs=1e-13
+    )

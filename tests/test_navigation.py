@@ -37,6 +37,7 @@ from controllers.navigation.filter import (
     NavigationFilter,
     dmc_bias_process_noise,
     dmc_process_noise,
+    periodic_harmonics,
     two_body_j2_model,
 )
 from cosim.world.sensor import GnssFix, GnssSensor, SensorConfig
@@ -171,6 +172,11 @@ def test_outlier_nan_and_outage_against_truth_fmu(fmu_truth_two_orbits):
         ("empirical_model", "first-order"),
         ("bias_change_time", 0.0),
         ("initial_bias_sigma", -1e-5),
+        ("periodic_harmonics", 4),
+        ("periodic_harmonics", -1),
+        ("periodic_change_sigma", 0.0),
+        ("periodic_change_time", -1.0),
+        ("periodic_initial_sigma", math.inf),
     ],
 )
 def test_invalid_config_names_the_field(field, value):
@@ -649,3 +655,80 @@ def test_change_detection_raises_no_false_alarm_in_quiet_flight(constant_force_t
     shadowed = _run(nav, GnssSensor(sensor, seed=4), t, x)
     assert nav.counters.changes_detected == 0
     assert all(np.array_equal(a.x, b.x) for a, b in zip(plain, shadowed, strict=True))
+
+
+# --- periodic (once-per-revolution) empirical accelerations -------------------------------------------------
+def test_periodic_harmonics_are_those_of_the_argument_of_latitude():
+    """cos/sin(k u) of circular orbits placed at a known argument of latitude, inclined and equatorial (the
+    equatorial fallback's inertial-x part of the node direction moves u by about 1e-9 rad)."""
+    for inclination, raan in ((96.6, 40.0), (51.6, -120.0), (0.0, 0.0)):
+        for u_deg in (0.0, 30.0, 135.0, -100.0):
+            state = circular_state(255e3, inclination, raan, u_deg)
+            got = periodic_harmonics(state[None, :3], state[None, 3:], 3)[0]
+            u = math.radians(u_deg) + (math.radians(raan) if inclination == 0.0 else 0.0)
+            expected = [[math.cos(k * u), math.sin(k * u)] for k in (1, 2, 3)]
+            np.testing.assert_allclose(got, expected, atol=1e-8)
+
+
+# A drag-like along-track force with a day-night swing once per revolution (vleo-sso's: mean 5.6e-6 m/s^2,
+# a swing of 2e-6 in amplitude, 1.4e-6 rms), at 255 km and 96.6 deg.
+_SWING_MEAN, _SWING, _SWING_PHASE = -5.6e-6, 2.0e-6, 0.7
+
+
+@pytest.fixture(scope="module")
+def once_per_rev_truth():
+    """Four orbits of two-body + J2 with the swinging along-track force above, a function of the truth's own
+    argument of latitude u: a_T = mean + swing cos(u - phase)."""
+    model = two_body_j2_model()
+
+    def along(y):
+        cos_u, sin_u = periodic_harmonics(y[None, :3], y[None, 3:], 1)[0, 0]
+        return _SWING_MEAN + _SWING * (cos_u * math.cos(_SWING_PHASE) + sin_u * math.sin(_SWING_PHASE))
+
+    def rhs(_t, y):
+        return np.concatenate([y[3:], model.predict_si(y[None, :])[0] + rtn_basis(y[:3], y[3:])[1] * along(y)])
+
+    t = np.arange(0.0, 4.0 * 5400.0 + 1e-9, FIX_INTERVAL)
+    y0 = circular_state(255e3, inclination_deg=96.6)
+    sol = solve_ivp(rhs, (0.0, t[-1]), y0, t_eval=t, method="DOP853", rtol=1e-11, atol=1e-6, first_step=1.0)
+    x = sol.y.T
+    return t, x, np.array([along(xk) for xk in x])
+
+
+def test_periodic_empirical_acceleration_follows_a_once_per_rev_force(once_per_rev_truth):
+    """1 m / 1 cm/s fixes every 10 s. The plain random walk, with vleo-sso's former sigma_m = 4.5e-6 sized to
+    follow the swing, misses the along-track force by about the swing's own rms (1.4e-6 m/s^2) over the
+    last two orbits: it lags and it is noisy. With one harmonic, sigma_m sized to the slow part (5e-7) and
+    coefficients that may drift by 3e-7 an orbit, the error is below a quarter of the swing's rms and below
+    a third of the plain filter's, and the coefficients give the swing's amplitude and phase within 10 %
+    and 0.1 rad."""
+    t, x, truth_along = once_per_rev_truth
+    late = t >= 2.0 * 5400.0
+    basis = rtn_basis(x[:, :3], x[:, 3:])
+    plain = NavigationConfig(unmodelled_acceleration_sigma=4.5e-6, unmodelled_correlation_time=2700.0)
+    periodic = dataclasses.replace(
+        plain,
+        unmodelled_acceleration_sigma=5e-7,
+        initial_acceleration_sigma=1e-5,
+        periodic_harmonics=1,
+        periodic_change_sigma=3e-7,
+        periodic_initial_sigma=4.5e-6,
+    )
+
+    def along_track_error(config):
+        estimates = _run(NavigationFilter(config), GnssSensor(SensorConfig(), seed=3), t, x)
+        along = np.array([b[1] @ e.empirical_acceleration for b, e in zip(basis, estimates, strict=True)])
+        return float(np.sqrt(np.mean((along[late] - truth_along[late]) ** 2))), np.array(estimates)[late]
+
+    swing_rms = _SWING / math.sqrt(2.0)
+    plain_error, _ = along_track_error(plain)
+    periodic_error, estimates = along_track_error(periodic)
+    print(f"along-track error: plain {plain_error:.2e}, periodic {periodic_error:.2e} m/s^2")
+    assert plain_error > 0.7 * swing_rms, f"plain DMC along-track error {plain_error:.2e} m/s^2"
+    assert periodic_error < 0.25 * swing_rms, f"periodic along-track error {periodic_error:.2e} m/s^2"
+    assert periodic_error < plain_error / 3.0
+    # The along-track axis's cos and sin coefficients, averaged over the last two orbits.
+    c, s = np.mean([e.periodic_coefficients[0, :, 1] for e in estimates], axis=0)
+    print(f"swing amplitude {math.hypot(c, s):.3e} m/s^2, phase {math.atan2(s, c):.3f} rad")
+    assert abs(math.hypot(c, s) - _SWING) < 0.1 * _SWING
+    assert abs(math.atan2(s, c) - _SWING_PHASE) < 0.1

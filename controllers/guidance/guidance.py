@@ -35,6 +35,7 @@ from controllers.kernel.relative_motion import (
     stiffness_from_gradient,
     to_curvilinear,
 )
+from controllers.navigation.filter import periodic_harmonics
 
 __all__ = [
     "GuidanceConfig",
@@ -150,6 +151,10 @@ class GuidanceConfig:
             deployed model: ``navigation.prior``), so what the deployed model misses is the empirical
             acceleration less the model's (the assembly sets it from the prior). False: the estimate is what
             the deployed model misses (the filter flies it: prior "deployed").
+        periodic_forecast: in station keeping, where the navigation estimates periodic (once-per-revolution)
+            empirical accelerations (``NavigationConfig.periodic_harmonics``), carry their along-track part
+            along the horizon at each stage's argument of latitude, instead of holding the latest estimate,
+            in what ``feedforward`` and ``empirical_prediction`` hand the NMPC.
         noise_aware: scale the NMPC's effort weight with the navigation covariance (:func:`noise_effort_scale`).
         noise_sigma_multiple: k of that rule.
         position_tolerance_m, velocity_tolerance_m_s: the NMPC's tolerances, which the rule compares with.
@@ -167,6 +172,7 @@ class GuidanceConfig:
     coast_relaxation: bool = False
     empirical_prediction: str = "off"
     empirical_includes_model: bool = False
+    periodic_forecast: bool = False
     noise_aware: bool = True
     noise_sigma_multiple: float = 1.0
     position_tolerance_m: float = 1.0
@@ -248,6 +254,7 @@ class Guidance:
         horizon_steps: int,
         empirical_acceleration: np.ndarray | None = None,
         disturbance_covariance: np.ndarray | None = None,
+        periodic_coefficients: np.ndarray | None = None,
     ) -> GuidanceCommand:
         """The NMPC's target and effort scale at control node k (time k step_s).
 
@@ -257,7 +264,9 @@ class Guidance:
         at 900 km) still knows the drag. Once the filter has converged (``refine_after_s``) the first plan is
         remade with it. ``disturbance_covariance`` (3, 3) [m^2/s^4] is the filter's covariance of that estimate:
         with the settings' ``margin_sigma_multiple`` it sets each plan's thrust margin
-        (:func:`plan_thrust_fraction`)."""
+        (:func:`plan_thrust_fraction`). ``periodic_coefficients`` (H, 2, 3) [m/s^2], RTN, are the navigation's
+        periodic empirical accelerations (:attr:`NavigationEstimate.periodic_coefficients`), which
+        ``periodic_forecast`` carries along the horizon."""
         cfg = self.config
         t = k * self.step_s
         events: list[GuidanceEvent] = []
@@ -323,14 +332,17 @@ class Guidance:
             modelled = _non_gravitational_rtn(model, window, self._times(k, len(window)))
             # The drag the model misses (the day-night density swing) is along track; the filter's radial
             # and cross-track empirical accelerations are mostly noise here, and chasing them cost fuel.
-            along = self._missed(empirical_acceleration, window[0], modelled[0])[1]
+            along = np.full(len(window), self._missed(empirical_acceleration, window[0], modelled[0])[1])
+            if cfg.periodic_forecast and periodic_coefficients is not None and len(window):
+                along += _periodic_along_track_change(periodic_coefficients, window)
             if cfg.feedforward:
                 thrust = np.zeros((horizon_steps, 3))
                 thrust[: len(window)] = -modelled
                 thrust[: len(window), 1] -= along
             if cfg.empirical_prediction == "constant":
                 disturbance = np.zeros((horizon_steps, 3))
-                disturbance[:, 1] = along
+                disturbance[: len(window), 1] = along
+                disturbance[len(window) :, 1] = along[-1] if len(window) else 0.0
         return GuidanceCommand(target, kappa, tuple(events), thrust, disturbance)
 
     def _hold_forced_reference(
@@ -531,6 +543,18 @@ class Guidance:
     def _times(self, k: int, count: int) -> np.ndarray:
         """The times of reference nodes k .. k + count - 1 [s since the library epoch]."""
         return np.arange(k, k + count) * self.step_s - self.library_epoch
+
+
+def _periodic_along_track_change(coefficients: np.ndarray, states: np.ndarray) -> np.ndarray:
+    """How the along-track part of periodic empirical accelerations (H, 2, 3) [m/s^2] (RTN, as the
+    navigation estimates them) changes from the first of SI states (n, 6) to each: sum_k c_k,T (cos k u_j -
+    cos k u_0) + s_k,T (sin k u_j - sin k u_0), u_j the argument of latitude of state j; (n,) [m/s^2]."""
+    c = np.asarray(coefficients, dtype=float)
+    if not np.isfinite(c).all():
+        return np.zeros(len(states))
+    harmonics = periodic_harmonics(states[:, :3], states[:, 3:], c.shape[0])  # (n, H, 2)
+    along = np.einsum("nkj,kj->n", harmonics, c[:, :, 1])
+    return along - along[0]
 
 
 def _non_gravitational_rtn(model: SindyModel, states: np.ndarray, times_si: np.ndarray | None = None) -> np.ndarray:

@@ -77,22 +77,26 @@ __all__ = [
     "dmc_process_noise",
     "dmc_bias_process_noise",
     "EMPIRICAL_MODELS",
+    "periodic_harmonics",
 ]
 
 # Empirical-acceleration models (NavigationConfig.empirical_model) and their state dimensions.
 EMPIRICAL_MODELS = ("random-walk", "bias+gauss-markov", "gauss-markov")
 _N_STATES = 12  # [r, v, w, b]: the "bias+gauss-markov" model
 _N_STATES_GAUSS_MARKOV = 9  # [r, v, w]: the "random-walk" and "gauss-markov" models
-# SI value of one internal unit for [r, v, w, b]: m, mm/s, um/s^2, um/s^2 (a 9-state filter uses the first 9).
-_STATE_SCALE = np.array([1.0] * 3 + [1e-3] * 3 + [1e-6] * 6)
+_MAX_HARMONICS = 3  # periodic_harmonics: at most 3 per revolution (6 x 3 = 18 more states)
+# SI value of one internal unit for [r, v, w, b, c_1, s_1, ...]: m, mm/s, then um/s^2 for every empirical
+# state (a 9-state filter uses the first 9; the periodic coefficients follow w, or b with the bias).
+_STATE_SCALE = np.array([1.0] * 3 + [1e-3] * 3 + [1e-6] * (6 + 6 * _MAX_HARMONICS))
 _N_MEAS = 6
 _MAX_RADIUS_M = 1.0e8  # a fix farther than this from the body's centre is not a starting point for an orbit
 _STATE_SCALE_OUTER = np.outer(_STATE_SCALE, _STATE_SCALE)
 _ONE_ORBIT_S = 5400.0  # the Gauss-Markov time constant of the "gauss-markov" model when none is given
 
 
-def _n_states(empirical_model: str) -> int:
-    return _N_STATES if empirical_model == "bias+gauss-markov" else _N_STATES_GAUSS_MARKOV
+def _n_states(empirical_model: str, harmonics: int = 0) -> int:
+    base = _N_STATES if empirical_model == "bias+gauss-markov" else _N_STATES_GAUSS_MARKOV
+    return base + 6 * harmonics
 
 
 class NavigationError(RuntimeError):
@@ -150,6 +154,18 @@ class NavigationConfig:
             following the change, and the filter goes on with its own sigma_m. So sigma_m can be sized to
             quiet conditions without losing a sudden change.
         change_detection_threshold: h of that CUSUM [nats] (the false-alarm rate falls as exp(-h)).
+        periodic_harmonics: H, the number of once-per-revolution harmonics of the empirical acceleration
+            (0: none). With H >= 1 the empirical acceleration per DMC axis is
+            w + sum_k (c_k cos(k u) + s_k sin(k u)), k = 1..H, u the argument of latitude of the estimated
+            state, with the coefficients c_k, s_k random walks (6 H more states): the "once-per-revolution
+            empirical accelerations" of precise orbit determination (Colombo 1986; the GRACE and GOCE
+            reduced-dynamic orbits, Jaggi et al. 2006), here as Kalman states. A force that swings once per
+            orbit (the day-night density bulge) is then a slowly changing state, not something w must chase.
+        periodic_change_sigma: RMS change of each coefficient over ``periodic_change_time`` [m/s^2]; default
+            sigma_m.
+        periodic_change_time: the time over which a coefficient may change by ``periodic_change_sigma`` [s]
+            (one orbit, 5,400 s): PSD q_p = periodic_change_sigma^2 / periodic_change_time.
+        periodic_initial_sigma: initial 1-sigma of the coefficients [m/s^2]; default sigma_m.
     """
 
     unmodelled_acceleration_sigma: float = 1.0e-4
@@ -169,6 +185,10 @@ class NavigationConfig:
     measurement_sigma_floor: tuple[float, float] = (1e-3, 1e-6)
     change_detection_sigma: float | None = None
     change_detection_threshold: float = 10.0
+    periodic_harmonics: int = 0
+    periodic_change_sigma: float | None = None
+    periodic_change_time: float = _ONE_ORBIT_S
+    periodic_initial_sigma: float | None = None
 
     def __post_init__(self) -> None:
         positive = (
@@ -178,8 +198,11 @@ class NavigationConfig:
             "max_integration_step",
             "divergence_nis_ratio",
             "change_detection_threshold",
+            "periodic_change_time",
         )
         optional_positive = (
+            "periodic_change_sigma",
+            "periodic_initial_sigma",
             "time_constant",
             "bias_change_sigma",
             "initial_bias_sigma",
@@ -200,6 +223,10 @@ class NavigationConfig:
             raise ValueError(f"dmc_frame must be 'rtn' or 'inertial', got {self.dmc_frame!r}")
         if not (0.0 < self.gate_probability < 1.0):
             raise ValueError(f"gate_probability must be in (0, 1), got {self.gate_probability!r}")
+        if not (isinstance(self.periodic_harmonics, int) and 0 <= self.periodic_harmonics <= _MAX_HARMONICS):
+            raise ValueError(
+                f"periodic_harmonics must be an integer in [0, {_MAX_HARMONICS}], got {self.periodic_harmonics!r}"
+            )
         for name in ("max_consecutive_rejections", "divergence_window"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -216,8 +243,25 @@ class NavigationConfig:
 
     @property
     def n_states(self) -> int:
-        """Filter state dimension: 12 (r, v, w, b) with the bias, 9 (r, v, w) without."""
-        return _n_states(self.empirical_model)
+        """Filter state dimension: 12 (r, v, w, b) with the bias, 9 (r, v, w) without, and 6 more per periodic
+        harmonic (c_k, s_k per axis)."""
+        return _n_states(self.empirical_model, self.periodic_harmonics)
+
+    @property
+    def periodic_slice(self) -> slice:
+        """Where the periodic coefficients [c_1, s_1, c_2, s_2, ...] (3 each) sit in the state."""
+        start = _n_states(self.empirical_model)
+        return slice(start, start + 6 * self.periodic_harmonics)
+
+    @property
+    def periodic_process_noise_psd(self) -> float:
+        """PSD q_p of each periodic coefficient's random walk [m^2/s^5] (0 without harmonics)."""
+        if self.periodic_harmonics == 0:
+            return 0.0
+        sigma = self.periodic_change_sigma
+        if sigma is None:
+            sigma = self.unmodelled_acceleration_sigma
+        return sigma**2 / self.periodic_change_time
 
     @property
     def gauss_markov_time_constant(self) -> float:
@@ -281,6 +325,10 @@ class NavigationEstimate:
             ``"gauss-markov"`` model; w and b in the DMC frame (RTN by default).
         measured_components: number of finite fix components (0 for a missing fix); the NIS dof.
         initialized: False until the first complete fix.
+        periodic_coefficients: the periodic empirical acceleration's coefficients (H, 2, 3) [m/s^2], [k-1, 0]
+            = c_k and [k-1, 1] = s_k per DMC axis (RTN by default), or None without harmonics
+            (``NavigationConfig.periodic_harmonics``). Their part of ``empirical_acceleration`` at the state's
+            argument of latitude u is sum_k c_k cos(k u) + s_k sin(k u) (:func:`periodic_harmonics`).
     """
 
     t: float
@@ -295,6 +343,7 @@ class NavigationEstimate:
     P_full: np.ndarray
     measured_components: int
     initialized: bool
+    periodic_coefficients: np.ndarray | None = None
 
 
 @dataclass
@@ -392,6 +441,49 @@ def dmc_bias_process_noise(dt: float, time_constant: float, psd: float, bias_psd
         bias_psd: q_b of the bias [m^2/s^5].
     """
     return _dmc_bias_process_noise_cached(float(dt), float(time_constant), float(psd), float(bias_psd))
+
+
+# A tiny inertial-x part of the node direction keeps the argument of latitude defined (as the true longitude)
+# on an equatorial orbit, where the node line is not; at the 96.6 deg of vleo-sso it moves u by 1e-9 rad.
+_NODE_FALLBACK = 1e-9
+
+
+def periodic_harmonics(r: np.ndarray, v: np.ndarray, harmonics: int) -> np.ndarray:
+    """cos(k u) and sin(k u), k = 1..H, of the argument of latitude u of states (r, v) (n, 3) [m, m/s]:
+    (n, H, 2). u is measured in the orbit plane from the ascending node (from inertial x on an equatorial
+    orbit), as the filter's periodic empirical accelerations (``NavigationConfig.periodic_harmonics``)."""
+    r = np.atleast_2d(np.asarray(r, dtype=float))
+    v = np.atleast_2d(np.asarray(v, dtype=float))
+    h = np.cross(r, v)
+    h_norm = np.linalg.norm(h, axis=1, keepdims=True)
+    node = np.stack([-h[:, 1] + _NODE_FALLBACK * h_norm[:, 0], h[:, 0], np.zeros(len(h))], axis=1)
+    p = node / np.linalg.norm(node, axis=1, keepdims=True)
+    q = np.cross(h / h_norm, p)
+    r_norm = np.linalg.norm(r, axis=1)
+    c1, s1 = np.einsum("ij,ij->i", r, p) / r_norm, np.einsum("ij,ij->i", r, q) / r_norm
+    out = np.zeros((len(r), harmonics, 2))
+    c, sn = c1, s1
+    for k in range(harmonics):
+        out[:, k, 0], out[:, k, 1] = c, sn
+        c, sn = c * c1 - sn * s1, sn * c1 + c * s1
+    return out
+
+
+def _periodic_harmonics_sx(x_si: ca.SX, harmonics: int) -> list[tuple[ca.SX, ca.SX]]:
+    """:func:`periodic_harmonics` of one symbolic state [r, v] (SI): [(cos k u, sin k u)], k = 1..H."""
+    r, v = x_si[0:3], x_si[3:6]
+    h = ca.cross(r, v)
+    h_norm = ca.norm_2(h)
+    node = ca.vertcat(-h[1] + _NODE_FALLBACK * h_norm, h[0], 0.0)
+    p = node / ca.norm_2(node)
+    q = ca.cross(h / h_norm, p)
+    r_norm = ca.norm_2(r)
+    c1, s1 = ca.dot(r, p) / r_norm, ca.dot(r, q) / r_norm
+    out, c, sn = [], c1, s1
+    for _ in range(harmonics):
+        out.append((c, sn))
+        c, sn = c * c1 - sn * s1, sn * c1 + c * s1
+    return out
 
 
 class NavigationCompilationWarning(RuntimeWarning):
@@ -593,21 +685,30 @@ def _no_estimate(nis: float, accepted: bool, measured_components: int) -> None:
 
 
 def _filter_functions(
-    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True
+    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True, harmonics: int = 0
 ) -> tuple[ca.Function, ...]:
     """:func:`_build_functions`, once per process for each model expression, active set, DMC frame and
     empirical model (with or without the bias states).
 
     The key is the library's serialised CasADi acceleration (and its units), not the library object, so that
     libraries built alike (every :func:`two_body_j2_model` call builds a new one) share the functions, and
-    whether the library is time-dependent (the functions then take the epoch as one more input).
+    whether the library is time-dependent (the functions then take the epoch as one more input), and the
+    number of periodic harmonics.
     """
-    key = (library.casadi_function().serialize(), library.units, active, frame, bias, library.time_dependent)
+    key = (
+        library.casadi_function().serialize(),
+        library.units,
+        active,
+        frame,
+        bias,
+        library.time_dependent,
+        harmonics,
+    )
     functions = _FUNCTION_CACHE.get(key)
     if functions is None:
         if len(_FUNCTION_CACHE) >= 16:
             _FUNCTION_CACHE.clear()
-        functions = _FUNCTION_CACHE[key] = _build_functions(library, active, frame, bias)
+        functions = _FUNCTION_CACHE[key] = _build_functions(library, active, frame, bias, harmonics)
     return functions
 
 
@@ -633,10 +734,12 @@ def _frame_process_noise(q: ca.SX, x_si: ca.SX, frame: str, n: int) -> ca.SX:
 
 
 def _build_functions(
-    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True
+    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True, harmonics: int = 0
 ) -> tuple[ca.Function, ...]:
     """The filter's four CasADi functions on the scaled state s = [r, v, w, b] (or [r, v, w] without the
-    bias), compiled (:func:`_compiled`).
+    bias; then, with ``harmonics`` H >= 1, the periodic coefficients [c_1, s_1, ..., c_H, s_H], 3 each, whose
+    empirical acceleration is sum_k c_k cos(k u) + s_k sin(k u) at the state's argument of latitude u and whose
+    rate is zero), compiled (:func:`_compiled`).
 
     * predict(s, P^T, u_si, xi, h, tau, Q^T) -> (s_next, F^T, (F P F^T + T Q T^T)^T): one RK4 step, its exact
       derivative F (the STM) and the covariance propagation (T: :func:`_frame_process_noise`), in one call.
@@ -655,7 +758,8 @@ def _build_functions(
     Matrices are passed transposed because the buffers are C-ordered (:class:`_Buffered`). Inactive terms get
     a constant zero coefficient, so CasADi drops them from the graph; ``xi`` keeps its full length.
     """
-    n = _N_STATES if bias else _N_STATES_GAUSS_MARKOV
+    n_base = _N_STATES if bias else _N_STATES_GAUSS_MARKOV
+    n = n_base + 6 * harmonics
     units = library.units
     scale = ca.DM(_STATE_SCALE[:n])
     s = ca.SX.sym("s", n)
@@ -672,6 +776,7 @@ def _build_functions(
     t0 = ca.SX.sym("t0")  # SI seconds since the library epoch (used only by a time-dependent library)
     tag = "_".join([frame + ("_bias" if bias else ""), "".join("1" if a else "0" for a in active)])
     tag += "_t" if timed else ""
+    tag += f"_h{harmonics}" if harmonics else ""
 
     def model_acceleration(x_si, t_si=None):
         x_c = ca.vertcat(x_si[0:3] / units.length_unit, x_si[3:6] / units.velocity_unit)
@@ -680,12 +785,16 @@ def _build_functions(
 
     def empirical_eci(x_si):
         w = x_si[6:9] + x_si[9:12] if bias else x_si[6:9]  # Gauss-Markov part + random-walk bias
+        for k, (cos_ku, sin_ku) in enumerate(_periodic_harmonics_sx(x_si, harmonics)):
+            start = n_base + 6 * k
+            w = w + x_si[start : start + 3] * cos_ku + x_si[start + 3 : start + 6] * sin_ku
         return rtn_matrix(x_si) @ w if frame == "rtn" else w
 
     def rate(s_, t_si=None):
         x_si = s_ * scale
         a = model_acceleration(x_si, t_si) + empirical_eci(x_si) + u
         parts = [x_si[3:6], a, -x_si[6:9] / tau] + ([ca.SX.zeros(3)] if bias else [])
+        parts += [ca.SX.zeros(6 * harmonics)] if harmonics else []
         return ca.vertcat(*parts) / scale
 
     # A time-free model keeps the autonomous step (and so the very same expression graph as before the seam).
@@ -965,8 +1074,8 @@ class NavigationFilter:
 
     @property
     def state(self) -> np.ndarray:
-        """[r, v, w, b] (12,) in SI, or [r, v, w] (9,) without the bias; w and b in the DMC frame
-        (``config.dmc_frame``)."""
+        """[r, v, w, b] (12,) in SI, or [r, v, w] (9,) without the bias, then the periodic coefficients
+        (``config.periodic_slice``); w, b and the coefficients in the DMC frame (``config.dmc_frame``)."""
         return self._ekf.x * self._scale
 
     @property
@@ -1021,6 +1130,9 @@ class NavigationFilter:
         sigmas = [self._measurement_sigma(fix), np.full(3, sigma_w)]
         if config.has_bias:
             sigmas.append(np.full(3, config.initial_bias_sigma or config.unmodelled_acceleration_sigma))
+        if config.periodic_harmonics:
+            sigma_p = config.periodic_initial_sigma or config.unmodelled_acceleration_sigma
+            sigmas.append(np.full(6 * config.periodic_harmonics, sigma_p))
         sigma = np.concatenate(sigmas) / self._scale
         self._ekf.x = np.concatenate([np.asarray(fix.z, float), np.zeros(self._n - _N_MEAS)]) / self._scale
         self._ekf.P = np.diag(sigma**2)
@@ -1077,6 +1189,10 @@ class NavigationFilter:
         p[6:9, 6:9] = np.eye(3) * sigma_w**2
         if config.has_bias:
             p[9:12, 9:12] = np.eye(3) * sigma_b**2
+        if config.periodic_harmonics:
+            periodic = config.periodic_slice
+            sigma_p = empirical_sigma or config.periodic_initial_sigma or config.unmodelled_acceleration_sigma
+            p[periodic, periodic] = np.eye(6 * config.periodic_harmonics) * sigma_p**2
         self._ekf.x = np.concatenate([x, np.zeros(self._n - _N_MEAS)]) / self._scale
         self._ekf.P = p / self._scale_outer
         self._t = float(t)
@@ -1221,7 +1337,13 @@ class NavigationFilter:
     def _functions_for(model: SindyModel, config: NavigationConfig) -> _FilterFunctions:
         # Buffers are per filter instance (they hold the argument arrays); the compiled functions are shared.
         functions = _FilterFunctions(
-            _filter_functions(model.library, tuple(bool(a) for a in model.active), config.dmc_frame, config.has_bias)
+            _filter_functions(
+                model.library,
+                tuple(bool(a) for a in model.active),
+                config.dmc_frame,
+                config.has_bias,
+                config.periodic_harmonics,
+            )
         )
         functions.xi[:] = functions.natural_xi[:] = np.asarray(model.coefficients, dtype=float)
         functions.tau[0] = config.gauss_markov_time_constant
@@ -1379,9 +1501,14 @@ class NavigationFilter:
         else:
             q_axis = dmc_process_noise(h, tau, psd)
         q = np.zeros((self._n, self._n))
+        n_base = _n_states(c.empirical_model)
         for axis in range(3):
-            idx = list(range(axis, self._n, 3))  # [r, v, w(, b)] of this axis
+            idx = list(range(axis, n_base, 3))  # [r, v, w(, b)] of this axis
             q[np.ix_(idx, idx)] = q_axis
+        # The periodic coefficients' random walks: q_p h on their diagonal. Their share of r and v over a step
+        # (the cross terms, of order q_p h^2) is left out: q_p is the coefficients' drift, far below the DMC's q.
+        periodic = c.periodic_slice
+        q[periodic, periodic] = np.eye(periodic.stop - periodic.start) * c.periodic_process_noise_psd * h
         return q * self._q_scale
 
     def _measurement_sigma(self, fix: GnssFix) -> np.ndarray:
@@ -1441,6 +1568,8 @@ class NavigationFilter:
         x = self.state
         p_full = self.covariance
         a_nat, w_eci, p_a = self._natural_si()  # P_a = J P J^T, J = d a_natural / d s, symmetrised
+        harmonics = self.config.periodic_harmonics
+        periodic = x[self.config.periodic_slice].reshape(harmonics, 2, 3) if harmonics else None
         return NavigationEstimate(
             t,
             x[:6],
@@ -1454,4 +1583,5 @@ class NavigationFilter:
             p_full,
             measured_components,
             True,
+            periodic,
         )
