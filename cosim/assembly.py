@@ -258,7 +258,7 @@ class Mission:
             self.navigation_config(commissioning=True),
             force_model=self.body.a_priori_model(self.library, include_j2=include_j2),
         )
-        self.body.start_navigation(nav, 0.0, x0, self.scenario.scenario.seed)
+        self.body.start_navigation(nav, 0.0, x0, self.scenario.scenario.seed, commissioning=True)
         return CommissioningParts(
             x0,
             self.plant_parameters(x0, commissioning=True),
@@ -404,7 +404,7 @@ class Mission:
             else self.body.a_priori_model(self.library, include_j2=self._prior_has_j2)
         )
         navigation = NavigationFilter(self.navigation_config(), force_model=nav_model)
-        self.body.start_navigation(navigation, 0.0, x0, sc.scenario.seed + 1)
+        self.body.start_navigation(navigation, 0.0, x0, sc.scenario.seed + 1, commissioning=False)
         return ModeParts(
             mode=mode,
             initial_state=x0,

@@ -79,7 +79,9 @@ class Body(Protocol):
     def sensor(self, *, commissioning: bool, seed: int) -> Sensor: ...
     def front_end(self) -> Callable[..., GnssFix]: ...
     def a_priori_model(self, library: CandidateLibrary, include_j2: bool) -> SindyModel: ...
-    def start_navigation(self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int) -> None: ...
+    def start_navigation(
+        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> None: ...
     def central_body(self) -> CentralBody: ...
     def rotation(self) -> tuple[float, float]: ...
 
@@ -201,7 +203,9 @@ class EarthBody:
         """Two-body (+ J2) with the theoretical coefficients: what the mission knows of the Earth."""
         return two_body_j2_model(library, include_j2=include_j2)
 
-    def start_navigation(self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int) -> None:
+    def start_navigation(
+        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> None:
         """Nothing: the filter starts on the first complete GNSS fix."""
 
     def central_body(self) -> CentralBody:
@@ -366,11 +370,18 @@ class SmallBodyBody:
             library, {"gravity": -self.a_priori.mu / library.units.mu}, label="a priori point mass"
         )
 
-    def start_navigation(self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int) -> None:
-        """Landmark fixes give positions only, so the filter starts from the approach's orbit determination:
-        the true state plus an error drawn from its covariance (``navigation.initial_*_sigma``), seeded."""
+    def start_navigation(
+        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> None:
+        """Landmark fixes give positions only, so the filter starts from a prior: at commissioning the approach's
+        orbit determination (``navigation.initial_*_sigma``), in operations the navigation handed over from the
+        commissioning filter (``navigation.handover_*_sigma``): the true state plus an error drawn from that
+        covariance, seeded."""
         n = self.scenario.navigation
-        sigma = np.array([n.initial_position_sigma_m] * 3 + [n.initial_velocity_sigma_m_s] * 3)
+        if commissioning:
+            sigma = np.array([n.initial_position_sigma_m] * 3 + [n.initial_velocity_sigma_m_s] * 3)
+        else:
+            sigma = np.array([n.handover_position_sigma_m] * 3 + [n.handover_velocity_sigma_m_s] * 3)
         rng = np.random.default_rng([seed, 0xA5])
         nav.initialize_from_prior(t, np.asarray(true_state, float) + sigma * rng.standard_normal(6), np.diag(sigma**2))
 

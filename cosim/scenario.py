@@ -307,6 +307,16 @@ class NavigationSettings:
     initial_velocity_sigma_m_s: float = _p(
         0.05, lo=0.0, lo_open=True, doc="small body: 1-sigma per axis of the approach orbit determination [m/s]"
     )
+    handover_position_sigma_m: float = _p(
+        1.0,
+        lo=0.0,
+        lo_open=True,
+        doc="small body: 1-sigma per axis of the navigation when operations begin (the commissioning filter, "
+        "flown on through the transfer, hands its state over) [m]",
+    )
+    handover_velocity_sigma_m_s: float = _p(
+        1e-3, lo=0.0, lo_open=True, doc="small body: the same for the velocity [m/s]"
+    )
     periodic_harmonics: int = _p(
         0,
         lo=0,

@@ -1,0 +1,71 @@
+"""The same loop, assembly and CLI run the small body: commissioning learns its field, operations hold station.
+
+A short version of the shipped study (``benchmarks/small_body_station_keeping.py``): the eros-terminator
+scenario through ``orbit-cosim run``, its two days of commissioning and then 3 h of station keeping (instead
+of 24 h, from the station itself: no approach offset), both modes. What is checked is learned from the
+landmark fixes (the flight software was given GM 1 % off and no harmonics), against the mesh's exact
+coefficients, an independent reference.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from controllers.kernel.small_body_library import gravity_field
+from cosim.cli import main
+
+SHORT = [
+    "--duration",
+    "3",
+    "--set",
+    "orbit.initial_offset_rtn_m=[0.0, 0.0, 0.0]",
+    "--set",
+    "orbit.approach_h=1.0",
+]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory, smallbody_fmu3):
+    out = tmp_path_factory.mktemp("small-body-run")
+    code = main(["run", "eros-terminator", "--plant", str(smallbody_fmu3), "--out", str(out), "--quiet", *SHORT])
+    assert code in (0, None)
+    (folder,) = [p for p in out.iterdir() if p.is_dir()]
+    return folder
+
+
+def test_the_cli_runs_the_small_body_scenario_to_the_end(run_dir):
+    info = json.loads((run_dir / "metrics.json").read_text())
+    assert info["run"]["complete"] is True
+    assert {"adaptive", "fixed"} <= set(info)
+    assert (run_dir / "recording.rrd").stat().st_size > 0
+
+
+def test_both_modes_hold_the_terminator_orbit(run_dir):
+    """Station kept within metres: the landmark navigation's error (~0.7 m rms) plus what the NMPC lets go.
+    The fuel is not judged here (three hours; the floor is the SRP's 0.6 mm/s): the study reports it."""
+    info = json.loads((run_dir / "metrics.json").read_text())
+    for mode, m in ((k, info[k]) for k in ("adaptive", "fixed")):
+        assert m["station_kept"], mode
+        assert m["mean_position_error_after_approach_m"] < 5.0, (mode, m["mean_position_error_after_approach_m"])
+        assert m["rms_navigation_position_error_m"] < 2.0, mode
+        assert m["nmpc_failures"] == 0, mode
+
+
+def test_commissioning_learns_the_field_from_landmark_fixes(smallbody_fmu3):
+    """GM to 0.1 % from a prior 1 % off, C20 and C22 to 2 % of the polyhedron's own coefficients."""
+    from cosim.runner import run_commissioning
+    from cosim.world.small_body import mesh_constants
+
+    result = run_commissioning("eros-terminator", plant=smallbody_fmu3)
+    learned = gravity_field(result.model)
+    truth = mesh_constants()
+    assert abs(learned["mu"] / truth.mu - 1.0) < 1e-3
+    assert abs(learned["C20"] / truth.c20 - 1.0) < 0.02
+    assert abs(learned["C22"] / truth.c22 - 1.0) < 0.02
+    # and the prior really was 1 % off: the learned GM is not the given one
+    given = -result.model.library.units.mu
+    assert abs(learned["mu"] / -given - 1.0) > 5e-3
+    assert np.isfinite(result.selection.model.coefficients).all()
