@@ -213,7 +213,16 @@ class Mission:
             periodic_change_sigma=n.periodic_change_sigma_m_s2,
             periodic_change_time=n.periodic_change_time_s,
             periodic_initial_sigma=n.periodic_initial_sigma_m_s2,
+            periodic_phase=n.periodic_phase,
+            body_rotation=self._body_rotation() if n.periodic_phase == "body-longitude" else None,
+            position_restart_fixes=n.position_restart_fixes,
         )
+
+    def _body_rotation(self) -> tuple[float, float]:
+        """(theta0, omega) of the body frame for a body-longitude phase (the flight software is given them)."""
+        if self.body.kind != "small-body":
+            raise ValueError('navigation.periodic_phase = "body-longitude" is for plant.body = "small-body"')
+        return self.body.rotation()
 
     def selection_config(self) -> SelectionConfig:
         idc = self.scenario.identification

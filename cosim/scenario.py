@@ -320,7 +320,7 @@ class NavigationSettings:
     periodic_harmonics: int = _p(
         0,
         lo=0,
-        hi=3,
+        hi=4,
         doc="once-per-revolution harmonics of the empirical acceleration: cos/sin(k u) coefficients as random-walk "
         "states, k = 1..H, u the argument of latitude (0: none; docs/navigation.md)",
     )
@@ -337,6 +337,18 @@ class NavigationSettings:
         lo=0.0,
         lo_open=True,
         doc="initial 1-sigma of the periodic coefficients; default unmodelled_acceleration_sigma_m_s2",
+    )
+    periodic_phase: Literal["argument-of-latitude", "body-longitude"] = _p(
+        "argument-of-latitude",
+        doc="the angle of the periodic harmonics: the argument of latitude u, or (small body) the spacecraft's "
+        "longitude in the rotating body's frame (docs/navigation.md)",
+    )
+    position_restart_fixes: int = _p(
+        3,
+        lo=0,
+        hi=10,
+        doc="after a divergence on position-only (landmark) fixes, restart from this many consecutive ones that "
+        "agree (0: never; at least 3)",
     )
 
 

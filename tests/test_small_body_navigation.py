@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -254,3 +255,159 @@ def test_landmark_navigation_around_the_polyhedron_is_consistent(smallbody_fmu3)
     # 540 NEES values has far fewer than 540 independent samples: a factor-of-two band around 3.
     assert 1.5 < nees_arr.mean() < 6.0
     assert np.mean(nees_arr > chi2.ppf(0.999, 3)) < 0.02
+
+
+# --- restart from position-only fixes ---------------------------------------------------------------
+# The truth: the rotating degree-2 field the filter flies (so what is tested is the restart, not the model),
+# from a circular 40 km orbit, a known inertial thrust of 1e-3 m/s^2 throughout (ignoring it in the restart's
+# fit would put 7 m into the fixes' 120 s arc; ignoring gravity, 2 m), and at t = 1800 s an unknown kick of
+# 0.2 m/s along-track (12 m after one fix interval against a 1 m fix: the filter gates the fixes out and
+# declares divergence after six). Fixes every 60 s, 1 m per axis, position only.
+_RESTART_DT, _RESTART_FIXES, _KICK_FIX = 60.0, 90, 30
+_THRUST = np.array([1e-3, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def kicked_truth():
+    from scipy.integrate import solve_ivp
+
+    model = _degree2_model()
+
+    def rate(t, x):
+        return np.concatenate([x[3:], model.predict_si(x[None, :], np.array([t]))[0] + _THRUST])
+
+    r0, v0 = _circular(40e3, 70.0)
+    t_kick = _KICK_FIX * _RESTART_DT
+    times = _RESTART_DT * np.arange(_RESTART_FIXES + 1)
+    before = times[times <= t_kick]
+    first = solve_ivp(rate, (0.0, t_kick), np.concatenate([r0, v0]), "DOP853", before, rtol=1e-12, atol=1e-9)
+    x_kick = first.y[:, -1].copy()
+    x_kick[3:] += 0.2 * x_kick[3:] / np.linalg.norm(x_kick[3:])
+    after = times[times > t_kick]
+    second = solve_ivp(rate, (t_kick, times[-1]), x_kick, "DOP853", after, rtol=1e-12, atol=1e-9)
+    return model, times, np.concatenate([first.y.T, second.y.T])
+
+
+def _kicked_run(model, times, truth, seed: int, outlier: tuple[int, float] | None = None, drop=()):
+    """Fly the filter on noisy position-only fixes of the kicked truth; an outlier (fix index, metres) is
+    added along x after the divergence; ``drop``: fix indices delivered as missing (all NaN)."""
+    rng = np.random.default_rng(seed)
+    nav = NavigationFilter(NavigationConfig(unmodelled_acceleration_sigma=1e-5, max_integration_step=60.0), model)
+    p0 = np.diag([10.0**2] * 3 + [0.01**2] * 3)
+    nav.initialize_from_prior(0.0, truth[0] + rng.multivariate_normal(np.zeros(6), p0), p0)
+    sigma = np.array([1.0] * 3 + [np.nan] * 3)
+    estimates = []
+    for k in range(1, len(times)):
+        z = truth[k, :3] + rng.normal(0.0, 1.0, 3)
+        if outlier is not None and k == outlier[0]:
+            z = z + np.array([outlier[1], 0.0, 0.0])
+        z6 = np.full(6, np.nan) if k in drop else np.concatenate([z, np.full(3, np.nan)])
+        estimates.append(nav.step(GnssFix(times[k], z6, sigma), _THRUST))
+    return nav, estimates
+
+
+def _kinds(estimate) -> list[str]:
+    return [e.kind for e in estimate.events]
+
+
+def _nees(estimate, truth_k) -> float:
+    err = estimate.x - truth_k
+    return float(err @ np.linalg.solve(estimate.P, err))
+
+
+@pytest.mark.filterwarnings("ignore::controllers.navigation.filter.NavigationDivergenceWarning")
+def test_a_diverged_filter_restarts_from_three_position_only_fixes(kicked_truth):
+    """After the kick the filter declares divergence on the sixth gated-out fix and restarts from it and the
+    next two (their fit's velocity under the model's gravity and the known thrust). Over 200 noise draws the
+    restart's NEES (6 dof) has the chi-square mean 6: the fit's covariance is the error's (4-sigma band of the
+    mean of 200 draws, +-4 sqrt(12/200) = 0.98). Thirty fixes later the filter's position error is below a
+    fix's own (sqrt(3) m rms) and the state still consistent."""
+    model, times, truth = kicked_truth
+    at_restart, later, position_rms = [], [], []
+    for seed in range(200):
+        nav, estimates = _kicked_run(model, times, truth, seed)
+        diverged = [i for i, e in enumerate(estimates) if "divergence_reset" in _kinds(e)]
+        restarted = [i for i, e in enumerate(estimates[1:], 1) if "initialized" in _kinds(e)]
+        assert len(diverged) == 1 and nav.counters.resets == 1
+        assert diverged[0] == _KICK_FIX + 5  # estimates[i] is fix i + 1: the 6th fix after the kick
+        assert restarted == [diverged[0] + 2]  # the third position-only fix, counting the divergence's own
+        r = restarted[0]
+        assert estimates[r].initialized and estimates[r].accepted
+        assert not estimates[r - 1].initialized and np.all(np.isnan(estimates[r - 1].x))
+        assert "re-initialised from 3 position-only fixes" in estimates[r].events[-1].message
+        at_restart.append(_nees(estimates[r], truth[r + 1]))
+        later.append(_nees(estimates[r + 30], truth[r + 31]))
+        errors = [np.linalg.norm(e.x[:3] - truth[i + 1, :3]) for i, e in enumerate(estimates[r + 20 : r + 31], r + 20)]
+        position_rms.append(np.sqrt(np.mean(np.square(errors))))
+        assert all(e.initialized for e in estimates[r:])
+    assert np.mean(at_restart) == pytest.approx(6.0, abs=4.0 * math.sqrt(12.0 / 200))
+    # Later the DMC (sigma_m 1e-5 for a truth without unmodelled force) is conservative: NEES <= its dof.
+    assert np.mean(later) < 6.0 + 4.0 * math.sqrt(12.0 / 200)
+    assert np.sqrt(np.mean(np.square(position_rms))) < math.sqrt(3.0)
+
+
+@pytest.mark.filterwarnings("ignore::controllers.navigation.filter.NavigationDivergenceWarning")
+def test_no_restart_from_position_only_fixes_that_disagree(kicked_truth):
+    """A 30 m outlier in the second fix after the divergence: the two sets of three that contain it fail the
+    fit's chi-square (3 dof) and are refused; the filter restarts from the first three without it, with a
+    consistent state. Two fixes alone never restart it (then dropouts: no estimate)."""
+    model, times, truth = kicked_truth
+    d = _KICK_FIX + 5  # index in the estimates of the divergence (fix d + 1)
+    nav, estimates = _kicked_run(model, times, truth, seed=1, outlier=(d + 2, 30.0))
+    refused = [i for i, e in enumerate(estimates) if "initialization_refused" in _kinds(e)]
+    restarted = [i for i, e in enumerate(estimates[1:], 1) if "initialized" in _kinds(e)]
+    assert refused == [d + 2, d + 3] and restarted == [d + 4]
+    assert all("disagree" in e.message for i in refused for e in estimates[i].events if e.kind != "outlier_rejected")
+    assert _nees(estimates[d + 4], truth[d + 5]) < chi2.ppf(0.999, 6)
+
+    nav, estimates = _kicked_run(model, times, truth, seed=1, drop=range(d + 3, d + 13))
+    assert not any(e.initialized for e in estimates[d : d + 12])
+    assert nav.counters.refused_initializations == 0
+
+
+def test_periodic_harmonics_in_the_body_longitude():
+    """``periodic_phase = "body-longitude"``: the empirical acceleration's periodic part is
+    C (c_k cos(k lambda) + s_k sin(k lambda)) with lambda the spacecraft's longitude in the body frame at the
+    estimate's epoch, theta = theta0 + omega (t - library epoch), computed here independently; a time-free
+    library (no epoch in the filter's functions) refuses the phase."""
+    from controllers.kernel.frames import rtn_basis
+
+    model = _degree2_model()
+    theta0 = 0.4
+    config = NavigationConfig(
+        unmodelled_acceleration_sigma=1e-5,
+        periodic_harmonics=2,
+        periodic_phase="body-longitude",
+        body_rotation=(theta0, OMEGA),
+    )
+    nav = NavigationFilter(config, model, library_epoch=100.0)
+    r0, v0 = _circular(40e3, 70.0)
+    t = 2500.0
+    nav.initialize_from_prior(t, np.concatenate([r0 @ _rot_z(0.3).T, v0 @ _rot_z(0.3).T]), np.eye(6))
+    coefficients = np.array([[[1e-6, -2e-6, 3e-7], [4e-7, 5e-7, -6e-7]], [[-7e-7, 8e-7, 9e-7], [1e-6, 2e-7, -3e-7]]])
+    nav._ekf.x[config.periodic_slice] = coefficients.reshape(-1) / nav.state_scale[config.periodic_slice]
+    estimate = nav.current_estimate()
+    x = nav.state[:6]
+    theta = theta0 + OMEGA * (t - 100.0)
+    r_body = _rot_z(-theta) @ x[:3]
+    lam = math.atan2(r_body[1], r_body[0])
+    k = np.arange(1, 3)[:, None]
+    rtn = np.sum(coefficients[:, 0] * np.cos(k * lam) + coefficients[:, 1] * np.sin(k * lam), axis=0)
+    expected = rtn_basis(x[:3], x[3:]).T @ rtn
+    np.testing.assert_allclose(estimate.empirical_acceleration, expected, rtol=1e-12, atol=1e-20)
+    np.testing.assert_array_equal(estimate.periodic_coefficients, coefficients)
+    # The argument of latitude gives another acceleration from the same coefficients.
+    default = NavigationFilter(replace(config, periodic_phase="argument-of-latitude", body_rotation=None), model)
+    default.initialize_from_prior(t, x, np.eye(6))
+    default._ekf.x[config.periodic_slice] = nav._ekf.x[config.periodic_slice]
+    assert np.linalg.norm(default.current_estimate().empirical_acceleration - expected) > 1e-7
+    zonal = small_body_library(BODY, terms=small_body_terms(("gravity", "c20")))  # no C22: time-free
+    with pytest.raises(NavigationError, match="time-dependent"):
+        NavigationFilter(config, SindyModel.from_terms(zonal, {"gravity": -1.0}))
+    with pytest.raises(ValueError, match="body_rotation"):
+        NavigationConfig(periodic_harmonics=1, periodic_phase="body-longitude")
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

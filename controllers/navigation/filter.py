@@ -48,6 +48,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import lru_cache
+from itertools import pairwise
 from typing import Protocol, cast
 
 import casadi as ca
@@ -78,13 +79,15 @@ __all__ = [
     "dmc_bias_process_noise",
     "EMPIRICAL_MODELS",
     "periodic_harmonics",
+    "PERIODIC_PHASES",
 ]
 
 # Empirical-acceleration models (NavigationConfig.empirical_model) and their state dimensions.
 EMPIRICAL_MODELS = ("random-walk", "bias+gauss-markov", "gauss-markov")
 _N_STATES = 12  # [r, v, w, b]: the "bias+gauss-markov" model
 _N_STATES_GAUSS_MARKOV = 9  # [r, v, w]: the "random-walk" and "gauss-markov" models
-_MAX_HARMONICS = 3  # periodic_harmonics: at most 3 per revolution (6 x 3 = 18 more states)
+_MAX_HARMONICS = 4  # periodic_harmonics: at most 4 per revolution (6 x 4 = 24 more states)
+PERIODIC_PHASES = ("argument-of-latitude", "body-longitude")  # NavigationConfig.periodic_phase
 # SI value of one internal unit for [r, v, w, b, c_1, s_1, ...]: m, mm/s, then um/s^2 for every empirical
 # state (a 9-state filter uses the first 9; the periodic coefficients follow w, or b with the bias).
 _STATE_SCALE = np.array([1.0] * 3 + [1e-3] * 3 + [1e-6] * (6 + 6 * _MAX_HARMONICS))
@@ -92,6 +95,19 @@ _N_MEAS = 6
 _MAX_RADIUS_M = 1.0e8  # a fix farther than this from the body's centre is not a starting point for an orbit
 _STATE_SCALE_OUTER = np.outer(_STATE_SCALE, _STATE_SCALE)
 _ONE_ORBIT_S = 5400.0  # the Gauss-Markov time constant of the "gauss-markov" model when none is given
+
+
+def _phase_rotation(config: NavigationConfig) -> tuple[float, float] | None:
+    """The body rotation of the periodic harmonics' phase, None for the argument of latitude (or none)."""
+    if config.periodic_harmonics == 0 or config.periodic_phase != "body-longitude" or config.body_rotation is None:
+        return None
+    return (float(config.body_rotation[0]), float(config.body_rotation[1]))
+
+
+def _position_only(fix: GnssFix) -> bool:
+    """A fix with a finite position and no (complete) velocity: a landmark-derived position."""
+    z = np.asarray(fix.z, float)
+    return bool(np.all(np.isfinite(z[:3])) and not np.all(np.isfinite(z[3:6])))
 
 
 def _n_states(empirical_model: str, harmonics: int = 0) -> int:
@@ -166,6 +182,18 @@ class NavigationConfig:
         periodic_change_time: the time over which a coefficient may change by ``periodic_change_sigma`` [s]
             (one orbit, 5,400 s): PSD q_p = periodic_change_sigma^2 / periodic_change_time.
         periodic_initial_sigma: initial 1-sigma of the coefficients [m/s^2]; default sigma_m.
+        periodic_phase: the angle of the periodic harmonics: ``"argument-of-latitude"`` u (the default; the
+            Earth's day-night swing), or ``"body-longitude"``, the spacecraft's longitude in the frame of a
+            rotating body, lambda = atan2(y_B, x_B) with r_B = R_z(-theta(t)) r, theta(t) = theta0 + omega t
+            (``body_rotation``): around a small body what the force model misses is a field fixed in the body,
+            which the orbit sees at the body's rotation relative to it (docs/small_body.md). Needs a
+            time-dependent force-model library (the filter's functions then have the epoch).
+        body_rotation: (theta0 [rad] at the library epoch, omega [rad/s]) for ``"body-longitude"``.
+        position_restart_fixes: N, the number of consecutive position-only fixes (velocity NaN: landmark
+            fixes) from which a diverged filter restarts (0: never; else 3 to 10). Their least-squares fit of
+            [r, v] at the last fix under the force model's acceleration and the known thrust must pass a
+            chi-square test of its 3 (N - 2) residual degrees of freedom at ``gate_probability``, so one
+            outlier among them refuses the restart (docs/navigation.md, "Restart from position-only fixes").
     """
 
     unmodelled_acceleration_sigma: float = 1.0e-4
@@ -189,6 +217,9 @@ class NavigationConfig:
     periodic_change_sigma: float | None = None
     periodic_change_time: float = _ONE_ORBIT_S
     periodic_initial_sigma: float | None = None
+    position_restart_fixes: int = 3
+    periodic_phase: str = "argument-of-latitude"
+    body_rotation: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         positive = (
@@ -226,6 +257,24 @@ class NavigationConfig:
         if not (isinstance(self.periodic_harmonics, int) and 0 <= self.periodic_harmonics <= _MAX_HARMONICS):
             raise ValueError(
                 f"periodic_harmonics must be an integer in [0, {_MAX_HARMONICS}], got {self.periodic_harmonics!r}"
+            )
+        if not (
+            isinstance(self.position_restart_fixes, int)
+            and (self.position_restart_fixes == 0 or 3 <= self.position_restart_fixes <= 10)
+        ):
+            raise ValueError(
+                f"position_restart_fixes must be 0 (off) or an integer in [3, 10], got {self.position_restart_fixes!r}"
+            )
+        if self.periodic_phase not in PERIODIC_PHASES:
+            raise ValueError(f"periodic_phase must be one of {PERIODIC_PHASES}, got {self.periodic_phase!r}")
+        if self.periodic_phase == "body-longitude" and (
+            self.body_rotation is None
+            or len(self.body_rotation) != 2
+            or not all(math.isfinite(float(x)) for x in self.body_rotation)
+        ):
+            raise ValueError(
+                'periodic_phase = "body-longitude" needs body_rotation = (theta0 [rad], omega [rad/s]), finite, '
+                f"got {self.body_rotation!r}"
             )
         for name in ("max_consecutive_rejections", "divergence_window"):
             value = getattr(self, name)
@@ -469,6 +518,24 @@ def periodic_harmonics(r: np.ndarray, v: np.ndarray, harmonics: int) -> np.ndarr
     return out
 
 
+def _body_longitude_harmonics_sx(
+    x_si: ca.SX, t_si: ca.SX, harmonics: int, rotation: tuple[float, float]
+) -> list[tuple[ca.SX, ca.SX]]:
+    """[(cos k lambda, sin k lambda)], k = 1..H, of the body-fixed longitude lambda of the position of one
+    symbolic state at t_si [s since the library epoch]: r_B = R_z(-theta) r, theta = theta0 + omega t."""
+    theta = rotation[0] + rotation[1] * t_si
+    c, sn = ca.cos(theta), ca.sin(theta)
+    x_b = c * x_si[0] + sn * x_si[1]
+    y_b = -sn * x_si[0] + c * x_si[1]
+    rho = ca.sqrt(x_b * x_b + y_b * y_b)
+    c1, s1 = x_b / rho, y_b / rho
+    out, c, sn = [], c1, s1
+    for _ in range(harmonics):
+        out.append((c, sn))
+        c, sn = c * c1 - sn * s1, sn * c1 + c * s1
+    return out
+
+
 def _periodic_harmonics_sx(x_si: ca.SX, harmonics: int) -> list[tuple[ca.SX, ca.SX]]:
     """:func:`periodic_harmonics` of one symbolic state [r, v] (SI): [(cos k u, sin k u)], k = 1..H."""
     r, v = x_si[0:3], x_si[3:6]
@@ -685,7 +752,12 @@ def _no_estimate(nis: float, accepted: bool, measured_components: int) -> None:
 
 
 def _filter_functions(
-    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True, harmonics: int = 0
+    library: CandidateLibrary,
+    active: tuple[bool, ...],
+    frame: str,
+    bias: bool = True,
+    harmonics: int = 0,
+    body_rotation: tuple[float, float] | None = None,
 ) -> tuple[ca.Function, ...]:
     """:func:`_build_functions`, once per process for each model expression, active set, DMC frame and
     empirical model (with or without the bias states).
@@ -703,12 +775,13 @@ def _filter_functions(
         bias,
         library.time_dependent,
         harmonics,
+        body_rotation,
     )
     functions = _FUNCTION_CACHE.get(key)
     if functions is None:
         if len(_FUNCTION_CACHE) >= 16:
             _FUNCTION_CACHE.clear()
-        functions = _FUNCTION_CACHE[key] = _build_functions(library, active, frame, bias, harmonics)
+        functions = _FUNCTION_CACHE[key] = _build_functions(library, active, frame, bias, harmonics, body_rotation)
     return functions
 
 
@@ -734,7 +807,12 @@ def _frame_process_noise(q: ca.SX, x_si: ca.SX, frame: str, n: int) -> ca.SX:
 
 
 def _build_functions(
-    library: CandidateLibrary, active: tuple[bool, ...], frame: str, bias: bool = True, harmonics: int = 0
+    library: CandidateLibrary,
+    active: tuple[bool, ...],
+    frame: str,
+    bias: bool = True,
+    harmonics: int = 0,
+    body_rotation: tuple[float, float] | None = None,
 ) -> tuple[ca.Function, ...]:
     """The filter's four CasADi functions on the scaled state s = [r, v, w, b] (or [r, v, w] without the
     bias; then, with ``harmonics`` H >= 1, the periodic coefficients [c_1, s_1, ..., c_H, s_H], 3 each, whose
@@ -777,22 +855,33 @@ def _build_functions(
     tag = "_".join([frame + ("_bias" if bias else ""), "".join("1" if a else "0" for a in active)])
     tag += "_t" if timed else ""
     tag += f"_h{harmonics}" if harmonics else ""
+    if body_rotation is not None:  # the periodic harmonics' phase is the body-fixed longitude (needs the epoch)
+        if not timed:
+            raise NavigationError(
+                'periodic_phase = "body-longitude" needs a time-dependent force-model library (a rotating body\'s)'
+            )
+        tag += "_lon"
 
     def model_acceleration(x_si, t_si=None):
         x_c = ca.vertcat(x_si[0:3] / units.length_unit, x_si[3:6] / units.velocity_unit)
         t_c = None if t_si is None else t_si / units.time_unit
         return library.casadi_acceleration(x_c, xi_used, t_c) * units.acceleration_unit
 
-    def empirical_eci(x_si):
+    def empirical_eci(x_si, t_si=None):
         w = x_si[6:9] + x_si[9:12] if bias else x_si[6:9]  # Gauss-Markov part + random-walk bias
-        for k, (cos_ku, sin_ku) in enumerate(_periodic_harmonics_sx(x_si, harmonics)):
+        phases = (
+            _periodic_harmonics_sx(x_si, harmonics)
+            if body_rotation is None
+            else _body_longitude_harmonics_sx(x_si, t_si, harmonics, body_rotation)
+        )
+        for k, (cos_ku, sin_ku) in enumerate(phases):
             start = n_base + 6 * k
             w = w + x_si[start : start + 3] * cos_ku + x_si[start + 3 : start + 6] * sin_ku
         return rtn_matrix(x_si) @ w if frame == "rtn" else w
 
     def rate(s_, t_si=None):
         x_si = s_ * scale
-        a = model_acceleration(x_si, t_si) + empirical_eci(x_si) + u
+        a = model_acceleration(x_si, t_si) + empirical_eci(x_si, t_si) + u
         parts = [x_si[3:6], a, -x_si[6:9] / tau] + ([ca.SX.zeros(3)] if bias else [])
         parts += [ca.SX.zeros(6 * harmonics)] if harmonics else []
         return ca.vertcat(*parts) / scale
@@ -848,7 +937,7 @@ def _build_functions(
     )
 
     x_si = s * scale
-    w_eci = empirical_eci(x_si)
+    w_eci = empirical_eci(x_si, t0 if timed else None)
     a_nat = model_acceleration(x_si, t0 if timed else None) + w_eci
     jac = ca.densify(ca.jacobian(a_nat, s))
     p_a = ca.mtimes(ca.mtimes(jac, p), jac.T)
@@ -989,6 +1078,11 @@ class NavigationFilter:
         # After a divergence declared on gated-out fixes, a restart needs two consecutive complete fixes that
         # agree with each other: the fix that was just refused may be the outlier, so it is never used alone.
         self._candidate: GnssFix | None = None
+        # After a divergence on position-only fixes: the last N of them and the thrust since the oldest, (t0, t1,
+        # u) per step, from which the filter restarts (_restart_from_positions).
+        self._awaiting_positions = False
+        self._position_fixes: deque[GnssFix] = deque(maxlen=max(config.position_restart_fixes, 1))
+        self._restart_thrust: list[tuple[float, float, np.ndarray]] = []
         self._nis_window: deque[float] = deque(maxlen=config.divergence_window)
         self._pending_events: list[NavigationEvent] = []
         self._gate_bounds = {k: float(chi2.ppf(config.gate_probability, k)) for k in range(1, _N_MEAS + 1)}
@@ -1141,6 +1235,9 @@ class NavigationFilter:
         self._unlinked = True
         self._consecutive_rejections = 0
         self._nis_window.clear()
+        self._awaiting_positions = False
+        self._position_fixes.clear()
+        self._restart_thrust.clear()
         self._event(fix.t, "initialized", "filter initialised from a GNSS fix")
 
     def initialize_from_prior(
@@ -1178,9 +1275,16 @@ class NavigationFilter:
             raise NavigationError("initialize_from_prior: the covariance must be symmetric positive definite")
         if empirical_sigma is not None and not (math.isfinite(empirical_sigma) and empirical_sigma > 0.0):
             raise NavigationError(f"empirical_sigma must be positive and finite, got {empirical_sigma!r}")
-        config = self.config
         if self._shadow is not None:
             self._shadow.initialize_from_prior(t, x, p6, empirical_sigma)
+        self._start_from_state(t, x, p6, empirical_sigma, "filter initialised from an a priori state and covariance")
+
+    def _start_from_state(
+        self, t: float, x: np.ndarray, p6: np.ndarray, empirical_sigma: float | None, message: str
+    ) -> None:
+        """x = [r, v] with covariance ``p6`` (SI), the empirical states at zero with their prior; an
+        ``initialized`` event with ``message`` (the shadow filter is the caller's business)."""
+        config = self.config
         self._cusum = 0.0
         sigma_w = empirical_sigma or config.initial_acceleration_sigma or config.unmodelled_acceleration_sigma
         sigma_b = empirical_sigma or config.initial_bias_sigma or config.unmodelled_acceleration_sigma
@@ -1201,7 +1305,10 @@ class NavigationFilter:
         self._candidate = None
         self._consecutive_rejections = 0
         self._nis_window.clear()
-        self._event(t, "initialized", "filter initialised from an a priori state and covariance")
+        self._awaiting_positions = False
+        self._position_fixes.clear()
+        self._restart_thrust.clear()
+        self._event(t, "initialized", message)
 
     def predict(self, t: float, thrust_acceleration: Sequence[float] | np.ndarray | None = None) -> None:
         """Propagate state and covariance to ``t`` [s] under a constant thrust acceleration [m/s^2]."""
@@ -1293,6 +1400,8 @@ class NavigationFilter:
             if fix.available and self._may_start_from(fix):
                 self.initialize(fix)
                 return self._recorded(fix.t, None, estimate(math.nan, True, _N_MEAS))
+            if self._awaiting_positions and self._restart_from_positions(fix, thrust_acceleration):
+                return self._recorded(fix.t, None, estimate(math.nan, True, 3))
             self._t = float(fix.t) if self._t is None else max(self._t, float(fix.t))
             return self._recorded(fix.t, None, estimate(math.nan, False, int(np.isfinite(fix.z).sum())))
 
@@ -1343,6 +1452,7 @@ class NavigationFilter:
                 config.dmc_frame,
                 config.has_bias,
                 config.periodic_harmonics,
+                _phase_rotation(config),
             )
         )
         functions.xi[:] = functions.natural_xi[:] = np.asarray(model.coefficients, dtype=float)
@@ -1421,6 +1531,15 @@ class NavigationFilter:
             if fix_was_rejected
             else "the next complete fix"
         )
+        n_positions = self.config.position_restart_fixes
+        if _position_only(fix) and n_positions:
+            # Landmark fixes: restart from N consecutive ones that agree; this one (an outlier, perhaps) is the
+            # first of them, and the consistency test of the N refuses it if it is off.
+            source = f"{n_positions} consecutive position-only fixes that agree"
+            self._awaiting_positions = True
+            self._position_fixes.clear()
+            self._restart_thrust.clear()
+            self._position_fixes.append(fix)
         message = f"filter diverged ({reason}); re-initialising from {source}"
         self._event(fix.t, "divergence_reset", message)
         if self.counters.resets == 1:  # later resets are reported as events only, not as a warning storm
@@ -1431,18 +1550,9 @@ class NavigationFilter:
     def _may_start_from(self, fix: GnssFix) -> bool:
         """Whether a complete fix may (re)start the filter: it must be physically plausible, and after a
         divergence on gated-out fixes it must agree with the complete fix before it."""
-        r, v = np.asarray(fix.z[:3], float), np.asarray(fix.z[3:6], float)
-        radius, speed = float(np.linalg.norm(r)), float(np.linalg.norm(v))
-        units = self._model.library.units  # mu and the body's length scale
-        mu = units.mu
-        plausible = 0.1 * units.length_unit < radius < _MAX_RADIUS_M and speed < 1.2 * math.sqrt(2.0 * mu / radius)
-        if not plausible:
-            self.counters.refused_initializations += 1
-            self._event(
-                fix.t,
-                "initialization_refused",
-                f"fix refused as a starting point: |r| = {radius:.4g} m, |v| = {speed:.4g} m/s is not an orbit",
-            )
+        r = np.asarray(fix.z[:3], float)
+        mu = self._model.library.units.mu
+        if not self._plausible_start(fix.t, r, np.asarray(fix.z[3:6], float), "fix"):
             return False
         if self._candidate is None or not self._candidate.available:
             ok = self._candidate is None
@@ -1464,6 +1574,142 @@ class NavigationFilter:
             self.counters.refused_initializations += 1
             self._event(fix.t, "initialization_refused", "two consecutive fixes disagree: waiting for a third")
         return agree
+
+    def _plausible_start(self, t: float, r: np.ndarray, v: np.ndarray, what: str) -> bool:
+        """Whether [r, v] is an orbit to (re)start from: |r| above 0.1 length unit (and below 1e8 m), |v| below
+        1.2 times the escape speed of the model's GM; else an ``initialization_refused`` event."""
+        radius, speed = float(np.linalg.norm(r)), float(np.linalg.norm(v))
+        units = self._model.library.units  # mu and the body's length scale
+        mu = units.mu
+        plausible = 0.1 * units.length_unit < radius < _MAX_RADIUS_M and speed < 1.2 * math.sqrt(2.0 * mu / radius)
+        if not plausible:
+            self.counters.refused_initializations += 1
+            self._event(
+                t,
+                "initialization_refused",
+                f"{what} refused as a starting point: |r| = {radius:.4g} m, |v| = {speed:.4g} m/s is not an orbit",
+            )
+        return plausible
+
+    def _restart_from_positions(self, fix: GnssFix, thrust_acceleration) -> bool:
+        """Collect position-only fixes after a divergence; restart from the last N when they agree.
+
+        Every step while waiting adds its interval's known thrust; a position-only fix joins the last N fixes
+        (a missing fix only lets time pass). With N of them, :meth:`_fit_positions` gives [r, v] at the last
+        one and its covariance, and the chi-square of the fit's residuals says whether they agree.
+        """
+        t_prev = self._t
+        if self._position_fixes and t_prev is not None and float(fix.t) > t_prev:
+            u = np.zeros(3) if thrust_acceleration is None else np.asarray(thrust_acceleration, float).reshape(3)
+            self._restart_thrust.append((t_prev, float(fix.t), u.copy()))
+        if not _position_only(fix):
+            return False
+        fixes = self._position_fixes
+        fixes.append(fix)
+        self._restart_thrust = [seg for seg in self._restart_thrust if seg[1] > float(fixes[0].t)]
+        n = self.config.position_restart_fixes
+        if len(fixes) < n:
+            return False
+        fitted = self._fit_positions()
+        if fitted is None:
+            return False
+        x, p6, chi_square = fitted
+        dof = 3 * (n - 2)
+        bound = float(chi2.ppf(self.config.gate_probability, dof))
+        if not chi_square <= bound:
+            self.counters.refused_initializations += 1
+            self._event(
+                fix.t,
+                "initialization_refused",
+                f"{n} position-only fixes disagree (chi-square {chi_square:.3g} > {bound:.3g}, dof {dof}): "
+                "waiting for the next",
+            )
+            return False
+        if not self._plausible_start(fix.t, x[:3], x[3:], f"the fit of {n} position-only fixes"):
+            return False
+        self._start_from_state(
+            float(fix.t),
+            x,
+            p6,
+            None,
+            f"filter re-initialised from {n} position-only fixes (velocity from their fit under the force model, "
+            f"chi-square {chi_square:.3g} for dof {dof})",
+        )
+        return True
+
+    def _fit_positions(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """[r, v] at the last of the collected fixes, its covariance (6, 6) and the fit's chi-square, SI.
+
+        Per inertial axis, r(tau) = r_N + v_N tau + D(tau), tau = t - t_N <= 0, where D'' = a, D(0) = D'(0) = 0,
+        a the force model's acceleration at the fixes (linear in time between them; the empirical acceleration
+        reset to zero) plus the known thrust of each step. Weighted least squares of (r_N, v_N) on the fixes,
+        covariance (A^T W A)^-1 plus sigma_w^2 b b^T, b the fit's response to a constant unit acceleration
+        (what the model misses, of the DMC prior's size sigma_w). Two passes: the second evaluates a velocity-
+        dependent model (drag) at the first pass's velocities. None if the fixes' times do not increase.
+        """
+        fixes = list(self._position_fixes)
+        t_end = float(fixes[-1].t)
+        tau = np.array([float(f.t) - t_end for f in fixes])
+        if np.any(np.diff(tau) <= 0.0):
+            return None
+        z = np.array([np.asarray(f.z[:3], float) for f in fixes])
+        weight = 1.0 / np.square(np.array([self._measurement_sigma(f)[:3] for f in fixes]))
+        config = self.config
+        sigma_w = config.initial_acceleration_sigma or config.unmodelled_acceleration_sigma
+        design = np.stack([np.ones_like(tau), tau], axis=1)
+        zero_p = np.zeros((self._n, self._n))
+        empty = np.zeros(self._n - _N_MEAS)
+        velocities = np.gradient(z, tau, axis=0)
+        x, p6, chi_square = np.zeros(6), np.zeros((6, 6)), 0.0
+        for _ in range(2):
+            a = np.array(
+                [
+                    self.natural_at(np.concatenate([z_i, v_i, empty]) / self._scale, zero_p, t=t_end + tau_i)[0]
+                    for z_i, v_i, tau_i in zip(z, velocities, tau, strict=True)
+                ]
+            )
+            d, d_dot = self._double_integral(t_end, tau, a)
+            chi_square = 0.0
+            for j in range(3):
+                normal = design.T @ (design * weight[:, j, None])
+                c = np.linalg.inv(normal)
+                coef = c @ (design.T @ (weight[:, j] * (z[:, j] - d[:, j])))
+                residual = z[:, j] - d[:, j] - design @ coef
+                chi_square += float(np.sum(weight[:, j] * residual**2))
+                b = c @ (design.T @ (weight[:, j] * 0.5 * tau**2))
+                c = c + sigma_w**2 * np.outer(b, b)
+                x[j], x[3 + j] = coef
+                p6[j, j], p6[3 + j, 3 + j] = c[0, 0], c[1, 1]
+                p6[j, 3 + j] = p6[3 + j, j] = c[0, 1]
+            velocities = x[3:] + d_dot
+        return x, p6, chi_square
+
+    def _double_integral(self, t_end: float, tau: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """D(tau_i) and D'(tau_i) (n, 3) of D'' = a(s) + u(s), D(0) = D'(0) = 0, integrated back from tau = 0:
+        a linear between the fix epochs ``tau`` (ascending, the last 0), u the thrust of each recorded step,
+        constant over it (the knots are the fixes' and the steps' epochs: exact for that a and u)."""
+        segments = [(t0 - t_end, t1 - t_end, u) for t0, t1, u in self._restart_thrust]
+        knots = sorted({*tau.tolist(), *(s for seg in segments for s in seg[:2] if tau[0] <= s <= 0.0)}, reverse=True)
+
+        def model(s: float) -> np.ndarray:
+            return np.array([np.interp(s, tau, a[:, j]) for j in range(3)])
+
+        def thrust(mid: float) -> np.ndarray:
+            for s0, s1, u in segments:
+                if s0 < mid <= s1:
+                    return u
+            return np.zeros(3)
+
+        value, rate = np.zeros(3), np.zeros(3)
+        at = {0.0: (value, rate)}
+        for s_a, s_b in pairwise(knots):
+            h = s_b - s_a  # < 0
+            u = thrust(0.5 * (s_a + s_b))
+            a_a, a_b = model(s_a) + u, model(s_b) + u
+            value = value + rate * h + a_a * h * h / 2.0 + (a_b - a_a) * h * h / 6.0
+            rate = rate + a_a * h + (a_b - a_a) * h / 2.0
+            at[s_b] = (value, rate)
+        return np.array([at[s][0] for s in tau]), np.array([at[s][1] for s in tau])
 
     def _check_covariance(self) -> None:
         """Symmetrise P; if it lost symmetry beyond round-off or is not positive definite, repair and report."""
