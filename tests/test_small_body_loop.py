@@ -69,3 +69,49 @@ def test_commissioning_learns_the_field_from_landmark_fixes(smallbody_fmu3):
     given = -result.model.library.units.mu
     assert abs(learned["mu"] / -given - 1.0) > 5e-3
     assert np.isfinite(result.selection.model.coefficients).all()
+
+
+@pytest.fixture(scope="module")
+def hovering_commissioning(smallbody_fmu3):
+    from cosim.runner import run_commissioning
+
+    return run_commissioning("eros-hovering", plant=smallbody_fmu3)
+
+
+def _hover(smallbody_fmu3, commissioning, tmp_path, **overrides):
+    from cosim.runner import run
+
+    result = run(
+        "eros-hovering",
+        mode="adaptive",
+        plant=smallbody_fmu3,
+        duration_h=2.0,
+        overrides=overrides,
+        commissioning=commissioning,
+        out_dir=tmp_path,
+        progress=False,
+        record=False,
+    )
+    return result.metrics["adaptive"]
+
+
+def test_hovering_holds_the_body_fixed_point_at_its_floor(smallbody_fmu3, hovering_commissioning, tmp_path):
+    """Thrust holds the point against gravity minus the centrifugal acceleration (9.4e-4 m/s^2 there): the
+    delta-v is its floor within 2 % and the point is held to about the navigation error (0.6 m rms)."""
+    m = _hover(smallbody_fmu3, hovering_commissioning, tmp_path)
+    assert m.station_kept and m.nmpc_failures == 0
+    assert m.mean_position_error_after_approach_m < 1.5
+    assert 1.0 <= m.delta_v_ratio_after_approach < 1.02
+    assert m.delta_v_lower_bound_after_approach_m_s > 3.0  # ~9.4e-4 m/s^2 over an hour: a real floor
+
+
+def test_without_the_offset_free_hold_the_nmpc_sags_toward_the_body(smallbody_fmu3, hovering_commissioning, tmp_path):
+    """Priced on the whole thrust, with no known disturbance, the NMPC trades position for thrust: metres."""
+    held = _hover(smallbody_fmu3, hovering_commissioning, tmp_path)
+    sagged = _hover(
+        smallbody_fmu3,
+        hovering_commissioning,
+        tmp_path,
+        **{"guidance.feedforward": False, "guidance.empirical_prediction": "off"},
+    )
+    assert sagged.mean_position_error_after_approach_m > held.mean_position_error_after_approach_m + 1.0
