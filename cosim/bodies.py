@@ -12,7 +12,7 @@ nothing else in the loop knows which body it flies:
   the force model it is given before any data.
 
 :class:`EarthBody` is the thesis's set-up (the OrbitTruth FMU, the physics-informed library of gravity, J2,
-drag, J3 and a dummy, GNSS). :class:`SmallBodyBody` is a spacecraft about the rotating, Eros-like
+drag, J3 and a dummy, GNSS). :class:`SmallBody` is a spacecraft about the rotating, Eros-like
 SmallBodyTruth FMU (docs/small_body.md): the flight software is given the body's rotation (theta0, omega),
 the reference radius, the Sun line and an a priori GM (``navigation.a_priori_gm_relative_error``); the
 harmonic coefficients are learned. The theory it is judged against is the mesh's own exact harmonics.
@@ -46,7 +46,7 @@ from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
 from cosim.world.sensor import GnssSensor, SensorConfig
 
-__all__ = ["Body", "EarthBody", "SmallBodyBody", "body_of", "Sensor", "FMU_MODELS"]
+__all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS"]
 
 #: ``plant.body`` -> the built-in truth FMU (``fmu.build.build_fmu(model=...)``).
 FMU_MODELS = {"earth": "orbit", "small-body": "smallbody"}
@@ -89,7 +89,7 @@ class Body(Protocol):
 def body_of(sc: Scenario, plant_path: Path) -> Body:
     """The body of a scenario (``plant.body``)."""
     if sc.plant.body == "small-body":
-        return SmallBodyBody.from_plant(sc, plant_path)
+        return SmallBody.from_plant(sc, plant_path)
     return EarthBody(sc)
 
 
@@ -218,7 +218,7 @@ class EarthBody:
 
 # --- a small body ------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class SmallBodyBody:
+class SmallBody:
     """A spacecraft about a rotating small body (SmallBodyTruth FMU, landmark navigation).
 
     Attributes:
@@ -246,7 +246,7 @@ class SmallBodyBody:
     )
 
     @classmethod
-    def from_plant(cls, sc: Scenario, plant_path: Path) -> SmallBodyBody:
+    def from_plant(cls, sc: Scenario, plant_path: Path) -> SmallBody:
         """Read the body from the plant FMU once: its constants, its rotation at t = 0 and its Sun line."""
         from cosim.world.plant import FmuPlant
         from cosim.world.small_body import mesh_constants, plant_constants

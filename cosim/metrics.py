@@ -12,7 +12,8 @@ Definitions (SI units; each key names its unit):
 * ``delta_v_m_s``: the plant's own integral of |u| dt (the truth FMU output ``delta_v``).
 * ``delta_v_lower_bound_m_s``: for the natural reference, the integral of |a_drag + a_srp| dt along the
   flight, from the plant's own outputs (trapezoidal rule over the sensor sub-steps): the thrust that exactly
-  cancels the non-gravitational forces, with nothing spent on the approach.
+  cancels the non-gravitational forces, with nothing spent on the approach; for a hovering reference the
+  integral of |a_kin - a_natural|, the thrust that holds the body-fixed point (``cosim.loop``).
 * NMPC times are wall-clock times of ``Nmpc.solve`` (build excluded).
 """
 
