@@ -411,3 +411,28 @@ def test_periodic_harmonics_in_the_body_longitude():
 def _rot_z(angle: float) -> np.ndarray:
     c, s = math.cos(angle), math.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def test_without_a_prior_the_filter_starts_from_three_position_only_fixes(kicked_truth):
+    """No approach orbit determination: the filter starts on the third landmark fix (their fit under the
+    force model and the known thrust), and its covariance is its error's (NEES mean 6 for 6 dof over 200
+    draws, 4-sigma band); with the start turned off (``position_restart_fixes = 0``) it never starts."""
+    model, times, truth = kicked_truth
+    sigma = np.array([1.0] * 3 + [np.nan] * 3)
+    nees = []
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        nav = NavigationFilter(NavigationConfig(unmodelled_acceleration_sigma=1e-5, max_integration_step=60.0), model)
+        estimates = []
+        for k in range(1, 6):
+            z = np.concatenate([truth[k, :3] + rng.normal(0.0, 1.0, 3), np.full(3, np.nan)])
+            estimates.append(nav.step(GnssFix(times[k], z, sigma), _THRUST))
+        assert [e.initialized for e in estimates] == [False, False, True, True, True]
+        assert "filter initialised from 3 position-only fixes" in estimates[2].events[-1].message
+        assert nav.counters.resets == 0
+        nees.append(_nees(estimates[2], truth[3]))
+    assert np.mean(nees) == pytest.approx(6.0, abs=4.0 * math.sqrt(12.0 / 200))
+    off = NavigationFilter(NavigationConfig(max_integration_step=60.0, position_restart_fixes=0), model)
+    for k in range(1, 6):
+        estimate = off.step(GnssFix(times[k], np.concatenate([truth[k, :3], np.full(3, np.nan)]), sigma), _THRUST)
+    assert not estimate.initialized

@@ -190,7 +190,8 @@ class NavigationConfig:
             time-dependent force-model library (the filter's functions then have the epoch).
         body_rotation: (theta0 [rad] at the library epoch, omega [rad/s]) for ``"body-longitude"``.
         position_restart_fixes: N, the number of consecutive position-only fixes (velocity NaN: landmark
-            fixes) from which a diverged filter restarts (0: never; else 3 to 10). Their least-squares fit of
+            fixes) from which the filter starts without a prior, and restarts after a divergence (0: never;
+            else 3 to 10). Their least-squares fit of
             [r, v] at the last fix under the force model's acceleration and the known thrust must pass a
             chi-square test of its 3 (N - 2) residual degrees of freedom at ``gate_probability``, so one
             outlier among them refuses the restart (docs/navigation.md, "Restart from position-only fixes").
@@ -373,7 +374,7 @@ class NavigationEstimate:
         P_full: covariance of the filter state [r, v, w, b] (12, 12), or [r, v, w] (9, 9) for the
             ``"gauss-markov"`` model; w and b in the DMC frame (RTN by default).
         measured_components: number of finite fix components (0 for a missing fix); the NIS dof.
-        initialized: False until the first complete fix.
+        initialized: False until the first complete fix, prior, or N consecutive position-only fixes that agree.
         periodic_coefficients: the periodic empirical acceleration's coefficients (H, 2, 3) [m/s^2], [k-1, 0]
             = c_k and [k-1, 1] = s_k per DMC axis (RTN by default), or None without harmonics
             (``NavigationConfig.periodic_harmonics``). Their part of ``empirical_acceleration`` at the state's
@@ -1078,9 +1079,10 @@ class NavigationFilter:
         # After a divergence declared on gated-out fixes, a restart needs two consecutive complete fixes that
         # agree with each other: the fix that was just refused may be the outlier, so it is never used alone.
         self._candidate: GnssFix | None = None
-        # After a divergence on position-only fixes: the last N of them and the thrust since the oldest, (t0, t1,
-        # u) per step, from which the filter restarts (_restart_from_positions).
-        self._awaiting_positions = False
+        # Before the first start and after a divergence on position-only fixes: the last N of them and the thrust
+        # since the oldest, (t0, t1, u) per step, from which the filter (re)starts (_restart_from_positions). A
+        # complete fix or a prior starts it first when there is one (GNSS: the first complete fix).
+        self._awaiting_positions = config.position_restart_fixes > 0
         self._position_fixes: deque[GnssFix] = deque(maxlen=max(config.position_restart_fixes, 1))
         self._restart_thrust: list[tuple[float, float, np.ndarray]] = []
         self._nis_window: deque[float] = deque(maxlen=config.divergence_window)
@@ -1632,8 +1634,8 @@ class NavigationFilter:
             x,
             p6,
             None,
-            f"filter re-initialised from {n} position-only fixes (velocity from their fit under the force model, "
-            f"chi-square {chi_square:.3g} for dof {dof})",
+            f"filter {'re-initialised' if self.counters.resets else 'initialised'} from {n} position-only fixes "
+            f"(velocity from their fit under the force model, chi-square {chi_square:.3g} for dof {dof})",
         )
         return True
 
