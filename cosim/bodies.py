@@ -52,6 +52,19 @@ __all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS"]
 FMU_MODELS = {"earth": "orbit", "small-body": "smallbody"}
 
 _DENSITY_MODELS = {"exponential": 1, "harris-priester": 2}
+# What a small-body plant must expose beyond the loop's interface: its constants, rotation, Sun and r_bf.
+_SMALL_BODY_VARIABLES = (
+    "mu",
+    "equatorial_radius",
+    "c20",
+    "c22",
+    "j3",
+    "rotation_rate",
+    "rotation_angle",
+    "sun_distance",
+    "sun_direction",
+    "r_bf",
+)
 _SHADOW_MODELS = {"cylindrical": 1, "conical": 2}
 
 
@@ -248,11 +261,18 @@ class SmallBody:
     @classmethod
     def from_plant(cls, sc: Scenario, plant_path: Path) -> SmallBody:
         """Read the body from the plant FMU once: its constants, its rotation at t = 0 and its Sun line."""
-        from cosim.world.plant import FmuPlant
+        from cosim.world.plant import FmuInterfaceError, FmuPlant
         from cosim.world.small_body import mesh_constants, plant_constants
 
         day = 86400.0
         with FmuPlant(plant_path, instance_name="body") as plant:
+            names = set(plant.variable_names)
+            missing = [n for n in _SMALL_BODY_VARIABLES if n not in names]
+            if missing:
+                raise FmuInterfaceError(
+                    f'plant {Path(plant_path).name} is not a rotating-body plant (plant.body = "small-body"): it has '
+                    f"no {', '.join(missing)}"
+                )
             plant.reset(parameters=_known(plant, {"epoch_jd": sc.plant.epoch_jd, "gravity_model": 0}))
             fmu = plant_constants(plant)
             s0 = plant.outputs().sun_direction

@@ -145,3 +145,11 @@ def test_the_hovering_reference_is_fixed_in_the_body_frame(smallbody_fmu3):
     # the kinematic acceleration is the finite difference of the velocity (a rotating vector)
     dv = (ref.states[2, 3:] - ref.states[0, 3:]) / (2.0 * ref.step_s)
     np.testing.assert_allclose(ref.acceleration[1], dv, rtol=1e-3)
+
+
+def test_a_small_body_scenario_refuses_an_earth_plant_naming_what_it_lacks(terminator, truth_fmu3):
+    from cosim.assembly import Mission
+    from cosim.world.plant import FmuInterfaceError
+
+    with pytest.raises(FmuInterfaceError, match=r"is not a rotating-body plant .* no c20, c22, .*r_bf"):
+        Mission.assemble(terminator, truth_fmu3)

@@ -499,6 +499,11 @@ class FmuPlant:
         return dict(self._parameters)
 
     @property
+    def variable_names(self) -> tuple[str, ...]:
+        """Names of all the FMU's variables (FMI 2.0 array elements ``x[i]`` under their base name ``x``)."""
+        return tuple(self._slots)
+
+    @property
     def parameter_names(self) -> tuple[str, ...]:
         """Names of the FMU's parameters (causality ``parameter``), settable via the constructor or reset."""
         return tuple(name for name, slot in self._slots.items() if slot.causality == "parameter")
