@@ -152,26 +152,15 @@ class EarthBody:
     def plant_parameters(self, state: np.ndarray, *, commissioning: bool) -> dict:
         sc = self.scenario
         forces = sc.commissioning if commissioning else sc.plant
-        craft = sc.spacecraft
         return {
-            "r0": [float(c) for c in state[:3]],
-            "v0": [float(c) for c in state[3:6]],
-            "mass0": craft.mass_kg,
-            "drag_coefficient": craft.drag_coefficient,
-            "drag_area": craft.drag_area_m2,
-            "reflectivity_coefficient": craft.reflectivity_coefficient,
-            "srp_area": craft.srp_area_m2,
-            "isp": craft.isp_s,
+            **_shared_parameters(sc, state, forces),
+            "drag_coefficient": sc.spacecraft.drag_coefficient,
+            "drag_area": sc.spacecraft.drag_area_m2,
             "gravity_degree": forces.gravity_degree,
             "gravity_order": forces.gravity_order,
             "enable_drag": forces.enable_drag,
-            "enable_srp": forces.enable_srp,
-            "enable_third_body": forces.enable_third_body,
             "density_model": _DENSITY_MODELS[sc.plant.density_model],
             "shadow_model": _SHADOW_MODELS[sc.plant.shadow_model],
-            "epoch_jd": sc.plant.epoch_jd,
-            "rtol": sc.plant.rtol,
-            "atol": sc.plant.atol,
         }
 
     def sensor_config(self) -> SensorConfig:
@@ -314,21 +303,7 @@ class SmallBody:
 
     def plant_parameters(self, state: np.ndarray, *, commissioning: bool) -> dict:
         sc = self.scenario
-        forces = sc.commissioning if commissioning else sc.plant
-        craft = sc.spacecraft
-        return {
-            "r0": [float(c) for c in state[:3]],
-            "v0": [float(c) for c in state[3:6]],
-            "mass0": craft.mass_kg,
-            "reflectivity_coefficient": craft.reflectivity_coefficient,
-            "srp_area": craft.srp_area_m2,
-            "isp": craft.isp_s,
-            "enable_srp": forces.enable_srp,
-            "enable_third_body": forces.enable_third_body,
-            "epoch_jd": sc.plant.epoch_jd,
-            "rtol": sc.plant.rtol,
-            "atol": sc.plant.atol,
-        }
+        return _shared_parameters(sc, state, sc.commissioning if commissioning else sc.plant)
 
     def sensor(self, *, commissioning: bool, seed: int) -> LandmarkSensor:
         s, c = self.scenario.sensor, self.scenario.commissioning
@@ -414,6 +389,25 @@ class SmallBody:
         from cosim.world.small_body import shipped_body_extent
 
         return CentralBody(self.truth.name, shipped_body_extent(), self.truth.rotation_rate, self.truth.rotation_angle0)
+
+
+def _shared_parameters(sc: Scenario, state: np.ndarray, forces) -> dict:
+    """The plant parameters both truth FMUs have: the initial state, the spacecraft, the force switches they
+    share (``forces``: the [commissioning] or the [plant] table), the epoch and the tolerances."""
+    craft = sc.spacecraft
+    return {
+        "r0": [float(c) for c in state[:3]],
+        "v0": [float(c) for c in state[3:6]],
+        "mass0": craft.mass_kg,
+        "reflectivity_coefficient": craft.reflectivity_coefficient,
+        "srp_area": craft.srp_area_m2,
+        "isp": craft.isp_s,
+        "enable_srp": forces.enable_srp,
+        "enable_third_body": forces.enable_third_body,
+        "epoch_jd": sc.plant.epoch_jd,
+        "rtol": sc.plant.rtol,
+        "atol": sc.plant.atol,
+    }
 
 
 def _known(plant, parameters: dict) -> dict:
