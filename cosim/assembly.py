@@ -28,7 +28,13 @@ from controllers.navigation.measurements import GnssFix
 from cosim.bodies import Body, Sensor, body_of
 from cosim.scenario import Scenario
 from cosim.world.plant import FmuInterfaceError, FmuPlant
-from cosim.world.reference import ReferenceTrajectory, circular_reference, hovering_reference, natural_reference
+from cosim.world.reference import (
+    ReferenceTrajectory,
+    circular_reference,
+    hovering_reference,
+    interpolate_nodes,
+    natural_reference,
+)
 
 __all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "open_plant"]
 
@@ -314,16 +320,8 @@ class Mission:
         if reference.acceleration is None or not self.policy.reference_gravity:
             return None
         residual = reference.acceleration - nav_model.predict_si(reference.states)
-        step, last = reference.step_s, len(reference) - 1
-
-        def interpolated(t: float) -> np.ndarray:
-            # Linear between the reference's nodes, held at the ends (as np.interp), in one operation.
-            x = min(max(t / step, 0.0), float(last))
-            k = min(int(x), last - 1) if last > 0 else 0
-            f = x - k
-            return residual[k] * (1.0 - f) + residual[min(k + 1, last)] * f
-
-        return interpolated
+        step = reference.step_s
+        return lambda t: interpolate_nodes(residual, step, t)
 
     def supervisor(self, model0: SindyModel) -> UpdateSupervisor:
         sc, a = self.scenario, self.scenario.adaptation

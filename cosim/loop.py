@@ -42,7 +42,7 @@ from cosim.assembly import Mission, ModeParts, open_plant
 from cosim.errors import CommissioningError
 from cosim.step import RunEvent, StepListener, StepRecord
 from cosim.world.plant import FmuPlant
-from cosim.world.reference import ReferenceTrajectory
+from cosim.world.reference import ReferenceTrajectory, interpolate_nodes
 
 __all__ = ["commission", "CommissioningResult", "CommissioningError", "Operations", "MODES"]
 
@@ -221,10 +221,7 @@ class _ModeFlight:
         reference = self.ops.reference
         if reference.kind != "hovering" or reference.acceleration is None:
             return float(np.linalg.norm(truth.a_drag + truth.a_srp))
-        x = min(max(t / reference.step_s, 0.0), float(len(reference) - 1))
-        k = min(int(x), len(reference) - 2)
-        f = x - k
-        a_kin = reference.acceleration[k] * (1.0 - f) + reference.acceleration[k + 1] * f
+        a_kin = interpolate_nodes(reference.acceleration, reference.step_s, t)
         return float(np.linalg.norm(a_kin - truth.a_natural))
 
     def record(self, k: int, u: np.ndarray, solution, command) -> StepRecord:

@@ -360,7 +360,7 @@ class Guidance:
         window = self.reference_states[k : k + horizon_steps]
         times = self._times(k, len(window))
         basis = rtn_basis(window[:, :3], window[:, 3:])
-        a_model = model.predict_si(window, times) if model.library.time_dependent else model.predict_si(window)
+        a_model = model.predict_si(window, times)  # a time-free library ignores the times
         required = np.einsum("kij,kj->ki", basis, self.reference_acceleration[k : k + len(window)] - a_model)
         missed = np.zeros(3)
         # The filter's empirical acceleration is what the deployed model misses only when the filter flies it

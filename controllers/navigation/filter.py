@@ -1232,15 +1232,7 @@ class NavigationFilter:
         sigma = np.concatenate(sigmas) / self._scale
         self._ekf.x = np.concatenate([np.asarray(fix.z, float), np.zeros(self._n - _N_MEAS)]) / self._scale
         self._ekf.P = np.diag(sigma**2)
-        self._t = float(fix.t)
-        self._initialized = True
-        self._unlinked = True
-        self._consecutive_rejections = 0
-        self._nis_window.clear()
-        self._awaiting_positions = False
-        self._position_fixes.clear()
-        self._restart_thrust.clear()
-        self._event(fix.t, "initialized", "filter initialised from a GNSS fix")
+        self._mark_started(float(fix.t), "filter initialised from a GNSS fix")
 
     def initialize_from_prior(
         self,
@@ -1301,10 +1293,16 @@ class NavigationFilter:
             p[periodic, periodic] = np.eye(6 * config.periodic_harmonics) * sigma_p**2
         self._ekf.x = np.concatenate([x, np.zeros(self._n - _N_MEAS)]) / self._scale
         self._ekf.P = p / self._scale_outer
-        self._t = float(t)
+        self._candidate = None
+        self._mark_started(float(t), message)
+
+    def _mark_started(self, t: float, message: str) -> None:
+        """The bookkeeping of every (re)start, once the state and covariance are set: the filter time, the
+        watches emptied (rejections, NIS window, the position-only fixes collected for a start), the smoother's
+        link cut, and an ``initialized`` event with ``message``."""
+        self._t = t
         self._initialized = True
         self._unlinked = True
-        self._candidate = None
         self._consecutive_rejections = 0
         self._nis_window.clear()
         self._awaiting_positions = False

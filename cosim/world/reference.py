@@ -24,7 +24,13 @@ import numpy as np
 
 from controllers.kernel.units import EARTH, PlanetConstants
 
-__all__ = ["ReferenceTrajectory", "natural_reference", "circular_reference", "hovering_reference"]
+__all__ = [
+    "ReferenceTrajectory",
+    "natural_reference",
+    "circular_reference",
+    "hovering_reference",
+    "interpolate_nodes",
+]
 
 
 @dataclass(frozen=True)
@@ -54,6 +60,16 @@ class ReferenceTrajectory:
 
     def at(self, k: int) -> np.ndarray:
         return self.states[k]
+
+
+def interpolate_nodes(values: np.ndarray, step_s: float, t: float) -> np.ndarray:
+    """Node values (M, ...) at the nodes k * step_s, at time t [s]: linear between nodes, held at the ends
+    (as np.interp), in one operation (this runs at every sensor sub-step)."""
+    last = len(values) - 1
+    x = min(max(t / step_s, 0.0), float(last))
+    k = min(int(x), last - 1) if last > 0 else 0
+    f = x - k
+    return values[k] * (1.0 - f) + values[min(k + 1, last)] * f
 
 
 def natural_reference(
