@@ -10,9 +10,11 @@ R = 16 km, the Sun line and GM 1 % off) shared by both modes, then the operation
 * per mode: the mean and max position error after the approach, delta-v over its floor (terminator: the
   integral of |a_srp| along the flown orbit; hovering: of |a_kin - a_natural|), the RMS navigation error, the
   accepted model updates, NMPC fallbacks and wall time;
+* for the terminator orbit, one diagnostic row with the field given to the navigation ("field given",
+  ``KNOWN_FIELD``): what the fuel goal needs, against what learning the field achieves;
 * the truth model's cost: one polyhedron evaluation and one FMU step (``benchmarks.polyhedron_cost``).
 
-Run: ``python -m benchmarks.small_body_station_keeping [--seeds 3 4] [--quick] [--no-cost]``
+Run: ``python -m benchmarks.small_body_station_keeping [--seeds 3 4] [--quick] [--no-cost] [--no-known-field]``
 (``--quick``: 6 h and 2 h of operations).
 """
 
@@ -28,6 +30,17 @@ from cosim.scenario import load_scenario
 from cosim.world.small_body import mesh_constants
 
 SCENARIOS = {"eros-terminator": 24.0, "eros-hovering": 6.0}
+#: The diagnostic row: the terminator orbit flown with the field *given* to the navigation (the polyhedron's
+#: field along the natural reference, as at the Earth's known field), not learned. What is then left for the
+#: empirical acceleration is the SRP (5.6e-8 m/s^2, nearly constant on the terminator orbit): a small random
+#: walk with a long correlation time. It shows what the fuel goal needs, not what the method achieves.
+KNOWN_FIELD = {
+    "eros-terminator": {
+        "navigation.prior": "known-field",
+        "navigation.unmodelled_acceleration_sigma_m_s2": 1e-8,
+        "navigation.unmodelled_correlation_time_s": 1e4,
+    }
+}
 QUICK = {"eros-terminator": 6.0, "eros-hovering": 2.0}
 _LEARNED = (("GM", "mu", "mu"), ("C20", "C20", "c20"), ("C22", "C22", "c22"))
 _DEGREE4 = (("C40", "C40", "c40"), ("C42", "C42", "c42"), ("C44", "C44", "c44"))
@@ -48,6 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, nargs="*", default=None, help="default: each scenario's own seed")
     parser.add_argument("--quick", action="store_true", help="shorter operations (a smoke run)")
     parser.add_argument("--no-cost", action="store_true", help="skip the truth model's cost table")
+    parser.add_argument(
+        "--no-known-field", action="store_true", help="skip the diagnostic run with the field given (not learned)"
+    )
     parser.add_argument("--out", default="recordings/benchmarks/small-body")
     args = parser.parse_args(argv)
     durations = QUICK if args.quick else SCENARIOS
@@ -71,6 +87,23 @@ def main(argv: list[str] | None = None) -> int:
             for mode, m in result.metrics.items():
                 rows.append((name, seed, mode, m, wall))
             print(f"done: {name} seed {seed} ({wall:.0f} s)", flush=True)
+            if name in KNOWN_FIELD and not args.no_known_field:
+                started = time.perf_counter()
+                given = KNOWN_FIELD[name]
+                result = run(
+                    name,
+                    mode="fixed",  # with the field given, the filter does not fly the deployed model
+                    seed=seed,
+                    duration_h=hours,
+                    overrides=given,
+                    commissioning=run_commissioning(name, seed=seed, overrides=given),
+                    out_dir=args.out,
+                    progress=False,
+                    record=False,
+                )
+                wall = time.perf_counter() - started
+                rows.append((name, seed, "field given", result.metrics["fixed"], wall))
+                print(f"done: {name} seed {seed}, field given ({wall:.0f} s)", flush=True)
 
     print("\nCommissioning (2 days at r = 40 km, landmark fixes 1 m): learned - mesh, relative")
     print(f"{'scenario':<16} {'seed':>4} " + " ".join(f"{label:>9}" for label, *_ in _LEARNED + _DEGREE4))
@@ -79,11 +112,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<16} {seed:>4} " + " ".join(f"{c:>9}" for c in cells))
 
     print("\nOperations (after the approach)")
-    header = f"{'scenario':<16} {'seed':>4} {'mode':<9} {'mean [m]':>9} {'max [m]':>8} {'dv/floor':>9} "
+    header = f"{'scenario':<16} {'seed':>4} {'mode':<11} {'mean [m]':>9} {'max [m]':>8} {'dv/floor':>9} "
     print(header + f"{'dv [m/s]':>9} {'nav [m]':>8} {'updates':>7} {'fallb.':>6} {'kept':>5} {'wall [s]':>8}")
     for name, seed, mode, m, wall in rows:
         print(
-            f"{name:<16} {seed:>4} {mode:<9} {m.mean_position_error_after_approach_m:>9.3f} "
+            f"{name:<16} {seed:>4} {mode:<11} {m.mean_position_error_after_approach_m:>9.3f} "
             f"{m.max_position_error_after_approach_m:>8.2f} {m.delta_v_ratio_after_approach:>9.4f} "
             f"{m.delta_v_after_approach_m_s:>9.4f} {m.rms_navigation_position_error_m:>8.3f} "
             f"{m.accepted_model_updates:>7d} {m.nmpc_failures:>6d} {'yes' if m.station_kept else 'NO':>5} {wall:>8.0f}"

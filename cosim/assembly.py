@@ -80,7 +80,9 @@ class Policy:
                 plant.gravity_degree if nav.known_field_degree is None else nav.known_field_degree,
                 plant.gravity_order if nav.known_field_order is None else nav.known_field_order,
             )
-        whole_field = known == (plant.gravity_degree, plant.gravity_order)
+        # About a small body a known field is the polyhedron's whole field (it has no degree to truncate).
+        small_body = plant.body == "small-body"
+        whole_field = nav.prior == "known-field" if small_body else known == (plant.gravity_degree, plant.gravity_order)
         return cls(
             natural_reference=natural,
             prediction="differential" if natural else "absolute",
@@ -319,7 +321,8 @@ class Mission:
         """
         if reference.acceleration is None or not self.policy.reference_gravity:
             return None
-        residual = reference.acceleration - nav_model.predict_si(reference.states)
+        times = reference.step_s * np.arange(len(reference.states))  # the reference starts at the library epoch
+        residual = reference.acceleration - nav_model.predict_si(reference.states, times)
         step = reference.step_s
         return lambda t: interpolate_nodes(residual, step, t)
 

@@ -777,11 +777,20 @@ def _small_body_problems(sc: Scenario) -> list[str]:
             )
     if sc.space_weather:
         problems.append("space_weather: a small body has no atmosphere (space weather scales the Earth's density)")
-    if sc.navigation.prior == "known-field":
-        problems.append(
-            'navigation.prior: "known-field" declares the gravity field known; about a small body only GM is '
-            'known a priori: use "two-body" (the a priori point mass) or "deployed"'
-        )
+    nav = sc.navigation
+    if nav.prior == "known-field":
+        # The diagnostic of what knowing the field is worth (docs/small_body.md): the polyhedron's field along
+        # the natural reference, fed to the filter as at the Earth. Given, not learned: the study says so.
+        if sc.reference.kind != "natural":
+            problems.append(
+                'navigation.prior: "known-field" about a small body feeds the filter the field along a natural '
+                f'reference (reference.kind = "natural", not {sc.reference.kind!r}); else use "deployed"'
+            )
+        given = [k for k in ("known_field_degree", "known_field_order") if getattr(nav, k) is not None]
+        problems += [
+            f"navigation.{k}: a small body's known field is the plant's whole polyhedron field (no degree)"
+            for k in given
+        ]
     if sc.reference.kind == "circular":
         problems.append(
             'reference.kind: "circular" is a Keplerian circle, far from natural about an elongated body; use "natural"'

@@ -47,7 +47,10 @@ def test_the_small_body_scenarios_are_shipped_and_valid(terminator):
     [
         ({"orbit.radius_km": None}, 'orbit.radius_km: required with plant.body = "small-body"'),
         ({"commissioning.radius_km": 10.0}, "commissioning.radius_km: 10 km is inside the body's bounding sphere"),
-        ({"navigation.prior": "known-field"}, 'navigation.prior: "known-field" declares the gravity field known'),
+        (
+            {"navigation.prior": "known-field", "navigation.known_field_degree": 4},
+            "navigation.known_field_degree: a small body's known field is the plant's whole polyhedron field",
+        ),
         ({"reference.kind": "circular"}, 'reference.kind: "circular" is a Keplerian circle'),
         ({"reference.kind": "hovering"}, 'orbit.hover_point_km: required with reference.kind = "hovering"'),
         ({"identification.terms": ["gravity", "j2"]}, "identification.terms: 'j2' is not a term of the small-body"),
@@ -153,3 +156,32 @@ def test_a_small_body_scenario_refuses_an_earth_plant_naming_what_it_lacks(termi
 
     with pytest.raises(FmuInterfaceError, match=r"is not a rotating-body plant .* no c20, c22, .*r_bf"):
         Mission.assemble(terminator, truth_fmu3)
+
+
+def test_a_known_field_needs_a_natural_reference():
+    hover = load_scenario("eros-hovering")
+    problems = _problems(hover, **{"navigation.prior": "known-field"})
+    assert any(p.startswith('navigation.prior: "known-field" about a small body') for p in problems), problems
+
+
+def test_a_known_field_is_the_polyhedron_along_the_reference_and_is_reported_as_given(terminator, smallbody_fmu3):
+    """The diagnostic "field given" (navigation.prior = "known-field"): the filter flies the a priori point mass
+    and is fed the rest of the truth field along the natural reference, which it then holds exactly there; and
+    every gravitational term counts as given, not learned."""
+    from cosim.assembly import Mission
+
+    sc = terminator.replace({"navigation.prior": "known-field"})
+    given = Mission.assemble(sc, smallbody_fmu3)
+    assert given.policy.reference_gravity
+    assert given.prior_terms(None) == {t.name for t in given.library.terms if t.gravitational}
+    reference = given.reference(n_nodes=31)
+    point_mass = given.body.a_priori_model(given.library, include_j2=False)
+    known = given.field_residual(reference, point_mass)
+    times = reference.step_s * np.arange(len(reference.states))
+    for k in (0, 7, 30):
+        fed = known(times[k]) + point_mass.predict_si(reference.states[k : k + 1], times[k : k + 1])[0]
+        np.testing.assert_allclose(fed, reference.acceleration[k], rtol=0, atol=1e-12)
+    # What is fed is the polyhedron's field beyond the a priori point mass: degree 2 at 30 km, ~1e-5 m/s^2.
+    assert 1e-6 < np.linalg.norm(known(times[7])) < 1e-4
+    # The learned-field mission is fed nothing: the navigation learns it.
+    assert Mission.assemble(terminator, smallbody_fmu3).field_residual(reference, point_mass) is None
