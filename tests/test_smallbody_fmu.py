@@ -109,6 +109,84 @@ def test_the_unchanged_master_probe_accepts_the_plant(smallbody_fmu3):
     assert {"r0", "v0", "gravity_model", "shadow_model"} <= set(info["parameters"])
 
 
+def _wrapper_messages(path, unzip_dir) -> list[str]:
+    """What the shared FMI wrappers log when the FMU is instantiated as Model Exchange (refused) and when a
+    Co-Simulation instance is asked for a function it does not provide (fmi*GetFMUState)."""
+    from fmpy import extract
+    from fmpy.fmi1 import FMICallException
+
+    md = read_model_description(path)
+    kwargs = dict(
+        guid=md.guid,
+        unzipDirectory=extract(path, unzipdir=unzip_dir),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="probe",
+    )
+    messages: list[str] = []
+    if md.fmiVersion.startswith("3"):
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
+
+        log = lambda env, status, category, message: messages.append(message.decode())
+        model = FMU3Model(**kwargs)
+        with pytest.raises(Exception, match="Failed to instantiate"):
+            model.instantiate(logMessage=log)
+        model.freeLibrary()
+        slave = FMU3Slave(**kwargs)
+        slave.instantiate(logMessage=log)
+        with pytest.raises(FMICallException):
+            slave.getFMUState()
+        slave.freeInstance()
+        return messages
+    from ctypes import byref
+
+    from fmpy.fmi1 import calloc, free
+    from fmpy.fmi2 import (
+        FMU2Slave,
+        fmi2CallbackAllocateMemoryTYPE,
+        fmi2CallbackFreeMemoryTYPE,
+        fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+        fmi2ModelExchange,
+    )
+    from fmpy.logging import addLoggerProxy
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(
+        lambda env, name, status, category, message: messages.append(message.decode())
+    )
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(byref(callbacks))  # formats the variadic message in C
+    slave = FMU2Slave(**kwargs)  # the binary exports no Model Exchange functions: FMU2Model could not load it
+    refused = slave.fmi2Instantiate(b"probe", fmi2ModelExchange, md.guid.encode(), b"", byref(callbacks), 0, 0)
+    assert not refused
+    slave.instantiate(callbacks=callbacks)
+    with pytest.raises(FMICallException):
+        slave.getFMUstate()
+    slave.freeInstance()
+    return messages
+
+
+@pytest.mark.parametrize(
+    "fixture, identifier",
+    [
+        ("smallbody_fmu3", "SmallBodyTruth"),
+        ("smallbody_fmu2", "SmallBodyTruth"),
+        ("truth_fmu3", "OrbitTruth"),
+        ("truth_fmu2", "OrbitTruth"),
+    ],
+)
+def test_the_shared_wrappers_name_their_own_model(fixture, identifier, request, tmp_path):
+    """The shared wrappers' refusals name the FMU's own model identifier (the small body is not OrbitTruth)."""
+    path = request.getfixturevalue(fixture)
+    version = read_model_description(path).fmiVersion[0]
+    messages = _wrapper_messages(path, tmp_path)
+    assert messages == [
+        f"{identifier} supports Co-Simulation only",
+        f"fmi{version}GetFMU{'S' if version == '3' else 's'}tate is not supported by {identifier}",
+    ]
+
+
 # --- physics ------------------------------------------------------------------------------------------
 
 

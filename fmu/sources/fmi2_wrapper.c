@@ -1,5 +1,6 @@
-/* FMI 2.0 Co-Simulation wrapper of the OrbitTruth instance. 3-vectors are scalarised: element k
- * (0-based) of variable id has value reference ORBIT_FMI2_ELEMENTS_PER_ID * id + k. */
+/* FMI 2.0 Co-Simulation wrapper of a truth FMU's instance (fmu_instance.h; OrbitTruth or SmallBodyTruth, named
+ * by the plant's ORBIT_MODEL_IDENTIFIER). 3-vectors are scalarised: element k (0-based) of variable id has value
+ * reference ORBIT_FMI2_ELEMENTS_PER_ID * id + k. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -15,8 +16,9 @@ static void forward_log(void *wrapper_data, OrbitStatus status, const char *cate
 {
     const Fmi2Wrapper *w = (const Fmi2Wrapper *)wrapper_data;
     if (w && w->callbacks.logger)
-        w->callbacks.logger(w->callbacks.componentEnvironment, w->orbit ? w->orbit->instance_name : "OrbitTruth",
-                            (fmi2Status)status, category, "%s", message);
+        w->callbacks.logger(w->callbacks.componentEnvironment,
+                            w->orbit ? w->orbit->instance_name : ORBIT_MODEL_IDENTIFIER, (fmi2Status)status,
+                            category, "%s", message);
 }
 
 #define ORBIT(c) (((Fmi2Wrapper *)(c))->orbit)
@@ -49,7 +51,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     if (fmuType != fmi2CoSimulation) {
         functions->logger(functions->componentEnvironment, instanceName, fmi2Error, "logStatusError",
-                          "OrbitTruth supports Co-Simulation only");
+                          ORBIT_MODEL_IDENTIFIER " supports Co-Simulation only");
         return NULL;
     }
     if (fmuGUID && strcmp(fmuGUID, ORBIT_INSTANTIATION_TOKEN) != 0) {
@@ -185,7 +187,8 @@ static fmi2Status unsupported(fmi2Component c, const char *function)
 {
     if (!c)
         return fmi2Error;
-    return (fmi2Status)orbit_fail(ORBIT(c), ORBIT_ERROR, "%s is not supported by OrbitTruth", function);
+    return (fmi2Status)orbit_fail(ORBIT(c), ORBIT_ERROR, "%s is not supported by " ORBIT_MODEL_IDENTIFIER,
+                                  function);
 }
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])

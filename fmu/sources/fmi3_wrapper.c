@@ -1,5 +1,6 @@
-/* FMI 3.0 Co-Simulation wrapper of the OrbitTruth instance. Arrays are addressed by one value
- * reference each (the variable id); nValues counts the elements. */
+/* FMI 3.0 Co-Simulation wrapper of a truth FMU's instance (fmu_instance.h; OrbitTruth or SmallBodyTruth, named
+ * by the plant's ORBIT_MODEL_IDENTIFIER). Arrays are addressed by one value reference each (the variable id);
+ * nValues counts the elements. */
 #include <stdlib.h>
 #include <string.h>
 
@@ -70,7 +71,8 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
 {
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError", "OrbitTruth supports Co-Simulation only");
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   ORBIT_MODEL_IDENTIFIER " supports Co-Simulation only");
     return NULL;
 }
 
@@ -85,7 +87,8 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
     (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
     if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError", "OrbitTruth supports Co-Simulation only");
+        logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                   ORBIT_MODEL_IDENTIFIER " supports Co-Simulation only");
     return NULL;
 }
 
@@ -257,7 +260,8 @@ static fmi3Status unsupported(fmi3Instance instance, const char *function)
 {
     if (!instance)
         return fmi3Error;
-    return (fmi3Status)orbit_fail(ORBIT(instance), ORBIT_ERROR, "%s is not supported by OrbitTruth", function);
+    return (fmi3Status)orbit_fail(ORBIT(instance), ORBIT_ERROR, "%s is not supported by " ORBIT_MODEL_IDENTIFIER,
+                                  function);
 }
 
 #define UNSUPPORTED_GETTER(name, type)                                                                      \

@@ -3,9 +3,11 @@
  *
  * A plant (fmu/sources/orbit_instance.c, fmu/smallbody/smallbody_instance.c) defines `struct OrbitInstance`
  * in its own header with at least the members used here (instance_name, log, wrapper_data, mode, reals, ints,
- * bools, time, state, integrator, message), and implements the hooks at the end of this file. The FMI 3.0 and
- * 2.0 wrappers call only the functions declared here, through "orbit_instance.h", so one pair of wrappers and
- * one copy of this logic serve every plant. fmu_instance.c is compiled against the plant's header.
+ * bools, time, state, integrator, message), and implements the hooks at the end of this file. Its generated
+ * variables header (included by that header) names the model: ORBIT_MODEL_IDENTIFIER ("OrbitTruth",
+ * "SmallBodyTruth") and ORBIT_INSTANTIATION_TOKEN, which the wrappers use in their checks and messages. The FMI
+ * 3.0 and 2.0 wrappers call only the functions declared here, through "orbit_instance.h", so one pair of
+ * wrappers and one copy of this logic serve every plant. fmu_instance.c is compiled against the plant's header.
  */
 #ifndef FMU_INSTANCE_H
 #define FMU_INSTANCE_H
