@@ -62,7 +62,8 @@ _SMALLBODY_SHARED = (
 )
 _SMALLBODY_GENERATORS = ("polyhedron.py", "smallbody_interface.py", "make_interface.py")
 # libm must come after the objects on the link line; CMAKE_SHARED_LINKER_FLAGS would put it before.
-CMAKE_OPTIONS = {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm"}
+#: The compile commands are echoed into the build log (with their flags), so that it shows what was built how.
+CMAKE_OPTIONS = {"CMAKE_C_STANDARD_LIBRARIES:STRING": "-lm", "CMAKE_VERBOSE_MAKEFILE:BOOL": "ON"}
 SOURCE_SUFFIXES = (".c", ".h")
 
 
@@ -146,7 +147,9 @@ def _compile(staging: Path, cmake_dir: Path, log: Path) -> None:
     os.environ["PATH"] = env["PATH"]
     try:
         with _output_to(log):
-            build_platform_binary(staging, build_dir=cmake_dir, cmake_options=dict(CMAKE_OPTIONS))
+            # -Wall -Wextra -Wpedantic (fmpy's all_warnings): the build log shows any warning, and a test
+            # keeps it empty (tests/test_fmu_build.py).
+            build_platform_binary(staging, build_dir=cmake_dir, all_warnings=True, cmake_options=dict(CMAKE_OPTIONS))
     except (subprocess.CalledProcessError, OSError) as exc:
         raise FmuBuildError(f"compiling the FMU in {staging} failed: {exc}; the build log is {log}") from exc
     finally:

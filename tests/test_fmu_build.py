@@ -18,6 +18,18 @@ def test_validate_fmu_reports_no_problems(fixture, request):
     assert validate_fmu(str(path)) == []
 
 
+@pytest.mark.parametrize("fixture", ["truth_fmu3", "truth_fmu2", "smallbody_fmu3", "smallbody_fmu2"])
+def test_the_fmus_compile_without_a_warning(fixture, request):
+    """Both plants, both FMI versions, compiled with -Wall -Wextra -Wpedantic: the build log has no warning."""
+    path = Path(request.getfixturevalue(fixture))
+    log = path.parent / ("build.log" if path.stem == build.MODEL_IDENTIFIER else f"{path.stem}.build.log")
+    text = log.read_text(errors="replace")
+    compiles = [line for line in text.splitlines() if " -c " in line and line.rstrip().endswith(".c")]
+    assert compiles and all("-Wall -Wextra -Wpedantic" in line for line in compiles), text[-2000:]
+    warnings = [line for line in text.splitlines() if "warning:" in line]
+    assert warnings == [], "\n".join(warnings)
+
+
 def test_fmi3_archive_is_a_source_fmu_with_binary(truth_fmu3):
     with zipfile.ZipFile(truth_fmu3) as zf:
         names = set(zf.namelist())
