@@ -15,7 +15,7 @@ R = 16 km, the Sun line and GM 1 % off) shared by both modes, then the operation
 * the truth model's cost: one polyhedron evaluation and one FMU step (``benchmarks.polyhedron_cost``).
 
 Run: ``python -m benchmarks.small_body_station_keeping [--seeds 3 4] [--quick] [--no-cost] [--no-known-field]``
-(``--quick``: 6 h and 2 h of operations).
+(``--quick``: 9 h and 2 h of operations).
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ KNOWN_FIELD = {
         "navigation.unmodelled_correlation_time_s": 1e4,
     }
 }
-QUICK = {"eros-terminator": 6.0, "eros-hovering": 2.0}
+QUICK = {"eros-terminator": 9.0, "eros-hovering": 2.0}  # the terminator: its 6 h approach + 3 h
 _LEARNED = (("GM", "mu", "mu"), ("C20", "C20", "c20"), ("C22", "C22", "c22"))
 _DEGREE4 = (("C40", "C40", "c40"), ("C42", "C42", "c42"), ("C44", "C44", "c44"))
 
