@@ -8,6 +8,7 @@ steps with what this module builds.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,10 +19,16 @@ import numpy as np
 from controllers.control.nmpc import NmpcConfig
 from controllers.guidance.guidance import Guidance, GuidanceConfig
 from controllers.guidance.transfer import TransferConfig
+from controllers.identification.field_estimation import (
+    FieldEstimationConfig,
+    FieldEstimator,
+    FieldSolution,
+)
 from controllers.identification.recursive import RecursiveSindy, RlsConfig
 from controllers.identification.sindy import SelectionConfig
 from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
 from controllers.kernel.frames import from_rtn
+from controllers.kernel.harmonics import FieldConstants, kaula_omission_sigma
 from controllers.kernel.library import CandidateLibrary, SindyModel
 from controllers.navigation.filter import NavigationConfig, NavigationFilter
 from controllers.navigation.measurements import GnssFix
@@ -36,7 +43,7 @@ from cosim.world.reference import (
     natural_reference,
 )
 
-__all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "open_plant"]
+__all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "FieldEstimation", "open_plant"]
 
 Warn = Callable[[str], None]
 
@@ -140,6 +147,102 @@ class CommissioningParts:
 
 
 @dataclass
+class FieldEstimation:
+    """The in-flight field estimate of one mode (``navigation.field_estimation_degree``, adaptive mode only):
+    the flight-side batch (:class:`~controllers.identification.field_estimation.FieldEstimator`) and when it
+    runs; its product, the field correction along the reference, goes to the filter as a known acceleration.
+
+    Attributes:
+        estimator: the batch, fed every fix of the operations and the thrust.
+        frame: the expansion's GM, radius and rotation from the deployed model (the body's seam).
+        interval_s, next_solve_s: the re-solve interval and the next solve's time [s].
+        scenario_sigma: the filter's sigma_m before any estimate (``navigation.unmodelled_acceleration_sigma``).
+        shrink_sigma: set sigma_m from the estimate's formal error and omission (``field_estimation_sigma``).
+        blend: how the correction is fed (``field_estimation_blend``, see :meth:`solve`).
+        product: the correction at the reference nodes (M, 3) [m/s^2]; None before the first informative solve.
+    """
+
+    estimator: FieldEstimator
+    frame: Callable[[SindyModel], FieldConstants]
+    interval_s: float
+    next_solve_s: float
+    scenario_sigma: float
+    shrink_sigma: bool
+    blend: Literal["gate", "wiener"] = "gate"
+    product: np.ndarray | None = None
+
+    def due(self, t: float) -> bool:
+        return self.estimator.started and t >= self.next_solve_s - 1e-9
+
+    def solve(self, model: SindyModel, reference: ReferenceTrajectory, t: float) -> tuple[FieldSolution, dict]:
+        """Solve over every fix so far; the correction fed at the reference nodes, and the filter's sigma_m.
+
+        The estimate's error at a node is e = sqrt(formal^2 + omission^2): its formal 1-sigma there and the
+        Kaula omission beyond its degree (at the mean radius of the next interval). ``blend = "gate"``: the
+        correction is fed once the rms of e over the reference's nodes of the next interval is below the
+        scenario's sigma_m (the miss the filter is sized for without it), and sigma_m becomes that rms.
+        ``blend = "wiener"``: the correction is weighted node by node by w = s^2 / (s^2 + e^2), s the
+        scenario's sigma_m (the minimum-variance combination of the estimate with the prior "the model misses
+        s"), and sigma_m becomes the rms over the next interval of the posterior s e / sqrt(s^2 + e^2)."""
+        self.next_solve_s = t + self.interval_s
+        solution = self.estimator.solve(model, self.frame(model))
+        times = reference.step_s * np.arange(len(reference.states))
+        correction = solution.acceleration(times, reference.states[:, :3])
+        formal_nodes = solution.formal_sigma(times, reference.states[:, :3])
+        ahead = (times >= t - 1e-9) & (times <= t + self.interval_s + 1e-9)
+        if not ahead.any():
+            ahead[-1] = True
+        formal = float(np.sqrt(np.mean(formal_nodes[ahead] ** 2)))
+        distance = float(np.mean(np.linalg.norm(reference.states[ahead, :3], axis=1)))
+        omission = kaula_omission_sigma(
+            solution.kaula_k, self.estimator.config.degree, solution.gm, solution.radius, distance
+        )
+        s2 = self.scenario_sigma**2
+        error2 = formal_nodes**2 + omission**2
+        if self.blend == "wiener":
+            weight = s2 / (s2 + error2)
+            self.product = correction * weight[:, None]
+            used = True
+            expected = float(np.sqrt(np.mean((s2 * error2 / (s2 + error2))[ahead])))
+        else:
+            expected = math.hypot(formal, omission)
+            used = expected < self.scenario_sigma
+            weight = np.full(len(times), 1.0 if used else 0.0)
+            self.product = correction if used else None
+        sigma = min(expected, self.scenario_sigma) if used and self.shrink_sigma else self.scenario_sigma
+        values = {
+            "solve_time_s": solution.solve_time_s,
+            "iterations": solution.iterations,
+            "converged": solution.converged,
+            "n_fixes": solution.n_fixes,
+            "n_edited": solution.n_edited,
+            "residual_rms_m": solution.residual_rms,
+            "formal_sigma_m_s2": formal,
+            "omission_sigma_m_s2": omission,
+            "sigma_m_s2": sigma,
+            "fed": used,
+            "kaula_k": solution.kaula_k,
+            "constant_acceleration_m_s2": solution.constant_acceleration.tolist(),
+            "delta_c": solution.delta_c.tolist(),
+            "t_end_s": solution.t_end,
+            "gm": solution.gm,
+            "radius_m": solution.radius,
+            "rotation_angle0": solution.rotation_angle0,
+            "rotation_rate": solution.rotation_rate,
+            "formal_along_reference_m_s2": formal_nodes,
+            "weight_along_reference": weight,
+        }
+        return solution, values
+
+    def known_acceleration(self, step_s: float) -> Callable[[float], np.ndarray] | None:
+        """The correction fed to the filter, a(t) [m/s^2], or None while no solve has been informative."""
+        product = self.product
+        if product is None:
+            return None
+        return lambda t: interpolate_nodes(product, step_s, t)
+
+
+@dataclass
 class ModeParts:
     """One mode's objects for the operations phase (fresh for every mode)."""
 
@@ -153,12 +256,16 @@ class ModeParts:
     supervisor: UpdateSupervisor | None
     guidance: Guidance
     actuator: Actuator
+    field_estimation: FieldEstimation | None = None
 
     def deploy(self, mission: Mission, model: SindyModel, reference: ReferenceTrajectory, t_s: float) -> None:
-        """A new model is deployed: a filter that flies the deployed model switches to it."""
+        """A new model is deployed: a filter that flies the deployed model switches to it. A field estimate's
+        correction stays fed (it was made on the last model; the filter's shift of its empirical acceleration
+        takes the model's change) until the next solve, made on the new model."""
         if mission.policy.prior == "deployed":
             self.navigation.set_force_model(model, t_s)
-            self.known_acceleration = mission.field_residual(reference, model)
+            if self.field_estimation is None:
+                self.known_acceleration = mission.field_residual(reference, model)
 
 
 @dataclass(frozen=True)
@@ -426,6 +533,23 @@ class Mission:
             supervisor=self.supervisor(model0) if mode == "adaptive" else None,
             guidance=self.guidance(reference),
             actuator=Actuator(sc.spacecraft.min_thrust_n / sc.spacecraft.mass_kg),
+            field_estimation=self.field_estimation() if mode == "adaptive" else None,
+        )
+
+    def field_estimation(self) -> FieldEstimation | None:
+        """The in-flight field estimate (``navigation.field_estimation_degree``; the adaptive mode's only)."""
+        n = self.scenario.navigation
+        if n.field_estimation_degree is None:
+            return None
+        config = FieldEstimationConfig(degree=n.field_estimation_degree, kaula_k=n.field_estimation_kaula_k)
+        return FieldEstimation(
+            estimator=FieldEstimator(config, self.scenario.sensor.interval_s),
+            frame=self.body.field_constants,
+            interval_s=n.field_estimation_interval_h * 3600.0,
+            next_solve_s=n.field_estimation_start_h * 3600.0,
+            scenario_sigma=n.unmodelled_acceleration_sigma_m_s2,
+            shrink_sigma=n.field_estimation_sigma == "formal",
+            blend=n.field_estimation_blend,
         )
 
 

@@ -28,6 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
+from controllers.kernel.harmonics import FieldConstants
 from controllers.kernel.library import (
     CandidateLibrary,
     SindyModel,
@@ -36,7 +37,12 @@ from controllers.kernel.library import (
     default_terms,
 )
 from controllers.kernel.orbits import circular_state
-from controllers.kernel.small_body_library import SunLine, small_body_library, small_body_terms
+from controllers.kernel.small_body_library import (
+    SunLine,
+    harmonic_field_constants,
+    small_body_library,
+    small_body_terms,
+)
 from controllers.kernel.units import EARTH, SmallBodyConstants
 from controllers.navigation.filter import NavigationFilter, two_body_j2_model
 from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFrontEnd, gnss_front_end
@@ -97,6 +103,7 @@ class Body(Protocol):
     ) -> None: ...
     def central_body(self) -> CentralBody: ...
     def rotation(self) -> tuple[float, float]: ...
+    def field_constants(self, model: SindyModel) -> FieldConstants: ...
 
 
 def body_of(sc: Scenario, plant_path: Path) -> Body:
@@ -216,6 +223,10 @@ class EarthBody:
     def rotation(self) -> tuple[float, float]:
         """A body-fixed reference about the Earth is not offered (the scenario refuses it)."""
         raise ValueError('reference.kind = "hovering" is for plant.body = "small-body"')
+
+    def field_constants(self, model: SindyModel) -> FieldConstants:
+        """The in-flight field estimate is not offered about the Earth (the scenario refuses it)."""
+        raise ValueError('navigation.field_estimation_degree is for plant.body = "small-body"')
 
 
 # --- a small body ------------------------------------------------------------------------------------
@@ -383,6 +394,10 @@ class SmallBody:
     def rotation(self) -> tuple[float, float]:
         """(theta0 [rad], omega [rad/s]) of the body frame, as the truth turns it."""
         return float(self.truth.rotation_angle0), float(self.truth.rotation_rate)
+
+    def field_constants(self, model: SindyModel) -> FieldConstants:
+        """The frame of the in-flight field estimate: the deployed model's GM, radius, rotation and harmonics."""
+        return harmonic_field_constants(model)
 
     def central_body(self) -> CentralBody:
         """The body drawn as the ellipsoid of the mesh's extent (its principal axes), turning with the body."""

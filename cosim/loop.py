@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.control.nmpc import Nmpc, NmpcFallbackWarning
+from controllers.identification.field_estimation import FieldEstimationError
 from controllers.identification.sindy import SelectionResult, select_model
 from controllers.kernel.frames import to_rtn
 from controllers.kernel.library import SindyModel
@@ -175,9 +176,13 @@ class _ModeFlight:
         # ---- truth: only the sensor and the step record read it ---------------------------------------
         self.truth = truth = self.plant.outputs()
         self.estimate = estimate = parts.navigation.step(parts.front_end(parts.sensor.observe(truth)), zero)
+        if parts.field_estimation is not None and estimate.initialized:
+            parts.field_estimation.estimator.start(estimate.t, estimate.x)
         self.a_ng_prev = self.bound_integrand(truth, 0.0)
         for k in range(n_steps + 1):
             t, estimate = k * self.dt, self.estimate
+            if parts.field_estimation is not None and k < n_steps and parts.field_estimation.due(t):
+                self.estimate_field(k, t)
             # ---- control: from the estimate and the deployed model only -------------------------------
             solution, u, command = None, zero, None
             if k < n_steps and estimate.initialized:
@@ -271,12 +276,52 @@ class _ModeFlight:
             self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of the floor's integrand
             self.a_ng_prev = a_ng
             known = u if parts.known_acceleration is None else u + parts.known_acceleration(t + (j + 0.5) * h)
-            estimate = parts.navigation.step(parts.front_end(parts.sensor.observe(truth)), known)
+            fix = parts.front_end(parts.sensor.observe(truth))
+            estimate = parts.navigation.step(fix, known)
+            if parts.field_estimation is not None:
+                self.record_fix(fix, u, estimate)
             for ev in estimate.events:
                 self.event(k, ev.time_s, f"navigation_{ev.kind}", ev.message)
             if parts.supervisor is not None and estimate.initialized:
                 self.identify(k, estimate, distance)
         self.truth, self.estimate = truth, estimate
+
+    def record_fix(self, fix, u: np.ndarray, estimate) -> None:
+        """The field estimate's data: every fix (its position, if any) and the thrust since the last one."""
+        fe = self.parts.field_estimation
+        assert fe is not None
+        if not fe.estimator.started:
+            if estimate.initialized:
+                fe.estimator.start(estimate.t, estimate.x)
+            return
+        finite = np.isfinite(fix.z[:3]).all()
+        fe.estimator.record(fix.t, fix.z[:3] if finite else None, fix.sigma[:3], u)
+
+    def estimate_field(self, k: int, t: float) -> None:
+        """Re-solve the field estimate over every fix so far; feed its correction along the reference to the
+        filter as a known acceleration (the empirical state shifted by the change), and set sigma_m."""
+        parts, fe, reference = self.parts, self.parts.field_estimation, self.ops.reference
+        assert fe is not None
+        try:
+            solution, values = fe.solve(self.deployed, reference, t)
+        except FieldEstimationError as exc:
+            self.event(k, t, "field_estimate_failed", f"field estimate at t = {t:.0f} s: {exc}")
+            return
+        old = np.zeros(3) if parts.known_acceleration is None else parts.known_acceleration(t)
+        parts.known_acceleration = fe.known_acceleration(reference.step_s)
+        new = np.zeros(3) if parts.known_acceleration is None else parts.known_acceleration(t)
+        parts.navigation.shift_empirical_acceleration(old - new)
+        parts.navigation.set_unmodelled_acceleration_sigma(values["sigma_m_s2"])
+        self.event(
+            k,
+            t,
+            "field_estimate",
+            f"field estimate (degree {fe.estimator.config.degree}, {solution.n_fixes} fixes, "
+            f"{solution.iterations} iterations, {solution.solve_time_s:.2f} s): formal "
+            f"{values['formal_sigma_m_s2']:.2e}, omission {values['omission_sigma_m_s2']:.2e} m/s^2; "
+            f"sigma_m {values['sigma_m_s2']:.2e}" + ("" if values["fed"] else " (not fed: not below sigma_m yet)"),
+            values,
+        )
 
     def identify(self, k: int, estimate, distance: float) -> None:
         supervisor = self.parts.supervisor

@@ -202,6 +202,17 @@ _NOT_COMMISSIONING = {
     "spacecraft": frozenset({"max_thrust_n", "min_thrust_n"}),
     "plant": frozenset({"gravity_degree", "gravity_order", "enable_drag", "enable_srp", "enable_third_body"}),
     "sensor": frozenset({"interval_s", "gaps_h"}),
+    # The in-flight field estimate runs in the operations' adaptive mode only (Mission.field_estimation).
+    "navigation": frozenset(
+        {
+            "field_estimation_degree",
+            "field_estimation_interval_h",
+            "field_estimation_start_h",
+            "field_estimation_kaula_k",
+            "field_estimation_sigma",
+            "field_estimation_blend",
+        }
+    ),
 }
 _COMMISSIONING_TABLES = ("commissioning", "identification", "spacecraft", "plant", "sensor", "navigation")
 

@@ -350,6 +350,40 @@ class NavigationSettings:
         doc="after a divergence on position-only (landmark) fixes, restart from this many consecutive ones that "
         "agree (0: never; at least 3)",
     )
+    field_estimation_degree: int | None = _p(
+        None,
+        lo=2,
+        hi=12,
+        doc="small body, adaptive mode: estimate corrections to a full degree-N field in flight, a batch orbit "
+        "determination over the operations' landmark fixes and thrust on top of the deployed model, and feed "
+        "the filter the correction along the reference as a known acceleration (docs/small_body.md); none "
+        "by default (the fixed mode never estimates)",
+    )
+    field_estimation_interval_h: float = _p(
+        2.0, lo=0.0, lo_open=True, doc="the field estimate is re-solved over every fix so far this often [h]"
+    )
+    field_estimation_start_h: float = _p(
+        1.0, lo=0.0, doc="the first field estimate, after this many hours of operations' fixes [h]"
+    )
+    field_estimation_kaula_k: float | None = _p(
+        None,
+        lo=0.0,
+        lo_open=True,
+        doc="K of the estimate's Kaula prior sigma(normalised C_nm) = K / n^2; default: from the deployed model's "
+        "learned degree-2 and -4 coefficients",
+    )
+    field_estimation_blend: Literal["gate", "wiener"] = _p(
+        "gate",
+        doc="how the field estimate's correction is fed: whole once its expected error (formal with the Kaula "
+        "omission) along the orbit ahead is below unmodelled_acceleration_sigma_m_s2 (gate), or from the first "
+        "solve on, weighted node by node against that sigma (wiener: s^2 / (s^2 + e^2))",
+    )
+    field_estimation_sigma: Literal["formal", "keep"] = _p(
+        "formal",
+        doc="the filter's sigma_m once a field estimate is fed: the estimate's formal error along the reference "
+        "ahead with the Kaula omission beyond its degree (root sum square), where that is below "
+        "unmodelled_acceleration_sigma_m_s2; or keep sigma_m",
+    )
 
 
 @dataclass(frozen=True)
@@ -724,6 +758,39 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
         problems += _small_body_problems(sc)
     else:
         _earth_checks(sc, problems)
+    problems += _field_estimation_problems(sc)
+
+
+_FIELD_ESTIMATION_KEYS = (
+    "field_estimation_interval_h",
+    "field_estimation_start_h",
+    "field_estimation_kaula_k",
+    "field_estimation_sigma",
+    "field_estimation_blend",
+)
+
+
+def _field_estimation_problems(sc: Scenario) -> list[str]:
+    """navigation.field_estimation_*: a small body's field, on top of the deployed model, from landmark fixes."""
+    nav, defaults = sc.navigation, NavigationSettings()
+    if nav.field_estimation_degree is None:
+        return [
+            f"navigation.{k}: only with navigation.field_estimation_degree (the in-flight field estimate)"
+            for k in _FIELD_ESTIMATION_KEYS
+            if getattr(nav, k) != getattr(defaults, k)
+        ]
+    problems = []
+    if sc.plant.body != "small-body":
+        problems.append(
+            'navigation.field_estimation_degree: the in-flight field estimate is for plant.body = "small-body" '
+            "(a rotating body's harmonics from landmark fixes); at the Earth the field is known"
+        )
+    if nav.prior != "deployed":
+        problems.append(
+            'navigation.field_estimation_degree: needs navigation.prior = "deployed" (the estimate corrects the '
+            f"deployed model the filter flies), not {nav.prior!r}"
+        )
+    return problems
 
 
 def _terms_problems(sc: Scenario) -> list[str]:

@@ -455,7 +455,24 @@ def test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it():
         "sensor.interval_s": 5.0,
         "sensor.gaps_h": [[0.1, 0.2]],
     }
-    assert set(changed) == {f"{t}.{k}" for t, keys in _NOT_COMMISSIONING.items() for k in keys}
+    # The in-flight field estimate's keys are for a small body only (refused here): checked on the terminator,
+    # whose commissioning inputs they must leave alone (Mission.field_estimation reads them in operations only).
+    field_keys = {f"navigation.{k}" for k in _NOT_COMMISSIONING["navigation"]}
+    assert field_keys and all(k.startswith("navigation.field_estimation_") for k in field_keys)
+    terminator = load_scenario("eros-terminator")
+    estimating = terminator.replace(
+        {
+            "navigation.field_estimation_degree": 6,
+            "navigation.field_estimation_interval_h": 1.5,
+            "navigation.field_estimation_start_h": 2.0,
+            "navigation.field_estimation_kaula_k": 0.1,
+            "navigation.field_estimation_sigma": "keep",
+            "navigation.field_estimation_blend": "wiener",
+        }
+    )
+    assert {k for k in commissioning_inputs(estimating) if k.startswith("navigation.field")} == set()
+    assert commissioning_inputs(estimating) == commissioning_inputs(terminator)
+    assert set(changed) | field_keys == {f"{t}.{k}" for t, keys in _NOT_COMMISSIONING.items() for k in keys}
     other = sc.replace(changed)
     assert commissioning_inputs(other) == commissioning_inputs(sc)
     a, b = run_commissioning(sc), run_commissioning(other)

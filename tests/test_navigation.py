@@ -735,3 +735,41 @@ def test_periodic_empirical_acceleration_follows_a_once_per_rev_force(once_per_r
     print(f"swing amplitude {math.hypot(c, s):.3e} m/s^2, phase {math.atan2(s, c):.3f} rad")
     assert abs(math.hypot(c, s) - _SWING) < 0.1 * _SWING
     assert abs(math.atan2(s, c) - _SWING_PHASE) < 0.1
+
+
+# --- the seams of an in-flight field estimate: sigma_m and the empirical state's shift ------------------
+def test_a_changed_sigma_sets_the_random_walk_and_the_same_sigma_changes_nothing(two_body_j2_truth):
+    t, x, u = two_body_j2_truth
+    config = NavigationConfig()
+    runs = []
+    for sigma in (None, config.unmodelled_acceleration_sigma, 0.1 * config.unmodelled_acceleration_sigma):
+        nav = NavigationFilter(config)
+        sensor = GnssSensor(SensorConfig(), seed=3)
+        _run(nav, sensor, t[:30], x[:30], u[:30])
+        if sigma is not None:
+            nav.set_unmodelled_acceleration_sigma(sigma)
+        runs.append((nav, _run(nav, sensor, t[30:60], x[30:60], u[30:60])[-1]))
+    (_, base), (same_nav, same), (low_nav, low) = runs
+    np.testing.assert_array_equal(same.x, base.x)  # bit-identical
+    np.testing.assert_array_equal(same.P, base.P)
+    assert low_nav.config.unmodelled_acceleration_sigma == pytest.approx(0.1 * config.unmodelled_acceleration_sigma)
+    # the process noise of a step follows sigma_m^2: a hundredth of it
+    h = FIX_INTERVAL
+    q_same, q_low = same_nav._process_noise(h), low_nav._process_noise(h)
+    np.testing.assert_allclose(q_low, 0.01 * q_same, rtol=1e-12, atol=0)
+    assert np.trace(low.P_a) < np.trace(same.P_a)  # less process noise: a tighter empirical acceleration
+    with pytest.raises(NavigationError):
+        low_nav.set_unmodelled_acceleration_sigma(0.0)
+
+
+@pytest.mark.parametrize("empirical_model", navigation_filter.EMPIRICAL_MODELS)
+def test_shifting_the_empirical_acceleration_moves_it_by_the_shift(two_body_j2_truth, empirical_model):
+    t, x, u = two_body_j2_truth
+    nav = NavigationFilter(NavigationConfig(empirical_model=empirical_model))
+    before = _run(nav, GnssSensor(SensorConfig(), seed=4), t[:60], x[:60], u[:60])[-1]
+    shift = np.array([1e-6, -2e-6, 3e-7])
+    nav.shift_empirical_acceleration(shift)
+    after = nav.current_estimate()
+    np.testing.assert_allclose(after.empirical_acceleration, before.empirical_acceleration + shift, atol=1e-15)
+    np.testing.assert_allclose(after.a_natural, before.a_natural + shift, atol=1e-15)
+    np.testing.assert_array_equal(after.x, before.x)

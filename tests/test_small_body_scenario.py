@@ -185,3 +185,44 @@ def test_a_known_field_is_the_polyhedron_along_the_reference_and_is_reported_as_
     assert 1e-6 < np.linalg.norm(known(times[7])) < 1e-4
     # The learned-field mission is fed nothing: the navigation learns it.
     assert Mission.assemble(terminator, smallbody_fmu3).field_residual(reference, point_mass) is None
+
+
+@pytest.mark.parametrize(
+    "changes, fragment",
+    [
+        (
+            {"navigation.field_estimation_degree": 8, "navigation.prior": "two-body"},
+            'navigation.field_estimation_degree: needs navigation.prior = "deployed"',
+        ),
+        (
+            {"navigation.field_estimation_interval_h": 1.0},
+            "navigation.field_estimation_interval_h: only with navigation.field_estimation_degree",
+        ),
+        ({"navigation.field_estimation_degree": 13}, "navigation.field_estimation_degree"),
+    ],
+)
+def test_bad_field_estimation_settings_are_refused_naming_the_key(terminator, changes, fragment):
+    assert any(fragment in p for p in _problems(terminator, **changes)), _problems(terminator, **changes)
+
+
+def test_the_earth_refuses_the_in_flight_field_estimate():
+    sc = load_scenario("vleo-250km")
+    problems = _problems(sc, **{"navigation.field_estimation_degree": 6})
+    assert any(
+        p.startswith("navigation.field_estimation_degree: the in-flight field estimate is for") for p in problems
+    )
+
+
+def test_the_field_estimate_is_the_adaptive_modes_only(terminator, smallbody_fmu3):
+    """Off by default; on, the adaptive mode estimates and the fixed mode keeps the commissioning model."""
+    from cosim.assembly import Mission
+
+    reference_mission = Mission.assemble(terminator, smallbody_fmu3)
+    reference = reference_mission.reference(n_nodes=31)
+    model = reference_mission.body.a_priori_model(reference_mission.library, include_j2=False)
+    assert reference_mission.mode_parts("adaptive", model, reference).field_estimation is None
+    on = Mission.assemble(terminator.replace({"navigation.field_estimation_degree": 6}), smallbody_fmu3)
+    adaptive = on.mode_parts("adaptive", model, reference)
+    assert adaptive.field_estimation is not None and adaptive.field_estimation.estimator.config.degree == 6
+    assert adaptive.known_acceleration is None  # nothing is fed before the first informative solve
+    assert on.mode_parts("fixed", model, reference).field_estimation is None

@@ -60,6 +60,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from controllers.kernel.harmonics import FieldConstants
 from controllers.kernel.library import (
     CandidateLibrary,
     SindyModel,
@@ -77,6 +78,7 @@ __all__ = [
     "small_body_terms",
     "small_body_library",
     "gravity_field",
+    "harmonic_field_constants",
 ]
 
 _ROTATION = "the body's rotation angle theta(t) = theta0 + omega t (body-fixed C22)"
@@ -332,3 +334,25 @@ def gravity_field(model: SindyModel) -> dict[str, float]:
         if name in lib.term_names:
             out[name.upper()] = float(model.coefficient(name)) / -float(xi_g) / lib.context.reference_radius**degree
     return out
+
+
+_LEARNED_HARMONICS = {"C20": (2, 0), "C22": (2, 2), "C30": (3, 0), "C40": (4, 0), "C42": (4, 2), "C44": (4, 4)}
+
+
+def harmonic_field_constants(model: SindyModel) -> FieldConstants:
+    """The frame and constants of a full harmonic expansion on top of a rotating-body model
+    (:mod:`controllers.kernel.harmonics`): the model's GM, the library's reference radius and rotation (SI), and
+    the harmonics it has learned (:func:`gravity_field`)."""
+    lib = model.library
+    ctx = lib.context
+    if not isinstance(ctx, SmallBodyContext):
+        raise ValueError("harmonic_field_constants needs a rotating-body library model")
+    values = gravity_field(model)
+    known = {("C", n, m): float(values[name]) for name, (n, m) in _LEARNED_HARMONICS.items() if name in values}
+    return FieldConstants(
+        gm=float(values["mu"]),
+        radius=float(ctx.reference_radius * lib.units.length_unit),
+        rotation_angle0=float(ctx.rotation_angle0),
+        rotation_rate=float(ctx.rotation_rate / lib.units.time_unit),
+        known=known,
+    )

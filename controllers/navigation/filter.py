@@ -1203,15 +1203,42 @@ class NavigationFilter:
         self._ekf.functions = self._functions
         self._model = model
         if a_old is not None:
-            shift = a_old - self._model_acceleration_si()
-            if self.config.dmc_frame == "rtn":
-                x = self.state
-                shift = rtn_basis(x[:3], x[3:6]) @ shift
-            empirical = slice(9, 12) if self.config.has_bias else slice(6, 9)
-            self._ekf.x[empirical] += shift / _STATE_SCALE[empirical]
+            self._shift_empirical(a_old - self._model_acceleration_si())
         self._unlinked = True  # the empirical state jumped: a smoother must not run across this change
         when = self._t if t is None else float(t)
         self._event(when if when is not None else math.nan, "force_model_changed", f"navigation model: {model.label}")
+
+    def _shift_empirical(self, shift: np.ndarray) -> None:
+        """Add ``shift`` [m/s^2, N frame] to the empirical acceleration (to the bias where there is one)."""
+        if self.config.dmc_frame == "rtn":
+            x = self.state
+            shift = rtn_basis(x[:3], x[3:6]) @ shift
+        empirical = slice(9, 12) if self.config.has_bias else slice(6, 9)
+        self._ekf.x[empirical] += shift / _STATE_SCALE[empirical]
+
+    def shift_empirical_acceleration(self, shift: Sequence[float] | np.ndarray) -> None:
+        """Add ``shift`` [m/s^2, N frame] to the empirical acceleration now: what a caller does when the known
+        acceleration it feeds with the thrust changes by -shift (a new field estimate), so that the empirical
+        state keeps meaning "what the force model and the known acceleration miss" (as set_force_model does)."""
+        shift = np.asarray(shift, float).reshape(3)
+        if not np.all(np.isfinite(shift)):
+            raise NavigationError(f"the empirical acceleration's shift must be finite, got {shift}")
+        if self._shadow is not None and self._shadow.initialized:
+            self._shadow.shift_empirical_acceleration(shift)
+        if not self._initialized:
+            return
+        self._shift_empirical(shift)
+        self._unlinked = True
+
+    def set_unmodelled_acceleration_sigma(self, sigma: float) -> None:
+        """Change sigma_m, the RMS of what the force model misses, from the next propagation on (the random
+        walk's PSD q = 2 sigma_m^2 / tau_m, and the bias's and periodic coefficients' where they default to it):
+        e.g. when a field estimate fed as known acceleration leaves less to miss. The covariance is kept; it
+        relaxes to the new noise. A shadow filter keeps its own sigma."""
+        if not (math.isfinite(sigma) and sigma > 0.0):
+            raise NavigationError(f"sigma_m must be positive and finite, got {sigma!r}")
+        self.config = replace(self.config, unmodelled_acceleration_sigma=float(sigma))
+        self._q_cache.clear()
 
     # --- filter steps --------------------------------------------------------------------------------
     def initialize(self, fix: GnssFix) -> None:
