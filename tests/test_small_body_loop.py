@@ -115,3 +115,48 @@ def test_without_the_offset_free_hold_the_nmpc_sags_toward_the_body(smallbody_fm
         **{"guidance.feedforward": False, "guidance.empirical_prediction": "off"},
     )
     assert sagged.mean_position_error_after_approach_m > held.mean_position_error_after_approach_m + 1.0
+
+
+@pytest.fixture(scope="module")
+def terminator_commissioning(smallbody_fmu3):
+    from cosim.runner import run_commissioning
+
+    return run_commissioning("eros-terminator", plant=smallbody_fmu3)
+
+
+def test_the_in_flight_field_estimate_runs_in_the_adaptive_mode_only(
+    smallbody_fmu3, terminator_commissioning, tmp_path
+):
+    """navigation.field_estimation_degree: the adaptive mode solves the batch every interval over every fix
+    so far (they fit to the 1 m noise), and the fixed mode never does; sigma_m stays the scenario's while the
+    estimate is not yet fed (its formal error ahead above sigma_m: hours before the orbit's geometry repeats)."""
+    from cosim.runner import run
+
+    result = run(
+        "eros-terminator",
+        mode="both",
+        plant=smallbody_fmu3,
+        duration_h=2.5,
+        overrides={
+            "navigation.field_estimation_degree": 4,
+            "navigation.field_estimation_start_h": 1.0,
+            "navigation.field_estimation_interval_h": 0.75,
+        },
+        commissioning=terminator_commissioning,
+        out_dir=tmp_path,
+        progress=False,
+        record=False,
+        parallel=False,
+    )
+    solves = [e for e in result.series["adaptive"].events if e.kind == "field_estimate"]
+    assert [round(e.time_s) for e in solves] == [3600, 6300]
+    assert not [e for e in result.series["fixed"].events if e.kind.startswith("field_estimate")]
+    sigma_m = result.scenario.navigation.unmodelled_acceleration_sigma_m_s2
+    for e in solves:
+        v = e.values
+        assert 0.8 < v["residual_rms_m"] < 1.2 and v["n_fixes"] > 300
+        assert np.isfinite(v["delta_c"]).all() and v["formal_sigma_m_s2"] > 0.0
+        assert v["fed"] or v["sigma_m_s2"] == sigma_m
+        assert v["sigma_m_s2"] <= sigma_m
+    assert solves[1].values["n_fixes"] > solves[0].values["n_fixes"]
+    assert result.metrics["adaptive"].complete and result.metrics["adaptive"].nmpc_failures == 0
