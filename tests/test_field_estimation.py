@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.stats import chi2
 
 from controllers.identification.field_estimation import (
     FieldEstimationConfig,
@@ -105,6 +106,11 @@ def test_the_batch_recovers_the_field_correction_within_its_formal_sigma(solved)
     assert solution.converged
     assert np.max(np.abs(z_field)) < 4.0, z_field
     assert np.max(np.abs(z_const)) < 4.0, z_const
+    # jointly, with the correlations: the Mahalanobis distance is a chi-square sample (it tells 1 % of the
+    # correction: 190 against 15 here)
+    error = np.concatenate([solution.constant_acceleration - a_c, solution.delta_c - delta])
+    cov = solution.covariance[6:, 6:]
+    assert float(error @ np.linalg.solve(cov, error)) < chi2.ppf(0.999, error.size)
     # the normalised errors look like a unit normal sample (rms within a loose band)
     assert 0.4 < float(np.sqrt(np.mean(z_field**2))) < 1.8
     # the data, not the prior, determined the coefficients: the posterior is much tighter than the prior
