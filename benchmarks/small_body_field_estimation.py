@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="recordings")
     args = parser.parse_args(argv)
     variants = {
-        "off": {},
+        "off": {"navigation.field_estimation_degree": 0},
         f"degree {args.degree}": {
             "navigation.field_estimation_degree": args.degree,
             "navigation.field_estimation_interval_h": args.interval,

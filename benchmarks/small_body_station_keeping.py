@@ -37,6 +37,7 @@ SCENARIOS = {"eros-terminator": 24.0, "eros-hovering": 6.0}
 KNOWN_FIELD = {
     "eros-terminator": {
         "navigation.prior": "known-field",
+        "navigation.field_estimation_degree": 0,  # nothing to estimate: the field is given
         "navigation.unmodelled_acceleration_sigma_m_s2": 1e-8,
         "navigation.unmodelled_correlation_time_s": 1e4,
     }

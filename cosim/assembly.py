@@ -539,7 +539,7 @@ class Mission:
     def field_estimation(self) -> FieldEstimation | None:
         """The in-flight field estimate (``navigation.field_estimation_degree``; the adaptive mode's only)."""
         n = self.scenario.navigation
-        if n.field_estimation_degree is None:
+        if not n.field_estimation_degree:  # None or 0: no in-flight estimate
             return None
         config = FieldEstimationConfig(degree=n.field_estimation_degree, kaula_k=n.field_estimation_kaula_k)
         return FieldEstimation(

@@ -352,12 +352,12 @@ class NavigationSettings:
     )
     field_estimation_degree: int | None = _p(
         None,
-        lo=2,
+        lo=0,
         hi=12,
         doc="small body, adaptive mode: estimate corrections to a full degree-N field in flight, a batch orbit "
         "determination over the operations' landmark fixes and thrust on top of the deployed model, and feed "
         "the filter the correction along the reference as a known acceleration (docs/small_body.md); none "
-        "by default (the fixed mode never estimates)",
+        "by default, 0 switches it off in a variant of a scenario that has it (the fixed mode never estimates)",
     )
     field_estimation_interval_h: float = _p(
         2.0, lo=0.0, lo_open=True, doc="the field estimate is re-solved over every fix so far this often [h]"
@@ -779,6 +779,10 @@ def _field_estimation_problems(sc: Scenario) -> list[str]:
             for k in _FIELD_ESTIMATION_KEYS
             if getattr(nav, k) != getattr(defaults, k)
         ]
+    if nav.field_estimation_degree == 0:  # switched off (the other keys stay, for switching it back on)
+        return []
+    if nav.field_estimation_degree == 1:
+        return ["navigation.field_estimation_degree: 1 is no field (degree 2 or more, or 0 for none)"]
     problems = []
     if sc.plant.body != "small-body":
         problems.append(

@@ -170,7 +170,7 @@ def test_a_known_field_is_the_polyhedron_along_the_reference_and_is_reported_as_
     every gravitational term counts as given, not learned."""
     from cosim.assembly import Mission
 
-    sc = terminator.replace({"navigation.prior": "known-field"})
+    sc = terminator.replace({"navigation.prior": "known-field", "navigation.field_estimation_degree": 0})
     given = Mission.assemble(sc, smallbody_fmu3)
     assert given.policy.reference_gravity
     assert given.prior_terms(None) == {t.name for t in given.library.terms if t.gravitational}
@@ -195,10 +195,11 @@ def test_a_known_field_is_the_polyhedron_along_the_reference_and_is_reported_as_
             'navigation.field_estimation_degree: needs navigation.prior = "deployed"',
         ),
         (
-            {"navigation.field_estimation_interval_h": 1.0},
+            {"navigation.field_estimation_degree": None, "navigation.field_estimation_interval_h": 1.0},
             "navigation.field_estimation_interval_h: only with navigation.field_estimation_degree",
         ),
         ({"navigation.field_estimation_degree": 13}, "navigation.field_estimation_degree"),
+        ({"navigation.field_estimation_degree": 1}, "navigation.field_estimation_degree: 1 is no field"),
     ],
 )
 def test_bad_field_estimation_settings_are_refused_naming_the_key(terminator, changes, fragment):
@@ -214,10 +215,13 @@ def test_the_earth_refuses_the_in_flight_field_estimate():
 
 
 def test_the_field_estimate_is_the_adaptive_modes_only(terminator, smallbody_fmu3):
-    """Off by default; on, the adaptive mode estimates and the fixed mode keeps the commissioning model."""
+    """Off with degree 0 (the shipped terminator has it on); on, the adaptive mode estimates and the fixed mode
+    keeps the commissioning model."""
     from cosim.assembly import Mission
 
-    reference_mission = Mission.assemble(terminator, smallbody_fmu3)
+    assert terminator.navigation.field_estimation_degree == 8
+    off = terminator.replace({"navigation.field_estimation_degree": 0})
+    reference_mission = Mission.assemble(off, smallbody_fmu3)
     reference = reference_mission.reference(n_nodes=31)
     model = reference_mission.body.a_priori_model(reference_mission.library, include_j2=False)
     assert reference_mission.mode_parts("adaptive", model, reference).field_estimation is None
