@@ -498,3 +498,28 @@ def test_a_long_gnss_outage_that_loses_station_is_reported(tmp_path, capsys, tru
     scenario = _tiny(tmp_path, **{"scenario.duration_h": 7.0, "sensor.gaps_h": [[0.75, 6.75]]})
     assert _run(scenario, "--mode", "fixed", "--plant", truth_fmu3, "--out", tmp_path / "out") == EXIT_STATION_LOST
     assert "STATION LOST (fixed)" in capsys.readouterr().out
+
+
+def test_an_interruption_while_the_fmu_unpacks_leaves_no_copy(tmp_path, truth_fmu3, monkeypatch):
+    """Ctrl-C or a terminating signal (raised as an exception, cosim.signals) can arrive while fmpy unpacks the
+    archive into the plant's temporary folder: the folder goes with it."""
+    import tempfile
+
+    import fmpy
+
+    from cosim.world.plant import FmuPlant
+
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+
+    def interrupted(filename, unzipdir=None, **kwargs):
+        Path(unzipdir, "modelDescription.xml").write_text("half unpacked")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(fmpy, "extract", interrupted)
+    with pytest.raises(KeyboardInterrupt) as info:
+        FmuPlant(truth_fmu3)
+    # While the exception propagates (held here, as by the runner that writes the partial metrics), its
+    # traceback keeps the half-made plant alive: no finaliser may be what removes the folder.
+    assert info.traceback and not list(temp.glob("fmuplant-*"))

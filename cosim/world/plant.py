@@ -303,6 +303,9 @@ class FmuPlant:
             except (zipfile.BadZipFile, OSError, ValueError) as exc:
                 self._remove_temp_dir()
                 raise FmuInterfaceError(f"{path} is not an FMU (not a readable zip archive: {exc})") from None
+            except BaseException:  # Ctrl-C or a terminating signal while unpacking: leave no copy behind
+                self._remove_temp_dir()
+                raise
         else:
             raise FileNotFoundError(f"no FMU at {path}")
         self.path = path
