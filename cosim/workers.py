@@ -17,7 +17,9 @@ from __future__ import annotations
 import multiprocessing
 import os
 import pickle
+import shutil
 import signal
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -124,11 +126,14 @@ def _die_with_parent() -> None:  # pragma: no cover (runs in a child)
 
 
 def _child(
-    mode: str, target: ModeTarget, conn: Connection, inherited: Sequence[Connection]
+    mode: str, target: ModeTarget, conn: Connection, inherited: Sequence[Connection], temp_root: str
 ) -> None:  # pragma: no cover (runs in a child)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _sigterm)
     _die_with_parent()
+    # The plant's unpacked copy (and any other temporary file) goes under the parent's folder for the modes,
+    # which the parent removes whatever becomes of this process (a SIGKILL leaves no finaliser to run).
+    tempfile.tempdir = temp_root
     for other in inherited:  # the parent's read ends, copied by fork
         other.close()
     listener = _PipeListener(conn)
@@ -138,6 +143,10 @@ def _child(
             target(mode, listener)
             listener.flush()
             conn.send([("done", ModeOutcome(time.perf_counter() - t0, peak_memory_mb()))])
+        except SystemExit:
+            # Terminated (SIGTERM from the parent, which has stopped reading): a last batch would only block
+            # on a full pipe until the parent's SIGKILL.
+            return
         except BaseException as exc:
             try:
                 payload = pickle.dumps(exc)
@@ -158,13 +167,17 @@ def _run_forked(
 ) -> None:
     context = multiprocessing.get_context("fork")
     children: dict[Connection, tuple[str, multiprocessing.process.BaseProcess]] = {}
+    temp_root = tempfile.mkdtemp(prefix="fmuplant-modes-")
     try:
         for mode in modes:
             receive, send = context.Pipe(duplex=False)
             # The child closes every read end it inherits, its own included: a parent that dies must leave
             # its children's pipes without a reader, so that they notice and end.
             child = context.Process(
-                target=_child, args=(mode, target, send, [receive, *children]), name=f"mode-{mode}", daemon=True
+                target=_child,
+                args=(mode, target, send, [receive, *children], temp_root),
+                name=f"mode-{mode}",
+                daemon=True,
             )
             child.start()
             send.close()
@@ -205,3 +218,4 @@ def _run_forked(
                 process.kill()
                 process.join()
             conn.close()
+        shutil.rmtree(temp_root, ignore_errors=True)

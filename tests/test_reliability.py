@@ -523,3 +523,24 @@ def test_an_interruption_while_the_fmu_unpacks_leaves_no_copy(tmp_path, truth_fm
     # While the exception propagates (held here, as by the runner that writes the partial metrics), its
     # traceback keeps the half-made plant alive: no finaliser may be what removes the folder.
     assert info.traceback and not list(temp.glob("fmuplant-*"))
+
+
+def test_a_killed_mode_process_leaves_no_temporary_folder(tmp_path, monkeypatch):
+    """A mode's process killed outright (SIGKILL: no finaliser, no context manager runs) still leaves nothing in
+    the temporary directory: its files live under the parent's folder for the modes, which the parent removes."""
+    import multiprocessing
+    import tempfile
+
+    from cosim import workers
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork here: the modes fly in one process")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+
+    def killed(mode, listener):
+        Path(tempfile.mkdtemp(prefix="fmuplant-"), "binary").write_text("unpacked")
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    with pytest.raises(RuntimeError, match="ended without a result"):
+        workers.run_modes(["fixed"], killed, [], parallel=True, on_done=lambda mode, outcome: None)
+    assert list(tmp_path.iterdir()) == []
