@@ -29,7 +29,8 @@ Printed frame check: a_polyhedron - a_natural along the orbit is the solar tide 
 
 The field basis: the unnormalised, geodesy-convention (no Condon-Shortley phase) C_nm, S_nm of degrees
 2..N, reference radius R = 16 km, without C21, S21, S22 (zero in the principal frame), as in
-``controllers.kernel.small_body_library``; accelerations analytic, from the Cunningham recursion for
+``controllers.kernel.small_body_library``; accelerations analytic (``controllers.kernel.harmonics``, the flight
+software's own basis), from the Cunningham recursion for
 V_nm, W_nm = (R/r)^(n+1) P_nm(sin phi) {cos, sin} m lambda (Montenbruck & Gill 2000, Satellite Orbits,
 eqs. 3.29-3.33); checked against the library's c20, c22, c40, c42, c44 fields. The mesh's exact coefficients
 to degree N are volume integrals of the interior solid harmonics r^n P_nm {cos, sin} m lambda (same
@@ -71,6 +72,7 @@ from pathlib import Path
 import numpy as np
 from scipy.special import roots_jacobi, roots_legendre
 
+from controllers.kernel.harmonics import Coefficient, coefficient_list, field_basis, kaula_sigma, rotate_z
 from cosim.assembly import Mission
 from cosim.bodies import SmallBody
 from cosim.scenario import load_scenario
@@ -90,38 +92,18 @@ OFFSET_M, STM_CHECK_H = 1.0, 3.0  # the initial offset and the span of the varia
 GM_SUN = 1.32712440018e20  # m^3/s^2, as the SmallBodyTruth FMU (smallbody_core.h)
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "small_body_field_information"
 
-Coefficient = tuple[str, int, int]  # ("C" or "S", n, m)
 
-
-# --- the field basis --------------------------------------------------------------------------------------
-def coefficient_list(degree: int) -> list[Coefficient]:
-    """C_nm, S_nm of degrees 2..degree without C21, S21, S22, ordered by degree (a lower degree is a prefix)."""
-    out: list[Coefficient] = []
-    for n in range(2, degree + 1):
-        for m in range(n + 1):
-            for kind in ("C", "S"):
-                if (kind == "S" and m == 0) or (n == 2 and (m == 1 or (m == 2 and kind == "S"))):
-                    continue
-                out.append((kind, n, m))
-    return out
-
-
-def _harmonic_table(p: np.ndarray, nmax: int, radius: float, exterior: bool) -> tuple[np.ndarray, np.ndarray]:
-    """V_nm, W_nm (nmax+1, nmax+1, K) at points p (K, 3): exterior (R/r)^(n+1) P_nm {cos, sin} m lambda, or
-    interior (r/R)^n P_nm {cos, sin} m lambda, by the same Cartesian recursions (Montenbruck & Gill 2000,
-    eqs. 3.29-3.31; P_nm without the Condon-Shortley phase):
-    V_mm = (2m-1)(x' V_m-1,m-1 - y' W_m-1,m-1), W_mm = (2m-1)(x' W_m-1,m-1 + y' V_m-1,m-1),
-    V_nm = ((2n-1) z' V_n-1,m - (n+m-1) rho V_n-2,m) / (n-m), with (x', y', z') = R p / r^2, rho = R^2/r^2
-    outside and p / R, rho = r^2/R^2 inside."""
+# --- the field basis: the flight software's own (controllers.kernel.harmonics) -------------------------------
+def _interior_table(p: np.ndarray, nmax: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Interior V_nm, W_nm (nmax+1, nmax+1, K) = (r/R)^n P_nm {cos, sin} m lambda at points p (K, 3), by the
+    exterior table's Cartesian recursions (Montenbruck & Gill 2000, eqs. 3.29-3.31, P_nm without the
+    Condon-Shortley phase) with (x', y', z') = p / R and rho = r^2 / R^2, V_00 = 1."""
     r2 = np.einsum("ij,ij->i", p, p)
-    if exterior:
-        scale, rho, seed = radius / r2, radius**2 / r2, radius / np.sqrt(r2)
-    else:
-        scale, rho, seed = np.full_like(r2, 1.0 / radius), r2 / radius**2, np.ones_like(r2)
-    x, y, z = (p[:, i] * scale for i in range(3))
+    rho = r2 / radius**2
+    x, y, z = (p[:, i] / radius for i in range(3))
     V = np.zeros((nmax + 1, nmax + 1, len(p)))
     W = np.zeros_like(V)
-    V[0, 0] = seed
+    V[0, 0] = 1.0
     for m in range(nmax + 1):
         if m > 0:
             V[m, m] = (2 * m - 1) * (x * V[m - 1, m - 1] - y * W[m - 1, m - 1])
@@ -132,26 +114,6 @@ def _harmonic_table(p: np.ndarray, nmax: int, radius: float, exterior: bool) -> 
             older = (n + m - 1) * rho * W[n - 2, m] if n - 2 >= m else 0.0
             W[n, m] = ((2 * n - 1) * z * W[n - 1, m] - older) / (n - m)
     return V, W
-
-
-def field_basis(r_body: np.ndarray, coefficients: Sequence[Coefficient], gm: float, radius: float) -> np.ndarray:
-    """Acceleration per unit coefficient (K, 3, p) [m/s^2] in the body frame at r_body (K, 3): the gradient of
-    GM/r (R/r)^n P_nm(sin phi) {cos, sin} m lambda, Montenbruck & Gill 2000, eq. 3.33 (exact, no differences)."""
-    nmax = max(n for _, n, _ in coefficients)
-    V, W = _harmonic_table(np.asarray(r_body, float), nmax + 1, radius, exterior=True)
-    out = np.empty((len(r_body), 3, len(coefficients)))
-    for j, (kind, n, m) in enumerate(coefficients):
-        if m == 0:  # C_n0 only
-            ax, ay, az = -V[n + 1, 1], -W[n + 1, 1], -(n + 1) * V[n + 1, 0]
-        else:
-            f = (n - m + 2) * (n - m + 1)  # (n-m+2)! / (n-m)!
-            vp, wp, vm, wm = V[n + 1, m + 1], W[n + 1, m + 1], V[n + 1, m - 1], W[n + 1, m - 1]
-            if kind == "C":
-                ax, ay, az = 0.5 * (-vp + f * vm), 0.5 * (-wp - f * wm), -(n - m + 1) * V[n + 1, m]
-            else:
-                ax, ay, az = 0.5 * (-wp + f * wm), 0.5 * (vp + f * vm), -(n - m + 1) * W[n + 1, m]
-        out[:, 0, j], out[:, 1, j], out[:, 2, j] = ax, ay, az
-    return out * (gm / radius**2)
 
 
 # --- the mesh's exact coefficients --------------------------------------------------------------------------
@@ -183,7 +145,7 @@ def mesh_harmonics(mesh: P.Mesh, degree: int, radius: float) -> tuple[np.ndarray
         det = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2]))
         x = np.einsum("qk,fkc->fqc", points, tri).reshape(-1, 3)
         w = (det[:, None] * weights[None, :]).ravel()
-        V, W = _harmonic_table(x, degree, radius, exterior=False)
+        V, W = _interior_table(x, degree, radius)
         c_sum += V @ w
         s_sum += W @ w
         volume += float(det.sum()) / 6.0
@@ -207,11 +169,6 @@ def kaula_fit(c: np.ndarray, s: np.ndarray, degree: int) -> tuple[float, dict[in
         power = sum((c[n, m] ** 2 + s[n, m] ** 2) / P.normalisation(n, m) ** 2 for m in range(n + 1))
         sigma[n] = math.sqrt(power / (2 * n + 1))
     return math.sqrt(float(np.mean([(n * n * v) ** 2 for n, v in sigma.items()]))), sigma
-
-
-def kaula_sigma(coefficients: Sequence[Coefficient], k: float) -> np.ndarray:
-    """The prior 1-sigma of each unnormalised coefficient: N_nm K / n^2 (C_nm = N_nm C̄_nm)."""
-    return np.array([P.normalisation(n, m) * k / n**2 for _, n, m in coefficients])
 
 
 # --- the nominal -------------------------------------------------------------------------------------------
@@ -286,14 +243,6 @@ def solar_tide(r: np.ndarray, sun: np.ndarray) -> np.ndarray:
     """GM_sun ((s - r)/|s - r|^3 - s/|s|^3), the Sun's tidal acceleration (K, 3) [m/s^2]."""
     d = sun - r
     return GM_SUN * (d / np.linalg.norm(d, axis=1)[:, None] ** 3 - sun / np.linalg.norm(sun, axis=1)[:, None] ** 3)
-
-
-def rotate_z(theta: np.ndarray, vectors: np.ndarray) -> np.ndarray:
-    """R_z(theta) applied along axis 1 of vectors (K, 3, ...): body -> N for +theta, N -> body for -theta."""
-    c, s = np.cos(theta), np.sin(theta)
-    c, s = c.reshape(-1, *([1] * (vectors.ndim - 2))), s.reshape(-1, *([1] * (vectors.ndim - 2)))
-    x, y = vectors[:, 0], vectors[:, 1]
-    return np.stack([c * x - s * y, s * x + c * y, vectors[:, 2]], axis=1)
 
 
 def hermite_midpoints(nominal: Nominal) -> np.ndarray:
