@@ -44,6 +44,7 @@ from cosim.errors import CommissioningError
 from cosim.step import RunEvent, StepListener, StepRecord
 from cosim.world.plant import FmuPlant
 from cosim.world.reference import ReferenceTrajectory, interpolate_nodes
+from cosim.world.truth_atmosphere import truth_atmosphere
 
 __all__ = ["commission", "CommissioningResult", "CommissioningError", "Operations", "MODES"]
 
@@ -164,6 +165,7 @@ class _ModeFlight:
         self.gap = math.nan
         self.lower_bound = 0.0
         self.accepted = 0
+        self.atmosphere = truth_atmosphere(sc)  # the world's: the plant's density multiplier per step
 
     def event(self, step: int, t: float, kind: str, message: str, values: dict | None = None) -> None:
         level = "WARN" if kind in _WARN_KINDS else "INFO"
@@ -267,10 +269,11 @@ class _ModeFlight:
 
     def between_nodes(self, k: int, u: np.ndarray, distance: float) -> None:
         """Plant -> sensor -> navigation -> identification at the sensor rate, over one control step."""
-        parts, sc = self.parts, self.ops.mission.scenario
+        parts = self.parts
         t, h = k * self.dt, self.dt / self.substeps
+        truth = self.truth
         for j in range(self.substeps):
-            scale = sc.density_scale_at(t + j * h) if self.plant.has_density_scale else None
+            scale = self.atmosphere.density_scale(t + j * h, h, truth) if self.plant.has_density_scale else None
             truth = self.plant.step(h, u, density_scale=scale)
             a_ng = self.bound_integrand(truth, t + (j + 1) * h)
             self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of the floor's integrand

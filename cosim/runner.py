@@ -31,6 +31,7 @@ from cosim.signals import terminating_signals_raise
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
 from cosim.world.plant import FmuInterfaceError, probe_fmu
+from cosim.world.truth_atmosphere import atmosphere_phases_h, storm_windows_h
 
 __all__ = [
     "run",
@@ -356,8 +357,9 @@ def run(
     plant_info = probe_fmu(
         plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False), isolate=plant is not None
     )
-    if sc.space_weather and not plant_info["has_density_scale"]:
-        raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
+    if (sc.space_weather or sc.plant.atmosphere != "table") and not plant_info["has_density_scale"]:
+        needs = "space_weather" if sc.space_weather else f"plant.atmosphere = {sc.plant.atmosphere!r}"
+        raise FmuInterfaceError(f"{needs} needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
     plant_sha256 = file_digest(plant_path)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}
@@ -397,6 +399,7 @@ def run(
             prior_terms=mission.prior_terms(c.model if c else None),
             max_thrust_accel=sc.max_thrust_acceleration,
             plan_step_s=sc.guidance.plan_step_s,
+            phases_h=tuple(atmosphere_phases_h(sc)) if sc.plant.body == "earth" else (),
         )
         return {
             m: compute_metrics(
@@ -419,6 +422,8 @@ def run(
             max_thrust_acceleration=sc.max_thrust_acceleration,
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
             scenario=sc.name,
+            library=mission.library,
+            storm_windows_h=storm_windows_h(sc) if sc.plant.body == "earth" else (),
         )
 
     try:
@@ -564,6 +569,7 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
         approach_s=sc.orbit.approach_h * 3600.0,
         max_thrust_acceleration=sc.max_thrust_acceleration,
         central_body=mission.body.central_body(),
+        library=mission.library,
     )
     recorder.log_scenario(
         _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"

@@ -2,7 +2,9 @@
 
 A scenario file has one table per part of the loop (``[scenario]``, ``[spacecraft]``, ``[plant]``,
 ``[commissioning]``, ``[identification]``, ``[orbit]``, ``[reference]``, ``[sensor]``, ``[navigation]``,
-``[control]``, ``[guidance]``, ``[adaptation]``) and an optional array of ``[[space_weather]]`` events. Every
+``[control]``, ``[guidance]``, ``[adaptation]``), an optional array of ``[[space_weather]]`` events (multipliers of
+the table atmosphere) and an optional array of ``[[space_weather_indices]]`` (the F10.7 and ap an NRLMSIS truth
+takes instead of the record's; docs/truth_model.md). Every
 key carries its unit in its name (``altitude_km``, ``max_thrust_n``, ``interval_s``); a key with a wrong unit is
 an unknown key.
 
@@ -15,6 +17,8 @@ Shipped scenarios live in ``cosim/scenarios/*.toml``; :func:`load_scenario` acce
 from __future__ import annotations
 
 import dataclasses
+import datetime
+import itertools
 import json
 import math
 import re
@@ -47,6 +51,7 @@ __all__ = [
     "GuidanceSettings",
     "AdaptationSettings",
     "SpaceWeatherEvent",
+    "SpaceWeatherIndex",
     "load_scenario",
     "dumps_toml",
     "shipped_scenarios",
@@ -103,6 +108,12 @@ class ScenarioInfo:
         doc="operations duration [h]; each control step keeps about 3 kB per mode in memory",
     )
     seed: int = _p(1, lo=0, hi=2**32 - 2, doc="seed of every random process (sensor noise, dropouts, outliers)")
+    epoch: str | None = _p(
+        None,
+        doc='the start of operations, an ISO 8601 UTC time ("2024-05-10T00:00:00Z"); where given it sets '
+        "plant.epoch_jd (a file that gives both must give the same instant, to 1 s); an NRLMSIS truth reads the "
+        "space weather at it",
+    )
 
 
 @dataclass(frozen=True)
@@ -138,6 +149,12 @@ class PlantConfig:
     enable_srp: bool = _p(True)
     enable_third_body: bool = _p(True)
     density_model: Literal["exponential", "harris-priester"] = _p("exponential")
+    atmosphere: Literal["table", "nrlmsis2.1", "nrlmsis2.0"] = _p(
+        "table",
+        doc="the truth's atmosphere: \"table\", the FMU's density_model (times the [[space_weather]] multipliers); "
+        '"nrlmsis2.1" or "nrlmsis2.0", NRLMSIS with the recorded space weather at scenario.epoch (or the '
+        "[[space_weather_indices]]), sent to the FMU as its ratio to the exponential table (docs/truth_model.md)",
+    )
     shadow_model: Literal["cylindrical", "conical"] = _p("conical")
     epoch_jd: float = _p(2461119.5, lo=2400000.5, doc="epoch (Julian date, UT1 ~ UTC); default 2026-03-20 0h")
     rtol: float = _p(1e-10, lo=0.0, lo_open=True, hi=1e-3)
@@ -502,6 +519,19 @@ class SpaceWeatherEvent:
 
 
 @dataclass(frozen=True)
+class SpaceWeatherIndex:
+    """One row of a scenario's own NRLMSIS indices, held from ``time_h`` to the next row (the first also before)."""
+
+    time_h: float = _p(lo=-1000.0, doc="hours since scenario.epoch")
+    f107: float = _p(lo=0.0, lo_open=True, hi=400.0, doc="the previous day's observed F10.7 [sfu]")
+    f107a: float = _p(lo=0.0, lo_open=True, hi=400.0, doc="the 81-day centred observed F10.7 [sfu]")
+    ap: float = _p(lo=0.0, hi=400.0, doc="the 3-hourly ap of every interval the row holds")
+
+
+_ARRAY_TABLES = {"space_weather": SpaceWeatherEvent, "space_weather_indices": SpaceWeatherIndex}
+
+
+@dataclass(frozen=True)
 class Scenario:
     scenario: ScenarioInfo = field(default_factory=ScenarioInfo)
     spacecraft: SpacecraftConfig = field(default_factory=SpacecraftConfig)
@@ -516,6 +546,7 @@ class Scenario:
     guidance: GuidanceSettings = field(default_factory=GuidanceSettings)
     adaptation: AdaptationSettings = field(default_factory=AdaptationSettings)
     space_weather: tuple[SpaceWeatherEvent, ...] = ()
+    space_weather_indices: tuple[SpaceWeatherIndex, ...] = ()
     source: str = "<defaults>"
 
     @property
@@ -546,10 +577,12 @@ class Scenario:
         doc: dict[str, Any] = {}
         for name in _SECTIONS:
             value = getattr(self, name)
-            if name == "space_weather":
+            if name in _ARRAY_TABLES:
                 doc[name] = [{k: plain(v) for k, v in dataclasses.asdict(ev).items()} for ev in value]
             else:
                 doc[name] = {k: plain(v) for k, v in dataclasses.asdict(value).items() if v is not None}
+        if self.scenario.epoch is not None:
+            del doc["plant"]["epoch_jd"]  # it follows scenario.epoch
         return doc
 
     def to_toml(self) -> str:
@@ -559,9 +592,9 @@ class Scenario:
     def replace(self, overrides: Mapping[str, Any] | None = None, /, **dotted: Any) -> Scenario:
         """A validated variant: ``sc.replace({"sensor.sigma_position_m": 3.0})`` or ``sc.replace(**{...})``.
 
-        Each key is a dotted ``table.key`` path of the scenario file (``space_weather`` takes the whole array
-        of tables). The variant is validated like a file, cross-checks included, and every problem is
-        reported at once, naming the key.
+        Each key is a dotted ``table.key`` path of the scenario file (``space_weather`` and
+        ``space_weather_indices`` take the whole array of tables). The variant is validated like a file,
+        cross-checks included, and every problem is reported at once, naming the key.
         """
         changes = {**(overrides or {}), **dotted}
         if not changes:
@@ -570,9 +603,9 @@ class Scenario:
         problems: list[str] = []
         for path, value in changes.items():
             table, _, key = str(path).partition(".")
-            if path == "space_weather":
-                doc["space_weather"] = value
-            elif table not in _SECTIONS or table == "space_weather" or not key or "." in key:
+            if path in _ARRAY_TABLES:
+                doc[path] = value
+            elif table not in _SECTIONS or table in _ARRAY_TABLES or not key or "." in key:
                 problems.append(f"{path}: not a table.key path of the scenario (tables: {', '.join(_SECTIONS)})")
             else:
                 doc[table][key] = list(value) if isinstance(value, tuple) else value
@@ -599,12 +632,12 @@ class Scenario:
 
 
 def dumps_toml(doc: Mapping[str, Any]) -> str:
-    """A scenario document (tables of plain values, ``space_weather`` an array of tables) as TOML text."""
+    """A scenario document (tables of plain values, the space weather arrays of tables) as TOML text."""
     lines: list[str] = []
     for table, values in doc.items():
-        if table == "space_weather":
+        if table in _ARRAY_TABLES:
             for event in values:
-                lines += ["", "[[space_weather]]", *(f"{k} = {_toml_value(v)}" for k, v in event.items())]
+                lines += ["", f"[[{table}]]", *(f"{k} = {_toml_value(v)}" for k, v in event.items())]
         else:
             lines += ["", f"[{table}]", *(f"{k} = {_toml_value(v)}" for k, v in values.items())]
     return "\n".join(lines).lstrip() + "\n"
@@ -656,6 +689,8 @@ def _check_value(path: str, value: Any, hint: Any, meta: dict, problems: list[st
             return None
         return value
     if hint is str:
+        if isinstance(value, datetime.datetime) and value.tzinfo is not None:  # a TOML time, unquoted
+            value = value.isoformat().replace("+00:00", "Z")
         if not isinstance(value, str):
             problems.append(f"{path}: expected a string, got {value!r}")
             return None
@@ -758,6 +793,7 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
         problems += _small_body_problems(sc)
     else:
         _earth_checks(sc, problems)
+        problems += _atmosphere_problems(sc)
     problems += _field_estimation_problems(sc)
 
 
@@ -848,6 +884,8 @@ def _small_body_problems(sc: Scenario) -> list[str]:
             )
     if sc.space_weather:
         problems.append("space_weather: a small body has no atmosphere (space weather scales the Earth's density)")
+    if sc.plant.atmosphere != "table" or sc.space_weather_indices:
+        problems.append("plant.atmosphere: a small body has no atmosphere (NRLMSIS is the Earth's)")
     nav = sc.navigation
     if nav.prior == "known-field":
         # The diagnostic of what knowing the field is worth (docs/small_body.md): the polyhedron's field along
@@ -1024,20 +1062,19 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
         if key not in _SECTIONS:
             problems.append(f"{key}: unknown table (tables: {', '.join(_SECTIONS)})")
             continue
-        if key == "space_weather":
+        if key in _ARRAY_TABLES:
             if not isinstance(value, list):
-                problems.append("space_weather: expected an array of tables [[space_weather]]")
+                problems.append(f"{key}: expected an array of tables [[{key}]]")
                 continue
-            events = [
-                _build_section(SpaceWeatherEvent, f"space_weather[{i}]", t, problems) for i, t in enumerate(value)
-            ]
-            kwargs[key] = tuple(e for e in events if e is not None)
+            rows = [_build_section(_ARRAY_TABLES[key], f"{key}[{i}]", t, problems) for i, t in enumerate(value)]
+            kwargs[key] = tuple(e for e in rows if e is not None)
             continue
         cls = get_type_hints(Scenario)[key]
         section = _build_section(cls, key, value, problems)
         if section is not None:
             kwargs[key] = section
     sc = Scenario(**kwargs, source=source)
+    sc = _apply_epoch(sc, data.get("plant"), problems)
     # Cross-field checks run even when some keys are wrong, so that every problem comes in one round; a
     # check whose first key lies in a table that already has a problem is dropped (it would judge defaults).
     broken = {p.split(":", 1)[0].split(".", 1)[0].split("[", 1)[0] for p in problems}
@@ -1048,6 +1085,66 @@ def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
     if problems:
         raise ScenarioError(source, problems)
     return sc
+
+
+def _apply_epoch(sc: Scenario, plant_table: Any, problems: list[str]) -> Scenario:
+    """scenario.epoch, where given, sets plant.epoch_jd; a plant.epoch_jd given too must be the same instant."""
+    from cosim.world.space_weather import epoch_jd, parse_epoch
+
+    if sc.scenario.epoch is None:
+        return sc
+    try:
+        jd = epoch_jd(parse_epoch(sc.scenario.epoch))
+    except ValueError as exc:
+        problems.append(f"scenario.epoch: {exc}")
+        return sc
+    given = plant_table.get("epoch_jd") if isinstance(plant_table, dict) else None
+    if isinstance(given, (int, float)) and abs(given - jd) * 86400.0 > 1.0:
+        problems.append(
+            f"plant.epoch_jd: {given!r} is not scenario.epoch {sc.scenario.epoch} (JD {jd:.6f}); give one of them "
+            "(scenario.epoch sets the plant's epoch)"
+        )
+    return dataclasses.replace(sc, plant=dataclasses.replace(sc.plant, epoch_jd=jd))
+
+
+def _atmosphere_problems(sc: Scenario) -> list[str]:
+    """The NRLMSIS truth's keys: what it needs (an Earth plant, the exponential table as the in-step shape, an
+    epoch inside the observed record, or indices of its own) and what it replaces ([[space_weather]])."""
+    from cosim.world.space_weather import SpaceWeatherError, epoch_from_jd, parse_epoch, read_record
+
+    if not sc.plant.atmosphere.startswith("nrlmsis"):
+        return (
+            ["space_weather_indices: only for an NRLMSIS truth (plant.atmosphere)"] if sc.space_weather_indices else []
+        )
+    problems = []
+    if sc.plant.density_model != "exponential":
+        problems.append(
+            f'plant.density_model: {sc.plant.density_model!r} with plant.atmosphere = "{sc.plant.atmosphere}": the '
+            'NRLMSIS truth is sent as a ratio to the FMU\'s "exponential" table, its in-step shape'
+        )
+    if sc.space_weather:
+        problems.append(
+            "space_weather: multipliers of the table atmosphere; an NRLMSIS truth has the recorded space weather "
+            "(or [[space_weather_indices]])"
+        )
+    times = [row.time_h for row in sc.space_weather_indices]
+    if any(b <= a for a, b in itertools.pairwise(times)):
+        problems.append("space_weather_indices: the rows' time_h must increase")
+    if sc.space_weather_indices:
+        return problems
+    try:
+        record = read_record()
+    except SpaceWeatherError as exc:
+        return [*problems, f"plant.atmosphere: {exc}"]
+    epoch = parse_epoch(sc.scenario.epoch) if sc.scenario.epoch is not None else epoch_from_jd(sc.plant.epoch_jd)
+    if not record.covers(epoch, epoch + datetime.timedelta(hours=sc.scenario.duration_h)):
+        key = "scenario.epoch" if sc.scenario.epoch is not None else "scenario.epoch (not given: plant.epoch_jd)"
+        problems.append(
+            f"{key}: the run from {epoch:%Y-%m-%d %H:%M} UTC for {sc.scenario.duration_h:g} h (with the 57 h of ap "
+            f"history and the previous day's F10.7 before it) is outside the observed space-weather record "
+            f"{record.path} ({record.first_day:%Y-%m-%d} to {record.last_day:%Y-%m-%d}, updated {record.updated})"
+        )
+    return problems
 
 
 def shipped_scenarios() -> dict[str, Path]:
