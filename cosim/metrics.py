@@ -15,6 +15,12 @@ Definitions (SI units; each key names its unit):
   cancels the non-gravitational forces, with nothing spent on the approach; for a hovering reference the
   integral of |a_kin - a_natural|, the thrust that holds the body-fixed point (``cosim.loop``).
 * NMPC times are wall-clock times of ``Nmpc.solve`` (build excluded).
+* thrust below drag: where the orbit-mean of |a_drag + a_srp| (over one orbital period centred on the node)
+  exceeds the thrust bound, station keeping is not physically possible: those windows are reported
+  (``thrust_below_drag_windows_h``, ``thrust_below_drag_hours``), and the verdict and the ``*_judged_m`` errors
+  leave them out, with ``orbit.approach_h`` after each (the time the scenario gives a transfer to come back).
+* ``identification.phases`` and ``identification.drag_tracking``: the deployed drag against the truth's own
+  projection per phase of the atmosphere and per hour (:mod:`cosim.drag_tracking`).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
+from cosim import drag_tracking
 from cosim.identification_report import format_identification, identification_report
 from cosim.step import ModeSeries
 
@@ -81,6 +88,10 @@ class ModeMetrics:
     station_kept_reason: str = ""
     identification: dict = field(default_factory=dict)
     guidance: dict = field(default_factory=dict)
+    thrust_below_drag_hours: float = 0.0
+    thrust_below_drag_windows_h: list = field(default_factory=list)
+    mean_position_error_judged_m: float = math.nan
+    max_position_error_judged_m: float = math.nan
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -118,6 +129,8 @@ class RunContext:
     # for the approach's independent lower bound (guidance_report): the thrust bound and the planning step
     max_thrust_accel: float = 0.0
     plan_step_s: float = 300.0
+    # the atmosphere's phases [start_h, end_h] for the drag tracking (cosim.world.truth_atmosphere)
+    phases_h: tuple[tuple[float, float], ...] = ()
 
 
 def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
@@ -161,7 +174,12 @@ def compute_metrics(
     times_ms = 1e3 * solve[np.isfinite(solve)]
     failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
     max_after = _nan_stat(np.max, err[after])
-    kept, reason = verdict(complete, max_after, int(after.sum()), context.max_error_after_approach_m)
+    windows = thrust_below_drag(series, context.max_thrust_accel, context.library.units.mu if context.library else 0.0)
+    judged = after & ~_unjudged(t, windows, context.approach_s)
+    max_judged = _nan_stat(np.max, err[judged])
+    kept, reason = verdict(complete, max_judged, int(judged.sum()), context.max_error_after_approach_m)
+    if windows:
+        reason += "; " + _deficit_note(windows, context.approach_s)
     guidance = guidance_report(series, context, t, dv)
     arrival_h = guidance.get("approach_end_h", math.nan)
     planned_h = guidance.get("approach_planned_end_h", math.nan)
@@ -217,12 +235,78 @@ def compute_metrics(
         fallback_fraction=failures / times_ms.size if times_ms.size else math.nan,
         station_kept=kept,
         station_kept_reason=reason,
-        identification=(
-            identification_report(series, context.library, context.theory, context.prior_terms, context.approach_s)
-            if context.library is not None and context.theory is not None
-            else {}
-        ),
+        identification=_identification(series, context),
         guidance=guidance,
+        thrust_below_drag_hours=float(sum(b - a for a, b in windows)),
+        thrust_below_drag_windows_h=[list(w) for w in windows],
+        mean_position_error_judged_m=_nan_stat(np.mean, err[judged]),
+        max_position_error_judged_m=max_judged,
+    )
+
+
+def _identification(series: ModeSeries, context: RunContext) -> dict:
+    """The identification report, with the drag tracked per phase and per hour (cosim.drag_tracking)."""
+    library = context.library
+    if library is None or context.theory is None:
+        return {}
+    report = identification_report(series, library, context.theory, context.prior_terms, context.approach_s)
+    columns = drag_tracking.drag_columns(library)
+    records = series.records
+    if not report or not columns or any(r.a_nongravitational_true is None for r in records):
+        return report
+    t = np.array([r.time_s for r in records])
+    r_true, v_true = np.array([r.r_true for r in records]), np.array([r.v_true for r in records])
+    a_ng = np.array([r.a_nongravitational_true for r in records])
+    num, den = drag_tracking.projection_terms(library, r_true, v_true, a_ng, t)
+    period = drag_tracking.orbital_period(r_true[0], v_true[0], library.units.mu)
+    hourly = drag_tracking.hourly_truth(t, num, den, period)
+    deployed = np.array([r.coefficients for r in records])[:, columns]
+    phases = context.phases_h or ((0.0, float(t[-1]) / 3600.0),)
+    report["phases"] = drag_tracking.phase_report(t, num, den, deployed, phases, hourly)
+    report["drag_tracking"] = drag_tracking.tracking_summary(t, deployed, hourly, context.approach_s)
+    return report
+
+
+def thrust_below_drag(series: ModeSeries, max_thrust_accel: float, mu: float) -> list[tuple[float, float]]:
+    """The [start_h, end_h] windows where the orbit-mean |a_drag + a_srp| exceeds the thrust bound (mu: the
+    body's GM [m^3/s^2], for the period; none where it is not known)."""
+    records = series.records
+    if (
+        max_thrust_accel <= 0.0
+        or mu <= 0.0
+        or len(records) < 2
+        or any(r.a_nongravitational_true is None for r in records)
+    ):
+        return []
+    t = np.array([r.time_s for r in records])
+    a = np.linalg.norm(np.array([r.a_nongravitational_true for r in records]), axis=1)
+    period = drag_tracking.orbital_period(records[0].r_true, records[0].v_true, mu)
+    c = np.concatenate([[0.0], np.cumsum(a)])
+    lo = np.searchsorted(t, t - 0.5 * period, side="left")
+    hi = np.searchsorted(t, t + 0.5 * period, side="right")
+    mean = (c[hi] - c[lo]) / (hi - lo)
+    over = mean > max_thrust_accel
+    windows: list[tuple[float, float]] = []
+    for k in np.flatnonzero(over):
+        if windows and k > 0 and over[k - 1]:
+            windows[-1] = (windows[-1][0], float(t[k]) / 3600.0)
+        else:
+            windows.append((float(t[k]) / 3600.0, float(t[k]) / 3600.0))
+    return windows
+
+
+def _unjudged(t: np.ndarray, windows: list[tuple[float, float]], recovery_s: float) -> np.ndarray:
+    out = np.zeros(t.shape, dtype=bool)
+    for a, b in windows:
+        out |= (t >= a * 3600.0) & (t <= b * 3600.0 + recovery_s)
+    return out
+
+
+def _deficit_note(windows: list[tuple[float, float]], recovery_s: float) -> str:
+    spans = ", ".join(f"from {a:.2f} h to {b:.2f} h" for a, b in windows)
+    return (
+        f"thrust below drag {spans} (the orbit-mean drag above the thrust bound): not judged there, nor for the "
+        f"{recovery_s / 3600.0:g} h approach time after"
     )
 
 
@@ -300,6 +384,8 @@ _ROWS = (
     ("Max pos. error after approach [m]", "max_position_error_after_approach_m", "{:.3f}"),
     ("Delta-v / lower bound after approach", "delta_v_ratio_after_approach", "{:.4f}"),
     ("Station kept", "station_kept", "{}"),
+    ("Hours with thrust below drag", "thrust_below_drag_hours", "{:.2f}"),
+    ("Mean pos. error where judged [m]", "mean_position_error_judged_m", "{:.3f}"),
     ("Accepted model updates", "accepted_model_updates", "{:d}"),
     # The whole run, approach included.
     ("Delta-v [m/s]", "delta_v_m_s", "{:.4f}"),
@@ -359,7 +445,49 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
         if results[m].complete and not results[m].station_kept:
             lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
     learned = format_identification({m: results[m].identification for m in modes}, modes)
-    return "\n".join(lines) + ("\n\n" + learned if learned else "")
+    phases = format_phases(results)
+    return "\n".join(lines) + "".join("\n\n" + part for part in (learned, phases) if part)
+
+
+def _fmt(value, spec: str = ".4g") -> str:
+    if value is None:
+        return "never"
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v, spec) for v in value) + "]"
+    return format(value, spec)
+
+
+def format_phases(results: Mapping[str, ModeMetrics], markdown: bool = False) -> str:
+    """The drag's tracking per phase of the atmosphere (``identification.phases``), every mode."""
+    head = ("phase [h]", "truth proj.", "deployed at end", "h to within 10 %", "hourly within 10 %")
+    lines = []
+    for mode, metrics in results.items():
+        phases = metrics.identification.get("phases") if metrics.identification else None
+        if not phases:
+            continue
+        tracking = metrics.identification.get("drag_tracking", {})
+        n, k = tracking.get("hours_after_approach", 0), tracking.get("hours_within_10_percent", 0)
+        title = (
+            f"Drag tracking, {mode} (canonical units; the deployed drag against the truth's projection along the "
+            f"flown trajectory): within 10 % of the hourly truth at {k} of {n} hours after the approach"
+        )
+        rows = [
+            (
+                f"{p['start_h']:g}-{p['end_h']:g}",
+                _fmt(p["truth_projection_drag"]),
+                _fmt(p["deployed_drag_at_end"]),
+                _fmt(p["hours_to_within_10_percent"], ".2f"),
+                f"{p['hours_within_10_percent_of_hourly_truth']} of {p['hours']}",
+            )
+            for p in phases
+        ]
+        if markdown:
+            lines += [f"{title}.", "", "| " + " | ".join(head) + " |", "|" + " ---: |" * len(head)]
+            lines += ["| " + " | ".join(row) + " |" for row in rows] + [""]
+        else:
+            lines += [title, "  " + "".join(h.rjust(19) for h in head)]
+            lines += ["  " + "".join(c.rjust(19) for c in row) for row in rows]
+    return "\n".join(lines)
 
 
 def format_markdown_table(results: Mapping[str, ModeMetrics]) -> str:

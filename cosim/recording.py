@@ -22,7 +22,7 @@ import math
 import re
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
@@ -31,6 +31,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from controllers.kernel.frames import to_rtn
+from controllers.kernel.library import CandidateLibrary
+from cosim.drag_tracking import HourlyDragTruth, drag_columns
 from cosim.errors import RecorderClosedError, RecordingError
 from cosim.render import TAB_NAMES
 from cosim.step import RunEvent, StepRecord
@@ -133,6 +135,8 @@ class ModePaths:
     guidance_target: dict[str, str]
     effort_scale: str
     events: str
+    # the hourly truth projection of each drag coefficient (cosim.drag_tracking), beside deployed and candidate
+    drag_truth: dict[str, str] = field(default_factory=dict)
 
     @classmethod
     def for_mode(cls, mode: str, coefficient_names: Sequence[str]) -> ModePaths:
@@ -170,6 +174,7 @@ class ModePaths:
             guidance_target={c: f"/guidance/target/{c}/{mode}" for c in components},
             effort_scale=f"/guidance/effort_scale/{mode}",
             events=f"/events/{mode}",
+            drag_truth={n: f"/model/coefficients/{n}/truth/{mode}" for n in coefficient_names if n.startswith("drag")},
         )
 
 
@@ -303,9 +308,11 @@ def default_blueprint(
                         paths[m].candidate[n],
                         paths[m].coefficient_update[n],
                         theory_path(n),
+                        *([paths[m].drag_truth[n]] if n in paths[m].drag_truth else []),
                     ],
                     # Small views: a legend would cover the lines, so the title says which line is which.
-                    name=f"{m}: {n}, deployed (dark), candidate (light), theory (grey)",
+                    name=f"{m}: {n}, deployed (dark), candidate (light), theory (grey)"
+                    + (", hourly truth projection (black)" if n in paths[m].drag_truth else ""),
                     plot_legend=rrb.PlotLegend(visible=False),
                 )
                 for n in coefficient_names
@@ -498,6 +505,8 @@ class Recorder:
             (none if NaN).
         blueprint: a layout to embed instead of :func:`default_blueprint`.
         recording_id: a Rerun recording id (default: a fresh random one).
+        library: the candidate library; with a drag term, each mode's hourly truth projection of the drag
+            (:class:`cosim.drag_tracking.HourlyDragTruth`) is logged beside the deployed drag.
     """
 
     def __init__(
@@ -518,6 +527,7 @@ class Recorder:
         blueprint: rrb.Blueprint | None = None,
         recording_id: str | None = None,
         central_body: CentralBody = CentralBody(),
+        library: CandidateLibrary | None = None,
     ) -> None:
         self.modes = _validated_names("modes", modes)
         self.coefficient_names = _validated_names("coefficient_names", coefficient_names)
@@ -542,6 +552,10 @@ class Recorder:
         self._buffers = {
             mode: _ModeBuffer(flush_every, theory.size, plan_every, max_plan_points) for mode in self.modes
         }
+        self._drag_truth = {
+            mode: HourlyDragTruth(library) for mode in self.modes if library is not None and drag_columns(library)
+        }
+        self._drag_names = [self.coefficient_names[i] for i in drag_columns(library)] if library is not None else []
         self._closed = False
         self.approach_s = float(approach_s)
         self.max_thrust_acceleration = float(max_thrust_acceleration)
@@ -581,6 +595,12 @@ class Recorder:
             )
         if math.isfinite(record.prediction_gap_threshold):
             self._last_threshold[mode] = record.prediction_gap_threshold
+        tracker = self._drag_truth.get(mode)
+        if tracker is not None and record.a_nongravitational_true is not None:
+            self._log_drag_truth(
+                mode,
+                tracker.add(record.step, record.time_s, record.r_true, record.v_true, record.a_nongravitational_true),
+            )
         if buffer.full:
             self._flush_mode(mode)
         if time.monotonic() - self._flushed_at > self.flush_seconds:
@@ -658,6 +678,8 @@ class Recorder:
             return
         if error is not None:
             self._log_abort(error)
+        for mode, tracker in self._drag_truth.items():
+            self._log_drag_truth(mode, tracker.finish())
         self._closed = True
         try:
             for mode in self.modes:
@@ -691,6 +713,16 @@ class Recorder:
             return self._buffers[mode]
         except KeyError:
             raise ValueError(f"unknown mode {mode!r}; this recorder has modes {', '.join(self.modes)}") from None
+
+    def _log_drag_truth(self, mode: str, marks: list[tuple[int, float, np.ndarray]]) -> None:
+        rec, paths = self._rec, self._paths[mode]
+        for step, sim_time_s, values in marks:
+            rec.set_time(STEP_TIMELINE, sequence=int(step))
+            rec.set_time(SIM_TIME_TIMELINE, duration=float(sim_time_s))
+            for name, value in zip(self._drag_names, values, strict=True):
+                if math.isfinite(value):
+                    rec.log(paths.drag_truth[name], rr.Scalars(float(value)))
+            rec.reset_time()
 
     def _log_text_at(self, entity: str, step: int, sim_time_s: float, text: str, level: str) -> None:
         rec = self._rec
@@ -863,6 +895,8 @@ class Recorder:
         line(paths.navigation_velocity_error, f"velocity {mode} [m/s]", light)
         line(paths.delta_v, mode)
         line(paths.delta_v_lower_bound, f"lower bound {mode}", light)
+        for entity in paths.drag_truth.values():
+            line(entity, f"hourly truth {mode}", (20, 20, 20), width=1.5)
         for name in self.coefficient_names:
             line(paths.deployed[name], f"deployed {mode}", width=2.0)
             line(paths.candidate[name], f"candidate {mode}", light, width=1.0)

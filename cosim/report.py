@@ -11,7 +11,8 @@ regenerates it from the run folder alone:
   the bound (whole run, and counted from the end of the approach), and each mode's thrust per RTN axis
   with the thrust bound;
 * ``learning.png``, when and how did the model change: each coefficient deployed and the RSINDy candidate
-  against its theoretical value, and the prediction gap against the supervisor's threshold.
+  against its theoretical value (the drag also against its hourly truth projection along the flown
+  trajectory, with the run's storms shaded), and the prediction gap against the supervisor's threshold.
 
 Accepted model updates are dotted vertical lines in every panel, in the mode's colour. Every plotted line is
 also returned as data (:attr:`FigureData.lines`), so tests check what is drawn without reading pixels.
@@ -31,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from cosim.metrics import ModeMetrics, format_markdown_table, metrics_from_json
+from cosim.metrics import ModeMetrics, format_markdown_table, format_phases, metrics_from_json
 from cosim.series_io import SERIES_FILE, RunSeries, load_series
 
 __all__ = [
@@ -51,6 +52,7 @@ _DPI = 80
 _MODE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b")  # as in the recording
 _RTN = (("radial", "#e41a1c"), ("transverse", "#4daf4a"), ("normal", "#377eb8"))
 _THEORY, _THRESHOLD, _APPROACH = "#707070", "#c83c3c", "#e8e8e8"
+_TRUTH, _STORM = "#111111", "#fbe3c8"
 _MARGINS = {"left": 0.08, "right": 0.985, "bottom": 0.07, "top": 0.95, "hspace": 0.32}
 
 
@@ -318,6 +320,8 @@ def _learning(fig, run: RunSeries, data: FigureData) -> None:
                 _plot(ax, data, name, f"candidate {mode}", t[keep], candidate[keep], color=color, lw=0.8, alpha=0.55)
                 # the first tenth of the candidate is the estimator converging: it does not set the axis
                 spread.append(candidate[keep][len(candidate[keep]) // 10 :])
+        if name.startswith("drag"):
+            exact += _drag_truth(ax, run, data, name)
         _decorate(ax, run, data, approach=False)
         _fit_axis(ax, exact, spread)
         ax.set_title(f"{name} (canonical units)", fontsize=10)
@@ -344,8 +348,26 @@ def _learning(fig, run: RunSeries, data: FigureData) -> None:
     _decorate(ax, run, data, approach=False)
     ax.set_title("prediction gap vs the supervisor's threshold", fontsize=10)
     ax.set_xlabel("time [h]")
-    fig.suptitle("When and how did the model change? Deployed (thick), RSINDy candidate (thin), theory (dashed); "
+    fig.suptitle("When and how did the model change? Deployed (thick), RSINDy candidate (thin), theory (dashed), "
+                 "drag's hourly truth (black); "
                  + _update_note(run), fontsize=11)  # fmt: skip
+
+
+def _drag_truth(ax, run: RunSeries, data: FigureData, name: str) -> list[np.ndarray]:
+    """Shade the storms; draw each mode's hourly truth projection of the drag coefficient ``name``."""
+    for i, (start, end) in enumerate(run.storm_windows_h):
+        ax.axvspan(start, end, color=_STORM, zorder=0, lw=0, label="storm" if i == 0 else None)
+    column = [n for n in run.coefficient_names if n.startswith("drag")].index(name)
+    drawn = []
+    for mode in run.modes:
+        s = run.signals[mode]
+        if "drag_truth" not in s:
+            continue
+        t, values = s["drag_truth_time_s"].astype(float) / 3600.0, s["drag_truth"][:, column].astype(float)
+        keep = np.isfinite(values)
+        _plot(ax, data, name, f"hourly truth {mode}", t[keep], values[keep], color=_TRUTH, lw=0.9, marker=".", ms=3)
+        drawn.append(values[keep])
+    return drawn
 
 
 def _fit_axis(ax, exact: list[np.ndarray], spread: list[np.ndarray]) -> None:
@@ -391,6 +413,12 @@ def _markdown(run: RunSeries, metrics: Mapping[str, ModeMetrics] | None) -> str:
         ratio = f"{dv / lb:.4f}" if lb > 0 else "nan"
         lines.append(f"* {mode}: {dv:.4g} m/s against a lower bound of {lb:.4g} m/s (ratio {ratio})")
     lines += ["", "## When and how did the model change?", "", "![learning](learning.png)", ""]
+    if run.storm_windows_h:
+        spans = ", ".join(f"{a:g}-{b:g} h" for a, b in run.storm_windows_h)
+        lines += [f"Storms (shaded in the drag's panel): {spans}.", ""]
+    phases = format_phases({m: metrics[m] for m in run.modes if m in metrics}, markdown=True) if metrics else ""
+    if phases:
+        lines += [phases, ""]
     for mode in run.modes:
         times, coefficients = run.update_times_s.get(mode, np.empty(0)), run.update_coefficients.get(mode)
         if not len(times):

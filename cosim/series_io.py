@@ -5,8 +5,12 @@ The file is a plain NumPy archive (``np.load`` reads it without this module). It
 * ``<mode>/<signal>``: every numeric :class:`cosim.step.StepRecord` field of the mode (row k is control
   node k), ``position_error_m`` (the RTN norm) and ``candidate_coefficients`` (NaN where there was none);
 * ``<mode>/update_time_s`` and ``<mode>/update_coefficients``: the accepted model updates;
+* ``<mode>/drag_truth_time_s`` and ``<mode>/drag_truth``: the hourly truth projection of the drag coefficient
+  along the flown trajectory (:func:`cosim.drag_tracking.hourly_truth`, canonical units; one column, or three
+  for a per-axis library), where the library has a drag term;
 * ``meta``: a JSON string with the format version, the modes, the coefficient names and their theory, the
-  approach [s], the thrust bound [m/s^2], the station-keeping tolerance [m] and each mode's last events.
+  approach [s], the thrust bound [m/s^2], the station-keeping tolerance [m], the storm windows [h] and each
+  mode's last events.
 
 The NMPC plans are not saved (the recording has them).
 """
@@ -22,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from controllers.kernel.library import CandidateLibrary
+from cosim import drag_tracking
 from cosim.step import ModeSeries
 
 __all__ = ["SERIES_FILE", "FORMAT_VERSION", "RunSeries", "save_series", "load_series"]
@@ -45,6 +51,7 @@ class RunSeries:
         max_error_after_approach_m: the station-keeping tolerance after the approach [m].
         scenario: the scenario's name.
         events: ``events[mode]``, the mode's last events as dicts (step, time_s, kind, level, message).
+        storm_windows_h: the storms of the run, [start_h, end_h] (``cosim.world.truth_atmosphere``).
     """
 
     modes: tuple[str, ...]
@@ -58,6 +65,7 @@ class RunSeries:
     max_error_after_approach_m: float = math.nan
     scenario: str = ""
     events: dict[str, list[dict]] = field(default_factory=dict)
+    storm_windows_h: list[tuple[float, float]] = field(default_factory=list)
 
     @classmethod
     def from_series(
@@ -70,8 +78,11 @@ class RunSeries:
         max_thrust_acceleration: float,
         max_error_after_approach_m: float = math.nan,
         scenario: str = "",
+        library: CandidateLibrary | None = None,
+        storm_windows_h: Sequence[tuple[float, float]] = (),
     ) -> RunSeries:
-        """From the in-memory series of a run (the modes that flew at least one step)."""
+        """From the in-memory series of a run (the modes that flew at least one step); with the ``library``,
+        each mode's hourly truth projection of the drag."""
         k = len(coefficient_names)
         signals, times, coefficients, events = {}, {}, {}, {}
         modes = tuple(m for m, s in series.items() if len(s))
@@ -85,6 +96,8 @@ class RunSeries:
                 ],
                 dtype=float,
             ).reshape(len(s), k)
+            if library is not None:
+                arrays.update(_drag_truth(s, library))
             signals[mode] = arrays
             times[mode] = np.array([t for t, _ in s.model_updates], dtype=float)
             coefficients[mode] = np.array([c for _, c in s.model_updates], dtype=float).reshape(-1, k)
@@ -104,7 +117,19 @@ class RunSeries:
             float(max_error_after_approach_m),
             scenario,
             events,
+            [(float(a), float(b)) for a, b in storm_windows_h],
         )
+
+
+def _drag_truth(series: ModeSeries, library: CandidateLibrary) -> dict[str, np.ndarray]:
+    records = series.records
+    if not drag_tracking.drag_columns(library) or any(r.a_nongravitational_true is None for r in records):
+        return {}
+    t = np.array([r.time_s for r in records])
+    r, v = np.array([x.r_true for x in records]), np.array([x.v_true for x in records])
+    num, den = drag_tracking.projection_terms(library, r, v, np.array([x.a_nongravitational_true for x in records]), t)
+    marks, values = drag_tracking.hourly_truth(t, num, den, drag_tracking.orbital_period(r[0], v[0], library.units.mu))
+    return {"drag_truth_time_s": marks, "drag_truth": values}
 
 
 def save_series(path: str | Path, run: RunSeries) -> Path:
@@ -128,6 +153,7 @@ def save_series(path: str | Path, run: RunSeries) -> Path:
         if math.isfinite(run.max_error_after_approach_m)
         else None,
         "events": run.events,
+        "storm_windows_h": [list(w) for w in run.storm_windows_h],
     }
     arrays["meta"] = np.array(json.dumps(meta))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -178,4 +204,5 @@ def load_series(path: str | Path) -> RunSeries:
         math.nan if bound is None else float(bound),
         meta.get("scenario", ""),
         meta.get("events", {}),
+        [(float(a), float(b)) for a, b in meta.get("storm_windows_h", [])],
     )

@@ -64,6 +64,9 @@ _CAMPAIGN_KEYS = {
 }
 _DISPERSION_KEYS = ("key", "distribution", "mean", "sigma", "min", "max", "relative")
 _TOP = ("campaign", "base", "grid", "dispersion")
+# A real epoch is dispersed over a range of UTC times: [[dispersion]] key = "scenario.epoch", distribution =
+# "uniform", min and max ISO 8601 UTC strings; each draw is a whole hour in [min, max] (a list is a [[grid]]).
+EPOCH_KEY = "scenario.epoch"
 
 
 class CampaignError(ScenarioError):
@@ -104,6 +107,8 @@ class Dispersion:
     relative: bool = False  # the draw multiplies the run's value before the dispersion
 
     def draw(self, rng: np.random.Generator) -> float:
+        if self.key == EPOCH_KEY:  # min and max are POSIX times [s]; the draw is rounded to the whole hour
+            return 3600.0 * round(float(rng.uniform(self.min, self.max)) / 3600.0)
         if self.distribution == "uniform":
             return float(rng.uniform(self.min, self.max))
         if self.distribution == "log-uniform":
@@ -212,6 +217,9 @@ def _scenario_paths(doc: Mapping[str, Any]) -> dict[str, Any]:
     """Every dotted key of a scenario document, with its value (vectors also by element)."""
     paths: dict[str, Any] = {}
     for table, values in doc.items():
+        if table == "space_weather_indices":  # replaced whole (a study's own table), never by element
+            paths[table] = values
+            continue
         if table == "space_weather":
             paths["space_weather"] = values
             for i, event in enumerate(values):
@@ -231,7 +239,7 @@ def _known_keys(base: Scenario) -> tuple[dict[str, Any], list[str]]:
     paths = _scenario_paths(base.to_dict())
     settable = list(paths)
     for table, cls in get_type_hints(Scenario).items():
-        if table in ("space_weather", "source") or not dataclasses.is_dataclass(cls):
+        if table in ("space_weather", "space_weather_indices", "source") or not dataclasses.is_dataclass(cls):
             continue
         settable += [f"{table}.{f.name}" for f in dataclasses.fields(cls)]
     return paths, list(dict.fromkeys(settable))
@@ -425,6 +433,11 @@ def _parse_dispersions(value: Any, paths, settable, check: bool, problems: list[
             if k not in _DISPERSION_KEYS:
                 problems.append(f"{where}.{k}: unknown key{_suggest(k, _DISPERSION_KEYS)}")
         key = table.get("key")
+        if key == EPOCH_KEY:
+            epoch = _epoch_dispersion(table, where, problems)
+            if epoch is not None and len(problems) == before:
+                out.append(epoch)
+            continue
         if not isinstance(key, str):
             problems.append(f"{where}.key: required: the scenario key to disperse, e.g. 'spacecraft.mass_kg'")
         elif check and _check_path(key, paths, settable, f"{where}.key", problems):
@@ -480,6 +493,33 @@ def _parse_dispersions(value: Any, paths, settable, check: bool, problems: list[
     return out
 
 
+def _epoch_dispersion(table: Mapping[str, Any], where: str, problems: list[str]) -> Dispersion | None:
+    """scenario.epoch drawn uniformly between two UTC times (ISO strings), to the whole hour."""
+    from cosim.world.space_weather import parse_epoch
+
+    if table.get("distribution") != "uniform":
+        problems.append(f'{where}.distribution: {EPOCH_KEY} is dispersed "uniform" between min and max (UTC times)')
+    extra = [k for k in table if k not in ("key", "distribution", "min", "max")]
+    problems += [f"{where}.{k}: not a parameter of an epoch dispersion (min, max)" for k in extra]
+    bounds = []
+    for k in ("min", "max"):
+        value = table.get(k)
+        try:
+            bounds.append(parse_epoch(value).timestamp() if isinstance(value, str) else None)
+        except ValueError as exc:
+            problems.append(f"{where}.{k}: {exc}")
+            bounds.append(None)
+        if not isinstance(value, str):
+            problems.append(f'{where}.{k}: required: a UTC time such as "2024-01-01T00:00:00Z"')
+    lo, hi = bounds
+    if lo is None or hi is None:
+        return None
+    if lo > hi:
+        problems.append(f"{where}: min ({table['min']}) is after max ({table['max']})")
+        return None
+    return Dispersion(key=EPOCH_KEY, distribution="uniform", min=lo, max=hi)
+
+
 def _normal_mass(mean: float, sigma: float, a: float, b: float) -> float:
     cdf = lambda x: 0.5 * (1.0 + math.erf((x - mean) / (sigma * math.sqrt(2.0))))
     return cdf(b) - cdf(a)
@@ -526,6 +566,12 @@ def _fmt(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else json.dumps(v) if not isinstance(v, str) else v
 
 
+def _iso(posix_s: float) -> str:
+    from datetime import datetime, timezone
+
+    return datetime.fromtimestamp(posix_s, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def expand(campaign: Campaign) -> list[RunSpec]:
     """Every run of the campaign, validated through :meth:`Scenario.replace` (all problems in one round)."""
     base_doc = campaign.base.to_dict()
@@ -556,12 +602,18 @@ def expand(campaign: Campaign) -> list[RunSpec]:
                 x = d.draw(rng)
                 current = point_paths.get(d.key, base_paths.get(d.key))
                 values[d.key] = float(current) * x if d.relative and current is not None else x
+                if d.key == EPOCH_KEY:
+                    values[d.key] = _iso(x)
             changes = {**_assign(point_doc, {k: v for k, v in values.items() if k not in point}), "scenario.seed": seed}
             try:
                 sc = point_sc.replace(changes)
             except (ScenarioError, _PathError) as exc:
                 found = exc.problems if isinstance(exc, ScenarioError) else [str(exc)]
-                drawn = ", ".join(f"{k} = {v:.6g}" for k, v in values.items() if k not in point)
+                drawn = ", ".join(
+                    f"{k} = {v}" if isinstance(v, str) else f"{k} = {v:.6g}"
+                    for k, v in values.items()
+                    if k not in point
+                )
                 problems += [f"run {index} (seed {seed}{'; ' + drawn if drawn else ''}): {p}" for p in found]
                 index += 1
                 continue
