@@ -10,6 +10,10 @@ step record.
 Then, unless ``--no-study``, it times the whole study as a user runs it (``cosim.run`` with both modes, in
 parallel where there are cores, recording on), the figure the README quotes.
 
+Each part's time is given as wall time and as this thread's CPU time (the machine may be shared; the run is
+in-process, so the thread's CPU time is the mode's). With ``--scenario vleo-gannon-2024`` the truth's
+NRLMSIS atmosphere (its per-step multiplier, the tabulation of the orbit ahead included) is a part.
+
 Run: ``python -m benchmarks.profile_study [--scenario vleo-250km] [--duration 12] [--mode adaptive]``.
 """
 
@@ -31,6 +35,7 @@ from cosim import runner
 from cosim.recording import Recorder
 from cosim.world.plant import FmuPlant
 from cosim.world.sensor import GnssSensor
+from cosim.world.truth_atmosphere import NrlmsisAtmosphere, TableAtmosphere
 
 PARTS = (
     ("navigation filter", NavigationFilter, "step"),
@@ -41,25 +46,28 @@ PARTS = (
     ("plant FMU step", FmuPlant, "step"),
     ("RSINDy + supervisor", UpdateSupervisor, "step"),
     ("recorder", Recorder, "log_step"),
+    ("truth atmosphere: NRLMSIS", NrlmsisAtmosphere, "density_scale"),
+    ("truth atmosphere: table", TableAtmosphere, "density_scale"),
 )
 
 # A part timed within another (child: parent): its time is taken out of the parent's, so none counts twice.
 NESTED = {"guidance plans": "guidance per step"}
 
 
-def _instrument(totals: dict, counts: dict):
-    """Wrap each part's method with a timer; returns a function that restores the originals."""
+def _instrument(totals: dict, counts: dict, cpu: dict):
+    """Wrap each part's method with a timer (wall and thread CPU); returns a function that restores them."""
     originals = []
     for name, cls, method in PARTS:
         original = getattr(cls, method)
 
         @functools.wraps(original)
         def timed(*args, __original=original, __name=name, **kwargs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return __original(*args, **kwargs)
             finally:
                 totals[__name] += time.perf_counter() - t0
+                cpu[__name] += time.thread_time() - c0
                 counts[__name] += 1
 
         setattr(cls, method, timed)
@@ -85,47 +93,63 @@ def main(argv: list[str] | None = None) -> int:
         cosim.run(args.scenario, mode=args.mode, duration_h=0.1, out_dir=out, progress=False, record=False)
         totals: dict[str, float] = defaultdict(float)
         counts: dict[str, int] = defaultdict(int)
-        restore = _instrument(totals, counts)
+        cpu: dict[str, float] = defaultdict(float)
+        restore = _instrument(totals, counts, cpu)
         # Commissioning also steps the filter, sensor and plant: time it apart and count only operations.
         at_commissioning: dict[str, tuple[float, int]] = {}
         commission = runner.commission
 
         def timed_commission(*a, **kw):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 return commission(*a, **kw)
             finally:
-                at_commissioning.update({k: (totals[k], counts[k]) for k in list(totals)})
-                at_commissioning["commissioning"] = (time.perf_counter() - t0, 1)
+                at_commissioning.update({k: (totals[k], counts[k], cpu[k]) for k in list(totals)})
+                at_commissioning["commissioning"] = (time.perf_counter() - t0, 1, time.thread_time() - c0)
 
         runner.commission = timed_commission
+        c_run = time.thread_time()
         try:
             result = cosim.run(
-                args.scenario, mode=args.mode, duration_h=args.duration, out_dir=out, progress=False, parallel=False
+                args.scenario,
+                mode=args.mode,
+                duration_h=args.duration,
+                out_dir=out,
+                progress=False,
+                parallel=False,
+                report=False,  # the figures are not the operations phase
             )
         finally:
             restore()
             runner.commission = commission
-        for k, (total, count) in at_commissioning.items():
+        run_cpu = time.thread_time() - c_run
+        for k, (total, count, c) in at_commissioning.items():
             if k != "commissioning":
                 totals[k] -= total
                 counts[k] -= count
+                cpu[k] -= c
         for child, parent in NESTED.items():
             totals[parent] -= totals[child]
+            cpu[parent] -= cpu[child]
         operations = result.metrics[args.mode].wall_time_s
+        # the run's thread CPU less the commissioning's: the operations phase, its report and recording
+        operations_cpu = run_cpu - at_commissioning["commissioning"][2]
         print(
-            f"\n{args.scenario}, {args.mode}, {args.duration:g} h: operations phase {operations:.2f} s; "
-            f"commissioning {at_commissioning['commissioning'][0]:.2f} s\n"
+            f"\n{args.scenario}, {args.mode}, {args.duration:g} h: operations phase {operations:.2f} s wall "
+            f"(thread CPU {operations_cpu:.2f} s, with the report); commissioning "
+            f"{at_commissioning['commissioning'][0]:.2f} s\n"
         )
-        print(f"{'part':22s} {'total [s]':>10s} {'share':>7s} {'calls':>8s} {'per call [us]':>14s}")
-        print("-" * 65)
+        print(
+            f"{'part':26s} {'wall [s]':>9s} {'share':>7s} {'CPU [s]':>8s} {'share':>7s} {'calls':>8s} {'us/call':>8s}"
+        )
+        print("-" * 80)
         for name, _, _ in PARTS:
             if counts[name] == 0:
                 continue
             total = totals[name]
             print(
-                f"{name:22s} {total:10.3f} {100 * total / operations:6.1f}% {counts[name]:8d} "
-                f"{1e6 * total / counts[name]:14.1f}"
+                f"{name:26s} {total:9.3f} {100 * total / operations:6.1f}% {cpu[name]:8.3f} "
+                f"{100 * cpu[name] / operations_cpu:6.1f}% {counts[name]:8d} {1e6 * total / counts[name]:8.1f}"
             )
 
         if not args.no_study:

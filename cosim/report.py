@@ -320,13 +320,12 @@ def _learning(fig, run: RunSeries, data: FigureData) -> None:
                 _plot(ax, data, name, f"candidate {mode}", t[keep], candidate[keep], color=color, lw=0.8, alpha=0.55)
                 # the first tenth of the candidate is the estimator converging: it does not set the axis
                 spread.append(candidate[keep][len(candidate[keep]) // 10 :])
-        if name.startswith("drag"):
-            exact += _drag_truth(ax, run, data, name)
+        truth = _drag_truth(ax, run, data, name) if name.startswith("drag") else []
         _decorate(ax, run, data, approach=False)
-        _fit_axis(ax, exact, spread)
+        _fit_axis(ax, exact + truth, spread)
         ax.set_title(f"{name} (canonical units)", fontsize=10)
         ax.set_xlabel("time [h]")
-        ax.legend(loc="best", fontsize=7)
+        ax.legend(loc="lower left" if truth else "best", fontsize=7)
     ax = fig.add_subplot(grid[len(names) // cols, len(names) % cols])
     drawn = False
     for mode in run.modes:
@@ -348,26 +347,24 @@ def _learning(fig, run: RunSeries, data: FigureData) -> None:
     _decorate(ax, run, data, approach=False)
     ax.set_title("prediction gap vs the supervisor's threshold", fontsize=10)
     ax.set_xlabel("time [h]")
-    fig.suptitle("When and how did the model change? Deployed (thick), RSINDy candidate (thin), theory (dashed), "
-                 "drag's hourly truth (black); "
+    fig.suptitle("When and how did the model change? Deployed (thick), RSINDy candidate (thin), theory (dashed); "
                  + _update_note(run), fontsize=11)  # fmt: skip
 
 
 def _drag_truth(ax, run: RunSeries, data: FigureData, name: str) -> list[np.ndarray]:
-    """Shade the storms; draw each mode's hourly truth projection of the drag coefficient ``name``."""
+    """Shade the storms; draw the hourly truth projection of the drag coefficient ``name`` along the first
+    mode's flight (the modes fly within metres of the same reference: their truths differ by < 0.1 %)."""
     for i, (start, end) in enumerate(run.storm_windows_h):
         ax.axvspan(start, end, color=_STORM, zorder=0, lw=0, label="storm" if i == 0 else None)
     column = [n for n in run.coefficient_names if n.startswith("drag")].index(name)
-    drawn = []
     for mode in run.modes:
         s = run.signals[mode]
-        if "drag_truth" not in s:
-            continue
-        t, values = s["drag_truth_time_s"].astype(float) / 3600.0, s["drag_truth"][:, column].astype(float)
-        keep = np.isfinite(values)
-        _plot(ax, data, name, f"hourly truth {mode}", t[keep], values[keep], color=_TRUTH, lw=0.9, marker=".", ms=3)
-        drawn.append(values[keep])
-    return drawn
+        if "drag_truth" in s:
+            t, values = s["drag_truth_time_s"].astype(float) / 3600.0, s["drag_truth"][:, column].astype(float)
+            keep = np.isfinite(values)
+            _plot(ax, data, name, "hourly truth", t[keep], values[keep], color=_TRUTH, lw=1.0, marker=".", ms=3)
+            return [values[keep]]
+    return []
 
 
 def _fit_axis(ax, exact: list[np.ndarray], spread: list[np.ndarray]) -> None:

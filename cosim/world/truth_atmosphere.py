@@ -8,10 +8,10 @@ The plant FMU integrates drag with its own density model (``plant.density_model`
 * :class:`NrlmsisAtmosphere` (``plant.atmosphere = "nrlmsis2.1"`` or ``"nrlmsis2.0"``): NRLMSIS 2.x (pymsis,
   Fortran) evaluated along the truth trajectory with the recorded indices (:mod:`cosim.world.space_weather`).
   The multiplier of a step is the ratio of NRLMSIS to the FMU's exponential table at the step's mid-point,
-  predicted from the truth at its start (r + v h/2 + a h^2/8, metres off at most). Inside the step the FMU's
-  table carries the altitude shape, and the ratio's own change along the orbit (the day-night and latitude
-  structure NRLMSIS has and the table lacks) is what the step misses: about 0.1 % RMS and 0.5 % at worst
-  over 10 s steps (measured by ``python -m benchmarks.nrlmsis_truth``, docs/truth_model.md).
+  tabulated along the truth's predicted orbit. Inside the step the FMU's table carries the altitude shape;
+  what the held ratio misses there (the day-night and latitude structure NRLMSIS has and the table lacks) is
+  0.09 % RMS and 0.44 % at worst over the Gannon storm's day (``python -m benchmarks.nrlmsis_truth``,
+  docs/truth_model.md).
 
 The longitude and the local time follow the FMU's Earth rotation angle (IAU 2000 ERA at the epoch, then the
 model's constant rate, UT1 taken as UTC), and the geodetic latitude and altitude its WGS84 ellipsoid, so that
