@@ -8,7 +8,6 @@ steps with what this module builds.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,21 +16,16 @@ from typing import Literal
 import numpy as np
 
 from controllers.control.nmpc import NmpcConfig
-from controllers.guidance.guidance import Guidance, GuidanceConfig
+from controllers.flight import CommissioningConfig, FieldEstimationSettings, FlightConfig, StatePrior
+from controllers.guidance.guidance import GuidanceConfig
 from controllers.guidance.transfer import TransferConfig
-from controllers.identification.field_estimation import (
-    FieldEstimationConfig,
-    FieldEstimator,
-    FieldSolution,
-)
-from controllers.identification.recursive import RecursiveSindy, RlsConfig
+from controllers.identification.field_estimation import FieldEstimationConfig
+from controllers.identification.recursive import RlsConfig
 from controllers.identification.sindy import SelectionConfig
-from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
+from controllers.identification.supervisor import SupervisorConfig
 from controllers.kernel.frames import from_rtn
-from controllers.kernel.harmonics import FieldConstants, kaula_omission_sigma
 from controllers.kernel.library import CandidateLibrary, SindyModel
-from controllers.navigation.filter import NavigationConfig, NavigationFilter
-from controllers.navigation.measurements import GnssFix
+from controllers.navigation.filter import NavigationConfig
 from cosim.bodies import Body, Sensor, body_of
 from cosim.scenario import Scenario
 from cosim.world.plant import FmuInterfaceError, FmuPlant
@@ -39,11 +33,10 @@ from cosim.world.reference import (
     ReferenceTrajectory,
     circular_reference,
     hovering_reference,
-    interpolate_nodes,
     natural_reference,
 )
 
-__all__ = ["Policy", "Mission", "ModeParts", "CommissioningParts", "Actuator", "FieldEstimation", "open_plant"]
+__all__ = ["Policy", "Mission", "WorldParts", "open_plant"]
 
 Warn = Callable[[str], None]
 
@@ -101,22 +94,6 @@ class Policy:
         )
 
 
-class Actuator:
-    """What the thruster delivers: below half the minimum thrust nothing, else at least the minimum."""
-
-    def __init__(self, min_acceleration: float):
-        self.min_acceleration = min_acceleration
-
-    def __call__(self, u: np.ndarray) -> np.ndarray:
-        a_min = self.min_acceleration
-        if a_min <= 0.0:
-            return u
-        norm = float(np.linalg.norm(u))
-        if norm < 0.5 * a_min:
-            return np.zeros(3)
-        return u if norm >= a_min else u * (a_min / norm)
-
-
 def open_plant(path: Path, parameters: Mapping, name: str, warn: Warn) -> FmuPlant:
     """Open a plant, setting the scenario parameters it exposes; r0 and v0 are required."""
     plant = FmuPlant(path, instance_name=name)
@@ -136,136 +113,15 @@ def open_plant(path: Path, parameters: Mapping, name: str, warn: Warn) -> FmuPla
 
 
 @dataclass(frozen=True)
-class CommissioningParts:
-    """The commissioning phase: its initial state, plant parameters, sensor, front end and filter."""
+class WorldParts:
+    """The world's side of one phase (or one mode): where the spacecraft starts, the plant's parameters, the
+    sensor, and the a priori state the flight software is handed from outside (None: it starts from the
+    fixes)."""
 
     initial_state: np.ndarray
     plant_parameters: dict
     sensor: Sensor
-    front_end: Callable[..., GnssFix]
-    navigation: NavigationFilter
-
-
-@dataclass
-class FieldEstimation:
-    """The in-flight field estimate of one mode (``navigation.field_estimation_degree``, adaptive mode only):
-    the flight-side batch (:class:`~controllers.identification.field_estimation.FieldEstimator`) and when it
-    runs; its product, the field correction along the reference, goes to the filter as a known acceleration.
-
-    Attributes:
-        estimator: the batch, fed every fix of the operations and the thrust.
-        frame: the expansion's GM, radius and rotation from the deployed model (the body's seam).
-        interval_s, next_solve_s: the re-solve interval and the next solve's time [s].
-        scenario_sigma: the filter's sigma_m before any estimate (``navigation.unmodelled_acceleration_sigma``).
-        shrink_sigma: set sigma_m from the estimate's formal error and omission (``field_estimation_sigma``).
-        blend: how the correction is fed (``field_estimation_blend``, see :meth:`solve`).
-        product: the correction at the reference nodes (M, 3) [m/s^2]; None before the first informative solve.
-    """
-
-    estimator: FieldEstimator
-    frame: Callable[[SindyModel], FieldConstants]
-    interval_s: float
-    next_solve_s: float
-    scenario_sigma: float
-    shrink_sigma: bool
-    blend: Literal["gate", "wiener"] = "gate"
-    product: np.ndarray | None = None
-
-    def due(self, t: float) -> bool:
-        return self.estimator.started and t >= self.next_solve_s - 1e-9
-
-    def solve(self, model: SindyModel, reference: ReferenceTrajectory, t: float) -> tuple[FieldSolution, dict]:
-        """Solve over every fix so far; the correction fed at the reference nodes, and the filter's sigma_m.
-
-        The estimate's error at a node is e = sqrt(formal^2 + omission^2): its formal 1-sigma there and the
-        Kaula omission beyond its degree (at the mean radius of the next interval). ``blend = "gate"``: the
-        correction is fed once the rms of e over the reference's nodes of the next interval is below the
-        scenario's sigma_m (the miss the filter is sized for without it), and sigma_m becomes that rms.
-        ``blend = "wiener"``: the correction is weighted node by node by w = s^2 / (s^2 + e^2), s the
-        scenario's sigma_m (the minimum-variance combination of the estimate with the prior "the model misses
-        s"), and sigma_m becomes the rms over the next interval of the posterior s e / sqrt(s^2 + e^2)."""
-        self.next_solve_s = t + self.interval_s
-        solution = self.estimator.solve(model, self.frame(model))
-        times = reference.step_s * np.arange(len(reference.states))
-        correction = solution.acceleration(times, reference.states[:, :3])
-        formal_nodes = solution.formal_sigma(times, reference.states[:, :3])
-        ahead = (times >= t - 1e-9) & (times <= t + self.interval_s + 1e-9)
-        if not ahead.any():
-            ahead[-1] = True
-        formal = float(np.sqrt(np.mean(formal_nodes[ahead] ** 2)))
-        distance = float(np.mean(np.linalg.norm(reference.states[ahead, :3], axis=1)))
-        omission = kaula_omission_sigma(
-            solution.kaula_k, self.estimator.config.degree, solution.gm, solution.radius, distance
-        )
-        s2 = self.scenario_sigma**2
-        error2 = formal_nodes**2 + omission**2
-        if self.blend == "wiener":
-            weight = s2 / (s2 + error2)
-            self.product = correction * weight[:, None]
-            used = True
-            expected = float(np.sqrt(np.mean((s2 * error2 / (s2 + error2))[ahead])))
-        else:
-            expected = math.hypot(formal, omission)
-            used = expected < self.scenario_sigma
-            weight = np.full(len(times), 1.0 if used else 0.0)
-            self.product = correction if used else None
-        sigma = min(expected, self.scenario_sigma) if used and self.shrink_sigma else self.scenario_sigma
-        values = {
-            "solve_time_s": solution.solve_time_s,
-            "iterations": solution.iterations,
-            "converged": solution.converged,
-            "n_fixes": solution.n_fixes,
-            "n_edited": solution.n_edited,
-            "residual_rms_m": solution.residual_rms,
-            "formal_sigma_m_s2": formal,
-            "omission_sigma_m_s2": omission,
-            "sigma_m_s2": sigma,
-            "fed": used,
-            "kaula_k": solution.kaula_k,
-            "constant_acceleration_m_s2": solution.constant_acceleration.tolist(),
-            "delta_c": solution.delta_c.tolist(),
-            "t_end_s": solution.t_end,
-            "gm": solution.gm,
-            "radius_m": solution.radius,
-            "rotation_angle0": solution.rotation_angle0,
-            "rotation_rate": solution.rotation_rate,
-            "formal_along_reference_m_s2": formal_nodes,
-            "weight_along_reference": weight,
-        }
-        return solution, values
-
-    def known_acceleration(self, step_s: float) -> Callable[[float], np.ndarray] | None:
-        """The correction fed to the filter, a(t) [m/s^2], or None while no solve has been informative."""
-        product = self.product
-        if product is None:
-            return None
-        return lambda t: interpolate_nodes(product, step_s, t)
-
-
-@dataclass
-class ModeParts:
-    """One mode's objects for the operations phase (fresh for every mode)."""
-
-    mode: str
-    initial_state: np.ndarray
-    plant_parameters: dict
-    sensor: Sensor
-    front_end: Callable[..., GnssFix]
-    navigation: NavigationFilter
-    known_acceleration: Callable[[float], np.ndarray] | None
-    supervisor: UpdateSupervisor | None
-    guidance: Guidance
-    actuator: Actuator
-    field_estimation: FieldEstimation | None = None
-
-    def deploy(self, mission: Mission, model: SindyModel, reference: ReferenceTrajectory, t_s: float) -> None:
-        """A new model is deployed: a filter that flies the deployed model switches to it. A field estimate's
-        correction stays fed (it was made on the last model; the filter's shift of its empirical acceleration
-        takes the model's change) until the next solve, made on the new model."""
-        if mission.policy.prior == "deployed":
-            self.navigation.set_force_model(model, t_s)
-            if self.field_estimation is None:
-                self.known_acceleration = mission.field_residual(reference, model)
+    prior: StatePrior | None
 
 
 @dataclass(frozen=True)
@@ -373,22 +229,31 @@ class Mission:
         )
 
     # --- phases and modes -----------------------------------------------------------------------
-    def commissioning_parts(self) -> CommissioningParts:
-        c = self.scenario.commissioning
-        x0 = self.body.commissioning_state()
-        # No model is deployed yet: a "deployed" prior commissions on two-body + J2, like "known-field".
-        include_j2 = c.gravity_degree >= 2 and self.policy.prior != "two-body"
-        nav = NavigationFilter(
-            self.navigation_config(commissioning=True),
-            force_model=self.body.a_priori_model(self.library, include_j2=include_j2),
-        )
-        self.body.start_navigation(nav, 0.0, x0, self.scenario.scenario.seed, commissioning=True)
-        return CommissioningParts(
+    def commissioning_world(self) -> WorldParts:
+        """The commissioning orbit's start, plant parameters and sensor, and the flight software's prior."""
+        x0, seed = self.body.commissioning_state(), self.scenario.scenario.seed
+        return WorldParts(
             x0,
             self.plant_parameters(x0, commissioning=True),
-            self.body.sensor(commissioning=True, seed=self.scenario.scenario.seed),
-            self.body.front_end(),
-            nav,
+            self.body.sensor(commissioning=True, seed=seed),
+            self.body.navigation_prior(0.0, x0, seed, commissioning=True),
+        )
+
+    def commissioning_config(self) -> CommissioningConfig:
+        """The commissioning's flight software. No model is deployed yet: a "deployed" prior commissions on
+        two-body + J2, like "known-field"."""
+        c = self.scenario.commissioning
+        include_j2 = c.gravity_degree >= 2 and self.policy.prior != "two-body"
+        return CommissioningConfig(
+            navigation=self.navigation_config(commissioning=True),
+            force_model=self.body.a_priori_model(self.library, include_j2=include_j2),
+            front_end=self.body.front_end(),
+            samples=c.samples,
+            warmup_samples=c.warmup_samples,
+            smoothed=c.estimates == "smoothed",
+            library=self.library,
+            selection=self.selection_config(),
+            theory=self.theory,
         )
 
     def reference_start(self) -> np.ndarray:
@@ -413,39 +278,13 @@ class Mission:
             )
         return circular_reference(x0, sc.control.interval_s, n_nodes)
 
-    def field_residual(
-        self, reference: ReferenceTrajectory, nav_model: SindyModel
-    ) -> Callable[[float], np.ndarray] | None:
-        """What the filter's force model misses of the gravity field along the natural reference, a(t) [m/s^2].
-
-        A natural reference presupposes a known gravity field: it is propagated in it. With ``prior =
-        "known-field"`` and the plant's whole field declared known, the filter flies its library part (two-body
-        + J2); the rest of the field (degree 8 and the Sun and Moon in vleo-sso, up to 1e-4
-        m/s^2) would otherwise go to its empirical accelerations, whose noise then sets the velocity error.
-        Along the reference it is known, and within kilometres of it it changes by less than 1e-6 m/s^2, so
-        it is fed to the filter as a known acceleration, like the thrust. It is natural acceleration, but
-        not one the library can represent, so it is not part of what identification sees (a_natural).
-        """
-        if reference.acceleration is None or not self.policy.reference_gravity:
-            return None
-        times = reference.step_s * np.arange(len(reference.states))  # the reference starts at the library epoch
-        residual = reference.acceleration - nav_model.predict_si(reference.states, times)
-        step = reference.step_s
-        return lambda t: interpolate_nodes(residual, step, t)
-
-    def supervisor(self, model0: SindyModel) -> UpdateSupervisor:
+    def supervisor_config(self) -> SupervisorConfig:
         sc, a = self.scenario, self.scenario.adaptation
-        prior_sigma = {k: v for k, v in self.body.rsindy_prior_sigma if k in model0.library.term_names}
-        rsindy = RecursiveSindy.from_prior_sigma(
-            model0,
-            prior_sigma,
-            RlsConfig(forgetting_factor=a.forgetting_factor, measurement_sigma=a.acceleration_sigma_m_s2),
-        )
 
         def samples(seconds: float) -> int:
             return max(2, round(seconds / sc.sensor.interval_s))
 
-        config = SupervisorConfig(
+        return SupervisorConfig(
             activation_distance=a.activation_distance_m,
             stability_window=samples(a.stability_window_s),
             comparison_window=samples(a.stability_window_s),
@@ -454,11 +293,10 @@ class Mission:
             patience=a.patience_s,
             # The differential NMPC predicts the deviation from the natural reference, which only the
             # non-gravitational terms drive: judge candidates on those (see SupervisorConfig.assessed_terms).
-            assessed_terms=tuple(t.name for t in model0.library.terms if not t.gravitational)
+            assessed_terms=tuple(t.name for t in self.library.terms if not t.gravitational)
             if self.policy.judge_non_gravitational_only
             else None,
         )
-        return UpdateSupervisor(config, rsindy)
 
     def prior_terms(self, model0: SindyModel | None) -> frozenset[str]:
         """The library terms the navigation prior contains (``navigation.prior``): central gravity for
@@ -475,10 +313,10 @@ class Mission:
             terms |= {t.name for t in lib.terms if t.gravitational}
         return frozenset(terms & set(lib.term_names))
 
-    def guidance(self, reference: ReferenceTrajectory) -> Guidance:
-        """The mode's guidance: the transfer planner and the noise-aware effort rule (fresh per mode)."""
+    def guidance_config(self) -> GuidanceConfig:
+        """The mode's guidance: the transfer planner and the noise-aware effort rule."""
         sc, g = self.scenario, self.scenario.guidance
-        config = GuidanceConfig(
+        return GuidanceConfig(
             transfer=TransferConfig(
                 duration_s=max(sc.orbit.approach_h * 3600.0, g.plan_step_s),
                 plan_step_s=g.plan_step_s,
@@ -505,51 +343,62 @@ class Mission:
             position_tolerance_m=sc.control.position_tolerance_m,
             velocity_tolerance_m_s=sc.control.velocity_tolerance_m_s,
         )
-        forced = reference.acceleration if reference.kind == "hovering" else None
-        return Guidance(
-            config, sc.max_thrust_acceleration, reference.states, reference.step_s, reference_acceleration=forced
-        )
 
-    def mode_parts(self, mode: str, model0: SindyModel, reference: ReferenceTrajectory) -> ModeParts:
+    def mode_world(self, reference: ReferenceTrajectory) -> WorldParts:
+        """Where a mode's spacecraft starts (the scenario's offset from the reference), its plant parameters and
+        sensor, and the navigation handed over from commissioning (about a small body)."""
         sc, o = self.scenario, self.scenario.orbit
         x0 = _offset_state(reference.at(0), o.initial_offset_rtn_m, o.initial_velocity_offset_rtn_m_s)
-        # The prior (navigation.prior): the known field's library part (two-body + J2 with the theoretical
-        # coefficients; two-body alone in a point-mass world), two-body alone, or the deployed model.
-        nav_model = (
-            model0
-            if self.policy.prior == "deployed"
-            else self.body.a_priori_model(self.library, include_j2=self._prior_has_j2)
-        )
-        navigation = NavigationFilter(self.navigation_config(), force_model=nav_model)
-        self.body.start_navigation(navigation, 0.0, x0, sc.scenario.seed + 1, commissioning=False)
-        return ModeParts(
-            mode=mode,
-            initial_state=x0,
-            plant_parameters=self.plant_parameters(x0, commissioning=False),
-            sensor=self.body.sensor(commissioning=False, seed=sc.scenario.seed + 1),
-            front_end=self.body.front_end(),
-            navigation=navigation,
-            known_acceleration=self.field_residual(reference, nav_model),
-            supervisor=self.supervisor(model0) if mode == "adaptive" else None,
-            guidance=self.guidance(reference),
-            actuator=Actuator(sc.spacecraft.min_thrust_n / sc.spacecraft.mass_kg),
-            field_estimation=self.field_estimation() if mode == "adaptive" else None,
+        return WorldParts(
+            x0,
+            self.plant_parameters(x0, commissioning=False),
+            self.body.sensor(commissioning=False, seed=sc.scenario.seed + 1),
+            self.body.navigation_prior(0.0, x0, sc.scenario.seed + 1, commissioning=False),
         )
 
-    def field_estimation(self) -> FieldEstimation | None:
+    def flight_config(self, mode: str) -> FlightConfig:
+        """One mode's flight software. The prior (navigation.prior): the known field's library part (two-body
+        + J2 with the theoretical coefficients; two-body alone in a point-mass world), two-body alone, or the
+        deployed model (then the filter follows every deployment)."""
+        sc = self.scenario
+        deployed_prior = self.policy.prior == "deployed"
+        adaptive = mode == "adaptive"
+        return FlightConfig(
+            mode=mode,
+            control_step_s=sc.control.interval_s,
+            fixes_per_step=round(sc.control.interval_s / sc.sensor.interval_s),
+            horizon_steps=sc.control.horizon_steps,
+            navigation=self.navigation_config(),
+            navigation_model=None
+            if deployed_prior
+            else self.body.a_priori_model(self.library, include_j2=self._prior_has_j2),
+            navigation_follows_deployed=deployed_prior,
+            front_end=self.body.front_end(),
+            feed_reference_gravity=self.policy.reference_gravity,
+            guidance=self.guidance_config(),
+            max_thrust_acceleration=sc.max_thrust_acceleration,
+            min_thrust_acceleration=sc.spacecraft.min_thrust_n / sc.spacecraft.mass_kg,
+            supervisor=self.supervisor_config() if adaptive else None,
+            rls=RlsConfig(
+                forgetting_factor=sc.adaptation.forgetting_factor,
+                measurement_sigma=sc.adaptation.acceleration_sigma_m_s2,
+            ),
+            rsindy_prior_sigma=dict(self.body.rsindy_prior_sigma),
+            field_estimation=self.field_estimation_settings() if adaptive else None,
+        )
+
+    def field_estimation_settings(self) -> FieldEstimationSettings | None:
         """The in-flight field estimate (``navigation.field_estimation_degree``; the adaptive mode's only)."""
         n = self.scenario.navigation
         if not n.field_estimation_degree:  # None or 0: no in-flight estimate
             return None
-        config = FieldEstimationConfig(degree=n.field_estimation_degree, kaula_k=n.field_estimation_kaula_k)
-        return FieldEstimation(
-            estimator=FieldEstimator(config, self.scenario.sensor.interval_s),
-            frame=self.body.field_constants,
+        return FieldEstimationSettings(
+            estimator=FieldEstimationConfig(degree=n.field_estimation_degree, kaula_k=n.field_estimation_kaula_k),
             interval_s=n.field_estimation_interval_h * 3600.0,
-            next_solve_s=n.field_estimation_start_h * 3600.0,
-            scenario_sigma=n.unmodelled_acceleration_sigma_m_s2,
+            start_s=n.field_estimation_start_h * 3600.0,
             shrink_sigma=n.field_estimation_sigma == "formal",
             blend=n.field_estimation_blend,
+            frame=self.body.field_constants,
         )
 
 

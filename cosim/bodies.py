@@ -28,6 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
+from controllers.flight import StatePrior
 from controllers.kernel.harmonics import FieldConstants
 from controllers.kernel.library import (
     CandidateLibrary,
@@ -44,7 +45,7 @@ from controllers.kernel.small_body_library import (
     small_body_terms,
 )
 from controllers.kernel.units import EARTH, SmallBodyConstants
-from controllers.navigation.filter import NavigationFilter, two_body_j2_model
+from controllers.navigation.filter import two_body_j2_model
 from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFrontEnd, gnss_front_end
 from cosim.recording import CentralBody
 from cosim.scenario import Scenario
@@ -98,9 +99,9 @@ class Body(Protocol):
     def sensor(self, *, commissioning: bool, seed: int) -> Sensor: ...
     def front_end(self) -> Callable[..., GnssFix]: ...
     def a_priori_model(self, library: CandidateLibrary, include_j2: bool) -> SindyModel: ...
-    def start_navigation(
-        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
-    ) -> None: ...
+    def navigation_prior(
+        self, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> StatePrior | None: ...
     def central_body(self) -> CentralBody: ...
     def rotation(self) -> tuple[float, float]: ...
     def field_constants(self, model: SindyModel) -> FieldConstants: ...
@@ -212,10 +213,11 @@ class EarthBody:
         """Two-body (+ J2) with the theoretical coefficients: what the mission knows of the Earth."""
         return two_body_j2_model(library, include_j2=include_j2)
 
-    def start_navigation(
-        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
-    ) -> None:
-        """Nothing: the filter starts on the first complete GNSS fix."""
+    def navigation_prior(
+        self, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> StatePrior | None:
+        """None: the filter starts on the first complete GNSS fix."""
+        return None
 
     def central_body(self) -> CentralBody:
         return CentralBody()  # the WGS-84 ellipsoid, drawn in the inertial frame
@@ -376,20 +378,20 @@ class SmallBody:
             library, {"gravity": -self.a_priori.mu / library.units.mu}, label="a priori point mass"
         )
 
-    def start_navigation(
-        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
-    ) -> None:
+    def navigation_prior(
+        self, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> StatePrior | None:
         """Landmark fixes give positions only, so the filter starts from a prior: at commissioning the approach's
         orbit determination (``navigation.initial_*_sigma``), in operations the navigation handed over from the
         commissioning filter (``navigation.handover_*_sigma``): the true state plus an error drawn from that
-        covariance, seeded."""
+        covariance, seeded (the world simulates what the flight software is handed)."""
         n = self.scenario.navigation
         if commissioning:
             sigma = np.array([n.initial_position_sigma_m] * 3 + [n.initial_velocity_sigma_m_s] * 3)
         else:
             sigma = np.array([n.handover_position_sigma_m] * 3 + [n.handover_velocity_sigma_m_s] * 3)
         rng = np.random.default_rng([seed, 0xA5])
-        nav.initialize_from_prior(t, np.asarray(true_state, float) + sigma * rng.standard_normal(6), np.diag(sigma**2))
+        return StatePrior(t, np.asarray(true_state, float) + sigma * rng.standard_normal(6), np.diag(sigma**2))
 
     def rotation(self) -> tuple[float, float]:
         """(theta0 [rad], omega [rad/s]) of the body frame, as the truth turns it."""

@@ -189,7 +189,7 @@ def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
 
 
 # --- commissioning inputs (a commissioning shared between runs) -------------------------------------
-# What commission() reads (cosim.loop.commission, cosim.assembly.Mission.commissioning_parts, plant_parameters
+# What commission() reads (cosim.loop.commission, cosim.assembly.Mission.commissioning_config, plant_parameters
 # with commissioning=True, sensor_config, navigation_config, selection_config, the library and the theory):
 # the [commissioning] and [identification] tables whole, the seed, and the other tables but for the keys
 # listed here, which only the operations phase reads. The commissioning sensor takes its interval from

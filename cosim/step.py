@@ -17,7 +17,10 @@ from typing import Protocol
 
 import numpy as np
 
-__all__ = ["StepRecord", "RunEvent", "StepListener", "ModeSeries", "EVENT_HISTORY"]
+from controllers.flight import FlightTelemetry
+from controllers.kernel.frames import to_rtn
+
+__all__ = ["StepRecord", "RunEvent", "StepListener", "ModeSeries", "EVENT_HISTORY", "step_record"]
 
 EVENT_HISTORY = 2000  # events kept per mode in memory (all are counted; the recording keeps every one)
 
@@ -101,6 +104,44 @@ class StepRecord:
     def delta_v_ratio(self) -> float:
         """delta_v / delta_v_lower_bound so far (nan while the bound is still zero)."""
         return self.delta_v / self.delta_v_lower_bound if self.delta_v_lower_bound > 0 else math.nan
+
+
+def step_record(
+    k: int, time_s: float, truth, telemetry: FlightTelemetry, x_ref: np.ndarray, delta_v_lower_bound: float
+) -> StepRecord:
+    """The record of node k: the plant's outputs (``truth``) and the flight software's telemetry at t_k, the
+    reference there, and the floor's integral so far; the thrust is the one decided for [t_k, t_k+1]."""
+    x = telemetry.x_estimate
+    r_ref, v_ref = x_ref[:3], x_ref[3:]
+    target = telemetry.guidance_target
+    return StepRecord(
+        step=k,
+        time_s=time_s,
+        r_true=truth.r,
+        v_true=truth.v,
+        r_estimate=x[:3],
+        v_estimate=x[3:],
+        r_reference=r_ref,
+        v_reference=v_ref,
+        position_error_rtn=to_rtn(truth.r - r_ref, r_ref, v_ref),
+        navigation_position_error=float(np.linalg.norm(x[:3] - truth.r)),
+        navigation_velocity_error=float(np.linalg.norm(x[3:] - truth.v)),
+        thrust_rtn=to_rtn(telemetry.thrust, r_ref, v_ref),
+        delta_v=float(truth.delta_v),
+        delta_v_lower_bound=delta_v_lower_bound,
+        coefficients=telemetry.coefficients,
+        nmpc_solve_time=telemetry.nmpc_solve_time_s,
+        nmpc_status=int(telemetry.nmpc_fallback),
+        candidate_coefficients=telemetry.candidate_coefficients,
+        covariance_trace=telemetry.rls_covariance_trace,
+        prediction_gap=telemetry.prediction_gap,
+        prediction_gap_threshold=telemetry.prediction_gap_threshold,
+        nmpc_plan=telemetry.nmpc_plan,
+        a_natural_true=truth.a_natural,
+        a_nongravitational_true=truth.a_drag + truth.a_srp,
+        guidance_target_rtn=np.zeros(3) if target is None else to_rtn(target, r_ref, v_ref),
+        effort_scale=telemetry.effort_scale,
+    )
 
 
 FIELDS = tuple(f.name for f in fields(StepRecord))

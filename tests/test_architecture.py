@@ -174,3 +174,14 @@ def test_the_loop_and_the_flight_software_know_no_small_body(module):
 def test_the_assembly_reaches_the_small_body_only_through_its_seam():
     direct = {m for m in _own_edges("cosim.assembly") if m in SMALL_BODY_MODULES}
     assert direct == {"cosim.bodies"}
+
+
+def test_the_master_talks_to_the_flight_software_only_through_its_executive():
+    """``cosim/loop.py`` is a dynamics process: of the flight software it imports only the executive's public
+    interface (``controllers.flight`` and the names it exports), so no navigation, identification or guidance
+    decision can be written there."""
+    import controllers.flight
+
+    allowed = {"controllers.flight"} | {f"controllers.flight.{name}" for name in controllers.flight.__all__}
+    reached = {m for m in GRAPH["cosim.loop"] if m.split(".")[0] == "controllers"}
+    assert reached <= allowed, f"cosim.loop reaches into the flight software: {sorted(reached - allowed)}"

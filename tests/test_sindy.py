@@ -122,21 +122,20 @@ def _library(per_axis, reversed_terms, radius=R_900, scale_height=H_900):
 @pytest.fixture(scope="module")
 def navigation_900km(truth_fmu3):
     """Thesis Table 1 data: the commissioning of the default study, navigation estimates (EKF over GNSS fixes)."""
+    from dataclasses import replace
+
+    from controllers.flight import Commissioning
     from cosim.assembly import Mission, open_plant
     from cosim.scenario import load_scenario
 
     mission = Mission.assemble(load_scenario("vleo-250km"), truth_fmu3)
-    c, parts = mission.scenario.commissioning, mission.commissioning_parts()
-    states, accelerations, zero = np.empty((c.samples, 6)), np.empty((c.samples, 3)), np.zeros(3)
-    with open_plant(mission.plant_path, parts.plant_parameters, "commissioning", lambda _: None) as plant:
-        truth = plant.outputs()
-        parts.navigation.step(parts.sensor.measure(truth.time, truth.r, truth.v), zero)
-        for i in range(c.warmup_samples + c.samples):
-            truth = plant.step(c.sample_interval_s, zero)
-            estimate = parts.navigation.step(parts.sensor.measure(truth.time, truth.r, truth.v), zero)
-            if i >= c.warmup_samples:
-                states[i - c.warmup_samples] = estimate.x
-                accelerations[i - c.warmup_samples] = estimate.a_natural
+    c, world = mission.scenario.commissioning, mission.commissioning_world()
+    software = Commissioning(replace(mission.commissioning_config(), smoothed=False))  # the forward filter's
+    with open_plant(mission.plant_path, world.plant_parameters, "commissioning", lambda _: None) as plant:
+        software.receive(world.sensor.observe(plant.outputs()))
+        for _ in range(software.total_fixes):
+            software.receive(world.sensor.observe(plant.step(c.sample_interval_s, np.zeros(3))))
+    states, accelerations, _ = software.dataset()
     return mission, states, accelerations
 
 

@@ -10,6 +10,8 @@ import math
 import numpy as np
 import pytest
 
+from controllers.flight import FlightSoftware
+from controllers.flight.feeds import reference_field_residual
 from controllers.navigation.measurements import GnssFix, LandmarkFix
 from cosim.scenario import ScenarioError, load_scenario, parse_scenario
 
@@ -17,6 +19,13 @@ from cosim.scenario import ScenarioError, load_scenario, parse_scenario
 @pytest.fixture(scope="module")
 def terminator():
     return load_scenario("eros-terminator")
+
+
+class _NoController:
+    """Stands in for the NMPC where a test builds the flight software and never commands: it is only reset."""
+
+    def reset(self) -> None:
+        pass
 
 
 def _problems(sc, **changes) -> list[str]:
@@ -176,7 +185,7 @@ def test_a_known_field_is_the_polyhedron_along_the_reference_and_is_reported_as_
     assert given.prior_terms(None) == {t.name for t in given.library.terms if t.gravitational}
     reference = given.reference(n_nodes=31)
     point_mass = given.body.a_priori_model(given.library, include_j2=False)
-    known = given.field_residual(reference, point_mass)
+    known = reference_field_residual(reference, point_mass)
     times = reference.step_s * np.arange(len(reference.states))
     for k in (0, 7, 30):
         fed = known(times[k]) + point_mass.predict_si(reference.states[k : k + 1], times[k : k + 1])[0]
@@ -184,7 +193,7 @@ def test_a_known_field_is_the_polyhedron_along_the_reference_and_is_reported_as_
     # What is fed is the polyhedron's field beyond the a priori point mass: degree 2 at 30 km, ~1e-5 m/s^2.
     assert 1e-6 < np.linalg.norm(known(times[7])) < 1e-4
     # The learned-field mission is fed nothing: the navigation learns it.
-    assert Mission.assemble(terminator, smallbody_fmu3).field_residual(reference, point_mass) is None
+    assert not Mission.assemble(terminator, smallbody_fmu3).flight_config("adaptive").feed_reference_gravity
 
 
 @pytest.mark.parametrize(
@@ -224,9 +233,11 @@ def test_the_field_estimate_is_the_adaptive_modes_only(terminator, smallbody_fmu
     reference_mission = Mission.assemble(off, smallbody_fmu3)
     reference = reference_mission.reference(n_nodes=31)
     model = reference_mission.body.a_priori_model(reference_mission.library, include_j2=False)
-    assert reference_mission.mode_parts("adaptive", model, reference).field_estimation is None
+    assert reference_mission.flight_config("adaptive").field_estimation is None
     on = Mission.assemble(terminator.replace({"navigation.field_estimation_degree": 6}), smallbody_fmu3)
-    adaptive = on.mode_parts("adaptive", model, reference)
-    assert adaptive.field_estimation is not None and adaptive.field_estimation.estimator.config.degree == 6
+    settings = on.flight_config("adaptive").field_estimation
+    assert settings is not None and settings.estimator.degree == 6
+    adaptive = FlightSoftware(on.flight_config("adaptive"), model, reference, _NoController())
+    assert adaptive.field_estimation is not None
     assert adaptive.known_acceleration is None  # nothing is fed before the first informative solve
-    assert on.mode_parts("fixed", model, reference).field_estimation is None
+    assert on.flight_config("fixed").field_estimation is None

@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from controllers.kernel.reference import ReferenceTrajectory, interpolate_nodes
 from controllers.kernel.units import EARTH, PlanetConstants
 
 __all__ = [
@@ -31,45 +31,6 @@ __all__ = [
     "hovering_reference",
     "interpolate_nodes",
 ]
-
-
-@dataclass(frozen=True)
-class ReferenceTrajectory:
-    """Reference states (M, 6) [m, m/s] at times ``t0 + k * step_s``.
-
-    ``acceleration`` (M, 3) [m/s^2], for a natural reference, is the gravitational acceleration (field and
-    third bodies) the reference plant applied at each node; for a hovering reference the kinematic
-    acceleration of the body-fixed point; None for a reference without one.
-    """
-
-    kind: str
-    step_s: float
-    states: np.ndarray
-    acceleration: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return self.states.shape[0]
-
-    def window(self, k: int, n_steps: int) -> np.ndarray:
-        """States at nodes k .. k + n_steps (n_steps + 1 rows) for an NMPC horizon."""
-        if k < 0 or k + n_steps >= len(self):
-            raise IndexError(
-                f"reference has {len(self)} nodes; the horizon at node {k} needs nodes up to {k + n_steps}"
-            )
-        return self.states[k : k + n_steps + 1]
-
-    def at(self, k: int) -> np.ndarray:
-        return self.states[k]
-
-
-def interpolate_nodes(values: np.ndarray, step_s: float, t: float) -> np.ndarray:
-    """Node values (M, ...) at the nodes k * step_s, at time t [s]: linear between nodes, held at the ends
-    (as np.interp), in one operation (this runs at every sensor sub-step)."""
-    last = len(values) - 1
-    x = min(max(t / step_s, 0.0), float(last))
-    k = min(int(x), last - 1) if last > 0 else 0
-    f = x - k
-    return values[k] * (1.0 - f) + values[min(k + 1, last)] * f
 
 
 def natural_reference(
