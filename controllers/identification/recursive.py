@@ -301,7 +301,9 @@ class RecursiveSindy:
         return SindyModel(self._library, self.coefficients, active=active, label=label)
 
     # --- update -----------------------------------------------------------------------------------
-    def update(self, state_si: Sequence[float], accel_si: Sequence[float], t_s: float | None = None) -> bool:
+    def update(
+        self, state_si: Sequence[float] | np.ndarray, accel_si: Sequence[float] | np.ndarray, t_s: float | None = None
+    ) -> bool:
         """Assimilate one sample.
 
         Args:

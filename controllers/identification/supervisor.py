@@ -229,8 +229,8 @@ class UpdateSupervisor:
     def step(
         self,
         t_s: float,
-        state_si: Sequence[float],
-        accel_si: Sequence[float],
+        state_si: Sequence[float] | np.ndarray,
+        accel_si: Sequence[float] | np.ndarray,
         distance_to_reference_m: float,
         deployed: SindyModel,
     ) -> SupervisorDecision:
