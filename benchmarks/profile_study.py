@@ -132,11 +132,11 @@ def main(argv: list[str] | None = None) -> int:
             totals[parent] -= totals[child]
             cpu[parent] -= cpu[child]
         operations = result.metrics[args.mode].wall_time_s
-        # the run's thread CPU less the commissioning's: the operations phase, its report and recording
+        # the run's thread CPU less the commissioning's: the operations phase, its recording and metrics
         operations_cpu = run_cpu - at_commissioning["commissioning"][2]
         print(
             f"\n{args.scenario}, {args.mode}, {args.duration:g} h: operations phase {operations:.2f} s wall "
-            f"(thread CPU {operations_cpu:.2f} s, with the report); commissioning "
+            f"(thread CPU {operations_cpu:.2f} s, with the recording and the metrics); commissioning "
             f"{at_commissioning['commissioning'][0]:.2f} s\n"
         )
         print(
