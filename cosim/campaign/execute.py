@@ -343,7 +343,10 @@ def run_campaign(
     summary = res.robustness_table(rows)
     outcome = CampaignOutcome(folder, runs, rows, summary, skipped=skipped, submitted=len(todo))
     outcome.figures = res.write_figures(
-        folder, rows, [k for k in campaign.grid_keys if columns.get(k) == "float64"], campaign.dispersed_keys
+        folder,
+        rows,
+        [k for k in campaign.grid_keys if columns.get(k) in ("float64", "string")],
+        campaign.dispersed_keys,
     )
     _write_summary(campaign, outcome)
     return outcome

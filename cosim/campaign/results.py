@@ -233,11 +233,10 @@ def write_figures(
             ax.legend()
             written.append(_save(fig, folder / f"{stem}_vs_{_safe(key)}.png"))
     for key in grid_keys:
-        labels = sorted({r[key] for r in done if isinstance(r.get(key), str)})
+        labels = sorted({r[key] for r in rows if isinstance(r.get(key), str)})
         if labels:
-            written.append(
-                _save(_per_value_figure(plt, done, key, labels, modes, colours), folder / f"per_{_safe(key)}.png")
-            )
+            fig = _per_value_figure(plt, rows, key, labels, modes, colours)
+            written.append(_save(fig, folder / f"per_{_safe(key)}.png"))
     for key in dispersed_keys:
         fig, axes = plt.subplots(1, 2, figsize=(10, 4))
         for ax, (metric, label, _) in zip(axes, _METRICS_PLOTTED, strict=True):
@@ -256,19 +255,24 @@ def write_figures(
 
 def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequence[str], colours: Mapping[str, str]):
     """The metrics per value of a categorical grid key (an epoch, a scenario name): one point per run and mode,
-    side by side, the error on a log axis."""
+    side by side, the error on a log axis; a value whose runs all failed is named so on the axis."""
+    failed = {v for v in labels if all(r["status"] == "failed" for r in done if r.get(key) == v)}
+    done = [r for r in done if r["status"] != "failed"]
     fig, axes = plt.subplots(1, 2, figsize=(max(10.0, 1.1 * len(labels) + 4.0), 4.6))
     x = np.arange(len(labels))
     for ax, (metric, label, _) in zip(axes, _METRICS_PLOTTED, strict=True):
         for j, mode in enumerate(modes):
             offset = (j - 0.5 * (len(modes) - 1)) * 0.18
+            legend: str | None = mode
             for i, value in enumerate(labels):
-                ys = [_f(r[metric]) for r in done if r["mode"] == mode and r.get(key) == value]
-                kept = [bool(r["station_kept"]) for r in done if r["mode"] == mode and r.get(key) == value]
-                for y, ok in zip(ys, kept, strict=True):
-                    ax.scatter(x[i] + offset, y, s=36, color=colours.get(mode), marker="o" if ok else "x",
-                               label=mode if i == 0 else None)  # fmt: skip
-        ax.set_xticks(x, [v[:10] if key == "scenario.epoch" else v for v in labels], rotation=30, ha="right")
+                runs = [r for r in done if r["mode"] == mode and r.get(key) == value]
+                for r in runs:
+                    ok = bool(r["station_kept"])
+                    ax.scatter(x[i] + offset, _f(r[metric]), s=36, color=colours.get(mode), marker="o" if ok else "x",
+                               label=legend)  # fmt: skip
+                    legend = None
+        names = [(v[:10] if key == "scenario.epoch" else v) + ("\n(failed)" if v in failed else "") for v in labels]
+        ax.set_xticks(x, names, rotation=30, ha="right")
         ax.set_ylabel(label)
         ax.set_xlabel(key + ("  (x: station not kept)" if metric.startswith("mean") else ""))
         ax.grid(True, alpha=0.3)
