@@ -25,6 +25,11 @@ columns and the selection's ``indistinguishable`` subsets, and gravity's coeffic
 (c_g = -(1 + 1.5 J2 (R/r)^2) for a circle); no split is invented.
 
 Run: ``python -m benchmarks.identification_accuracy [--hours 12]``.
+
+``--pipeline`` instead runs the pipeline as it ships (``cosim.run`` on vleo-250km, adaptive, 24 h by
+default, only the keys named per case changed) and prints what its deployed model learned from the fixes:
+J2 against theory, drag against the truth's projection along the flown trajectory after the approach, the
+report's source column, the navigation's re-initialisations, and the station keeping after the approach.
 """
 
 from __future__ import annotations
@@ -253,9 +258,62 @@ def format_rows(rows: list[Row], lib: CandidateLibrary) -> str:
     return "\n".join(lines + (["", *notes] if notes else []))
 
 
+#: The pipeline's cases: (label, --set overrides), on vleo-250km, adaptive.
+PIPELINE_CASES: tuple[tuple[str, dict], ...] = (
+    ("two-body, 51.6 deg, 1 m", {"navigation.prior": "two-body", "orbit.inclination_deg": 51.6,
+                                 "commissioning.inclination_deg": 51.6}),
+    ("two-body, 97 deg, 2 m", {"navigation.prior": "two-body", "orbit.inclination_deg": 97.0,
+                               "commissioning.inclination_deg": 97.0, "sensor.sigma_position_m": 2.0,
+                               "sensor.sigma_velocity_m_s": 0.02}),
+    ("two-body, 51.6 deg, equatorial commissioning", {"navigation.prior": "two-body", "orbit.inclination_deg": 51.6}),
+    ("deployed, J2 x 0.9, 51.6 deg", {"navigation.prior": "deployed", "navigation.prior_j2_scale": 0.9,
+                                      "orbit.inclination_deg": 51.6, "commissioning.inclination_deg": 51.6}),
+    ("deployed, J2 x 1.1, 51.6 deg", {"navigation.prior": "deployed", "navigation.prior_j2_scale": 1.1,
+                                      "orbit.inclination_deg": 51.6, "commissioning.inclination_deg": 51.6}),
+    ("deployed, J2 x 0.5, 51.6 deg", {"navigation.prior": "deployed", "navigation.prior_j2_scale": 0.5,
+                                      "orbit.inclination_deg": 51.6, "commissioning.inclination_deg": 51.6}),
+    ("known-field (shipped), 0 deg", {}),
+)  # fmt: skip
+
+
+def run_pipeline(hours: float, out_dir: str) -> list[str]:
+    """Each case through ``cosim.run``; one table line per case."""
+    import cosim
+
+    lines = [
+        f"{'case':48s} {'J2 vs th.':>10s} {'drag vs proj.':>13s}  {'J2 source':24s} {'resets':>6s} "
+        f"{'error':>7s} {'dv/bound':>8s}"
+    ]
+    print(lines[0], flush=True)
+    for label, overrides in PIPELINE_CASES:
+        result = cosim.run("vleo-250km", mode="adaptive", duration_h=hours, overrides=overrides, out_dir=out_dir,
+                           progress=False, record=False, report=False)  # fmt: skip
+        m = result.metrics["adaptive"]
+        terms = m.identification["terms"]
+
+        def rel(name: str, reference: str, terms: dict = terms) -> str:
+            t = terms.get(name)
+            return "-" if t is None else f"{100.0 * (t['identified'] / t[reference] - 1.0):+.4f} %"
+
+        j2_source = terms["j2"].get("source", "?") if "j2" in terms else "not selected"
+        resets = result.series["adaptive"].event_counts["navigation_divergence_reset"]
+        lines.append(
+            f"{label:48s} {rel('j2', 'theory'):>10s} {rel('drag', 'truth_projection'):>13s}  {j2_source:24s} "
+            f"{resets:6d} {m.mean_position_error_after_approach_m:6.2f}m {m.delta_v_ratio_after_approach:8.4f}"
+        )
+        print(lines[-1], flush=True)
+    return lines
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--hours", type=float, default=12.0, help="length of the fix record [h]")
+    parser.add_argument(
+        "--pipeline",
+        action="store_true",
+        help="run the shipped pipeline (cosim.run, vleo-250km, adaptive; --hours default 24) per case instead",
+    )
+    parser.add_argument("--out", default="benchmarks/results/identification", help="run folders (--pipeline)")
     parser.add_argument(
         "--estimates",
         nargs="+",
@@ -264,6 +322,12 @@ def main(argv: list[str] | None = None) -> None:
         help="regress on the forward filter's estimates, the RTS-smoothed ones, or both",
     )
     args = parser.parse_args(argv)
+    if args.pipeline:
+        hours = 24.0 if "--hours" not in (argv or __import__("sys").argv) else args.hours
+        print(f"The pipeline as shipped: vleo-250km, adaptive, {hours:g} h; J2 vs theory, drag vs the truth's "
+              "projection after the approach; error and delta-v / bound after the approach")  # fmt: skip
+        run_pipeline(hours, args.out)
+        return
     from fmu.build import build_fmu
 
     path = build_fmu(fmi_version=3)

@@ -125,6 +125,9 @@ class RunStatistics:
     nis: np.ndarray  # (K,) NaN where no fix was processed
     step_seconds: np.ndarray  # (N,) wall time of each step
     rejected: int
+    resets: int = 0  # the filter's re-initialisations after a divergence
+    shadow_resets: int = 0  # its change-detection shadow's (0 without one)
+    changes_detected: int = 0
 
 
 _DEFAULT_NAVIGATION_CONFIG = NavigationConfig()
@@ -154,8 +157,21 @@ def run_filter(
     nees_a = np.array([e @ np.linalg.solve(estimates[k].P_a, e) for e, k in zip(a_err, keep, strict=True)])
     nis = np.array([estimates[k].nis for k in keep])
     trace_p_a = np.array([np.trace(estimates[k].P_a) for k in keep])
+    shadow = nav.shadow_counters
     return RunStatistics(
-        truth.t[keep], err[:, :3], err[:, 3:], a_err, nees, nees_a, trace_p_a, nis, durations, nav.counters.rejected
+        truth.t[keep],
+        err[:, :3],
+        err[:, 3:],
+        a_err,
+        nees,
+        nees_a,
+        trace_p_a,
+        nis,
+        durations,
+        nav.counters.rejected,
+        nav.counters.resets,
+        0 if shadow is None else shadow.resets,
+        nav.counters.changes_detected,
     )
 
 
@@ -206,6 +222,10 @@ def guidance_command_cost_ms(
 
 def _print_costs(runs: list[RunStatistics]) -> None:
     steps = sum(s.step_seconds.size for s in runs)
+    print(
+        f"re-initialisations: filter {sum(s.resets for s in runs)}, shadow {sum(s.shadow_resets for s in runs)}; "
+        f"changes detected {sum(s.changes_detected for s in runs)} ({len(runs)} runs)"
+    )
     print(
         f"cost: filter step median {filter_step_cost_us(runs):.1f} us ({steps} steps, {len(runs)} runs); "
         f"guidance command median {guidance_command_cost_ms():.3f} ms (20-node horizon, during a transfer)"

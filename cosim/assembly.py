@@ -9,17 +9,26 @@ steps with what this module builds.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
 from controllers.control.nmpc import NmpcConfig
-from controllers.flight import CommissioningConfig, FieldEstimationSettings, FlightConfig, StatePrior
+from controllers.flight import (
+    CommissioningConfig,
+    FieldEstimationSettings,
+    FlightConfig,
+    IdentificationConfig,
+    StatePrior,
+)
+from controllers.flight.noise import circle_through, sized_for_model
 from controllers.guidance.guidance import GuidanceConfig
 from controllers.guidance.transfer import TransferConfig
+from controllers.identification.arc_supervisor import ArcSupervisorConfig
 from controllers.identification.field_estimation import FieldEstimationConfig
+from controllers.identification.orbit_determination import OdConfig
 from controllers.identification.recursive import RlsConfig
 from controllers.identification.sindy import SelectionConfig
 from controllers.identification.supervisor import SupervisorConfig
@@ -244,9 +253,17 @@ class Mission:
         two-body + J2, like "known-field"."""
         c = self.scenario.commissioning
         include_j2 = c.gravity_degree >= 2 and self.policy.prior != "two-body"
+        force_model = self.body.a_priori_model(self.library, include_j2=include_j2)
+        # sigma_m covers what the a priori model lacks along the planned orbit (a two-body model's J2).
+        navigation = sized_for_model(
+            self.navigation_config(commissioning=True),
+            force_model,
+            self.body.model_uncertainty(self.library),
+            circle_through(self.body.commissioning_state()),
+        )
         return CommissioningConfig(
-            navigation=self.navigation_config(commissioning=True),
-            force_model=self.body.a_priori_model(self.library, include_j2=include_j2),
+            navigation=navigation,
+            force_model=force_model,
             front_end=self.body.front_end(),
             samples=c.samples,
             warmup_samples=c.warmup_samples,
@@ -336,7 +353,8 @@ class Mission:
             * sc.navigation.unmodelled_acceleration_sigma_m_s2**2
             / sc.navigation.unmodelled_correlation_time_s,
             empirical_prediction=g.empirical_prediction,
-            empirical_includes_model=self.policy.prior != "deployed",
+            # The filter follows every deployed model: its empirical acceleration is what that model misses.
+            empirical_includes_model=False,
             periodic_forecast=g.periodic_forecast,
             noise_aware=g.noise_aware,
             noise_sigma_multiple=g.noise_sigma_multiple,
@@ -356,36 +374,109 @@ class Mission:
             self.body.navigation_prior(0.0, x0, sc.scenario.seed + 1, commissioning=False),
         )
 
+    def operations_prior(self, model0: SindyModel) -> SindyModel:
+        """The model operations start from: the commissioning model with the J2 and drag the prior carries
+        scaled by ``navigation.prior_j2_scale`` and ``prior_drag_scale`` (a wrong prior, for studies)."""
+        return self._scaled(model0)
+
+    def _scaled(self, model: SindyModel) -> SindyModel:
+        n = self.scenario.navigation
+        scales = {"j2": n.prior_j2_scale, "drag": n.prior_drag_scale}
+        if all(v == 1.0 for v in scales.values()):
+            return model
+        lib = model.library
+        c = np.array(model.coefficients, dtype=float).reshape(lib.n_terms, -1)
+        for name, scale in scales.items():
+            if name in lib.term_names:
+                c[lib.index(name)] *= scale
+        return model.with_coefficients(c.reshape(-1), label=f"{model.label} (prior scaled)")
+
+    def identification_config(self) -> IdentificationConfig:
+        """The adaptive mode's identification (``[adaptation]``): from the fixes at the Earth, the thesis's from
+        the acceleration estimate about a small body unless ``adaptation.method`` says otherwise. With a
+        declared-known field only the non-gravitational terms are estimated."""
+        a, lib = self.scenario.adaptation, self.library
+        method = a.method or ("fixes" if self.body.kind == "earth" else "acceleration")
+        known_gravity = self.policy.prior == "known-field"
+        prior_sigma = {
+            name: sigma
+            for name, sigma in self.body.rsindy_prior_sigma
+            if name in lib.term_names and not (known_gravity and lib.terms[lib.index(name)].gravitational)
+        }
+        assessed = (
+            tuple(t.name for t in lib.terms if not t.gravitational)
+            if self.policy.judge_non_gravitational_only
+            else None
+        )
+        non_gravitational = tuple(t.name for t in lib.terms if not t.gravitational and t.name in prior_sigma)
+        if method == "acceleration":
+            return IdentificationConfig(
+                method="acceleration",
+                prior_sigma=prior_sigma,
+                rls=RlsConfig(forgetting_factor=a.forgetting_factor, measurement_sigma=a.acceleration_sigma_m_s2),
+                sample_supervisor=self.supervisor_config(),
+            )
+        return IdentificationConfig(
+            method="fixes",
+            prior_sigma=prior_sigma,
+            od=OdConfig(
+                arc_length_s=a.arc_length_s,
+                min_fixes=a.min_arc_fixes,
+                forgetting_factor=a.forgetting_factor,
+                change_terms=tuple(t for t in non_gravitational if t != "dummy"),
+                change_threshold=a.change_threshold,
+            ),
+            arc_supervisor=ArcSupervisorConfig(
+                prediction_gap_threshold=a.gap_threshold,
+                relative_gap_threshold=a.relative_gap_threshold,
+                stability_tolerance=a.stability_tolerance,
+                stability_arcs=a.stability_arcs,
+                rejection_threshold=a.rejection_threshold,
+                patience=a.patience_s,
+                assessed_terms=assessed,
+            ),
+            reopen_terms=non_gravitational,
+        )
+
     def flight_config(self, mode: str) -> FlightConfig:
-        """One mode's flight software. The prior (navigation.prior): the known field's library part (two-body
-        + J2 with the theoretical coefficients; two-body alone in a point-mass world), two-body alone, or the
-        deployed model (then the filter follows every deployment)."""
+        """One mode's flight software. The navigation flies what the prior (navigation.prior) leaves it: the
+        known field's library part (two-body + J2 with the theoretical coefficients; two-body alone in a
+        point-mass world), or the commissioning model (whose own prior was two-body, or two-body + J2); it
+        follows every deployed model."""
         sc = self.scenario
-        deployed_prior = self.policy.prior == "deployed"
+        known_field = self.policy.prior == "known-field"
         adaptive = mode == "adaptive"
+        guidance = self.guidance_config()
+        if mode == "navigation-only":  # the filter's empirical acceleration in the NMPC's prediction
+            guidance = replace(guidance, empirical_prediction="constant")
         return FlightConfig(
             mode=mode,
             control_step_s=sc.control.interval_s,
             fixes_per_step=round(sc.control.interval_s / sc.sensor.interval_s),
             horizon_steps=sc.control.horizon_steps,
             navigation=self.navigation_config(),
-            navigation_model=None
-            if deployed_prior
-            else self.body.a_priori_model(self.library, include_j2=self._prior_has_j2),
-            navigation_follows_deployed=deployed_prior,
+            navigation_model=self._scaled(self.body.a_priori_model(self.library, include_j2=self._prior_has_j2))
+            if known_field
+            else None,
+            navigation_follows_deployed=True,
             front_end=self.body.front_end(),
             feed_reference_gravity=self.policy.reference_gravity,
-            guidance=self.guidance_config(),
+            guidance=guidance,
             max_thrust_acceleration=sc.max_thrust_acceleration,
             min_thrust_acceleration=sc.spacecraft.min_thrust_n / sc.spacecraft.mass_kg,
-            supervisor=self.supervisor_config() if adaptive else None,
-            rls=RlsConfig(
-                forgetting_factor=sc.adaptation.forgetting_factor,
-                measurement_sigma=sc.adaptation.acceleration_sigma_m_s2,
-            ),
-            rsindy_prior_sigma=dict(self.body.rsindy_prior_sigma),
+            identification=self.identification_config() if adaptive else None,
+            model_uncertainty=self._operations_uncertainty(),
             field_estimation=self.field_estimation_settings() if adaptive else None,
         )
+
+    def _operations_uncertainty(self) -> dict[str, float]:
+        """What the operations' flown model may be off by before their fixes inform it: every term at its size,
+        but the gravitational ones of a declared-known field."""
+        sizes = self.body.model_uncertainty(self.library)
+        if self.policy.prior == "known-field":
+            lib = self.library
+            sizes = {k: v for k, v in sizes.items() if not lib.terms[lib.index(k)].gravitational}
+        return sizes
 
     def field_estimation_settings(self) -> FieldEstimationSettings | None:
         """The in-flight field estimate (``navigation.field_estimation_degree``; the adaptive mode's only)."""

@@ -91,6 +91,8 @@ class Body(Protocol):
     @property
     def rsindy_prior_sigma(self) -> tuple[tuple[str, float], ...]: ...
 
+    def model_uncertainty(self, library: CandidateLibrary) -> dict[str, float]: ...
+
     def library(self) -> CandidateLibrary: ...
     def theory(self, library: CandidateLibrary) -> np.ndarray: ...
     def plant_parameters(self, state: np.ndarray, *, commissioning: bool) -> dict: ...
@@ -132,8 +134,19 @@ class EarthBody:
     scenario: Scenario
     kind: str = "earth"
     fmu_model: str = "orbit"
-    # Prior 1-sigma of each coefficient RSINDy estimates (canonical): a few times its expected size at VLEO.
-    rsindy_prior_sigma: tuple = (("gravity", 1e-2), ("j2", 1e-2), ("drag", 1e-4))
+    # Prior 1-sigma of each coefficient identification estimates (canonical): a few times its expected size at
+    # VLEO (J3's and a constant field's: a few times J3's, some 5e-5 m/s^2), a weak prior the fixes override.
+    rsindy_prior_sigma: tuple = (("gravity", 1e-2), ("j2", 1e-2), ("drag", 1e-4), ("j3", 1e-4), ("dummy", 5e-6))
+
+    def model_uncertainty(self, library: CandidateLibrary) -> dict[str, float]:
+        """What a term of a model no fix of its orbit has informed may be off by: its theoretical size (J2, J3,
+        the drag at the library's reference density); central gravity's coefficient by J2's (an equatorial
+        model absorbs J2 into it, by an amount that depends on the radius); a constant field has no size."""
+        theory = np.abs(self.theory(library)).reshape(library.n_terms, -1).max(axis=1)
+        sizes = {t.name: float(v) for t, v in zip(library.terms, theory, strict=True) if t.name != "gravity" and v > 0}
+        if "gravity" in library.term_names and "j2" in sizes:
+            sizes["gravity"] = sizes["j2"]
+        return sizes
 
     @property
     def _reference_altitude_km(self) -> float:
@@ -392,6 +405,11 @@ class SmallBody:
             sigma = np.array([n.handover_position_sigma_m] * 3 + [n.handover_velocity_sigma_m_s] * 3)
         rng = np.random.default_rng([seed, 0xA5])
         return StatePrior(t, np.asarray(true_state, float) + sigma * rng.standard_normal(6), np.diag(sigma**2))
+
+    def model_uncertainty(self, library: CandidateLibrary) -> dict[str, float]:
+        """None: about a small body the commissioning filter's sigma_m is the scenario's own
+        (``navigation.commissioning_acceleration_sigma_m_s2``, sized to the elongated body's field)."""
+        return {}
 
     def rotation(self) -> tuple[float, float]:
         """(theta0 [rad], omega [rad/s]) of the body frame, as the truth turns it."""

@@ -1,6 +1,7 @@
 """The ``orbit-cosim`` command: a thin layer over :func:`cosim.run` and :func:`cosim.render.render_recording`.
 
-orbit-cosim run [SCENARIO] [--mode adaptive|fixed|both] [--plant FMU] [--seed N] [--duration H] [--out DIR]
+orbit-cosim run [SCENARIO] [--mode adaptive|fixed|navigation-only|both|all] [--plant FMU] [--seed N]
+    [--duration H] [--out DIR]
 orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS] [--tab NAME|all] [--width W --height H]
 orbit-cosim report RUN_DIR [--out DIR] [--dpi N]
 orbit-cosim scenarios
@@ -43,7 +44,13 @@ def _parser() -> argparse.ArgumentParser:
         default=DEFAULT_SCENARIO,
         help=f"shipped scenario name or TOML path (default: {DEFAULT_SCENARIO})",
     )
-    run.add_argument("--mode", choices=("adaptive", "fixed", "both"), default="both")
+    run.add_argument(
+        "--mode",
+        choices=("adaptive", "fixed", "navigation-only", "both", "all"),
+        default="both",
+        help="adaptive, fixed, navigation-only (no identification: the filter's empirical acceleration in the "
+        "NMPC), both (adaptive and fixed, the default) or all three",
+    )
     run.add_argument(
         "--plant",
         type=Path,

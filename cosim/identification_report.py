@@ -9,9 +9,15 @@ For each coefficient of the deployed model at the end of a mode (canonical units
   the approach, onto the deployed model's terms together: the coefficients an ideal identification of that
   model on that trajectory would give. It is the independent reference, read from the plant, never from the
   filter;
-* ``learned_from_data``: false when the navigation prior already contains the term, so that the filter's
-  acceleration estimate, which identification regresses on, carries the prior's value. A term given by the
-  prior is never presented as discovered.
+* ``source`` and ``learned_from_data``: where identification ran on the fixes (the adaptive mode's default),
+  the flight software says, at its last model update, what share of each estimated coefficient's certainty
+  came from the fixes (1 - posterior/prior variance): at least :data:`LEARNED_SHARE` is "learned from the
+  fixes", less is "not determined by the fixes" (the fixes did not tell it from the others: J2 against
+  gravity on an equatorial circle), and a term not estimated is "given by the navigation prior" (a field
+  declared known). Otherwise (a fixed model, or identification on the filter's acceleration estimate) a term
+  the navigation prior contains is "given by the navigation prior": the filter's acceleration estimate, which
+  identification regressed on, carries the prior's value. A term given by the prior is never presented as
+  discovered.
 
 The projection's condition number is reported with it: on an equatorial circle gravity and J2 are collinear
 (their fields differ by a constant factor), and the split between them is then not something the data can
@@ -28,7 +34,15 @@ import numpy as np
 from controllers.kernel.library import CandidateLibrary
 from cosim.step import ModeSeries
 
-__all__ = ["identification_report", "format_identification"]
+__all__ = ["identification_report", "format_identification", "LEARNED_SHARE"]
+
+#: The share of a coefficient's certainty the fixes must have given for it to count as learned.
+LEARNED_SHARE = 0.9
+LEARNED, NOT_DETERMINED, GIVEN = (
+    "learned from the fixes",
+    "not determined by the fixes",
+    "given by the navigation prior",
+)
 
 
 def identification_report(
@@ -62,11 +76,20 @@ def identification_report(
         term = library.terms[j // width].name
         if j not in columns:
             continue
+        share = None if series.information_share is None else series.information_share.get(term)
+        if series.information_share is None:
+            source = GIVEN if term in prior_terms else "learned from the data"
+        elif share is None:
+            source = GIVEN
+        else:
+            source = LEARNED if share >= LEARNED_SHARE else NOT_DETERMINED
         terms[name] = {
             "identified": float(final[j]),
             "theory": float(theory[j]),
             "truth_projection": float(projection[j]),
-            "learned_from_data": term not in prior_terms,
+            "learned_from_data": source in (LEARNED, "learned from the data"),
+            "source": source,
+            "information_share": share,
         }
     return {"terms": terms, "projection_condition_number": condition, "prior_terms": sorted(prior_terms)}
 
@@ -84,7 +107,7 @@ def format_identification(reports: dict[str, dict], modes: Sequence[str]) -> str
         )
         lines.append(f"  {'term':10s} {'identified':>14s} {'theory':>14s} {'truth proj.':>14s}  source")
         for name, t in report["terms"].items():
-            source = "learned from the data" if t["learned_from_data"] else "given by the navigation prior"
+            source = t.get("source") or ("learned from the data" if t["learned_from_data"] else GIVEN)
             lines.append(
                 f"  {name:10s} {t['identified']:14.7g} {t['theory']:14.7g} {t['truth_projection']:14.7g}  {source}"
             )

@@ -41,9 +41,11 @@ from cosim.step import RunEvent, StepListener, step_record
 from cosim.world.plant import FmuPlant
 from cosim.world.reference import ReferenceTrajectory, interpolate_nodes
 
-__all__ = ["commission", "CommissioningResult", "CommissioningError", "Operations", "MODES"]
+__all__ = ["commission", "CommissioningResult", "CommissioningError", "Operations", "MODES", "MODE_GROUPS"]
 
 MODES = FLIGHT_MODES
+#: ``--mode both``: the thesis's comparison; ``--mode all``: with the ablation, what learning adds.
+MODE_GROUPS = {"both": ("adaptive", "fixed"), "all": FLIGHT_MODES}
 # Events logged at WARN level (the rest are INFO).
 _WARN_KINDS = frozenset(
     {
@@ -109,7 +111,8 @@ class Operations:
     def fly(self, mode: str, listener: StepListener) -> None:
         """Fly one mode; every step's record and every event go to ``listener``."""
         world = self.mission.mode_world(self.reference)
-        software = FlightSoftware(self.mission.flight_config(mode), self.model0, self.reference, self.nmpc)  # type: ignore[arg-type]
+        model0 = self.mission.operations_prior(self.model0)  # type: ignore[arg-type]
+        software = FlightSoftware(self.mission.flight_config(mode), model0, self.reference, self.nmpc)  # type: ignore[arg-type]
         software.start(world.prior)
         with open_plant(self.mission.plant_path, world.plant_parameters, f"plant-{mode}", self.say) as plant:
             _Dynamics(self, mode, world.sensor, software, plant, listener).run()

@@ -21,7 +21,7 @@ from typing import Any
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
-from cosim.loop import MODES, CommissioningResult, Operations, commission
+from cosim.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
 from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
 from cosim.report import format_coefficients
@@ -319,7 +319,8 @@ def run(
 
     Args:
         scenario: a shipped scenario name, a TOML path, or a :class:`Scenario`.
-        mode: ``adaptive``, ``fixed`` or ``both``.
+        mode: ``adaptive``, ``fixed``, ``navigation-only`` (the ablation: no identification, the filter's
+            empirical acceleration in the NMPC's prediction), ``both`` (adaptive and fixed) or ``all`` (the three).
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
         overrides: dotted ``table.key`` overrides, validated like the file (see :meth:`Scenario.replace`),
@@ -347,9 +348,9 @@ def run(
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(duration_h=duration_h, seed=seed)
-    if mode not in (*MODES, "both"):
-        raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
-    modes = MODES if mode == "both" else (mode,)
+    if mode not in (*MODES, "both", "all"):
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, 'both' (adaptive and fixed) or 'all', got {mode!r}")
+    modes = MODE_GROUPS.get(mode, (mode,))
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
     mission = Mission.assemble(sc, plant_path)
     # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.

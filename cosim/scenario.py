@@ -294,6 +294,18 @@ class NavigationSettings:
     change_detection_threshold: float = _p(
         10.0, lo=0.0, lo_open=True, doc="the CUSUM's threshold on the log-likelihood ratio [nats]"
     )
+    prior_j2_scale: float = _p(
+        1.0,
+        lo=0.0,
+        hi=10.0,
+        doc="scales the J2 the prior carries, whichever prior it is (a wrong prior, for studies)",
+    )
+    prior_drag_scale: float = _p(
+        1.0,
+        lo=0.0,
+        hi=10.0,
+        doc="scales the drag the prior carries, whichever prior it is (a wrong prior, for studies)",
+    )
     a_priori_gm_relative_error: float = _p(
         0.0,
         lo=-0.5,
@@ -481,9 +493,45 @@ class GuidanceSettings:
 
 @dataclass(frozen=True)
 class AdaptationSettings:
-    forgetting_factor: float = _p(0.9999, lo=0.0, lo_open=True, hi=1.0)
-    activation_distance_m: float = _p(100.0, lo=0.0, lo_open=True)
-    stability_window_s: float = _p(3600.0, lo=0.0)
+    """Identification in operations (the adaptive mode) and the supervisor that replaces the model."""
+
+    method: Literal["fixes", "acceleration"] | None = _p(
+        None,
+        doc='"fixes": the library\'s coefficients from the fixes, an orbit determination per arc recursive across '
+        "arcs (docs/identification.md); \"acceleration\": the thesis's recursive least squares on the filter's "
+        'acceleration estimate; default: "fixes" at the Earth, "acceleration" about a small body',
+    )
+    arc_length_s: float = _p(1800.0, lo=60.0, hi=86400.0, doc='"fixes": the length of one orbit-determination arc [s]')
+    min_arc_fixes: int = _p(12, lo=3, hi=100_000, doc='"fixes": the fewest usable fixes in an arc')
+    forgetting_factor: float = _p(
+        0.9999, lo=0.0, lo_open=True, hi=1.0, doc="lambda_f per fix interval: a memory of 1 / (1 - lambda_f) fixes"
+    )
+    activation_distance_m: float = _p(
+        100.0,
+        lo=0.0,
+        lo_open=True,
+        doc='"acceleration": identification starts within this distance of the reference [m]',
+    )
+    stability_window_s: float = _p(3600.0, lo=0.0, doc='"acceleration": the stability and comparison window [s]')
+    stability_arcs: int = _p(1, lo=1, hi=100, doc='"fixes": previous arcs the candidate must agree with')
+    relative_gap_threshold: float = _p(
+        0.005,
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+        doc='"fixes": the prediction gap that matters as a fraction of the deployed model\'s assessed acceleration '
+        "(either it or gap_threshold suffices)",
+    )
+    rejection_threshold: float = _p(
+        25.0, lo=0.0, lo_open=True, doc='"fixes": chi-square above which the fixes reject the deployed model'
+    )
+    change_threshold: float = _p(
+        30.0,
+        lo=0.0,
+        lo_open=True,
+        doc='"fixes": chi-square of an arc\'s move of the drag above which the force changed (a storm): the drag '
+        "is reopened and the arc solved again",
+    )
     patience_s: float = _p(1800.0, lo=0.0)
     gap_threshold: float = _p(5e-7, lo=0.0, lo_open=True, doc="prediction-gap threshold [canonical]")
     stability_tolerance: float = _p(

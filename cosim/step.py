@@ -184,6 +184,9 @@ class ModeSeries:
     events: deque[RunEvent] = field(default_factory=lambda: deque(maxlen=EVENT_HISTORY))
     event_counts: Counter[str] = field(default_factory=Counter)
     transfers: list[dict] = field(default_factory=list)  # every planned transfer (guidance), in order
+    # The last model update's statement of what the fixes determined, per term: 1 - posterior/prior variance
+    # (identification from the fixes only; None otherwise).
+    information_share: dict[str, float] | None = None
 
     def on_step(self, mode: str, record: StepRecord) -> None:
         if mode == self.mode:
@@ -200,6 +203,8 @@ class ModeSeries:
                     f"a model_update event of the {event.mode} mode at step {event.step} carries no coefficients"
                 )
             self.model_updates.append((event.time_s, event.coefficients))
+            if event.values is not None and "information_share" in event.values:
+                self.information_share = dict(event.values["information_share"])
         if event.kind == "guidance_transfer_planned" and event.values is not None:
             self.transfers.append(dict(event.values))
 

@@ -16,6 +16,7 @@ from controllers.flight.config import (
     FieldEstimationSettings,
     FlightConfig,
     FrontEnd,
+    IdentificationConfig,
     StatePrior,
 )
 from controllers.flight.messages import FlightEvent, FlightTelemetry
@@ -29,6 +30,7 @@ __all__ = [
     "FlightSoftware",
     "FlightConfig",
     "FieldEstimationSettings",
+    "IdentificationConfig",
     "FlightEvent",
     "FlightTelemetry",
     "FrontEnd",

@@ -33,10 +33,14 @@ KnownAcceleration = Callable[[float], np.ndarray]
 
 
 def reference_field_residual(reference: ReferenceTrajectory, model: SindyModel) -> KnownAcceleration | None:
-    """a(t) [m/s^2]: the reference's gravitational acceleration minus ``model``'s prediction at its nodes,
-    interpolated in time; None for a reference that carries no acceleration."""
+    """a(t) [m/s^2]: the reference's gravitational acceleration minus the gravitational part of ``model``'s
+    prediction at its nodes, interpolated in time; None for a reference that carries no acceleration."""
     if reference.acceleration is None:
         return None
+    lib = model.library
+    non_gravitational = np.array([not t.gravitational for t in lib.terms])
+    if np.any(model.active & non_gravitational):  # the reference is drag-free: subtract the field's part only
+        model = model.with_coefficients(model.coefficients, active=model.active & ~non_gravitational)
     residual = reference.acceleration - model.predict_si(reference.states, reference.times)
     step = reference.step_s
     return lambda t: interpolate_nodes(residual, step, t)

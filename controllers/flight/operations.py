@@ -7,7 +7,8 @@ process from the dynamics process)::
     fix --> front end --> navigation (force model + known accelerations: thrust, field feeds)
                               |  estimate x, P, a_natural
                               +--> field estimate's record (adaptive, small body)
-                              +--> identification: RSINDy + supervisor (adaptive) --> deployment
+                              +--> identification (adaptive): the library's coefficients from the fixes,
+                                   arc by arc, and the supervisor --> deployment
     node k: [field estimate solve] --> guidance (transfer plan, noise-aware effort) --> NMPC --> thruster
 
 Deploying a model switches the NMPC's model and, with the "deployed" prior, the filter's force model (the
@@ -30,11 +31,11 @@ import numpy as np
 from controllers.control.nmpc import Nmpc, NmpcFallbackWarning, NmpcSolution
 from controllers.flight.config import FlightConfig, StatePrior
 from controllers.flight.feeds import FieldEstimation, KnownAcceleration, reference_field_residual
+from controllers.flight.learning import AccelerationLearning, FixesLearning, LearningStep
 from controllers.flight.messages import FlightEvent, FlightTelemetry
+from controllers.flight.noise import model_acceleration_sigma, process_noise_sigma, sized_for_model
 from controllers.guidance.guidance import Guidance, GuidanceCommand
 from controllers.identification.field_estimation import FieldEstimationError, FieldEstimator
-from controllers.identification.recursive import RecursiveSindy
-from controllers.identification.supervisor import UpdateSupervisor
 from controllers.kernel.library import SindyModel
 from controllers.kernel.reference import ReferenceTrajectory
 from controllers.navigation.filter import NavigationEstimate, NavigationFilter
@@ -80,8 +81,10 @@ class FlightSoftware:
         self.deployed = model0
         self.accepted_updates = 0
         nav_model = model0 if config.navigation_model is None else config.navigation_model
-        self.navigation = NavigationFilter(config.navigation, force_model=nav_model)
-        self.supervisor = self._supervisor(model0) if config.supervisor is not None else None
+        self.sigma_floor = config.navigation.unmodelled_acceleration_sigma
+        # Identification starts from what the filter flies: the commissioning model, or a declared-known field.
+        self.learning = self._learning(nav_model)
+        self.navigation = NavigationFilter(self._navigation_config(nav_model), force_model=nav_model)
         self.guidance = Guidance(
             config.guidance,
             config.max_thrust_acceleration,
@@ -96,21 +99,58 @@ class FlightSoftware:
         )
         controller.reset()
         self.estimate: NavigationEstimate | None = None
-        self.gap = math.nan
         self._events: list[FlightEvent] = []
         self._telemetry: FlightTelemetry | None = None
         self._k = 0  # the current control node; fixes between nodes k and k + 1 belong to it
         self._fixes_since_node = 0
         self._thrust = np.zeros(3)
         self._distance = math.nan  # the estimate's distance from the reference at the node [m]
+        self._covariance_at_fix: np.ndarray | None = None  # the estimate's covariance at the last fix
+        self._flown_estimates = 0  # arcs after which the filter took the fixes' estimate
 
     # --- construction -----------------------------------------------------------------------------
-    def _supervisor(self, model0: SindyModel) -> UpdateSupervisor:
-        cfg = self.config
-        assert cfg.supervisor is not None
-        prior_sigma = {k: v for k, v in cfg.rsindy_prior_sigma.items() if k in model0.library.term_names}
-        rsindy = RecursiveSindy.from_prior_sigma(model0, prior_sigma, cfg.rls)
-        return UpdateSupervisor(cfg.supervisor, rsindy)
+    def _learning(self, model0: SindyModel) -> FixesLearning | AccelerationLearning | None:
+        ident = self.config.identification
+        if ident is None:
+            return None
+        if ident.method == "fixes":
+            assert ident.od is not None and ident.arc_supervisor is not None
+            interval = self.config.control_step_s / self.config.fixes_per_step
+            return FixesLearning(
+                model0, ident.prior_sigma, interval, ident.od, ident.arc_supervisor, ident.reopen_terms
+            )
+        assert ident.rls is not None and ident.sample_supervisor is not None
+        return AccelerationLearning(model0, ident.prior_sigma, ident.rls, ident.sample_supervisor)
+
+    def _orbit_ahead(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The reference's states and times over the next orbit from t (where the model will be flown)."""
+        ref = self.reference
+        k0 = min(max(int(t // ref.step_s), 0), len(ref) - 1)
+        k1 = min(len(ref), k0 + max(2, round(self._period_s() / ref.step_s)))
+        return ref.states[k0:k1], ref.times[k0:k1]
+
+    def _period_s(self) -> float:
+        """The reference's orbital period [s] (two-body, from its first state and the library's GM)."""
+        units = self.deployed.library.units
+        r = float(np.linalg.norm(self.reference.states[0, :3]))
+        return 2.0 * math.pi * math.sqrt(r**3 / units.mu)
+
+    def _learned_sigma(self, model: SindyModel, t: float) -> float:
+        """What ``model`` may miss along the next orbit by the learned coefficients' covariance, RMS per axis
+        [m/s^2] (0 before the fixes have informed them)."""
+        learned = None if self.learning is None else self.learning.covariance()
+        if learned is None:
+            return 0.0
+        states, times = self._orbit_ahead(t)
+        return model_acceleration_sigma(model.library, learned[0], learned[1], states, times)
+
+    def _navigation_config(self, model: SindyModel):
+        """The filter's tuning with sigma_m covering what the flown model may miss along the first orbit, and
+        its empirical state starting at least that uncertain. No fix of this orbit has informed the model yet
+        (the commissioning's were of another orbit), so every uncertain term counts at its size, present or
+        not: a prior's J2 10 % off misses 1.4e-3 m/s^2 at 250 km, which the floor cannot follow."""
+        states, _ = self._orbit_ahead(0.0)
+        return sized_for_model(self.config.navigation, model, self.config.model_uncertainty, states, absent_only=False)
 
     def _field_estimation(self) -> FieldEstimation | None:
         settings = self.config.field_estimation
@@ -158,8 +198,15 @@ class FlightSoftware:
             self._record_fix(fix, u, estimate)
         for ev in estimate.events:
             self._event(ev.time_s, f"navigation_{ev.kind}", ev.message)
-        if not first and self.supervisor is not None and estimate.initialized:
-            self._identify(estimate)
+            if ev.kind == "force_change_detected" and self.learning is not None:
+                self._learned(self.learning.on_change_detected(ev.time_s), estimate.t)
+        if first or self.learning is None:
+            return
+        if isinstance(self.learning, FixesLearning):
+            x = estimate.x if estimate.initialized else None
+            self._learned(self.learning.on_fix(fix, known, x, self.deployed), estimate.t)
+        elif estimate.initialized:
+            self._learned(self.learning.on_sample(estimate, self._distance, self.deployed), estimate.t)
 
     def command(self, k: int) -> np.ndarray:
         """The thrust acceleration (3,) [m/s^2] over [t_k, t_k+1] at control node k, from the estimate and the
@@ -179,7 +226,7 @@ class FlightSoftware:
             command = self.guidance.command(
                 k,
                 estimate.x,
-                estimate.P,
+                self._guidance_covariance(estimate),
                 self.deployed,
                 cfg.horizon_steps,
                 estimate.empirical_acceleration,
@@ -211,6 +258,16 @@ class FlightSoftware:
         self._telemetry = self._snapshot(k, u, solution, command)
         return u
 
+    def _guidance_covariance(self, estimate: NavigationEstimate) -> np.ndarray:
+        """The covariance the guidance prices the estimate's noise with: the estimate's own after a fix; through
+        an outage, the last fix's. The noise-aware effort rule prices the jitter the fixes inject into the
+        estimate; without fixes the estimate is a smooth prediction whose covariance grows but which nothing
+        shakes, and pricing that growth as noise would let the controller stop flying it (a 3 h outage grew
+        the effort weight 900-fold and the spacecraft drifted 600 m)."""
+        if estimate.measured_components > 0 or self._covariance_at_fix is None:
+            self._covariance_at_fix = estimate.P
+        return self._covariance_at_fix
+
     def telemetry(self, k: int) -> FlightTelemetry:
         """The state at node k: after :meth:`command` of k, or (at the last node, where nothing is commanded)
         the estimate with no thrust."""
@@ -230,9 +287,8 @@ class FlightSoftware:
     def _snapshot(
         self, k: int, u: np.ndarray, solution: NmpcSolution | None, command: GuidanceCommand | None
     ) -> FlightTelemetry:
-        estimate, supervisor = self.estimate, self.supervisor
+        estimate, learning = self.estimate, self.learning
         assert estimate is not None
-        active = supervisor is not None and supervisor.active
         return FlightTelemetry(
             step=k,
             x_estimate=estimate.x,
@@ -241,10 +297,10 @@ class FlightSoftware:
             nmpc_solve_time_s=math.nan if solution is None else solution.solve_time_s,
             nmpc_fallback=solution is not None and solution.fallback,
             nmpc_plan=None if solution is None else solution.plan_x_si[:, :3],
-            candidate_coefficients=supervisor.rsindy.coefficients if active and supervisor is not None else None,
-            rls_covariance_trace=math.nan if supervisor is None else supervisor.rsindy.covariance_trace,
-            prediction_gap=self.gap,
-            prediction_gap_threshold=math.nan if supervisor is None else supervisor.prediction_gap_threshold,
+            candidate_coefficients=None if learning is None else learning.candidate_coefficients,
+            rls_covariance_trace=math.nan if learning is None else learning.covariance_trace,
+            prediction_gap=math.nan if learning is None else learning.prediction_gap,
+            prediction_gap_threshold=math.nan if learning is None else learning.prediction_gap_threshold,
             guidance_target=None if command is None or command.target_si is None else command.target_si[0, :3],
             effort_scale=1.0 if command is None else command.effort_scale,
         )
@@ -285,15 +341,13 @@ class FlightSoftware:
             values,
         )
 
-    def _identify(self, estimate: NavigationEstimate) -> None:
-        supervisor = self.supervisor
-        assert supervisor is not None
-        decision = supervisor.step(estimate.t, estimate.x, estimate.a_natural, self._distance, self.deployed)
-        self.gap = decision.prediction_gap
-        for ev in decision.events:
-            self._event(ev.time_s, f"supervisor_{ev.kind}", ev.message)
-        if decision.new_model is not None:
-            self._deploy(decision.new_model, estimate.t)
+    def _learned(self, step: LearningStep, t: float) -> None:
+        for kind, time_s, message, values in step.events:
+            self._event(time_s, kind, message, values)
+        if step.new_model is not None:
+            self._deploy(step.new_model, t)
+        if step.solution is not None and self.config.navigation_follows_deployed:
+            self._fly_estimate(t)
 
     def _deploy(self, model: SindyModel, t: float) -> None:
         """A new model flies: the NMPC uses it from the next node; a filter that flies the deployed model
@@ -302,15 +356,51 @@ class FlightSoftware:
         model."""
         self.deployed = model
         self.accepted_updates += 1
+        values = None
+        if isinstance(self.learning, FixesLearning):  # what the fixes determined, term by term
+            values = {
+                "information_share": self.learning.od.information_share(),
+                "wald_statistic": self.learning.od.wald_statistics(),
+            }
         self._event(
             t,
             "model_update",
             f"model update #{self.accepted_updates} deployed:\n{model}",
+            values,
             coefficients=model.coefficients,
         )
-        if self.config.navigation_follows_deployed:
-            self.navigation.set_force_model(model, t)
-            if self.field_estimation is None:
-                self.known_acceleration = (
-                    reference_field_residual(self.reference, model) if self.config.feed_reference_gravity else None
-                )
+        # With identification from the fixes the filter flies the latest estimate already (_fly_estimate);
+        # otherwise the deployed model, its sigma_m the scenario's.
+        if self.config.navigation_follows_deployed and not isinstance(self.learning, FixesLearning):
+            self._navigate_with(model, t, None)
+
+    def _navigate_with(self, model: SindyModel, t: float, sigma: float | None, announce: bool = True) -> None:
+        """The filter flies ``model`` from now on (its empirical state shifted, :meth:`NavigationFilter.
+        set_force_model`), with sigma_m ``sigma`` (None: unchanged); the reference's field residual follows."""
+        self.navigation.set_force_model(model, t, announce=announce)
+        if self.field_estimation is None:
+            self.known_acceleration = (
+                reference_field_residual(self.reference, model) if self.config.feed_reference_gravity else None
+            )
+        if sigma is not None:
+            self.navigation.set_unmodelled_acceleration_sigma(sigma)
+
+    def _fly_estimate(self, t: float) -> None:
+        """After an arc: the filter flies the fixes' latest estimate (its significant terms), with sigma_m the
+        floor and what that estimate may still miss by its covariance. The controller keeps the supervisor's
+        deployed model: the supervisor guards what the NMPC flies against a candidate's wandering; the filter
+        is best served by the best estimate (a 3 h outage is predicted with it)."""
+        assert isinstance(self.learning, FixesLearning)
+        model = self.learning.navigation_model()
+        sigma = process_noise_sigma(self.sigma_floor, self._learned_sigma(model, t))
+        first = self._flown_estimates == 0
+        self._navigate_with(model, t, sigma, announce=False)
+        self._flown_estimates += 1
+        if first:
+            self._event(
+                t,
+                "navigation_model_learned",
+                f"the navigation flies the estimate from the fixes from now on ({model.equations(precision=6)}); "
+                f"sigma_m {sigma:.3g} m/s^2: the floor {self.sigma_floor:.3g} and what it may miss by its covariance",
+                {"sigma_m_s2": sigma},
+            )

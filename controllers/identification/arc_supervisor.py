@@ -10,7 +10,10 @@ model only when, over the arc's fitted states:
    is within ``stability_tolerance`` (canonical). As for the per-sample supervisor, directions the data
    cannot resolve (gravity against J2 on an equatorial orbit) change no prediction and are not instability.
 2. **Significance.** (a) The candidate predicts accelerations that differ from the deployed model's by more
-   than ``prediction_gap_threshold`` (RMS over the arc, assessed terms, canonical: the thesis's 5e-7), and
+   than ``prediction_gap_threshold`` (RMS over the arc, assessed terms, canonical: the thesis's 5e-7), or by
+   more than ``relative_gap_threshold`` of the deployed model's own assessed acceleration (the thesis's
+   absolute threshold is a tenth of the drag at 250 km, all of it at 400 km; refining a 1.5 % drag error
+   to 0.3 % was never deployed under it), and
    (b) the fixes reject the deployed model: the deployed assessed coefficients lie farther than
    ``rejection_threshold`` (a chi-square) from the estimate under its covariance. (b) replaces the per-sample
    supervisor's "fits the filter's acceleration estimate better", which compared both models with an
@@ -49,6 +52,8 @@ class ArcSupervisorConfig:
 
     Attributes:
         prediction_gap_threshold: the RMS |a_candidate - a_deployed| above which a difference matters.
+        relative_gap_threshold: the same, as a fraction of the RMS of the deployed model's assessed
+            acceleration (either threshold passed is enough; the fixes' rejection still has to hold).
         stability_tolerance: the largest RMS acceleration change between consecutive candidates; default
             half the gap threshold.
         stability_arcs: how many previous arcs' candidates the candidate must agree with.
@@ -61,6 +66,7 @@ class ArcSupervisorConfig:
     """
 
     prediction_gap_threshold: float = 5e-7
+    relative_gap_threshold: float = 0.005
     stability_tolerance: float | None = None
     stability_arcs: int = 1
     rejection_threshold: float = 25.0
@@ -69,7 +75,7 @@ class ArcSupervisorConfig:
     always_active: tuple[str, ...] = ("gravity",)
 
     def __post_init__(self) -> None:
-        for name in ("prediction_gap_threshold", "rejection_threshold"):
+        for name in ("prediction_gap_threshold", "rejection_threshold", "relative_gap_threshold"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be positive and finite, got {value!r}")
@@ -167,13 +173,18 @@ class ArcSupervisor:
         self._stable = stable
         gap = rms_change(c - deployed.coefficients)
         self.prediction_gap = gap
+        relative = gap / max(rms_change(np.asarray(deployed.coefficients, float)), 1e-300)
         rejection = self._rejection(deployed)
         new_model = None
-        numbers = {"prediction_gap": gap, "rejection_chi_square": rejection}
+        numbers = {"prediction_gap": gap, "relative_gap": relative, "rejection_chi_square": rejection}
         if not stable:
             self._lapse(t, "candidate not stable", events, numbers)
-        elif gap <= cfg.prediction_gap_threshold:
-            self._lapse(t, f"prediction gap {gap:.3g} <= threshold {cfg.prediction_gap_threshold:.3g}", events, numbers)
+        elif gap <= cfg.prediction_gap_threshold and relative <= cfg.relative_gap_threshold:
+            reason = (
+                f"prediction gap {gap:.3g} <= threshold {cfg.prediction_gap_threshold:.3g} and {relative:.2%} of the "
+                f"deployed acceleration <= {cfg.relative_gap_threshold:.2%}"
+            )
+            self._lapse(t, reason, events, numbers)
         elif rejection <= cfg.rejection_threshold:
             bound = cfg.rejection_threshold
             reason = f"the fixes do not reject the deployed model (chi-square {rejection:.3g} <= {bound:g})"
@@ -185,7 +196,8 @@ class ArcSupervisor:
                     self._event(
                         t,
                         PENDING,
-                        f"candidate significantly different (gap {gap:.3g}) and the fixes reject the deployed model "
+                        f"candidate significantly different (gap {gap:.3g}, {relative:.2%}) and the fixes reject the "
+                        "deployed model "
                         f"(chi-square {rejection:.3g}); patience {0.0 if self._expedite else cfg.patience:.0f} s",
                         **numbers,
                     )

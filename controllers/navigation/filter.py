@@ -95,6 +95,7 @@ _N_MEAS = 6
 _MAX_RADIUS_M = 1.0e8  # a fix farther than this from the body's centre is not a starting point for an orbit
 _STATE_SCALE_OUTER = np.outer(_STATE_SCALE, _STATE_SCALE)
 _ONE_ORBIT_S = 5400.0  # the Gauss-Markov time constant of the "gauss-markov" model when none is given
+_SHADOW_RATIO = 4.0  # a change-detection shadow's sigma_m is at least this many times its filter's
 
 
 def _phase_rotation(config: NavigationConfig) -> tuple[float, float] | None:
@@ -1099,14 +1100,18 @@ class NavigationFilter:
         # The last fix's NIS and log det S (for the change detection's likelihood ratio), and the shadow filter.
         self._last_fit: tuple[float, float] | None = None
         self._detecting = config.change_detection_sigma is not None  # this filter or its shadow (set below)
+        self._is_shadow = False  # a shadow's divergences are its own business: no warning
         self._cusum = 0.0
         self._shadow: NavigationFilter | None = None
         if config.change_detection_sigma is not None:
             shadow_config = replace(
-                config, unmodelled_acceleration_sigma=config.change_detection_sigma, change_detection_sigma=None
+                config,
+                unmodelled_acceleration_sigma=self._shadow_sigma(config.unmodelled_acceleration_sigma),
+                change_detection_sigma=None,
             )
             self._shadow = NavigationFilter(shadow_config, self._model, library_epoch)
             self._shadow._detecting = True
+            self._shadow._is_shadow = True
 
     # --- history (for a fixed-interval smoother) ---------------------------------------------------------
     def record_history(self) -> FilterHistory:
@@ -1160,6 +1165,11 @@ class NavigationFilter:
         return self._t
 
     @property
+    def shadow_counters(self) -> NavigationCounters | None:
+        """The change-detection shadow filter's counters (its own re-initialisations, ...), or None without one."""
+        return None if self._shadow is None else self._shadow.counters
+
+    @property
     def force_model(self) -> SindyModel:
         return self._model
 
@@ -1189,7 +1199,7 @@ class NavigationFilter:
         return self._gate_bounds[dof]
 
     # --- model ---------------------------------------------------------------------------------------
-    def set_force_model(self, model: SindyModel, t: float | None = None) -> None:
+    def set_force_model(self, model: SindyModel, t: float | None = None, *, announce: bool = True) -> None:
         """Navigate with ``model`` from now on (e.g. the newly deployed identified model).
 
         The empirical acceleration is shifted by the change of the model acceleration at the current state,
@@ -1197,7 +1207,7 @@ class NavigationFilter:
         goes to the bias where there is one (a model change is persistent), else to the Gauss-Markov state.
         """
         if self._shadow is not None:
-            self._shadow.set_force_model(model, t)
+            self._shadow.set_force_model(model, t, announce=False)
         a_old = self._model_acceleration_si() if self._initialized else None
         self._functions = self._functions_for(model, self.config)
         self._ekf.functions = self._functions
@@ -1206,7 +1216,10 @@ class NavigationFilter:
             self._shift_empirical(a_old - self._model_acceleration_si())
         self._unlinked = True  # the empirical state jumped: a smoother must not run across this change
         when = self._t if t is None else float(t)
-        self._event(when if when is not None else math.nan, "force_model_changed", f"navigation model: {model.label}")
+        if announce:  # a caller that swaps the model arc after arc reports the swaps itself
+            self._event(
+                when if when is not None else math.nan, "force_model_changed", f"navigation model: {model.label}"
+            )
 
     def _shift_empirical(self, shift: np.ndarray) -> None:
         """Add ``shift`` [m/s^2, N frame] to the empirical acceleration (to the bias where there is one)."""
@@ -1234,11 +1247,22 @@ class NavigationFilter:
         """Change sigma_m, the RMS of what the force model misses, from the next propagation on (the random
         walk's PSD q = 2 sigma_m^2 / tau_m, and the bias's and periodic coefficients' where they default to it):
         e.g. when a field estimate fed as known acceleration leaves less to miss. The covariance is kept; it
-        relaxes to the new noise. A shadow filter keeps its own sigma."""
+        relaxes to the new noise. A shadow filter keeps its own sigma, but stays looser than this one
+        (:meth:`_shadow_sigma`)."""
         if not (math.isfinite(sigma) and sigma > 0.0):
             raise NavigationError(f"sigma_m must be positive and finite, got {sigma!r}")
         self.config = replace(self.config, unmodelled_acceleration_sigma=float(sigma))
         self._q_cache.clear()
+        if self._shadow is not None:
+            self._shadow.set_unmodelled_acceleration_sigma(self._shadow_sigma(float(sigma)))
+
+    def _shadow_sigma(self, sigma: float) -> float:
+        """The shadow's sigma_m: ``change_detection_sigma``, but at least :data:`_SHADOW_RATIO` times this filter's.
+        A shadow tighter than the filter it watches would win the likelihood ratio on its tighter covariance, not
+        on a change, and would itself diverge where the filter's model misses more than its sigma_m."""
+        detection = self.config.change_detection_sigma
+        assert detection is not None
+        return max(float(detection), _SHADOW_RATIO * sigma)
 
     # --- filter steps --------------------------------------------------------------------------------
     def initialize(self, fix: GnssFix) -> None:
@@ -1569,7 +1593,7 @@ class NavigationFilter:
             self._position_fixes.append(fix)
         message = f"filter diverged ({reason}); re-initialising from {source}"
         self._event(fix.t, "divergence_reset", message)
-        if self.counters.resets == 1:  # later resets are reported as events only, not as a warning storm
+        if self.counters.resets == 1 and not self._is_shadow:  # later resets: events only, not a warning storm
             warnings.warn(f"t = {fix.t:.1f} s: {message}", NavigationDivergenceWarning, stacklevel=4)
         if restart_now and self._may_start_from(fix):
             self.initialize(fix)
