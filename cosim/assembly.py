@@ -35,6 +35,7 @@ from controllers.navigation.measurements import GnssFix
 from cosim.bodies import Body, Sensor, body_of
 from cosim.scenario import Scenario
 from cosim.world.plant import FmuInterfaceError, FmuPlant
+from cosim.world.plant_interface import ALWAYS, names
 from cosim.world.reference import (
     ReferenceTrajectory,
     circular_reference,
@@ -118,12 +119,15 @@ class Actuator:
 
 
 def open_plant(path: Path, parameters: Mapping, name: str, warn: Warn) -> FmuPlant:
-    """Open a plant, setting the scenario parameters it exposes; r0 and v0 are required."""
+    """Open a plant, setting the scenario parameters it exposes; the contract's always-required ones (r0, v0,
+    mass0: ``cosim.world.plant_interface``) must be there. The run has checked the plant against the scenario
+    before it started (``check_plant``); a parameter the plant lacks then is an optional one, and its own
+    default applies."""
     plant = FmuPlant(path, instance_name=name)
     try:
         known = set(plant.parameter_names)
         missing = sorted(set(parameters) - known)
-        required = {"r0", "v0"} & set(missing)
+        required = set(names("parameter", ALWAYS)) & set(missing)
         if required:
             raise FmuInterfaceError(f"plant {path} has no parameter(s) {', '.join(sorted(required))}")
         if missing:

@@ -50,6 +50,7 @@ from cosim.recording import CentralBody
 from cosim.scenario import Scenario
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
+from cosim.world.plant_interface import INTERFACE, SMALL_BODY
 from cosim.world.sensor import GnssSensor, SensorConfig
 
 __all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS"]
@@ -58,19 +59,9 @@ __all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS"]
 FMU_MODELS = {"earth": "orbit", "small-body": "smallbody"}
 
 _DENSITY_MODELS = {"exponential": 1, "harris-priester": 2}
-# What a small-body plant must expose beyond the loop's interface: its constants, rotation, Sun and r_bf.
-_SMALL_BODY_VARIABLES = (
-    "mu",
-    "equatorial_radius",
-    "c20",
-    "c22",
-    "j3",
-    "rotation_rate",
-    "rotation_angle",
-    "sun_distance",
-    "sun_direction",
-    "r_bf",
-)
+# What a small-body plant must expose beyond the loop's interface: its constants, rotation, Sun and r_bf (the
+# contract's variables required with plant.body = "small-body", cosim.world.plant_interface).
+_SMALL_BODY_VARIABLES = tuple(v.name for v in INTERFACE if v.need is SMALL_BODY and v.kind != "parameter")
 _SHADOW_MODELS = {"cylindrical": 1, "conical": 2}
 
 

@@ -131,6 +131,8 @@ def parse_overrides(items: list[str]) -> dict[str, object]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.plant is not None:
+        _check_plant_first(args)
     from cosim.runner import run
 
     result = run(
@@ -153,6 +155,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"report:    {result.report_path}")
     lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
     return EXIT_STATION_LOST if lost else 0
+
+
+def _check_plant_first(args: argparse.Namespace) -> None:
+    """A user's plant is checked against the scenario before the run's heavy imports (CasADi, Rerun, the
+    navigation: seconds on a busy machine), so that a plant that does not fit is refused at once."""
+    from cosim.scenario import load_scenario
+    from cosim.world.plant_interface import check_plant
+
+    sc = load_scenario(args.scenario).replace(parse_overrides(args.overrides))
+    check_plant(args.plant, sc.with_overrides(duration_h=args.duration, seed=args.seed))
 
 
 def _cmd_render(args: argparse.Namespace) -> int:

@@ -30,7 +30,8 @@ from cosim.series_io import SERIES_FILE, RunSeries, save_series
 from cosim.signals import terminating_signals_raise
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
-from cosim.world.plant import FmuInterfaceError, probe_fmu
+from cosim.world.plant import probe_fmu
+from cosim.world.plant_interface import check_plant
 
 __all__ = [
     "run",
@@ -286,6 +287,7 @@ def run_commissioning(
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(seed=seed)
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
     reporter = _Progress(progress, None)
     started = time.perf_counter()
@@ -350,14 +352,19 @@ def run(
     if mode not in (*MODES, "both"):
         raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
     modes = MODES if mode == "both" else (mode,)
+    # Refuse a plant that does not fit the scenario (its model description) before anything is compiled or
+    # written; then load it (a user's FMU in a child process) and initialise it with the operations' and the
+    # commissioning's parameters.
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
-    # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
-    plant_info = probe_fmu(
-        plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False), isolate=plant is not None
+    commissioning_parameters = mission.plant_parameters(mission.body.commissioning_state(), commissioning=True)
+    probe_fmu(
+        plant_path,
+        mission.plant_parameters(mission.reference_start(), commissioning=False),
+        isolate=plant is not None,
+        also=[commissioning_parameters],
     )
-    if sc.space_weather and not plant_info["has_density_scale"]:
-        raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
     plant_sha256 = file_digest(plant_path)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}

@@ -43,7 +43,7 @@ def test_missing_and_wrong_variables_are_all_listed(tmp_path):
         FmuPlant(tmp_path)
     message = str(info.value)
     assert "'u' has causality 'parameter', expected 'input'" in message
-    assert "'v' is Float64[1], expected a float with 3 element(s)" in message
+    assert "'v' is Float64[1], expected Float64[3]" in message
     for name in set(REQUIRED_OUTPUTS) - {"r", "v"}:
         assert f"missing output '{name}'" in message
     assert "'r'" not in message

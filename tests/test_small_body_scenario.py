@@ -154,7 +154,7 @@ def test_a_small_body_scenario_refuses_an_earth_plant_naming_what_it_lacks(termi
     from cosim.assembly import Mission
     from cosim.world.plant import FmuInterfaceError
 
-    with pytest.raises(FmuInterfaceError, match=r"is not a rotating-body plant .* no c20, c22, .*r_bf"):
+    with pytest.raises(FmuInterfaceError, match=r"is not a rotating-body plant .* no r_bf, .*c20, c22"):
         Mission.assemble(terminator, truth_fmu3)
 
 

@@ -25,13 +25,14 @@ import tempfile
 import zipfile
 from collections.abc import Mapping, Sequence
 from ctypes import byref, c_bool, c_double, c_int, c_uint32, c_void_p
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from controllers.kernel.units import PlanetConstants
+from cosim.world.model_description import resolve_slots
+from cosim.world.plant_interface import ALWAYS, FmuInterfaceError, adapter_problems, names, read_model_description
 
 __all__ = [
     "REQUIRED_INPUTS",
@@ -47,35 +48,20 @@ __all__ = [
     "FmuPlant",
 ]
 
+# The variables come from the one definition of the plant interface (cosim.world.plant_interface.INTERFACE).
 #: Inputs the loop writes every step (name -> number of elements).
-REQUIRED_INPUTS: Mapping[str, int] = {"u": 3}
+REQUIRED_INPUTS: Mapping[str, int] = names("input", ALWAYS)
 #: Outputs the loop reads every step, in the order of the output buffer.
-REQUIRED_OUTPUTS: Mapping[str, int] = {
-    "r": 3,
-    "v": 3,
-    "a_natural": 3,
-    "a_drag": 3,
-    "a_srp": 3,
-    "altitude": 1,
-    "density": 1,
-    "mass": 1,
-    "delta_v": 1,
-}
+REQUIRED_OUTPUTS: Mapping[str, int] = names("output", ALWAYS)
 #: Used when the FMU has them.
-OPTIONAL_INPUTS: Mapping[str, int] = {"density_scale": 1}
-OPTIONAL_OUTPUTS: Mapping[str, int] = {
-    "a_gravity": 3,
-    "a_third_body": 3,
-    "gravity_potential": 1,
-    # A rotating body's plant (SmallBodyTruth): the body-frame position, for a body-relative sensor.
-    "r_bf": 3,
-    "sun_direction": 3,
-}
+OPTIONAL_INPUTS: Mapping[str, int] = {k: n for k, n in names("input").items() if k not in REQUIRED_INPUTS}
+OPTIONAL_OUTPUTS: Mapping[str, int] = {k: n for k, n in names("output").items() if k not in REQUIRED_OUTPUTS}
 #: Constants of the model in force, read by :meth:`FmuPlant.read_constants`.
 CONSTANT_NAMES = ("mu", "equatorial_radius", "j2", "j3", "rotation_rate")
 
 _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _STATUS_WARNING = 1
+_STATUS_FATAL = 4
 _LOG_HISTORY = 20
 _FLOAT_TYPES = ("Float64", "Real")
 _instance_counter = itertools.count(1)
@@ -83,10 +69,6 @@ _instance_counter = itertools.count(1)
 
 class PlantError(RuntimeError):
     """Base class of the plant adapter's errors."""
-
-
-class FmuInterfaceError(ValueError):
-    """The FMU lacks variables the loop needs, or has them with the wrong causality, type or size."""
 
 
 class PlantParameterError(ValueError):
@@ -111,17 +93,6 @@ class PlantStepError(PlantError):
         self.time = time
         self.status = status
         self.fmu_message = fmu_message
-
-
-@dataclass(frozen=True)
-class _Slot:
-    """One model variable resolved to value references (3 scalars in FMI 2.0, one array in 3.0)."""
-
-    name: str
-    type: str
-    causality: str
-    value_references: tuple[int, ...]
-    size: int
 
 
 class PlantOutputs:
@@ -179,46 +150,6 @@ class PlantOutputs:
 
     def __repr__(self) -> str:
         return f"PlantOutputs(time={self.time:.3f}, altitude={self.altitude:.1f}, r={self.r}, v={self.v})"
-
-
-def _resolve_slots(model_description) -> dict[str, _Slot]:
-    """Map base names to slots; FMI 2.0 ``x[1..3]`` scalars become one 3-element slot."""
-    slots: dict[str, _Slot] = {}
-    groups: dict[str, list] = collections.defaultdict(list)
-    for var in model_description.modelVariables:
-        if "[" in var.name and var.name.endswith("]"):
-            base, index = var.name[:-1].split("[", 1)
-            groups[base].append((int(index), var))
-            continue
-        size = 1
-        for dim in var.dimensions:
-            size *= int(dim.start)
-        slots[var.name] = _Slot(var.name, var.type, var.causality, (var.valueReference,), size)
-    for base, items in groups.items():
-        items.sort(key=lambda item: item[0])
-        first = items[0][1]
-        refs = tuple(var.valueReference for _, var in items)
-        slots[base] = _Slot(base, first.type, first.causality, refs, len(items))
-    return slots
-
-
-def _interface_problems(slots: Mapping[str, _Slot]) -> list[str]:
-    problems = []
-    for names, causality in ((REQUIRED_INPUTS, "input"), (REQUIRED_OUTPUTS, "output")):
-        for name, size in names.items():
-            slot = slots.get(name)
-            if slot is None:
-                problems.append(f"missing {causality} '{name}' ({size} element(s))")
-            elif slot.causality != causality:
-                problems.append(f"'{name}' has causality '{slot.causality}', expected '{causality}'")
-            elif slot.type not in _FLOAT_TYPES or slot.size != size:
-                problems.append(f"'{name}' is {slot.type}[{slot.size}], expected a float with {size} element(s)")
-    for names, causality in ((OPTIONAL_INPUTS, "input"), (OPTIONAL_OUTPUTS, "output")):
-        for name, size in names.items():
-            slot = slots.get(name)
-            if slot is not None and (slot.causality != causality or slot.size != size):
-                problems.append(f"optional '{name}' is present but not a {size}-element {causality}")
-    return problems
 
 
 class _Fmi3Calls:
@@ -289,9 +220,10 @@ class FmuPlant:
         instance_name: str | None = None,
         start_time: float = 0.0,
     ):
-        from fmpy import extract, read_model_description
+        from fmpy import extract
 
         self._closed = True
+        self._fatal = False
         self._temp_dir: str | None = None
         path = Path(path).resolve()
         if path.is_dir():
@@ -310,12 +242,7 @@ class FmuPlant:
             raise FileNotFoundError(f"no FMU at {path}")
         self.path = path
         try:
-            try:
-                md = read_model_description(unzip_dir)
-            except Exception as exc:  # fmpy raises plain exceptions (KeyError, lxml errors) for bad XML
-                raise FmuInterfaceError(
-                    f"cannot read the modelDescription.xml of {path}: {type(exc).__name__}: {exc}"
-                ) from exc
+            md = read_model_description(unzip_dir, shown_as=path)  # checked for consistency first
             if not md.fmiVersion.startswith(("2", "3")):
                 raise FmuInterfaceError(
                     f"{path} is an FMI {md.fmiVersion} FMU; the plant adapter reads FMI 2.0 and 3.0"
@@ -331,8 +258,9 @@ class FmuPlant:
         if md.coSimulation is None:
             raise FmuInterfaceError(f"{unzip_dir} has no Co-Simulation interface")
         self.model_description = md
-        self._slots = _resolve_slots(md)
-        problems = _interface_problems(self._slots)
+        self._slots = resolve_slots(md)
+        units = {unit.name: unit.baseUnit for unit in md.unitDefinitions if unit.baseUnit is not None}
+        problems = adapter_problems(self._slots, units)
         if problems:
             raise FmuInterfaceError(f"{md.modelName} cannot drive the loop: " + "; ".join(problems))
         self._parameters: dict[str, float | Sequence[float] | bool | int] = {}
@@ -426,7 +354,12 @@ class FmuPlant:
         try:
             call()
         except FMICallException as exc:
-            raise PlantStepError(function, self._time_or_start(), exc.status, self.last_message) from None
+            raise self._failure(function, exc.status) from None
+
+    def _failure(self, function: str, status: int) -> PlantStepError:
+        """The error of a failed call; after fmi2Fatal/fmi3Fatal the instance is never called again (see close)."""
+        self._fatal = self._fatal or status >= _STATUS_FATAL
+        return PlantStepError(function, self._time_or_start(), status, self.last_message)
 
     def _time_or_start(self) -> float:
         return getattr(self, "_time", self._start_time)
@@ -542,8 +475,7 @@ class FmuPlant:
             PlantStepError: the FMU rejected the step (re-entry, NaN input, integration failure ...);
                 the plant must then be :meth:`reset`.
         """
-        if self._closed:
-            raise PlantError("the plant is closed")
+        self._check_open()
         values = self._in_values
         values[0], values[1], values[2] = u
         if density_scale is not None:
@@ -552,10 +484,10 @@ class FmuPlant:
             values[3] = density_scale
         status = self._calls.set_real(self._instance, self._in_vrs, self._in_nvr, values, self._in_count)
         if status > _STATUS_WARNING:
-            raise PlantStepError(f"fmi{self.fmi_version}SetFloat64(u)", self._time, status, self.last_message)
+            raise self._failure(f"fmi{self.fmi_version}SetFloat64(u)", status)
         status = self._calls.step(self._instance, self._time, h)
         if status > _STATUS_WARNING:
-            raise PlantStepError(f"fmi{self.fmi_version}DoStep", self._time, status, self.last_message)
+            raise self._failure(f"fmi{self.fmi_version}DoStep", status)
         self._time += h
         return self._read_outputs()
 
@@ -564,7 +496,7 @@ class FmuPlant:
             raise PlantError("the plant is closed")
         status = self._calls.get_real(self._instance, self._out_vrs, self._out_nvr, self._out_values, self._out_count)
         if status > _STATUS_WARNING:
-            raise PlantStepError(f"fmi{self.fmi_version}GetFloat64", self._time, status, self.last_message)
+            raise self._failure(f"fmi{self.fmi_version}GetFloat64", status)
         return PlantOutputs(self._time, self._out_view.copy(), self._layout)
 
     def outputs(self) -> PlantOutputs:
@@ -631,16 +563,25 @@ class FmuPlant:
     def _check_open(self) -> None:
         if self._closed:
             raise PlantError("the plant is closed")
+        if self._fatal:
+            raise PlantError("the plant failed fatally (FMI status fatal): it takes no further call")
 
     def close(self) -> None:
-        """Free the FMU instance and remove the unpacked copy (idempotent)."""
+        """Free the FMU instance and remove the unpacked copy (idempotent).
+
+        After a call returned fatal, the instance is left alone: FMI 2.0 (2.1.3) and 3.0 allow no further
+        call on any instance then, and PythonFMU 0.7, for one, has already released the Python objects its
+        fmi2FreeInstance would release a second time (a crash of the interpreter later, in its garbage
+        collector). The instance's memory is lost; the unpacked copy is still removed.
+        """
         if not self._closed:
             self._closed = True
-            try:
-                self._slave.terminate()
-            except Exception:  # an instance in the error state may refuse; free it anyway
-                pass
-            self._slave.freeInstance()
+            if not self._fatal:
+                try:
+                    self._slave.terminate()
+                except Exception:  # an instance in the error state may refuse; free it anyway
+                    pass
+                self._slave.freeInstance()
         self._remove_temp_dir()
 
     def _remove_temp_dir(self) -> None:
@@ -664,18 +605,19 @@ class FmuPlant:
 _PROBE_ERRORS: dict[str, type[Exception]] = {
     "FmuInterfaceError": FmuInterfaceError,
     "PlantParameterError": PlantParameterError,
-    "PlantStepError": PlantError,
+    "PlantStepError": FmuInterfaceError,  # the FMU refused to start: a bad plant or bad input, exit status 2
+    "PlantError": FmuInterfaceError,
     "FileNotFoundError": FileNotFoundError,
 }
 _PROBE_CODE = (
     "import json, sys\n"
     "from cosim.world.plant import probe_here\n"
-    "print(json.dumps(probe_here(sys.argv[1], json.loads(sys.argv[2]))))\n"
+    "print(json.dumps(probe_here(sys.argv[1], *json.loads(sys.argv[2]))))\n"
 )
 
 
-def probe_here(path: str | Path, parameters: Mapping[str, object]) -> dict:
-    """Open the FMU, initialise it with the parameters it exposes (r0 and v0 required), and close it.
+def probe_here(path: str | Path, parameters: Mapping[str, object], *also: Mapping[str, object]) -> dict:
+    """Open the FMU, initialise it with each parameter set (those it exposes; r0 and v0 required), and close it.
 
     Returns what the run needs to know (its parameters and inputs), or ``{"error": ..., "message": ...}``.
     """
@@ -685,7 +627,12 @@ def probe_here(path: str | Path, parameters: Mapping[str, object]) -> dict:
             missing = sorted({"r0", "v0"} - known)
             if missing:
                 raise FmuInterfaceError(f"{path} has no parameter(s) {', '.join(missing)} for the initial state")
-            plant.reset(parameters={k: v for k, v in parameters.items() if k in known})  # type: ignore[misc]
+            for values in (parameters, *also):
+                try:
+                    plant.reset(parameters={k: v for k, v in values.items() if k in known})  # type: ignore[misc]
+                except PlantStepError as exc:
+                    message = f"plant {path} does not initialise with the run's parameters: {exc}"
+                    return {"error": "FmuInterfaceError", "message": message}
             return {
                 "parameters": sorted(known),
                 "inputs": list(plant.input_names),
@@ -695,8 +642,16 @@ def probe_here(path: str | Path, parameters: Mapping[str, object]) -> dict:
         return {"error": type(exc).__name__, "message": str(exc)}
 
 
-def probe_fmu(path: str | Path, parameters: Mapping[str, object], *, isolate: bool, timeout_s: float = 120.0) -> dict:
-    """Check an FMU before a run: interface, binary, instantiation and initialisation with the run's parameters.
+def probe_fmu(
+    path: str | Path,
+    parameters: Mapping[str, object],
+    *,
+    isolate: bool,
+    timeout_s: float = 120.0,
+    also: Sequence[Mapping[str, object]] = (),
+) -> dict:
+    """Check an FMU before a run: interface, binary, instantiation and initialisation with the run's parameters
+    (``parameters``, then each set of ``also``: the commissioning's, whose forces may differ).
 
     With ``isolate`` the FMU is first loaded in a child process, so that a damaged binary (a truncated
     shared library raises SIGBUS when it is mapped) ends that process with a clear message instead of
@@ -707,13 +662,14 @@ def probe_fmu(path: str | Path, parameters: Mapping[str, object], *, isolate: bo
     import subprocess
     import sys
 
+    sets = [dict(parameters), *map(dict, also)]
     if not isolate:
-        result = probe_here(path, parameters)
+        result = probe_here(path, *sets)
     else:
         root = Path(__file__).resolve().parents[2]
         try:
             done = subprocess.run(
-                [sys.executable, "-c", _PROBE_CODE, str(path), json.dumps(dict(parameters))],
+                [sys.executable, "-c", _PROBE_CODE, str(path), json.dumps(sets)],
                 capture_output=True,
                 text=True,
                 timeout=timeout_s,
