@@ -546,10 +546,9 @@ def markdown_table(variables: Iterable[InterfaceVariable] = INTERFACE) -> str:
     ]
     for v in variables:
         kind = f"{v.type}[{v.size}]" if v.size > 1 else v.type
-        lines.append(
-            f"| `{v.name}` | {v.causality} | {' or '.join(v.variabilities)} | {kind} | {v.unit or '-'} | "
-            f"{v.need.text} | {v.use} | {v.absent} |"
-        )
+        variability = " or ".join(v.variabilities)
+        cells = (f"`{v.name}`", v.causality, variability, kind, v.unit or "-", v.need.text, v.use, v.absent)
+        lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
     return "\n".join(lines)
 
 
