@@ -21,7 +21,7 @@ from typing import Any
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
-from cosim.loop import MODES, CommissioningResult, Operations, commission
+from cosim.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
 from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
 from cosim.report import format_coefficients
@@ -321,7 +321,8 @@ def run(
 
     Args:
         scenario: a shipped scenario name, a TOML path, or a :class:`Scenario`.
-        mode: ``adaptive``, ``fixed`` or ``both``.
+        mode: ``adaptive``, ``fixed``, ``navigation-only`` (the ablation: no identification, the filter's
+            empirical acceleration in the NMPC's prediction), ``both`` (adaptive and fixed) or ``all`` (the three).
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
         overrides: dotted ``table.key`` overrides, validated like the file (see :meth:`Scenario.replace`),
@@ -349,9 +350,9 @@ def run(
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(duration_h=duration_h, seed=seed)
-    if mode not in (*MODES, "both"):
-        raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
-    modes = MODES if mode == "both" else (mode,)
+    if mode not in (*MODES, "both", "all"):
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, 'both' (adaptive and fixed) or 'all', got {mode!r}")
+    modes = MODE_GROUPS.get(mode, (mode,))
     # Refuse a plant that does not fit the scenario (its model description) before anything is compiled or
     # written; then load it (a user's FMU in a child process) and initialise it with the operations' and the
     # commissioning's parameters.
