@@ -40,6 +40,7 @@ from cosim.errors import CommissioningError
 from cosim.step import RunEvent, StepListener, step_record
 from cosim.world.plant import FmuPlant
 from cosim.world.reference import ReferenceTrajectory, interpolate_nodes
+from cosim.world.truth_atmosphere import truth_atmosphere
 
 __all__ = ["commission", "CommissioningResult", "CommissioningError", "Operations", "MODES", "MODE_GROUPS"]
 
@@ -135,6 +136,7 @@ class _Dynamics:
         self.dt = sc.control.interval_s
         self.substeps = round(self.dt / sc.sensor.interval_s)
         self.lower_bound = 0.0
+        self.atmosphere = truth_atmosphere(sc)  # the world's: the plant's density multiplier per step
 
     def run(self) -> None:
         n_steps, software, reference = self.ops.mission.n_steps, self.software, self.ops.reference
@@ -154,10 +156,11 @@ class _Dynamics:
 
     def between_nodes(self, k: int, u: np.ndarray):
         """The plant and the sensor at the sensor rate over one control step, each fix handed over."""
-        sc, software = self.ops.mission.scenario, self.software
+        software = self.software
         t, h = k * self.dt, self.dt / self.substeps
+        truth = self.plant.outputs()
         for j in range(self.substeps):
-            scale = sc.density_scale_at(t + j * h) if self.plant.has_density_scale else None
+            scale = self.atmosphere.density_scale(t + j * h, h, truth) if self.plant.has_density_scale else None
             truth = self.plant.step(h, u, density_scale=scale)
             a_ng = self.bound_integrand(truth, t + (j + 1) * h)
             self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of the floor's integrand

@@ -32,6 +32,7 @@ from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
 from cosim.world.plant import probe_fmu
 from cosim.world.plant_interface import check_plant
+from cosim.world.truth_atmosphere import atmosphere_phases_h, storm_windows_h
 
 __all__ = [
     "run",
@@ -405,6 +406,7 @@ def run(
             prior_terms=mission.prior_terms(c.model if c else None),
             max_thrust_accel=sc.max_thrust_acceleration,
             plan_step_s=sc.guidance.plan_step_s,
+            phases_h=tuple(atmosphere_phases_h(sc)) if sc.plant.body == "earth" else (),
         )
         return {
             m: compute_metrics(
@@ -427,6 +429,8 @@ def run(
             max_thrust_acceleration=sc.max_thrust_acceleration,
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
             scenario=sc.name,
+            library=mission.library,
+            storm_windows_h=storm_windows_h(sc) if sc.plant.body == "earth" else (),
         )
 
     try:
@@ -572,6 +576,7 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
         approach_s=sc.orbit.approach_h * 3600.0,
         max_thrust_acceleration=sc.max_thrust_acceleration,
         central_body=mission.body.central_body(),
+        library=mission.library,
     )
     recorder.log_scenario(
         _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"

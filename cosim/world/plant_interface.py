@@ -103,7 +103,10 @@ EPOCH = Need(
     "always about a small body",
     _epoch,
 )
-SPACE_WEATHER = Need("required when the scenario has [[space_weather]] events", lambda sc: bool(sc.space_weather))
+SPACE_WEATHER = Need(
+    "required when the scenario has [[space_weather]] events or an NRLMSIS truth (plant.atmosphere)",
+    lambda sc: bool(sc.space_weather) or sc.plant.atmosphere != "table",
+)
 ISP = Need("required when spacecraft.isp_s > 0", lambda sc: sc.spacecraft.isp_s > 0.0)
 
 #: Causality and the accepted variabilities of each kind (the first is the one the built-in plants declare).
@@ -189,8 +192,8 @@ INTERFACE: tuple[InterfaceVariable, ...] = (
         "input",
         None,
         SPACE_WEATHER,
-        "multiplier on the density, set every step from the [[space_weather]] events",
-        "a scenario with [[space_weather]] is refused; otherwise the plant's own density",
+        "multiplier on the density, set every step from the [[space_weather]] events or the NRLMSIS truth",
+        "a scenario with [[space_weather]] or an NRLMSIS truth is refused; otherwise the plant's own density",
     ),
     # outputs, read after every plant step
     _v(
