@@ -73,8 +73,12 @@ class _Record:
 
 
 class _Series:
-    def __init__(self, records):
+    """What the report reads of a mode's series: its records, and the flight software's statement of what the
+    fixes determined (None: identification did not run on the fixes, as for a fixed model)."""
+
+    def __init__(self, records, information_share=None):
         self.records = records
+        self.information_share = information_share
 
     def __len__(self):
         return len(self.records)
@@ -95,3 +99,25 @@ def test_prior_key_changes_what_the_report_marks_as_given(tmp_path):
         learned[prior] = {k: t["learned_from_data"] for k, t in report["terms"].items()}
     assert learned["known-field"] == {"gravity": False, "j2": False, "drag": True}
     assert learned["two-body"] == {"gravity": False, "j2": True, "drag": True}
+
+
+def test_learning_from_the_fixes_reports_what_the_fixes_determined(tmp_path):
+    """With identification on the fixes, the report takes the flight software's own statement: a coefficient
+    whose certainty came at least 90 % from the fixes is learned, one the fixes hardly informed (J2 against
+    gravity on an equatorial circle) is not determined, and a term not estimated at all is the prior's."""
+    sc = load_scenario("vleo-250km")
+    lib = Mission.assemble(sc, tmp_path / "none.fmu").library
+    coefficients = np.zeros(lib.n_coefficients)
+    for name, value in (("gravity", -1.0), ("j2", 1.6e-3), ("drag", -5e-6)):
+        coefficients[lib.index(name)] = value
+    x = np.array([6.628e6, 0.0, 0.0, 0.0, 7.7e3, 0.1])
+    records = [_Record(60.0 * k, x, np.array([-9.1, 0.0, -1e-5]), coefficients) for k in range(3)]
+    series = _Series(records, information_share={"j2": 0.5, "drag": 0.995})  # gravity not estimated
+    report = identification_report(series, lib, Mission.assemble(sc, tmp_path / "none.fmu").theory, set(), 0.0)
+    sources = {k: t["source"] for k, t in report["terms"].items()}
+    assert sources == {
+        "gravity": "given by the navigation prior",
+        "j2": "not determined by the fixes",
+        "drag": "learned from the fixes",
+    }
+    assert [t["learned_from_data"] for t in report["terms"].values()] == [False, False, True]

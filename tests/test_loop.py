@@ -367,4 +367,6 @@ def test_metrics_say_what_was_learned_and_what_was_given(both):
     assert drag["truth_projection"] == pytest.approx(drag["theory"], rel=0.01)
     assert drag["identified"] == pytest.approx(drag["truth_projection"], rel=0.15)
     assert "drag" not in doc["fixed"]["identification"]["terms"]  # the commissioning model has no drag term
-    assert "learned from the data" in both.table() and "given by the navigation prior" in both.table()
+    # the adaptive mode learns from the fixes and says so; the fixed mode's gravity is the prior's
+    assert drag["source"] == "learned from the fixes"
+    assert "learned from the fixes" in both.table() and "given by the navigation prior" in both.table()
