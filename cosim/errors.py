@@ -6,7 +6,7 @@ scenario file are answered at once. The recording's own errors are therefore def
 
 from __future__ import annotations
 
-from controllers.control.config import CompileCacheError
+from controllers.kernel.compile_cache import CompileCacheError
 from cosim.output import OutputError
 from cosim.render import RenderError
 from cosim.scenario import ScenarioError

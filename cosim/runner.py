@@ -167,9 +167,9 @@ def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
     config = mission.nmpc_config()
     timer = None
     if config.jit:
-        from controllers.control.ocp_cache import default_cache_dir
+        from controllers.kernel.compile_cache import default_cache_dir
 
-        cache = Path(config.cache_dir) if config.cache_dir is not None else default_cache_dir()
+        cache = Path(config.cache_dir) if config.cache_dir is not None else default_cache_dir("nmpc")
         if not any(cache.glob("nmpc_*.so")):
             say(COMPILE_NOTICE)
         else:  # another configuration is cached; this one may not be: say so if the build takes a while

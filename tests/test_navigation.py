@@ -354,12 +354,13 @@ def test_measurement_update_is_filterpys_joseph_update(two_body_j2_truth, measur
     np.testing.assert_allclose(ekf.P, reference.P, rtol=0, atol=1e-13 * np.abs(reference.P).max())
 
 
-def test_without_a_compiler_the_same_functions_run_uncompiled(two_body_j2_truth, monkeypatch):
+def test_without_a_compiler_the_same_functions_run_uncompiled(two_body_j2_truth, monkeypatch, tmp_path):
     t, x, u = two_body_j2_truth
     n = 120
     compiled = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=9), t[:n], x[:n], u[:n])
     navigation_filter._FUNCTION_CACHE.clear()
-    monkeypatch.setattr(navigation_filter, "compile_cached", lambda *args, **kwargs: None)
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # no C compiler to be found
     try:
         with pytest.warns(NavigationCompilationWarning, match="uncompiled"):
             nav = NavigationFilter()

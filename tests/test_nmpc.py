@@ -415,7 +415,7 @@ def test_compiled_library_is_cached_across_controllers(library, cache_dir, defau
 
 
 def test_without_a_compiler_it_warns_and_still_solves(library, model, monkeypatch, tmp_path):
-    monkeypatch.setattr("controllers.control.ocp_cache._find_compiler", lambda: None)
+    monkeypatch.setattr("controllers.kernel.compile_cache._find_compiler", lambda: None)
     with pytest.warns(NmpcCompilationWarning, match="no C compiler"):
         nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, cache_dir=tmp_path))
     assert nmpc.compiled is None and not list(tmp_path.iterdir())

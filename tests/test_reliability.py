@@ -432,7 +432,7 @@ def _tiny_function():
 
 @pytest.mark.parametrize("damage", ["empty", "garbage", "truncated"])
 def test_a_damaged_cache_entry_is_compiled_again(tmp_path, damage):
-    from controllers.control.ocp_cache import compile_cached
+    from controllers.kernel.compile_cache import compile_cached
 
     cache = tmp_path / "cache"
     first = compile_cached([_tiny_function()], cache, prefix="probe")
@@ -450,8 +450,7 @@ def test_a_damaged_cache_entry_is_compiled_again(tmp_path, damage):
 
 
 def test_a_cache_others_can_write_or_own_is_refused(tmp_path, capsys, truth_fmu3, monkeypatch):
-    from controllers.control.config import CompileCacheError
-    from controllers.control.ocp_cache import compile_cached
+    from controllers.kernel.compile_cache import CompileCacheError, compile_cached
 
     shared = tmp_path / "shared"
     shared.mkdir()

@@ -14,7 +14,7 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["NmpcConfig", "NmpcConfigError", "CompileCacheError", "QP_OPTIONS"]
+__all__ = ["NmpcConfig", "NmpcConfigError", "QP_OPTIONS"]
 
 BoundKind = Literal["norm", "box"]
 TerminalCostKind = Literal["weighted", "lqr"]
@@ -36,10 +36,6 @@ QP_OPTIONS: dict[str, dict] = {
     },
     "daqp": {"error_on_fail": False},
 }
-
-
-class CompileCacheError(RuntimeError):
-    """The compile cache cannot be trusted (another user's files, or writable by others); nothing is loaded."""
 
 
 class NmpcConfigError(ValueError):

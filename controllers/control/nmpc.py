@@ -43,7 +43,7 @@ import numpy as np
 
 from controllers.control.config import QP_OPTIONS, NmpcConfig
 from controllers.control.ocp import N_CONTROL, N_STATE, OcpProblem, build_ocp, hcw_cost_to_go, plan_thrust_function
-from controllers.control.ocp_cache import CompiledFunctions, NmpcCompilationWarning, compile_cached
+from controllers.kernel.compile_cache import CompilationWarning, CompiledFunctions, compile_cached
 from controllers.kernel.frames import rtn_matrices
 from controllers.kernel.library import CandidateLibrary, SindyModel, TimeRequiredError
 
@@ -68,6 +68,10 @@ class NmpcError(Exception):
 
 class NmpcModelMismatchError(NmpcError, ValueError):
     """A model whose library does not match the one the NMPC was built for."""
+
+
+class NmpcCompilationWarning(CompilationWarning):
+    """The NMPC could not compile its functions and runs them uncompiled (slower, same results)."""
 
 
 class NmpcFallbackWarning(RuntimeWarning):
@@ -200,7 +204,9 @@ class Nmpc:
         if riccati is not None:
             functions.append(riccati)
         if cfg.jit:
-            self.compiled = compile_cached(functions, cfg.cache_dir)
+            self.compiled = compile_cached(
+                functions, cfg.cache_dir, prefix="nmpc", what="the NMPC", warning=NmpcCompilationWarning
+            )
             if self.compiled is not None:
                 functions = [self.compiled.functions[f.name()] for f in functions]
         nlp, jac_fg, hess_lag, shooting, deviation_step = functions[:5]

@@ -74,7 +74,7 @@ very same expression graph (the same compiled code) as before the seam.
 Because the cost is quadratic in z and the bound constraints are convex, the Gauss-Newton Hessian of
 the Lagrangian is exact except for the dynamics' curvature: H = H_cost + sum_j lam_j Hess(g_conv,j).
 :func:`build_ocp` returns that Hessian and the Jacobians as CasADi functions so that they can be compiled
-(see :mod:`controllers.control.ocp_cache`) and handed to ``sqpmethod``.
+(see :mod:`controllers.kernel.compile_cache`) and handed to ``sqpmethod``.
 
 In station keeping no inequality is active (the thrust holds drag at a fraction of the bound), and the QP
 of an SQP iteration is then an equality-constrained linear-quadratic control problem. With effort='l2',

@@ -27,7 +27,7 @@ prediction-only steps for missing (NaN) fixes, covariance repair, divergence det
 re-initialisation, and :class:`NavigationEvent` records for the recorder.
 
 Speed: the filter's arithmetic is four CasADi functions compiled to C once (the project's compile cache,
-:func:`controllers.control.ocp_cache.compile_cached`): the prediction (RK4 step, STM and P = F P F^T + Q in
+:func:`controllers.kernel.compile_cache.compile_cached`): the prediction (RK4 step, STM and P = F P F^T + Q in
 one call), the Joseph-form update with its NIS, the covariance check and a_natural with its covariance.
 They are called through their buffer interface on arrays bound once, so a step is a handful of copies and
 four C calls (about 20 us); without a C compiler they run uncompiled, with the same results.
@@ -57,7 +57,7 @@ import scipy.linalg
 from filterpy.kalman import ExtendedKalmanFilter
 from scipy.stats import chi2
 
-from controllers.control.ocp_cache import NmpcCompilationWarning, compile_cached, default_cache_dir
+from controllers.kernel.compile_cache import CompilationWarning, compile_cached
 from controllers.kernel.frames import rtn_basis, rtn_matrix
 from controllers.kernel.integrators import rk4_step, rk4_step_timed
 from controllers.kernel.library import CandidateLibrary, SindyModel, default_library
@@ -554,7 +554,7 @@ def _periodic_harmonics_sx(x_si: ca.SX, harmonics: int) -> list[tuple[ca.SX, ca.
     return out
 
 
-class NavigationCompilationWarning(RuntimeWarning):
+class NavigationCompilationWarning(CompilationWarning):
     """The filter's CasADi functions could not be compiled; they run in CasADi's virtual machine (slower)."""
 
 
@@ -959,16 +959,10 @@ def _build_functions(
 
 def _compiled(*functions: ca.Function) -> tuple[ca.Function, ...]:
     """The functions compiled to C with the project's compile cache, or as they are without a compiler."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NmpcCompilationWarning)  # its text is about the NMPC; ours follows
-        compiled = compile_cached(functions, cache_dir=default_cache_dir().parent / "navigation", prefix="navigation")
+    compiled = compile_cached(
+        functions, prefix="navigation", what="the navigation filter", warning=NavigationCompilationWarning
+    )
     if compiled is None:
-        warnings.warn(
-            "could not compile the navigation filter's CasADi functions (no C compiler, or it failed); "
-            "running them uncompiled: the same results, slower",
-            NavigationCompilationWarning,
-            stacklevel=5,
-        )
         return functions
     return tuple(compiled.functions[f.name()] for f in functions)
 

@@ -1,22 +1,26 @@
-"""Compile CasADi functions to a shared library once, and reuse it across runs.
+"""Compile CasADi functions to a shared library once, and reuse it across runs (the NMPC's and the navigation
+filter's alike).
 
-The NMPC's derivative functions are generated as C with CasADi's ``CodeGenerator``, compiled with the
-system C compiler and loaded back with ``casadi.external``. The library is stored under a cache directory
-with a name keyed by the SHA-256 of the generated source, the CasADi version and the compiler flags, so a
-campaign of runs with the same problem compiles once; any change of horizon, step, library or weights
-changes the source and therefore the key. Writes go to a temporary file that is renamed into place, so
-concurrent runs never load a half-written library.
+The functions are generated as C with CasADi's ``CodeGenerator``, compiled with the system C compiler and
+loaded back with ``casadi.external``. The library is stored under a cache directory with a name keyed by the
+SHA-256 of the generated source, the CasADi version and the compiler flags, so a campaign of runs with the
+same problem compiles once; any change of the functions (the NMPC's horizon, step, library or weights, the
+filter's force model or state) changes the source and therefore the key. Writes go to a temporary file that
+is renamed into place, so concurrent runs never load a half-written library.
 
 A library is code that this process will run, so the cache trusts nothing it did not check:
 
 * each entry has a sidecar ``<library>.sha256`` with the hash of its content, checked before loading; an
   entry that is damaged (empty, truncated, garbage) or whose load fails is compiled again;
 * a cache directory or file that is not owned by this user, or that group or others can write, is refused
-  with a :class:`~controllers.control.config.CompileCacheError` (another user could plant a library there).
+  with a :class:`CompileCacheError` (another user could plant a library there).
 
-Without a C compiler (or if compilation fails) :func:`compile_cached` issues a
-:class:`NmpcCompilationWarning` and returns ``None``; the caller then runs the uncompiled CasADi functions
+Without a C compiler (or if compilation fails) :func:`compile_cached` issues a :class:`CompilationWarning`
+(or the caller's subclass of it) and returns ``None``; the caller then runs the uncompiled CasADi functions
 (the same numbers, a few times slower).
+
+The module stays light (CasADi is imported where it is used): the CLI's table of user errors names
+:class:`CompileCacheError` without loading CasADi.
 """
 
 from __future__ import annotations
@@ -32,19 +36,24 @@ import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import casadi as ca
+if TYPE_CHECKING:
+    import casadi as ca
 
-from controllers.control.config import CompileCacheError
-
-__all__ = ["NmpcCompilationWarning", "CompileCacheError", "CompiledFunctions", "default_cache_dir", "compile_cached"]
+__all__ = ["CompilationWarning", "CompileCacheError", "CompiledFunctions", "default_cache_dir", "compile_cached"]
 
 _COMPILER_FLAGS = ("-O2", "-fPIC", "-shared")
 _CACHE_ENV = "ORBIT_COSIM_CACHE"
 
 
-class NmpcCompilationWarning(RuntimeWarning):
-    """The NMPC could not compile its functions and runs them uncompiled (slower, same results)."""
+class CompilationWarning(RuntimeWarning):
+    """CasADi functions could not be compiled and run uncompiled (slower, same results). The NMPC and the
+    navigation filter issue their own subclasses (``compile_cached(..., warning=...)``)."""
+
+
+class CompileCacheError(RuntimeError):
+    """The compile cache cannot be trusted (another user's files, or writable by others); nothing is loaded."""
 
 
 @dataclass(frozen=True)
@@ -64,11 +73,12 @@ class CompiledFunctions:
     compile_time_s: float
 
 
-def default_cache_dir() -> Path:
-    """``$ORBIT_COSIM_CACHE/nmpc`` if set, else ``~/.cache/orbit-cosim/nmpc``."""
+def default_cache_dir(kind: str) -> Path:
+    """``$ORBIT_COSIM_CACHE/<kind>`` if set, else ``~/.cache/orbit-cosim/<kind>`` (``kind``: "nmpc",
+    "navigation", the prefix of the libraries kept there)."""
     root = os.environ.get(_CACHE_ENV)
     base = Path(root) if root else Path.home() / ".cache" / "orbit-cosim"
-    return base / "nmpc"
+    return base / kind
 
 
 def _find_compiler() -> str | None:
@@ -76,25 +86,34 @@ def _find_compiler() -> str | None:
 
 
 def compile_cached(
-    functions: Sequence[ca.Function], cache_dir: str | os.PathLike | None = None, prefix: str = "nmpc"
+    functions: Sequence[ca.Function],
+    cache_dir: str | os.PathLike | None = None,
+    prefix: str = "compiled",
+    *,
+    what: str = "the CasADi functions",
+    warning: type[CompilationWarning] = CompilationWarning,
 ) -> CompiledFunctions | None:
     """Generate, compile (unless cached) and load ``functions``.
 
     Args:
         functions: CasADi functions with distinct names; each must be code-generatable.
-        cache_dir: where compiled libraries live; default :func:`default_cache_dir`.
+        cache_dir: where compiled libraries live; default :func:`default_cache_dir` of ``prefix``.
         prefix: file name prefix of the library.
+        what: whose functions they are, as the warnings name it ("the NMPC", "the navigation filter").
+        warning: the warning issued when they run uncompiled (a subclass of :class:`CompilationWarning`).
 
     Returns:
-        The loaded functions, or ``None`` (with a :class:`NmpcCompilationWarning`) if no compiler is
-        available or compilation fails.
+        The loaded functions, or ``None`` (with a ``warning``) if no compiler is available or compilation
+        fails.
     """
-    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    import casadi as ca
+
+    directory = Path(cache_dir) if cache_dir is not None else default_cache_dir(prefix)
     compiler = _find_compiler()
     if compiler is None:
         warnings.warn(
-            "no C compiler found (set CC); running the NMPC uncompiled, which is slower",
-            NmpcCompilationWarning,
+            f"no C compiler found (set CC); running {what} uncompiled, which is slower",
+            warning,
             stacklevel=3,
         )
         return None
@@ -113,20 +132,21 @@ def compile_cached(
                 compile_time = _compile(source, compiler, library_path)
             except (OSError, subprocess.CalledProcessError) as exc:
                 warnings.warn(
-                    f"compiling the NMPC functions failed ({exc}); running them uncompiled, which is slower",
-                    NmpcCompilationWarning,
+                    f"compiling {what} failed ({exc}); running them uncompiled, which is slower",
+                    warning,
                     stacklevel=3,
                 )
                 return None
         try:
             # enable_fd lets CasADi build (never-called) derivative wrappers of a loaded oracle, e.g. the
             # ``nlp_grad`` that nlpsol constructs at init; the NMPC supplies all derivatives it uses itself.
+            # The navigation filter never asks its functions for derivatives.
             loaded = {f.name(): ca.external(f.name(), str(library_path), {"enable_fd": True}) for f in functions}
         except RuntimeError as exc:  # a library that passed its hash but does not load: compile it again
             if attempt == 1:
                 warnings.warn(
-                    f"the compiled library {library_path} does not load ({exc}); running uncompiled",
-                    NmpcCompilationWarning,
+                    f"the compiled library {library_path} of {what} does not load ({exc}); running uncompiled",
+                    warning,
                     stacklevel=3,
                 )
                 return None
@@ -179,7 +199,11 @@ def _verified(library_path: Path) -> bool:
 
 
 def _generate_source(functions: Sequence[ca.Function]) -> str:
-    with tempfile.TemporaryDirectory(prefix="nmpc-codegen-") as tmp:
+    import casadi as ca
+
+    with tempfile.TemporaryDirectory(prefix="casadi-codegen-") as tmp:
+        # The name appears in the source, and so in every cache key: kept from the NMPC's first cache so that
+        # the libraries compiled since stay valid.
         name = "nmpc_generated.c"
         generator = ca.CodeGenerator(name, {"with_header": False})
         for function in functions:
@@ -192,7 +216,7 @@ def _compile(source: str, compiler: str, library_path: Path) -> float:
     """Compile ``source`` into ``library_path`` atomically; returns the compile wall time [s]."""
     library_path.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="nmpc-build-", dir=library_path.parent) as tmp:
+    with tempfile.TemporaryDirectory(prefix="casadi-build-", dir=library_path.parent) as tmp:
         c_file = Path(tmp, library_path.stem + ".c")
         c_file.write_text(source)
         partial = Path(tmp, library_path.name)
