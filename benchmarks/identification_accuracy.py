@@ -43,7 +43,7 @@ from controllers.identification.sindy import SelectionResult, select_model
 from controllers.kernel.library import CandidateLibrary, SindyModel, SpacecraftProperties, default_library
 from controllers.kernel.orbits import circular_state
 from controllers.kernel.units import EARTH
-from controllers.navigation.filter import NavigationConfig, NavigationFilter, two_body_j2_model
+from controllers.navigation import NavigationConfig, NavigationFilter, two_body_j2_model
 from controllers.navigation.smoother import rts_smooth
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.sensor import GnssSensor, SensorConfig

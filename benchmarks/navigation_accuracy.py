@@ -18,10 +18,10 @@ the ratio of the default 1 m / 1 cm/s receiver) the script prints, after a 30-mi
 and, at the end, the median cost of a filter step over all levels and of one guidance command during a
 planned transfer (``Guidance.command``: the target the NMPC gets at each control step of the approach).
 
-The same :class:`controllers.navigation.filter.NavigationConfig` (the default tuning) is used at every noise level.
+The same :class:`controllers.navigation.config.NavigationConfig` (the default tuning) is used at every noise level.
 
 Run: ``python -m benchmarks.navigation_accuracy [--orbits 4] [--runs 3] [--model random-walk]``; ``--model``
-picks the empirical-acceleration model (:data:`controllers.navigation.filter.EMPIRICAL_MODELS`); ``--timing``
+picks the empirical-acceleration model (:data:`controllers.navigation.config.EMPIRICAL_MODELS`); ``--timing``
 prints only the two costs (``--timing --orbits 1 --runs 5``: 5 runs of 537 fixes, a few seconds);
 ``--shadow 2e-6`` adds the change-detection shadow filter (``NavigationConfig.change_detection_sigma``).
 """
@@ -37,7 +37,7 @@ import numpy as np
 from controllers.kernel.frames import rtn_basis
 from controllers.kernel.library import CandidateLibrary
 from controllers.kernel.orbits import circular_state
-from controllers.navigation.filter import (
+from controllers.navigation import (
     EMPIRICAL_MODELS,
     NavigationConfig,
     NavigationEstimate,

@@ -1,11 +1,11 @@
 """Where the default study's time goes: per-part timers over one run, and the whole study's wall time.
 
-Wraps the per-step calls of each part (navigation filter, guidance, NMPC, sensor, plant FMU, RSINDy
-with the supervisor, recorder) with a timer, runs one mode in-process (no parallel children, so that every
-call is seen), and prints each part's total, its share of the operations phase, and its cost per call. The
-guidance's transfer plans (a few per run, each an IPOPT solve) are timed apart from its per-step command,
-whose row is then without them. The shares add up to less than 100 %: the rest is the loop itself and the
-step record.
+Wraps the per-step calls of each part (navigation filter and its change detection's shadow, guidance, NMPC,
+sensor, plant FMU, RSINDy with the supervisor, recorder) with a timer, runs one mode in-process (no parallel
+children, so that every call is seen), and prints each part's total, its share of the operations phase, and
+its cost per call. The guidance's transfer plans (a few per run, each an IPOPT solve) are timed apart from its
+per-step command, whose row is then without them. The shares add up to less than 100 %: the rest is the loop
+itself and the step record.
 
 Then, unless ``--no-study``, it times the whole study as a user runs it (``cosim.run`` with both modes, in
 parallel where there are cores, recording on), the figure the README quotes.
@@ -26,7 +26,7 @@ from controllers.control.nmpc import Nmpc
 from controllers.guidance import guidance
 from controllers.guidance.guidance import Guidance
 from controllers.identification.supervisor import UpdateSupervisor
-from controllers.navigation.filter import NavigationFilter
+from controllers.navigation import NavigationFilter
 from cosim import runner
 from cosim.recording import Recorder
 from cosim.world.plant import FmuPlant
@@ -34,6 +34,7 @@ from cosim.world.sensor import GnssSensor
 
 PARTS = (
     ("navigation filter", NavigationFilter, "step"),
+    ("navigation shadow", NavigationFilter, "assimilate"),  # the change detection's shadow filter, if any
     ("guidance per step", Guidance, "command"),
     ("guidance plans", guidance, "plan_transfer"),  # called within Guidance.command
     ("NMPC solve()", Nmpc, "solve"),

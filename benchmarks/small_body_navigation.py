@@ -34,7 +34,7 @@ from controllers.identification.sindy import BatchSindy
 from controllers.kernel.library import CandidateLibrary, SindyModel
 from controllers.kernel.small_body_library import gravity_field, small_body_library, small_body_terms
 from controllers.kernel.units import SmallBodyConstants
-from controllers.navigation.filter import NavigationConfig, NavigationFilter
+from controllers.navigation import NavigationConfig, NavigationFilter
 from controllers.navigation.measurements import BodyRotation, landmark_to_inertial
 from controllers.navigation.smoother import rts_smooth
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig

@@ -30,7 +30,7 @@ from controllers.identification.supervisor import SupervisorConfig, UpdateSuperv
 from controllers.kernel.frames import from_rtn
 from controllers.kernel.harmonics import FieldConstants, kaula_omission_sigma
 from controllers.kernel.library import CandidateLibrary, SindyModel
-from controllers.navigation.filter import NavigationConfig, NavigationFilter
+from controllers.navigation import NavigationConfig, NavigationFilter
 from controllers.navigation.measurements import GnssFix
 from cosim.bodies import Body, Sensor, body_of
 from cosim.scenario import Scenario

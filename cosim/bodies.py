@@ -44,7 +44,7 @@ from controllers.kernel.small_body_library import (
     small_body_terms,
 )
 from controllers.kernel.units import EARTH, SmallBodyConstants
-from controllers.navigation.filter import NavigationFilter, two_body_j2_model
+from controllers.navigation import NavigationFilter, two_body_j2_model
 from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFrontEnd, gnss_front_end
 from cosim.recording import CentralBody
 from cosim.scenario import Scenario

@@ -28,8 +28,9 @@ from controllers.kernel.frames import rtn_basis
 from controllers.kernel.integrators import rk4_step
 from controllers.kernel.library import SindyModel
 from controllers.kernel.orbits import circular_state
-from controllers.navigation import filter as navigation_filter
-from controllers.navigation.filter import (
+from controllers.kernel.periodic import periodic_harmonics
+from controllers.navigation import (
+    EMPIRICAL_MODELS,
     NavigationCompilationWarning,
     NavigationConfig,
     NavigationDivergenceWarning,
@@ -37,9 +38,9 @@ from controllers.navigation.filter import (
     NavigationFilter,
     dmc_bias_process_noise,
     dmc_process_noise,
-    periodic_harmonics,
     two_body_j2_model,
 )
+from controllers.navigation.compiled import clear_function_cache
 from cosim.world.sensor import GnssFix, GnssSensor, SensorConfig
 
 FIX_INTERVAL = 10.0
@@ -273,24 +274,32 @@ def test_perfect_model_estimates_are_accurate_and_consistent(two_body_j2_truth):
 
 # --- the compiled prediction and update against their definitions ------------------------------------
 def _settled_filter(two_body_j2_truth, n_fixes=40, config=None):
-    """A filter after ``n_fixes`` fixes (a realistic, non-diagonal P), its sensor, and the truth."""
+    """A filter after ``n_fixes`` fixes (a realistic, non-diagonal P), recording its history, its sensor, and
+    the truth."""
     t, x, u = two_body_j2_truth
     nav, sensor = NavigationFilter(config or NavigationConfig()), GnssSensor(SensorConfig(), seed=6)
+    history = nav.record_history()
     _run(nav, sensor, t[:n_fixes], x[:n_fixes], u[:n_fixes])
-    return nav, sensor, (t, x, u)
+    return nav, sensor, history, (t, x, u)
 
 
-@pytest.mark.parametrize("empirical_model", navigation_filter.EMPIRICAL_MODELS)
+@pytest.mark.parametrize("empirical_model", EMPIRICAL_MODELS)
 def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth, empirical_model):
-    """One compiled call gives x = RK4 step of the DMC dynamics, F = its STM and P = F P F^T + Q."""
+    """One compiled call gives x = RK4 step of the DMC dynamics, F = its STM and P = F P F^T + Q: the
+    filter's record of one step (the posterior before it, the prior after it and the step's transition
+    matrix) against the dynamics written here in NumPy."""
     config = NavigationConfig(empirical_model=empirical_model)
-    nav, _, (t, _, u) = _settled_filter(two_body_j2_truth, config=config)
+    nav, sensor, history, (t, x, u) = _settled_filter(two_body_j2_truth, config=config)
     k = 40
-    s0, p0 = nav._ekf.x.copy(), nav._ekf.P.copy()
+    s0, p0 = history.x[-1], history.p[-1]  # the posterior at t[k - 1], scaled
     n = s0.size
     assert n == config.n_states == (12 if empirical_model == "bias+gauss-markov" else 9)
-    nav.predict(t[k], u[k])
-    ekf, scale, tau = nav._ekf, navigation_filter._STATE_SCALE[:n], config.gauss_markov_time_constant
+    h = t[k] - t[k - 1]
+    assert h == config.max_integration_step  # one RK4 step
+    nav.step(sensor.measure(t[k], x[k, :3], x[k, 3:]), u[k])
+    assert history.linked[-1]
+    s1, p1, f = history.x_prior[-1], history.p_prior[-1], history.transition[-1]
+    scale, tau = nav.state_scale, config.gauss_markov_time_constant
     model = nav.force_model
 
     def rate(s):  # the DMC dynamics in NumPy, on the scaled state (RTN empirical acceleration w (+ bias b))
@@ -299,16 +308,28 @@ def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth
         a = model.predict_si(y[None, :6])[0] + rtn_basis(y[:3], y[3:6]).T @ w + u[k]
         return np.concatenate([y[3:6], a, -y[6:9] / tau, np.zeros(n - 9)]) / scale
 
-    np.testing.assert_allclose(ekf.x, rk4_step(rate, s0, t[k] - t[k - 1]), rtol=1e-13, atol=1e-9)
+    np.testing.assert_allclose(s1, rk4_step(rate, s0, h), rtol=1e-13, atol=1e-9)
     # Q's per-axis blocks act on (M^T r, M^T v, w) with w in RTN: T = diag(M, M, I) maps them to ECI, with
     # M = [R T N] at the start of the step (the noise driving radial w enters r and v radially).
     y0 = s0 * scale
     frame = np.eye(n)
     frame[0:3, 0:3] = frame[3:6, 3:6] = rtn_basis(y0[:3], y0[3:6]).T
-    expected_p = ekf.F @ p0 @ ekf.F.T + frame @ ekf.Q @ frame.T
-    np.testing.assert_allclose(ekf.P, expected_p, rtol=0, atol=1e-13 * np.abs(expected_p).max())
+    q = nav.process_noise(h)
+    tau_q, psd = config.gauss_markov_time_constant, config.process_noise_psd
+    block = (
+        dmc_bias_process_noise(h, tau_q, psd, config.bias_process_noise_psd)
+        if config.has_bias
+        else dmc_process_noise(h, tau_q, psd)
+    )
+    for axis in range(3):  # Q: the per-axis DMC block on the [r, v, w(, b)] of each axis, nothing across axes
+        idx = np.arange(axis, n, 3)
+        np.testing.assert_allclose(q[np.ix_(idx, idx)] * np.outer(scale[idx], scale[idx]), block, rtol=1e-12)
+        others = np.setdiff1d(np.arange(n), idx)
+        assert not q[np.ix_(idx, others)].any()
+    expected_p = f @ p0 @ f.T + frame @ q @ frame.T
+    np.testing.assert_allclose(p1, expected_p, rtol=0, atol=1e-13 * np.abs(expected_p).max())
     # F is the STM of the step (not its transpose): central differences of the compiled step itself, with
-    # steps of one internal unit (1 m, 1 mm/s, 1 um/s^2).
+    # steps of one internal unit (1 m, 1 mm/s, 1 um/s^2), each from a filter set to the perturbed state.
     columns = []
     for i in range(n):
         ds = np.zeros(n)
@@ -316,49 +337,50 @@ def test_prediction_is_an_rk4_step_with_its_stm_and_covariance(two_body_j2_truth
         ends = []
         for sign in (1.0, -1.0):
             probe = NavigationFilter(config)
-            probe._ekf.x, probe._ekf.P = s0 + sign * ds, p0.copy()
-            probe._ekf.Q = ekf.Q
-            probe._functions.u[:] = u[k]
-            probe._functions.h[0] = t[k] - t[k - 1]
-            probe._ekf.predict()
-            ends.append(probe._ekf.x.copy())
+            probe.initialize_from_prior(t[k - 1], y0[:6], np.eye(6))
+            probe.inject_scaled_state(s0 + sign * ds, p0)
+            probe.predict(t[k], u[k])
+            ends.append(probe.scaled_state)
         columns.append((ends[0] - ends[1]) / (2.0 * ds[i]))
-    np.testing.assert_allclose(ekf.F, np.array(columns).T, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(f, np.array(columns).T, rtol=1e-6, atol=1e-8)
 
 
 @pytest.mark.parametrize("measured", [None, (0, 1, 2), (0, 2, 3, 5), (4,)])
 def test_measurement_update_is_filterpys_joseph_update(two_body_j2_truth, measured):
     """The compiled update (complete or partial fix) against filterpy's own ExtendedKalmanFilter.update with
-    H = the selected rows of the identity, and its NIS against y^T S^-1 y by a linear solve."""
-    nav, sensor, (t, x, u) = _settled_filter(two_body_j2_truth)
+    H = the selected rows of the identity, and its NIS against y^T S^-1 y by a linear solve: from the
+    filter's recorded prior at the fix to its recorded posterior."""
+    nav, sensor, history, (t, x, u) = _settled_filter(two_body_j2_truth)
     k = 40
-    nav.predict(t[k], u[k])
-    ekf, scale = nav._ekf, navigation_filter._STATE_SCALE
     fix = sensor.measure(t[k], x[k, :3], x[k, 3:])
     mask = None if measured is None else np.isin(np.arange(6), measured)
     z_si = fix.z if mask is None else np.where(mask, fix.z, np.nan)
     idx = np.arange(6) if mask is None else np.flatnonzero(mask)
-    r = nav._measurement_noise(fix)
-    n = ekf.x.size
+    estimate = nav.step(GnssFix(fix.t, z_si, fix.sigma), u[k])
+    assert estimate.accepted and estimate.measured_components == idx.size
+    x_prior, p_prior = history.x_prior[-1], history.p_prior[-1]
+    scale = nav.state_scale
+    floor = np.repeat(NavigationConfig().measurement_sigma_floor, 3)
+    r = (np.maximum(fix.sigma, floor) / scale[:6]) ** 2  # R: the receiver's sigmas, floored, in scaled units
+    n = x_prior.size
     reference = ExtendedKalmanFilter(dim_x=n, dim_z=idx.size)
-    reference.x, reference.P = ekf.x.copy(), ekf.P.copy()
+    reference.x, reference.P = x_prior.copy(), p_prior.copy()
     h, z, r_matrix = np.eye(n)[idx], z_si[idx] / scale[idx], np.diag(r[idx])
-    y = z - ekf.x[idx]
-    nis_expected = y @ np.linalg.solve(ekf.P[np.ix_(idx, idx)] + r_matrix, y)
+    y = z - x_prior[idx]
+    nis_expected = y @ np.linalg.solve(p_prior[np.ix_(idx, idx)] + r_matrix, y)
     reference.update(z, HJacobian=lambda _x: h, Hx=lambda s: h @ s, R=r_matrix)
 
-    nis = ekf.innovate(z_si, mask, r)
-    ekf.accept(z_si)
-    assert nis == pytest.approx(nis_expected, rel=1e-12)
-    np.testing.assert_allclose(ekf.x, reference.x, rtol=1e-14, atol=1e-12)
-    np.testing.assert_allclose(ekf.P, reference.P, rtol=0, atol=1e-13 * np.abs(reference.P).max())
+    assert estimate.nis == pytest.approx(nis_expected, rel=1e-12)
+    np.testing.assert_allclose(history.x[-1], reference.x, rtol=1e-14, atol=1e-12)
+    # The filter then symmetrises P (P + P^T) / 2: a round-off change, far inside this tolerance.
+    np.testing.assert_allclose(history.p[-1], reference.P, rtol=0, atol=1e-13 * np.abs(reference.P).max())
 
 
 def test_without_a_compiler_the_same_functions_run_uncompiled(two_body_j2_truth, monkeypatch, tmp_path):
     t, x, u = two_body_j2_truth
     n = 120
     compiled = _run(NavigationFilter(), GnssSensor(SensorConfig(), seed=9), t[:n], x[:n], u[:n])
-    navigation_filter._FUNCTION_CACHE.clear()
+    clear_function_cache()
     monkeypatch.delenv("CC", raising=False)
     monkeypatch.setenv("PATH", str(tmp_path))  # no C compiler to be found
     try:
@@ -366,7 +388,7 @@ def test_without_a_compiler_the_same_functions_run_uncompiled(two_body_j2_truth,
             nav = NavigationFilter()
         uncompiled = _run(nav, GnssSensor(SensorConfig(), seed=9), t[:n], x[:n], u[:n])
     finally:
-        navigation_filter._FUNCTION_CACHE.clear()  # no uncompiled functions left for later tests
+        clear_function_cache()  # no uncompiled functions left for later tests
     for a, b in zip(compiled, uncompiled, strict=True):
         np.testing.assert_allclose(b.x, a.x, rtol=1e-14)
         np.testing.assert_allclose(b.P_full, a.P_full, rtol=0, atol=1e-13 * np.abs(a.P_full).max())
@@ -475,9 +497,11 @@ def test_broken_covariance_is_repaired_and_reported(two_body_j2_truth):
     sensor = GnssSensor(SensorConfig(), seed=3)
     nav = NavigationFilter()
     _run(nav, sensor, t[:20], x[:20], u[:20])
-    # White-box: corrupt the internal covariance the way round-off or a bad Q would (negative eigenvalue).
-    nav._ekf.P[0, 1] += 5.0
-    nav._ekf.P[2, 2] = -1.0
+    # Fault injection: corrupt the internal covariance the way round-off or a bad Q would (negative eigenvalue).
+    p = nav.scaled_covariance
+    p[0, 1] += 5.0
+    p[2, 2] = -1.0
+    nav.inject_scaled_state(p=p)
     estimate = nav.step(sensor.measure(t[20], x[20, :3], x[20, 3:]), u[20])
     assert "covariance_repaired" in [ev.kind for ev in estimate.events]
     assert nav.counters.covariance_repairs >= 1
@@ -756,14 +780,14 @@ def test_a_changed_sigma_sets_the_random_walk_and_the_same_sigma_changes_nothing
     assert low_nav.config.unmodelled_acceleration_sigma == pytest.approx(0.1 * config.unmodelled_acceleration_sigma)
     # the process noise of a step follows sigma_m^2: a hundredth of it
     h = FIX_INTERVAL
-    q_same, q_low = same_nav._process_noise(h), low_nav._process_noise(h)
+    q_same, q_low = same_nav.process_noise(h), low_nav.process_noise(h)
     np.testing.assert_allclose(q_low, 0.01 * q_same, rtol=1e-12, atol=0)
     assert np.trace(low.P_a) < np.trace(same.P_a)  # less process noise: a tighter empirical acceleration
     with pytest.raises(NavigationError):
         low_nav.set_unmodelled_acceleration_sigma(0.0)
 
 
-@pytest.mark.parametrize("empirical_model", navigation_filter.EMPIRICAL_MODELS)
+@pytest.mark.parametrize("empirical_model", EMPIRICAL_MODELS)
 def test_shifting_the_empirical_acceleration_moves_it_by_the_shift(two_body_j2_truth, empirical_model):
     t, x, u = two_body_j2_truth
     nav = NavigationFilter(NavigationConfig(empirical_model=empirical_model))

@@ -21,7 +21,7 @@ from scipy.stats import chi2
 from controllers.kernel.library import SindyModel
 from controllers.kernel.small_body_library import small_body_library, small_body_terms
 from controllers.kernel.units import SmallBodyConstants
-from controllers.navigation.filter import NavigationConfig, NavigationError, NavigationFilter
+from controllers.navigation import NavigationConfig, NavigationError, NavigationFilter
 from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFix, landmark_to_inertial
 from controllers.navigation.smoother import rts_smooth
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
@@ -83,22 +83,23 @@ def test_time_dependent_prediction_is_rk4_of_the_library_model_at_the_epochs():
     a_nat = nav.current_estimate().a_natural
     np.testing.assert_allclose(a_nat, model.predict_si(nav.state[None, :6], np.array([810.0]))[0], rtol=1e-12)
     with pytest.raises(NavigationError, match="time-dependent"):
-        nav.natural_at(nav._ekf.x, nav._ekf.P)
-    at_t, _, _ = nav.natural_at(nav._ekf.x, nav._ekf.P, t=1060.0)
+        nav.natural_at(nav.scaled_state, nav.scaled_covariance)
+    at_t, _, _ = nav.natural_at(nav.scaled_state, nav.scaled_covariance, t=1060.0)
     np.testing.assert_array_equal(at_t, a_nat)
 
 
 def test_only_a_time_dependent_library_gets_the_epoch_input():
     """The Earth filter's compiled functions keep their inputs (the graph before the seam); a rotating-body
     library's take t0 / t, and the two never share a cache entry."""
-    earth = NavigationFilter()._functions
-    assert not earth.time_dependent and earth.t0 is None and earth.natural_t is None
-    assert earth.predict.function.n_in() == 7 and earth.natural.function.n_in() == 3
-    body = _prior_filter(_degree2_model(), 0.0, np.ones(6))._functions
-    assert body.time_dependent and body.predict.function.name_in(7) == "t0"
-    assert body.natural.function.name_in(3) == "t"
+    earth = NavigationFilter().compiled_functions
+    assert earth.predict.n_in() == 7 and earth.natural.n_in() == 3
+    body = _prior_filter(_degree2_model(), 0.0, np.ones(6)).compiled_functions
+    assert body.predict.n_in() == 8 and body.predict.name_in(7) == "t0"
+    assert body.natural.n_in() == 4 and body.natural.name_in(3) == "t"
+    assert body.predict.name() != earth.predict.name()  # their own cache entries
     zonal = small_body_library(BODY, terms=small_body_terms(("gravity", "c20")))  # no C22: time-free
-    assert not NavigationFilter(force_model=SindyModel.from_terms(zonal, {"gravity": -1.0}))._functions.time_dependent
+    zonal_nav = NavigationFilter(force_model=SindyModel.from_terms(zonal, {"gravity": -1.0}))
+    assert zonal_nav.compiled_functions.predict.n_in() == 7
 
 
 def test_smoother_evaluates_the_rotating_model_at_each_epoch():
@@ -315,7 +316,7 @@ def _nees(estimate, truth_k) -> float:
     return float(err @ np.linalg.solve(estimate.P, err))
 
 
-@pytest.mark.filterwarnings("ignore::controllers.navigation.filter.NavigationDivergenceWarning")
+@pytest.mark.filterwarnings("ignore::controllers.navigation.estimate.NavigationDivergenceWarning")
 def test_a_diverged_filter_restarts_from_three_position_only_fixes(kicked_truth):
     """After the kick the filter declares divergence on the sixth gated-out fix and restarts from it and the
     next two (their fit's velocity under the model's gravity and the known thrust). Over 200 noise draws the
@@ -346,7 +347,7 @@ def test_a_diverged_filter_restarts_from_three_position_only_fixes(kicked_truth)
     assert np.sqrt(np.mean(np.square(position_rms))) < math.sqrt(3.0)
 
 
-@pytest.mark.filterwarnings("ignore::controllers.navigation.filter.NavigationDivergenceWarning")
+@pytest.mark.filterwarnings("ignore::controllers.navigation.estimate.NavigationDivergenceWarning")
 def test_no_restart_from_position_only_fixes_that_disagree(kicked_truth):
     """A 30 m outlier in the second fix after the divergence: the two sets of three that contain it fail the
     fit's chi-square (3 dof) and are refused; the filter restarts from the first three without it, with a
@@ -385,7 +386,9 @@ def test_periodic_harmonics_in_the_body_longitude():
     t = 2500.0
     nav.initialize_from_prior(t, np.concatenate([r0 @ _rot_z(0.3).T, v0 @ _rot_z(0.3).T]), np.eye(6))
     coefficients = np.array([[[1e-6, -2e-6, 3e-7], [4e-7, 5e-7, -6e-7]], [[-7e-7, 8e-7, 9e-7], [1e-6, 2e-7, -3e-7]]])
-    nav._ekf.x[config.periodic_slice] = coefficients.reshape(-1) / nav.state_scale[config.periodic_slice]
+    state = nav.scaled_state
+    state[config.periodic_slice] = coefficients.reshape(-1) / nav.state_scale[config.periodic_slice]
+    nav.inject_scaled_state(state)
     estimate = nav.current_estimate()
     x = nav.state[:6]
     theta = theta0 + OMEGA * (t - 100.0)
@@ -399,7 +402,9 @@ def test_periodic_harmonics_in_the_body_longitude():
     # The argument of latitude gives another acceleration from the same coefficients.
     default = NavigationFilter(replace(config, periodic_phase="argument-of-latitude", body_rotation=None), model)
     default.initialize_from_prior(t, x, np.eye(6))
-    default._ekf.x[config.periodic_slice] = nav._ekf.x[config.periodic_slice]
+    state = default.scaled_state
+    state[config.periodic_slice] = nav.scaled_state[config.periodic_slice]
+    default.inject_scaled_state(state)
     assert np.linalg.norm(default.current_estimate().empirical_acceleration - expected) > 1e-7
     zonal = small_body_library(BODY, terms=small_body_terms(("gravity", "c20")))  # no C22: time-free
     with pytest.raises(NavigationError, match="time-dependent"):

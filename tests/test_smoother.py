@@ -19,7 +19,7 @@ from benchmarks.identification_accuracy import (
     theory,
 )
 from controllers.kernel.frames import rtn_basis
-from controllers.navigation.filter import NavigationFilter, two_body_j2_model
+from controllers.navigation import NavigationFilter, two_body_j2_model
 from controllers.navigation.smoother import rts_smooth
 from cosim.scenario import ScenarioError, load_scenario
 from cosim.world.sensor import GnssSensor, SensorConfig

@@ -28,6 +28,7 @@ import numpy as np
 from controllers.guidance.transfer import TransferConfig, TransferPlan, plan_transfer
 from controllers.kernel.frames import rtn_basis
 from controllers.kernel.library import CandidateLibrary, SindyModel
+from controllers.kernel.periodic import periodic_harmonics
 from controllers.kernel.relative_motion import (
     from_curvilinear,
     hcw_discrete,
@@ -35,7 +36,6 @@ from controllers.kernel.relative_motion import (
     stiffness_from_gradient,
     to_curvilinear,
 )
-from controllers.navigation.filter import periodic_harmonics
 
 __all__ = [
     "GuidanceConfig",

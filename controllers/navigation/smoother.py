@@ -31,7 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.navigation.filter import FilterHistory, NavigationFilter
+from controllers.navigation.filter import NavigationFilter
+from controllers.navigation.history import FilterHistory
 
 __all__ = ["SmoothedEstimates", "rts_smooth"]
 
