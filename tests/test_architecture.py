@@ -105,6 +105,42 @@ def test_no_import_cycles():
     assert not cycles, "import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
 
 
+def _in(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + ".")
+
+
+def test_navigation_and_guidance_share_only_the_kernel():
+    """The navigation needs neither the controller nor the guidance, and the guidance does not reach into the
+    navigation: what they share (the compile cache, the periodic harmonics) is the kernel's."""
+    forbidden = {
+        "controllers.navigation": ("controllers.control", "controllers.guidance"),
+        "controllers.guidance": ("controllers.navigation",),
+    }
+    leaks = [
+        f"{module} imports {name}"
+        for module, imported in sorted(GRAPH.items())
+        for package, others in forbidden.items()
+        if _in(module, package)
+        for name in sorted(imported)
+        if any(_in(name, other) for other in others)
+    ]
+    assert not leaks, "sideways imports in the flight software:\n" + "\n".join(leaks)
+
+
+NAVIGATION_MAX_LINES = 600
+
+
+def test_no_navigation_module_exceeds_600_lines():
+    """The navigation is a package of modules along its concepts, none of them a file of everything."""
+    lengths = {
+        p.name: len(p.read_text(encoding="utf-8").splitlines())
+        for p in (ROOT / "controllers" / "navigation").glob("*.py")
+    }
+    assert len(lengths) > 5  # the package is there
+    long = {name: n for name, n in lengths.items() if n > NAVIGATION_MAX_LINES}
+    assert not long, f"navigation modules over {NAVIGATION_MAX_LINES} lines: {long}"
+
+
 @pytest.mark.parametrize("module", ["controllers.kernel.units", "controllers.kernel.library"])
 def test_the_kernel_depends_on_nothing_but_itself(module):
     others = {m for m in _own_edges(module) if not m.startswith("controllers.kernel")}
@@ -153,6 +189,7 @@ def _closure(module: str, stop: frozenset[str]) -> set[str]:
     [
         "cosim.loop",
         "cosim.step",
+        "controllers.navigation",
         "controllers.navigation.filter",
         "controllers.control.nmpc",
         "controllers.identification.recursive",
