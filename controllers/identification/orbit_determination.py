@@ -51,7 +51,7 @@ from dataclasses import dataclass, field, replace
 import casadi as ca
 import numpy as np
 
-from controllers.control.ocp_cache import NmpcCompilationWarning, compile_cached, default_cache_dir
+from controllers.kernel.compile_cache import CompilationWarning, compile_cached, default_cache_dir
 from controllers.kernel.library import CandidateLibrary, SindyModel
 
 __all__ = [
@@ -399,8 +399,8 @@ def _compiled(*functions: ca.Function) -> tuple[ca.Function, ...]:
     """The steps compiled to C with the project's compile cache (CasADi's virtual machine is several times
     slower here), or as they are, with a warning, without a C compiler."""
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NmpcCompilationWarning)  # its text is about the NMPC; ours follows
-        compiled = compile_cached(functions, cache_dir=default_cache_dir().parent / "identification", prefix="od")
+        warnings.simplefilter("ignore", CompilationWarning)  # the cache's generic text; ours follows
+        compiled = compile_cached(functions, cache_dir=default_cache_dir("identification"), prefix="od")
     if compiled is None:
         warnings.warn(
             "could not compile the orbit determination's CasADi steps (no C compiler, or it failed); running "
