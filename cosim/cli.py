@@ -1,6 +1,7 @@
 """The ``orbit-cosim`` command: a thin layer over :func:`cosim.run` and :func:`cosim.render.render_recording`.
 
-orbit-cosim run [SCENARIO] [--mode adaptive|fixed|both] [--plant FMU] [--seed N] [--duration H] [--out DIR]
+orbit-cosim run [SCENARIO] [--mode adaptive|fixed|navigation-only|both|all] [--plant FMU] [--seed N]
+    [--duration H] [--out DIR]
 orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS] [--tab NAME|all] [--width W --height H]
 orbit-cosim report RUN_DIR [--out DIR] [--dpi N]
 orbit-cosim scenarios
@@ -43,7 +44,13 @@ def _parser() -> argparse.ArgumentParser:
         default=DEFAULT_SCENARIO,
         help=f"shipped scenario name or TOML path (default: {DEFAULT_SCENARIO})",
     )
-    run.add_argument("--mode", choices=("adaptive", "fixed", "both"), default="both")
+    run.add_argument(
+        "--mode",
+        choices=("adaptive", "fixed", "navigation-only", "both", "all"),
+        default="both",
+        help="adaptive, fixed, navigation-only (no identification: the filter's empirical acceleration in the "
+        "NMPC), both (adaptive and fixed, the default) or all three",
+    )
     run.add_argument(
         "--plant",
         type=Path,
@@ -131,6 +138,8 @@ def parse_overrides(items: list[str]) -> dict[str, object]:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    if args.plant is not None:
+        _check_plant_first(args)
     from cosim.runner import run
 
     result = run(
@@ -153,6 +162,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"report:    {result.report_path}")
     lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
     return EXIT_STATION_LOST if lost else 0
+
+
+def _check_plant_first(args: argparse.Namespace) -> None:
+    """A user's plant is checked against the scenario before the run's heavy imports (CasADi, Rerun, the
+    navigation: seconds on a busy machine), so that a plant that does not fit is refused at once."""
+    from cosim.scenario import load_scenario
+    from cosim.world.plant_interface import check_plant
+
+    sc = load_scenario(args.scenario).replace(parse_overrides(args.overrides))
+    check_plant(args.plant, sc.with_overrides(duration_h=args.duration, seed=args.seed))
 
 
 def _cmd_render(args: argparse.Namespace) -> int:

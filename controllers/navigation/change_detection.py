@@ -22,11 +22,13 @@ import numpy as np
 
 from controllers.kernel.library import SindyModel
 from controllers.navigation.config import NavigationConfig
-from controllers.navigation.estimate import NavigationEstimate
+from controllers.navigation.estimate import NavigationCounters, NavigationEstimate
 from controllers.navigation.filter import NavigationFilter
 from controllers.navigation.measurements import GnssFix
 
 __all__ = ["ChangeDetectingFilter"]
+
+_SHADOW_RATIO = 4.0  # a change-detection shadow's sigma_m is at least this many times its filter's
 
 
 class ChangeDetectingFilter(NavigationFilter, detects_changes=True):
@@ -54,9 +56,25 @@ class ChangeDetectingFilter(NavigationFilter, detects_changes=True):
         super().__init__(config, force_model, library_epoch)
         self._cusum = 0.0
         shadow_config = replace(
-            config, unmodelled_acceleration_sigma=config.change_detection_sigma, change_detection_sigma=None
+            config,
+            unmodelled_acceleration_sigma=self._shadow_sigma(config.unmodelled_acceleration_sigma),
+            change_detection_sigma=None,
         )
         self.shadow = NavigationFilter(shadow_config, self.force_model, library_epoch)
+        self.shadow._is_shadow = True
+
+    def _shadow_sigma(self, sigma: float) -> float:
+        """The shadow's sigma_m: ``change_detection_sigma``, but at least :data:`_SHADOW_RATIO` times this filter's.
+        A shadow tighter than the filter it watches would win the likelihood ratio on its tighter covariance, not
+        on a change, and would itself diverge where the filter's model misses more than its sigma_m."""
+        detection = self.config.change_detection_sigma
+        assert detection is not None
+        return max(float(detection), _SHADOW_RATIO * sigma)
+
+    @property
+    def shadow_counters(self) -> NavigationCounters | None:
+        """The shadow filter's counters (its own re-initialisations, ...)."""
+        return self.shadow.counters
 
     @property
     def cusum(self) -> float:
@@ -103,10 +121,16 @@ class ChangeDetectingFilter(NavigationFilter, detects_changes=True):
         self.shadow.initialize_from_prior(t, state, covariance, empirical_sigma)
         super().initialize_from_prior(t, state, covariance, empirical_sigma)
 
-    def set_force_model(self, model: SindyModel, t: float | None = None) -> None:
-        """:meth:`NavigationFilter.set_force_model`, for the shadow too."""
-        self.shadow.set_force_model(model, t)
-        super().set_force_model(model, t)
+    def set_force_model(self, model: SindyModel, t: float | None = None, *, announce: bool = True) -> None:
+        """:meth:`NavigationFilter.set_force_model`, for the shadow too (which never announces it)."""
+        self.shadow.set_force_model(model, t, announce=False)
+        super().set_force_model(model, t, announce=announce)
+
+    def set_unmodelled_acceleration_sigma(self, sigma: float) -> None:
+        """:meth:`NavigationFilter.set_unmodelled_acceleration_sigma`; the shadow keeps its own sigma, but stays
+        looser than this filter's (:meth:`_shadow_sigma`)."""
+        super().set_unmodelled_acceleration_sigma(sigma)
+        self.shadow.set_unmodelled_acceleration_sigma(self._shadow_sigma(float(sigma)))
 
     def shift_empirical_acceleration(self, shift: Sequence[float] | np.ndarray) -> None:
         """:meth:`NavigationFilter.shift_empirical_acceleration`, for the running shadow too."""

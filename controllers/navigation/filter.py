@@ -136,6 +136,7 @@ class NavigationFilter:
         self._unlinked = True  # the next epoch does not follow from the last recorded one
         self._other_model: tuple[SindyModel, FunctionBuffers] | None = None  # see natural_at
         self._last_fit: tuple[float, float] | None = None  # the last fix's NIS and log det S
+        self._is_shadow = False  # a change detection's shadow: its divergences are its own business, no warning
 
     # --- history (for a fixed-interval smoother) ---------------------------------------------------------
     def record_history(self) -> FilterHistory:
@@ -215,6 +216,11 @@ class NavigationFilter:
         return self._gate_bounds[dof]
 
     @property
+    def shadow_counters(self) -> NavigationCounters | None:
+        """The change-detection shadow filter's counters (its own re-initialisations, ...), or None without one."""
+        return None
+
+    @property
     def last_fit(self) -> tuple[float, float] | None:
         """(NIS, log det S) of the fix of the last step, gated out or not, or None (no fix was weighed): its
         log-likelihood is -(NIS + log det S) / 2 + const (the change detection's ratio)."""
@@ -253,7 +259,7 @@ class NavigationFilter:
         return self._process_noise(h)
 
     # --- model ---------------------------------------------------------------------------------------
-    def set_force_model(self, model: SindyModel, t: float | None = None) -> None:
+    def set_force_model(self, model: SindyModel, t: float | None = None, *, announce: bool = True) -> None:
         """Navigate with ``model`` from now on (e.g. the newly deployed identified model).
 
         The empirical acceleration is shifted by the change of the model acceleration at the current state,
@@ -268,7 +274,10 @@ class NavigationFilter:
             self._shift_empirical(a_old - self._model_acceleration_si())
         self._unlinked = True  # the empirical state jumped: a smoother must not run across this change
         when = self._t if t is None else float(t)
-        self._event(when if when is not None else math.nan, "force_model_changed", f"navigation model: {model.label}")
+        if announce:  # a caller that swaps the model arc after arc reports the swaps itself
+            self._event(
+                when if when is not None else math.nan, "force_model_changed", f"navigation model: {model.label}"
+            )
 
     def _shift_empirical(self, shift: np.ndarray) -> None:
         """Add ``shift`` [m/s^2, N frame] to the empirical acceleration (to the bias where there is one)."""
@@ -494,7 +503,7 @@ class NavigationFilter:
         restart_now, source = self._restarts.after_divergence(fix, fix_was_rejected)
         message = f"filter diverged ({reason}); re-initialising from {source}"
         self._event(fix.t, "divergence_reset", message)
-        if self.counters.resets == 1:  # later resets are reported as events only, not as a warning storm
+        if self.counters.resets == 1 and not self._is_shadow:  # later resets: events only, not a warning storm
             warnings.warn(f"t = {fix.t:.1f} s: {message}", NavigationDivergenceWarning, stacklevel=4)
         if restart_now and self._restarts.admits(fix, self._model.library.units):
             self.initialize(fix)
