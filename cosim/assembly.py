@@ -34,7 +34,7 @@ from controllers.identification.sindy import SelectionConfig
 from controllers.identification.supervisor import SupervisorConfig
 from controllers.kernel.frames import from_rtn
 from controllers.kernel.library import CandidateLibrary, SindyModel
-from controllers.navigation.filter import NavigationConfig
+from controllers.navigation import NavigationConfig
 from cosim.bodies import Body, Sensor, body_of
 from cosim.scenario import Scenario
 from cosim.world.plant import FmuInterfaceError, FmuPlant

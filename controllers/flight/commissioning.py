@@ -16,7 +16,7 @@ import numpy as np
 from controllers.flight.config import CommissioningConfig, StatePrior
 from controllers.identification.sindy import SelectionResult, select_model
 from controllers.kernel.library import SindyModel
-from controllers.navigation.filter import NavigationFilter
+from controllers.navigation import NavigationFilter
 from controllers.navigation.smoother import rts_smooth
 
 __all__ = ["Commissioning", "CommissioningResult", "CommissioningFailed"]

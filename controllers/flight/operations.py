@@ -38,7 +38,7 @@ from controllers.guidance.guidance import Guidance, GuidanceCommand
 from controllers.identification.field_estimation import FieldEstimationError, FieldEstimator
 from controllers.kernel.library import SindyModel
 from controllers.kernel.reference import ReferenceTrajectory
-from controllers.navigation.filter import NavigationEstimate, NavigationFilter
+from controllers.navigation import NavigationEstimate, NavigationFilter
 
 __all__ = ["FlightSoftware", "Thruster"]
 
