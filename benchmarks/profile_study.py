@@ -1,7 +1,7 @@
 """Where the default study's time goes: per-part timers over one run, and the whole study's wall time.
 
 Wraps the per-step calls of each part (navigation filter and its change detection's shadow, guidance, NMPC,
-sensor, plant FMU, RSINDy with the supervisor, recorder) with a timer, runs one mode in-process (no parallel
+sensor, plant FMU, identification with its supervisor, recorder) with a timer, runs one mode in-process (no parallel
 children, so that every call is seen), and prints each part's total, its share of the operations phase, and
 its cost per call. The guidance's transfer plans (a few per run, each an IPOPT solve) are timed apart from its
 per-step command, whose row is then without them. The shares add up to less than 100 %: the rest is the loop
@@ -27,9 +27,9 @@ from collections import defaultdict
 
 import cosim
 from controllers.control.nmpc import Nmpc
+from controllers.flight.learning import AccelerationLearning, FixesLearning
 from controllers.guidance import guidance
 from controllers.guidance.guidance import Guidance
-from controllers.identification.supervisor import UpdateSupervisor
 from controllers.navigation import NavigationFilter
 from cosim import runner
 from cosim.recording import Recorder
@@ -45,7 +45,8 @@ PARTS = (
     ("NMPC solve()", Nmpc, "solve"),
     ("sensor", GnssSensor, "measure"),
     ("plant FMU step", FmuPlant, "step"),
-    ("RSINDy + supervisor", UpdateSupervisor, "step"),
+    ("identification from the fixes", FixesLearning, "on_fix"),  # the arcs' orbit determination + supervisor
+    ("RSINDy + supervisor", AccelerationLearning, "on_sample"),  # adaptation.method = "acceleration"
     ("recorder", Recorder, "log_step"),
     ("truth atmosphere: NRLMSIS", NrlmsisAtmosphere, "density_scale"),
     ("truth atmosphere: table", TableAtmosphere, "density_scale"),

@@ -65,9 +65,12 @@ def projection_terms(
 
 
 def orbital_period(r: np.ndarray, v: np.ndarray, mu: float) -> float:
-    """The Keplerian period [s] of the state (r, v) (vis-viva semi-major axis)."""
-    a = 1.0 / (2.0 / float(np.linalg.norm(r)) - float(np.dot(v, v)) / mu)
-    return 2.0 * math.pi * math.sqrt(a**3 / mu)
+    """The Keplerian period [s] of the state (r, v) (vis-viva semi-major axis); ``math.inf`` when the state is
+    not bound (a hovering point on a rotating small body has more than escape speed in the inertial frame)."""
+    energy = 2.0 / float(np.linalg.norm(r)) - float(np.dot(v, v)) / mu
+    if energy <= 0.0:
+        return math.inf
+    return 2.0 * math.pi * math.sqrt((1.0 / energy) ** 3 / mu)
 
 
 def hourly_truth(t: np.ndarray, num: np.ndarray, den: np.ndarray, period_s: float) -> tuple[np.ndarray, np.ndarray]:

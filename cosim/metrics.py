@@ -259,6 +259,8 @@ def _identification(series: ModeSeries, context: RunContext) -> dict:
     a_ng = np.array([r.a_nongravitational_true for r in records])
     num, den = drag_tracking.projection_terms(library, r_true, v_true, a_ng, t)
     period = drag_tracking.orbital_period(r_true[0], v_true[0], library.units.mu)
+    if not math.isfinite(period):
+        return report
     hourly = drag_tracking.hourly_truth(t, num, den, period)
     deployed = np.array([r.coefficients for r in records])[:, columns]
     phases = context.phases_h or ((0.0, float(t[-1]) / 3600.0),)
@@ -281,6 +283,8 @@ def thrust_below_drag(series: ModeSeries, max_thrust_accel: float, mu: float) ->
     t = np.array([r.time_s for r in records])
     a = np.linalg.norm(np.array([r.a_nongravitational_true for r in records]), axis=1)
     period = drag_tracking.orbital_period(records[0].r_true, records[0].v_true, mu)
+    if not math.isfinite(period):
+        return []  # no orbit to average over (an unbound, hovering state)
     c = np.concatenate([[0.0], np.cumsum(a)])
     lo = np.searchsorted(t, t - 0.5 * period, side="left")
     hi = np.searchsorted(t, t + 0.5 * period, side="right")
