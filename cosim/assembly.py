@@ -333,18 +333,22 @@ class Mission:
     def guidance_config(self) -> GuidanceConfig:
         """The mode's guidance: the transfer planner and the noise-aware effort rule."""
         sc, g = self.scenario, self.scenario.guidance
+        budget = sc.approach_budget_s
         return GuidanceConfig(
             transfer=TransferConfig(
-                duration_s=max(sc.orbit.approach_h * 3600.0, g.plan_step_s),
+                duration_s=max(budget, g.plan_step_s),
                 plan_step_s=g.plan_step_s,
                 thrust_fraction=g.thrust_fraction,
             ),
-            plan_transfer=g.plan_transfer and sc.orbit.approach_h > 0.0,
+            plan_transfer=g.plan_transfer and budget > 0.0,
+            # The arrival is chosen within the budget (orbit.approach_h = "auto", or a deadline): the earliest
+            # within arrival_fuel_tolerance of the fuel-optimal transfer (Guidance's docstring).
+            arrival_fuel_tolerance=g.arrival_fuel_tolerance,
             replan_distance_m=g.replan_distance_m,
             min_replan_interval_s=g.min_replan_interval_h * 3600.0,
-            # The first plan waits for the filter to settle, but never for more than a tenth of the approach:
+            # The first plan waits for the filter to settle, but never for more than a tenth of the budget:
             # a half-hour approach cannot give up ten minutes (60 m of phasing needs 21 min at 80 % of 20 mN).
-            settle_s=min(GuidanceConfig.settle_s, 0.1 * sc.orbit.approach_h * 3600.0),
+            settle_s=min(GuidanceConfig.settle_s, 0.1 * budget),
             feedforward=g.feedforward,
             margin_sigma_multiple=g.thrust_margin_sigma_multiple,
             coast_relaxation=g.coast_relaxation,

@@ -158,7 +158,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"\nrecording: {result.recording_path}\nmetrics:   {result.metrics_path}")
     if result.report_path is not None:
         print(f"report:    {result.report_path}")
-    lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
+    # Not judged (None: the run ended before arrival) is no failure: only a lost station exits 3.
+    lost = [m for m, metrics in result.metrics.items() if metrics.station_kept is False]
     return EXIT_STATION_LOST if lost else 0
 
 

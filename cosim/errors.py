@@ -7,6 +7,7 @@ scenario file are answered at once. The recording's own errors are therefore def
 from __future__ import annotations
 
 from controllers.control.config import CompileCacheError
+from cosim.feasibility import InfeasibleRunError
 from cosim.output import OutputError
 from cosim.render import RenderError
 from cosim.scenario import ScenarioError
@@ -30,6 +31,7 @@ class CommissioningError(RuntimeError):
 
 USER_ERRORS: tuple[type[BaseException], ...] = (
     ScenarioError,
+    InfeasibleRunError,
     FmuInterfaceError,
     PlantParameterError,
     PlantStepError,

@@ -36,6 +36,7 @@ from controllers.flight import (
     FlightSoftware,
 )
 from cosim.assembly import Mission, open_plant
+from cosim.bound import energy_bound
 from cosim.errors import CommissioningError
 from cosim.step import RunEvent, StepListener, step_record
 from cosim.world.plant import FmuPlant
@@ -134,19 +135,35 @@ class _Dynamics:
         sc = ops.mission.scenario
         self.dt = sc.control.interval_s
         self.substeps = round(self.dt / sc.sensor.interval_s)
-        self.lower_bound = 0.0
+        self.floor = 0.0  # int |a_drag + a_srp| dt (or the hovering point's), the floor [m/s]
+        self.work = 0.0  # W = int v . a_natural dt, the natural forces' work [m^2/s^2] (cosim.bound)
+        self.speed_max = 0.0
 
     def run(self) -> None:
         n_steps, software, reference = self.ops.mission.n_steps, self.software, self.ops.reference
         truth = self.plant.outputs()
         software.receive(self.sensor.observe(truth))
         self.a_ng_prev = self.bound_integrand(truth, 0.0)
+        self.power_prev = float(np.dot(truth.v, truth.a_natural))
+        self.ke0 = 0.5 * float(np.dot(truth.v, truth.v))
+        self.speed_max = float(np.linalg.norm(truth.v))
         for k in range(n_steps + 1):
             u = software.command(k) if k < n_steps else np.zeros(3)
             self.tell_events(software.drain_events())
             self.listener.on_step(
                 self.mode,
-                step_record(k, k * self.dt, truth, software.telemetry(k), reference.at(k), self.lower_bound),
+                step_record(
+                    k,
+                    k * self.dt,
+                    truth,
+                    software.telemetry(k),
+                    reference.at(k),
+                    delta_v_floor=self.floor,
+                    orbital_work=self.work,
+                    delta_v_lower_bound=energy_bound(
+                        self.ke0, 0.5 * float(np.dot(truth.v, truth.v)), self.work, self.speed_max
+                    ),
+                ),
             )
             if k == n_steps:
                 break
@@ -160,15 +177,18 @@ class _Dynamics:
             scale = sc.density_scale_at(t + j * h) if self.plant.has_density_scale else None
             truth = self.plant.step(h, u, density_scale=scale)
             a_ng = self.bound_integrand(truth, t + (j + 1) * h)
-            self.lower_bound += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of the floor's integrand
-            self.a_ng_prev = a_ng
+            self.floor += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integrals of the floor's integrand
+            power = float(np.dot(truth.v, truth.a_natural))
+            self.work += 0.5 * h * (self.power_prev + power)  # ... and of the natural forces' power
+            self.a_ng_prev, self.power_prev = a_ng, power
+            self.speed_max = max(self.speed_max, float(np.linalg.norm(truth.v)))
             software.receive(self.sensor.observe(truth))
             self.tell_events(software.drain_events())
         return truth
 
     def bound_integrand(self, truth, t: float) -> float:
-        """The thrust the reference needs at least, |a| [m/s^2], from the plant's outputs: on a natural
-        reference what is not gravity, |a_drag + a_srp|; on a hovering one the body-fixed point's
+        """The floor's integrand, the thrust the reference needs once on it, |a| [m/s^2], from the plant's
+        outputs: on a natural reference what is not gravity, |a_drag + a_srp|; on a hovering one the body-fixed point's
         acceleration minus the natural acceleration, |a_kin(t) - a_natural| (at the flown position, within
         metres of the point: the field changes by ~1e-7 of itself there)."""
         reference = self.ops.reference

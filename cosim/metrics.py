@@ -3,17 +3,27 @@
 Definitions (SI units; each key names its unit):
 
 * position error: |r_truth - r_reference| at every control node. Errors are truth minus reference, never
-  estimate minus reference. "After the approach" means t >= ``approach_h`` of the scenario.
-* ``max_position_error_after_approach_m``: the largest of those errors over every control node with
-  t >= ``approach_h`` (the node at ``approach_h`` included, the end of the run included). It is the truth's
-  error, so it includes what the navigation noise makes the controller do, the settling after each model
-  update and any outlier step; it is not a percentile. It is what the station-keeping verdict compares with
+  estimate minus reference. "After the approach" means t >= the actual arrival ``arrival_h``: the node where
+  the guidance's transfer ended and station keeping began (its ``guidance_arrived`` event); without a
+  planned transfer, t >= ``orbit.approach_h`` (0 for "auto").
+* ``max_position_error_after_approach_m``: the largest of those errors over every control node from the
+  arrival on (the arrival's node included, the end of the run included). It is the truth's error, so it
+  includes what the navigation noise makes the controller do, the settling after each model update and any
+  outlier step; it is not a percentile. It is what the station-keeping verdict compares with
   ``orbit.max_error_after_approach_m``.
+* the verdict, ``station_kept``: true (kept), false (lost: the error after arrival above the tolerance, an
+  arrival after the deadline ``orbit.approach_h``, or an incomplete run) or null (not judged: the run ended
+  before arrival), with ``station_kept_reason``.
 * ``delta_v_m_s``: the plant's own integral of |u| dt (the truth FMU output ``delta_v``).
-* ``delta_v_lower_bound_m_s``: for the natural reference, the integral of |a_drag + a_srp| dt along the
-  flight, from the plant's own outputs (trapezoidal rule over the sensor sub-steps): the thrust that exactly
-  cancels the non-gravitational forces, with nothing spent on the approach; for a hovering reference the
-  integral of |a_kin - a_natural|, the thrust that holds the body-fixed point (``cosim.loop``).
+* ``delta_v_lower_bound_m_s``: a lower bound that no run can undercut (:mod:`cosim.bound`): the energy bound
+  over the approach plus the energy bound after the arrival, each |dKE - W| / max|v|, from the plant's
+  outputs. ``delta_v_bound_margin_m_s`` is the smallest delta_v - bound over every node counted from the start
+  and from the arrival: never negative.
+* ``delta_v_floor_m_s``: for the natural reference, the integral of |a_drag + a_srp| dt (trapezoidal over the
+  sensor sub-steps): the thrust that exactly cancels the non-gravitational forces once on station; during a
+  transfer no bound (drag does useful work). For a hovering reference the integral of |a_kin - a_natural|.
+* ``approach_impulsive_minimum_m_s``: the delta-v that removes the initial relative state in Hill's frame
+  (:func:`cosim.bound.impulsive_minimum`, drag aside).
 * NMPC times are wall-clock times of ``Nmpc.solve`` (build excluded).
 """
 
@@ -29,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
+from cosim.bound import impulsive_minimum, window_bounds
 from cosim.identification_report import format_identification, identification_report
 from cosim.step import ModeSeries
 
@@ -77,8 +88,15 @@ class ModeMetrics:
     nmpc_time_p99_ms: float = math.nan
     nmpc_time_max_ms: float = math.nan
     fallback_fraction: float = math.nan
-    station_kept: bool = False
+    station_kept: bool | None = False
     station_kept_reason: str = ""
+    arrival_h: float = math.nan
+    planned_arrival_h: float = math.nan
+    delta_v_floor_m_s: float = math.nan
+    delta_v_floor_after_approach_m_s: float = math.nan
+    delta_v_floor_ratio_after_approach: float = math.nan
+    delta_v_bound_margin_m_s: float = math.nan
+    approach_impulsive_minimum_m_s: float = math.nan
     identification: dict = field(default_factory=dict)
     guidance: dict = field(default_factory=dict)
 
@@ -101,7 +119,9 @@ def _nan_stat(fn, x: np.ndarray) -> float:
 
 @dataclass(frozen=True)
 class RunContext:
-    """What the metrics need beyond a mode's series: the approach time and the commissioning figures."""
+    """What the metrics need beyond a mode's series: when station keeping is judged from without a planned
+    transfer (``approach_s``), the arrival's deadline (``deadline_s``, None for "auto"), and the commissioning
+    figures."""
 
     approach_s: float
     coefficient_names: tuple[str, ...]
@@ -118,21 +138,52 @@ class RunContext:
     # for the approach's independent lower bound (guidance_report): the thrust bound and the planning step
     max_thrust_accel: float = 0.0
     plan_step_s: float = 300.0
+    deadline_s: float | None = None
 
 
-def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
-    """Was station kept? Only a complete run whose error stayed within the tolerance after the approach."""
+def arrival_time_s(series: ModeSeries, context: RunContext) -> float:
+    """When station keeping is judged from [s]: the guidance's first arrival; without any planned transfer the
+    context's ``approach_s``; NaN when a transfer was planned and never ended (the run ended before arrival)."""
+    if series.arrivals:
+        return float(series.arrivals[0]["arrival_s"])
+    if series.transfers:
+        return math.nan
+    return float(context.approach_s)
+
+
+def verdict(
+    complete: bool,
+    max_error_after_approach_m: float,
+    n_after: int,
+    tolerance_m: float,
+    arrival_s: float = 0.0,
+    deadline_s: float | None = None,
+    planned_arrival_s: float = math.nan,
+) -> tuple[bool | None, str]:
+    """Was station kept? True: the run completed, arrived (by the deadline, if any) and its error stayed within
+    the tolerance from the arrival on; False: it did not; None: not judged (the run ended before arrival)."""
     if not complete:
         return False, "the run did not complete"
-    if n_after == 0:
-        return False, "the run ended before the approach did: nothing after the approach to judge"
+    if not math.isfinite(arrival_s) or n_after == 0:
+        planned = (
+            f" (the guidance plans to arrive at {planned_arrival_s / 3600.0:.2f} h)"
+            if math.isfinite(planned_arrival_s)
+            else ""
+        )
+        return None, f"not judged: the run ended before arrival{planned}"
+    if deadline_s is not None and arrival_s > deadline_s + 1e-6:
+        return False, (
+            f"arrived at {arrival_s / 3600.0:.2f} h, after the deadline orbit.approach_h = {deadline_s / 3600.0:g} h "
+            "(no transfer exists in that time within the thrust margin: see the guidance events)"
+        )
     if not math.isfinite(max_error_after_approach_m) or max_error_after_approach_m > tolerance_m:
         return False, (
-            f"the error after the approach reached {max_error_after_approach_m:.4g} m, more than "
-            f"orbit.max_error_after_approach_m = {tolerance_m:g} m"
+            f"the error after the arrival at {arrival_s / 3600.0:.2f} h reached {max_error_after_approach_m:.4g} m, "
+            f"more than orbit.max_error_after_approach_m = {tolerance_m:g} m"
         )
     return True, (
-        f"the error after the approach stayed within {tolerance_m:g} m (max {max_error_after_approach_m:.3g} m)"
+        f"the error after the arrival at {arrival_s / 3600.0:.2f} h stayed within {tolerance_m:g} m "
+        f"(max {max_error_after_approach_m:.3g} m)"
     )
 
 
@@ -147,38 +198,36 @@ def compute_metrics(
     """Metrics of one mode from its per-control-node records (see the module docstring for definitions)."""
     t = series.column("time_s").astype(float) if len(series) else np.empty(0)
     err = series.column("position_error") if len(series) else np.empty(0)
-    after = t >= context.approach_s
+    arrival_s = arrival_time_s(series, context)
+    after = t >= arrival_s - 1e-6 if math.isfinite(arrival_s) else np.zeros(t.size, dtype=bool)
+    i0 = int(np.argmax(after)) if after.any() else -1
     dv = series.column("delta_v").astype(float) if len(series) else np.empty(0)
-    lb = series.column("delta_v_lower_bound").astype(float) if len(series) else np.empty(0)
+    floor = series.column("delta_v_floor").astype(float) if len(series) else np.empty(0)
     dv_total = float(dv[-1]) if dv.size else math.nan
-    lb_total = float(lb[-1]) if lb.size else math.nan
-    if after.any():
-        i0 = int(np.argmax(after))
-        dv_after, lb_after = float(dv[-1] - dv[i0]), float(lb[-1] - lb[i0])
+    floor_total = float(floor[-1]) if floor.size else math.nan
+    bounds = _bounds(series, dv, i0)
+    if i0 >= 0:
+        dv_after, floor_after = float(dv[-1] - dv[i0]), float(floor[-1] - floor[i0])
     else:
-        dv_after = lb_after = math.nan
+        dv_after = floor_after = math.nan
     solve = series.column("nmpc_solve_time").astype(float) if len(series) else np.empty(0)
     times_ms = 1e3 * solve[np.isfinite(solve)]
     failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
     max_after = _nan_stat(np.max, err[after])
-    kept, reason = verdict(complete, max_after, int(after.sum()), context.max_error_after_approach_m)
     guidance = guidance_report(series, context, t, dv)
-    arrival_h = guidance.get("approach_end_h", math.nan)
-    planned_h = guidance.get("approach_planned_end_h", math.nan)
-    approach_h = context.approach_s / 3600.0
-    if not kept and arrival_h > approach_h + 1e-9:
-        # Say why: the planned transfer itself arrives after the approach time (none exists within it).
-        reason += (
-            f"; the guidance's transfer arrived only at {arrival_h:.2f} h, after the {approach_h:g} h "
-            "approach (no transfer exists in that time within the thrust margin: see the guidance events)"
-        )
-    elif not kept and planned_h > approach_h + 1e-9:
-        reason += (
-            f"; the guidance's transfer is planned to arrive at {planned_h:.2f} h, after the {approach_h:g} h "
-            "approach and after the run's end (no transfer exists in the approach time within the thrust margin: "
-            "see the guidance events)"
-        )
-    elif not kept and not guidance.get("transfers") and series.event_counts.get("guidance_transfer_infeasible"):
+    planned_s = float(series.arrivals[0]["planned_arrival_s"]) if series.arrivals else math.nan
+    if not math.isfinite(planned_s) and series.transfers:
+        planned_s = float(series.transfers[0]["t_end_s"])
+    kept, reason = verdict(
+        complete,
+        max_after,
+        int(after.sum()),
+        context.max_error_after_approach_m,
+        arrival_s,
+        context.deadline_s,
+        planned_s,
+    )
+    if kept is not True and not guidance.get("transfers") and series.event_counts.get("guidance_transfer_infeasible"):
         reason += (
             "; the guidance found no transfer to the station within the thrust margin "
             f"({series.event_counts['guidance_transfer_infeasible']} attempts: see the guidance events)"
@@ -190,11 +239,11 @@ def compute_metrics(
         mode=series.mode,
         complete=complete,
         delta_v_m_s=dv_total,
-        delta_v_lower_bound_m_s=lb_total,
-        delta_v_ratio=dv_total / lb_total if lb_total > 0 else math.nan,
+        delta_v_lower_bound_m_s=bounds["whole"],
+        delta_v_ratio=_ratio(dv_total, bounds["whole"]),
         delta_v_after_approach_m_s=dv_after,
-        delta_v_lower_bound_after_approach_m_s=lb_after,
-        delta_v_ratio_after_approach=dv_after / lb_after if lb_after > 0 else math.nan,
+        delta_v_lower_bound_after_approach_m_s=bounds["after"],
+        delta_v_ratio_after_approach=_ratio(dv_after, bounds["after"]),
         mean_position_error_m=_nan_stat(np.mean, err),
         max_position_error_m=_nan_stat(np.max, err),
         mean_position_error_after_approach_m=_nan_stat(np.mean, err[after]),
@@ -217,13 +266,71 @@ def compute_metrics(
         fallback_fraction=failures / times_ms.size if times_ms.size else math.nan,
         station_kept=kept,
         station_kept_reason=reason,
+        arrival_h=arrival_s / 3600.0,
+        planned_arrival_h=planned_s / 3600.0,
+        delta_v_floor_m_s=floor_total,
+        delta_v_floor_after_approach_m_s=floor_after,
+        delta_v_floor_ratio_after_approach=_ratio(dv_after, floor_after),
+        delta_v_bound_margin_m_s=bounds["margin"],
+        approach_impulsive_minimum_m_s=_impulsive_minimum(series),
         identification=(
-            identification_report(series, context.library, context.theory, context.prior_terms, context.approach_s)
+            identification_report(
+                series,
+                context.library,
+                context.theory,
+                context.prior_terms,
+                arrival_s if math.isfinite(arrival_s) else math.inf,
+            )
             if context.library is not None and context.theory is not None
             else {}
         ),
         guidance=guidance,
     )
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if b > 0 and math.isfinite(a) else math.nan
+
+
+def _bounds(series: ModeSeries, dv: np.ndarray, i0: int) -> dict[str, float]:
+    """The delta-v lower bound of the whole run and after the arrival (node i0, -1: none), and the smallest
+    margin delta_v - bound over every node counted from the start and from the arrival (:mod:`cosim.bound`)."""
+    out = {"whole": math.nan, "after": math.nan, "margin": math.nan}
+    if not len(series):
+        return out
+    work = series.column("orbital_work").astype(float)
+    if not np.isfinite(work).all():  # a series from before the bound was recorded
+        return out
+    v = series.column("v_true").astype(float)
+    from_start = window_bounds(v, work, 0)
+    margins = [float(np.min(dv - from_start))]
+    whole = float(from_start[-1])
+    if i0 >= 0:
+        approach = float(from_start[i0])
+        from_arrival = window_bounds(v, work, i0)
+        margins.append(float(np.min(dv[i0:] - dv[i0] - from_arrival[i0:])))
+        # The windows [0, arrival] and [arrival, end] are disjoint: their bounds add up (the larger of that and
+        # the whole run's own bound is a bound too).
+        whole = max(whole, approach + float(from_arrival[-1]))
+        out["after"] = float(from_arrival[-1])
+    out.update(whole=whole, margin=min(margins))
+    return out
+
+
+def _impulsive_minimum(series: ModeSeries) -> float:
+    """The impulsive HCW minimum of the truth's relative state at the start (:func:`cosim.bound.impulsive_minimum`)."""
+    if not len(series):
+        return math.nan
+    from controllers.kernel.frames import to_rtn
+    from controllers.kernel.relative_motion import orbital_rate
+
+    r0 = series.records[0]
+    ref = np.concatenate([r0.r_reference, r0.v_reference])
+    n = float(orbital_rate(ref[None, :])[0])
+    dr = r0.position_error_rtn
+    # The velocity relative to the rotating frame: RTN components less the frame's rotation (n about N).
+    dv = to_rtn(r0.v_true - r0.v_reference, r0.r_reference, r0.v_reference) - n * np.array([-dr[1], dr[0], 0.0])
+    return impulsive_minimum(dr, dv, n)[0]
 
 
 def guidance_report(series: ModeSeries, context: RunContext, t: np.ndarray, dv: np.ndarray) -> dict:
@@ -296,6 +403,7 @@ def guidance_report(series: ModeSeries, context: RunContext, t: np.ndarray, dv: 
 
 _ROWS = (
     # After the approach first: the station-keeping questions (how close, at what cost against the bound).
+    ("Arrival on station [h]", "arrival_h", "{:.2f}"),
     ("Mean pos. error after approach [m]", "mean_position_error_after_approach_m", "{:.3f}"),
     ("Max pos. error after approach [m]", "max_position_error_after_approach_m", "{:.3f}"),
     ("Delta-v / lower bound after approach", "delta_v_ratio_after_approach", "{:.4f}"),
@@ -304,6 +412,7 @@ _ROWS = (
     # The whole run, approach included.
     ("Delta-v [m/s]", "delta_v_m_s", "{:.4f}"),
     ("Delta-v lower bound [m/s]", "delta_v_lower_bound_m_s", "{:.4f}"),
+    ("Drag impulse (floor) [m/s]", "delta_v_floor_m_s", "{:.4f}"),
     ("Delta-v / lower bound (whole run)", "delta_v_ratio", "{:.4f}"),
     ("Mean position error, whole run [m]", "mean_position_error_m", "{:.2f}"),
     ("Max position error, whole run [m]", "max_position_error_m", "{:.2f}"),
@@ -336,6 +445,8 @@ TIMING_KEYS = frozenset(
 
 def _cell(metrics: ModeMetrics, key: str, fmt: str) -> str:
     value = getattr(metrics, key)
+    if key == "station_kept" and value is None:
+        return "not judged"
     if isinstance(value, bool):
         return "yes" if value else "NO"
     if value is None or (isinstance(value, float) and math.isnan(value)):
@@ -356,8 +467,10 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
     if incomplete:
         lines.append(f"INCOMPLETE run (interrupted or failed): {', '.join(incomplete)}")
     for m in modes:
-        if results[m].complete and not results[m].station_kept:
+        if results[m].complete and results[m].station_kept is False:
             lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
+        elif results[m].station_kept is None:
+            lines.append(f"VERDICT ({m}): {results[m].station_kept_reason}")
     learned = format_identification({m: results[m].identification for m in modes}, modes)
     return "\n".join(lines) + ("\n\n" + learned if learned else "")
 
@@ -378,7 +491,9 @@ def metrics_from_json(doc: Mapping) -> dict[str, ModeMetrics]:
     for mode, values in doc.items():
         if mode == "run" or not isinstance(values, Mapping):
             continue
-        known: dict[str, Any] = {k: (math.nan if v is None else v) for k, v in values.items() if k in names}
+        known: dict[str, Any] = {
+            k: (v if k == "station_kept" else math.nan if v is None else v) for k, v in values.items() if k in names
+        }
         out[mode] = ModeMetrics(**known)
     return out
 

@@ -21,6 +21,7 @@ from typing import Any
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
+from cosim.feasibility import check_feasibility
 from cosim.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
 from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
@@ -69,15 +70,15 @@ class RunResult:
         """The answer of this scenario in a few lines: the modes compared after the approach, and for the
         commissioning scenario the thesis's Table 1 (full library) against Table 2 (the selected model)."""
         lines = []
-        if len(self.metrics) > 1 and self.scenario.scenario.duration_h > self.scenario.orbit.approach_h:
-            m = self.metrics
+        m = self.metrics
+        if len(m) > 1 and all(x.station_kept is not None for x in m.values()):
             vs = " vs ".join(m)
 
             def cells(key: str, fmt: str) -> str:
                 return " vs ".join(fmt.format(getattr(x, key)) for x in m.values())
 
             lines.append(
-                f"{vs} after the {self.scenario.orbit.approach_h:g} h approach: mean error "
+                f"{vs} after the arrival at {cells('arrival_h', '{:.2f}')} h: mean error "
                 f"{cells('mean_position_error_after_approach_m', '{:.2f}')} m, max "
                 f"{cells('max_position_error_after_approach_m', '{:.2f}')} m, delta-v / bound "
                 f"{cells('delta_v_ratio_after_approach', '{:.4f}')}, model updates "
@@ -370,6 +371,9 @@ def run(
         "commissioning_shared": shared is not None,
         "commissioning_digest": commissioning_digest(inputs),
     }
+    # Feasibility before flight (cosim.feasibility): an infeasible run is refused before its folder exists.
+    reference = mission.reference()
+    check_feasibility(sc, reference.states)
     folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
     (folder.path / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
 
@@ -389,7 +393,7 @@ def run(
     def metrics(complete: bool) -> dict[str, ModeMetrics]:
         c = commissioning
         context = RunContext(
-            sc.orbit.approach_h * 3600.0,
+            sc.approach_deadline_s or 0.0,
             mission.library.coefficient_names,
             *((c.discovery_time_s, c.dataset_size, c.dataset_bytes) if c else (math.nan, 0, 0)),
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
@@ -398,6 +402,7 @@ def run(
             prior_terms=mission.prior_terms(c.model if c else None),
             max_thrust_accel=sc.max_thrust_acceleration,
             plan_step_s=sc.guidance.plan_step_s,
+            deadline_s=sc.approach_deadline_s,
         )
         return {
             m: compute_metrics(
@@ -411,12 +416,13 @@ def run(
             if len(series[m])
         }
 
-    def run_series() -> RunSeries:
+    def run_series(arrival_s: float | None = None) -> RunSeries:
         return RunSeries.from_series(
             series,
             coefficient_names=mission.library.coefficient_names,
             theory=mission.theory,
-            approach_s=sc.orbit.approach_h * 3600.0,
+            # the report's "after the approach": from the last of the modes' arrivals
+            approach_s=sc.approach_deadline_s or 0.0 if arrival_s is None else arrival_s,
             max_thrust_acceleration=sc.max_thrust_acceleration,
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
             scenario=sc.name,
@@ -433,7 +439,6 @@ def run(
             else:
                 commissioning = shared
                 reporter.say(f"commissioning: shared ({run_info['commissioning_digest'][:12]}), not run again")
-            reference = mission.reference()
             nmpc = _build_nmpc(mission, reporter.say)
             ops = Operations(mission, commissioning.model, reference, nmpc, reporter.say)
             use_processes = parallel_available(len(modes)) if parallel is None else parallel and len(modes) > 1
@@ -458,9 +463,11 @@ def run(
     write_metrics_json(folder.path / METRICS, result, _run_info(sc, plant_path, complete=True, **run_info))
     for thread in preloading:
         thread.join()
-    report_written = _save_and_report(folder.path, run_series(), result, reporter.say) if report else None
+    arrivals = [3600.0 * x.arrival_h for x in result.values() if math.isfinite(x.arrival_h)]
+    arrived = run_series(max(arrivals) if arrivals else None)
+    report_written = _save_and_report(folder.path, arrived, result, reporter.say) if report else None
     if not report:
-        save_series(folder.path / SERIES_FILE, run_series())
+        save_series(folder.path / SERIES_FILE, arrived)
     final = folder.commit()
     return RunResult(
         sc,
@@ -562,7 +569,8 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
         modes=modes,
         coefficient_names=mission.library.coefficient_names,
         theoretical_coefficients=mission.theory,
-        approach_s=sc.orbit.approach_h * 3600.0,
+        # With "auto" the arrival is the flight's (its guidance_arrived event); the deadline otherwise.
+        approach_s=sc.approach_deadline_s or 0.0,
         max_thrust_acceleration=sc.max_thrust_acceleration,
         central_body=mission.body.central_body(),
     )

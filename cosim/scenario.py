@@ -212,8 +212,13 @@ class OrbitConfig:
     argument_of_latitude_deg: float = _p(0.0, lo=-360.0, hi=360.0)
     initial_offset_rtn_m: tuple[float, float, float] = _p((0.0, 2000.0, 0.0), doc="truth - reference at t0")
     initial_velocity_offset_rtn_m_s: tuple[float, float, float] = _p((0.0, 0.0, 0.0))
-    approach_h: float = _p(
-        6.0, lo=0.0, doc="approach duration (the guidance's transfer time), and start of the after-approach metrics [h]"
+    approach_h: float | Literal["auto"] = _p(
+        "auto",
+        lo=0.0,
+        doc='"auto": the guidance chooses the arrival (the quickest transfer within guidance.arrival_fuel_tolerance '
+        "of the fuel-optimal one within guidance.max_approach_h) and station keeping is judged from the actual "
+        "arrival; a number [h]: the arrival's deadline, which the transfer is planned within and the verdict "
+        "checks (without a planned transfer, the start of the after-approach metrics)",
     )
     max_error_after_approach_m: float = _p(
         50.0, lo=0.0, lo_open=True, doc="station is kept when the error after the approach stays below this [m]"
@@ -472,6 +477,21 @@ class GuidanceSettings:
         doc="on the plan's coast arcs, track to the deviation the thrust margin removes within a horizon, not to "
         "control.position_tolerance_m (docs/control.md)",
     )
+    max_approach_h: float = _p(
+        12.0,
+        lo=0.0,
+        lo_open=True,
+        hi=MAX_DURATION_H,
+        doc='orbit.approach_h = "auto": the time budget of the transfer to the station [h] (its fuel-optimal '
+        "transfer is the reference the arrival is chosen against)",
+    )
+    arrival_fuel_tolerance: float = _p(
+        0.02,
+        lo=0.0,
+        hi=1.0,
+        doc='orbit.approach_h = "auto": the arrival is the earliest whose transfer, plus holding station until the '
+        "budget's end, costs at most this fraction more than the fuel-optimal transfer within the budget",
+    )
     replan_distance_m: float = _p(200.0, lo=0.0, lo_open=True, doc="replan when the estimate is this far off the plan")
     min_replan_interval_h: float = _p(1.5, lo=0.0, doc="at least this long between two plans [h]")
     feedforward: bool = _p(
@@ -574,6 +594,18 @@ class Scenario:
     def max_thrust_acceleration(self) -> float:
         """Thrust bound as an acceleration [m/s^2] at the initial mass."""
         return self.spacecraft.max_thrust_n / self.spacecraft.mass_kg
+
+    @property
+    def approach_deadline_s(self) -> float | None:
+        """``orbit.approach_h`` as a deadline [s], or None when the guidance chooses the arrival ("auto")."""
+        value = self.orbit.approach_h
+        return None if isinstance(value, str) else float(value) * 3600.0
+
+    @property
+    def approach_budget_s(self) -> float:
+        """The time the transfer may take [s]: the deadline, or ``guidance.max_approach_h`` with "auto"."""
+        deadline = self.approach_deadline_s
+        return self.guidance.max_approach_h * 3600.0 if deadline is None else deadline
 
     def density_scale_at(self, t_s: float) -> float:
         """The space-weather density multiplier at operations time t [s] (1 outside every event)."""
@@ -683,6 +715,12 @@ def _check_value(path: str, value: Any, hint: Any, meta: dict, problems: list[st
             problems.append(f"{path}: {value!r} is not one of {', '.join(repr(a) for a in args)}")
             return None
         return value
+    literals = [a for a in args if get_origin(a) is Literal]
+    if origin is not None and literals and type(None) not in args:  # a number or a word: float | Literal["auto"]
+        if isinstance(value, str):
+            return _check_value(path, value, literals[0], meta, problems)
+        number = next(a for a in args if a in (int, float))
+        return _check_value(path, value, number, meta, problems)
     if origin is not None and type(None) in args:  # Optional[X]
         inner = next(a for a in args if a is not type(None))
         return _check_value(path, value, inner, meta, problems)
@@ -957,16 +995,9 @@ def _earth_checks(sc: Scenario, problems: list[str]) -> None:
             f"orbit.initial_velocity_offset_rtn_m_s: the initial speed can reach {speed:.0f} m/s, "
             f"at or above the escape speed {escape:.0f} m/s at {sc.orbit.altitude_km:g} km"
         )
-    if sc.plant.enable_drag and sc.orbit.altitude_km <= MAX_DRAG_ALTITUDE_KM:
-        peak = _peak_density_scale(sc)
-        drag = _expected_drag_acceleration(sc) * peak
-        if sc.max_thrust_acceleration <= drag:
-            storm = f", at the space weather's peak density scale {peak:g} (space_weather)" if peak != 1.0 else ""
-            problems.append(
-                f"spacecraft.max_thrust_n: {sc.spacecraft.max_thrust_n} N ({sc.max_thrust_acceleration:.3g} m/s^2) "
-                f"cannot cancel the expected drag at {sc.orbit.altitude_km:g} km{storm} ({drag:.3g} m/s^2, "
-                f"{drag * sc.spacecraft.mass_kg:.3g} N, Vallado exponential density): the bound is infeasible"
-            )
+    # Whether the thrust bound can cancel the drag, and the transfer be made in its budget, is a physical
+    # question about a valid scenario, answered before flight (cosim.feasibility): a campaign's draw that fails
+    # it is recorded as infeasible, not refused with the campaign.
     if sc.reference.kind == "circular" and sc.plant.gravity_degree >= 2:
         j2 = _j2_acceleration(sc)
         if sc.max_thrust_acceleration <= j2:
@@ -1037,12 +1068,6 @@ def _nmpc_problems(sc: Scenario) -> list[str]:
     return []
 
 
-def _peak_density_scale(sc: Scenario) -> float:
-    """The largest space-weather density multiplier over the run (overlapping events multiply)."""
-    starts = [ev.start_h * 3600.0 for ev in sc.space_weather]
-    return max([1.0, *(sc.density_scale_at(t) for t in starts)])
-
-
 def _speeds(sc: Scenario) -> tuple[float, float]:
     """The largest initial speed the velocity offset can give on the circular orbit, and the escape speed."""
     from controllers.kernel.units import EARTH
@@ -1050,18 +1075,6 @@ def _speeds(sc: Scenario) -> tuple[float, float]:
     radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
     offset = math.sqrt(sum(c * c for c in sc.orbit.initial_velocity_offset_rtn_m_s))
     return math.sqrt(EARTH.mu / radius) + offset, math.sqrt(2.0 * EARTH.mu / radius)
-
-
-def _expected_drag_acceleration(sc: Scenario) -> float:
-    """Drag [m/s^2] on a circular orbit at the operations altitude, for the feasibility check of the thrust
-    bound: 1/2 rho (Cd A/m) v_rel^2 with the Vallado density and the co-rotating air of a prograde orbit."""
-    from controllers.kernel.units import EARTH
-    from cosim.world.atmosphere import exponential_density
-
-    radius = EARTH.equatorial_radius + sc.orbit.altitude_km * 1e3
-    speed = math.sqrt(EARTH.mu / radius)
-    v_rel = speed - EARTH.rotation_rate * radius * math.cos(math.radians(sc.orbit.inclination_deg))
-    return 0.5 * exponential_density(sc.orbit.altitude_km) * sc.spacecraft.ballistic_coefficient * v_rel**2
 
 
 def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:

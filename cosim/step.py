@@ -40,7 +40,12 @@ class StepRecord:
         navigation_velocity_error: |v_estimate - v_true| [m/s].
         thrust_rtn: commanded thrust acceleration over [t_k, t_k+1] in the reference's RTN frame [m/s^2].
         delta_v: cumulative delta-v so far, the plant's own integral of |u| [m/s].
-        delta_v_lower_bound: the integral of |a_drag + a_srp| so far, from the plant's outputs [m/s].
+        delta_v_lower_bound: a lower bound of ``delta_v`` that no run can undercut, from the orbit's energy and
+            the work of the natural forces since the start (:mod:`cosim.bound`) [m/s].
+        delta_v_floor: the integral of |a_drag + a_srp| so far (on a hovering reference |a_kin - a_natural|),
+            from the plant's outputs [m/s]: what holding the reference costs once on it; no bound during a
+            transfer (drag does useful work there).
+        orbital_work: W = int v . a_natural dt so far, the natural forces' work per unit mass [m^2/s^2].
         coefficients: deployed model coefficients (canonical units), shape (n_coefficients,).
         nmpc_solve_time: wall time of the NMPC solve [s]; nan where there was no solve.
         nmpc_status: 0 ok (or no solve), 1 fallback.
@@ -73,6 +78,8 @@ class StepRecord:
     delta_v: float
     delta_v_lower_bound: float
     coefficients: np.ndarray
+    delta_v_floor: float = math.nan
+    orbital_work: float = math.nan
     nmpc_solve_time: float = math.nan
     nmpc_status: int = 0
     candidate_coefficients: np.ndarray | None = None
@@ -97,7 +104,7 @@ class StepRecord:
 
     @property
     def delta_v_excess(self) -> float:
-        """delta_v - delta_v_lower_bound so far [m/s]: what was spent beyond the non-gravitational forces."""
+        """delta_v - delta_v_lower_bound so far [m/s]: what was spent beyond the bound (never negative)."""
         return self.delta_v - self.delta_v_lower_bound
 
     @property
@@ -107,10 +114,19 @@ class StepRecord:
 
 
 def step_record(
-    k: int, time_s: float, truth, telemetry: FlightTelemetry, x_ref: np.ndarray, delta_v_lower_bound: float
+    k: int,
+    time_s: float,
+    truth,
+    telemetry: FlightTelemetry,
+    x_ref: np.ndarray,
+    *,
+    delta_v_lower_bound: float,
+    delta_v_floor: float = math.nan,
+    orbital_work: float = math.nan,
 ) -> StepRecord:
     """The record of node k: the plant's outputs (``truth``) and the flight software's telemetry at t_k, the
-    reference there, and the floor's integral so far; the thrust is the one decided for [t_k, t_k+1]."""
+    reference there, the bound, the floor and the natural forces' work so far; the thrust is the one decided
+    for [t_k, t_k+1]."""
     x = telemetry.x_estimate
     r_ref, v_ref = x_ref[:3], x_ref[3:]
     target = telemetry.guidance_target
@@ -129,6 +145,8 @@ def step_record(
         thrust_rtn=to_rtn(telemetry.thrust, r_ref, v_ref),
         delta_v=float(truth.delta_v),
         delta_v_lower_bound=delta_v_lower_bound,
+        delta_v_floor=delta_v_floor,
+        orbital_work=orbital_work,
         coefficients=telemetry.coefficients,
         nmpc_solve_time=telemetry.nmpc_solve_time_s,
         nmpc_status=int(telemetry.nmpc_fallback),
@@ -184,6 +202,7 @@ class ModeSeries:
     events: deque[RunEvent] = field(default_factory=lambda: deque(maxlen=EVENT_HISTORY))
     event_counts: Counter[str] = field(default_factory=Counter)
     transfers: list[dict] = field(default_factory=list)  # every planned transfer (guidance), in order
+    arrivals: list[dict] = field(default_factory=list)  # every arrival on station (guidance), in order
     # The last model update's statement of what the fixes determined, per term: 1 - posterior/prior variance
     # (identification from the fixes only; None otherwise).
     information_share: dict[str, float] | None = None
@@ -207,6 +226,8 @@ class ModeSeries:
                 self.information_share = dict(event.values["information_share"])
         if event.kind == "guidance_transfer_planned" and event.values is not None:
             self.transfers.append(dict(event.values))
+        if event.kind == "guidance_arrived" and event.values is not None:
+            self.arrivals.append(dict(event.values))
 
     def __len__(self) -> int:
         return len(self.records)

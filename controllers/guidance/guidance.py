@@ -6,7 +6,9 @@ One :class:`Guidance` per mode, called once per control step with the navigation
   ``replan_distance_m`` from what is being tracked (an outage, a storm, a collision-avoidance manoeuvre), it
   plans a fuel-optimal transfer to the station (:func:`controllers.guidance.transfer.plan_transfer`) and
   hands the NMPC the plan's deviation from the reference as a cost target. After the transfer the target is
-  zero: station keeping.
+  zero: station keeping. The arrival is the plan's end: within the time budget the guidance chooses the
+  earliest arrival whose fuel is within a tolerance of the budget's fuel optimum (``arrival_fuel_tolerance``),
+  and says when it arrives (a ``arrived`` event with the planned and the actual arrival).
 * **Noise-aware effort** (see :func:`noise_effort_scale`): the NMPC's effort weight grows when the
   navigation covariance says the state is known less well than the controller's tolerances.
 
@@ -25,7 +27,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from controllers.guidance.transfer import TransferConfig, TransferPlan, plan_transfer
+from controllers.guidance.transfer import TransferConfig, TransferPlan, plan_arrival, plan_transfer
 from controllers.kernel.frames import rtn_basis
 from controllers.kernel.library import CandidateLibrary, SindyModel
 from controllers.kernel.relative_motion import (
@@ -118,6 +120,10 @@ class GuidanceConfig:
         transfer: the planner's settings (duration, step, thrust fraction, ...).
         plan_transfer: plan a transfer at the start and after large deviations; False tracks the reference
             from the first step (the NMPC alone).
+        arrival_fuel_tolerance: the arrival is chosen (:func:`controllers.guidance.transfer.plan_arrival`): the
+            earliest whose transfer, with station held to the end of the budget ``transfer.duration_s``, costs at
+            most this fraction more than the fuel-optimal transfer within the budget; None: every first plan
+            arrives at the budget's end.
         replan_distance_m: a new transfer is planned when the estimate is farther than this from the
             tracked target; well above the station-keeping error, well below what a storm or an outage does.
         min_replan_interval_s: at least this long between two plans.
@@ -162,6 +168,7 @@ class GuidanceConfig:
 
     transfer: TransferConfig = field(default_factory=TransferConfig)
     plan_transfer: bool = True
+    arrival_fuel_tolerance: float | None = None
     replan_distance_m: float = 200.0
     min_replan_interval_s: float = 5400.0
     refine_after_s: float = 1800.0
@@ -182,7 +189,7 @@ class GuidanceConfig:
 @dataclass(frozen=True)
 class GuidanceEvent:
     t: float
-    kind: str  # "transfer_planned", "transfer_stretched", "transfer_infeasible"
+    kind: str  # "transfer_planned", "transfer_stretched", "transfer_infeasible", "arrived"
     message: str
     values: dict | None = None  # a planned transfer's numbers (SI): t0_s, t_end_s, delta_v_m_s, ...
 
@@ -240,6 +247,8 @@ class Guidance:
         self._grid_disturbance = np.zeros((0, 3))
         self._coast_transitions: dict[tuple[float, int, int | None], np.ndarray] = {}
         self._margin = 0.0  # the current plan's tracking margin [m/s^2]
+        self.planned_arrival_s = math.nan  # the first plan's arrival [s]
+        self.arrival_s = math.nan  # when the guidance first went from a transfer to station keeping [s]
 
     @property
     def in_transfer(self) -> bool:
@@ -271,6 +280,7 @@ class Guidance:
         t = k * self.step_s
         events: list[GuidanceEvent] = []
         if self.plan is not None and t >= self.plan.t_end:
+            events.append(self._arrive(t))
             self.plan = None  # arrived: station keeping from here
         coasting = cfg.plan_transfer and self._last_plan_t == -math.inf and t < cfg.settle_s
         if cfg.plan_transfer and not coasting:
@@ -305,7 +315,17 @@ class Guidance:
                         horizon_steps * self.step_s,
                     )
                     events.extend(
-                        self._plan(k, x_estimate, model, why, empirical_acceleration, duration, fraction, margin)
+                        self._plan(
+                            k,
+                            x_estimate,
+                            model,
+                            why,
+                            empirical_acceleration,
+                            duration,
+                            fraction,
+                            margin,
+                            choose_arrival=not refine,  # the refinement keeps the arrival
+                        )
                     )
         kappa = (
             noise_effort_scale(
@@ -344,6 +364,25 @@ class Guidance:
                 disturbance[: len(window), 1] = along
                 disturbance[len(window) :, 1] = along[-1] if len(window) else 0.0
         return GuidanceCommand(target, kappa, tuple(events), thrust, disturbance)
+
+    def _arrive(self, t: float) -> GuidanceEvent:
+        """The end of a transfer: station keeping from here. The first is the run's arrival."""
+        assert self.plan is not None
+        first = not math.isfinite(self.arrival_s)
+        if first:
+            self.arrival_s = t
+        return GuidanceEvent(
+            t,
+            "arrived",
+            f"{'arrived' if first else 'back'} on station at {t / 3600.0:.2f} h (the first plan's arrival "
+            f"{self.planned_arrival_s / 3600.0:.2f} h): station keeping from here",
+            values={
+                "arrival_s": t,
+                "planned_arrival_s": self.planned_arrival_s,
+                "first": first,
+                "transfers": len(self.plans),
+            },
+        )
 
     def _hold_forced_reference(
         self, k: int, model: SindyModel, horizon_steps: int, empirical: np.ndarray | None
@@ -445,6 +484,7 @@ class Guidance:
         duration_s: float,
         thrust_fraction: float | None = None,
         margin: float = math.nan,
+        choose_arrival: bool = False,
     ) -> list[GuidanceEvent]:
         cfg, t = self.config, k * self.step_s
         ref = self.reference_states[k]
@@ -469,9 +509,15 @@ class Guidance:
             )
         )
         disturbance = disturbance + self._missed(empirical, ref, modelled[0])
-        plan, messages = plan_transfer(t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness)
+        if cfg.arrival_fuel_tolerance is not None and choose_arrival:
+            plan, messages = plan_arrival(
+                t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness, cfg.arrival_fuel_tolerance
+            )
+        else:
+            plan, messages = plan_transfer(t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness)
         self._last_plan_t = t
         events = [GuidanceEvent(t, "transfer_stretched", m) for m in messages if m.startswith("transfer stretched")]
+        events += [GuidanceEvent(t, "arrival_chosen", m) for m in messages if m.startswith("arrival chosen")]
         if plan is None:
             self.plan = None
             events.append(
@@ -481,6 +527,8 @@ class Guidance:
         self.plan = plan
         self._margin = float(margin)
         self.plans.append(plan)
+        if not math.isfinite(self.planned_arrival_s):
+            self.planned_arrival_s = plan.t_end
         self._plan_k0 = k
         # The plan on the control nodes as the NMPC's inertial target, once (row by row, so each
         # step's window is a slice of it; past the reference's end there is nothing to track).

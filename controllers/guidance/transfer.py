@@ -36,14 +36,14 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
 
 from controllers.kernel.relative_motion import hcw_discrete
 
-__all__ = ["TransferConfig", "TransferPlan", "TransferError", "plan_transfer"]
+__all__ = ["TransferConfig", "TransferPlan", "TransferError", "plan_transfer", "plan_arrival"]
 
 
 class TransferError(ValueError):
@@ -220,6 +220,59 @@ def plan_transfer(
         duration *= config.duration_growth
 
 
+def plan_arrival(
+    t0: float,
+    initial_state: np.ndarray,
+    mean_motion: float,
+    max_thrust_accel: float,
+    disturbance: np.ndarray,
+    config: TransferConfig,
+    stiffness: np.ndarray | None = None,
+    fuel_tolerance: float = 0.02,
+) -> tuple[TransferPlan | None, list[str]]:
+    """The earliest arrival whose transfer costs at most ``fuel_tolerance`` more than the fuel-optimal one within
+    the time budget ``config.duration_s`` (arguments as :func:`plan_transfer`).
+
+    Transfers of different durations are compared over the same budget T_b: a transfer of M steps costs its own
+    delta-v plus holding station from its arrival to T_b, J(M) = sum_k<M |u_k| h + sum_M<=k<M_b |d_k| h (holding
+    the origin takes u = -d). Holding is one of the transfers of M_b steps, so J(M_b) <= J(M) for every M: the
+    budget's own plan is the fuel optimum, and J is non-increasing in M (up to the solver's accuracy). The
+    arrival is the smallest M with J(M) <= (1 + tolerance) J(M_b), found by bisection over M (a handful of
+    solves, the lower bound only for the chosen plan). If no transfer exists within the budget, the budget is
+    :func:`plan_transfer`'s stretched duration (the plan says so)."""
+    best, messages = plan_transfer(t0, initial_state, mean_motion, max_thrust_accel, disturbance, config, stiffness)
+    if best is None:
+        return best, messages
+    s0 = np.asarray(initial_state, dtype=float).reshape(-1)
+    m_budget = len(best.thrust)
+    d_all = np.asarray(disturbance, dtype=float)
+    d_all = np.broadcast_to(d_all, (m_budget, 3)) if d_all.shape == (3,) else d_all[:m_budget]
+    hold = np.linalg.norm(d_all, axis=1) * config.plan_step_s
+
+    def cost(plan: TransferPlan) -> float:
+        return plan.delta_v + float(hold[len(plan.thrust) :].sum())
+
+    target = (1.0 + fuel_tolerance) * cost(best) + 1e-9
+    lo, hi = 0, m_budget  # hi: a duration within the tolerance; lo: one that is not (or infeasible)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        plan, _ = _solve(t0, s0, mean_motion, max_thrust_accel, d_all[:mid], mid, config, stiffness, bound=False)
+        if plan is not None and cost(plan) <= target:
+            hi = mid
+        else:
+            lo = mid
+    if hi < m_budget:
+        chosen, _ = _solve(t0, s0, mean_motion, max_thrust_accel, d_all[:hi], hi, config, stiffness)
+        if chosen is not None and cost(chosen) <= target:
+            messages.append(
+                f"arrival chosen after {hi * config.plan_step_s / 3600.0:.2f} h of the "
+                f"{m_budget * config.plan_step_s / 3600.0:.2f} h budget: {cost(chosen):.4f} m/s to the budget's end "
+                f"against {cost(best):.4f} m/s for its fuel optimum"
+            )
+            best = replace(chosen, requested_duration_s=best.requested_duration_s)
+    return best, messages
+
+
 _ACCEPTED_STATUS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _TERMINAL_TOLERANCE = 1e-6  # terminal miss, in units of the offset (positions) and offset x n (velocities)
 _IPOPT_OPTIONS: dict[str, bool | int | float | str] = {
@@ -242,8 +295,10 @@ def _solve(
     m: int,
     config: TransferConfig,
     stiffness: np.ndarray | None = None,
+    bound: bool = True,
 ) -> tuple[TransferPlan | None, str]:
-    """The transfer in m planning steps, or None with the reason (see the module docstring).
+    """The transfer in m planning steps, or None with the reason (see the module docstring); ``bound=False``
+    skips its lower bound (NaN then), for the arrival's search.
 
     The states are eliminated (s_M is linear in the thrusts), which leaves
 
@@ -281,11 +336,11 @@ def _solve(
     solver = ca.nlpsol("transfer", "ipopt", nlp, _IPOPT_OPTIONS)
     # Start from the thrust that cancels the modelled disturbance (clipped).
     w0 = np.clip(-d[:m] / u_max, -1.0, 1.0)
-    bound = config.thrust_fraction
+    fraction = config.thrust_fraction
     result = solver(
         x0=np.concatenate([w0.ravel(), np.linalg.norm(w0, axis=1) + 0.1]),
-        lbx=[-bound] * (3 * m) + [0.0] * m,
-        ubx=[bound] * (4 * m),
+        lbx=[-fraction] * (3 * m) + [0.0] * m,
+        ubx=[fraction] * (4 * m),
         lbg=[0.0] * 6 + [-np.inf] * m,
         ubg=[0.0] * (6 + m),
     )
@@ -296,7 +351,7 @@ def _solve(
         return None, f"{status}: non-finite solution"
     if miss > _TERMINAL_TOLERANCE:
         return None, f"{status}: misses the station by {miss:.1e} of the offset"
-    if np.linalg.norm(w_opt, axis=1).max() > bound * (1.0 + 1e-6):
+    if np.linalg.norm(w_opt, axis=1).max() > fraction * (1.0 + 1e-6):
         return None, f"{status}: exceeds the thrust bound"
     us = w_opt * u_max
 
@@ -310,7 +365,9 @@ def _solve(
     for k in range(m - 1, -1, -1):
         gains[k] = gain
         gain = phi @ gain
-    bound_value, bound_status = _dual_lower_bound(gains / state_scale[None, :, None], -free / state_scale)
+    bound_value, bound_status = (
+        _dual_lower_bound(gains / state_scale[None, :, None], -free / state_scale) if bound else (math.nan, "skipped")
+    )
     lower_bound = bound_value * u_max * h
     states = np.empty((m + 1, 6))
     states[0] = s0

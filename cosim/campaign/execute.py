@@ -157,7 +157,16 @@ def execute_run(task: RunTask, shared: dict[str, Any] | None = None) -> dict[str
     from cosim.scenario import parse_scenario, tomllib
 
     t0 = time.perf_counter()
-    out: dict[str, Any] = {"metrics": {}, "error": "", "note": "", "worker": _worker_name(), "run_folder": ""}
+    from cosim.feasibility import InfeasibleRunError
+
+    out: dict[str, Any] = {
+        "metrics": {},
+        "error": "",
+        "note": "",
+        "worker": _worker_name(),
+        "run_folder": "",
+        "infeasible": "",
+    }
     notes: list[str] = []
     # One core per task (parallel=False), no console, no per-run static report (the campaign has its own).
     kwargs: dict[str, Any] = dict(mode=task.mode, out_dir=task.out_dir, progress=False, parallel=False, report=False)
@@ -177,7 +186,10 @@ def execute_run(task: RunTask, shared: dict[str, Any] | None = None) -> dict[str
             result = cosim.run(sc, record=task.record, callback=_deadline(task.timeout_s), **kwargs)
         out["metrics"] = {m: v.as_dict() for m, v in result.metrics.items()}
         out["run_folder"] = str(result.metrics_path.parent)
-        failed = not all(v.station_kept for v in result.metrics.values())
+        failed = any(v.station_kept is False for v in result.metrics.values())
+    except InfeasibleRunError as exc:  # refused before flight: not flown, and no failure
+        out["infeasible"] = exc.reason
+        failed = timed_out = False
     except Exception as exc:
         out["error"] = _describe(exc)
         timed_out = isinstance(exc, RunTimeout)
@@ -203,14 +215,17 @@ def _rows(run: RunSpec, outcome: dict[str, Any]) -> list[dict[str, Any]]:
         metrics = dict(outcome.get("metrics", {}).get(mode) or {})
         metrics.pop("mode", None)
         error = outcome.get("error", "")
-        if not metrics:
+        if outcome.get("infeasible"):
+            status, error = "infeasible", str(outcome["infeasible"])
+        elif not metrics:
             status = "failed"
             error = error or "the run produced no metrics for this mode"
         elif not metrics.get("complete", False):
             status = "failed"
         else:
-            status = "ok" if metrics.get("station_kept") else "lost-station"
-            if status == "lost-station" and not error:
+            kept = metrics.get("station_kept")
+            status = "ok" if kept else "not-judged" if kept is None else "lost-station"
+            if status != "ok" and not error:
                 error = str(metrics.get("station_kept_reason", ""))
         rows.append(
             {
@@ -408,7 +423,7 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
             rows = _rows(run, outcome)
             res.write_part(folder / "results", run.run_id, rows, columns)
             n_done += 1
-            n_failed += any(r["status"] != "ok" for r in rows)
+            n_failed += any(r["status"] in ("failed", "lost-station") for r in rows)
             elapsed = time.perf_counter() - t0
             eta = elapsed / n_done * (len(todo) - n_done)
             states = ", ".join(f"{r['mode']} {r['status']}" for r in rows)
@@ -457,21 +472,39 @@ def _write_summary(campaign: Campaign, outcome: CampaignOutcome) -> None:
         "",
         f"* base scenario: `{campaign.base_name}` ({campaign.base.scenario.duration_h:g} h of operations)",
         f"* {len(outcome.runs)} runs ({len(finished)} finished: {outcome.count('ok')} ok, "
-        f"{outcome.count('lost-station')} lost station, {outcome.count('failed')} failed), "
+        f"{outcome.count('lost-station')} lost station, {outcome.count('failed')} failed, "
+        f"{outcome.count('not-judged')} not judged; {outcome.count('infeasible')} infeasible, not flown), "
         f"modes: {', '.join(campaign.modes)}, seeds: {len(campaign.seeds)}",
         f"* varied: {', '.join([*campaign.grid_keys, *campaign.dispersed_keys]) or 'the seed only'}",
         f"* results: `{folder / 'results'}` (one Parquet part file per run; read with `pyarrow.dataset.dataset(path)`)",
         "",
-        "Error: mean position error after the approach; Δv ratio: delta-v over its lower bound after the "
-        "approach; both over the runs that completed. Success: the run completed (no exception, no dead "
-        "worker); station kept: the error after the approach stayed within `orbit.max_error_after_approach_m`.",
+        "Counted over the feasible draws only (an infeasible draw is refused before flight, with its reason "
+        "below). Error: mean position error after the actual arrival; Δv ratio: delta-v over its lower bound "
+        "(cosim.bound) after the arrival; both over the runs that completed. Success: the run completed (no "
+        "exception, no dead worker); station kept: the error after the arrival stayed within "
+        "`orbit.max_error_after_approach_m`.",
         "",
         res.format_markdown_table(outcome.summary) if outcome.summary else "(no finished runs)",
         "",
     ]
-    bad = [r for r in outcome.rows if r["status"] != "ok"]
+    margins = [r.get("delta_v_bound_margin_m_s") for r in outcome.rows if r["status"] != "infeasible"]
+    margins = [float(m) for m in margins if m is not None and m == m]
+    if margins:
+        lines += [
+            f"Smallest delta-v above its lower bound over every node of every flown run: {min(margins):.4g} m/s "
+            f"({sum(m < 0 for m in margins)} run(s) below it).",
+            "",
+        ]
+    infeasible = [r for r in outcome.rows if r["status"] == "infeasible"]
+    if infeasible:
+        lines += ["## Infeasible draws (refused before flight, not flown)", ""]
+        for r in infeasible:
+            run = by_id[r["run_id"]]
+            lines.append(f"* `{r['run_id']}` {r['mode']} (seed {run.seed}): {r['error']}")
+        lines.append("")
+    bad = [r for r in outcome.rows if r["status"] not in ("ok", "infeasible")]
     if bad:
-        lines += ["## Failed and lost runs", ""]
+        lines += ["## Failed, lost and not judged runs", ""]
         for r in bad:
             run = by_id[r["run_id"]]
             lines.append(

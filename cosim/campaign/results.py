@@ -2,7 +2,8 @@
 
 ``results/<run_id>.parquet`` holds one row per mode of the run: every varied parameter (a column named by
 its scenario key), every :class:`~cosim.metrics.ModeMetrics` field, ``status`` (``ok``, ``failed`` or
-``lost-station``), ``error``, ``run_wall_time_s`` and ``worker``. A part file is written to a temporary name
+``lost-station``, ``not-judged``: the run ended before arrival, ``infeasible``: refused before flight, with its
+reason in ``error``), ``error``, ``run_wall_time_s`` and ``worker``. A part file is written to a temporary name
 and renamed, so an interrupted campaign never leaves a half-written one, and a finished run is never lost.
 """
 
@@ -34,7 +35,7 @@ __all__ = [
     "write_figures",
 ]
 
-STATUSES = ("ok", "failed", "lost-station")
+STATUSES = ("ok", "failed", "lost-station", "not-judged", "infeasible")
 # The run's own columns, before the parameters and the metrics.
 ROW_COLUMNS: dict[str, str] = {
     "run_id": "string",
@@ -51,8 +52,9 @@ ROW_COLUMNS: dict[str, str] = {
     "run_folder": "string",
 }
 _HINTS = get_type_hints(ModeMetrics)
+_KINDS: dict[Any, str] = {bool: "bool", bool | None: "bool", int: "int64", float: "float64", str: "string"}
 METRIC_COLUMNS: dict[str, str] = {
-    f.name: {bool: "bool", int: "int64", float: "float64", str: "string"}.get(_HINTS[f.name], "string")
+    f.name: _KINDS.get(_HINTS[f.name], "string")
     for f in dataclasses.fields(ModeMetrics)
     if f.name != "mode"
 }
@@ -135,15 +137,21 @@ def _pct(x: np.ndarray, q: float) -> float:
 
 
 def robustness_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Per grid point and mode: runs, success rate (the run completed: no exception, no dead worker),
-    station-kept rate, median and p95 of the mean position error after the approach and of the delta-v
-    ratio after the approach (over the runs that completed)."""
+    """Per grid point and mode, over the feasible draws (an infeasible one is not flown): runs, success rate (the
+    run completed: no exception, no dead worker), station-kept rate, median and p95 of the mean position error
+    after the arrival and of the delta-v ratio after it (over the runs that completed), and the infeasible
+    draws set apart."""
     groups: dict[tuple[int, str], list[Mapping[str, Any]]] = {}
+    apart: dict[tuple[int, str], int] = {}
     for r in rows:
+        if r["status"] == "infeasible":
+            key = (int(r["grid_point"]), str(r["mode"]))
+            apart[key] = apart.get(key, 0) + 1
+            continue
         groups.setdefault((int(r["grid_point"]), str(r["mode"])), []).append(r)
     out = []
     for (gp, mode), rs in sorted(groups.items()):
-        done = [r for r in rs if r["status"] != "failed"]
+        done = [r for r in rs if r["status"] not in ("failed", "not-judged")]
         err = np.array([_f(r["mean_position_error_after_approach_m"]) for r in done], dtype=float)
         dvr = np.array([_f(r["delta_v_ratio_after_approach"]) for r in done], dtype=float)
         nav = np.array([_f(r["rms_navigation_position_error_m"]) for r in done], dtype=float)
@@ -153,8 +161,9 @@ def robustness_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "grid_label": rs[0]["grid_label"],
                 "mode": mode,
                 "runs": len(rs),
-                "success_rate": len(done) / len(rs),
-                "station_kept_rate": sum(bool(r["station_kept"]) for r in rs) / len(rs),
+                "infeasible": apart.get((gp, mode), 0),
+                "success_rate": sum(r["status"] != "failed" for r in rs) / len(rs),
+                "station_kept_rate": sum(r["station_kept"] is True for r in rs) / len(rs),
                 "error_median_m": _pct(err, 50),
                 "error_p95_m": _pct(err, 95),
                 "delta_v_ratio_median": _pct(dvr, 50),
@@ -171,14 +180,14 @@ def _f(v: Any) -> float:
 
 def format_markdown_table(table: Sequence[Mapping[str, Any]]) -> str:
     head = (
-        "| grid point | mode | runs | success | station kept | error median [m] | error p95 [m] "
+        "| grid point | mode | feasible runs | infeasible | success | station kept | error median [m] | error p95 [m] "
         "| Δv ratio median | Δv ratio p95 | nav. error median [m] |\n"
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
     )
     lines = [head]
     for t in table:
         lines.append(
-            f"| {t['grid_label']} | {t['mode']} | {t['runs']} | {100 * t['success_rate']:.0f} % "
+            f"| {t['grid_label']} | {t['mode']} | {t['runs']} | {t['infeasible']} | {100 * t['success_rate']:.0f} % "
             f"| {100 * t['station_kept_rate']:.0f} % | {t['error_median_m']:.3g} | {t['error_p95_m']:.3g} "
             f"| {t['delta_v_ratio_median']:.4f} | {t['delta_v_ratio_p95']:.4f} | {t['navigation_error_median_m']:.3g} |"
         )
