@@ -164,6 +164,14 @@ def verdict(
     the tolerance from the arrival on; False: it did not; None: not judged (the run ended before arrival)."""
     if not complete:
         return False, "the run did not complete"
+    expected = arrival_s if math.isfinite(arrival_s) else planned_arrival_s
+    if deadline_s is not None and expected > deadline_s + 1e-6:
+        what = "arrived" if math.isfinite(arrival_s) else "the guidance plans to arrive"
+        return False, (
+            f"{what} at {expected / 3600.0:.2f} h, "
+            f"after the deadline orbit.approach_h = {deadline_s / 3600.0:g} h (no transfer exists in that time within "
+            "the thrust margin: see the guidance events)"
+        )
     if not math.isfinite(arrival_s) or n_after == 0:
         planned = (
             f" (the guidance plans to arrive at {planned_arrival_s / 3600.0:.2f} h)"
@@ -171,11 +179,6 @@ def verdict(
             else ""
         )
         return None, f"not judged: the run ended before arrival{planned}"
-    if deadline_s is not None and arrival_s > deadline_s + 1e-6:
-        return False, (
-            f"arrived at {arrival_s / 3600.0:.2f} h, after the deadline orbit.approach_h = {deadline_s / 3600.0:g} h "
-            "(no transfer exists in that time within the thrust margin: see the guidance events)"
-        )
     if not math.isfinite(max_error_after_approach_m) or max_error_after_approach_m > tolerance_m:
         return False, (
             f"the error after the arrival at {arrival_s / 3600.0:.2f} h reached {max_error_after_approach_m:.4g} m, "
@@ -215,9 +218,9 @@ def compute_metrics(
     failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
     max_after = _nan_stat(np.max, err[after])
     guidance = guidance_report(series, context, t, dv)
-    planned_s = float(series.arrivals[0]["planned_arrival_s"]) if series.arrivals else math.nan
-    if not math.isfinite(planned_s) and series.transfers:
-        planned_s = float(series.transfers[0]["t_end_s"])
+    # The first plan's arrival (what was planned), and the latest plan's (what is expected, before arrival).
+    planned_s = float(series.transfers[0]["t_end_s"]) if series.transfers else math.nan
+    expected_s = float(series.transfers[-1]["t_end_s"]) if series.transfers else math.nan
     kept, reason = verdict(
         complete,
         max_after,
@@ -225,7 +228,7 @@ def compute_metrics(
         context.max_error_after_approach_m,
         arrival_s,
         context.deadline_s,
-        planned_s,
+        expected_s,
     )
     if kept is not True and not guidance.get("transfers") and series.event_counts.get("guidance_transfer_infeasible"):
         reason += (
@@ -303,17 +306,19 @@ def _bounds(series: ModeSeries, dv: np.ndarray, i0: int) -> dict[str, float]:
         return out
     v = series.column("v_true").astype(float)
     from_start = window_bounds(v, work, 0)
-    margins = [float(np.min(dv - from_start))]
+    # every node after the window's first (where both are zero)
+    margins = [float(np.min(dv[1:] - from_start[1:]))] if len(dv) > 1 else []
     whole = float(from_start[-1])
     if i0 >= 0:
         approach = float(from_start[i0])
         from_arrival = window_bounds(v, work, i0)
-        margins.append(float(np.min(dv[i0:] - dv[i0] - from_arrival[i0:])))
+        if i0 + 1 < len(dv):
+            margins.append(float(np.min(dv[i0 + 1 :] - dv[i0] - from_arrival[i0 + 1 :])))
         # The windows [0, arrival] and [arrival, end] are disjoint: their bounds add up (the larger of that and
         # the whole run's own bound is a bound too).
         whole = max(whole, approach + float(from_arrival[-1]))
         out["after"] = float(from_arrival[-1])
-    out.update(whole=whole, margin=min(margins))
+    out.update(whole=whole, margin=min(margins, default=math.nan))
     return out
 
 

@@ -41,3 +41,38 @@ def smallbody_fmu2():
     from fmu.build import build_fmu
 
     return build_fmu(fmi_version=2, model="smallbody")
+
+
+# --- the delta-v lower bound holds in every run the tests make ----------------------------------------------
+# cosim.bound's bound is physics (the energy identity), so no run may go under it, at any node counted from the
+# start or from the arrival (ModeMetrics.delta_v_bound_margin_m_s). Every in-process run passes through
+# compute_metrics; each test's runs are checked after it. The tolerance is the quadrature's: the natural forces'
+# work is integrated at the sensor rate (trapezoidal), about 1e-5 m/s over a day (docs/control.md).
+BOUND_TOLERANCE_M_S = 1e-4
+_RUNS_OF_THIS_TEST: list = []
+
+
+@pytest.fixture(autouse=True)
+def delta_v_never_below_its_bound(monkeypatch):
+    import cosim.metrics
+    import cosim.runner
+
+    original = cosim.metrics.compute_metrics
+
+    def recording(*args, **kwargs):
+        metrics = original(*args, **kwargs)
+        _RUNS_OF_THIS_TEST.append(metrics)
+        return metrics
+
+    monkeypatch.setattr(cosim.metrics, "compute_metrics", recording)
+    monkeypatch.setattr(cosim.runner, "compute_metrics", recording)
+    _RUNS_OF_THIS_TEST.clear()
+    yield
+    below = [
+        (m.mode, m.delta_v_bound_margin_m_s)
+        for m in _RUNS_OF_THIS_TEST
+        if m.delta_v_bound_margin_m_s == m.delta_v_bound_margin_m_s  # NaN: no bound (a synthetic series)
+        and m.delta_v_bound_margin_m_s < -BOUND_TOLERANCE_M_S
+    ]
+    _RUNS_OF_THIS_TEST.clear()
+    assert not below, f"delta-v went below its lower bound (mode, smallest margin [m/s]): {below}"

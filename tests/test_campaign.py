@@ -100,12 +100,12 @@ distribution = "gaussian"
 
 
 def test_an_invalid_run_is_refused_before_anything_is_submitted(tmp_path, capsys):
-    # A thrust bound of 2 mN cannot cancel the drag at 250 km: that grid point is refused by the scenario
-    # validator, under the run's grid point and the scenario key.
-    path = _campaign(tmp_path, "weak", '[[grid]]\n"spacecraft.max_thrust_n" = [0.02, 0.002]\n')
+    # A negative thrust bound is no scenario: that grid point is refused by the scenario validator, under the
+    # run's grid point and the scenario key (a weak thruster is valid, and a feasibility question: below).
+    path = _campaign(tmp_path, "weak", '[[grid]]\n"spacecraft.max_thrust_n" = [0.02, -0.002]\n')
     assert main(["campaign", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "grid point 1 (max_thrust_n=0.002): spacecraft.max_thrust_n" in err and "infeasible" in err
+    assert "grid point 1 (max_thrust_n=-0.002): spacecraft.max_thrust_n" in err
     assert not (tmp_path / "out").exists()
 
 

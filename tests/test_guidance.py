@@ -170,12 +170,13 @@ def test_ten_metre_navigation_noise_costs_at_most_1_1_times_the_bound(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("approach_h", "duration_h", "why"),
-    [(1.0, 2.0, "found no transfer to the station"), (4.0, 5.0, "planned to arrive at 13.17 h")],
+    [(1.0, 2.0, "found no transfer to the station"), (4.0, 5.0, "after the deadline orbit.approach_h = 4 h")],
 )
 def test_a_transfer_beyond_the_approach_is_named_in_the_verdict(tmp_path, approach_h, duration_h, why):
-    """A 1 km radial offset (zero relative velocity: about 8 h of transfer at 20 mN) with a short approach: no
-    transfer exists within it. With 1 h the planner finds none even stretched; with 4 h it stretches one past
-    the run's end. Either way the verdict says why station was not kept, not only how far the error went."""
+    """A 1 km radial offset (zero relative velocity: about 8 h of transfer at 20 mN) with a short deadline: no
+    transfer exists within it, though it passes the feasibility check's necessary condition (2.3 m/s against
+    the 2.9 m/s 4 h of 20 mN give). With 1 h the planner finds none even stretched (and the run is not judged);
+    with 4 h it stretches one past the deadline (and the run's end): lost, and the verdict says why."""
     import cosim
 
     result = cosim.run(
@@ -194,5 +195,5 @@ def test_a_transfer_beyond_the_approach_is_named_in_the_verdict(tmp_path, approa
         parallel=False,
     )
     m = result.metrics["fixed"]
-    assert not m.station_kept
+    assert m.station_kept is not True
     assert why in m.station_kept_reason, m.station_kept_reason

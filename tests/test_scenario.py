@@ -61,8 +61,6 @@ def _write(tmp_path, text):
         ("[[space_weather]]\nstart_h = 5.0\ndensity_scale = 2.0\n", "space_weather[0].end_h: required key"),
         ("[spacecraft]\nmax_thrust_n = 0.001\nmin_thrust_n = 0.002\n", "spacecraft.min_thrust_n"),
         ("[sensor]\ninterval_s = 7.0\n", "sensor.interval_s: must divide control.interval_s"),
-        # 1 mN on 100 kg at 250 km is a quarter of the 4.2 mN drag.
-        ("[spacecraft]\nmax_thrust_n = 0.001\n", "cannot cancel the expected drag at 250 km"),
         ("[orbit\naltitude_km = 300.0\n", "not valid TOML"),
         ("[control]\neffort_axis_weights = [10.0, 0.0, 10.0]\n", "control.effort_axis_weights[1]: 0.0 is not above"),
         (

@@ -101,8 +101,8 @@ def test_hovering_holds_the_body_fixed_point_at_its_floor(smallbody_fmu3, hoveri
     m = _hover(smallbody_fmu3, hovering_commissioning, tmp_path)
     assert m.station_kept and m.nmpc_failures == 0
     assert m.mean_position_error_after_approach_m < 1.5
-    assert 1.0 <= m.delta_v_ratio_after_approach < 1.02
-    assert m.delta_v_lower_bound_after_approach_m_s > 3.0  # ~9.4e-4 m/s^2 over an hour: a real floor
+    assert 1.0 <= m.delta_v_floor_ratio_after_approach < 1.02
+    assert m.delta_v_floor_after_approach_m_s > 3.0  # ~9.4e-4 m/s^2 over an hour: a real floor
 
 
 def test_without_the_offset_free_hold_the_nmpc_sags_toward_the_body(smallbody_fmu3, hovering_commissioning, tmp_path):

@@ -54,9 +54,7 @@ ROW_COLUMNS: dict[str, str] = {
 _HINTS = get_type_hints(ModeMetrics)
 _KINDS: dict[Any, str] = {bool: "bool", bool | None: "bool", int: "int64", float: "float64", str: "string"}
 METRIC_COLUMNS: dict[str, str] = {
-    f.name: _KINDS.get(_HINTS[f.name], "string")
-    for f in dataclasses.fields(ModeMetrics)
-    if f.name != "mode"
+    f.name: _KINDS.get(_HINTS[f.name], "string") for f in dataclasses.fields(ModeMetrics) if f.name != "mode"
 }
 # What differs between two runs of the same inputs: timings, memory, and where the run went.
 # What legitimately differs between two executions of the same run: where and how long it ran, and the
@@ -214,10 +212,10 @@ def write_figures(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    done = [r for r in rows if r["status"] != "failed"]
+    written = _acquisition_figure(folder, rows)
+    done = [r for r in rows if r["status"] not in ("failed", "infeasible")]
     modes = sorted({str(r["mode"]) for r in done})
     colours = {"adaptive": "tab:blue", "fixed": "tab:orange"}
-    written = []
     for key in grid_keys:
         xs = sorted({r[key] for r in done if isinstance(r.get(key), (int, float)) and r.get(key) is not None})
         if len(xs) < 2:
@@ -254,6 +252,64 @@ def write_figures(
             ax.grid(True, alpha=0.3)
             ax.legend()
         written.append(_save(fig, folder / f"scatter_{_safe(key)}.png"))
+    return written
+
+
+_OFFSET_KEYS = tuple(f"orbit.initial_offset_rtn_m[{i}]" for i in range(3))
+
+
+def _acquisition_figure(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list[Path]:
+    """``acquisition.png`` where the initial offset is dispersed: per mode, the arrival on station against the
+    offset's size, coloured by the thrust bound (kept, lost, not judged by marker), the delta-v over its lower
+    bound (whole run) against the same, and the infeasible draws apart (refused before flight) with the share
+    of the feasible draws that kept station in the title."""
+    import matplotlib.pyplot as plt
+
+    if not rows or not all(k in rows[0] for k in _OFFSET_KEYS):
+        return []
+    thrust_key = "spacecraft.max_thrust_n"
+    written = []
+    for mode in sorted({str(r["mode"]) for r in rows}):
+        rs = [r for r in rows if r["mode"] == mode]
+        feasible = [r for r in rs if r["status"] != "infeasible"]
+        apart = [r for r in rs if r["status"] == "infeasible"]
+        kept = sum(r["station_kept"] is True for r in feasible)
+        size = {id(r): math.sqrt(sum(_f(r[k]) ** 2 for k in _OFFSET_KEYS)) for r in rs}
+        thrust = np.array([_f(r.get(thrust_key)) * 1e3 for r in feasible], dtype=float)
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+        norm = plt.Normalize(np.nanmin(thrust), np.nanmax(thrust)) if np.isfinite(thrust).any() else None
+        for label, marker, test in (
+            ("kept", "o", lambda r: r["station_kept"] is True),
+            ("lost", "x", lambda r: r["station_kept"] is False),
+            ("not judged", "^", lambda r: r["station_kept"] is None),
+        ):
+            pick = [r for r in feasible if test(r)]
+            if not pick:
+                continue
+            x = [size[id(r)] for r in pick]
+            c = [_f(r.get(thrust_key)) * 1e3 for r in pick]
+            axes[0].scatter(x, [_f(r["arrival_h"]) for r in pick], c=c, norm=norm, cmap="viridis", marker=marker,
+                            s=22, label=f"{label} ({len(pick)})")  # fmt: skip
+            dots = axes[1].scatter(x, [_f(r["delta_v_ratio"]) for r in pick], c=c, norm=norm, cmap="viridis",
+                                   marker=marker, s=22, label=f"{label} ({len(pick)})")  # fmt: skip
+        if apart:
+            for ax in axes:
+                ax.scatter([size[id(r)] for r in apart], [0.0] * len(apart), marker="|", color="tab:red", s=80,
+                           label=f"infeasible, not flown ({len(apart)})")  # fmt: skip
+        if norm is not None and feasible:
+            fig.colorbar(dots, ax=axes[1], label="thrust bound [mN]")
+        axes[0].set_ylabel("arrival on station [h]")
+        axes[1].set_ylabel("delta-v / lower bound (whole run)")
+        axes[1].axhline(1.0, color="black", lw=0.8)
+        for ax in axes:
+            ax.set_xlabel("|initial offset| [m]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+        share = f"{kept} of {len(feasible)} feasible draws kept station" + (
+            f" ({100 * kept / len(feasible):.0f} %)" if feasible else ""
+        )
+        fig.suptitle(f"{mode}: {share}; {len(apart)} infeasible draw(s) refused before flight", fontsize=10)
+        written.append(_save(fig, folder / f"acquisition_{_safe(mode)}.png"))
     return written
 
 
