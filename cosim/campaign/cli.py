@@ -8,7 +8,8 @@ from pathlib import Path
 
 __all__ = ["add_parser", "run", "EXIT_RUNS_FAILED"]
 
-# The campaign finished, but some runs failed or lost station (the summary lists them); 0 when all are ok.
+# The campaign finished, but some runs failed or lost station (the summary lists them); 0 when all are ok
+# (an infeasible draw, refused before flight, and a run that ended before arrival are no failures).
 EXIT_RUNS_FAILED = 3
 
 

@@ -268,8 +268,11 @@ class CampaignOutcome:
 
     @property
     def all_ok(self) -> bool:
+        # An infeasible draw (refused before flight) and a run that ended before arrival are no failures.
         finished = {r["run_id"] for r in self.rows}
-        return len(finished) == len(self.runs) and all(r["status"] == "ok" for r in self.rows)
+        return len(finished) == len(self.runs) and all(
+            r["status"] in ("ok", "infeasible", "not-judged") for r in self.rows
+        )
 
 
 def _cores() -> int:
