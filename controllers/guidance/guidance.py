@@ -299,8 +299,9 @@ class Guidance:
                     # The refinement keeps the arrival time; a replan after a deviation takes the full time.
                     if refine and self.plan is not None:
                         duration = self.plan.t_end - t
-                    elif first:
-                        duration = cfg.transfer.duration_s - t
+                    elif first:  # whole planning steps within the budget: never past a deadline
+                        h = cfg.transfer.plan_step_s
+                        duration = max(h, math.floor((cfg.transfer.duration_s - t) / h + 1e-9) * h)
                     else:  # never ask a replan to arrive before the plan it replaces would have
                         remaining = self.plan.t_end - t if self.plan is not None else 0.0
                         duration = max(cfg.transfer.duration_s, remaining)
