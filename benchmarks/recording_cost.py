@@ -57,6 +57,9 @@ def synthetic_signals(
         thrust_rtn=thrust,
         delta_v=float(step * STEP_S * 5e-5),
         delta_v_lower_bound=float(step * STEP_S * 4.6e-5),
+        delta_v_floor=float(step * STEP_S * 4.6e-5),
+        # the drag's work at constant speed: the energy bound is the floor here (cosim.bound)
+        orbital_work=-float(step * STEP_S * 4.6e-5) * radius * rate,
         coefficients=coefficients,
         candidate_coefficients=coefficients + rng.normal(0.0, 1e-6, coefficients.size) if adaptive else None,
         covariance_trace=1e-2 * settle + 1e-6 if adaptive else math.nan,

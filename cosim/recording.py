@@ -226,7 +226,8 @@ def default_blueprint(
         start=rrb.TimeRangeBoundary.absolute(seconds=float(approach_s)),
         end=rrb.TimeRangeBoundary.infinite(),
     )
-    approach = f"the {approach_s / 3600.0:g} h approach"
+    # With orbit.approach_h = "auto" the arrival is the flight's own (the guidance_arrived event), unknown here.
+    approach = f"the {approach_s / 3600.0:g} h approach" if approach_s > 0 else "the start (arrival: see the events)"
     paths = {mode: ModePaths.for_mode(mode, coefficient_names) for mode in modes}
 
     def side_by_side(make, name: str | None = None) -> rrb.Horizontal:

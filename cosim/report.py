@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim.bound import window_bounds
 from cosim.metrics import ModeMetrics, format_markdown_table, metrics_from_json
 from cosim.series_io import SERIES_FILE, RunSeries, load_series
 
@@ -241,9 +242,14 @@ def _cost(fig, run: RunSeries, data: FigureData) -> None:
             i0 = int(np.argmax(after))
             whole = np.divide(dv, lb, out=np.full_like(dv, np.nan), where=lb > 0)
             _plot(ratio_ax, data, "ratio", f"{mode} whole run", t[after], whole[after], color=color, lw=1.2)
-            d_lb = lb - lb[i0]
+            # The bound of the window from the arrival (cosim.bound; the metrics' own), else the bound's increase.
+            work = s.get("orbital_work")
+            if work is not None and np.isfinite(work).all() and "v_true" in s:
+                d_lb = window_bounds(s["v_true"], work, i0)
+            else:
+                d_lb = lb - lb[i0]
             later = t >= approach_h + 1.0  # an hour of drag first: the ratio of two tiny numbers is noise
-            since = np.divide(dv - dv[i0], d_lb, out=np.full_like(dv, np.nan), where=d_lb > 0)
+            since = np.divide(dv - dv[i0], d_lb, out=np.full_like(dv, np.nan), where=np.nan_to_num(d_lb) > 0)
             if later.any():
                 _plot(
                     ratio_ax,
