@@ -31,7 +31,9 @@ from cosim.series_io import SERIES_FILE, RunSeries, save_series
 from cosim.signals import terminating_signals_raise
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
-from cosim.world.plant import FmuInterfaceError, probe_fmu
+from cosim.world.plant import probe_fmu
+from cosim.world.plant_interface import check_plant
+from cosim.world.truth_atmosphere import atmosphere_phases_h, storm_windows_h
 
 __all__ = [
     "run",
@@ -168,9 +170,9 @@ def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
     config = mission.nmpc_config()
     timer = None
     if config.jit:
-        from controllers.control.ocp_cache import default_cache_dir
+        from controllers.kernel.compile_cache import default_cache_dir
 
-        cache = Path(config.cache_dir) if config.cache_dir is not None else default_cache_dir()
+        cache = Path(config.cache_dir) if config.cache_dir is not None else default_cache_dir("nmpc")
         if not any(cache.glob("nmpc_*.so")):
             say(COMPILE_NOTICE)
         else:  # another configuration is cached; this one may not be: say so if the build takes a while
@@ -287,6 +289,7 @@ def run_commissioning(
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(seed=seed)
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
     reporter = _Progress(progress, None)
     started = time.perf_counter()
@@ -352,14 +355,19 @@ def run(
     if mode not in (*MODES, "both", "all"):
         raise ValueError(f"mode must be one of {', '.join(MODES)}, 'both' (adaptive and fixed) or 'all', got {mode!r}")
     modes = MODE_GROUPS.get(mode, (mode,))
+    # Refuse a plant that does not fit the scenario (its model description) before anything is compiled or
+    # written; then load it (a user's FMU in a child process) and initialise it with the operations' and the
+    # commissioning's parameters.
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
-    # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
-    plant_info = probe_fmu(
-        plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False), isolate=plant is not None
+    commissioning_parameters = mission.plant_parameters(mission.body.commissioning_state(), commissioning=True)
+    probe_fmu(
+        plant_path,
+        mission.plant_parameters(mission.reference_start(), commissioning=False),
+        isolate=plant is not None,
+        also=[commissioning_parameters],
     )
-    if sc.space_weather and not plant_info["has_density_scale"]:
-        raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
     plant_sha256 = file_digest(plant_path)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}
@@ -403,6 +411,8 @@ def run(
             max_thrust_accel=sc.max_thrust_acceleration,
             plan_step_s=sc.guidance.plan_step_s,
             deadline_s=sc.approach_deadline_s,
+            approach_budget_s=sc.approach_budget_s,
+            phases_h=tuple(atmosphere_phases_h(sc)) if sc.plant.body == "earth" else (),
         )
         return {
             m: compute_metrics(
@@ -426,6 +436,8 @@ def run(
             max_thrust_acceleration=sc.max_thrust_acceleration,
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
             scenario=sc.name,
+            library=mission.library,
+            storm_windows_h=storm_windows_h(sc) if sc.plant.body == "earth" else (),
         )
 
     try:
@@ -573,6 +585,7 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
         approach_s=sc.approach_deadline_s or 0.0,
         max_thrust_acceleration=sc.max_thrust_acceleration,
         central_body=mission.body.central_body(),
+        library=mission.library,
     )
     recorder.log_scenario(
         _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"

@@ -21,7 +21,7 @@ from controllers.identification.sindy import SelectionConfig
 from controllers.identification.supervisor import SupervisorConfig
 from controllers.kernel.harmonics import FieldConstants
 from controllers.kernel.library import CandidateLibrary, SindyModel
-from controllers.navigation.filter import NavigationConfig
+from controllers.navigation import NavigationConfig
 from controllers.navigation.measurements import GnssFix
 
 __all__ = [

@@ -361,7 +361,10 @@ def run_campaign(
     summary = res.robustness_table(rows)
     outcome = CampaignOutcome(folder, runs, rows, summary, skipped=skipped, submitted=len(todo))
     outcome.figures = res.write_figures(
-        folder, rows, [k for k in campaign.grid_keys if columns.get(k) == "float64"], campaign.dispersed_keys
+        folder,
+        rows,
+        [k for k in campaign.grid_keys if columns.get(k) in ("float64", "string")],
+        campaign.dispersed_keys,
     )
     _write_summary(campaign, outcome)
     return outcome
@@ -490,8 +493,8 @@ def _write_summary(campaign: Campaign, outcome: CampaignOutcome) -> None:
         res.format_markdown_table(outcome.summary) if outcome.summary else "(no finished runs)",
         "",
     ]
-    margins = [r.get("delta_v_bound_margin_m_s") for r in outcome.rows if r["status"] != "infeasible"]
-    margins = [float(m) for m in margins if m is not None and m == m]
+    found = [r.get("delta_v_bound_margin_m_s") for r in outcome.rows if r["status"] != "infeasible"]
+    margins = [float(m) for m in found if m is not None and m == m]
     if margins:
         lines += [
             f"Smallest delta-v above its lower bound over every node of every flown run: {min(margins):.4g} m/s "
