@@ -229,7 +229,7 @@ class FlightSoftware:
                 self._guidance_covariance(estimate),
                 self.deployed,
                 cfg.horizon_steps,
-                estimate.empirical_acceleration,
+                self._missed_by_deployed(estimate, t),
                 estimate.P_a,
                 estimate.periodic_coefficients,
             )
@@ -257,6 +257,26 @@ class FlightSoftware:
         self._distance = float(np.linalg.norm(estimate.x[:3] - self.reference.at(k)[:3]))
         self._telemetry = self._snapshot(k, u, solution, command)
         return u
+
+    def _missed_by_deployed(self, estimate: NavigationEstimate, t: float) -> np.ndarray:
+        """What the deployed model misses of the non-gravitational acceleration at the estimate [m/s^2],
+        inertial: the filter's empirical acceleration is what *its* force model misses, and the filter may fly
+        another model than the NMPC (the fixes' latest estimate, with its drag, before the supervisor deploys
+        one), so the difference of the two models' non-gravitational terms is added. Without it the guidance's
+        plans lost the drag between the two (a plan refined at 40 min with 1/10 of it, issue 26)."""
+        empirical = estimate.empirical_acceleration
+        flown = self.navigation.force_model
+        if empirical is None or flown is self.deployed or flown.library is not self.deployed.library:
+            return empirical
+        lib = flown.library
+        x = lib.units.state_to_canonical(np.asarray(estimate.x, dtype=float)[None, :])
+        times = lib.units.time_to_canonical(np.array([t])) if lib.time_dependent else None
+        mask = lib.gravitational_mask
+        a = [
+            lib.acceleration(x, np.where(mask, 0.0, np.asarray(m.coefficients, dtype=float)), times)
+            for m in (flown, self.deployed)
+        ]
+        return np.asarray(empirical, dtype=float) + lib.units.acceleration_to_si(a[0] - a[1]).reshape(3)
 
     def _guidance_covariance(self, estimate: NavigationEstimate) -> np.ndarray:
         """The covariance the guidance prices the estimate's noise with: the estimate's own after a fix; through
