@@ -19,6 +19,7 @@ from pathlib import Path
 # the default threads, with identical metrics. A value the user set wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from cosim import signals
 from cosim.campaign import cli as campaign_cli
 
 __all__ = ["main"]
@@ -151,6 +152,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"\nrecording: {result.recording_path}\nmetrics:   {result.metrics_path}")
     if result.report_path is not None:
         print(f"report:    {result.report_path}")
+    if result.stopped_by:
+        folder = result.metrics_path.parent
+        skipped = f" (no report: orbit-cosim report {folder} makes it)" if result.report_skipped else ""
+        print(
+            f"orbit-cosim: {result.stopped_by} came after the run had finished; its result is complete{skipped}",
+            file=sys.stderr,
+        )
     lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
     return EXIT_STATION_LOST if lost else 0
 
@@ -209,24 +217,29 @@ def _cmd_scenarios(_: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C)."""
-    from cosim.errors import USER_ERRORS
+    """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C,
+    128 + N stopped by signal N). SIGINT, SIGTERM and SIGHUP are handled from here on (:mod:`cosim.signals`)."""
+    with signals.handled():
+        try:
+            from cosim.errors import USER_ERRORS
 
-    args = _parser().parse_args(argv)
-    commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios, "campaign": campaign_cli.run}
-    commands["report"] = _cmd_report
-    try:
-        return commands[args.command](args)
-    except KeyboardInterrupt as exc:
-        notes = "\n".join(getattr(exc, "__notes__", []))
-        signum = getattr(exc, "signum", None)
-        print(f"\norbit-cosim: {exc if signum else 'interrupted'}. {notes}", file=sys.stderr)
-        return 128 + signum if signum else EXIT_INTERRUPTED
-    except USER_ERRORS as exc:
-        print(f"orbit-cosim: error: {exc}", file=sys.stderr)
-        for note in getattr(exc, "__notes__", []):
-            print(f"orbit-cosim: {note}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+            args = _parser().parse_args(argv)
+            commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios}
+            commands.update({"campaign": campaign_cli.run, "report": _cmd_report})
+            try:
+                return commands[args.command](args)
+            except USER_ERRORS as exc:
+                with signals.deferred():
+                    print(f"orbit-cosim: error: {exc}", file=sys.stderr)
+                    for note in getattr(exc, "__notes__", []):
+                        print(f"orbit-cosim: {note}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+        except KeyboardInterrupt as exc:
+            with signals.deferred():
+                notes = " ".join(getattr(exc, "__notes__", [])) or "Nothing had been written yet."
+                signum = getattr(exc, "signum", None)
+                print(f"\norbit-cosim: {exc if signum else 'interrupted'}. {notes}", file=sys.stderr)
+            return 128 + signum if signum else EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -23,8 +23,7 @@ import json
 import math
 import multiprocessing
 import time
-from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -116,6 +115,7 @@ def make_report(
     *,
     processes: int = 1,
     dpi: int = _DPI,
+    stop: Callable[[], bool] | None = None,
 ) -> Report:
     """Draw the three figures and write ``report.md`` into ``out_dir``.
 
@@ -123,19 +123,25 @@ def make_report(
         run: the saved series of the run.
         metrics: the modes' metrics, for the table (None: no table).
         out_dir: where to write (created if missing).
-        processes: draw the figures in this many forked processes (where ``fork`` exists); 1 draws them here.
+        processes: draw the figures in forked processes, one a figure (where ``fork`` exists; they die with
+            this process, :func:`cosim.workers.map_forked`); 1 draws them here.
         dpi: the figures' resolution (12 x 7.5 inches).
+        stop: asked while the figures are drawn; True ends the drawing (:class:`cosim.workers.Stopped`).
     """
+    from cosim.workers import Stopped, map_forked
+
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(name, run, out / f"{name}.png", dpi) for name in FIGURES]
     if processes > 1 and "fork" in multiprocessing.get_all_start_methods():
-        context = multiprocessing.get_context("fork")
-        with ProcessPoolExecutor(max_workers=min(processes, len(jobs)), mp_context=context) as pool:
-            drawn = list(pool.map(_draw, *zip(*jobs, strict=True)))
+        drawn = map_forked(_draw, jobs, stop=stop)
     else:
-        drawn = [_draw(*job) for job in jobs]
+        drawn = []
+        for job in jobs:
+            if stop is not None and stop():
+                raise Stopped("stopped before every figure was drawn")
+            drawn.append(_draw(*job))
     path = out / REPORT_FILE
     path.write_text(_markdown(run, metrics), encoding="utf-8")
     return Report(path, {d.name: d for d in drawn}, time.perf_counter() - t0)

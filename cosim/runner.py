@@ -6,28 +6,31 @@ phases (:mod:`cosim.loop`) with the listeners (the series, the recorder, the con
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
 import math
+import signal
 import sys
 import threading
 import time
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from controllers.control.nmpc import Nmpc
+from cosim import signals
 from cosim.assembly import Mission
 from cosim.loop import MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
-from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
+from cosim.output import RunFolder, check_room, estimate_run_bytes, file_digest, run_folder_name
 from cosim.report import format_coefficients
+from cosim.saving import METRICS, RECORDING, bounded, output_error, stop_run
+from cosim.saving import report as report_run
 from cosim.scenario import Scenario, load_scenario
 from cosim.series_io import SERIES_FILE, RunSeries, save_series
-from cosim.signals import terminating_signals_raise
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
 from cosim.world.plant import FmuInterfaceError, probe_fmu
@@ -44,7 +47,6 @@ __all__ = [
     "CommissioningMismatchError",
 ]
 
-RECORDING, METRICS = "recording.rrd", "metrics.json"
 COMPILE_NOTICE = "compiling the NMPC (first run only) ..."
 
 
@@ -61,6 +63,10 @@ class RunResult:
     metrics_path: Path
     complete: bool
     report_path: Path | None = None
+    #: the signal (``"SIGTERM"``) that came after every mode had finished: the result is complete all the same
+    stopped_by: str | None = None
+    #: a report was asked for but not written (a signal while saving, or a failing matplotlib: a warning)
+    report_skipped: bool = False
 
     def table(self) -> str:
         return format_table(self.metrics)
@@ -123,11 +129,13 @@ class _Progress:
 
     def commissioning(self, done: int, total: int, started: float) -> None:
         """A commissioning progress line: ``done`` of ``total`` navigation samples, with the time left."""
+        signals.check()
         elapsed = time.perf_counter() - started
         left = elapsed * (total - done) / done if done else math.nan
         self.say(f"commissioning {100 * done / total:5.1f} %  {done:6d} / {total} samples  ETA {left:5.1f} s")
 
     def on_step(self, mode: str, record: StepRecord) -> None:
+        signals.check()  # a signal whose exception a library swallowed still stops the run (cosim.signals)
         now = time.perf_counter()
         info = ProgressInfo(
             mode,
@@ -341,8 +349,22 @@ def run(
 
     On an exception, Ctrl-C, SIGTERM or SIGHUP the recording is flushed and closed, partial metrics
     (``"complete": false``) are written to ``<run folder>.incomplete/``, a previous complete result stays as it
-    was, and the exception propagates with a note naming both files.
+    was, and the exception propagates with a note naming both files. A signal that comes once every mode has
+    finished does not lose the result: it is saved and committed (without the report, which ``orbit-cosim
+    report`` can make later), and :attr:`RunResult.stopped_by` names the signal. A full disk (ENOSPC, EDQUOT)
+    raises :class:`~cosim.output.NoSpaceError`; a run whose output clearly does not fit is refused before it
+    starts.
     """
+    with signals.handled():
+        return _run(
+            scenario, mode, plant, seed, duration_h, overrides, out_dir, progress, callback, record, parallel, report,
+            commissioning,
+        )  # fmt: skip
+
+
+def _run(
+    scenario, mode, plant, seed, duration_h, overrides, out_dir, progress, callback, record, parallel, report, shared
+) -> RunResult:
     from fmu.build import build_fmu
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -350,7 +372,11 @@ def run(
     if mode not in (*MODES, "both"):
         raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
     modes = MODES if mode == "both" else (mode,)
+    steps = round(sc.scenario.duration_h * 3600.0 / sc.control.interval_s)
+    needed = estimate_run_bytes(steps, len(modes), record=record, report=report)
+    check_room(out_dir, needed)  # before anything is built: a disk that clearly lacks the room is refused at once
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    signals.check()
     mission = Mission.assemble(sc, plant_path)
     # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
     plant_info = probe_fmu(
@@ -362,22 +388,25 @@ def run(
     plant_sha256 = file_digest(plant_path)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}
     inputs = commissioning_inputs(sc, plant_sha256)
-    shared = commissioning
     if shared is not None:
         _check_commissioning(shared, inputs)
     run_info: dict[str, Any] = {
         "commissioning_shared": shared is not None,
         "commissioning_digest": commissioning_digest(inputs),
     }
-    folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
-    (folder.path / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
-
     series = {m: ModeSeries(m) for m in modes}
     outcomes: dict[str, ModeOutcome] = {}
     preloading: list[threading.Thread] = []
 
+    # From the moment the last mode is done, a signal is only remembered: the result is complete, and it is
+    # finished and kept (recording, metrics.json, series.npz, committed); only the report, which `orbit-cosim
+    # report` can make later, is then left out.
+    saving = contextlib.ExitStack()
+
     def mode_done(mode: str, outcome: ModeOutcome) -> None:
         outcomes[mode] = outcome
+        if len(outcomes) == len(modes):
+            saving.enter_context(signals.deferred())
         if report and not preloading:  # a core is free once a mode is done: import matplotlib meanwhile
             preloading.append(threading.Thread(target=_preload_report, name="report-preload", daemon=True))
             preloading[0].start()
@@ -421,46 +450,75 @@ def run(
             scenario=sc.name,
         )
 
+    def keep_incomplete(run_folder: RunFolder, exc: BaseException, modes_complete: bool) -> BaseException:
+        """The stopped or failed run's files as ``NAME.incomplete``: the exception to raise (see stop_run)."""
+
+        def write_metrics(folder_path: Path) -> None:
+            info = _run_info(sc, plant_path, complete=False, error=repr(exc), **run_info)
+            write_metrics_json(folder_path / METRICS, metrics(modes_complete), info)
+
+        return stop_run(run_folder, exc, recorder, write_metrics, run_series, needed)
+
+    stopped: BaseException | None = None  # a signal that came once every mode was done
+    folder: RunFolder | None = None
+    saving.__enter__()
     try:
-        with terminating_signals_raise():
-            started = time.perf_counter()
-            if shared is None:
-                commissioning = _with_inputs(
-                    commission(mission, reporter.say, lambda done, total: reporter.commissioning(done, total, started)),
-                    inputs,
-                )
-            else:
-                commissioning = shared
-                reporter.say(f"commissioning: shared ({run_info['commissioning_digest'][:12]}), not run again")
-            reference = mission.reference()
-            nmpc = _build_nmpc(mission, reporter.say)
-            ops = Operations(mission, commissioning.model, reference, nmpc, reporter.say)
-            use_processes = parallel_available(len(modes)) if parallel is None else parallel and len(modes) > 1
-            if record:
-                recorder = _open_recorder(folder.path / RECORDING, mission, modes, commissioning)
-            listeners = [*series.values(), *([recorder] if recorder else []), reporter]
-            run_modes(modes, ops.fly, listeners, parallel=use_processes, on_done=mode_done)
-            if recorder is not None:
-                recorder.close()
+        with signals.deferred():  # the folder is made whole, or not at all
+            folder = RunFolder(out_dir, run_folder_name(sc.name, mode, sc.scenario.seed, identity))
+            try:
+                (folder.path / "scenario.toml").write_text(sc.to_toml(), encoding="utf-8")
+            except OSError as exc:
+                folder.discard_for_space(None)
+                raise output_error(exc, folder, needed) from None
+        signals.check()
+        started = time.perf_counter()
+        if shared is None:
+            commissioning = _with_inputs(
+                commission(mission, reporter.say, lambda done, total: reporter.commissioning(done, total, started)),
+                inputs,
+            )
+        else:
+            commissioning = shared
+            reporter.say(f"commissioning: shared ({run_info['commissioning_digest'][:12]}), not run again")
+        signals.check()
+        reference = mission.reference()
+        nmpc = _build_nmpc(mission, reporter.say)
+        signals.check()
+        ops = Operations(mission, commissioning.model, reference, nmpc, reporter.say)
+        use_processes = parallel_available(len(modes)) if parallel is None else parallel and len(modes) > 1
+        if record:
+            c = commissioning
+            recorder = bounded(lambda: _open_recorder(folder.path / RECORDING, mission, modes, c), 60.0, "opening")
+        listeners = [*series.values(), *([recorder] if recorder else []), reporter]
+        run_modes(modes, ops.fly, listeners, parallel=use_processes, on_done=mode_done)
     except BaseException as exc:
-        _close_after_failure(recorder, exc)
-        _write_metrics(
-            folder.path / METRICS,
-            metrics(False),
-            _run_info(sc, plant_path, complete=False, error=repr(exc), **run_info),
-        )
-        _save_series_after_failure(folder.path / SERIES_FILE, run_series(), exc)
-        where = folder.keep_incomplete()
-        exc.add_note(f"partial metrics: {where / METRICS}" + (f"; recording: {where / RECORDING}" if recorder else ""))
-        raise
-    result = metrics(True)
-    write_metrics_json(folder.path / METRICS, result, _run_info(sc, plant_path, complete=True, **run_info))
-    for thread in preloading:
-        thread.join()
-    report_written = _save_and_report(folder.path, run_series(), result, reporter.say) if report else None
-    if not report:
-        save_series(folder.path / SERIES_FILE, run_series())
-    final = folder.commit()
+        if folder is None or folder.state != "running":
+            saving.close()
+            raise
+        if not (isinstance(exc, KeyboardInterrupt) and len(outcomes) == len(modes)):
+            with saving:
+                raise keep_incomplete(folder, exc, modes_complete=False) from None
+        stopped = exc  # everything was computed before the signal: finish the result and keep it
+    with saving, signals.deferred():
+        try:
+            if recorder is not None:
+                bounded(recorder.close, 300.0, "closing")
+            result = metrics(True)
+            write_metrics_json(folder.path / METRICS, result, _run_info(sc, plant_path, complete=True, **run_info))
+            for thread in preloading:
+                thread.join()
+            saved = run_series()
+            save_series(folder.path / SERIES_FILE, saved)
+            report_written = None
+            if report and stopped is None and signals.pending() is None:
+                report_written = report_run(folder.path, saved, result, reporter.say)
+            final = folder.commit()
+        except BaseException as exc:
+            raise keep_incomplete(folder, exc, modes_complete=True) from None
+    signum = getattr(stopped, "signum", signal.SIGINT) if stopped is not None else signals.pending()
+    stopped_by = signal.Signals(signum).name if signum is not None else None
+    if stopped_by:
+        reporter.say(f"{stopped_by} came after the run had finished: its result is complete in {final}")
     return RunResult(
         sc,
         result,
@@ -470,23 +528,9 @@ def run(
         final / METRICS,
         complete=True,
         report_path=final / report_written.name if report_written is not None else None,
+        stopped_by=stopped_by,
+        report_skipped=report and report_written is None,
     )
-
-
-def _save_and_report(
-    path: Path, saved: RunSeries, metrics: Mapping[str, ModeMetrics], say: Callable[[str], None]
-) -> Path | None:
-    """Save the series and write the report; a report that fails is a warning, never a failed run."""
-    from cosim.report import make_report
-
-    save_series(path / SERIES_FILE, saved)
-    try:
-        report = make_report(saved, metrics, path, processes=3 if parallel_available(2) else 1)
-    except Exception as exc:  # matplotlib missing or broken: the run's results stand without the figures
-        warnings.warn(f"the report could not be written ({type(exc).__name__}: {exc})", RuntimeWarning, stacklevel=3)
-        return None
-    say(f"report: {len(report.figures)} figures and {report.path.name} in {report.elapsed_s:.2f} s")
-    return report.path
 
 
 def _preload_report() -> None:
@@ -496,13 +540,6 @@ def _preload_report() -> None:
         preload()
     except Exception:
         pass
-
-
-def _save_series_after_failure(path: Path, saved: RunSeries, exc: BaseException) -> None:
-    try:
-        save_series(path, saved)
-    except Exception as save_error:  # the run's own error is the one to report
-        exc.add_note(f"the series could not be saved: {save_error}")
 
 
 def _selection_headline(result: RunResult) -> str:
@@ -533,23 +570,6 @@ def _selection_headline(result: RunResult) -> str:
 
 
 _HEADLINES: dict[str, Callable[[RunResult], str]] = {"commissioning-900km": _selection_headline}
-
-
-def _close_after_failure(recorder, exc: BaseException) -> None:
-    """Close the recording after a failure; a second failure (a full disk) becomes a note, not a new error."""
-    if recorder is None:
-        return
-    try:
-        recorder.close(error=exc)
-    except Exception as close_error:  # the run's own error is the one to report
-        exc.add_note(f"the recording could not be closed: {close_error}")
-
-
-def _write_metrics(path: Path, metrics: dict[str, ModeMetrics], info: dict) -> None:
-    try:
-        write_metrics_json(path, metrics, info)
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror or exc}") from exc
 
 
 def _open_recorder(path: Path, mission: Mission, modes, commissioning: CommissioningResult):

@@ -7,9 +7,12 @@ NMPC build) and streams its records and events back in batches through a pipe. T
 listeners (series, recorder, progress) in each mode's order, so what the listeners see is what the
 sequential run gives them, interleaved between modes. Elsewhere the modes run one after the other in-process.
 
-A child ignores SIGINT (the parent decides) and turns SIGTERM into ``SystemExit``, so its plant's context
-manager still removes the FMU's temporary folder. A failure in a child is re-raised in the parent with the
-child's traceback as a note; a failure or interruption in the parent terminates the children.
+A child ignores SIGINT and SIGHUP (the parent decides), turns SIGTERM into ``SystemExit``, so its plant's
+context manager still removes the FMU's temporary folder, and dies with its parent (``PR_SET_PDEATHSIG``):
+no child outlives the run holding the caller's pipes. A failure in a child is re-raised in the parent with
+the child's traceback as a note; a failure or interruption in the parent terminates the children.
+
+:func:`map_forked` runs independent jobs the same way, one forked child each (the report's figures).
 """
 
 from __future__ import annotations
@@ -25,12 +28,13 @@ import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
-from typing import cast
+from typing import Any, cast
 
+from cosim import signals
 from cosim.metrics import peak_memory_mb
 from cosim.step import RunEvent, StepListener, StepRecord
 
-__all__ = ["ModeOutcome", "ModeTarget", "run_modes", "parallel_available"]
+__all__ = ["ModeOutcome", "ModeTarget", "run_modes", "parallel_available", "map_forked", "Stopped"]
 
 _BATCH_RECORDS = 64
 _BATCH_SECONDS = 0.5
@@ -115,22 +119,10 @@ def _sigterm(signum, frame):  # pragma: no cover (runs in a child)
     raise SystemExit(128 + signum)
 
 
-def _die_with_parent() -> None:  # pragma: no cover (runs in a child)
-    """Ask Linux to send SIGTERM to this process when its parent dies (even by SIGKILL): no orphan flies on."""
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG = 1
-    except (OSError, AttributeError):
-        pass
-
-
 def _child(
     mode: str, target: ModeTarget, conn: Connection, inherited: Sequence[Connection], temp_root: str
 ) -> None:  # pragma: no cover (runs in a child)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, _sigterm)
-    _die_with_parent()
+    signals.reset_in_child(on_sigterm=_sigterm)
     # The plant's unpacked copy (and any other temporary file) goes under the parent's folder for the modes,
     # which the parent removes whatever becomes of this process (a SIGKILL leaves no finaliser to run).
     tempfile.tempdir = temp_root
@@ -145,8 +137,8 @@ def _child(
             conn.send([("done", ModeOutcome(time.perf_counter() - t0, peak_memory_mb()))])
         except SystemExit:
             # Terminated (SIGTERM from the parent, which has stopped reading): a last batch would only block
-            # on a full pipe until the parent's SIGKILL.
-            return
+            # on a full pipe until the parent's SIGKILL. The exit status (128 + N) says why.
+            raise
         except BaseException as exc:
             try:
                 payload = pickle.dumps(exc)
@@ -192,30 +184,119 @@ def _run_forked(
                 except EOFError:
                     process.join()
                     del children[conn]
-                    raise RuntimeError(
-                        f"the {mode} mode's process ended without a result (exit status {process.exitcode})"
-                    ) from None
+                    _ended_without_result(f"the {mode} mode's process", process.exitcode)
                 for item in batch:
                     if item[0] == "step":
                         fanout.on_step(item[1], item[2])
                     elif item[0] == "event":
                         fanout.on_event(item[1])
                     elif item[0] == "done":
+                        # Every record of the mode has reached the listeners: it is done, whatever comes next.
                         del children[conn]
-                        process.join()
                         on_done(mode, item[1])
+                        process.join()
+                        conn.close()
                     else:
                         exc = pickle.loads(item[1])
                         exc.add_note(f"in the {mode} mode's process:\n{item[2]}")
                         raise exc
     finally:
-        for _, process in children.values():
-            if process.is_alive():
-                process.terminate()
-        for conn, (_, process) in children.items():
-            process.join(timeout=5.0)
-            if process.is_alive():
-                process.kill()
+        with signals.deferred():  # a second signal must not leave a child running
+            _stop_children([(conn, process) for conn, (_, process) in children.items()])
+            shutil.rmtree(temp_root, ignore_errors=True)
+
+
+def _stop_children(children: Sequence[tuple[Connection, multiprocessing.process.BaseProcess]]) -> None:
+    for _, process in children:
+        if process.is_alive():
+            process.terminate()
+    for conn, process in children:
+        process.join(timeout=5.0)
+        if process.is_alive():
+            process.kill()
+            process.join()
+        conn.close()
+
+
+def _ended_without_result(what: str, exitcode: int | None) -> None:
+    """A child ended without sending its result: the parent's own pending signal, a signal that stopped the
+    child alone (someone stopped it, e.g. systemd stopping the whole group), or a crash."""
+    signals.check()
+    signum = -exitcode if exitcode is not None and exitcode < 0 else None
+    if exitcode is not None and exitcode > 128:  # SystemExit(128 + N) from the child's SIGTERM handler
+        signum = exitcode - 128
+    if signum is not None and signum in (signal.SIGTERM, getattr(signal, "SIGHUP", None), signal.SIGINT):
+        stopped = signals.exception_for(signum)
+        stopped.add_note(f"{what} was stopped by {signal.Signals(signum).name}")
+        raise stopped
+    how = f"killed by {signal.Signals(signum).name}" if signum else f"exit status {exitcode}"
+    hint = " (out of memory?)" if signum == signal.SIGKILL else ""
+    raise RuntimeError(f"{what} ended without a result ({how}){hint}")
+
+
+class Stopped(Exception):
+    """:func:`map_forked` was stopped by its ``stop`` callback; the children were ended."""
+
+
+def _map_child(function: Callable[..., Any], job: tuple, conn: Connection) -> None:  # pragma: no cover (a child)
+    signals.reset_in_child()  # SIGTERM kills at once: nothing here needs cleaning up
+    try:
+        try:
+            conn.send(("ok", function(*job)))
+        except BaseException as exc:
+            try:
+                payload = pickle.dumps(exc)
+            except Exception:
+                payload = pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
+            conn.send(("error", payload, traceback.format_exc()))
+    except OSError:  # the parent is gone
+        os._exit(1)
+    finally:
+        conn.close()
+
+
+def map_forked(
+    function: Callable[..., Any],
+    jobs: Sequence[tuple],
+    *,
+    stop: Callable[[], bool] | None = None,
+    poll_s: float = 0.2,
+) -> list[Any]:
+    """``[function(*job) for job in jobs]``, each job in a forked child of its own (``fork`` only).
+
+    A job that raises re-raises here (its traceback as a note). ``stop`` is asked every ``poll_s`` seconds:
+    when it says True the children are ended and :class:`Stopped` is raised. An exception or a signal in
+    the parent ends them too; they die with the parent in any case.
+    """
+    context = multiprocessing.get_context("fork")
+    results: list[Any] = [None] * len(jobs)
+    children: dict[Connection, tuple[int, multiprocessing.process.BaseProcess]] = {}
+    try:
+        for i, job in enumerate(jobs):
+            receive, send = context.Pipe(duplex=False)
+            child = context.Process(target=_map_child, args=(function, job, send), name=f"job-{i}", daemon=True)
+            child.start()
+            send.close()
+            children[receive] = (i, child)
+        while children:
+            if stop is not None and stop():
+                raise Stopped("stopped before every job had finished")
+            for conn in cast(list[Connection], wait(list(children), timeout=poll_s)):
+                i, process = children.pop(conn)
+                try:
+                    message = conn.recv()
+                except EOFError:
+                    process.join()
+                    _ended_without_result(f"job {i}'s process", process.exitcode)
+                finally:
+                    conn.close()
                 process.join()
-            conn.close()
-        shutil.rmtree(temp_root, ignore_errors=True)
+                if message[0] == "error":
+                    exc = pickle.loads(message[1])
+                    exc.add_note(f"in job {i}'s process:\n{message[2]}")
+                    raise exc
+                results[i] = message[1]
+    finally:
+        with signals.deferred():
+            _stop_children([(conn, process) for conn, (_, process) in children.items()])
+    return results

@@ -13,7 +13,10 @@ Each build stages the model description and the C sources into a temporary direc
 platform binary with ``fmpy.build.build_platform_binary`` and zips the result to
 ``fmu/_build/fmi<version>/<ModelIdentifier>.fmu``. A stamp file beside the archive holds the hash of every
 input, so a build only runs when the sources changed; writes go through temporary files and an atomic
-rename, so concurrent builds are safe.
+rename, so concurrent builds are safe. The build's folders are 0755 and its files 0644 whatever the umask: an
+installed artefact every user may read and no other may replace. The compile runs in a forked child that
+leads its own process group, which an interruption (Ctrl-C, a terminating signal) ends whole: cmake, make
+and the compilers, not only cmake.
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import contextlib
 import hashlib
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -145,15 +149,73 @@ def _compile(staging: Path, cmake_dir: Path, log: Path) -> None:
     _check_toolchain(env)
     old_path = os.environ.get("PATH", "")
     os.environ["PATH"] = env["PATH"]
-    try:
+
+    def build() -> None:
         with _output_to(log):
             # -Wall -Wextra -Wpedantic (fmpy's all_warnings): the build log shows any warning, and a test
             # keeps it empty (tests/test_fmu_build.py).
             build_platform_binary(staging, build_dir=cmake_dir, all_warnings=True, cmake_options=dict(CMAKE_OPTIONS))
+
+    try:
+        _in_own_process_group(build)
     except (subprocess.CalledProcessError, OSError) as exc:
         raise FmuBuildError(f"compiling the FMU in {staging} failed: {exc}; the build log is {log}") from exc
     finally:
         os.environ["PATH"] = old_path
+    os.chmod(log, 0o644)
+
+
+def _in_own_process_group(function) -> None:
+    """``function()`` in a forked child that leads a process group of its own; an interruption here ends the
+    whole group (SIGTERM, then SIGKILL) before it propagates. Where there is no fork, a plain call."""
+    if not hasattr(os, "fork"):
+        function()
+        return
+    pid = os.fork()
+    if pid == 0:  # pragma: no cover (the child)
+        status = 1
+        try:
+            os.setpgid(0, 0)
+            signal.signal(signal.SIGINT, signal.SIG_DFL)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+            function()
+            status = 0
+        except BaseException as exc:
+            print(f"the FMU build failed: {type(exc).__name__}: {exc}", file=sys.stderr)
+        finally:
+            os._exit(status)
+    try:
+        os.setpgid(pid, pid)  # also here: whichever of the two runs first, the group exists before a kill
+    except OSError:
+        pass
+    try:
+        _, status = os.waitpid(pid, 0)
+    except BaseException:
+        for signum in (signal.SIGTERM, signal.SIGKILL):
+            try:
+                os.killpg(pid, signum)
+            except ProcessLookupError:
+                break
+            if _reaped_within(pid, 5.0):
+                break
+        raise
+    code = os.waitstatus_to_exitcode(status)
+    if code != 0:
+        raise subprocess.CalledProcessError(code, "fmpy.build.build_platform_binary")
+
+
+def _reaped_within(pid: int, seconds: float) -> bool:
+    import time
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            if os.waitpid(pid, os.WNOHANG)[0] == pid:
+                return True
+        except ChildProcessError:
+            return True
+        time.sleep(0.05)
+    return False
 
 
 @contextlib.contextmanager
@@ -179,6 +241,21 @@ def _zip(staging: Path, archive: Path) -> None:
         for path in sorted(staging.rglob("*")):
             if path.is_file():
                 zf.write(path, path.relative_to(staging).as_posix())
+
+
+def _make_dir(path: Path) -> None:
+    """``path`` and its missing parents, each 0755 exactly (``mkdir``'s mode is masked by the umask)."""
+    missing = []
+    here = path
+    while not here.exists() and here != here.parent:
+        missing.append(here)
+        here = here.parent
+    for folder in reversed(missing):
+        try:
+            folder.mkdir()
+        except FileExistsError:
+            continue
+        os.chmod(folder, 0o755)
 
 
 def _atomic_write(path: Path, write) -> None:
@@ -214,7 +291,7 @@ def build_fmu(
         raise FmuBuildError(f"fmi_version must be one of {SUPPORTED_VERSIONS}, got {fmi_version!r}")
     identifier = _check_model(model)
     out_dir = (Path(build_dir) if build_dir is not None else DEFAULT_BUILD_DIR).resolve() / f"fmi{fmi_version}"
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _make_dir(out_dir)
     archive = out_dir / f"{identifier}.fmu"
     stamp = out_dir / f"{identifier}.fmu.sha256"
     log = out_dir / ("build.log" if model == DEFAULT_MODEL else f"{identifier}.build.log")

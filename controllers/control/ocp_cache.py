@@ -12,7 +12,12 @@ A library is code that this process will run, so the cache trusts nothing it did
 * each entry has a sidecar ``<library>.sha256`` with the hash of its content, checked before loading; an
   entry that is damaged (empty, truncated, garbage) or whose load fails is compiled again;
 * a cache directory or file that is not owned by this user, or that group or others can write, is refused
-  with a :class:`~controllers.control.config.CompileCacheError` (another user could plant a library there).
+  with a :class:`~controllers.control.config.CompileCacheError` (another user could plant a library there);
+* the cache makes its folders 0700 and its files 0644 whatever the umask (a umask of 000 would otherwise make
+  folders that the check above refuses).
+
+The compiler runs in a process group of its own, ended whole (the driver and its ``cc1``) when this process
+is interrupted, so that nothing goes on compiling after a run has stopped.
 
 Without a C compiler (or if compilation fails) :func:`compile_cached` issues a
 :class:`NmpcCompilationWarning` and returns ``None``; the caller then runs the uncompiled CasADi functions
@@ -24,6 +29,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import signal
 import stat
 import subprocess
 import tempfile
@@ -159,8 +165,22 @@ def _check_trusted(path: Path, *, sticky_ok: bool = False) -> None:
 
 
 def _make_private_dir(directory: Path) -> None:
-    """The cache directory, made private; it and its parent (which could swap it) must be trusted."""
-    directory.mkdir(mode=0o700, parents=True, exist_ok=True)
+    """The cache directory, made private; it and its parent (which could swap it) must be trusted.
+
+    Every folder it creates on the way is 0700 exactly: ``mkdir``'s mode is masked by the umask, and
+    ``parents=True`` makes the parents 0777 & ~umask.
+    """
+    missing = []
+    here = directory.absolute()
+    while not here.exists() and here != here.parent:
+        missing.append(here)
+        here = here.parent
+    for folder in reversed(missing):
+        try:
+            folder.mkdir(mode=0o700)
+        except FileExistsError:  # another run made it meanwhile: it is checked like any existing folder
+            continue
+        os.chmod(folder, 0o700)
     _check_trusted(directory)
     _check_trusted(directory.parent, sticky_ok=True)
 
@@ -196,13 +216,8 @@ def _compile(source: str, compiler: str, library_path: Path) -> float:
         c_file = Path(tmp, library_path.stem + ".c")
         c_file.write_text(source)
         partial = Path(tmp, library_path.name)
-        subprocess.run(
-            [compiler, *_COMPILER_FLAGS, str(c_file), "-o", str(partial), "-lm"],
-            check=True,
-            capture_output=True,
-            text=True,
-        )
-        os.chmod(partial, 0o755)
+        _run_compiler([compiler, *_COMPILER_FLAGS, str(c_file), "-o", str(partial), "-lm"])
+        os.chmod(partial, 0o644)  # loaded with dlopen, which needs it readable, not executable
         stamp = Path(tmp, library_path.name + ".sha256")
         stamp.write_text(_digest(partial) + "\n")
         os.chmod(stamp, 0o644)
@@ -210,3 +225,31 @@ def _compile(source: str, compiler: str, library_path: Path) -> float:
         os.replace(partial, library_path)
         os.replace(stamp, library_path.with_name(library_path.name + ".sha256"))
     return time.perf_counter() - start
+
+
+def _run_compiler(command: list[str]) -> None:
+    """Run the compiler in a process group of its own; an interruption (Ctrl-C, a terminating signal raised
+    as an exception) ends the whole group, ``gcc`` and the ``cc1`` it started, before it propagates."""
+    process = subprocess.Popen(
+        command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
+    )
+    try:
+        out, err = process.communicate()
+    except BaseException:
+        _end_group(process)
+        raise
+    if process.returncode:
+        raise subprocess.CalledProcessError(process.returncode, command, out, err)
+
+
+def _end_group(process: subprocess.Popen) -> None:
+    for signum, wait_s in ((signal.SIGTERM, 5.0), (signal.SIGKILL, None)):  # gcc removes its files on SIGTERM
+        try:
+            os.killpg(process.pid, signum)
+        except ProcessLookupError:
+            pass
+        try:
+            process.wait(timeout=wait_s)
+            return
+        except subprocess.TimeoutExpired:
+            continue

@@ -27,17 +27,17 @@ def run(args: argparse.Namespace) -> int:
     Returns 0 when every run kept station, 3 when some failed or lost station; SIGTERM and SIGHUP end it
     like Ctrl-C (the finished runs are kept; the same command resumes).
     """
+    from cosim import signals
     from cosim.campaign.execute import SUMMARY, reproduce_command, run_campaign
     from cosim.campaign.results import format_markdown_table
     from cosim.campaign.spec import CampaignError, load_campaign
-    from cosim.signals import terminating_signals_raise
 
     if args.workers is not None and args.workers < 1:
         raise CampaignError("--workers", [f"--workers: {args.workers} must be at least 1"])
     if args.workers is not None and args.scheduler:
         raise CampaignError("--workers", ["--workers: the workers of --scheduler are the cluster's own"])
     campaign = load_campaign(args.file)
-    with terminating_signals_raise():
+    with signals.handled():
         outcome = run_campaign(
             campaign,
             out_root=args.out,
