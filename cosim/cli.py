@@ -112,19 +112,29 @@ def _parser() -> argparse.ArgumentParser:
 
 def parse_overrides(items: list[str]) -> dict[str, object]:
     """``["sensor.sigma_position_m=3", "reference.kind=circular"]`` -> a dict of TOML-typed values."""
-    from cosim.scenario import ScenarioError, tomllib
+    from cosim.scenario import MAX_LINE_CHARS, ScenarioError, nested_too_deep, tomllib
 
     out: dict[str, object] = {}
     problems = []
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            problems.append(f"--set {item!r}: expected TABLE.KEY=VALUE")
+            problems.append(f"--set {item[:80]!r}: expected TABLE.KEY=VALUE")
+            continue
+        if len(item) > MAX_LINE_CHARS:
+            problems.append(f"--set {key.strip()[:80]}: the value is {len(text)} characters long")
             continue
         try:
             value: object = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()  # a bare word is a string (reference.kind=circular)
+        except (RecursionError, ValueError, MemoryError) as exc:  # nested too deeply, too many digits
+            reason = "nested too deeply" if isinstance(exc, RecursionError) else str(exc).split(";")[0]
+            problems.append(f"--set {key.strip()[:80]}: not a usable value ({reason})")
+            continue
+        if nested_too_deep(value) is not None:
+            problems.append(f"--set {key.strip()[:80]}: the value is nested too deeply")
+            continue
         out[key.strip()] = value
     if problems:
         raise ScenarioError("--set", problems)

@@ -26,6 +26,7 @@ import re
 import secrets
 import shutil
 import socket
+import stat
 import subprocess
 import sys
 from collections.abc import Callable
@@ -177,7 +178,8 @@ class RunFolder:
             self.final = self.out_dir / name
             salvage_abandoned(self.out_dir)
             self.path = self.out_dir / f".{name}.partial-{_HOST}-{os.getpid()}-{secrets.token_hex(3)}"
-            self.path.mkdir()
+            self.path.mkdir(mode=0o755)
+            _not_writable_by_others(self.path)
         except OSError as exc:
             raise OutputError(
                 f"cannot write results to --out {self.out_dir.resolve()}: {exc.strerror or exc}"
@@ -190,6 +192,8 @@ class RunFolder:
         Two runs of the same inputs that finish at once (a campaign started twice) each put a complete
         folder in place, the last one staying: a rename onto a folder that appeared meanwhile is tried again.
         """
+        for entry in self.path.iterdir():  # whatever the umask and whoever wrote them (Rerun, NumPy, matplotlib)
+            _not_writable_by_others(entry)
         for _ in range(8):
             old = None
             if self.final.exists():
@@ -234,6 +238,8 @@ class RunFolder:
     def keep_incomplete(self) -> Path:
         """Keep a failed or interrupted run's files as ``NAME.incomplete``; a complete result stays as it was."""
         target = self.out_dir / f"{self.final.name}.incomplete"
+        for entry in self.path.iterdir() if self.path.is_dir() else ():
+            _not_writable_by_others(entry)
         for _ in range(8):
             try:
                 if target.exists():
@@ -248,6 +254,17 @@ class RunFolder:
             return self.path
         self.path, self.state = target, "incomplete"
         return target
+
+
+def _not_writable_by_others(path: Path) -> None:
+    """Drop the group and others' write bits (a umask of 000 gives 0777 folders and 0666 files); a stricter
+    umask's choice is kept."""
+    try:
+        mode = path.lstat().st_mode
+        if not stat.S_ISLNK(mode) and mode & 0o022:
+            os.chmod(path, stat.S_IMODE(mode) & ~0o022)
+    except OSError:
+        pass
 
 
 def _alive(pid: int) -> bool:

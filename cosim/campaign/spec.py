@@ -27,7 +27,7 @@ from typing import Any, get_type_hints
 
 import numpy as np
 
-from cosim.scenario import Scenario, ScenarioError, load_scenario, shipped_scenarios, tomllib
+from cosim.scenario import Scenario, ScenarioError, TomlFileError, load_scenario, read_toml, shipped_scenarios
 
 __all__ = [
     "CampaignError",
@@ -173,20 +173,17 @@ def load_campaign(name_or_path: str | Path) -> Campaign:
     shipped = shipped_campaigns()
     if not path.suffix and str(name_or_path) in shipped:
         path = shipped[str(name_or_path)]
+    if path.exists() and not path.is_file():
+        raise CampaignError(str(path.resolve()), ["not a regular file (a directory, a FIFO or a device)"])
     if not path.is_file():
         raise CampaignError(
             str(name_or_path), [f"no such campaign file or shipped campaign (shipped: {', '.join(shipped) or 'none'})"]
         )
     source = str(path.resolve())
     try:
-        text = path.read_text(encoding="utf-8")
-        data = tomllib.loads(text)
-    except UnicodeDecodeError:
-        raise CampaignError(source, ["not a text file: a campaign is TOML"]) from None
-    except OSError as exc:
-        raise CampaignError(source, [f"cannot read the file: {exc.strerror or exc}"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(source, [f"not valid TOML: {exc}"]) from None
+        data, text = read_toml(path)  # size, encoding, line length and nesting checked as for a scenario
+    except TomlFileError as exc:
+        raise CampaignError(source, [str(exc)]) from None
     return parse_campaign(data, source=source, text=text)
 
 
