@@ -16,8 +16,12 @@ workers that need it, and computes it again if the worker holding it dies).
 
 from __future__ import annotations
 
+import hashlib
+import json
 import logging
+import math
 import os
+import pickle
 import secrets
 import socket
 import sys
@@ -44,6 +48,8 @@ __all__ = [
 ]
 
 CAMPAIGN_FILE, SUMMARY = "campaign.toml", "summary.md"
+LOOPBACK = "127.0.0.1"  # the embedded cluster listens here only
+_ATTEMPTS = ".attempts"  # runs/<run_id>/.attempts/<token>.json: an attempt in flight (left behind if it dies)
 _ALLOWED_FAILURES = 1  # a run whose worker dies is tried once more on another worker, then recorded failed
 
 
@@ -95,13 +101,66 @@ def _deadline(timeout_s: float):
     return check
 
 
-def _worker_name() -> str:
+def _worker_address() -> str:
     try:
         from distributed import get_worker
 
-        return f"{get_worker().address} pid {os.getpid()}"
+        return str(get_worker().address)
     except (ImportError, ValueError):
-        return f"{socket.gethostname()} pid {os.getpid()}"
+        return socket.gethostname()
+
+
+def _worker_name() -> str:
+    return f"{_worker_address()} pid {os.getpid()}"
+
+
+def _pid_alive(pid: Any) -> bool:
+    try:
+        os.kill(int(pid), 0)
+    except (ProcessLookupError, ValueError, TypeError, OverflowError):
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def dead_attempts(run_dir: Path, *, remove: bool = False) -> list[str]:
+    """The earlier attempts of a run whose worker died before finishing it (their marker in
+    ``runs/<run_id>/.attempts/`` is still there, and their process is gone): ``"worker tcp://... died"``.
+
+    A marker of a live process on this host is an attempt in flight (the same campaign started twice), not
+    a death. ``remove`` deletes the markers reported.
+    """
+    said = []
+    for marker in sorted((run_dir / _ATTEMPTS).glob("*.json")):
+        try:
+            info = json.loads(marker.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if info.get("host") == socket.gethostname() and _pid_alive(info.get("pid")):
+            continue
+        said.append(f"worker {info.get('worker', '?')} (pid {info.get('pid', '?')} on {info.get('host', '?')}) died")
+        if remove:
+            marker.unlink(missing_ok=True)
+    return said
+
+
+@contextmanager
+def _attempt(run_dir: Path) -> Iterator[list[str]]:
+    """Mark this attempt of a run while it runs (its worker, pid and host; removed at the end, left behind if
+    the worker dies) and yield why it is a redo: the earlier attempts whose worker died."""
+    died = dead_attempts(run_dir, remove=True)
+    marker = run_dir / _ATTEMPTS / f"{secrets.token_hex(4)}.json"
+    try:
+        marker.parent.mkdir(parents=True, exist_ok=True)
+        info = {"worker": _worker_address(), "pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
+        marker.write_text(json.dumps(info), encoding="utf-8")
+    except OSError:  # a full or read-only disk: the run itself will say so
+        pass
+    try:
+        yield died
+    finally:
+        marker.unlink(missing_ok=True)
 
 
 def _describe(exc: BaseException) -> str:
@@ -113,22 +172,52 @@ def _describe(exc: BaseException) -> str:
 def execute_commissioning(task: CommissioningTask) -> dict[str, Any]:
     """The shared commissioning of a group of runs (in a Dask worker): :func:`cosim.runner.run_commissioning`.
 
-    Returns ``{"commissioning": CommissioningWithInputs or None, "error": str, "worker": str,
-    "wall_time_s": float}``; an exception is returned as ``error`` (each run then commissions alone and
+    Returns the sealed entry (:func:`seal_commissioning`: ``"entry"``, the pickled
+    :class:`~cosim.runner.CommissioningWithInputs`, and its ``"sha256"``) with ``"error": str, "worker": str,
+    "wall_time_s": float``; an exception is returned as ``error`` (each run then commissions alone and
     records the error as it would without sharing).
     """
     from cosim.runner import run_commissioning
     from cosim.scenario import parse_scenario, tomllib
 
     t0 = time.perf_counter()
-    out: dict[str, Any] = {"commissioning": None, "error": "", "worker": _worker_name()}
+    out: dict[str, Any] = {"entry": None, "sha256": "", "error": "", "worker": _worker_name()}
     try:
         sc = parse_scenario(tomllib.loads(task.scenario_toml), source=task.scenario_path)
-        out["commissioning"] = run_commissioning(sc)
+        out.update(seal_commissioning(run_commissioning(sc)))
     except Exception as exc:
         out["error"] = _describe(exc)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
+
+
+def seal_commissioning(commissioning: Any) -> dict[str, Any]:
+    """A shared commissioning as an entry that says when it is damaged: its pickle and the pickle's SHA-256
+    (Dask moves it between workers and may spill it to disk)."""
+    entry = pickle.dumps(commissioning, protocol=pickle.HIGHEST_PROTOCOL)
+    return {"entry": entry, "sha256": hashlib.sha256(entry).hexdigest()}
+
+
+def unseal_commissioning(shared: dict[str, Any]) -> tuple[Any, str]:
+    """The commissioning of a shared entry, checked: ``(commissioning, "")``, or ``(None, why not)`` when the
+    commissioning task failed or its entry is missing, damaged (its digest), unreadable or of another kind.
+    (A commissioning of other inputs is refused by :func:`cosim.run` itself.)"""
+    from cosim.runner import CommissioningWithInputs
+
+    if shared.get("error"):
+        return None, f"the shared commissioning failed ({shared['error']})"
+    entry, digest = shared.get("entry"), shared.get("sha256")
+    if not isinstance(entry, bytes) or not isinstance(digest, str):
+        return None, "the shared commissioning entry is missing"
+    if hashlib.sha256(entry).hexdigest() != digest:
+        return None, "the shared commissioning entry is damaged (its SHA-256 does not match)"
+    try:
+        commissioning = pickle.loads(entry)
+    except Exception as exc:
+        return None, f"the shared commissioning entry does not load ({type(exc).__name__}: {exc})"
+    if not isinstance(commissioning, CommissioningWithInputs):
+        return None, f"the shared commissioning entry holds a {type(commissioning).__name__}, not a commissioning"
+    return commissioning, ""
 
 
 def commissioning_groups(runs: Sequence[RunSpec]) -> dict[str, list[RunSpec]]:
@@ -152,6 +241,14 @@ def execute_run(task: RunTask, shared: dict[str, Any] | None = None) -> dict[str
     "wall_time_s": float, "run_folder": str}``. Exceptions of the run are caught and returned as ``error``;
     a failed or lost run is run again with the recording on when ``record_failures`` (and not ``record``).
     """
+    with _attempt(Path(task.out_dir)) as died:
+        out = _execute_run(task, shared)
+    if died:  # the scheduler gave the run to this worker again because the one running it died
+        out["note"] = "; ".join([f"redone: {', '.join(died)}", *filter(None, [out["note"]])])
+    return out
+
+
+def _execute_run(task: RunTask, shared: dict[str, Any] | None) -> dict[str, Any]:
     import cosim
     from cosim.runner import CommissioningMismatchError
     from cosim.scenario import parse_scenario, tomllib
@@ -161,11 +258,14 @@ def execute_run(task: RunTask, shared: dict[str, Any] | None = None) -> dict[str
     notes: list[str] = []
     # One core per task (parallel=False), no console, no per-run static report (the campaign has its own).
     kwargs: dict[str, Any] = dict(mode=task.mode, out_dir=task.out_dir, progress=False, parallel=False, report=False)
-    if shared is not None and shared.get("commissioning") is not None:
-        kwargs["commissioning"] = shared["commissioning"]
-        notes.append(f"commissioning shared ({shared['wall_time_s']:.1f} s on {shared['worker']})")
-    elif shared is not None:  # commissioning alone gives this run's own error, as without sharing
-        notes.append(f"the shared commissioning failed ({shared['error']}): commissioned alone")
+    if shared is not None:
+        commissioning, problem = unseal_commissioning(shared)
+        if commissioning is not None:
+            kwargs["commissioning"] = commissioning
+            took = shared.get("wall_time_s", math.nan)
+            notes.append(f"commissioning shared ({took:.1f} s on {shared.get('worker')})")
+        else:  # commissioning alone gives this run's own result, as without sharing
+            notes.append(f"{problem}: commissioned alone")
     failed, sc = True, None
     try:
         sc = parse_scenario(tomllib.loads(task.scenario_toml), source=task.scenario_path)
@@ -269,27 +369,53 @@ def _client(workers: int | None, scheduler: str | None, n_tasks: int, say: Calla
     from distributed import Client, LocalCluster
 
     if scheduler:
-        with Client(scheduler, timeout="30s") as client:
+        with _connect(Client, scheduler) as client:
             n = len(client.scheduler_info().get("workers", {}))
             say(f"scheduler {scheduler}: {n} worker(s); dashboard: {client.dashboard_link or 'none'}")
             yield client
         return
     n = max(1, min(workers or _cores(), n_tasks))
-    dashboard = ":0" if importlib.util.find_spec("bokeh") else None
+    bokeh = importlib.util.find_spec("bokeh") is not None
+    # Everything on the loopback interface. The scheduler always serves HTTP (health, metrics, and the
+    # dashboard when bokeh is installed) at dashboard_address, and ":0" or ":8787" mean every interface
+    # (0.0.0.0, measured): 127.0.0.1:0 is a free loopback port. The workers and their nannies bind to
+    # ``host``, and worker_dashboard_address=None serves no worker dashboard (tests/test_reliability_cluster.py
+    # lists the listening sockets).
     with (
         dask.config.set({"distributed.scheduler.allowed-failures": _ALLOWED_FAILURES}),
         LocalCluster(
             n_workers=n,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=dashboard,
+            host=LOOPBACK,
+            dashboard_address=f"{LOOPBACK}:0",
+            worker_dashboard_address=None,
             silence_logs=logging.ERROR,
         ) as cluster,
         Client(cluster) as client,
     ):
-        link = client.dashboard_link if dashboard else "none (pip install bokeh for the Dask dashboard)"
+        link = client.dashboard_link if bokeh else "none (pip install bokeh for the Dask dashboard)"
         say(f"local cluster: {n} worker process(es), 1 thread each; dashboard: {link}")
         yield client
+
+
+def _connect(client_class, scheduler: str):
+    """A client of an existing scheduler; one that cannot be reached, or a ``tls://`` one without this side's
+    certificates, is a :class:`CampaignError` naming ``--scheduler`` (exit 2), not a traceback."""
+    from cosim.campaign.spec import CampaignError
+
+    try:
+        return client_class(scheduler, timeout="30s")
+    except (OSError, TimeoutError, TypeError, ValueError) as exc:
+        hint = ""
+        if scheduler.startswith("tls://"):
+            hint = (
+                "; a tls:// scheduler needs this client's certificates: set DASK_DISTRIBUTED__COMM__TLS__CA_FILE, "
+                "DASK_DISTRIBUTED__COMM__TLS__CLIENT__CERT and DASK_DISTRIBUTED__COMM__TLS__CLIENT__KEY "
+                "(docs/campaigns.md)"
+            )
+        reason = str(exc).split("\n")[0] or type(exc).__name__
+        raise CampaignError("--scheduler", [f"--scheduler {scheduler}: cannot connect ({reason}){hint}"]) from None
 
 
 def _prepare(folder: Path, campaign: Campaign, runs: list[RunSpec]) -> None:
@@ -401,6 +527,8 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
                 outcome = future.result()
             except Exception as exc:
                 outcome = {"error": _task_error(exc, shared.get(group) if group else None, KilledWorker)}
+                died = dead_attempts(folder / "runs" / run.run_id, remove=True)  # the workers it died on
+                outcome["note"] = f"attempts: {', '.join(died)}" if died else ""
             if group is not None:
                 left[group] -= 1
                 if not left[group]:
@@ -425,7 +553,7 @@ def _task_error(exc: Exception, commissioning_future, killed_worker: type) -> st
     if commissioning_future is not None and commissioning_future.status == "error":
         return f"the shared commissioning task failed: {_describe(commissioning_future.exception())}"
     if isinstance(exc, killed_worker):
-        return f"the worker died while running it, twice (KilledWorker: {exc})"
+        return f"the worker died while running it, each time it was tried (KilledWorker: {exc})"
     return f"the task failed: {_describe(exc)}"  # a failure outside cosim.run: the task could not be run at all
 
 
