@@ -172,7 +172,10 @@ class RunFolder:
         if "/" in name or name in ("", ".", "..") or "\0" in name:
             raise ValueError(f"unsafe run folder name {name!r}")
         try:
+            missing = [d for d in (self.out_dir, *self.out_dir.parents) if not d.exists()]
             self.out_dir.mkdir(parents=True, exist_ok=True)
+            for made in missing:
+                _not_writable_by_others(made)
             if not self.out_dir.is_dir():
                 raise NotADirectoryError(f"{self.out_dir} is not a directory")
             self.final = self.out_dir / name
