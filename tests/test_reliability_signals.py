@@ -133,6 +133,8 @@ def test_sigterm_while_the_nmpc_compiles_ends_the_compiler(tmp_path, truth_fmu3)
     assert ended.returncode == 143 and ended.left_behind == [], (ended.stderr, ended.left_behind)
     assert "Traceback" not in ended.stderr
     assert not list(cache.glob("*/*-build-*")), "a temporary build folder was left in the cache"
+    folders = run_folders(out)  # the navigation compiles before the run has a folder, the NMPC after
+    assert all(p.name.endswith(".incomplete") for p in folders) and len(folders) <= 1, folders
     for library in cache.glob("*/*.so"):  # what is there is whole: its stamp matches
         assert library.with_name(library.name + ".sha256").is_file()
 

@@ -28,7 +28,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -142,6 +142,9 @@ def dead_attempts(run_dir: Path, *, remove: bool = False) -> list[str]:
         said.append(f"worker {info.get('worker', '?')} (pid {info.get('pid', '?')} on {info.get('host', '?')}) died")
         if remove:
             marker.unlink(missing_ok=True)
+    if remove:
+        with suppress(OSError):
+            (run_dir / _ATTEMPTS).rmdir()
     return said
 
 
@@ -161,6 +164,8 @@ def _attempt(run_dir: Path) -> Iterator[list[str]]:
         yield died
     finally:
         marker.unlink(missing_ok=True)
+        with suppress(OSError):  # the last attempt out removes the folder (another's marker keeps it)
+            marker.parent.rmdir()
 
 
 def _describe(exc: BaseException) -> str:
@@ -193,8 +198,11 @@ def execute_commissioning(task: CommissioningTask) -> dict[str, Any]:
 
 def seal_commissioning(commissioning: Any) -> dict[str, Any]:
     """A shared commissioning as an entry that says when it is damaged: its pickle and the pickle's SHA-256
-    (Dask moves it between workers and may spill it to disk)."""
-    entry = pickle.dumps(commissioning, protocol=pickle.HIGHEST_PROTOCOL)
+    (Dask moves it between workers and may spill it to disk). cloudpickle, as Dask's own: the candidate
+    library holds lambdas."""
+    import cloudpickle
+
+    entry = cloudpickle.dumps(commissioning, protocol=pickle.HIGHEST_PROTOCOL)
     return {"entry": entry, "sha256": hashlib.sha256(entry).hexdigest()}
 
 
