@@ -139,10 +139,15 @@ def consume() -> int | None:
     return first
 
 
-def die_with_parent() -> None:
-    """Ask Linux to send SIGTERM to this process when its parent dies (even by SIGKILL); if the parent is
-    already gone (it died between the fork and here), end now."""
-    parent = os.getppid()
+def die_with_parent(parent: int | None = None) -> None:
+    """Ask Linux to send SIGTERM to this process when its parent dies (even by SIGKILL); if the parent
+    (``parent``, default multiprocessing's parent or the present one) is already gone, having died between
+    the fork and here, end now."""
+    if parent is None:
+        import multiprocessing
+
+        known = multiprocessing.parent_process()
+        parent = known.pid if known is not None and known.pid is not None else os.getppid()
     try:
         import ctypes
 

@@ -289,7 +289,8 @@ def external_cluster(tmp_path_factory):
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
     procs = [
         subprocess.Popen(
-            [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            # --no-dashboard alone still serves HTTP on 0.0.0.0: the address keeps it on loopback (docs/campaigns.md)
+            [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--dashboard-address", "127.0.0.1:0"],
             stdout=subprocess.DEVNULL,
             stderr=(log / "scheduler.log").open("w"),
             env=env,
@@ -300,7 +301,7 @@ def external_cluster(tmp_path_factory):
             subprocess.Popen(
                 [
                     *(dask_cli, "worker", address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1"),
-                    *("--no-dashboard", "--local-directory", str(log)),
+                    *("--dashboard-address", "127.0.0.1:0", "--local-directory", str(log)),
                 ],
                 stdout=subprocess.DEVNULL,
                 stderr=(log / "worker.log").open("w"),
