@@ -7,6 +7,7 @@ drag projected onto the library's drag field over the same samples.
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -118,7 +119,7 @@ def test_stabilised_forgetting_never_winds_up(library, truth_fmu3):
     assert traces[5] < 1e-3  # informed: the six arcs determined every coefficient well below the prior
     # blind, the covariance relaxes toward the prior's (information decays as lambda^k), never beyond it
     blind = traces[6:]
-    assert all(b >= a for a, b in zip(blind, blind[1:], strict=False)) and blind[-1] > 100 * traces[5]
+    assert all(b >= a for a, b in itertools.pairwise(blind)) and blind[-1] > 100 * traces[5]
 
 
 def test_a_change_of_the_drag_is_detected_and_followed_within_one_arc(library, truth_fmu3):
