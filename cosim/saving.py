@@ -9,6 +9,7 @@ a full disk (ENOSPC, EDQUOT) it removes what filled it and keeps only ``metrics.
 from __future__ import annotations
 
 import contextlib
+import errno
 import threading
 import warnings
 from collections.abc import Callable, Mapping
@@ -38,7 +39,8 @@ def stop_run(
     """Keep what a stopped or failed run computed as ``NAME.incomplete`` (never only in the hidden folder), with
     signals deferred, and return the exception to raise: ``exc`` with a note naming the files, or on a full
     disk (ENOSPC, EDQUOT) a :class:`NoSpaceError` (unless ``exc`` is a signal, which stays the reason) after
-    removing the files that filled it but ``metrics.json``."""
+    removing the files that filled it but ``metrics.json``; a write refused (EACCES, EPERM, EROFS) becomes
+    an :class:`OutputError` (exit status 2)."""
     with signals.deferred():
         full = is_disk_full(exc, folder.path)
         if not full:
@@ -63,8 +65,12 @@ def stop_run(
             )
             return error
         where = folder.keep_incomplete()
-        exc.add_note(f"partial metrics: {where / METRICS}" + (f"; recording: {where / RECORDING}" if recorder else ""))
-        return exc
+        # A write refused for another reason (read-only, permissions) is an environment problem: exit 2.
+        unwritable = isinstance(exc, OSError) and exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS)
+        raised: BaseException = output_error(exc, folder, needed) if unwritable else exc
+        recording = f"; recording: {where / RECORDING}" if recorder else ""
+        raised.add_note(f"partial metrics: {where / METRICS}{recording}")
+        return raised
 
 
 def output_error(exc: BaseException, folder: RunFolder, needed: float) -> OutputError:
