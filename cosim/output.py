@@ -75,7 +75,7 @@ def _mb(n: float) -> str:
 
 
 # What a run writes, measured on tests/data/short-250km.toml (1 h and 4 h, one and two modes) and rounded up
-# by about 40 %: the recording 385-460 kB a mode plus 1.7 kB a control step a mode (the 3D points, the
+# by 40-70 %: the recording 385-460 kB a mode plus 1.7 kB a control step a mode (the 3D points, the
 # NMPC plans, every scalar series); series.npz 23 kB plus 430 B a step a mode; the report's three PNGs and
 # report.md about 270 kB; metrics.json and scenario.toml a few kB.
 _RECORDING_MODE_BYTES, _RECORDING_STEP_BYTES = 600e3, 2.5e3
