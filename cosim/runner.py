@@ -23,7 +23,7 @@ from typing import Any
 from controllers.control.nmpc import Nmpc
 from cosim import signals
 from cosim.assembly import Mission
-from cosim.loop import MODES, CommissioningResult, Operations, commission
+from cosim.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
 from cosim.output import RunFolder, check_room, estimate_run_bytes, file_digest, run_folder_name
 from cosim.report import format_coefficients
@@ -33,7 +33,9 @@ from cosim.scenario import Scenario, load_scenario
 from cosim.series_io import SERIES_FILE, RunSeries, save_series
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
-from cosim.world.plant import FmuInterfaceError, probe_fmu
+from cosim.world.plant import probe_fmu
+from cosim.world.plant_interface import check_plant
+from cosim.world.truth_atmosphere import atmosphere_phases_h, storm_windows_h
 
 __all__ = [
     "run",
@@ -175,9 +177,9 @@ def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
     config = mission.nmpc_config()
     timer = None
     if config.jit:
-        from controllers.control.ocp_cache import default_cache_dir
+        from controllers.kernel.compile_cache import default_cache_dir
 
-        cache = Path(config.cache_dir) if config.cache_dir is not None else default_cache_dir()
+        cache = Path(config.cache_dir) if config.cache_dir is not None else default_cache_dir("nmpc")
         if not any(cache.glob("nmpc_*.so")):
             say(COMPILE_NOTICE)
         else:  # another configuration is cached; this one may not be: say so if the build takes a while
@@ -294,6 +296,7 @@ def run_commissioning(
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(seed=seed)
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
     reporter = _Progress(progress, None)
     started = time.perf_counter()
@@ -327,7 +330,8 @@ def run(
 
     Args:
         scenario: a shipped scenario name, a TOML path, or a :class:`Scenario`.
-        mode: ``adaptive``, ``fixed`` or ``both``.
+        mode: ``adaptive``, ``fixed``, ``navigation-only`` (the ablation: no identification, the filter's
+            empirical acceleration in the NMPC's prediction), ``both`` (adaptive and fixed) or ``all`` (the three).
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
         overrides: dotted ``table.key`` overrides, validated like the file (see :meth:`Scenario.replace`),
@@ -369,21 +373,26 @@ def _run(
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(duration_h=duration_h, seed=seed)
-    if mode not in (*MODES, "both"):
-        raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
-    modes = MODES if mode == "both" else (mode,)
+    if mode not in (*MODES, "both", "all"):
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, 'both' (adaptive and fixed) or 'all', got {mode!r}")
+    modes = MODE_GROUPS.get(mode, (mode,))
     steps = round(sc.scenario.duration_h * 3600.0 / sc.control.interval_s)
     needed = estimate_run_bytes(steps, len(modes), record=record, report=report)
     check_room(out_dir, needed)  # before anything is built: a disk that clearly lacks the room is refused at once
+    # Refuse a plant that does not fit the scenario (its model description) before anything is compiled or
+    # written; then load it (a user's FMU in a child process) and initialise it with the operations' and the
+    # commissioning's parameters.
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
     signals.check()
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
-    # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
-    plant_info = probe_fmu(
-        plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False), isolate=plant is not None
+    commissioning_parameters = mission.plant_parameters(mission.body.commissioning_state(), commissioning=True)
+    probe_fmu(
+        plant_path,
+        mission.plant_parameters(mission.reference_start(), commissioning=False),
+        isolate=plant is not None,
+        also=[commissioning_parameters],
     )
-    if sc.space_weather and not plant_info["has_density_scale"]:
-        raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
     plant_sha256 = file_digest(plant_path)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}
@@ -426,6 +435,7 @@ def _run(
             prior_terms=mission.prior_terms(c.model if c else None),
             max_thrust_accel=sc.max_thrust_acceleration,
             plan_step_s=sc.guidance.plan_step_s,
+            phases_h=tuple(atmosphere_phases_h(sc)) if sc.plant.body == "earth" else (),
         )
         return {
             m: compute_metrics(
@@ -448,6 +458,8 @@ def _run(
             max_thrust_acceleration=sc.max_thrust_acceleration,
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
             scenario=sc.name,
+            library=mission.library,
+            storm_windows_h=storm_windows_h(sc) if sc.plant.body == "earth" else (),
         )
 
     def keep_incomplete(run_folder: RunFolder, exc: BaseException, modes_complete: bool) -> BaseException:
@@ -584,6 +596,7 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
         approach_s=sc.orbit.approach_h * 3600.0,
         max_thrust_acceleration=sc.max_thrust_acceleration,
         central_body=mission.body.central_body(),
+        library=mission.library,
     )
     recorder.log_scenario(
         _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"

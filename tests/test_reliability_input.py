@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import EXIT_BAD_INPUT, main
-from cosim.scenario import MAX_FILE_BYTES, ScenarioError, load_scenario
+from cosim.scenario import ScenarioError, load_scenario
+from cosim.tomlfile import MAX_FILE_BYTES
 from tests.cli_process import ROOT, SHORT, tiny_scenario
 
 DEEP = 100_000
@@ -144,7 +145,7 @@ def _modes(root: Path) -> dict[str, int]:
 def test_the_compile_cache_makes_private_folders_whatever_the_umask(tmp_path):
     import casadi as ca
 
-    from controllers.control.ocp_cache import compile_cached
+    from controllers.kernel.compile_cache import compile_cached
 
     x = ca.SX.sym("x", 2)
     cache = tmp_path / "a" / "b" / "nmpc"  # three folders to make
