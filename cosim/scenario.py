@@ -22,18 +22,14 @@ import itertools
 import json
 import math
 import re
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from controllers.control.config import NmpcConfig, NmpcConfigError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from cosim.tomlfile import TomlFileError, read_toml
+from cosim.tomlfile import tomllib as tomllib  # re-exported: the CLI and the campaigns import it from here
 
 __all__ = [
     "ScenarioError",
@@ -1219,19 +1215,17 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     shipped = shipped_scenarios()
     if not path.suffix and str(name_or_path) in shipped:
         path = shipped[str(name_or_path)]
+    if path.exists() and not path.is_file():
+        raise ScenarioError(str(path.resolve()), ["not a regular file (a directory, a FIFO or a device)"])
     if not path.is_file():
         raise ScenarioError(
             str(name_or_path), [f"no such scenario file or shipped scenario (shipped: {', '.join(shipped) or 'none'})"]
         )
     source = str(path.resolve())
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(source, [f"not a text file (byte {exc.start} is not UTF-8): a scenario is TOML"]) from None
-    except OSError as exc:
-        raise ScenarioError(source, [f"cannot read the file: {exc.strerror or exc}"]) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, [f"not valid TOML: {exc}"]) from None
+        data, _ = read_toml(path)
+    except TomlFileError as exc:
+        raise ScenarioError(source, [str(exc)]) from None
     if not data:
         raise ScenarioError(source, ["the file holds no table: an empty scenario would silently run the defaults"])
     return parse_scenario(data, source=source)
