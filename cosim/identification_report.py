@@ -15,7 +15,14 @@ For each coefficient of the deployed model at the end of a mode (canonical units
 
 The projection's condition number is reported with it: on an equatorial circle gravity and J2 are collinear
 (their fields differ by a constant factor), and the split between them is then not something the data can
-tell, for identification or for the projection.
+tell, for identification or for the projection. Where the projection is ill-conditioned (above
+:data:`PROJECTION_CONDITION_BOUND`) a coefficient whose own condition number (below) is above the bound is
+"not determined": its projection is null, with the reason and the condition numbers, never a number. The own
+condition number of coefficient j of the column-scaled least squares A = U S V^T is
+kappa_j = s_max sqrt(sum_k V_jk^2 / s_k^2): how much the least squares amplifies a relative error of the data
+into that coefficient (1 for orthogonal columns, at most the matrix's condition number s_max / s_min, which it
+reaches for a coefficient along the weakest direction). A coefficient whose field stays apart from the
+collinear ones keeps its number.
 """
 
 from __future__ import annotations
@@ -28,7 +35,33 @@ import numpy as np
 from controllers.kernel.library import CandidateLibrary
 from cosim.step import ModeSeries
 
-__all__ = ["identification_report", "format_identification"]
+__all__ = [
+    "PROJECTION_CONDITION_BOUND",
+    "identification_report",
+    "truth_projection",
+    "format_identification",
+    "format_identification_markdown",
+]
+
+#: Beyond this condition number of the column-scaled projection the weakest directions are set by the data's
+#: rounding and the field's unmodelled part, not by the trajectory: 1e8 leaves 1e-8 of double precision's
+#: 16 digits to the regression matrix's own accuracy.
+PROJECTION_CONDITION_BOUND = 1e8
+
+
+def truth_projection(theta: np.ndarray, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """The least-squares coefficients of ``accel`` (n,) on the columns of ``theta`` (n, p), each coefficient's
+    own condition number kappa_j (see the module docstring) and the matrix's, all of the column-scaled problem."""
+    scale = np.linalg.norm(theta, axis=0)
+    scale[scale == 0.0] = 1.0
+    a = theta / scale
+    u, s, vt = np.linalg.svd(a, full_matrices=False)
+    if s[-1] <= 0.0:
+        own = np.where(np.any(vt[s <= 0.0] != 0.0, axis=0), math.inf, 1.0)  # a null direction: unbounded
+        return np.full(theta.shape[1], math.nan), own, math.inf
+    solution = vt.T @ ((u.T @ accel) / s)
+    own = s[0] * np.sqrt(np.sum((vt / s[:, None]) ** 2, axis=0))
+    return solution / scale, own, float(s[0] / s[-1])
 
 
 def identification_report(
@@ -44,6 +77,7 @@ def identification_report(
     width = per_term.shape[1]
     columns = [k * width + i for k in active_terms for i in range(width)]
     projection = np.full(library.n_coefficients, math.nan)
+    own = np.full(library.n_coefficients, math.nan)
     condition = math.nan
     if records and columns:
         units = library.units
@@ -51,24 +85,54 @@ def identification_report(
         accel = units.acceleration_to_canonical(np.array([r.a_natural_true for r in records])).reshape(-1)
         times = units.time_to_canonical(np.array([r.time_s for r in records]))  # the plant's t = 0 is the epoch
         theta = library.regression_matrix(states, times)[:, columns]
-        scale = np.linalg.norm(theta, axis=0)
-        scale[scale == 0.0] = 1.0
-        solution, *_ = np.linalg.lstsq(theta / scale, accel, rcond=None)
-        projection[columns] = solution / scale
-        condition = float(np.linalg.cond(theta / scale))
+        projection[columns], own[columns], condition = truth_projection(theta, accel)
     names = library.coefficient_names
+    ill = condition > PROJECTION_CONDITION_BOUND
+    weak = [names[j] for j in columns if ill and not own[j] <= PROJECTION_CONDITION_BOUND]
     terms = {}
     for j, name in enumerate(names):
         term = library.terms[j // width].name
         if j not in columns:
             continue
-        terms[name] = {
+        entry = {
             "identified": float(final[j]),
             "theory": float(theory[j]),
             "truth_projection": float(projection[j]),
+            "truth_projection_condition_number": float(own[j]),
             "learned_from_data": term not in prior_terms,
         }
-    return {"terms": terms, "projection_condition_number": condition, "prior_terms": sorted(prior_terms)}
+        if name in weak:
+            entry["truth_projection"] = None
+            entry["truth_projection_note"] = (
+                f"not determined: the truth projection's condition number {condition:.2g} is above "
+                f"{PROJECTION_CONDITION_BOUND:.0e}, and {name}'s own {own[j]:.2g}: along the flown trajectory the "
+                f"fields of {', '.join(weak)} are nearly collinear, so the trajectory does not determine the split"
+            )
+        terms[name] = entry
+    return {
+        "terms": terms,
+        "projection_condition_number": condition,
+        "projection_condition_bound": PROJECTION_CONDITION_BOUND,
+        "prior_terms": sorted(prior_terms),
+    }
+
+
+def _projection_cell(t: dict) -> str:
+    value = t.get("truth_projection")
+    return "not determined" if value is None or not math.isfinite(value) else f"{value:.7g}"
+
+
+def _notes(report: dict) -> list[str]:
+    """One line for the undetermined coefficients, with the reason they share."""
+    weak = {name: t for name, t in report["terms"].items() if t.get("truth_projection_note")}
+    if not weak:
+        return []
+    own = ", ".join(f"{t['truth_projection_condition_number']:.2g}" for t in weak.values())
+    return [
+        f"{', '.join(weak)}: not determined (the projection's condition number "
+        f"{report['projection_condition_number']:.2g} is above {PROJECTION_CONDITION_BOUND:.0e}; their own {own}): "
+        "along the flown trajectory their fields are nearly collinear, so it does not determine their split"
+    ]
 
 
 def format_identification(reports: dict[str, dict], modes: Sequence[str]) -> str:
@@ -86,6 +150,30 @@ def format_identification(reports: dict[str, dict], modes: Sequence[str]) -> str
         for name, t in report["terms"].items():
             source = "learned from the data" if t["learned_from_data"] else "given by the navigation prior"
             lines.append(
-                f"  {name:10s} {t['identified']:14.7g} {t['theory']:14.7g} {t['truth_projection']:14.7g}  {source}"
+                f"  {name:10s} {t['identified']:14.7g} {t['theory']:14.7g} {_projection_cell(t):>14s}  {source}"
             )
+        lines += [f"  {note}" for note in _notes(report)]
     return "\n".join(lines)
+
+
+def format_identification_markdown(reports: dict[str, dict], modes: Sequence[str]) -> str:
+    """The same comparison as :func:`format_identification`, as Markdown (the report's)."""
+    lines: list[str] = []
+    for mode in modes:
+        report = reports.get(mode) or {}
+        if not report.get("terms"):
+            continue
+        lines += [
+            f"Identification, {mode} (canonical units; truth projection along the flown trajectory, condition "
+            f"number {report['projection_condition_number']:.3g}):",
+            "",
+            "| term | identified | theory | truth projection | source |",
+            "| --- | ---: | ---: | ---: | --- |",
+        ]
+        for name, t in report["terms"].items():
+            source = "learned from the data" if t["learned_from_data"] else "given by the navigation prior"
+            lines.append(
+                f"| {name} | {t['identified']:.7g} | {t['theory']:.7g} | {_projection_cell(t)} | {source} |"
+            )
+        lines += ["", *(f"{note}." for note in _notes(report)), ""]
+    return "\n".join(lines).rstrip() + "\n" if lines else ""

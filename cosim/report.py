@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from cosim.identification_report import format_identification_markdown
 from cosim.metrics import ModeMetrics, format_markdown_table, metrics_from_json
 from cosim.series_io import SERIES_FILE, RunSeries, load_series
 
@@ -369,6 +370,9 @@ def _markdown(run: RunSeries, metrics: Mapping[str, ModeMetrics] | None) -> str:
     lines = [f"# {run.scenario or 'Run'}: report", ""]
     if metrics:
         lines += [format_markdown_table({m: metrics[m] for m in run.modes if m in metrics}), ""]
+        learned = format_identification_markdown({m: metrics[m].identification for m in metrics}, run.modes)
+        if learned:
+            lines += [learned]
     lines += [
         f'"After the approach" is t >= {approach_h:g} h. The max error after the approach is the largest '
         "|truth - reference| over every control node from then to the end.",
