@@ -14,6 +14,12 @@ Definitions (SI units; each key names its unit):
   flight, from the plant's own outputs (trapezoidal rule over the sensor sub-steps): the thrust that exactly
   cancels the non-gravitational forces, with nothing spent on the approach; for a hovering reference the
   integral of |a_kin - a_natural|, the thrust that holds the body-fixed point (``cosim.loop``).
+* ``excess_delta_v_per_day_after_approach_m_s``: (delta-v - lower bound) after the approach per day of it, the
+  absolute excess over the floor. A ratio to the floor says little where the floor is small (a small body's
+  SRP: 3.6 mm/s in 18 h); the excess per day is the fuel a mission budgets.
+* The judged window (``orbit.judge_from_h``, none by default): the same figures counted from that hour to the
+  end (``judged_window``), e.g. the second day of a run that learns on the first. It is judged from the given
+  hour, whatever the approach did; the station-keeping verdict stays the after-approach one.
 * NMPC times are wall-clock times of ``Nmpc.solve`` (build excluded).
 """
 
@@ -81,9 +87,16 @@ class ModeMetrics:
     station_kept_reason: str = ""
     identification: dict = field(default_factory=dict)
     guidance: dict = field(default_factory=dict)
+    excess_delta_v_per_day_after_approach_m_s: float = math.nan
+    judged_window: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def excess_delta_v_per_day_after_approach_mm_s(self) -> float:
+        """The table's unit (metrics.json keeps m/s)."""
+        return 1e3 * self.excess_delta_v_per_day_after_approach_m_s
 
 
 def peak_memory_mb() -> float:
@@ -118,6 +131,8 @@ class RunContext:
     # for the approach's independent lower bound (guidance_report): the thrust bound and the planning step
     max_thrust_accel: float = 0.0
     plan_step_s: float = 300.0
+    # the judged window's start (orbit.judge_from_h, in s); None: no judged window
+    judge_from_s: float | None = None
 
 
 def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
@@ -134,6 +149,40 @@ def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tol
     return True, (
         f"the error after the approach stayed within {tolerance_m:g} m (max {max_error_after_approach_m:.3g} m)"
     )
+
+
+def _excess_per_day(dv: float, floor: float, seconds: float) -> float:
+    return (dv - floor) * 86400.0 / seconds if seconds > 0.0 else math.nan
+
+
+def judged_window(t: np.ndarray, err: np.ndarray, dv: np.ndarray, lb: np.ndarray, start_s: float) -> dict:
+    """The figures of the window t >= ``start_s`` to the end (see the module docstring); an empty window (the
+    run ended before it began) says so, with NaN figures."""
+    inside = t >= start_s - 1e-9
+    out: dict = {"from_h": start_s / 3600.0, "to_h": float(t[-1] / 3600.0) if t.size else math.nan}
+    if int(inside.sum()) < 2:
+        nan = math.nan
+        out.update(
+            mean_position_error_m=nan,
+            max_position_error_m=nan,
+            delta_v_m_s=nan,
+            delta_v_lower_bound_m_s=nan,
+            delta_v_ratio=nan,
+            excess_delta_v_per_day_m_s=nan,
+            note=f"empty: the run ended at {out['to_h']:.4g} h, before the judged window's start",
+        )
+        return out
+    i0 = int(np.argmax(inside))
+    flown, floor = float(dv[-1] - dv[i0]), float(lb[-1] - lb[i0])
+    out.update(
+        mean_position_error_m=float(np.mean(err[inside])),
+        max_position_error_m=float(np.max(err[inside])),
+        delta_v_m_s=flown,
+        delta_v_lower_bound_m_s=floor,
+        delta_v_ratio=flown / floor if floor > 0 else math.nan,
+        excess_delta_v_per_day_m_s=_excess_per_day(flown, floor, float(t[-1] - t[i0])),
+    )
+    return out
 
 
 def compute_metrics(
@@ -155,8 +204,9 @@ def compute_metrics(
     if after.any():
         i0 = int(np.argmax(after))
         dv_after, lb_after = float(dv[-1] - dv[i0]), float(lb[-1] - lb[i0])
+        excess_per_day = _excess_per_day(dv_after, lb_after, float(t[-1] - t[i0]))
     else:
-        dv_after = lb_after = math.nan
+        dv_after = lb_after = excess_per_day = math.nan
     solve = series.column("nmpc_solve_time").astype(float) if len(series) else np.empty(0)
     times_ms = 1e3 * solve[np.isfinite(solve)]
     failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
@@ -223,6 +273,8 @@ def compute_metrics(
             else {}
         ),
         guidance=guidance,
+        excess_delta_v_per_day_after_approach_m_s=excess_per_day,
+        judged_window={} if context.judge_from_s is None else judged_window(t, err, dv, lb, context.judge_from_s),
     )
 
 
@@ -299,6 +351,7 @@ _ROWS = (
     ("Mean pos. error after approach [m]", "mean_position_error_after_approach_m", "{:.3f}"),
     ("Max pos. error after approach [m]", "max_position_error_after_approach_m", "{:.3f}"),
     ("Delta-v / lower bound after approach", "delta_v_ratio_after_approach", "{:.4f}"),
+    ("Excess delta-v per day after approach [mm/s]", "excess_delta_v_per_day_after_approach_mm_s", "{:.4g}"),
     ("Station kept", "station_kept", "{}"),
     ("Accepted model updates", "accepted_model_updates", "{:d}"),
     # The whole run, approach included.
@@ -334,6 +387,37 @@ TIMING_KEYS = frozenset(
 )
 
 
+#: The judged window's rows (``judged_window``; shown when a mode has one, after the row of _JUDGED_AFTER):
+#: label, key, format, scale.
+_JUDGED_ROWS = (
+    ("Mean pos. error, judged window [m]", "mean_position_error_m", "{:.3f}", 1.0),
+    ("Max pos. error, judged window [m]", "max_position_error_m", "{:.3f}", 1.0),
+    ("Delta-v / lower bound, judged window", "delta_v_ratio", "{:.4f}", 1.0),
+    ("Excess delta-v per day, judged window [mm/s]", "excess_delta_v_per_day_m_s", "{:.4g}", 1e3),
+)
+
+
+_JUDGED_AFTER = "excess_delta_v_per_day_after_approach_mm_s"
+
+
+def _judged_rows(results: Mapping[str, ModeMetrics]) -> list[tuple[str, list[str]]]:
+    """The judged window's rows, labelled with its hours; none when no mode has a judged window."""
+    windows = {m: r.judged_window for m, r in results.items()}
+    starts = {w["from_h"] for w in windows.values() if w}
+    if not starts:
+        return []
+    hours = f" (from {min(starts):g} h)" if len(starts) == 1 else ""
+    rows = []
+    for label, key, fmt, scale in _JUDGED_ROWS:
+        cells = []
+        for w in windows.values():
+            value = w.get(key, math.nan) if w else math.nan
+            finite = value is not None and math.isfinite(value)
+            cells.append(fmt.format(scale * value) if finite else "nan")
+        rows.append((label.replace("judged window", f"judged window{hours}"), cells))
+    return rows
+
+
 def _cell(metrics: ModeMetrics, key: str, fmt: str) -> str:
     value = getattr(metrics, key)
     if isinstance(value, bool):
@@ -348,10 +432,18 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
     modes = list(results)
     width = max(len(r[0]) for r in _ROWS) + 2
     col = max(12, *(len(m) + 2 for m in modes))
+    judged = _judged_rows(results)
+    width = max(width, *(len(label) + 2 for label, _ in judged)) if judged else width
     head = "Metric".ljust(width) + "".join(m.rjust(col) for m in modes)
     lines = [head, "-" * len(head)]
     for label, key, fmt in _ROWS:
         lines.append(label.ljust(width) + "".join(_cell(results[m], key, fmt).rjust(col) for m in modes))
+        if key == _JUDGED_AFTER:
+            lines += [label.ljust(width) + "".join(c.rjust(col) for c in cells) for label, cells in judged]
+    for m in modes:
+        note = results[m].judged_window.get("note")
+        if note:
+            lines.append(f"JUDGED WINDOW ({m}): {note}")
     incomplete = [m for m in modes if not results[m].complete]
     if incomplete:
         lines.append(f"INCOMPLETE run (interrupted or failed): {', '.join(incomplete)}")
@@ -366,8 +458,11 @@ def format_markdown_table(results: Mapping[str, ModeMetrics]) -> str:
     """The same rows as :func:`format_table`, as a Markdown table (the report's)."""
     modes = list(results)
     lines = ["| Metric | " + " | ".join(modes) + " |", "| --- |" + " ---: |" * len(modes)]
+    judged = _judged_rows({m: results[m] for m in modes})
     for label, key, fmt in _ROWS:
         lines.append(f"| {label} | " + " | ".join(_cell(results[m], key, fmt) for m in modes) + " |")
+        if key == _JUDGED_AFTER:
+            lines += [f"| {label} | " + " | ".join(cells) + " |" for label, cells in judged]
     return "\n".join(lines)
 
 

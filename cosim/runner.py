@@ -397,6 +397,7 @@ def run(
             prior_terms=mission.prior_terms(c.model if c else None),
             max_thrust_accel=sc.max_thrust_acceleration,
             plan_step_s=sc.guidance.plan_step_s,
+            judge_from_s=None if sc.orbit.judge_from_h is None else sc.orbit.judge_from_h * 3600.0,
         )
         return {
             m: compute_metrics(

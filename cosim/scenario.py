@@ -218,6 +218,12 @@ class OrbitConfig:
     max_error_after_approach_m: float = _p(
         50.0, lo=0.0, lo_open=True, doc="station is kept when the error after the approach stays below this [m]"
     )
+    judge_from_h: float | None = _p(
+        None,
+        lo=0.0,
+        doc="start of the judged window [h]: the metrics also give the error, delta-v / floor and excess per day "
+        "from this hour to the end (e.g. the second day of a run that learns on the first); none by default",
+    )
 
 
 @dataclass(frozen=True)
@@ -754,6 +760,11 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
             f"control.interval_s ({sc.control.interval_s:g} s)"
         )
     problems += _terms_problems(sc)
+    if sc.orbit.judge_from_h is not None and sc.orbit.judge_from_h < sc.orbit.approach_h:
+        problems.append(
+            f"orbit.judge_from_h: {sc.orbit.judge_from_h:g} h is within the approach (orbit.approach_h = "
+            f"{sc.orbit.approach_h:g} h); the judged window starts after it"
+        )
     if sc.plant.body == "small-body":
         problems += _small_body_problems(sc)
     else:
