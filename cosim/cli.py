@@ -151,7 +151,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"\nrecording: {result.recording_path}\nmetrics:   {result.metrics_path}")
     if result.report_path is not None:
         print(f"report:    {result.report_path}")
-    lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
+    # A run that ended within the approach was not judged (it says so in the table): not a lost station.
+    lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept and metrics.judged]
     return EXIT_STATION_LOST if lost else 0
 
 

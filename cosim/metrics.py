@@ -94,6 +94,11 @@ class ModeMetrics:
         return asdict(self)
 
     @property
+    def judged(self) -> bool:
+        """Whether the run reached beyond the approach, so that its station keeping was judged at all."""
+        return self.station_kept or self.station_kept_reason != NOT_JUDGED
+
+    @property
     def excess_delta_v_per_day_after_approach_mm_s(self) -> float:
         """The table's unit (metrics.json keeps m/s)."""
         return 1e3 * self.excess_delta_v_per_day_after_approach_m_s
@@ -135,12 +140,16 @@ class RunContext:
     judge_from_s: float | None = None
 
 
+#: The verdict's reason when the run ended within the approach: not judged, which is not a lost station.
+NOT_JUDGED = "the run ended before the approach did: nothing after the approach to judge"
+
+
 def verdict(complete: bool, max_error_after_approach_m: float, n_after: int, tolerance_m: float) -> tuple[bool, str]:
     """Was station kept? Only a complete run whose error stayed within the tolerance after the approach."""
     if not complete:
         return False, "the run did not complete"
     if n_after == 0:
-        return False, "the run ended before the approach did: nothing after the approach to judge"
+        return False, NOT_JUDGED
     if not math.isfinite(max_error_after_approach_m) or max_error_after_approach_m > tolerance_m:
         return False, (
             f"the error after the approach reached {max_error_after_approach_m:.4g} m, more than "
@@ -449,7 +458,8 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
         lines.append(f"INCOMPLETE run (interrupted or failed): {', '.join(incomplete)}")
     for m in modes:
         if results[m].complete and not results[m].station_kept:
-            lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
+            verdict = "STATION LOST" if results[m].judged else "NOT JUDGED"
+            lines.append(f"{verdict} ({m}): {results[m].station_kept_reason}")
     learned = format_identification({m: results[m].identification for m in modes}, modes)
     return "\n".join(lines) + ("\n\n" + learned if learned else "")
 
