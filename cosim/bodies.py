@@ -52,10 +52,20 @@ from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
 from cosim.world.sensor import GnssSensor, SensorConfig
 
-__all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS"]
+__all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS", "fmu_model"]
 
 #: ``plant.body`` -> the built-in truth FMU (``fmu.build.build_fmu(model=...)``).
 FMU_MODELS = {"earth": "orbit", "small-body": "smallbody"}
+#: ``plant.density_region`` of a small body -> its built-in truth FMU (a second model: its own constants).
+_DENSITY_REGION_MODELS = {"none": "smallbody", "dense-lobe": "smallbody-lobe"}
+
+
+def fmu_model(sc: Scenario) -> str:
+    """The built-in truth FMU of a scenario (``plant.body``, and a small body's ``plant.density_region``)."""
+    if sc.plant.body == "small-body":
+        return _DENSITY_REGION_MODELS[sc.plant.density_region]
+    return FMU_MODELS[sc.plant.body]
+
 
 _DENSITY_MODELS = {"exponential": 1, "harris-priester": 2}
 # What a small-body plant must expose beyond the loop's interface: its constants, rotation, Sun and r_bf.
@@ -262,7 +272,7 @@ class SmallBody:
     def from_plant(cls, sc: Scenario, plant_path: Path) -> SmallBody:
         """Read the body from the plant FMU once: its constants, its rotation at t = 0 and its Sun line."""
         from cosim.world.plant import FmuInterfaceError, FmuPlant
-        from cosim.world.small_body import mesh_constants, plant_constants
+        from cosim.world.small_body import plant_constants, shipped_theories
 
         day = 86400.0
         with FmuPlant(plant_path, instance_name="body") as plant:
@@ -279,11 +289,15 @@ class SmallBody:
             s1 = plant.step(day, np.zeros(3)).sun_direction
         if s0 is None or s1 is None:
             raise ValueError(f"plant {Path(plant_path).name}: a small-body plant needs the output 'sun_direction'")
-        mesh = mesh_constants(gm=fmu.mu, rotation_angle0=fmu.rotation_angle0)
-        # The theory is the shipped mesh's exact harmonics when the FMU flies that mesh (its C20, C22 agree);
-        # another plant's own degree-2/3 constants otherwise (and no degree-4 theory).
-        same_mesh = math.isclose(mesh.c20, fmu.c20, rel_tol=1e-9) and math.isclose(mesh.c22, fmu.c22, rel_tol=1e-9)
-        truth = replace(mesh, solar_pressure=fmu.solar_pressure, name=fmu.name) if same_mesh else fmu
+        # The theory is a shipped body's exact harmonics when the FMU flies that body (its C20, C22 agree: the
+        # homogeneous mesh or the lobed one); another plant's own degree-2/3 constants otherwise (and no
+        # degree-4 theory).
+        same = [
+            body
+            for body in shipped_theories(fmu.mu, fmu.rotation_angle0)
+            if math.isclose(body.c20, fmu.c20, rel_tol=1e-9) and math.isclose(body.c22, fmu.c22, rel_tol=1e-9)
+        ]
+        truth = replace(same[0], solar_pressure=fmu.solar_pressure, name=fmu.name) if same else fmu
         a_priori = SmallBodyConstants(
             mu=fmu.mu * (1.0 + sc.navigation.a_priori_gm_relative_error),
             equatorial_radius=fmu.equatorial_radius,

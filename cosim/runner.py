@@ -589,10 +589,10 @@ def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | No
 
 
 def _fmu_model(sc: Scenario) -> str:
-    """The built-in truth FMU of the scenario's body (``plant.body``)."""
-    from cosim.bodies import FMU_MODELS
+    """The built-in truth FMU of the scenario's body (``plant.body``, ``plant.density_region``)."""
+    from cosim.bodies import fmu_model
 
-    return FMU_MODELS[sc.plant.body]
+    return fmu_model(sc)
 
 
 def _describe(sc: Scenario, plant_path: Path) -> str:

@@ -132,6 +132,11 @@ class PlantConfig:
         '433 Eros-like, landmark navigation; docs/small_body.md). For "small-body" the orbits are given by '
         "radius_km, and the Earth-only keys (gravity_degree/_order, drag, density, space weather) do not apply",
     )
+    density_region: Literal["none", "dense-lobe"] = _p(
+        "none",
+        doc='a small body\'s interior: "none" (one density, SmallBodyTruth) or "dense-lobe" (the same shape with a '
+        'lobe 20 % denser in its +x end, SmallBodyLobeTruth; docs/small_body.md, "A heterogeneous body")',
+    )
     gravity_degree: int = _p(8, lo=0, hi=20)
     gravity_order: int = _p(8, lo=0, hi=20)
     enable_drag: bool = _p(True)
@@ -899,6 +904,10 @@ def _earth_checks(sc: Scenario, problems: list[str]) -> None:
             )
     if sc.orbit.plane != "inclined":
         problems.append(f'orbit.plane: {sc.orbit.plane!r} is for plant.body = "small-body"')
+    if sc.plant.density_region != "none":
+        problems.append(
+            f'plant.density_region: {sc.plant.density_region!r} is a small body\'s interior (plant.body = "small-body")'
+        )
     if sc.reference.kind == "hovering" or sc.orbit.hover_point_km is not None:
         problems.append('reference.kind: "hovering" holds a point of a rotating body (plant.body = "small-body")')
     for table, forces in (("orbit", sc.plant), ("commissioning", sc.commissioning)):

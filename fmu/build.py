@@ -7,7 +7,9 @@
   descriptions in ``fmu/model2``, ``fmu/model3``;
 * ``smallbody``: ``SmallBodyTruth``, a 433 Eros-like body with polyhedron gravity, from ``fmu/smallbody``
   plus the shared integrator and FMI wrappers of ``fmu/sources``; its mesh, C headers and model
-  descriptions are generated into the staging directory by ``fmu/tools/smallbody_interface.py``.
+  descriptions are generated into the staging directory by ``fmu/tools/smallbody_interface.py``;
+* ``smallbody-lobe``: ``SmallBodyLobeTruth``, the same sources with a heterogeneous body generated instead
+  (the shape and a denser lobe inside it, ``fmu.tools.polyhedron.lobed_body``).
 
 Each build stages the model description and the C sources into a temporary directory, compiles the
 platform binary with ``fmpy.build.build_platform_binary`` and zips the result to
@@ -47,7 +49,9 @@ TOOLS_DIR = PACKAGE_DIR / "tools"
 DEFAULT_BUILD_DIR = PACKAGE_DIR / "_build"
 MODEL_IDENTIFIER = "OrbitTruth"
 #: Model name -> model identifier (the archive's file name).
-MODELS = {"orbit": MODEL_IDENTIFIER, "smallbody": "SmallBodyTruth"}
+MODELS = {"orbit": MODEL_IDENTIFIER, "smallbody": "SmallBodyTruth", "smallbody-lobe": "SmallBodyLobeTruth"}
+#: The small-body models and the body variant each generates (``smallbody_interface.write_generated``).
+_SMALLBODY_VARIANTS = {"smallbody": "homogeneous", "smallbody-lobe": "lobe"}
 DEFAULT_MODEL = "orbit"
 SUPPORTED_VERSIONS = (2, 3)
 # Files of fmu/sources that the small-body FMU shares, and the generators whose output it compiles.
@@ -83,7 +87,7 @@ def _check_model(model: str) -> str:
 
 def _inputs(fmi_version: int, model: str = DEFAULT_MODEL) -> list[Path]:
     _check_model(model)
-    if model == "smallbody":
+    if model in _SMALLBODY_VARIANTS:
         files = [SOURCES_DIR / name for name in _SMALLBODY_SHARED]
         files += sorted(p for p in SMALLBODY_DIR.iterdir() if p.suffix in SOURCE_SUFFIXES)
         files += [TOOLS_DIR / name for name in _SMALLBODY_GENERATORS]
@@ -98,6 +102,7 @@ def source_hash(fmi_version: int = 3, model: str = DEFAULT_MODEL) -> str:
     digest = hashlib.sha256()
     if model != DEFAULT_MODEL:
         digest.update(f"fmi{fmi_version}".encode())  # one generator writes both versions' descriptions
+        digest.update(model.encode())  # and, from the same files, every small-body variant
     for path in _inputs(fmi_version, model):
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
@@ -117,7 +122,7 @@ def _stage(fmi_version: int, staging: Path, model: str = DEFAULT_MODEL) -> None:
     """Lay out an unpacked source FMU: modelDescription.xml and sources/ (with buildDescription.xml)."""
     sources = staging / "sources"
     sources.mkdir(parents=True)
-    if model == "smallbody":
+    if model in _SMALLBODY_VARIANTS:
         from fmu.tools.smallbody_interface import write_generated
 
         for name in _SMALLBODY_SHARED:
@@ -125,7 +130,7 @@ def _stage(fmi_version: int, staging: Path, model: str = DEFAULT_MODEL) -> None:
         for path in SMALLBODY_DIR.iterdir():
             if path.suffix in SOURCE_SUFFIXES:
                 shutil.copy2(path, sources / path.name)
-        write_generated(staging, fmi_version)
+        write_generated(staging, fmi_version, _SMALLBODY_VARIANTS[model])
         return
     for path in SOURCES_DIR.iterdir():
         if path.suffix in SOURCE_SUFFIXES:
@@ -202,7 +207,8 @@ def build_fmu(
         fmi_version: 3 (arrays, ``sources/buildDescription.xml``) or 2 (scalarised ``r[1]`` ... names).
         build_dir: output root; default ``fmu/_build``. The archive goes to ``<build_dir>/fmi<version>/``.
         force: rebuild even if the stamp matches the current sources.
-        model: ``"orbit"`` (OrbitTruth, the Earth orbit) or ``"smallbody"`` (SmallBodyTruth).
+        model: ``"orbit"`` (OrbitTruth, the Earth orbit), ``"smallbody"`` (SmallBodyTruth) or
+            ``"smallbody-lobe"`` (SmallBodyLobeTruth, the heterogeneous small body).
 
     Returns:
         Absolute path to the ``.fmu`` archive (a zip with the sources and the compiled binary).

@@ -6,6 +6,9 @@ takes a :class:`~controllers.kernel.units.SmallBodyConstants` and a
 
 * :func:`mesh_constants` — from the polyhedron's exact harmonic coefficients
   (:func:`fmu.tools.polyhedron.harmonic_coefficients`), the "theory" values of the library's coefficients;
+* :func:`lobe_constants` — the same for the heterogeneous body (SmallBodyLobeTruth: the shape and its denser
+  lobe, :func:`fmu.tools.polyhedron.lobed_body`), and :func:`lobe_shape_constants` for its shape at one
+  density about the same centre of mass: the field a shape model implies, what the density adds is the rest;
 * :func:`plant_constants` — from the constants a small-body FMU exposes (mu, R, c20, c22, j3 = -C30,
   rotation rate) and its current rotation angle and Sun distance; the FMU exposes no degree-4 coefficients,
   so C40, C42, C44 stay NaN there (take them from :func:`mesh_constants` of the same mesh);
@@ -32,6 +35,9 @@ __all__ = [
     "SOLAR_PRESSURE_1AU",
     "ASTRONOMICAL_UNIT",
     "mesh_constants",
+    "lobe_constants",
+    "lobe_shape_constants",
+    "shipped_theories",
     "plant_constants",
     "plant_sun_line",
 ]
@@ -51,6 +57,42 @@ def mesh_constants(
     """The body constants of a mesh (default: the FMU's Eros-like mesh) with its exact C20, C22, C30, C40, C42, C44."""
     mesh = P.eros_like_mesh() if mesh is None else mesh
     c = P.harmonic_coefficients(mesh.vertices, mesh.faces, reference_radius)
+    return _from_coefficients(c, gm, reference_radius, rotation_angle0, sun_distance, "Eros-like mesh")
+
+
+@functools.lru_cache(maxsize=1)
+def _lobed_body() -> P.CompositeBody:
+    return P.lobed_body()
+
+
+def lobe_constants(
+    gm: float = P.EROS_GM,
+    reference_radius: float = P.EROS_REFERENCE_RADIUS,
+    rotation_angle0: float = 0.0,
+    sun_distance: float = DEFAULT_SUN_DISTANCE,
+) -> SmallBodyConstants:
+    """The heterogeneous body's constants (SmallBodyLobeTruth): the composite's exact harmonics."""
+    c = P.composite_harmonic_coefficients(_lobed_body(), reference_radius)
+    return _from_coefficients(
+        c, gm, reference_radius, rotation_angle0, sun_distance, "Eros-like shape with a dense lobe"
+    )
+
+
+def lobe_shape_constants(
+    gm: float = P.EROS_GM,
+    reference_radius: float = P.EROS_REFERENCE_RADIUS,
+    rotation_angle0: float = 0.0,
+    sun_distance: float = DEFAULT_SUN_DISTANCE,
+) -> SmallBodyConstants:
+    """The heterogeneous body's *shape* at one density with the same GM, about the body's centre of mass (the
+    frame it spins in): the field a shape model implies (degree 1, the offset of the shape's centroid from the
+    centre of mass, is not a library term). Truth minus this is what the density adds."""
+    return mesh_constants(_lobed_body().shape, gm, reference_radius, rotation_angle0, sun_distance)
+
+
+def _from_coefficients(
+    c: dict, gm: float, reference_radius: float, rotation_angle0: float, sun_distance: float, name: str
+) -> SmallBodyConstants:
     return SmallBodyConstants(
         mu=gm,
         equatorial_radius=reference_radius,
@@ -63,7 +105,16 @@ def mesh_constants(
         rotation_rate=2.0 * np.pi / P.EROS_ROTATION_PERIOD,
         rotation_angle0=rotation_angle0,
         solar_pressure=SOLAR_PRESSURE_1AU * (ASTRONOMICAL_UNIT / sun_distance) ** 2,
-        name="Eros-like mesh",
+        name=name,
+    )
+
+
+def shipped_theories(gm: float, rotation_angle0: float) -> tuple[SmallBodyConstants, ...]:
+    """The shipped bodies' exact constants (the homogeneous mesh, the lobed body): a plant is judged against
+    the one whose C20 and C22 it flies."""
+    return (
+        mesh_constants(gm=gm, rotation_angle0=rotation_angle0),
+        lobe_constants(gm=gm, rotation_angle0=rotation_angle0),
     )
 
 

@@ -112,6 +112,14 @@ void smallbody_gravity_body_fixed(const SmallBodyModel *model, const double r_bf
 {
     if (model->gravity_model == SB_GRAVITY_POLYHEDRON) {
         polyhedron_gravity(model->body, r_bf, a_bf, potential, 0);
+        if (model->region) { /* superposition: the region's density excess over the base density */
+            double a_region[3], u_region;
+            polyhedron_gravity(model->region, r_bf, a_region, &u_region, 0);
+            a_bf[0] += a_region[0];
+            a_bf[1] += a_region[1];
+            a_bf[2] += a_region[2];
+            *potential += u_region;
+        }
     } else if (model->gravity_model == SB_GRAVITY_DEGREE2) {
         degree2_gravity(r_bf, a_bf, potential);
     } else {

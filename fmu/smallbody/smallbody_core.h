@@ -44,6 +44,7 @@ typedef struct {
     double helio_eccentricity;       /* [-] */
     double helio_mean_anomaly_j2000; /* [rad] */
     Polyhedron *body;                /* the mesh (gravity, inside test, shadow); holds scratch space */
+    Polyhedron *region;              /* a density region inside it (its density excess; gravity only), or NULL */
 } SmallBodyModel;
 
 typedef struct {

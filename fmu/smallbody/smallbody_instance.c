@@ -17,13 +17,26 @@ int plant_init(OrbitInstance *inst)
         orbit_fail(inst, ORBIT_FATAL, "the embedded mesh is unusable: %s", polyhedron_error_text(error));
         return 1;
     }
+    inst->model.region = 0;
+#if SMALLBODY_N_REGION_FACES > 0
+    /* The heterogeneous variant: a second polyhedron inside the first, of G times its density excess. */
+    inst->model.region = polyhedron_new(SMALLBODY_N_REGION_VERTICES, SMALLBODY_REGION_VERTICES,
+                                        SMALLBODY_N_REGION_FACES, SMALLBODY_REGION_FACES, SMALLBODY_G_RHO_REGION,
+                                        &error);
+    if (!inst->model.region) {
+        orbit_fail(inst, ORBIT_FATAL, "the embedded density region is unusable: %s", polyhedron_error_text(error));
+        return 1;
+    }
+#endif
     return 0;
 }
 
 void plant_release(OrbitInstance *inst)
 {
     polyhedron_free(inst->model.body); /* NULL after a failed plant_init: polyhedron_free accepts it */
+    polyhedron_free(inst->model.region);
     inst->model.body = 0;
+    inst->model.region = 0;
 }
 
 static void read_model(OrbitInstance *inst)

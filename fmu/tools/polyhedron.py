@@ -16,6 +16,10 @@ Everything here is exact arithmetic on the mesh (no sampling):
   constant-density polyhedron, **unnormalised**, geodesy convention (no Condon–Shortley phase):
   ``U = GM/r Σ (R/r)^n P_nm(sin φ) (C_nm cos mλ + S_nm sin mλ)``, relative to a stated reference radius
   ``R``. :func:`normalisation` converts to the fully normalised ``C̄_nm = C_nm / N_nm``.
+* :func:`lobed_body` — the heterogeneous variant: the same shape with a denser lobe inside it (a second,
+  closed polyhedron of density contrast ``LOBE_CONTRAST``), both moved into the composite body's own principal
+  frame through its centre of mass; :func:`composite_harmonic_coefficients` and :func:`composite_constants`
+  are its exact coefficients and constants (mass-weighted sums of the two homogeneous parts').
 * :func:`write_c_headers` — the mesh and its constants as C headers for the small-body FMU (written into
   the build's staging directory; never committed).
 
@@ -51,6 +55,15 @@ __all__ = [
     "normalisation",
     "inertia_tensor",
     "body_constants",
+    "LOBE_CENTRE",
+    "LOBE_SEMI_AXES",
+    "LOBE_CONTRAST",
+    "LOBE_SUBDIVISION",
+    "CompositeBody",
+    "ellipsoid_mesh",
+    "lobed_body",
+    "composite_harmonic_coefficients",
+    "composite_constants",
     "write_c_headers",
 ]
 
@@ -69,6 +82,15 @@ EROS_SEMI_AXES = (17.0e3, 5.6e3, 5.4e3)
 EROS_REFERENCE_RADIUS = 16.0e3
 #: 20 n^2 faces: n = 10 gives 2000 faces, 1002 vertices, 3000 edges.
 DEFAULT_SUBDIVISION = 10
+#: The heterogeneous variant's density region (in the homogeneous shape's frame): an ellipsoidal lobe in the
+#: +x end, a little off the long axis so that it moves the centre of mass and tilts the principal axes, 20 %
+#: denser than the rest (the size of the contrast suggested for Bennu's interior: Scheeres et al. 2020,
+#: Science Advances 6, eabc3350). Its volume is 6 % of the body's, 1.4 % of the mass beyond the base density.
+LOBE_CENTRE = (10.0e3, 0.6e3, 0.4e3)
+LOBE_SEMI_AXES = (4.5e3, 2.6e3, 2.5e3)
+LOBE_CONTRAST = 0.2
+#: 20 n^2 faces: the region is exactly its polyhedron, so its resolution only shapes it (n = 4: 320 faces).
+LOBE_SUBDIVISION = 4
 
 
 @dataclass(frozen=True)
@@ -193,17 +215,100 @@ def eros_like_mesh(
     props = mass_properties(v, sphere.faces)
     v = v - props.centroid
     props = mass_properties(v, sphere.faces)
-    inertia = inertia_tensor(props)
+    v = v @ principal_axes(inertia_tensor(props))  # coordinates in the principal frame
+    # one more exact re-centring pass removes the last rounding of the translation
+    v = v - mass_properties(v, sphere.faces).centroid
+    return Mesh(v, sphere.faces.copy())
+
+
+def principal_axes(inertia: np.ndarray) -> np.ndarray:
+    """The proper rotation (columns: the principal axes, x minimum and z maximum inertia) closest to the identity."""
     _, vectors = np.linalg.eigh(inertia)  # ascending: x = minimum inertia, z = maximum
     for k in range(3):  # columns point along +x, +y, +z as far as possible
         if vectors[np.argmax(np.abs(vectors[:, k])), k] < 0.0:
             vectors[:, k] = -vectors[:, k]
     if np.linalg.det(vectors) < 0.0:
         vectors[:, 1] = -vectors[:, 1]
-    v = v @ vectors  # coordinates in the principal frame
-    # one more exact re-centring pass removes the last rounding of the translation
-    v = v - mass_properties(v, sphere.faces).centroid
-    return Mesh(v, sphere.faces.copy())
+    return vectors
+
+
+# --- the heterogeneous variant -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CompositeBody:
+    """A homogeneous shape of base density rho with a region inside it of density (1 + contrast) rho, both
+    meshes in the composite body's principal frame through its centre of mass (x minimum, z maximum inertia).
+
+    Its gravity is the shape's polyhedron at G rho plus the region's at G rho contrast (superposition: the
+    region's excess over the base), its mass M = rho (V_shape + contrast V_region)."""
+
+    shape: Mesh
+    region: Mesh
+    contrast: float
+
+    @property
+    def weights(self) -> tuple[float, float]:
+        """The parts' masses over M: V_shape / V_eff and contrast V_region / V_eff, with
+        V_eff = V_shape + contrast V_region."""
+        vs = mass_properties(self.shape.vertices, self.shape.faces).volume
+        vr = mass_properties(self.region.vertices, self.region.faces).volume
+        effective = vs + self.contrast * vr
+        return vs / effective, self.contrast * vr / effective
+
+
+def ellipsoid_mesh(
+    semi_axes: tuple[float, float, float], centre: tuple[float, float, float] = (0.0, 0.0, 0.0), subdivision: int = 4
+) -> Mesh:
+    """A geodesic sphere (:func:`geodesic_sphere`) scaled onto the axis-aligned ellipsoid, moved to ``centre``
+    (closed and outward, like the sphere)."""
+    sphere = geodesic_sphere(subdivision)
+    return Mesh(sphere.vertices * np.asarray(semi_axes, float) + np.asarray(centre, float), sphere.faces.copy())
+
+
+def _composite_moments(shape: Mesh, region: Mesh, contrast: float) -> tuple[np.ndarray, np.ndarray]:
+    """The composite's centroid (3,) and second moments per unit mass about the origin (3, 3)."""
+    ps, pr = mass_properties(shape.vertices, shape.faces), mass_properties(region.vertices, region.faces)
+    ws, wr = ps.volume, contrast * pr.volume
+    centroid = (ws * ps.centroid + wr * pr.centroid) / (ws + wr)
+    second = (ws * ps.second_moments + wr * pr.second_moments) / (ws + wr)
+    return centroid, second
+
+
+def lobed_body(
+    contrast: float = LOBE_CONTRAST,
+    centre: tuple[float, float, float] = LOBE_CENTRE,
+    semi_axes: tuple[float, float, float] = LOBE_SEMI_AXES,
+    subdivision: int = LOBE_SUBDIVISION,
+) -> CompositeBody:
+    """The Eros-like shape with an ellipsoidal lobe of density contrast ``contrast`` (the shipped heterogeneous
+    truth: +20 % in the +x end), both moved so that the composite's centre of mass is the origin and its
+    principal axes are the coordinate axes (the frame the body spins in, as for the homogeneous body).
+
+    The lobe is placed in the homogeneous shape's frame; the move (a shift of ~130 m and a tilt of ~0.1 deg)
+    is applied to both meshes alike, so the lobe stays where it was in the shape."""
+    if not contrast > -1.0:
+        raise ValueError(f"contrast must be above -1 (a region of positive density), got {contrast}")
+    shape = eros_like_mesh()
+    region = ellipsoid_mesh(semi_axes, centre, subdivision)
+    for _ in range(2):  # the second pass removes the rounding of the first
+        centroid, second = _composite_moments(shape, region, contrast)
+        s = second - np.outer(centroid, centroid)
+        rotation = principal_axes(np.trace(s) * np.eye(3) - s)
+        shape = Mesh((shape.vertices - centroid) @ rotation, shape.faces)
+        region = Mesh((region.vertices - centroid) @ rotation, region.faces)
+    return CompositeBody(shape, region, contrast)
+
+
+def composite_harmonic_coefficients(
+    body: CompositeBody, reference_radius: float = EROS_REFERENCE_RADIUS, degree: int = 4
+) -> dict[str, float]:
+    """The composite's unnormalised C_nm, S_nm (:func:`harmonic_coefficients`' keys): the mass-weighted sum of
+    the two homogeneous parts' (each a volume average, so C = w_shape C_shape + w_region C_region)."""
+    ws, wr = body.weights
+    cs = harmonic_coefficients(body.shape.vertices, body.shape.faces, reference_radius, degree)
+    cr = harmonic_coefficients(body.region.vertices, body.region.faces, reference_radius, degree)
+    return {k: ws * cs[k] + wr * cr[k] for k in cs}
 
 
 # --- exact volume integrals ---------------------------------------------------------------------------
@@ -394,12 +499,35 @@ def body_constants(mesh: Mesh, gm: float = EROS_GM, reference_radius: float = ER
     }
 
 
-def write_c_headers(directory: Path, mesh: Mesh, constants: dict) -> list[Path]:
-    """Write ``smallbody_constants.h`` (the body constants) and ``smallbody_mesh.h`` (vertex and face arrays).
+def composite_constants(body: CompositeBody, gm: float = EROS_GM, reference_radius: float = EROS_REFERENCE_RADIUS):
+    """:func:`body_constants` of a composite body: GM, the base density and G rho of the shape, G rho contrast of
+    the region, the composite's harmonics, the shape's bounding radius and extent."""
+    shape = body_constants(body.shape, gm, reference_radius)
+    ws, wr = body.weights
+    volume = shape["volume"] / ws  # V_eff = V_shape + contrast V_region
+    g_rho = gm / volume
+    return {
+        **shape,
+        **composite_harmonic_coefficients(body, reference_radius),
+        "volume": shape["volume"],
+        "density": g_rho / GRAVITATIONAL_CONSTANT,
+        "g_rho": g_rho,
+        "density_contrast": body.contrast,
+        "g_rho_region": g_rho * body.contrast,
+        "region_volume": volume * wr / body.contrast if body.contrast else 0.0,
+        "n_region_vertices": len(body.region.vertices),
+        "n_region_faces": len(body.region.faces),
+    }
+
+
+def write_c_headers(directory: Path, mesh: Mesh, constants: dict, region: Mesh | None = None) -> list[Path]:
+    """Write ``smallbody_constants.h`` (the body constants) and ``smallbody_mesh.h`` (vertex and face arrays,
+    and those of the density region, if any: a second polyhedron of G rho ``constants["g_rho_region"]``).
 
     Doubles are written with ``repr`` (round-trip exact), so the C code flies exactly this mesh.
     """
     directory = Path(directory)
+    n_region = (0, 0) if region is None else (len(region.vertices), len(region.faces))
     header = "Generated at build time by fmu/tools/polyhedron.py; do not edit."
     defines = [
         f"/* The small body's constants. {header} */",
@@ -418,6 +546,10 @@ def write_c_headers(directory: Path, mesh: Mesh, constants: dict) -> list[Path]:
         f"#define SMALLBODY_POLE_DEC_DEG {EROS_POLE_DEC_DEG!r}",
         f"#define SMALLBODY_C20 {constants['C20']!r} /* unnormalised, R = SMALLBODY_REFERENCE_RADIUS */",
         f"#define SMALLBODY_C22 {constants['C22']!r} /* unnormalised */",
+        "/* The density region: a second polyhedron inside the first, of G times its density excess (none: 0) */",
+        f"#define SMALLBODY_N_REGION_VERTICES {n_region[0]}",
+        f"#define SMALLBODY_N_REGION_FACES {n_region[1]}",
+        f"#define SMALLBODY_G_RHO_REGION {float(constants.get('g_rho_region', 0.0))!r} /* [1/s^2] */",
         "",
         "#endif",
         "",
@@ -437,6 +569,19 @@ def write_c_headers(directory: Path, mesh: Mesh, constants: dict) -> list[Path]:
         *(f"    {a}, {b}, {c}," for a, b, c in mesh.faces.tolist()),
         "};",
         "",
+    ]
+    if region is not None:
+        arrays += [
+            "static const double SMALLBODY_REGION_VERTICES[3 * SMALLBODY_N_REGION_VERTICES] = {",
+            *(f"    {x!r}, {y!r}, {z!r}," for x, y, z in region.vertices.tolist()),
+            "};",
+            "",
+            "static const int SMALLBODY_REGION_FACES[3 * SMALLBODY_N_REGION_FACES] = {",
+            *(f"    {a}, {b}, {c}," for a, b, c in region.faces.tolist()),
+            "};",
+            "",
+        ]
+    arrays += [
         "#endif",
         "",
     ]

@@ -37,6 +37,17 @@ DESCRIPTION = (
     "Small-body truth orbit (433 Eros-like): constant-density polyhedron gravity (Werner-Scheeres), "
     "rotation about the pole, SRP with the mesh's shadow, solar tide, thrust; DOP853 integration"
 )
+#: The heterogeneous variant (``fmu.tools.polyhedron.lobed_body``): the same shape with a denser lobe inside,
+#: a second model (its own constants) rather than a parameter, so that every constant it exposes is its own.
+LOBE_MODEL_IDENTIFIER = "SmallBodyLobeTruth"
+LOBE_INSTANTIATION_TOKEN = "{9d2e61a4-3c5b-4f0e-8a71-1b6c0e4d7f29}"
+LOBE_DESCRIPTION = (
+    "Small-body truth orbit (433 Eros-like shape, heterogeneous): polyhedron gravity of the shape plus a "
+    "denser lobe (a second polyhedron, +20 % density; Werner-Scheeres), rotation about the composite's "
+    "principal axis, SRP with the mesh's shadow, solar tide, thrust; DOP853 integration"
+)
+#: The body variants :func:`write_generated` builds.
+BODIES = ("homogeneous", "lobe")
 
 #: C sources compiled into the FMU with the shared FMI wrapper (fmu/build.py stages the shared ones).
 SOURCE_FILES = ("polyhedron.c", "smallbody_core.c", "smallbody_instance.c", "fmu_instance.c", "integrator.c")
@@ -92,12 +103,19 @@ def variables(constants: dict) -> tuple[Variable, ...]:
             (k["reference_radius"],),
             "m",
         ),
-        _f("j2", "output", "constant", "Unnormalised J2 = -C20 of the mesh", (k["J2"],)),
-        _f("j3", "output", "constant", "Unnormalised J3 = -C30 of the mesh", (k["J3"],)),
+        _f("j2", "output", "constant", "Unnormalised J2 = -C20 of the body", (k["J2"],)),
+        _f("j3", "output", "constant", "Unnormalised J3 = -C30 of the body", (k["J3"],)),
         _f("rotation_rate", "output", "constant", "Spin rate about z (5.27 h)", (k["rotation_rate"],), "rad/s"),
-        _f("c20", "output", "constant", "Unnormalised C20 of the mesh (R = equatorial_radius)", (k["C20"],)),
-        _f("c22", "output", "constant", "Unnormalised C22 of the mesh (R = equatorial_radius)", (k["C22"],)),
-        _f("bulk_density", "output", "constant", "Density of the mesh that gives mu", (k["density"],), "kg/m3"),
+        _f("c20", "output", "constant", "Unnormalised C20 of the body (R = equatorial_radius)", (k["C20"],)),
+        _f("c22", "output", "constant", "Unnormalised C22 of the body (R = equatorial_radius)", (k["C22"],)),
+        _f("bulk_density", "output", "constant", "Base density of the mesh that gives mu", (k["density"],), "kg/m3"),
+        _f(
+            "density_contrast",
+            "output",
+            "constant",
+            "Density of the interior region over the base density, minus 1 (0: homogeneous, no region)",
+            (k.get("density_contrast", 0.0),),
+        ),
         _f("bounding_radius", "output", "constant", "Largest vertex distance", (k["bounding_radius"],), "m"),
         # parameters
         _f("r0", "parameter", "fixed", "Initial position, N", (_R0, 0.0, 0.0), "m", 3),
@@ -166,24 +184,51 @@ SMALLBODY_TRUTH = ModelIdentity(
 )
 
 
-def write_generated(staging: Path, fmi_version: int) -> dict:
-    """Write the generated model description and headers into an unpacked source FMU; returns the constants."""
+SMALLBODY_LOBE_TRUTH = ModelIdentity(
+    identifier=LOBE_MODEL_IDENTIFIER,
+    token=LOBE_INSTANTIATION_TOKEN,
+    description=LOBE_DESCRIPTION,
+    generator="fmu/tools/smallbody_interface.py",
+    source_files=SOURCE_FILES,
+    units=_UNITS,
+    stop_time="75600",
+    header_guard="SMALLBODY_VARIABLES_H",
+    header_comment=(
+        "/* Variable table of SmallBodyLobeTruth, generated at build time by fmu/tools/smallbody_interface.py */"
+    ),
+)
+
+
+def write_generated(staging: Path, fmi_version: int, body: str = "homogeneous") -> dict:
+    """Write the generated model description and headers into an unpacked source FMU; returns the constants.
+
+    ``body``: ``"homogeneous"`` (SmallBodyTruth, the Eros-like mesh at one density) or ``"lobe"``
+    (SmallBodyLobeTruth, :func:`fmu.tools.polyhedron.lobed_body`: the shape and its denser lobe)."""
+    if body not in BODIES:
+        raise ValueError(f"body must be one of {BODIES}, got {body!r}")
     staging = Path(staging)
     sources = staging / "sources"
     sources.mkdir(parents=True, exist_ok=True)
-    mesh = polyhedron.eros_like_mesh()
-    constants = polyhedron.body_constants(mesh)
-    polyhedron.write_c_headers(sources, mesh, constants)
+    if body == "lobe":
+        composite = polyhedron.lobed_body()
+        constants = polyhedron.composite_constants(composite)
+        polyhedron.write_c_headers(sources, composite.shape, constants, composite.region)
+        identity = SMALLBODY_LOBE_TRUTH
+    else:
+        mesh = polyhedron.eros_like_mesh()
+        constants = polyhedron.body_constants(mesh)
+        polyhedron.write_c_headers(sources, mesh, constants)
+        identity = SMALLBODY_TRUTH
     table = variables(constants)
-    (sources / "smallbody_variables.h").write_text(render_c_header(table, SMALLBODY_TRUTH))
+    (sources / "smallbody_variables.h").write_text(render_c_header(table, identity))
     (sources / "orbit_instance.h").write_text(
         "/* The shared FMI wrappers and fmu_instance.c include orbit_instance.h; for SmallBodyTruth it is this\n"
         " * (generated) file. */\n"
         '#include "smallbody_instance.h"\n'
     )
     if fmi_version == 3:
-        (staging / "modelDescription.xml").write_text(render_fmi3(table, SMALLBODY_TRUTH))
-        (sources / "buildDescription.xml").write_text(render_fmi3_build_description(SMALLBODY_TRUTH))
+        (staging / "modelDescription.xml").write_text(render_fmi3(table, identity))
+        (sources / "buildDescription.xml").write_text(render_fmi3_build_description(identity))
     else:
-        (staging / "modelDescription.xml").write_text(render_fmi2(table, SMALLBODY_TRUTH))
+        (staging / "modelDescription.xml").write_text(render_fmi2(table, identity))
     return constants
