@@ -89,6 +89,7 @@ SINGULAR_CONDITION = 1e14  # beyond it, rounding (eps cond ~ 2 %) moves the weak
 KAULA_DEGREE = 10  # the Kaula constant is fitted to the mesh's degrees 2..10, whatever degrees are studied
 GRADIENT_STEP_M = 1.0
 OFFSET_M, STM_CHECK_H = 1.0, 3.0  # the initial offset and the span of the variational equations' check
+NAVIGATION_DEGREE = 8  # the field co-estimated in the state's bound (the shipped in-flight estimate's degree)
 GM_SUN = 1.32712440018e20  # m^3/s^2, as the SmallBodyTruth FMU (smallbody_core.h)
 DEFAULT_OUT = Path(__file__).resolve().parent / "results" / "small_body_field_information"
 
@@ -287,14 +288,21 @@ def point_mass_gradient(r: np.ndarray, gm: float) -> np.ndarray:
 def position_partials(
     step: float, g_nodes: np.ndarray, g_mid: np.ndarray, f_nodes: np.ndarray, f_mid: np.ndarray
 ) -> np.ndarray:
-    """dr(t_k)/dp (M, 3, P) for p = [r0, v0, the dynamic parameters]: RK4 at ``step`` of
+    """dr(t_k)/dp (M, 3, P) for p = [r0, v0, the dynamic parameters] (:func:`state_partials`' first rows)."""
+    return state_partials(step, g_nodes, g_mid, f_nodes, f_mid, rows=3)
+
+
+def state_partials(
+    step: float, g_nodes: np.ndarray, g_mid: np.ndarray, f_nodes: np.ndarray, f_mid: np.ndarray, rows: int = 6
+) -> np.ndarray:
+    """d[r; v](t_k)/dp (M, rows, P) for p = [r0, v0, the dynamic parameters]: RK4 at ``step`` of
     d/dt [S_r; S_v] = [S_v; G S_r + F], S(0) = [I 0], with G (gradient) and F = d a / d p (3, P) at the
-    nodes and the midpoints."""
+    nodes and the midpoints; ``rows = 3`` keeps dr/dp only."""
     n_par = f_nodes.shape[2]
     s = np.zeros((6, n_par))
     s[:, :6] = np.eye(6)
-    out = np.empty((len(f_nodes), 3, n_par))
-    out[0] = s[:3]
+    out = np.empty((len(f_nodes), rows, n_par))
+    out[0] = s[:rows]
 
     def rate(s: np.ndarray, g: np.ndarray, f: np.ndarray) -> np.ndarray:
         return np.vstack([s[3:], g @ s[:3] + f])
@@ -305,7 +313,7 @@ def position_partials(
         k3 = rate(s + 0.5 * step * k2, g_mid[k], f_mid[k])
         k4 = rate(s + step * k3, g_nodes[k + 1], f_nodes[k + 1])
         s = s + step / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        out[k + 1] = s[:3]
+        out[k + 1] = s[:rows]
     return out
 
 
@@ -545,6 +553,162 @@ def analyse(
     )
 
 
+# --- the state's bound, against the shipped navigation -------------------------------------------------------
+@dataclass(frozen=True)
+class StateBound:
+    """The formal 1-sigma of the state along the arc, per axis, from the fixes with the field co-estimated.
+
+    ``filtered``: at each node from the fixes up to it (what a causal estimator, such as the navigation filter,
+    could know there); ``smoothed``: from every fix of the arc (a batch over the whole arc)."""
+
+    t: np.ndarray  # (K,) the nodes [s]
+    degree: int
+    prior_position_m: float
+    prior_velocity_m_s: float
+    prior_acceleration_m_s2: float
+    filtered_position: np.ndarray  # (K,) [m]
+    filtered_velocity: np.ndarray  # (K,) [m/s]
+    smoothed_position: np.ndarray
+    smoothed_velocity: np.ndarray
+
+
+def state_bound(
+    plant_path: Path,
+    hours: float,
+    degree: int = 8,
+    node_step_s: float = 60.0,
+    prior_position_m: float = 1.0,
+    prior_velocity_m_s: float = 1e-3,
+    prior_acceleration_m_s2: float = 1e-6,
+    step_s: float | None = None,
+) -> StateBound:
+    """The Fisher bound of the state along the scenario's natural reference over ``hours``, at nodes every
+    ``node_step_s`` (the control nodes): parameters [r0, v0, a constant acceleration, the degree-N field] as in
+    :func:`analyse`, the fixes' information, the Kaula prior on the coefficients, a prior on the initial state
+    (the navigation's hand-over: ``prior_*``, 1 m and 1 mm/s as the scenario's) and on the constant acceleration
+    (the navigation's sigma_m, 1e-6 m/s^2: without one it is undetermined before the fixes have seen it).
+    sigma^2 per axis at node k is trace(S_k C S_k^T) / 3 over its position or velocity rows,
+    S_k = d[r; v](t_k)/dp; C from the fixes up to t_k (filtered) or from all of them (smoothed)."""
+    nominal = nominal_trajectory(plant_path, hours, step_s)
+    coefficients = coefficient_list(degree)
+    theta = nominal.theta(nominal.t)
+    r_body = rotate_z(-theta, nominal.r[:, :, None])[:, :, 0]
+    basis_n = rotate_z(theta, field_basis(r_body, coefficients, nominal.gm, nominal.radius))
+    r_mid = hermite_midpoints(nominal)
+    theta_mid = nominal.theta(nominal.t[:-1] + 0.5 * nominal.step)
+    r_mid_b = rotate_z(-theta_mid, r_mid[:, :, None])[:, :, 0]
+    basis_mid = rotate_z(theta_mid, field_basis(r_mid_b, coefficients, nominal.gm, nominal.radius))
+    partials = state_partials(
+        nominal.step,
+        point_mass_gradient(nominal.r, nominal.gm),
+        point_mass_gradient(r_mid, nominal.gm),
+        forcing(basis_n),
+        forcing(basis_mid),
+    )
+    mesh = P.eros_like_mesh()
+    kaula_k, _ = kaula_fit(*mesh_harmonics(mesh, KAULA_DEGREE, nominal.radius), KAULA_DEGREE)
+    # scaled parameters: 1 m, 1 mm/s, the SRP, the Kaula sigmas; the prior information in them
+    scale = np.concatenate([np.ones(3), np.full(3, 1e-3), np.full(3, nominal.srp), kaula_sigma(coefficients, kaula_k)])
+    prior = np.concatenate(
+        [
+            np.full(3, (1.0 / prior_position_m) ** 2),
+            np.full(3, (1e-3 / prior_velocity_m_s) ** 2),
+            np.full(3, (nominal.srp / prior_acceleration_m_s2) ** 2),
+        ]
+    )
+    prior = np.concatenate([prior, np.ones(len(coefficients))])
+    weight = (1.0 - nominal.dropout) / nominal.sigma_m**2
+    scaled = partials * scale
+    stride = max(1, round(node_step_s / nominal.step))
+    nodes = np.arange(0, len(nominal.t), stride)
+
+    def sigmas(cov: np.ndarray, k: int) -> tuple[float, float]:
+        c = scaled[k] @ cov @ scaled[k].T
+        return math.sqrt(np.trace(c[:3, :3]) / 3.0), math.sqrt(np.trace(c[3:, 3:]) / 3.0)
+
+    info, done = np.diag(prior), 0
+    filtered = []
+    for k in nodes:
+        h = scaled[done : k + 1, :3]
+        info = info + weight * np.einsum("kip,kiq->pq", h, h)
+        done = k + 1
+        filtered.append(sigmas(np.linalg.inv(info), k))
+    h = scaled[done:, :3]
+    cov = np.linalg.inv(info + weight * np.einsum("kip,kiq->pq", h, h))
+    smoothed = [sigmas(cov, k) for k in nodes]
+    fr, fv = np.array(filtered).T
+    sr, sv = np.array(smoothed).T
+    return StateBound(
+        nominal.t[nodes], degree, prior_position_m, prior_velocity_m_s, prior_acceleration_m_s2, fr, fv, sr, sv
+    )
+
+
+def navigation_against_bound(
+    plant_path: Path, bound: StateBound, seeds: Sequence[int], windows_h: Sequence[tuple[float, float]], out: Path
+) -> list[dict]:
+    """The shipped navigation's truth-based error (rms per axis of estimate - truth over the control nodes of
+    each window), both modes of ``eros-terminator`` as shipped over the bound's arc, against the bound's rms over
+    the same nodes."""
+    from cosim.runner import run
+
+    hours = float(bound.t[-1] / 3600.0)
+    rows = []
+    for seed in seeds:
+        result = run(SCENARIO, seed=seed, duration_h=hours, out_dir=out / "runs", progress=False, record=False)
+        for mode, series in result.series.items():
+            t = series.column("time_s")
+            for start_h, end_h in windows_h:
+                sel = (t >= start_h * 3600.0 - 1e-6) & (t <= end_h * 3600.0 + 1e-6)
+                k = np.searchsorted(bound.t, t[sel] - 1e-6)
+                assert np.allclose(bound.t[k], t[sel]), "the bound's nodes are the control nodes"
+                error_r = series.column("r_estimate")[sel] - series.column("r_true")[sel]
+                error_v = series.column("v_estimate")[sel] - series.column("v_true")[sel]
+                row = {
+                    "seed": seed,
+                    "mode": mode,
+                    "from_h": start_h,
+                    "to_h": end_h,
+                    "navigation_position_m": rms(error_r),
+                    "navigation_velocity_m_s": rms(error_v),
+                    "bound_filtered_position_m": rms(bound.filtered_position[k]),
+                    "bound_filtered_velocity_m_s": rms(bound.filtered_velocity[k]),
+                    "bound_smoothed_velocity_m_s": rms(bound.smoothed_velocity[k]),
+                    "dv_ratio_after_approach": result.metrics[mode].delta_v_ratio_after_approach,
+                }
+                row["velocity_ratio"] = row["navigation_velocity_m_s"] / row["bound_filtered_velocity_m_s"]
+                rows.append(row)
+    return rows
+
+
+def print_navigation(bound: StateBound, rows: Sequence[dict]) -> None:
+    end = -1
+    print(
+        f"\nnavigation against the Fisher bound of the state (the same arc: the natural reference, fixes every "
+        f"10 s; degree-{bound.degree} field co-estimated with the Kaula prior, a constant acceleration, the hand-over "
+        f"prior {bound.prior_position_m:g} m, {1e3 * bound.prior_velocity_m_s:g} mm/s, "
+        f"{bound.prior_acceleration_m_s2:g} m/s^2); per axis, rms over the "
+        "control nodes of the window; 'filtered': from the fixes up to each node (a causal estimator's bound)"
+    )
+    print(
+        f"  the bound at {bound.t[end] / 3600:g} h: filtered {bound.filtered_position[end]:.3f} m, "
+        f"{1e3 * bound.filtered_velocity[end]:.3f} mm/s; smoothed over the whole arc "
+        f"{bound.smoothed_position[end]:.3f} m, {1e3 * bound.smoothed_velocity[end]:.3f} mm/s"
+    )
+    print(
+        f"  {'seed':>4} {'mode':<9} {'window':>9} {'nav r [m]':>9} {'bound r':>8} {'nav v [mm/s]':>12} "
+        f"{'bound v':>8} {'(smoothed)':>10} {'v / bound':>9} {'dv/floor':>8}"
+    )
+    for r in rows:
+        window = f"{r['from_h']:g}-{r['to_h']:g} h"
+        print(
+            f"  {r['seed']:>4} {r['mode']:<9} {window:>9} "
+            f"{r['navigation_position_m']:9.3f} {r['bound_filtered_position_m']:8.3f} "
+            f"{1e3 * r['navigation_velocity_m_s']:12.3f} {1e3 * r['bound_filtered_velocity_m_s']:8.3f} "
+            f"{1e3 * r['bound_smoothed_velocity_m_s']:10.3f} {r['velocity_ratio']:9.1f} "
+            f"{r['dv_ratio_after_approach']:8.2f}"
+        )
+
+
 # --- output ------------------------------------------------------------------------------------------------
 def _cell(e: FormalError) -> str:
     if e.rms is None or e.end is None:
@@ -591,7 +755,7 @@ def _row_dict(row: DegreeRow, arcs_h: Sequence[float]) -> dict:
     }
 
 
-def save(study: Study, out: Path, wall_s: float) -> tuple[Path, Path]:
+def save(study: Study, out: Path, wall_s: float, navigation: dict | None = None) -> tuple[Path, Path]:
     out.mkdir(parents=True, exist_ok=True)
     info = {
         "scenario": SCENARIO,
@@ -609,6 +773,7 @@ def save(study: Study, out: Path, wall_s: float) -> tuple[Path, Path]:
         "stm_check_relative": study.stm_check,
         "wall_s": wall_s,
         "rows": [_row_dict(row, study.arcs_h) for row in study.rows],
+        "navigation_against_state_bound": navigation,
     }
     json_path = out / "field_information.json"
     json_path.write_text(json.dumps(info, indent=2, allow_nan=False) + "\n")
@@ -635,10 +800,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--step", type=float, default=None, help="fix interval [s] (default: the scenario's)")
     parser.add_argument("--quick", action="store_true", help="N = 4, 6; arcs 3, 6 h; fixes every 60 s")
     parser.add_argument("--no-gradient-check", action="store_true", help="skip the polyhedron-gradient STM check")
+    parser.add_argument(
+        "--seeds", type=int, nargs="+", default=[3], help="seeds of the shipped runs held against the state's bound"
+    )
+    parser.add_argument(
+        "--no-navigation",
+        action="store_true",
+        help="skip the shipped navigation against the state's bound (it runs the scenario over the longest arc)",
+    )
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     if args.quick:
         args.degrees, args.arcs, args.step = [4, 6], [3.0, 6.0], args.step or 60.0
+        args.no_navigation = True
     if min(args.degrees) < 2 or min(args.arcs) <= 0:
         parser.error("degrees must be >= 2 and arcs > 0")
     wall0 = time.perf_counter()
@@ -686,8 +860,26 @@ def main(argv: list[str] | None = None) -> int:
             + f";\n  the polyhedron's gradient instead of the point mass moves the Kaula-prior errors by x "
             f"{min(checked):.4f} .. {max(checked):.4f}"
         )
+    navigation: dict | None = None
+    if not args.no_navigation:
+        sc = load_scenario(SCENARIO)
+        bound = state_bound(
+            plant,
+            max(args.arcs),
+            degree=NAVIGATION_DEGREE,
+            node_step_s=sc.control.interval_s,
+            prior_position_m=sc.navigation.handover_position_sigma_m,
+            prior_velocity_m_s=sc.navigation.handover_velocity_sigma_m_s,
+            prior_acceleration_m_s2=sc.navigation.unmodelled_acceleration_sigma_m_s2,
+            step_s=args.step,
+        )
+        end = max(args.arcs)
+        windows = [(sc.orbit.approach_h, end), (max(sc.orbit.approach_h, 0.75 * end), end)]
+        rows = navigation_against_bound(plant, bound, args.seeds, windows, args.out)
+        print_navigation(bound, rows)
+        navigation = {"degree": bound.degree, "rows": rows}
     wall = time.perf_counter() - wall0
-    json_path, csv_path = save(study, args.out, wall)
+    json_path, csv_path = save(study, args.out, wall, navigation)
     print(f"saved {json_path} and {csv_path.name}")
     print(f"\nwall time {wall:.1f} s")
     return 0
