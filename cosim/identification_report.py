@@ -94,7 +94,7 @@ def identification_report(
         term = library.terms[j // width].name
         if j not in columns:
             continue
-        entry = {
+        entry: dict[str, float | bool | str | None] = {
             "identified": float(final[j]),
             "theory": float(theory[j]),
             "truth_projection": float(projection[j]),
@@ -172,8 +172,6 @@ def format_identification_markdown(reports: dict[str, dict], modes: Sequence[str
         ]
         for name, t in report["terms"].items():
             source = "learned from the data" if t["learned_from_data"] else "given by the navigation prior"
-            lines.append(
-                f"| {name} | {t['identified']:.7g} | {t['theory']:.7g} | {_projection_cell(t)} | {source} |"
-            )
+            lines.append(f"| {name} | {t['identified']:.7g} | {t['theory']:.7g} | {_projection_cell(t)} | {source} |")
         lines += ["", *(f"{note}." for note in _notes(report)), ""]
     return "\n".join(lines).rstrip() + "\n" if lines else ""
