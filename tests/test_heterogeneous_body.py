@@ -179,3 +179,26 @@ def test_the_composite_harmonics_fit_its_far_potential(parts, constants):
     for name in ("C20", "C22", "C30"):
         n = int(name[1])
         assert abs(constants[name] - homogeneous[name]) > 100 * leak / (radius / shell) ** n, name
+
+
+def test_a_scenario_selects_the_lobed_plant_and_is_judged_against_its_own_field():
+    """plant.density_region = "dense-lobe" flies SmallBodyLobeTruth; the theory is the composite's exact
+    harmonics (not the homogeneous mesh's); the flight software is given GM and the rotation only."""
+    from cosim.bodies import SmallBody, fmu_model
+    from cosim.scenario import ScenarioError, load_scenario
+    from cosim.world.small_body import lobe_constants, lobe_shape_constants, mesh_constants
+    from fmu.build import build_fmu
+
+    sc = load_scenario("eros-heterogeneous-hovering")
+    assert sc.plant.density_region == "dense-lobe" and fmu_model(sc) == "smallbody-lobe"
+    assert fmu_model(load_scenario("eros-hovering")) == "smallbody"
+    body = SmallBody.from_plant(sc, build_fmu(3, model="smallbody-lobe"))
+    truth, lobe, shape, mesh = body.truth, lobe_constants(), lobe_shape_constants(), mesh_constants()
+    for name in ("c20", "c22", "c30", "c40", "c42", "c44"):
+        assert getattr(truth, name) == pytest.approx(getattr(lobe, name), rel=1e-12), name
+    # the density's part of the field is what the composite has beyond its shape at one density
+    assert abs(truth.c20 - shape.c20) > 5e-4 and abs(truth.c22 - shape.c22) > 2e-4
+    assert abs(truth.c20 - mesh.c20) > 5e-4  # and the homogeneous plant's theory would be another body
+    assert body.a_priori.c20 == 0.0 and body.a_priori.c22 == 0.0
+    with pytest.raises(ScenarioError, match=r"plant.density_region: 'dense-lobe' is a small body's interior"):
+        load_scenario("vleo-250km").replace({"plant.density_region": "dense-lobe"})
