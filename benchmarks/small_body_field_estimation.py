@@ -92,13 +92,21 @@ def summary(seed: int, label: str, mode: str, result, wall: float) -> str:
 def estimate_along_reference(
     series: ModeSeries, model: SindyModel, reference: ReferenceTrajectory, last: bool
 ) -> np.ndarray:
-    """The gravitational field the shipped adaptive run's estimate gives along the reference's nodes (M, 3):
-    the deployed model's gravitational terms (its coefficients at each node's time) plus the latest fed
-    solve's degree-N correction (``last``: the run's last fed solve and last model at every node)."""
+    """The gravitational field the shipped adaptive run's estimate gives along the reference's nodes (M, 3)
+    (:func:`estimate_along`; the reference starts at the library epoch)."""
+    times = reference.step_s * np.arange(len(reference.states))
+    return estimate_along(series, model, times, reference.states, last)
+
+
+def estimate_along(
+    series: ModeSeries, model: SindyModel, times: np.ndarray, states: np.ndarray, last: bool = False
+) -> np.ndarray:
+    """The gravitational field an adaptive run's estimate gives at ``states`` (M, 6) and ``times`` (M,) [s]
+    (M, 3): the deployed model's gravitational terms (its coefficients at each time) plus the latest fed solve's
+    degree-N correction (``last``: the run's last fed solve and last model at every time)."""
     lib = model.library
     gravitational = np.array([t.gravitational for t in lib.terms])
-    times = reference.step_s * np.arange(len(reference.states))  # the reference starts at the library epoch
-    r = reference.states[:, :3]
+    r = states[:, :3]
     t_run, coefficients = series.column("time_s"), series.column("coefficients")
     k = np.clip(np.searchsorted(t_run, times, side="right") - 1, 0, len(t_run) - 1)
     if last:
@@ -108,7 +116,7 @@ def estimate_along_reference(
         sel = np.all(coefficients[k] == c, axis=1)
         cg = c.reshape(lib.n_terms, -1).copy()
         cg[~gravitational] = 0.0
-        field[sel] = model.with_coefficients(cg.reshape(-1)).predict_si(reference.states[sel], times[sel])
+        field[sel] = model.with_coefficients(cg.reshape(-1)).predict_si(states[sel], times[sel])
     fed = [e for e in series.events if e.kind == "field_estimate" and e.values["fed"]]
     for n, e in enumerate(fed):
         if last and n < len(fed) - 1:

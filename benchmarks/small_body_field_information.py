@@ -52,6 +52,15 @@ sum_k H_k^T H_k over the fixes, H_k = dr(t_k)/dp (a body-frame fix of 1 m per ax
 inverted in units of [1 m, 1 mm/s, |a_srp|, the prior sigmas], "not invertible" beyond condition 1e14.
 
     python -m benchmarks.small_body_field_information [--degrees 4 6 8 10] [--arcs 3 6 12 24] [--quick]
+        [--seeds 3] [--runs RUN_DIR ...] [--no-navigation]
+
+The navigation against the state's bound (issue 30): the same Fisher information read for the *state* with a
+co-estimated degree-8 field (:func:`state_bound`: at each control node from the fixes up to it, the bound of
+a causal estimator such as the navigation filter, and from all of the arc's fixes), beside the shipped
+navigation's truth-based error over the same arc, both modes of ``eros-terminator`` run as shipped over the
+longest arc (``--seeds``) or read from saved run folders (``--runs``, e.g. the 48 h runs; the arc is theirs),
+rms per axis over the after-approach nodes and over the last quarter (the judged window when the arc reaches
+it).
 
 Outputs (table as JSON and CSV) go to ``--out`` (default ``benchmarks/results/small_body_field_information``,
 ignored by git).
@@ -643,40 +652,77 @@ def state_bound(
     )
 
 
-def navigation_against_bound(
-    plant_path: Path, bound: StateBound, seeds: Sequence[int], windows_h: Sequence[tuple[float, float]], out: Path
-) -> list[dict]:
-    """The shipped navigation's truth-based error (rms per axis of estimate - truth over the control nodes of
-    each window), both modes of ``eros-terminator`` as shipped over the bound's arc, against the bound's rms over
-    the same nodes."""
+@dataclass(frozen=True)
+class FlownRun:
+    """One mode of one run of the scenario: its control-node signals and its delta-v ratio after the approach."""
+
+    seed: int
+    mode: str
+    signals: dict[str, np.ndarray]  # time_s, r_true, v_true, r_estimate, v_estimate
+    dv_ratio_after_approach: float
+
+
+def shipped_runs(seeds: Sequence[int], hours: float, out: Path) -> list[FlownRun]:
+    """Both modes of ``eros-terminator`` as shipped over ``hours``, one run per seed."""
     from cosim.runner import run
 
-    hours = float(bound.t[-1] / 3600.0)
-    rows = []
+    runs = []
     for seed in seeds:
         result = run(SCENARIO, seed=seed, duration_h=hours, out_dir=out / "runs", progress=False, record=False)
         for mode, series in result.series.items():
-            t = series.column("time_s")
-            for start_h, end_h in windows_h:
-                sel = (t >= start_h * 3600.0 - 1e-6) & (t <= end_h * 3600.0 + 1e-6)
-                k = np.searchsorted(bound.t, t[sel] - 1e-6)
-                assert np.allclose(bound.t[k], t[sel]), "the bound's nodes are the control nodes"
-                error_r = series.column("r_estimate")[sel] - series.column("r_true")[sel]
-                error_v = series.column("v_estimate")[sel] - series.column("v_true")[sel]
-                row = {
-                    "seed": seed,
-                    "mode": mode,
-                    "from_h": start_h,
-                    "to_h": end_h,
-                    "navigation_position_m": rms(error_r),
-                    "navigation_velocity_m_s": rms(error_v),
-                    "bound_filtered_position_m": rms(bound.filtered_position[k]),
-                    "bound_filtered_velocity_m_s": rms(bound.filtered_velocity[k]),
-                    "bound_smoothed_velocity_m_s": rms(bound.smoothed_velocity[k]),
-                    "dv_ratio_after_approach": result.metrics[mode].delta_v_ratio_after_approach,
-                }
-                row["velocity_ratio"] = row["navigation_velocity_m_s"] / row["bound_filtered_velocity_m_s"]
-                rows.append(row)
+            signals = {k: series.column(k) for k in ("time_s", "r_true", "v_true", "r_estimate", "v_estimate")}
+            runs.append(FlownRun(seed, mode, signals, result.metrics[mode].delta_v_ratio_after_approach))
+    return runs
+
+
+def saved_runs(folders: Sequence[Path]) -> list[FlownRun]:
+    """Both modes of saved ``eros-terminator`` run folders (``series.npz``, ``metrics.json``, ``scenario.toml``)."""
+    from cosim.metrics import metrics_from_json
+    from cosim.series_io import SERIES_FILE, load_series
+
+    runs = []
+    for folder in folders:
+        sc = load_scenario(Path(folder) / "scenario.toml")
+        if sc.name != SCENARIO:
+            raise ValueError(f"{folder}: a run of {sc.name!r}, not of {SCENARIO!r}")
+        saved = load_series(Path(folder) / SERIES_FILE)
+        metrics = metrics_from_json(json.loads((Path(folder) / "metrics.json").read_text()))
+        for mode in saved.modes:
+            runs.append(
+                FlownRun(sc.scenario.seed, mode, saved.signals[mode], metrics[mode].delta_v_ratio_after_approach)
+            )
+    return runs
+
+
+def navigation_against_bound(
+    bound: StateBound, runs: Sequence[FlownRun], windows_h: Sequence[tuple[float, float]]
+) -> list[dict]:
+    """The navigation's truth-based error (rms per axis of estimate - truth over the control nodes of each
+    window) against the bound's rms over the same nodes."""
+    rows = []
+    for flown in runs:
+        t = flown.signals["time_s"]
+        for start_h, end_h in windows_h:
+            sel = (t >= start_h * 3600.0 - 1e-6) & (t <= end_h * 3600.0 + 1e-6)
+            k = np.searchsorted(bound.t, t[sel] - 1e-6)
+            if k.size == 0 or k[-1] >= len(bound.t) or not np.allclose(bound.t[k], t[sel]):
+                raise ValueError(f"seed {flown.seed}: the bound's nodes are not the run's control nodes")
+            error_r = flown.signals["r_estimate"][sel] - flown.signals["r_true"][sel]
+            error_v = flown.signals["v_estimate"][sel] - flown.signals["v_true"][sel]
+            row = {
+                "seed": flown.seed,
+                "mode": flown.mode,
+                "from_h": start_h,
+                "to_h": end_h,
+                "navigation_position_m": rms(error_r),
+                "navigation_velocity_m_s": rms(error_v),
+                "bound_filtered_position_m": rms(bound.filtered_position[k]),
+                "bound_filtered_velocity_m_s": rms(bound.filtered_velocity[k]),
+                "bound_smoothed_velocity_m_s": rms(bound.smoothed_velocity[k]),
+                "dv_ratio_after_approach": flown.dv_ratio_after_approach,
+            }
+            row["velocity_ratio"] = row["navigation_velocity_m_s"] / row["bound_filtered_velocity_m_s"]
+            rows.append(row)
     return rows
 
 
@@ -804,6 +850,15 @@ def main(argv: list[str] | None = None) -> int:
         "--seeds", type=int, nargs="+", default=[3], help="seeds of the shipped runs held against the state's bound"
     )
     parser.add_argument(
+        "--runs",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="RUN_DIR",
+        help=f"saved {SCENARIO} run folders to hold against the state's bound (instead of running --seeds; "
+        "the bound's arc is theirs)",
+    )
+    parser.add_argument(
         "--no-navigation",
         action="store_true",
         help="skip the shipped navigation against the state's bound (it runs the scenario over the longest arc)",
@@ -863,9 +918,11 @@ def main(argv: list[str] | None = None) -> int:
     navigation: dict | None = None
     if not args.no_navigation:
         sc = load_scenario(SCENARIO)
+        runs = saved_runs(args.runs) if args.runs else []
+        end = float(max(r.signals["time_s"][-1] for r in runs) / 3600.0) if runs else max(args.arcs)
         bound = state_bound(
             plant,
-            max(args.arcs),
+            end,
             degree=NAVIGATION_DEGREE,
             node_step_s=sc.control.interval_s,
             prior_position_m=sc.navigation.handover_position_sigma_m,
@@ -873,9 +930,10 @@ def main(argv: list[str] | None = None) -> int:
             prior_acceleration_m_s2=sc.navigation.unmodelled_acceleration_sigma_m_s2,
             step_s=args.step,
         )
-        end = max(args.arcs)
-        windows = [(sc.orbit.approach_h, end), (max(sc.orbit.approach_h, 0.75 * end), end)]
-        rows = navigation_against_bound(plant, bound, args.seeds, windows, args.out)
+        judged = sc.orbit.judge_from_h if sc.orbit.judge_from_h is not None and end > sc.orbit.judge_from_h else None
+        windows = [(sc.orbit.approach_h, end), (judged if judged is not None else 0.75 * end, end)]
+        runs = runs or shipped_runs(args.seeds, end, args.out)
+        rows = navigation_against_bound(bound, runs, windows)
         print_navigation(bound, rows)
         navigation = {"degree": bound.degree, "rows": rows}
     wall = time.perf_counter() - wall0

@@ -103,6 +103,13 @@ def test_hovering_holds_the_body_fixed_point_at_its_floor(smallbody_fmu3, hoveri
     assert m.mean_position_error_after_approach_m < 1.5
     assert 1.0 <= m.delta_v_ratio_after_approach < 1.02
     assert m.delta_v_lower_bound_after_approach_m_s > 3.0  # ~9.4e-4 m/s^2 over an hour: a real floor
+    # One point of the field: the terms' fields there are nearly collinear (condition ~1e13), so the truth
+    # projection is "not determined" for every gravitational term, never a number
+    report = m.identification
+    assert report["projection_condition_number"] > 1e8
+    for name in ("gravity", "c20", "c22", "c40", "c42", "c44"):
+        assert report["terms"][name]["truth_projection"] is None, name
+        assert report["terms"][name]["truth_projection_note"].startswith("not determined"), name
 
 
 def test_without_the_offset_free_hold_the_nmpc_sags_toward_the_body(smallbody_fmu3, hovering_commissioning, tmp_path):
