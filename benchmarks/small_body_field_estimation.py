@@ -75,7 +75,9 @@ def summary(seed: int, label: str, mode: str, result, wall: float) -> str:
         s.column("position_error"),
     )
     after = t >= result.scenario.orbit.approach_h * 3600.0
-    velocity = _rms((s.column("v_estimate") - s.column("v_true"))[after])  # truth-based, rms per axis
+    error_v = (s.column("v_estimate") - s.column("v_true"))[after]
+    held = np.all(np.isfinite(error_v), axis=1)  # nodes with an estimate (none while a diverged filter restarts)
+    velocity = _rms(error_v[held])  # truth-based, rms per axis
     windows = []
     for a, b in WINDOWS_H:
         i, j = int(np.searchsorted(t, a * 3600.0)), min(int(np.searchsorted(t, b * 3600.0)), len(t) - 1)
@@ -85,7 +87,9 @@ def summary(seed: int, label: str, mode: str, result, wall: float) -> str:
         f"seed {seed} {label:10s} mean error {m.mean_position_error_after_approach_m:.3f} m, "
         f"dv/floor {m.delta_v_ratio_after_approach:.2f}, excess {1e3 * m.excess_delta_v_per_day_after_approach_m_s:.1f}"
         f" mm/s/day (by window: {'; '.join(windows)}), nav {m.rms_navigation_position_error_m:.3f} m, "
-        f"{1e3 * velocity:.3f} mm/s per axis, {m.accepted_model_updates} model updates, wall {wall:.0f} s"
+        f"{1e3 * velocity:.3f} mm/s per axis"
+        + (f" ({int(np.sum(~held))} nodes without an estimate)" if not held.all() else "")
+        + f", {m.accepted_model_updates} model updates, wall {wall:.0f} s"
     )
 
 

@@ -85,7 +85,7 @@ DEFAULT_SUBDIVISION = 10
 #: The heterogeneous variant's density region (in the homogeneous shape's frame): an ellipsoidal lobe in the
 #: +x end, a little off the long axis so that it moves the centre of mass and tilts the principal axes, 20 %
 #: denser than the rest (the size of the contrast suggested for Bennu's interior: Scheeres et al. 2020,
-#: Science Advances 6, eabc3350). Its volume is 6 % of the body's, 1.4 % of the mass beyond the base density.
+#: Science Advances 6, eabc3350). Its volume is 5.6 % of the shape's, 1.1 % of the mass beyond the base density.
 LOBE_CENTRE = (10.0e3, 0.6e3, 0.4e3)
 LOBE_SEMI_AXES = (4.5e3, 2.6e3, 2.5e3)
 LOBE_CONTRAST = 0.2
@@ -285,7 +285,7 @@ def lobed_body(
     truth: +20 % in the +x end), both moved so that the composite's centre of mass is the origin and its
     principal axes are the coordinate axes (the frame the body spins in, as for the homogeneous body).
 
-    The lobe is placed in the homogeneous shape's frame; the move (a shift of ~130 m and a tilt of ~0.1 deg)
+    The lobe is placed in the homogeneous shape's frame; the move (a shift of 110 m and a tilt of 0.5 deg)
     is applied to both meshes alike, so the lobe stays where it was in the shape."""
     if not contrast > -1.0:
         raise ValueError(f"contrast must be above -1 (a region of positive density), got {contrast}")
