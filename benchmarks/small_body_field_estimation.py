@@ -174,7 +174,7 @@ def given_study(seed: int, hours: float, shipped: ModeSeries, model: SindyModel,
                 mode="fixed",  # with the field given, the filter does not fly the deployed model
                 duration_h=hours,
                 overrides={"scenario.seed": seed, **KNOWN_FIELD},
-                out_dir=out_dir,
+                out_dir=f"{out_dir}/{label}",  # the fed field is no scenario key: one folder per row
                 progress=False,
                 record=False,
                 report=False,
