@@ -17,8 +17,8 @@ The cheap experiment (issue 30, item 1), ``--given`` (on by default): the field 
 in the study's diagnostic (``navigation.prior = "known-field"``, sigma_m 1e-8, tau_m 1e4 s, the fixed mode:
 ``KNOWN_FIELD``), but given with the degree-N estimate's *actual* error. The truth's field along the reference
 plus the estimate's error there is the estimate itself: the deployed model's gravitational terms plus the
-correction, along the reference, fed in place of the truth's (``Mission.field_residual``, replaced for these
-runs only). Three rows:
+correction, along the reference, fed in place of the truth's (the flight software's feed of the reference's
+field, ``controllers.flight.operations.reference_field_residual``, replaced for these runs only). Three rows:
 
 * ``given``: the truth's field (the diagnostic, what a perfect field buys);
 * ``given+est``: the estimates as the shipped adaptive run made them (each fed solve's correction from its
@@ -41,9 +41,9 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from controllers.flight import operations as flight_operations
 from controllers.kernel.harmonics import coefficient_list, field_basis, rotate_z
 from controllers.kernel.library import SindyModel
-from cosim.assembly import Mission
 from cosim.runner import run, run_commissioning
 from cosim.step import ModeSeries
 from cosim.world.reference import ReferenceTrajectory, interpolate_nodes
@@ -139,22 +139,23 @@ def estimate_along(
 @contextlib.contextmanager
 def field_fed(along_reference: Callable[[ReferenceTrajectory], np.ndarray]) -> Iterator[None]:
     """Within it, a "known-field" navigation is fed ``along_reference(reference)`` (M, 3) as the gravity field
-    along the reference, in place of the truth's (``Mission.field_residual``: the field minus what the filter's
-    own force model has)."""
-    original = Mission.field_residual
+    along the reference, in place of the truth's: the flight software's feed
+    (:func:`controllers.flight.feeds.reference_field_residual`, the field minus what the filter's own force
+    model has, as the executive calls it) plus ``along_reference(reference)`` minus the truth's there."""
+    original = flight_operations.reference_field_residual
 
-    def fed(self: Mission, reference: ReferenceTrajectory, nav_model: SindyModel):
-        if original(self, reference, nav_model) is None:
-            return None
-        times = reference.step_s * np.arange(len(reference.states))
-        residual = along_reference(reference) - nav_model.predict_si(reference.states, times)
-        return lambda t: interpolate_nodes(residual, reference.step_s, t)
+    def fed(reference: ReferenceTrajectory, model: SindyModel):
+        truth_fed = original(reference, model)
+        if truth_fed is None or reference.acceleration is None:
+            return truth_fed
+        change = along_reference(reference) - reference.acceleration
+        return lambda t: truth_fed(t) + interpolate_nodes(change, reference.step_s, t)
 
-    Mission.field_residual = fed  # type: ignore[method-assign]
+    flight_operations.reference_field_residual = fed  # type: ignore[assignment]
     try:
         yield
     finally:
-        Mission.field_residual = original  # type: ignore[method-assign]
+        flight_operations.reference_field_residual = original  # type: ignore[assignment]
 
 
 def given_study(seed: int, hours: float, shipped: ModeSeries, model: SindyModel, out_dir: str) -> None:

@@ -28,6 +28,7 @@ from typing import Protocol
 
 import numpy as np
 
+from controllers.flight import StatePrior
 from controllers.kernel.harmonics import FieldConstants
 from controllers.kernel.library import (
     CandidateLibrary,
@@ -44,12 +45,13 @@ from controllers.kernel.small_body_library import (
     small_body_terms,
 )
 from controllers.kernel.units import EARTH, SmallBodyConstants
-from controllers.navigation.filter import NavigationFilter, two_body_j2_model
+from controllers.navigation.filter import two_body_j2_model
 from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFrontEnd, gnss_front_end
 from cosim.recording import CentralBody
 from cosim.scenario import Scenario
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
+from cosim.world.plant_interface import INTERFACE, SMALL_BODY
 from cosim.world.sensor import GnssSensor, SensorConfig
 
 __all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS", "fmu_model"]
@@ -68,19 +70,9 @@ def fmu_model(sc: Scenario) -> str:
 
 
 _DENSITY_MODELS = {"exponential": 1, "harris-priester": 2}
-# What a small-body plant must expose beyond the loop's interface: its constants, rotation, Sun and r_bf.
-_SMALL_BODY_VARIABLES = (
-    "mu",
-    "equatorial_radius",
-    "c20",
-    "c22",
-    "j3",
-    "rotation_rate",
-    "rotation_angle",
-    "sun_distance",
-    "sun_direction",
-    "r_bf",
-)
+# What a small-body plant must expose beyond the loop's interface: its constants, rotation, Sun and r_bf (the
+# contract's variables required with plant.body = "small-body", cosim.world.plant_interface).
+_SMALL_BODY_VARIABLES = tuple(v.name for v in INTERFACE if v.need is SMALL_BODY and v.kind != "parameter")
 _SHADOW_MODELS = {"cylindrical": 1, "conical": 2}
 
 
@@ -100,6 +92,8 @@ class Body(Protocol):
     @property
     def rsindy_prior_sigma(self) -> tuple[tuple[str, float], ...]: ...
 
+    def model_uncertainty(self, library: CandidateLibrary) -> dict[str, float]: ...
+
     def library(self) -> CandidateLibrary: ...
     def theory(self, library: CandidateLibrary) -> np.ndarray: ...
     def plant_parameters(self, state: np.ndarray, *, commissioning: bool) -> dict: ...
@@ -108,9 +102,9 @@ class Body(Protocol):
     def sensor(self, *, commissioning: bool, seed: int) -> Sensor: ...
     def front_end(self) -> Callable[..., GnssFix]: ...
     def a_priori_model(self, library: CandidateLibrary, include_j2: bool) -> SindyModel: ...
-    def start_navigation(
-        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
-    ) -> None: ...
+    def navigation_prior(
+        self, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> StatePrior | None: ...
     def central_body(self) -> CentralBody: ...
     def rotation(self) -> tuple[float, float]: ...
     def field_constants(self, model: SindyModel) -> FieldConstants: ...
@@ -141,8 +135,19 @@ class EarthBody:
     scenario: Scenario
     kind: str = "earth"
     fmu_model: str = "orbit"
-    # Prior 1-sigma of each coefficient RSINDy estimates (canonical): a few times its expected size at VLEO.
-    rsindy_prior_sigma: tuple = (("gravity", 1e-2), ("j2", 1e-2), ("drag", 1e-4))
+    # Prior 1-sigma of each coefficient identification estimates (canonical): a few times its expected size at
+    # VLEO (J3's and a constant field's: a few times J3's, some 5e-5 m/s^2), a weak prior the fixes override.
+    rsindy_prior_sigma: tuple = (("gravity", 1e-2), ("j2", 1e-2), ("drag", 1e-4), ("j3", 1e-4), ("dummy", 5e-6))
+
+    def model_uncertainty(self, library: CandidateLibrary) -> dict[str, float]:
+        """What a term of a model no fix of its orbit has informed may be off by: its theoretical size (J2, J3,
+        the drag at the library's reference density); central gravity's coefficient by J2's (an equatorial
+        model absorbs J2 into it, by an amount that depends on the radius); a constant field has no size."""
+        theory = np.abs(self.theory(library)).reshape(library.n_terms, -1).max(axis=1)
+        sizes = {t.name: float(v) for t, v in zip(library.terms, theory, strict=True) if t.name != "gravity" and v > 0}
+        if "gravity" in library.term_names and "j2" in sizes:
+            sizes["gravity"] = sizes["j2"]
+        return sizes
 
     @property
     def _reference_altitude_km(self) -> float:
@@ -222,10 +227,11 @@ class EarthBody:
         """Two-body (+ J2) with the theoretical coefficients: what the mission knows of the Earth."""
         return two_body_j2_model(library, include_j2=include_j2)
 
-    def start_navigation(
-        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
-    ) -> None:
-        """Nothing: the filter starts on the first complete GNSS fix."""
+    def navigation_prior(
+        self, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> StatePrior | None:
+        """None: the filter starts on the first complete GNSS fix."""
+        return None
 
     def central_body(self) -> CentralBody:
         return CentralBody()  # the WGS-84 ellipsoid, drawn in the inertial frame
@@ -390,20 +396,25 @@ class SmallBody:
             library, {"gravity": -self.a_priori.mu / library.units.mu}, label="a priori point mass"
         )
 
-    def start_navigation(
-        self, nav: NavigationFilter, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
-    ) -> None:
+    def navigation_prior(
+        self, t: float, true_state: np.ndarray, seed: int, *, commissioning: bool
+    ) -> StatePrior | None:
         """Landmark fixes give positions only, so the filter starts from a prior: at commissioning the approach's
         orbit determination (``navigation.initial_*_sigma``), in operations the navigation handed over from the
         commissioning filter (``navigation.handover_*_sigma``): the true state plus an error drawn from that
-        covariance, seeded."""
+        covariance, seeded (the world simulates what the flight software is handed)."""
         n = self.scenario.navigation
         if commissioning:
             sigma = np.array([n.initial_position_sigma_m] * 3 + [n.initial_velocity_sigma_m_s] * 3)
         else:
             sigma = np.array([n.handover_position_sigma_m] * 3 + [n.handover_velocity_sigma_m_s] * 3)
         rng = np.random.default_rng([seed, 0xA5])
-        nav.initialize_from_prior(t, np.asarray(true_state, float) + sigma * rng.standard_normal(6), np.diag(sigma**2))
+        return StatePrior(t, np.asarray(true_state, float) + sigma * rng.standard_normal(6), np.diag(sigma**2))
+
+    def model_uncertainty(self, library: CandidateLibrary) -> dict[str, float]:
+        """None: about a small body the commissioning filter's sigma_m is the scenario's own
+        (``navigation.commissioning_acceleration_sigma_m_s2``, sized to the elongated body's field)."""
+        return {}
 
     def rotation(self) -> tuple[float, float]:
         """(theta0 [rad], omega [rad/s]) of the body frame, as the truth turns it."""

@@ -21,7 +21,7 @@ from typing import Any
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
-from cosim.loop import MODES, CommissioningResult, Operations, commission
+from cosim.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
 from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
 from cosim.report import format_coefficients
@@ -30,7 +30,8 @@ from cosim.series_io import SERIES_FILE, RunSeries, save_series
 from cosim.signals import terminating_signals_raise
 from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
-from cosim.world.plant import FmuInterfaceError, probe_fmu
+from cosim.world.plant import probe_fmu
+from cosim.world.plant_interface import check_plant
 
 __all__ = [
     "run",
@@ -189,7 +190,7 @@ def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
 
 
 # --- commissioning inputs (a commissioning shared between runs) -------------------------------------
-# What commission() reads (cosim.loop.commission, cosim.assembly.Mission.commissioning_parts, plant_parameters
+# What commission() reads (cosim.loop.commission, cosim.assembly.Mission.commissioning_config, plant_parameters
 # with commissioning=True, sensor_config, navigation_config, selection_config, the library and the theory):
 # the [commissioning] and [identification] tables whole, the seed, and the other tables but for the keys
 # listed here, which only the operations phase reads. The commissioning sensor takes its interval from
@@ -286,6 +287,7 @@ def run_commissioning(
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(seed=seed)
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
     reporter = _Progress(progress, None)
     started = time.perf_counter()
@@ -319,7 +321,8 @@ def run(
 
     Args:
         scenario: a shipped scenario name, a TOML path, or a :class:`Scenario`.
-        mode: ``adaptive``, ``fixed`` or ``both``.
+        mode: ``adaptive``, ``fixed``, ``navigation-only`` (the ablation: no identification, the filter's
+            empirical acceleration in the NMPC's prediction), ``both`` (adaptive and fixed) or ``all`` (the three).
         plant: a plant FMU (any FMU with the required variables); default: the built-in FMI 3.0 truth FMU.
         seed, duration_h: overrides of the scenario's seed and operations duration [h].
         overrides: dotted ``table.key`` overrides, validated like the file (see :meth:`Scenario.replace`),
@@ -347,17 +350,22 @@ def run(
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     sc = sc.replace(overrides or {}).with_overrides(duration_h=duration_h, seed=seed)
-    if mode not in (*MODES, "both"):
-        raise ValueError(f"mode must be 'adaptive', 'fixed' or 'both', got {mode!r}")
-    modes = MODES if mode == "both" else (mode,)
+    if mode not in (*MODES, "both", "all"):
+        raise ValueError(f"mode must be one of {', '.join(MODES)}, 'both' (adaptive and fixed) or 'all', got {mode!r}")
+    modes = MODE_GROUPS.get(mode, (mode,))
+    # Refuse a plant that does not fit the scenario (its model description) before anything is compiled or
+    # written; then load it (a user's FMU in a child process) and initialise it with the operations' and the
+    # commissioning's parameters.
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
+    check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
-    # Refuse an unusable FMU before anything runs; a user's FMU is first loaded in a child process.
-    plant_info = probe_fmu(
-        plant_path, mission.plant_parameters(mission.reference_start(), commissioning=False), isolate=plant is not None
+    commissioning_parameters = mission.plant_parameters(mission.body.commissioning_state(), commissioning=True)
+    probe_fmu(
+        plant_path,
+        mission.plant_parameters(mission.reference_start(), commissioning=False),
+        isolate=plant is not None,
+        also=[commissioning_parameters],
     )
-    if sc.space_weather and not plant_info["has_density_scale"]:
-        raise FmuInterfaceError(f"space_weather needs the plant input 'density_scale', which {plant_path} lacks")
     reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
     plant_sha256 = file_digest(plant_path)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}

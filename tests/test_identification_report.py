@@ -58,7 +58,7 @@ def _series(library, inclination_deg: float, eccentric: bool) -> _Series:
         SimpleNamespace(time_s=t[k], r_true=r[k], v_true=v[k], a_natural_true=a[k], coefficients=COEFFICIENTS)
         for k in range(n)
     ]
-    return _Series(records=records)
+    return _Series(records=records, information_share=None)
 
 
 def _report(inclination_deg: float, eccentric: bool) -> dict:
