@@ -118,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, seed, mode, m, wall in rows:
         print(
             f"{name:<16} {seed:>4} {mode:<11} {m.mean_position_error_after_approach_m:>9.3f} "
-            f"{m.max_position_error_after_approach_m:>8.2f} {m.delta_v_ratio_after_approach:>9.4f} "
+            f"{m.max_position_error_after_approach_m:>8.2f} {m.delta_v_floor_ratio_after_approach:>9.4f} "
             f"{m.delta_v_after_approach_m_s:>9.4f} {m.rms_navigation_position_error_m:>8.3f} "
             f"{m.accepted_model_updates:>7d} {m.nmpc_failures:>6d} {'yes' if m.station_kept else 'NO':>5} {wall:>8.0f}"
         )

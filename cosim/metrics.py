@@ -24,6 +24,12 @@ Definitions (SI units; each key names its unit):
   transfer no bound (drag does useful work). For a hovering reference the integral of |a_kin - a_natural|.
 * ``approach_impulsive_minimum_m_s``: the delta-v that removes the initial relative state in Hill's frame
   (:func:`cosim.bound.impulsive_minimum`, drag aside).
+* ``excess_delta_v_per_day_after_approach_m_s``: (delta-v - floor) after the arrival per day of it, the
+  absolute excess over the floor. A ratio to the floor says little where the floor is small (a small body's
+  SRP: 3.6 mm/s in 18 h); the excess per day is the fuel a mission budgets.
+* The judged window (``orbit.judge_from_h``, none by default): the same figures counted from that hour to the
+  end (``judged_window``), e.g. the second day of a run that learns on the first. It is judged from the given
+  hour, whatever the approach did; the station-keeping verdict stays the after-arrival one.
 * NMPC times are wall-clock times of ``Nmpc.solve`` (build excluded).
 * thrust below drag: where the orbit-mean of |a_drag + a_srp| (over one orbital period centred on the node)
   exceeds the thrust bound, station keeping is not physically possible: those windows are reported
@@ -110,9 +116,21 @@ class ModeMetrics:
     thrust_below_drag_windows_h: list = field(default_factory=list)
     mean_position_error_judged_m: float = math.nan
     max_position_error_judged_m: float = math.nan
+    excess_delta_v_per_day_after_approach_m_s: float = math.nan
+    judged_window: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def judged(self) -> bool:
+        """Whether the run reached its arrival, so that its station keeping was judged at all."""
+        return self.station_kept is not None
+
+    @property
+    def excess_delta_v_per_day_after_approach_mm_s(self) -> float:
+        """The table's unit (metrics.json keeps m/s)."""
+        return 1e3 * self.excess_delta_v_per_day_after_approach_m_s
 
 
 def peak_memory_mb() -> float:
@@ -155,6 +173,12 @@ class RunContext:
     # the time a transfer may take (the deadline, or guidance.max_approach_h): how long after a window of thrust
     # below drag the run is not judged
     approach_budget_s: float = 0.0
+    # the judged window's start (orbit.judge_from_h, in s); None: no judged window
+    judge_from_s: float | None = None
+
+
+#: The verdict's reason (its start) when the run ended before arrival: not judged, which is not a lost station.
+NOT_JUDGED = "not judged: the run ended before arrival"
 
 
 def arrival_time_s(series: ModeSeries, context: RunContext) -> float:
@@ -194,7 +218,7 @@ def verdict(
             if math.isfinite(planned_arrival_s)
             else ""
         )
-        return None, f"not judged: the run ended before arrival{planned}"
+        return None, f"{NOT_JUDGED}{planned}"
     if not math.isfinite(max_error_after_approach_m) or max_error_after_approach_m > tolerance_m:
         return False, (
             f"the error after the arrival at {arrival_s / 3600.0:.2f} h reached {max_error_after_approach_m:.4g} m, "
@@ -204,6 +228,40 @@ def verdict(
         f"the error after the arrival at {arrival_s / 3600.0:.2f} h stayed within {tolerance_m:g} m "
         f"(max {max_error_after_approach_m:.3g} m)"
     )
+
+
+def _excess_per_day(dv: float, floor: float, seconds: float) -> float:
+    return (dv - floor) * 86400.0 / seconds if seconds > 0.0 else math.nan
+
+
+def judged_window(t: np.ndarray, err: np.ndarray, dv: np.ndarray, floor_series: np.ndarray, start_s: float) -> dict:
+    """The figures of the window t >= ``start_s`` to the end (see the module docstring); an empty window (the
+    run ended before it began) says so, with NaN figures."""
+    inside = t >= start_s - 1e-9
+    out: dict = {"from_h": start_s / 3600.0, "to_h": float(t[-1] / 3600.0) if t.size else math.nan}
+    if int(inside.sum()) < 2:
+        nan = math.nan
+        out.update(
+            mean_position_error_m=nan,
+            max_position_error_m=nan,
+            delta_v_m_s=nan,
+            delta_v_floor_m_s=nan,
+            delta_v_ratio=nan,
+            excess_delta_v_per_day_m_s=nan,
+            note=f"empty: the run ended at {out['to_h']:.4g} h, before the judged window's start",
+        )
+        return out
+    i0 = int(np.argmax(inside))
+    flown, floor = float(dv[-1] - dv[i0]), float(floor_series[-1] - floor_series[i0])
+    out.update(
+        mean_position_error_m=float(np.mean(err[inside])),
+        max_position_error_m=float(np.max(err[inside])),
+        delta_v_m_s=flown,
+        delta_v_floor_m_s=floor,
+        delta_v_ratio=flown / floor if floor > 0 else math.nan,
+        excess_delta_v_per_day_m_s=_excess_per_day(flown, floor, float(t[-1] - t[i0])),
+    )
+    return out
 
 
 def compute_metrics(
@@ -227,8 +285,9 @@ def compute_metrics(
     bounds = _bounds(series, dv, i0)
     if i0 >= 0:
         dv_after, floor_after = float(dv[-1] - dv[i0]), float(floor[-1] - floor[i0])
+        excess_per_day = _excess_per_day(dv_after, floor_after, float(t[-1] - t[i0]))
     else:
-        dv_after = floor_after = math.nan
+        dv_after = floor_after = excess_per_day = math.nan
     solve = series.column("nmpc_solve_time").astype(float) if len(series) else np.empty(0)
     times_ms = 1e3 * solve[np.isfinite(solve)]
     failures = int(np.sum(series.column("nmpc_status") == 1)) if len(series) else 0
@@ -304,6 +363,8 @@ def compute_metrics(
         thrust_below_drag_windows_h=[list(w) for w in windows],
         mean_position_error_judged_m=_nan_stat(np.mean, err[judged]),
         max_position_error_judged_m=max_judged,
+        excess_delta_v_per_day_after_approach_m_s=excess_per_day,
+        judged_window={} if context.judge_from_s is None else judged_window(t, err, dv, floor, context.judge_from_s),
     )
 
 
@@ -498,6 +559,7 @@ _ROWS = (
     ("Mean pos. error after approach [m]", "mean_position_error_after_approach_m", "{:.3f}"),
     ("Max pos. error after approach [m]", "max_position_error_after_approach_m", "{:.3f}"),
     ("Delta-v / lower bound after approach", "delta_v_ratio_after_approach", "{:.4f}"),
+    ("Excess delta-v per day after approach [mm/s]", "excess_delta_v_per_day_after_approach_mm_s", "{:.4g}"),
     ("Station kept", "station_kept", "{}"),
     ("Hours with thrust below drag", "thrust_below_drag_hours", "{:.2f}"),
     ("Mean pos. error where judged [m]", "mean_position_error_judged_m", "{:.3f}"),
@@ -536,6 +598,37 @@ TIMING_KEYS = frozenset(
 )
 
 
+#: The judged window's rows (``judged_window``; shown when a mode has one, after the row of _JUDGED_AFTER):
+#: label, key, format, scale.
+_JUDGED_ROWS = (
+    ("Mean pos. error, judged window [m]", "mean_position_error_m", "{:.3f}", 1.0),
+    ("Max pos. error, judged window [m]", "max_position_error_m", "{:.3f}", 1.0),
+    ("Delta-v / floor, judged window", "delta_v_ratio", "{:.4f}", 1.0),
+    ("Excess delta-v per day, judged window [mm/s]", "excess_delta_v_per_day_m_s", "{:.4g}", 1e3),
+)
+
+
+_JUDGED_AFTER = "excess_delta_v_per_day_after_approach_mm_s"
+
+
+def _judged_rows(results: Mapping[str, ModeMetrics]) -> list[tuple[str, list[str]]]:
+    """The judged window's rows, labelled with its hours; none when no mode has a judged window."""
+    windows = {m: r.judged_window for m, r in results.items()}
+    starts = {w["from_h"] for w in windows.values() if w}
+    if not starts:
+        return []
+    hours = f" (from {min(starts):g} h)" if len(starts) == 1 else ""
+    rows = []
+    for label, key, fmt, scale in _JUDGED_ROWS:
+        cells = []
+        for w in windows.values():
+            value = w.get(key, math.nan) if w else math.nan
+            finite = value is not None and math.isfinite(value)
+            cells.append(fmt.format(scale * value) if finite else "nan")
+        rows.append((label.replace("judged window", f"judged window{hours}"), cells))
+    return rows
+
+
 def _cell(metrics: ModeMetrics, key: str, fmt: str) -> str:
     value = getattr(metrics, key)
     if key == "station_kept" and value is None:
@@ -552,10 +645,18 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
     modes = list(results)
     width = max(len(r[0]) for r in _ROWS) + 2
     col = max(12, *(len(m) + 2 for m in modes))
+    judged = _judged_rows(results)
+    width = max(width, *(len(label) + 2 for label, _ in judged)) if judged else width
     head = "Metric".ljust(width) + "".join(m.rjust(col) for m in modes)
     lines = [head, "-" * len(head)]
     for label, key, fmt in _ROWS:
         lines.append(label.ljust(width) + "".join(_cell(results[m], key, fmt).rjust(col) for m in modes))
+        if key == _JUDGED_AFTER:
+            lines += [label.ljust(width) + "".join(c.rjust(col) for c in cells) for label, cells in judged]
+    for m in modes:
+        note = results[m].judged_window.get("note")
+        if note:
+            lines.append(f"JUDGED WINDOW ({m}): {note}")
     incomplete = [m for m in modes if not results[m].complete]
     if incomplete:
         lines.append(f"INCOMPLETE run (interrupted or failed): {', '.join(incomplete)}")
@@ -563,7 +664,7 @@ def format_table(results: Mapping[str, ModeMetrics]) -> str:
         if results[m].complete and results[m].station_kept is False:
             lines.append(f"STATION LOST ({m}): {results[m].station_kept_reason}")
         elif results[m].station_kept is None:
-            lines.append(f"VERDICT ({m}): {results[m].station_kept_reason}")
+            lines.append(f"NOT JUDGED ({m}): {results[m].station_kept_reason}")
     learned = format_identification({m: results[m].identification for m in modes}, modes)
     phases = format_phases(results)
     return "\n".join(lines) + "".join("\n\n" + part for part in (learned, phases) if part)
@@ -614,8 +715,11 @@ def format_markdown_table(results: Mapping[str, ModeMetrics]) -> str:
     """The same rows as :func:`format_table`, as a Markdown table (the report's)."""
     modes = list(results)
     lines = ["| Metric | " + " | ".join(modes) + " |", "| --- |" + " ---: |" * len(modes)]
+    judged = _judged_rows({m: results[m] for m in modes})
     for label, key, fmt in _ROWS:
         lines.append(f"| {label} | " + " | ".join(_cell(results[m], key, fmt) for m in modes) + " |")
+        if key == _JUDGED_AFTER:
+            lines += [f"| {label} | " + " | ".join(cells) + " |" for label, cells in judged]
     return "\n".join(lines)
 
 

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from cosim.bound import window_bounds
+from cosim.identification_report import format_identification_markdown
 from cosim.metrics import ModeMetrics, format_markdown_table, format_phases, metrics_from_json
 from cosim.series_io import SERIES_FILE, RunSeries, load_series
 
@@ -400,6 +401,9 @@ def _markdown(run: RunSeries, metrics: Mapping[str, ModeMetrics] | None) -> str:
     lines = [f"# {run.scenario or 'Run'}: report", ""]
     if metrics:
         lines += [format_markdown_table({m: metrics[m] for m in run.modes if m in metrics}), ""]
+        learned = format_identification_markdown({m: metrics[m].identification for m in metrics}, run.modes)
+        if learned:
+            lines += [learned]
     lines += [
         f'"After the approach" is t >= {approach_h:g} h. The max error after the approach is the largest '
         "|truth - reference| over every control node from then to the end.",

@@ -442,6 +442,7 @@ def _run(
             deadline_s=sc.approach_deadline_s,
             approach_budget_s=sc.approach_budget_s,
             phases_h=tuple(atmosphere_phases_h(sc)) if sc.plant.body == "earth" else (),
+            judge_from_s=None if sc.orbit.judge_from_h is None else sc.orbit.judge_from_h * 3600.0,
         )
         return {
             m: compute_metrics(
@@ -629,10 +630,10 @@ def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | No
 
 
 def _fmu_model(sc: Scenario) -> str:
-    """The built-in truth FMU of the scenario's body (``plant.body``)."""
-    from cosim.bodies import FMU_MODELS
+    """The built-in truth FMU of the scenario's body (``plant.body``, ``plant.density_region``)."""
+    from cosim.bodies import fmu_model
 
-    return FMU_MODELS[sc.plant.body]
+    return fmu_model(sc)
 
 
 def _describe(sc: Scenario, plant_path: Path) -> str:

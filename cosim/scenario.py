@@ -139,6 +139,11 @@ class PlantConfig:
         '433 Eros-like, landmark navigation; docs/small_body.md). For "small-body" the orbits are given by '
         "radius_km, and the Earth-only keys (gravity_degree/_order, drag, density, space weather) do not apply",
     )
+    density_region: Literal["none", "dense-lobe"] = _p(
+        "none",
+        doc='a small body\'s interior: "none" (one density, SmallBodyTruth) or "dense-lobe" (the same shape with a '
+        'lobe 20 % denser in its +x end, SmallBodyLobeTruth; docs/small_body.md, "A heterogeneous body")',
+    )
     gravity_degree: int = _p(8, lo=0, hi=20)
     gravity_order: int = _p(8, lo=0, hi=20)
     enable_drag: bool = _p(True)
@@ -235,6 +240,12 @@ class OrbitConfig:
     )
     max_error_after_approach_m: float = _p(
         50.0, lo=0.0, lo_open=True, doc="station is kept when the error after the approach stays below this [m]"
+    )
+    judge_from_h: float | None = _p(
+        None,
+        lo=0.0,
+        doc="start of the judged window [h]: the metrics also give the error, delta-v / floor and excess per day "
+        "from this hour to the end (e.g. the second day of a run that learns on the first); none by default",
     )
 
 
@@ -871,6 +882,12 @@ def _cross_checks(sc: Scenario, problems: list[str]) -> None:
             f"control.interval_s ({sc.control.interval_s:g} s)"
         )
     problems += _terms_problems(sc)
+    deadline_h = None if sc.orbit.approach_h == "auto" else sc.orbit.approach_h
+    if sc.orbit.judge_from_h is not None and deadline_h is not None and sc.orbit.judge_from_h < deadline_h:
+        problems.append(
+            f"orbit.judge_from_h: {sc.orbit.judge_from_h:g} h is within the approach (orbit.approach_h = "
+            f"{deadline_h:g} h); the judged window starts after it"
+        )
     if sc.plant.body == "small-body":
         problems += _small_body_problems(sc)
     else:
@@ -1008,6 +1025,10 @@ def _earth_checks(sc: Scenario, problems: list[str]) -> None:
             )
     if sc.orbit.plane != "inclined":
         problems.append(f'orbit.plane: {sc.orbit.plane!r} is for plant.body = "small-body"')
+    if sc.plant.density_region != "none":
+        problems.append(
+            f'plant.density_region: {sc.plant.density_region!r} is a small body\'s interior (plant.body = "small-body")'
+        )
     if sc.reference.kind == "hovering" or sc.orbit.hover_point_km is not None:
         problems.append('reference.kind: "hovering" holds a point of a rotating body (plant.body = "small-body")')
     for table, forces in (("orbit", sc.plant), ("commissioning", sc.commissioning)):
