@@ -175,6 +175,8 @@ class RunContext:
     approach_budget_s: float = 0.0
     # the judged window's start (orbit.judge_from_h, in s); None: no judged window
     judge_from_s: float | None = None
+    # the guidance plans a transfer (guidance.plan_transfer with a budget): until it has, there is no arrival
+    expects_transfer: bool = False
 
 
 #: The verdict's reason (its start) when the run ended before arrival: not judged, which is not a lost station.
@@ -186,8 +188,8 @@ def arrival_time_s(series: ModeSeries, context: RunContext) -> float:
     context's ``approach_s``; NaN when a transfer was planned and never ended (the run ended before arrival)."""
     if series.arrivals:
         return float(series.arrivals[0]["arrival_s"])
-    if series.transfers:
-        return math.nan
+    if series.transfers or context.expects_transfer:
+        return math.nan  # planned and not ended, or the run ended before the guidance's first plan
     return float(context.approach_s)
 
 

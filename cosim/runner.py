@@ -443,6 +443,7 @@ def _run(
             approach_budget_s=sc.approach_budget_s,
             phases_h=tuple(atmosphere_phases_h(sc)) if sc.plant.body == "earth" else (),
             judge_from_s=None if sc.orbit.judge_from_h is None else sc.orbit.judge_from_h * 3600.0,
+            expects_transfer=sc.guidance.plan_transfer and sc.approach_budget_s > 0.0,
         )
         return {
             m: compute_metrics(

@@ -152,7 +152,14 @@ def test_shipped_campaigns_load_and_expand():
     assert len(noise) == 100 and {r.params["sensor.sigma_position_m"] for r in noise} == {0.1, 0.3, 1.0, 3.0, 10.0}
     assert all(r.params["sensor.sigma_velocity_m_s"] == r.params["sensor.sigma_position_m"] / 100 for r in noise)
     dispersions = expand(load_campaign("dispersions"))
-    assert len(dispersions) == 100 and len(dispersions[0].params) == 8
+    assert len(dispersions) == 100
+    assert set(dispersions[0].params) == {
+        "orbit.initial_offset_rtn_m[0]",
+        "orbit.initial_offset_rtn_m[1]",
+        "orbit.initial_offset_rtn_m[2]",
+        "space_weather[0].density_scale",
+        "spacecraft.max_thrust_n",
+    }
 
 
 # --- the noise sweep: measured properties --------------------------------------------------------------

@@ -119,13 +119,14 @@ def test_noise_rule_leaves_a_well_navigated_controller_alone_and_prices_noise_be
 @pytest.mark.parametrize("offset", [[300.0, 0.0, 200.0], [0.0, 0.0, 1000.0]])
 def test_off_axis_offsets_reach_and_keep_station(tmp_path, offset):
     """Issue 14: from a 300 m radial / 200 m cross-track or a 1 km cross-track offset, the planned transfer
-    reaches station within the 6 h approach and the NMPC keeps it (the old along-track governor gave 601 m)."""
+    reaches station within a 6 h deadline (orbit.approach_h = 6) and the NMPC keeps it (the old along-track
+    governor gave 601 m)."""
     import cosim
 
     result = cosim.run(
         "vleo-250km",
         mode="fixed",
-        overrides={"orbit.initial_offset_rtn_m": offset, "scenario.duration_h": 9.0},
+        overrides={"orbit.initial_offset_rtn_m": offset, "orbit.approach_h": 6.0, "scenario.duration_h": 9.0},
         out_dir=tmp_path,
         progress=False,
         record=False,
@@ -170,30 +171,42 @@ def test_ten_metre_navigation_noise_costs_at_most_1_1_times_the_bound(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("approach_h", "duration_h", "why"),
-    [(1.0, 2.0, "found no transfer to the station"), (4.0, 5.0, "after the deadline orbit.approach_h = 4 h")],
+    [
+        (1.0, 2.0, "more than the thrust bound gives in the 1 h budget (orbit.approach_h)"),
+        (4.0, 5.0, "after the deadline orbit.approach_h = 4 h"),
+    ],
 )
 def test_a_transfer_beyond_the_approach_is_named_in_the_verdict(tmp_path, approach_h, duration_h, why):
     """A 1 km radial offset (zero relative velocity: about 8 h of transfer at 20 mN) with a short deadline: no
     transfer exists within it, though it passes the feasibility check's necessary condition (2.3 m/s against
-    the 2.9 m/s 4 h of 20 mN give). With 1 h the planner finds none even stretched (and the run is not judged);
-    with 4 h it stretches one past the deadline (and the run's end): lost, and the verdict says why."""
+    the 2.9 m/s 4 h of 20 mN give). With 1 h it fails that condition (0.72 m/s): refused before flight, with
+    the numbers; with 4 h the planner stretches one past the deadline (and the run's end): lost, and the
+    verdict says why."""
     import cosim
+    from cosim.feasibility import InfeasibleRunError
 
-    result = cosim.run(
-        "vleo-250km",
-        mode="fixed",
-        overrides={
-            "orbit.initial_offset_rtn_m": [1000.0, 0.0, 0.0],
-            "orbit.approach_h": approach_h,
-            "scenario.duration_h": duration_h,
-            "commissioning.samples": 600,
-        },
-        out_dir=tmp_path,
-        progress=False,
-        record=False,
-        report=False,
-        parallel=False,
-    )
-    m = result.metrics["fixed"]
+    def run():
+        return cosim.run(
+            "vleo-250km",
+            mode="fixed",
+            overrides={
+                "orbit.initial_offset_rtn_m": [1000.0, 0.0, 0.0],
+                "orbit.approach_h": approach_h,
+                "scenario.duration_h": duration_h,
+                "commissioning.samples": 600,
+            },
+            out_dir=tmp_path,
+            progress=False,
+            record=False,
+            report=False,
+            parallel=False,
+        )
+
+    if approach_h < 2.0:
+        with pytest.raises(InfeasibleRunError, match=why.replace("(", r"\(").replace(")", r"\)")):
+            run()
+        assert not any(tmp_path.iterdir())  # refused before its folder exists
+        return
+    m = run().metrics["fixed"]
     assert m.station_kept is not True
     assert why in m.station_kept_reason, m.station_kept_reason

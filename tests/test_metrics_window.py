@@ -66,7 +66,7 @@ def test_the_tables_show_the_judged_window_and_the_excess(tmp_path):
     m = _metrics(series, 2.5 * 3600.0)
     table = format_table({"adaptive": m})
     assert "Excess delta-v per day after approach [mm/s]" in table
-    row = next(line for line in table.splitlines() if line.startswith("Delta-v / lower bound, judged window"))
+    row = next(line for line in table.splitlines() if line.startswith("Delta-v / floor, judged window"))
     assert "(from 2.5 h)" in row and f"{m.judged_window['delta_v_ratio']:.4f}" in row
     assert "Mean pos. error, judged window (from 2.5 h) [m]" in format_markdown_table({"adaptive": m})
     # metrics.json keeps SI (m/s per day) and comes back to the same table
