@@ -92,7 +92,8 @@ def test_adaptive_mode_learns_the_drag_and_tracks_better(both):
 def test_headline_compares_the_modes_after_the_approach(both):
     headline = both.headline()
     adaptive, fixed = both.metrics["adaptive"], both.metrics["fixed"]
-    assert headline.startswith("adaptive vs fixed after the 0.5 h approach: mean error ")
+    arrivals = f"{adaptive.arrival_h:.2f} vs {fixed.arrival_h:.2f} h"
+    assert headline.startswith(f"adaptive vs fixed after the arrival at {arrivals}: mean error ")
     assert (
         f"{adaptive.mean_position_error_after_approach_m:.2f} vs {fixed.mean_position_error_after_approach_m:.2f} m"
         in headline
