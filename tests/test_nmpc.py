@@ -16,6 +16,7 @@ from controllers.control.nmpc import (
     NmpcFallbackWarning,
     NmpcModelMismatchError,
 )
+from controllers.control.nmpc_probe import NmpcProbe
 from controllers.control.ocp import plan_thrust_function, rk4_step_function
 from controllers.kernel.frames import rtn_matrices
 from controllers.kernel.library import SindyModel, SpacecraftProperties, default_library
@@ -310,9 +311,10 @@ def test_lqr_cost_to_go_follows_the_reference_orbit_not_the_library_radius(model
     reference = ModelPlant(high, high_model).coast(circular_state(51.6), config.horizon_steps + 1)
     nmpc.solve(0.0, reference[0], reference[: config.horizon_steps + 1], high_model)
     rate_250 = math.sqrt(EARTH.mu / RADIUS**3) * high.units.time_unit  # canonical
-    expected = hcw_cost_to_go(high, config, nmpc._problem.scaling, mean_motion=rate_250)
-    at_900 = hcw_cost_to_go(high, config, nmpc._problem.scaling)
-    used = nmpc._p_lqr.reshape(6, 6)
+    probe = NmpcProbe(nmpc)
+    expected = hcw_cost_to_go(high, config, probe.problem.scaling, mean_motion=rate_250)
+    at_900 = hcw_cost_to_go(high, config, probe.problem.scaling)
+    used = probe.lqr_cost_to_go
     np.testing.assert_allclose(used, expected, rtol=1e-8, atol=1e-12)
     # The two orbits' P differ by 3e-4 of the largest entry (60 s steps: the weights dominate the mean motion),
     # far beyond the agreement above, so the test tells them apart.
@@ -415,10 +417,13 @@ def test_compiled_library_is_cached_across_controllers(library, cache_dir, defau
 
 
 def test_without_a_compiler_it_warns_and_still_solves(library, model, monkeypatch, tmp_path):
-    monkeypatch.setattr("controllers.kernel.compile_cache._find_compiler", lambda: None)
+    cache, empty = tmp_path / "cache", tmp_path / "bin"
+    empty.mkdir()
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(empty))  # no C compiler to be found
     with pytest.warns(NmpcCompilationWarning, match="no C compiler"):
-        nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, cache_dir=tmp_path))
-    assert nmpc.compiled is None and not list(tmp_path.iterdir())
+        nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, cache_dir=cache))
+    assert nmpc.compiled is None and not (cache.exists() and any(cache.iterdir()))
     reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
     solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
     assert solution.success and not solution.fallback
@@ -458,15 +463,13 @@ def test_forced_failure_applies_the_shifted_plan_then_recovers(library, model):
 def test_a_solution_over_the_thrust_bound_is_never_applied(library, model, solver_call):
     config = _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False, riccati_step=False)
     nmpc = Nmpc(library, config, solver_call=solver_call)
-    real_run = nmpc._run_solver
-    layout = nmpc._problem.layout
+    probe = NmpcProbe(nmpc)
+    layout = probe.problem.layout
 
-    def overshooting_solver():  # a solver that reports success on a wrong control
-        solve_time, stats = real_run()
-        nmpc._outputs["x"][layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
-        return solve_time, stats
+    def overshoot(outputs):  # a solver that reports success on a wrong control
+        outputs["x"][layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
 
-    nmpc._run_solver = overshooting_solver
+    probe.corrupt_solver(overshoot)
     reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
     # A 5 m offset: the real solver converges (unsaturated), so only the injected control can be rejected.
     with pytest.warns(NmpcFallbackWarning):
@@ -478,14 +481,11 @@ def test_a_solution_over_the_thrust_bound_is_never_applied(library, model, solve
 
 def test_a_non_finite_solution_is_rejected(library, model):
     nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False, riccati_step=False))
-    real_run = nmpc._run_solver
 
-    def nan_solver():
-        solve_time, stats = real_run()
-        nmpc._outputs["x"][7] = np.nan
-        return solve_time, stats
+    def not_a_number(outputs):
+        outputs["x"][7] = np.nan
 
-    nmpc._run_solver = nan_solver
+    NmpcProbe(nmpc).corrupt_solver(not_a_number)
     reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
     with pytest.warns(NmpcFallbackWarning, match="non-finite"):
         solution = nmpc.solve(0.0, reference[0] + np.array([5.0, 0, 0, 0, 0, 0]), reference, model)
@@ -507,6 +507,7 @@ def test_the_kept_riccati_step_is_the_step_sqpmethod_takes(library, model, cache
     primal and dual, at every step of a closed loop where the Riccati step is kept."""
     config = _config(max_thrust_accel=THRUST_BOUND, cache_dir=cache_dir, **fields)
     nmpc = Nmpc(library, config)
+    probe = NmpcProbe(nmpc)
     n = config.horizon_steps
     plant = ModelPlant(library, model)
     reference = plant.coast(circular_state(51.6), 40 + n)
@@ -517,14 +518,14 @@ def test_the_kept_riccati_step_is_the_step_sqpmethod_takes(library, model, cache
         assert solution.success and not solution.fallback
         if solution.method == "riccati":
             kept += 1
-            riccati = {name: out.copy() for name, out in nmpc._outputs.items()}
-            nmpc._run_solver()  # sqpmethod from the same inputs, into the same arrays
-            assert nmpc._solver_buffer.stats()["iter_count"] == 1
+            riccati = {name: out.copy() for name, out in probe.outputs.items()}
+            _, stats = probe.run_solver()  # sqpmethod from the same inputs, into the same arrays
+            assert stats["iter_count"] == 1
             scale = np.abs(riccati["x"]).max()
-            np.testing.assert_allclose(nmpc._outputs["x"], riccati["x"], rtol=0, atol=1e-10 * scale)
+            np.testing.assert_allclose(probe.outputs["x"], riccati["x"], rtol=0, atol=1e-10 * scale)
             lam_scale = np.abs(riccati["lam_g"]).max()
-            np.testing.assert_allclose(nmpc._outputs["lam_g"], riccati["lam_g"], rtol=0, atol=1e-9 * lam_scale)
-            np.testing.assert_array_equal(nmpc._outputs["lam_x"], 0.0)
+            np.testing.assert_allclose(probe.outputs["lam_g"], riccati["lam_g"], rtol=0, atol=1e-9 * lam_scale)
+            np.testing.assert_array_equal(probe.outputs["lam_x"], 0.0)
         x = plant.step(x, solution.u_si)
     assert kept >= 35  # the comparison covered the steady state, not only the warm-up
 
@@ -554,14 +555,13 @@ def test_a_saturated_plan_is_left_to_sqpmethod(library, model, cache_dir):
 def test_a_riccati_step_over_the_bound_is_not_kept(library, model):
     """A Riccati step that breaks an inequality (here forced) is replaced by sqpmethod's solution, never applied."""
     nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
-    layout = nmpc._problem.layout
-    real_step = nmpc._riccati_trigger
+    probe = NmpcProbe(nmpc)
+    layout = probe.problem.layout
 
-    def overshooting_step():
-        real_step()
-        nmpc._outputs["x"][layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
+    def overshoot(outputs):
+        outputs["x"][layout.n_dx : layout.n_dx + 3] = [1.5, 0.0, 0.0]
 
-    nmpc._riccati_trigger = overshooting_step
+    probe.corrupt_riccati_step(overshoot)
     reference = ModelPlant(library, model).coast(circular_state(0.0), 5)
     with warnings.catch_warnings():
         warnings.simplefilter("error", NmpcFallbackWarning)
@@ -606,11 +606,12 @@ def test_buffered_call_gives_the_keyword_call_solution(library, model, cache_dir
     assert max(iterations) > 1  # the comparison covered more than warm single-iteration steps
 
     # And the raw outputs of one call on identical inputs (the keyword path copies them into the same arrays).
-    buffered._run_solver()
-    first = {name: out.copy() for name, out in buffered._outputs.items()}
+    probe = NmpcProbe(buffered)
+    probe.run_solver()
+    first = {name: out.copy() for name, out in probe.outputs.items()}
     buffered.solver_call = "kwargs"
-    buffered._run_solver()
-    for name, out in buffered._outputs.items():
+    probe.run_solver()
+    for name, out in probe.outputs.items():
         np.testing.assert_allclose(out, first[name], rtol=1e-12, atol=0.0, equal_nan=True, err_msg=name)
 
 
@@ -629,29 +630,30 @@ def test_plan_thrust_function_is_the_numpy_rotation():
 
 def test_warm_start_is_the_plan_shifted_by_the_elapsed_steps(library, model):
     nmpc = Nmpc(library, _config(max_thrust_accel=THRUST_BOUND, horizon_steps=5, jit=False))
-    layout = nmpc._problem.layout
+    probe = NmpcProbe(nmpc)
+    layout, d = probe.problem.layout, probe.problem.scaling.state
     reference = ModelPlant(library, model).coast(circular_state(0.0), 10)
     x = reference[0] + np.array([5.0, 0, 0, 0, 0, 0])
     nmpc.solve(0.0, x, reference[:6], model)
-    plan = nmpc._plan
+    plan = probe.plan
+    assert plan is not None
     for age in (1, 3):
-        x0_c, ref_c = nmpc._canonical_inputs(x, reference[age : age + 6])
-        nmpc._initial_guess(age * STEP, x0_c, ref_c, model.coefficients)
-        z0 = nmpc._inputs["x0"]
+        x0_c, ref_c = probe.warm_start(age * STEP, x, reference[age : age + 6], model)
+        z0 = probe.inputs["x0"]
         # 5 stages, 6 nodes: the first 5 - age stages and 6 - age nodes come from the plan, then the last
         # thrust is held and the tail's states are propagated with it.
         np.testing.assert_array_equal(layout.w(z0)[: 5 - age], plan.w[age:])
         np.testing.assert_array_equal(layout.w(z0)[5 - age :], np.repeat(plan.w[-1:], age, axis=0))
-        dx = (plan.states_c[age:] - ref_c[: 6 - age]) / nmpc._d
+        dx = (plan.states_c[age:] - ref_c[: 6 - age]) / d
         np.testing.assert_array_equal(layout.dx(z0)[1 : 6 - age], dx[1:])
         dx0, w0 = layout.dx(z0), layout.w(z0)
         for k in range(5 - age, 5):
-            step = nmpc._deviation_step(dx0[k], w0[k], ref_c[k], ref_c[k + 1], model.coefficients, np.zeros(3))
+            step = probe.deviation_step(dx0[k], w0[k], ref_c[k], ref_c[k + 1], model.coefficients, np.zeros(3))
             np.testing.assert_array_equal(dx0[k + 1], np.asarray(step).ravel())
-        np.testing.assert_array_equal(layout.dx(z0)[0], (x0_c - ref_c[0]) / nmpc._d)
+        np.testing.assert_array_equal(layout.dx(z0)[0], (x0_c - ref_c[0]) / d)
         lam_dx = layout.dx(plan.lam_x)
-        np.testing.assert_array_equal(layout.dx(nmpc._inputs["lam_x0"]), lam_dx[np.minimum(np.arange(age, age + 6), 5)])
-        lam_g = nmpc._inputs["lam_g0"]
+        np.testing.assert_array_equal(layout.dx(probe.inputs["lam_x0"]), lam_dx[np.minimum(np.arange(age, age + 6), 5)])
+        lam_g = probe.inputs["lam_g0"]
         costates = plan.lam_g[:36].reshape(6, 6)
         np.testing.assert_array_equal(lam_g[:36].reshape(6, 6), costates[np.minimum(np.arange(age, age + 6), 5)])
         bound_rows = plan.lam_g[36:].reshape(5, -1)
@@ -757,16 +759,14 @@ def test_fuel_priced_transverse_effort_follows_the_along_track_thrust(library, m
     _, _, solutions = _weak_thruster_loop(library, model, 3, transverse_effort="fuel", transverse_effort_max_scale=50.0)
     assert not any(s.fallback for s in solutions)
     fixed = Nmpc(library, _config(max_thrust_accel=2e-5, jit=False))
-    assert np.all(fixed._p_effort == 1.0)
+    assert np.all(NmpcProbe(fixed).effort_multipliers == 1.0)
     nmpc = Nmpc(library, _config(max_thrust_accel=2e-5, jit=False, transverse_effort="fuel"))
-    nmpc._z0_w[:] = np.array([[0.0, w, 0.0] for w in (0.3, 0.15, 0.03, 0.0, 0.6)] * 4)
-    nmpc._p_target_w[:] = np.array([0.0, 0.3, 0.0])
-    nmpc._p_effort.fill(2.0)
-    nmpc._weigh_transverse_effort()
+    warm = np.array([[0.0, w, 0.0] for w in (0.3, 0.15, 0.03, 0.0, 0.6)] * 4)
+    effort = NmpcProbe(nmpc).transverse_effort_multipliers(warm, np.array([0.0, 0.3, 0.0]), 2.0)
     expected = np.tile([1.0, 2.0, 10.0, 100.0, 1.0], 4) * 2.0
-    np.testing.assert_allclose(nmpc._p_effort[:, 0], expected)
-    np.testing.assert_allclose(nmpc._p_effort[:, 2], expected)
-    np.testing.assert_array_equal(nmpc._p_effort[:, 1], 2.0)
+    np.testing.assert_allclose(effort[:, 0], expected)
+    np.testing.assert_allclose(effort[:, 2], expected)
+    np.testing.assert_array_equal(effort[:, 1], 2.0)
 
 
 def test_the_weak_thruster_options_are_checked():

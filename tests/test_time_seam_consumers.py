@@ -15,8 +15,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from controllers.control.nmpc import Nmpc, NmpcConfig
+from controllers.control.nmpc_probe import NmpcProbe
 from controllers.control.ocp import build_ocp, hcw_cost_to_go, rk4_step_function
-from controllers.identification.recursive import RecursiveSindy, RlsConfig, _step_function
+from controllers.identification.recursive import RecursiveSindy, RlsConfig, rls_step_function
 from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
 from controllers.kernel.library import SindyModel, TimeRequiredError, default_library
 from controllers.kernel.small_body_library import small_body_library, small_body_terms
@@ -154,14 +155,15 @@ def test_nmpc_solves_on_the_rotating_field_and_the_time_is_a_runtime_parameter(n
     # A quarter turn later the reference is no longer natural: the plan changes (by the thrust bound's order).
     assert np.abs(plans[1] - plans[0]).max() > 1e-6
     assert nmpc.solver is solver and nmpc.build_count == 1
-    assert nmpc._problem.layout.timed and nmpc._inputs["p"].size == nmpc._problem.layout.n_p
+    probe = NmpcProbe(nmpc)
+    assert probe.problem.layout.timed and probe.inputs["p"].size == probe.problem.layout.n_p
 
 
 def test_the_hcw_cost_to_go_needs_a_mean_motion_without_a_reference_orbit(nmpc, library):
     with pytest.raises(ValueError, match="mean_motion"):
-        hcw_cost_to_go(library, nmpc.config, nmpc._problem.scaling)
+        hcw_cost_to_go(library, nmpc.config, NmpcProbe(nmpc).problem.scaling)
     n = float(library.units.rate_to_canonical(math.sqrt(library.units.mu / RADIUS**3)))
-    p = hcw_cost_to_go(library, nmpc.config, nmpc._problem.scaling, mean_motion=n)
+    p = hcw_cost_to_go(library, nmpc.config, NmpcProbe(nmpc).problem.scaling, mean_motion=n)
     assert np.all(np.isfinite(p)) and np.all(np.linalg.eigvalsh(p) > 0.0)
 
 
@@ -173,7 +175,7 @@ def test_the_earth_problem_keeps_its_parameter_layout_and_signatures():
     before_the_seam = 6 + 2 * 6 * (n + 1) + library.n_coefficients + 3 * 3 * n + 36  # 479
     assert problem.layout.n_p == before_the_seam == problem.nlp.nnz_in(1)
     assert problem.shooting.n_in() == 3 and problem.deviation_step.n_in() == 6
-    assert _step_function(library, (0, 2)).n_in() == 9
+    assert rls_step_function(library, (0, 2)).n_in() == 9
 
 
 # --- RSINDy ---------------------------------------------------------------------------------------------
@@ -214,11 +216,13 @@ def test_the_supervisor_feeds_rsindy_the_sample_times(library, model, body):
     states, accel, times = _samples(body, n=300)
     rsindy = _estimator(library, model)
     supervisor = UpdateSupervisor(SupervisorConfig(stability_window=50, comparison_window=50), rsindy)
-    for x, a, t in zip(states, accel, times, strict=True):
-        supervisor.step(t, x, a, 0.0, model)
+    decisions = [supervisor.step(t, x, a, 0.0, model) for x, a, t in zip(states, accel, times, strict=True)]
     np.testing.assert_allclose(rsindy.coefficients, model.coefficients, rtol=1e-6)
-    # The supervisor's gap uses the fields RSINDy evaluated at the sample times: the true model fits them.
-    assert supervisor._compare(model)[1] < 1e-12
+    # The supervisor's gap uses the fields RSINDy evaluated at the sample times: the true model (deployed here)
+    # fits them at every check (NaN until the candidate is stable and the window full).
+    errors = np.array([d.deployed_error for d in decisions])
+    checked = errors[np.isfinite(errors)]
+    assert checked.size > 0 and checked.max() < 1e-12
 
 
 # --- guidance -------------------------------------------------------------------------------------------

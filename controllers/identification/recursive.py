@@ -63,7 +63,7 @@ from scipy.stats import chi2
 
 from controllers.kernel.library import CandidateLibrary, SindyModel, TimeRequiredError
 
-__all__ = ["RlsConfig", "RecursiveSindy"]
+__all__ = ["RlsConfig", "RecursiveSindy", "rls_step_function"]
 
 
 @dataclass(frozen=True)
@@ -99,8 +99,9 @@ class RlsConfig:
 
 
 @lru_cache(maxsize=16)
-def _step_function(library: CandidateLibrary, coef_idx: tuple[int, ...]) -> ca.Function:
-    """One sample's RLS step (the module docstring's equations) as a CasADi function.
+def rls_step_function(library: CandidateLibrary, coef_idx: tuple[int, ...]) -> ca.Function:
+    """One sample's RLS step (the module docstring's equations) as a CasADi function, for the estimated
+    coefficients ``coef_idx`` (their indices in the library's vector); what :class:`RecursiveSindy` evaluates.
 
     (state_si, accel_si, theta, P^T, scale, fixed, r_var, forgetting, bound[, t_si]) -> (nis, theta+, P+^T,
     fields): the sample [m, m/s, m/s^2]; theta and P normalised; the prior standard deviations; the full
@@ -234,7 +235,7 @@ class RecursiveSindy:
         self._nis, self._theta_next, self._p_next = np.zeros(1), np.zeros(n), np.zeros((n, n))
         self._fields_out = np.zeros((library.n_terms, 3))
         self._step_results = [self._nis, self._theta_next, self._p_next, self._fields_out]
-        self._step_buffer, self._step = _step_function(library, tuple(int(i) for i in self._coef_idx)).buffer()
+        self._step_buffer, self._step = rls_step_function(library, tuple(int(i) for i in self._coef_idx)).buffer()
         for i, arr in enumerate(self._step_args):
             self._step_buffer.set_arg(i, arr.data)  # type: ignore[call-arg]  # casadi's stub lists the size the buffer carries
         for i, arr in enumerate(self._step_results):
