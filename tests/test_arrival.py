@@ -113,7 +113,9 @@ def test_impulsive_minimum_in_hills_frame(dr, dv, expected_bound, expected_sum):
 def test_the_arrival_is_the_earliest_within_the_fuel_tolerance():
     """A 2 km phasing is nearly free at any duration above its minimum: the arrival comes hours before the
     budget's end, within 2 % of the budget's fuel optimum, and one planning step earlier is not within it."""
-    from controllers.guidance.transfer import TransferConfig, _solve, plan_arrival
+    from dataclasses import replace
+
+    from controllers.guidance.transfer import TransferConfig, plan_arrival, plan_transfer
 
     d = np.array([0.0, -4.2e-5, 0.0])
     config = TransferConfig(duration_s=8 * 3600.0, thrust_fraction=0.9)
@@ -123,11 +125,14 @@ def test_the_arrival_is_the_earliest_within_the_fuel_tolerance():
     m = len(plan.thrust)
     assert plan.duration_s < 4 * 3600.0
     hold = float(np.linalg.norm(d)) * config.plan_step_s
-    budget, _ = _solve(0.0, s0, N, 2e-4, np.tile(d, (96, 1)), 96, config, bound=False)
-    assert budget is not None
+    # The transfers of exactly 96 steps (the budget) and of m - 1 steps (never stretched: None if infeasible).
+    budget, _ = plan_transfer(0.0, s0, N, 2e-4, d, replace(config, max_duration_factor=1.0))
+    assert budget is not None and len(budget.thrust) == 96
     optimum = budget.delta_v
     assert plan.delta_v + hold * (96 - m) <= 1.02 * optimum + 1e-9
-    earlier, _ = _solve(0.0, s0, N, 2e-4, np.tile(d, (m - 1, 1)), m - 1, config, bound=False)
+    shorter = replace(config, duration_s=(m - 1) * config.plan_step_s, max_duration_factor=1.0)
+    earlier, _ = plan_transfer(0.0, s0, N, 2e-4, d, shorter)
+    assert earlier is None or len(earlier.thrust) == m - 1
     assert earlier is None or earlier.delta_v + hold * (96 - m + 1) > 1.02 * optimum
     assert np.allclose(plan.states[-1], 0.0, atol=1e-3 * 2000.0)
 

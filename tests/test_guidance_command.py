@@ -93,10 +93,10 @@ def test_the_transfer_target_and_the_replan_distance_are_the_curvilinear_maps_of
         np.testing.assert_array_equal(command.disturbance_rtn[~inside], 0.0)
         planned = from_curvilinear(plan.states_at(times[:1]), reference[k : k + 1])[0, :3]
         expected = np.linalg.norm(x[:3] - reference[k, :3] - planned)
-        assert guidance._deviation_from_target(k, x) == pytest.approx(expected, abs=1e-8)  # |r| eps ~ 1e-9 m
+        assert guidance.deviation_from_target(k, x) == pytest.approx(expected, abs=1e-8)  # |r| eps ~ 1e-9 m
     on_station = guidance.command(last, reference[last] + offset * 1e-3, np.eye(6) * 1e-4, model, HORIZON)
     assert guidance.plan is None and on_station.target_si is None
-    assert guidance._deviation_from_target(last, reference[last] + offset * 1e-3) == pytest.approx(
+    assert guidance.deviation_from_target(last, reference[last] + offset * 1e-3) == pytest.approx(
         np.linalg.norm(offset[:3]) * 1e-3, abs=1e-8
     )
 
@@ -154,7 +154,9 @@ def test_coast_arcs_are_tracked_to_what_the_margin_removes_in_a_horizon(model):
     assert values is not None and guidance.plan is not None
     margin = values["tracking_margin_m_s2"]
     assert values["thrust_fraction"] == pytest.approx(1.0 - margin / U_MAX)
-    coast = np.abs(guidance._grid_thrust).max(axis=1) <= 1e-3 * U_MAX
+    plan = guidance.plan
+    thrust = np.repeat(plan.thrust, round(plan.step_s / STEP), axis=0)  # the plan's, over each control step
+    coast = np.abs(thrust).max(axis=1) <= 1e-3 * U_MAX
     assert coast.mean() > 0.5  # the optimum coasts for hours (drag lowers the orbit, then a burn)
     expected = (0.5 * margin * (HORIZON * STEP) ** 2) ** 2
     assert expected == pytest.approx(124.5, rel=0.01)  # 11.2 m of tolerance on the arc (a_m = 1.55e-5 m/s^2)

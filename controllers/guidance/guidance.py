@@ -287,7 +287,7 @@ class Guidance:
             first = self._last_plan_t == -math.inf
             refine = not self._refined and self.plan is not None and t - self._last_plan_t >= cfg.refine_after_s
             if first or refine or t - self._last_plan_t >= cfg.min_replan_interval_s:
-                deviation = self._deviation_from_target(k, x_estimate)
+                deviation = self.deviation_from_target(k, x_estimate)
                 if first or refine or deviation > cfg.replan_distance_m:
                     self._refined = self._refined or refine
                     if first:
@@ -466,8 +466,11 @@ class Guidance:
         out[: len(rows)] = rows
         return out
 
-    def _deviation_from_target(self, k: int, x_estimate: np.ndarray) -> float:
-        """|M^T dr - s_target| in the reference's RTN frame, computed as |dr - M s_target| (the rotation M keeps
+    def deviation_from_target(self, k: int, x_estimate: np.ndarray) -> float:
+        """The distance [m] of an estimate's position from the plan's at control node k (on station, from the
+        reference's): what the replan check compares with ``replan_distance_m``.
+
+        |M^T dr - s_target| in the reference's RTN frame, computed as |dr - M s_target| (the rotation M keeps
         lengths) from the inertial plan: no frame per step, and on station (no target) it is |dr|."""
         dr = np.asarray(x_estimate, dtype=float)[:3] - self.reference_states[k, :3]
         j = k - self._plan_k0
