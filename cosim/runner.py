@@ -42,6 +42,7 @@ __all__ = [
     "run",
     "RunResult",
     "ProgressInfo",
+    "ConsoleProgress",
     "MODES",
     "run_commissioning",
     "commissioning_inputs",
@@ -109,9 +110,10 @@ class ProgressInfo:
     wall_time_s: float
 
 
-class _Progress:
-    """The console listener: commissioning progress, a line every 5 % of a mode with an ETA, a line per
-    accepted model update, and the user's per-step callback."""
+class ConsoleProgress:
+    """The console listener :func:`run` uses: commissioning progress, a line every 5 % of a mode with an ETA,
+    a line per accepted model update, and the user's per-step callback. A tool (or a test) may drive it with
+    step records and events of its own (``on_step``, ``on_event``)."""
 
     def __init__(
         self,
@@ -299,7 +301,7 @@ def run_commissioning(
     plant_path = Path(plant).resolve() if plant is not None else build_fmu(fmi_version=3, model=_fmu_model(sc))
     check_plant(plant_path, sc)
     mission = Mission.assemble(sc, plant_path)
-    reporter = _Progress(progress, None)
+    reporter = ConsoleProgress(progress, None)
     started = time.perf_counter()
     result = commission(mission, reporter.say, lambda done, total: reporter.commissioning(done, total, started))
     return _with_inputs(result, commissioning_inputs(sc, file_digest(plant_path)))
@@ -394,7 +396,7 @@ def _run(
         isolate=plant is not None,
         also=[commissioning_parameters],
     )
-    reporter = _Progress(progress, callback, mission.n_steps, mission.library.coefficient_names)
+    reporter = ConsoleProgress(progress, callback, mission.n_steps, mission.library.coefficient_names)
     plant_sha256 = file_digest(plant_path)
     identity = {"scenario": sc.to_dict(), "mode": mode, "plant": str(plant_path), "plant_sha256": plant_sha256}
     inputs = commissioning_inputs(sc, plant_sha256)

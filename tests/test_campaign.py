@@ -439,9 +439,11 @@ def test_shared_commissioning_gives_the_same_rows_as_commissioning_every_run(tmp
 
 
 def test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it():
+    import dataclasses
+
     import numpy as np
 
-    from cosim.runner import _NOT_COMMISSIONING, commissioning_inputs, run_commissioning
+    from cosim.runner import commissioning_inputs, run_commissioning
     from cosim.scenario import load_scenario
 
     sc = load_scenario(SHORT).replace({"commissioning.samples": 600})
@@ -456,9 +458,17 @@ def test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it():
         "sensor.interval_s": 5.0,
         "sensor.gaps_h": [[0.1, 0.2]],
     }
+
+    def left_out(scenario) -> set[str]:
+        """The keys of the tables commissioning_inputs reads (but for the seed's) that it leaves out."""
+        inputs = commissioning_inputs(scenario)
+        tables = {key.partition(".")[0] for key in inputs} - {"scenario"}
+        keys = {f"{t}.{f.name}" for t in tables for f in dataclasses.fields(getattr(scenario, t))}
+        return keys - set(inputs)
+
     # The in-flight field estimate's keys are for a small body only (refused here): checked on the terminator,
     # whose commissioning inputs they must leave alone (Mission.field_estimation reads them in operations only).
-    field_keys = {f"navigation.{k}" for k in _NOT_COMMISSIONING["navigation"]}
+    field_keys = {k for k in left_out(sc) if k.startswith("navigation.")}
     assert field_keys and all(k.startswith("navigation.field_estimation_") for k in field_keys)
     terminator = load_scenario("eros-terminator")
     estimating = terminator.replace(
@@ -473,7 +483,7 @@ def test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it():
     )
     assert {k for k in commissioning_inputs(estimating) if k.startswith("navigation.field")} == set()
     assert commissioning_inputs(estimating) == commissioning_inputs(terminator)
-    assert set(changed) | field_keys == {f"{t}.{k}" for t, keys in _NOT_COMMISSIONING.items() for k in keys}
+    assert set(changed) | field_keys == left_out(sc)
     other = sc.replace(changed)
     assert commissioning_inputs(other) == commissioning_inputs(sc)
     a, b = run_commissioning(sc), run_commissioning(other)

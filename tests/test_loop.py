@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -15,7 +16,7 @@ from rerun.chunk import RrdReader
 
 import cosim
 import cosim.assembly
-from cosim.runner import ProgressInfo, _selection_headline
+from cosim.runner import ProgressInfo
 from cosim.scenario import load_scenario
 from cosim.world.plant import FmuInterfaceError
 
@@ -101,7 +102,9 @@ def test_headline_compares_the_modes_after_the_approach(both):
 
 
 def test_commissioning_headline_shows_table_1_against_table_2(both):
-    text = _selection_headline(both)
+    # The selection is the headline of the commissioning scenario, told by its name.
+    named = both.scenario.replace({"scenario.name": "commissioning-900km"})
+    text = dataclasses.replace(both, scenario=named).headline()
     assert "Table 1, full library (gravity+j2+drag+j3+dummy)" in text
     selected = both.commissioning.selection.selected
     assert f"Table 2, selected ({'+'.join(selected.terms)})" in text

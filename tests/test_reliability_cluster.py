@@ -142,13 +142,13 @@ def _run_at_once(args) -> dict:
     commissioning_task, task = _tasks(Path(tmp_path), "same")
     shared = execute_commissioning(commissioning_task)
     outcome = execute_run(task, shared)
-    from cosim.campaign.execute import _rows
+    from cosim.campaign.execute import result_rows
     from cosim.campaign.spec import RunSpec
 
     spec = RunSpec(
         run_id="same", index=0, grid_point=0, grid_label="base", seed=2, modes=("fixed",), params={}, scenario_toml=""
     )
-    res.write_part(Path(tmp_path) / "results", "same", _rows(spec, outcome), columns)
+    res.write_part(Path(tmp_path) / "results", "same", result_rows(spec, outcome), columns)
     commissioning, problem = unseal_commissioning(shared)
     return {"outcome": outcome, "coefficients": list(commissioning.model.coefficients), "problem": problem}
 

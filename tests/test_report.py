@@ -14,7 +14,7 @@ from benchmarks.recording_cost import COEFFICIENT_NAMES, THEORETICAL_COEFFICIENT
 from cosim.cli import main
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, metrics_from_json, write_metrics_json
 from cosim.report import FIGURES, REPORT_FILE, make_report, write_report
-from cosim.runner import _Progress
+from cosim.runner import ConsoleProgress
 from cosim.series_io import SERIES_FILE, RunSeries, load_series, save_series
 from cosim.step import ModeSeries, RunEvent
 
@@ -191,7 +191,7 @@ def test_metrics_json_reads_back(synthetic):
 
 def test_console_prints_each_model_update_with_time_and_coefficients():
     stream = io.StringIO()
-    progress = _Progress(True, None, N_STEPS, COEFFICIENT_NAMES)
+    progress = ConsoleProgress(True, None, N_STEPS, COEFFICIENT_NAMES)
     with redirect_stderr(stream):
         for event in _series()["adaptive"].events:
             progress.on_event(event)
@@ -204,7 +204,7 @@ def test_console_prints_each_model_update_with_time_and_coefficients():
 
 def test_progress_lines_have_an_eta():
     stream = io.StringIO()
-    progress = _Progress(True, None, N_STEPS, COEFFICIENT_NAMES)
+    progress = ConsoleProgress(True, None, N_STEPS, COEFFICIENT_NAMES)
     with redirect_stderr(stream):
         for record in _series()["fixed"].records[: N_STEPS // 2 + 1]:
             progress.on_step("fixed", record)

@@ -41,6 +41,7 @@ __all__ = [
     "CommissioningTask",
     "execute_run",
     "execute_commissioning",
+    "result_rows",
     "commissioning_groups",
     "run_campaign",
     "CampaignOutcome",
@@ -317,7 +318,9 @@ def _execute_run(task: RunTask, shared: dict[str, Any] | None) -> dict[str, Any]
 
 
 # --- rows ---------------------------------------------------------------------------------------------
-def _rows(run: RunSpec, outcome: dict[str, Any]) -> list[dict[str, Any]]:
+def result_rows(run: RunSpec, outcome: dict[str, Any]) -> list[dict[str, Any]]:
+    """A run's rows of the results table, one per mode, from its task's outcome (:func:`execute_run`'s, or
+    ``{"error": ...}``): what the client writes to ``results/<run_id>.parquet``."""
     rows = []
     for mode in run.modes:
         metrics = dict(outcome.get("metrics", {}).get(mode) or {})
@@ -562,7 +565,7 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
                 left[group] -= 1
                 if not left[group]:
                     shared.pop(group).release()
-            rows = _rows(run, outcome)
+            rows = result_rows(run, outcome)
             res.write_part(folder / "results", run.run_id, rows, columns)
             n_done += 1
             n_failed += any(r["status"] in ("failed", "lost-station") for r in rows)
