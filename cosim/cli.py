@@ -23,7 +23,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 from cosim import signals
 from cosim.campaign import cli as campaign_cli
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "parser_options"]
 
 DEFAULT_SCENARIO = "vleo-250km"
 # Exit statuses (the README's table): 0 success, 2 bad input or environment, 3 a mode lost station,
@@ -31,7 +31,8 @@ DEFAULT_SCENARIO = "vleo-250km"
 EXIT_BAD_INPUT, EXIT_STATION_LOST, EXIT_INTERRUPTED = 2, 3, 130
 
 
-def _parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
+    """The ``orbit-cosim`` argument parser, with its subcommands (what :func:`main` parses with)."""
     parser = argparse.ArgumentParser(
         prog="orbit-cosim",
         description="Adaptive station-keeping co-simulation: truth FMU, GNSS navigation, SINDy and NMPC.",
@@ -254,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             from cosim.errors import USER_ERRORS
 
-            args = _parser().parse_args(argv)
+            args = build_parser().parse_args(argv)
             commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios}
             commands.update({"campaign": campaign_cli.run, "report": _cmd_report})
             try:
@@ -271,6 +272,24 @@ def main(argv: list[str] | None = None) -> int:
                 signum = getattr(exc, "signum", None)
                 print(f"\norbit-cosim: {exc if signum else 'interrupted'}. {notes}", file=sys.stderr)
             return 128 + signum if signum else EXIT_INTERRUPTED
+
+
+def parser_options(parser: argparse.ArgumentParser, subcommand: str | None = None) -> set[str]:
+    """The option strings (``--mode``, ``-h``, ...) of ``parser``, or of its ``subcommand``'s parser.
+
+    A documented hook for tools and tests (tests/test_docs_commands.py checks every documented option with
+    it): argparse has no public way to list a parser's options or subcommands, so this is the one place that
+    reads its internals. A subcommand the parser does not have is a ValueError naming the ones it has.
+    """
+    if subcommand is not None:
+        choices: dict[str, argparse.ArgumentParser] = {}
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                choices.update(action.choices)
+        if subcommand not in choices:
+            raise ValueError(f"{parser.prog} has no subcommand {subcommand!r} (it has {', '.join(sorted(choices))})")
+        parser = choices[subcommand]
+    return set(parser._option_string_actions)
 
 
 if __name__ == "__main__":  # pragma: no cover

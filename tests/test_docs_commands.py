@@ -1,7 +1,7 @@
 """Every option a documented command line uses exists in that command's parser.
 
 The command lines are taken from README.md and docs/*.md: ``orbit-cosim SUBCOMMAND ...`` (its subcommand's
-parser, :func:`cosim.cli._parser`) and ``python -m MODULE ...`` (the parser the module's ``main(argv)``
+parser, :func:`cosim.cli.build_parser`) and ``python -m MODULE ...`` (the parser the module's ``main(argv)``
 builds, caught where it parses). A documented option that does not exist would exit 2 for the reader who
 copies it, as ``--quick`` once did for ``orbit-cosim run``.
 """
@@ -49,9 +49,9 @@ class _Parsed(Exception):
 def parser_of(program: str, monkeypatch) -> argparse.ArgumentParser:
     """The argparse parser of ``orbit-cosim`` or of a module's ``main(argv)``, caught as it parses."""
     if program == "orbit-cosim":
-        from cosim.cli import _parser
+        from cosim.cli import build_parser
 
-        return _parser()
+        return build_parser()
 
     def catch(self, *args, **kwargs):
         raise _Parsed(self)
@@ -67,11 +67,9 @@ def parser_of(program: str, monkeypatch) -> argparse.ArgumentParser:
 
 
 def _options(parser: argparse.ArgumentParser, sub: str | None) -> set[str]:
-    if sub is not None:
-        (subparsers,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
-        assert sub in subparsers.choices, f"orbit-cosim has no subcommand {sub!r}"
-        parser = subparsers.choices[sub]
-    return set(parser._option_string_actions)
+    from cosim.cli import parser_options
+
+    return parser_options(parser, sub)
 
 
 def test_the_docs_have_command_lines_to_check():
@@ -96,3 +94,5 @@ def test_a_missing_option_is_caught(monkeypatch):
     assert "--quick" not in _options(parser_of("orbit-cosim", monkeypatch), "run")
     assert "--duration" in _options(parser_of("orbit-cosim", monkeypatch), "run")
     assert "--quick" in _options(parser_of("benchmarks.small_body_station_keeping", monkeypatch), None)
+    with pytest.raises(ValueError, match=r"orbit-cosim has no subcommand 'nope' \(it has .*run"):
+        _options(parser_of("orbit-cosim", monkeypatch), "nope")
