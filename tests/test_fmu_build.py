@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import zipfile
 from pathlib import Path
 
@@ -69,9 +70,15 @@ def test_unsupported_version_is_a_build_error():
         build.build_fmu(fmi_version=1)
 
 
-def test_missing_toolchain_is_a_clear_build_error():
-    with pytest.raises(build.FmuBuildError, match=r"cmake.*not found on PATH"):
-        build._check_toolchain({"PATH": "/nonexistent"})
+def test_missing_toolchain_is_a_clear_build_error(tmp_path, monkeypatch):
+    """No cmake nor compiler on PATH, nor beside the interpreter (where the pip cmake lives): the build says so."""
+    empty = tmp_path / "bin"
+    empty.mkdir()
+    monkeypatch.setenv("PATH", str(empty))
+    monkeypatch.setattr(sys, "executable", str(empty / "python3"))
+    with pytest.raises(build.FmuBuildError, match=r"cmake, cc, c\+\+ not found on PATH"):
+        build.build_fmu(fmi_version=3, build_dir=tmp_path / "build", force=True)
+    assert not list((tmp_path / "build").rglob("*.fmu"))
 
 
 @pytest.mark.slow

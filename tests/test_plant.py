@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -177,10 +178,11 @@ def test_unpacked_directory_works_and_close_is_idempotent(truth_fmu3, tmp_path):
         plant.reset()
 
 
-def test_archive_copy_is_removed_on_close(truth_fmu3):
+def test_archive_copy_is_removed_on_close(truth_fmu3, tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where the archive is unpacked
     plant = FmuPlant(truth_fmu3)
-    temp_dir = Path(plant._temp_dir)
-    assert temp_dir.is_dir()
+    (temp_dir,) = tmp_path.glob("fmuplant-*")
+    assert temp_dir.is_dir() and any(temp_dir.iterdir())
     plant.close()
     assert not temp_dir.exists()
 

@@ -107,7 +107,8 @@ def test_covariance_stays_symmetric_positive_definite_and_bounded_over_1e5_updat
         guarded.update(x, a)
         if i < 20_000:
             unguarded.update(x, a)
-    p = guarded._p  # the normalised covariance the filter propagates
+    scale = np.sqrt([1e-4, 1e-6, 1e-10])  # the prior standard deviations D
+    p = guarded.covariance / np.outer(scale, scale)  # the normalised covariance D^-1 P D^-1 the filter propagates
     assert np.array_equal(p, p.T)
     assert np.linalg.eigvalsh(p).min() > 0.0
     # The bound (the prior's trace, 3) holds up to the Joseph form's round-off (~1e-10 relative here).

@@ -201,7 +201,9 @@ def test_a_swallowed_signal_is_raised_again_at_the_next_check():
 
 
 def test_only_the_first_signal_raises_and_a_deferred_one_waits():
+    before = {s: signal.getsignal(s) for s in signals.HANDLED_SIGNALS}
     with signals.handled():
+        assert all(signal.getsignal(s) is not before[s] for s in signals.HANDLED_SIGNALS)
         with pytest.raises(signals.Terminated):
             os.kill(os.getpid(), signal.SIGHUP)
             time.sleep(1.0)
@@ -217,7 +219,7 @@ def test_only_the_first_signal_raises_and_a_deferred_one_waits():
         with pytest.raises(KeyboardInterrupt):
             signals.check()
         signals.consume()
-    assert signal.getsignal(signal.SIGTERM) is not signals._handler  # restored on leaving
+    assert all(signal.getsignal(s) is before[s] for s in signals.HANDLED_SIGNALS)  # restored on leaving
 
 
 def test_map_forked_returns_in_order_reraises_and_stops():
