@@ -29,7 +29,8 @@ from collections.abc import Callable
 import numpy as np
 
 from controllers.identification.recursive import RecursiveSindy, RlsConfig
-from controllers.identification.sindy import TermProjection, select_model
+from controllers.identification.selection import select_model
+from controllers.identification.sindy import TermProjection
 from controllers.identification.supervisor import SupervisorConfig, UpdateSupervisor
 from controllers.kernel.library import SindyModel, default_library
 from controllers.kernel.units import EARTH

@@ -15,7 +15,7 @@ and c_drag from GNSS fixes alone, for each prior (``navigation.prior``):
 Truth: the OrbitTruth FMU, gravity + J2 + exponential drag (the thesis's plant), the default study's
 spacecraft (Cd A/m = 0.022 m^2/kg), a J2-balanced circular 250 km orbit at 51.6 deg and at 0 deg, 12 h of
 fixes every 10 s at sigma_r = 0.1, 1 and 10 m (sigma_v = sigma_r / 100 s); the first 30 min are left out.
-Identification is :func:`controllers.identification.sindy.select_model` (default selection) on the
+Identification is :func:`controllers.identification.selection.select_model` (default selection) on the
 library of the default study. Each coefficient is compared with theory and with the orbit-mean least-squares
 projection of the truth's own a_natural onto the selected terms, along the true trajectory.
 
@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.identification.sindy import SelectionResult, select_model
+from controllers.identification.selection import SelectionResult, select_model
 from controllers.kernel.library import CandidateLibrary, SindyModel, SpacecraftProperties, default_library
 from controllers.kernel.orbits import circular_state
 from controllers.kernel.units import EARTH

@@ -30,7 +30,7 @@ from controllers.identification.arc_supervisor import ArcSupervisorConfig
 from controllers.identification.field_estimation import FieldEstimationConfig
 from controllers.identification.orbit_determination import OdConfig
 from controllers.identification.recursive import RlsConfig
-from controllers.identification.sindy import SelectionConfig
+from controllers.identification.selection import SelectionConfig
 from controllers.identification.supervisor import SupervisorConfig
 from controllers.kernel.frames import from_rtn
 from controllers.kernel.library import CandidateLibrary, SindyModel

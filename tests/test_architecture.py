@@ -197,6 +197,7 @@ def _closure(module: str, stop: frozenset[str]) -> set[str]:
         "controllers.identification.recursive",
         "controllers.identification.supervisor",
         "controllers.identification.sindy",
+        "controllers.identification.selection",
         "controllers.guidance.guidance",
     ],
 )

@@ -7,15 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from controllers.identification.selection import TERM_PRIORITY, SelectionConfig, select_model
 from controllers.identification.sindy import (
-    TERM_PRIORITY,
     BatchSindy,
     ConvergenceWarning,
     IdentificationError,
     NotFittedError,
-    SelectionConfig,
     TermProjection,
-    select_model,
     transfer_model,
 )
 from controllers.kernel.library import SindyModel, default_library, default_terms

@@ -96,126 +96,27 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from controllers.control.config import NmpcConfig
+from controllers.control.ocp_layout import N_CONTROL, N_STATE, OcpLayout, OcpScaling
+from controllers.control.riccati import riccati_step_function
 from controllers.kernel.frames import rtn_matrix
 from controllers.kernel.integrators import rk4, rk4_step_timed
 from controllers.kernel.library import CandidateLibrary
 from controllers.kernel.relative_motion import hcw_discrete
 
-__all__ = ["OcpLayout", "OcpScaling", "OcpProblem", "build_ocp", "rk4_step_function", "plan_thrust_function"]
+__all__ = [
+    "N_STATE",
+    "N_CONTROL",
+    "OcpLayout",
+    "OcpScaling",
+    "OcpProblem",
+    "build_ocp",
+    "rk4_step_function",
+    "plan_thrust_function",
+]
 
-N_STATE = 6
-N_CONTROL = 3
 # Quadratic weight on the L1 slacks and, in L1 mode, on w: keeps every QP strictly convex (qrqp needs a
 # positive definite reduced Hessian) while being ~1e-6 of the effort weight, i.e. invisible in the fuel.
 _REGULARISATION = 1e-8
-
-
-@dataclass(frozen=True)
-class OcpLayout:
-    """Where each block sits in the decision vector z, the constraint vector g and the parameter p."""
-
-    horizon_steps: int
-    n_coefficients: int
-    slacks_per_stage: int  # 0 (effort='l2'), 1 (l1 with norm bound), 3 (l1 with box bound)
-    bound_rows_per_stage: int  # convex constraint rows per stage
-    timed: bool = False  # a time-dependent library: p ends with t0 [s since the library epoch]
-
-    # --- z = [dx_0..dx_N | w_0..w_N-1 | s_0..s_N-1] -------------------------------------------
-    @property
-    def n_dx(self) -> int:
-        return N_STATE * (self.horizon_steps + 1)
-
-    @property
-    def n_w(self) -> int:
-        return N_CONTROL * self.horizon_steps
-
-    @property
-    def n_s(self) -> int:
-        return self.slacks_per_stage * self.horizon_steps
-
-    @property
-    def n_z(self) -> int:
-        return self.n_dx + self.n_w + self.n_s
-
-    def dx(self, z: np.ndarray) -> np.ndarray:
-        """Scaled state deviations (N+1, 6) from a decision vector."""
-        return np.asarray(z[: self.n_dx]).reshape(self.horizon_steps + 1, N_STATE)
-
-    def w(self, z: np.ndarray) -> np.ndarray:
-        """Scaled thrust (N, 3) from a decision vector."""
-        return np.asarray(z[self.n_dx : self.n_dx + self.n_w]).reshape(self.horizon_steps, N_CONTROL)
-
-    def s(self, z: np.ndarray) -> np.ndarray:
-        """L1 slacks (N, slacks_per_stage)."""
-        return np.asarray(z[self.n_dx + self.n_w :]).reshape(self.horizon_steps, self.slacks_per_stage)
-
-    def pack_z(self, dx: np.ndarray, w: np.ndarray, s: np.ndarray) -> np.ndarray:
-        return np.concatenate([np.ravel(dx), np.ravel(w), np.ravel(s)])
-
-    # --- g = [initial (6) | defects (6N) | bound rows (N * bound_rows_per_stage)] ---------------
-    @property
-    def n_defects(self) -> int:
-        return N_STATE * self.horizon_steps
-
-    @property
-    def n_bound_rows(self) -> int:
-        return self.bound_rows_per_stage * self.horizon_steps
-
-    @property
-    def n_g(self) -> int:
-        return N_STATE + self.n_defects + self.n_bound_rows
-
-    # --- p = [x0 (6) | x_ref (6(N+1)) | xi | target dx (6(N+1)) | target w (3N) | disturbance (3N) | P (36)
-    #        | effort scale (3N) | t0 (1, time-dependent library only)] ---
-    @property
-    def n_p(self) -> int:
-        n = self.horizon_steps
-        fixed = N_STATE + 2 * N_STATE * (n + 1) + self.n_coefficients + 3 * N_CONTROL * n + N_STATE * N_STATE
-        return fixed + (1 if self.timed else 0)
-
-    def pack_p(
-        self,
-        x0_c: np.ndarray,
-        reference_c: np.ndarray,
-        coefficients: np.ndarray,
-        target_dx: np.ndarray | None = None,
-        target_w: np.ndarray | None = None,
-        effort_scale: float | np.ndarray = 1.0,
-        cost_to_go: np.ndarray | None = None,
-        disturbance_w: np.ndarray | None = None,
-        t0_s: float | None = None,
-    ) -> np.ndarray:
-        """The parameter vector; ``target_dx`` (N+1, 6) is the scaled deviation to track, ``target_w`` (N, 3)
-        the scaled RTN thrust it needs (zeros by default), ``effort_scale`` the multiplier of the effort
-        weight, one number or one per stage and RTN axis (N, 3), ``cost_to_go`` the LQR terminal matrix
-        P (6, 6) (zeros: no terminal LQR term) and ``disturbance_w`` (N, 3) the scaled RTN acceleration the
-        model lacks (zeros by default); ``t0_s`` the time of node 0 [s since the library epoch], required
-        with a time-dependent library (``timed``) and refused without one."""
-        n_nodes = self.horizon_steps + 1
-        target = np.zeros(N_STATE * n_nodes) if target_dx is None else np.ravel(target_dx)
-        thrust = np.zeros(N_CONTROL * self.horizon_steps) if target_w is None else np.ravel(target_w)
-        dist = np.zeros(N_CONTROL * self.horizon_steps) if disturbance_w is None else np.ravel(disturbance_w)
-        p_lqr = np.zeros(N_STATE * N_STATE) if cost_to_go is None else np.ravel(cost_to_go)
-        parts = [np.ravel(x0_c), np.ravel(reference_c), np.ravel(coefficients), target, thrust, dist, p_lqr]
-        scale = np.broadcast_to(np.asarray(effort_scale, dtype=float), (self.horizon_steps, N_CONTROL))
-        if self.timed != (t0_s is not None):
-            raise ValueError("t0_s is required with a time-dependent library and refused without one")
-        tail = [np.array([float(t0_s)])] if t0_s is not None else []
-        return np.concatenate([*parts, np.ravel(scale), *tail])
-
-
-@dataclass(frozen=True)
-class OcpScaling:
-    """Scales between canonical quantities and the NLP's decision variables."""
-
-    position: float  # DU per unit of dx (position rows)
-    velocity: float  # VU per unit of dx (velocity rows)
-    thrust: float  # AU per unit of w (the thrust bound)
-
-    @property
-    def state(self) -> np.ndarray:
-        """The diagonal of D, shape (6,)."""
-        return np.array([self.position] * 3 + [self.velocity] * 3)
 
 
 @dataclass(frozen=True)
@@ -232,8 +133,8 @@ class OcpProblem:
             The trailing time (SI seconds since the library epoch at the start of the control step) is an input
             only for a time-dependent library.
         riccati_step: (x, p) -> (x_plus, lam_g), one SQP step with no inequality active, solved by a
-            Riccati recursion (see :func:`_riccati_step_function`); None with L1 slacks (effort='l1'),
-            whose rows are always active.
+            Riccati recursion (:func:`controllers.control.riccati.riccati_step_function`); None with L1
+            slacks (effort='l1'), whose rows are always active.
     """
 
     layout: OcpLayout
@@ -564,7 +465,7 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
         terminal_hessian = None
         if terminal is not None:
             terminal_hessian = _terminal_hessian_function(terminal)(dx[:, n] - target[:, n], ref[:, n], p_lqr)
-        riccati = _riccati_step_function(layout, z, p, g_for_jacobian, stage_jac, grad_f, h_diag, terminal_hessian)
+        riccati = riccati_step_function(layout, z, p, g_for_jacobian, stage_jac, grad_f, h_diag, terminal_hessian)
     lbz, ubz = _variable_bounds(layout, config)
     lbg = np.zeros(layout.n_g)
     ubg = np.zeros(layout.n_g)
@@ -575,109 +476,6 @@ def build_ocp(library: CandidateLibrary, config: NmpcConfig) -> OcpProblem:
         lbg[N_STATE + layout.n_defects :] = np.tile(lower, n)
         ubg[N_STATE + layout.n_defects :] = np.tile(upper, n)
     return OcpProblem(layout, scaling, nlp, jac_fg, hess_lag, shooting, stage, lbz, ubz, lbg, ubg, riccati)
-
-
-def _riccati_backward_function() -> ca.Function:
-    """One backward step of the LQ Riccati recursion (SX): the value function V_k(x) = x^T P_k x / 2 + p_k^T x.
-
-    Stage k of the step's QP: min x^T Q x / 2 + q^T x + u^T R u / 2 + r^T u + V_k+1(A x + B u + c), with Q and R
-    diagonal (the cost Hessian; node k's tracking weights and the effort). Setting the gradient in u to zero
-    (with h = P_k+1 c + p_k+1 and G = R + B^T P_k+1 B, positive definite because R is):
-
-        u = K x + k,   K = -G^-1 B^T P_k+1 A,   k = -G^-1 (r + B^T h)
-        P_k = Q + A^T P_k+1 (A + B K),   p_k = q + A^T (h + P_k+1 B k)
-
-    (Rawlings, Mayne & Diehl, *Model Predictive Control*, 2nd ed., section 1.3; Rao, Wright & Rawlings,
-    J. Optim. Theory Appl. 99, 1998). P_k is symmetrised, so rounding cannot make it drift from symmetry.
-    """
-    p_next = ca.SX.sym("P", N_STATE, N_STATE)
-    p_lin = ca.SX.sym("p", N_STATE)
-    ab = ca.SX.sym("AB", N_STATE, N_STATE + N_CONTROL)
-    c = ca.SX.sym("c", N_STATE)
-    q_diag, r_diag = ca.SX.sym("Q", N_STATE), ca.SX.sym("R", N_CONTROL)
-    q, r = ca.SX.sym("q", N_STATE), ca.SX.sym("r", N_CONTROL)
-    a, b = ab[:, :N_STATE], ab[:, N_STATE:]
-    pb = ca.mtimes(p_next, b)
-    h = ca.mtimes(p_next, c) + p_lin
-    gain_matrix = ca.diag(r_diag) + ca.mtimes(b.T, pb)
-    rhs = ca.horzcat(ca.mtimes(pb.T, a), r + ca.mtimes(b.T, h))
-    solved = -ca.solve(gain_matrix, rhs)  # 3 x 3, symbolic: exact Gaussian elimination
-    gain, feedforward = solved[:, :N_STATE], solved[:, N_STATE]
-    p_k = ca.diag(q_diag) + ca.mtimes(a.T, ca.mtimes(p_next, a) + ca.mtimes(pb, gain))
-    p_lin_k = q + ca.mtimes(a.T, h + ca.mtimes(pb, feedforward))
-    return ca.Function(
-        "riccati_backward",
-        [p_next, p_lin, ab, c, q_diag, r_diag, q, r],
-        [0.5 * (p_k + p_k.T), p_lin_k, gain, feedforward],
-    )
-
-
-def _riccati_step_function(
-    layout: OcpLayout,
-    z: ca.MX,
-    p: ca.MX,
-    g: ca.MX,
-    stage_jac: ca.MX,
-    grad_f: ca.MX,
-    h_diag: ca.MX,
-    terminal_hessian: ca.MX | None,
-) -> ca.Function:
-    """(z, p) -> (z + dz, lam_g): the step of one SQP iteration whose QP has no active inequality.
-
-    The QP of an SQP iteration at z (the Gauss-Newton Hessian H of the module docstring with zero bound
-    multipliers, the constraint Jacobian J) restricted to its equality rows is
-
-        min dz^T H dz / 2 + grad_f^T dz   s.t.   dx_0 = -g_init,   dx_k+1 = A_k dx_k + B_k w_k + c_k
-
-    with [A_k B_k] the stage Jacobian and c_k the defect at z: a linear-quadratic control problem, solved
-    exactly in O(N) by the Riccati recursion (:func:`_riccati_backward_function`) and a forward rollout of
-    u = K x + k. If its solution satisfies every inequality row and variable bound (the caller checks, on
-    the NLP itself at z + dz), it is also the solution of the full QP that ``sqpmethod`` would solve (the
-    equality-constrained QP is a relaxation of it, and its minimiser is feasible), with zero multipliers
-    on the inequalities.
-
-    The defect multipliers are the costates lam_k = P_k+1 dx_k+1 + p_k+1 (the gradient of the value
-    function: stationarity of the Lagrangian f + lam^T g in dx_k+1), and the initial-state row's is
-    -(P_0 dx_0 + p_0); the bound rows' are zero. They are what ``sqpmethod`` would return.
-    """
-    n = layout.horizon_steps
-    n_dx = layout.n_dx
-    backward = _riccati_backward_function()
-    g_init, defects = g[:N_STATE], ca.reshape(g[N_STATE : N_STATE + layout.n_defects], N_STATE, n)
-    q_nodes = ca.reshape(grad_f[:n_dx], N_STATE, n + 1)
-    r_stages = ca.reshape(grad_f[n_dx : n_dx + layout.n_w], N_CONTROL, n)
-    qd_nodes = ca.reshape(h_diag[:n_dx], N_STATE, n + 1)
-    rd_stages = ca.reshape(h_diag[n_dx : n_dx + layout.n_w], N_CONTROL, n)
-    jac = [stage_jac[:, (N_STATE + N_CONTROL) * k : (N_STATE + N_CONTROL) * (k + 1)] for k in range(n)]
-
-    p_value = ca.diag(qd_nodes[:, n])
-    if terminal_hessian is not None:
-        p_value = p_value + terminal_hessian
-    p_lin = q_nodes[:, n]
-    values: list[tuple[ca.MX, ca.MX]] = [(p_value, p_lin)]  # V_N, then V_N-1 .. V_0
-    policies: list[tuple[ca.MX, ca.MX]] = []
-    for k in reversed(range(n)):
-        p_value, p_lin, gain, feedforward = backward(
-            p_value, p_lin, jac[k], defects[:, k], qd_nodes[:, k], rd_stages[:, k], q_nodes[:, k], r_stages[:, k]
-        )
-        values.append((p_value, p_lin))
-        policies.append((gain, feedforward))
-    values.reverse()  # values[k] = (P_k, p_k)
-    policies.reverse()
-
-    dx = -g_init
-    dx_list, w_list, costates = [dx], [], []
-    for k in range(n):
-        gain, feedforward = policies[k]
-        w = ca.mtimes(gain, dx) + feedforward
-        dx = ca.mtimes(jac[k], ca.vertcat(dx, w)) + defects[:, k]
-        w_list.append(w)
-        dx_list.append(dx)
-        costates.append(ca.mtimes(values[k + 1][0], dx) + values[k + 1][1])
-    lam_initial = -(ca.mtimes(values[0][0], dx_list[0]) + values[0][1])
-    dz = ca.vertcat(*dx_list, *w_list)
-    lam_g = ca.vertcat(lam_initial, *costates, ca.MX.zeros(layout.n_bound_rows))
-    return ca.Function("nmpc_riccati_step", [z, p], [z + dz, lam_g], ["x", "p"], ["x_plus", "lam_g"])
 
 
 def _split_p(p, layout: OcpLayout):

@@ -2,7 +2,7 @@
 
 The navigation filter turns fixes into state and natural-acceleration estimates; after a warm-up, ``samples``
 of them (or the Rauch-Tung-Striebel smoothed record of the whole arc) go to batch SINDy with multi-criteria
-model selection (:func:`controllers.identification.sindy.select_model`), whose selected model is the first
+model selection (:func:`controllers.identification.selection.select_model`), whose selected model is the first
 one deployed in operations.
 """
 
@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.flight.config import CommissioningConfig, StatePrior
-from controllers.identification.sindy import SelectionResult, select_model
+from controllers.identification.selection import SelectionResult, select_model
 from controllers.kernel.library import SindyModel
 from controllers.navigation import NavigationFilter
 from controllers.navigation.smoother import rts_smooth
