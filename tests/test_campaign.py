@@ -185,7 +185,7 @@ def noise_sweep(tmp_path_factory):
         # The shipped noise-robustness campaign's own base, vleo-250km for 12 h (the 6 h approach, then 6 h of
         # station keeping), with 3 seeds instead of 20: the short scenario's 2.5 h after its approach are mostly
         # the first model's settling, which does not tell how the station keeping answers noise.
-        base='[base]\n"scenario.duration_h" = 12.0',
+        base='[base]\n"scenario.duration_h" = 12.0\n"orbit.approach_h" = 6.0',
         scenario="vleo-250km",
     )
     assert main(["campaign", str(path), "--out", str(tmp / "out"), "--workers", "2"]) == 0
@@ -246,7 +246,7 @@ def test_outputs_of_a_campaign(reference):
     path, folder, rows = reference
     assert len(rows) == 4 * 2 and {r["status"] for r in rows} == {"ok"}
     summary = (folder / "summary.md").read_text()
-    assert "| sigma_position_m=10, sigma_velocity_m_s=0.1 | adaptive | 2 | 100 % | 100 % |" in summary
+    assert "| sigma_position_m=10, sigma_velocity_m_s=0.1 | adaptive | 2 | 0 | 100 % | 100 % |" in summary
     run_ids = sorted({r["run_id"] for r in rows})
     for run_id in run_ids:
         assert (folder / "runs" / run_id / "scenario.toml").is_file()

@@ -30,6 +30,8 @@ SHORT = [
     "--mode", "fixed", "--duration", "0.25", "--quiet", "--no-report",
     "--set", "commissioning.samples=300", "--set", "commissioning.warmup_samples=30",
     "--set", "orbit.approach_h=0.05", "--set", "orbit.initial_offset_rtn_m=[0.0, 0.0, 0.0]",
+    # no transfer to plan from the station itself: judged from 0.05 h (a planned one takes whole 5 min steps)
+    "--set", "guidance.plan_transfer=false",
 ]  # fmt: skip
 
 
