@@ -288,12 +288,18 @@ class Guidance:
             refine = not self._refined and self.plan is not None and t - self._last_plan_t >= cfg.refine_after_s
             if first or refine or t - self._last_plan_t >= cfg.min_replan_interval_s:
                 deviation = self.deviation_from_target(k, x_estimate)
-                if first or refine or deviation > cfg.replan_distance_m:
+                # Still owed a transfer: an earlier attempt found none (the navigation had not settled, or
+                # its empirical acceleration still held what the flown force model lacks) and the spacecraft
+                # has not arrived. Without a plan the target is the free motion, so the deviation cannot say so.
+                owed = self.plan is None and not math.isfinite(self.arrival_s)
+                if first or refine or owed or deviation > cfg.replan_distance_m:
                     self._refined = self._refined or refine
                     if first:
                         why = "initial state"
                     elif refine:
                         why = "converged navigation"
+                    elif owed:
+                        why = "state (the last attempt found no transfer)"
                     else:
                         why = f"deviation {deviation:.0f} m > {cfg.replan_distance_m:.0f} m"
                     # The refinement keeps the arrival time; a replan after a deviation takes the full time.
