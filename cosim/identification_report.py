@@ -27,14 +27,23 @@ tell, for identification or for the projection.
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
 from cosim.step import ModeSeries
 
-__all__ = ["identification_report", "format_identification", "LEARNED_SHARE"]
+__all__ = [
+    "identification_report",
+    "format_identification",
+    "format_identification_markdown",
+    "truth_projection",
+    "active_columns",
+    "term_source",
+    "worth_a_panel",
+    "LEARNED_SHARE",
+]
 
 #: The share of a coefficient's certainty the fixes must have given for it to count as learned.
 LEARNED_SHARE = 0.9
@@ -43,6 +52,7 @@ LEARNED, NOT_DETERMINED, GIVEN = (
     "not determined by the fixes",
     "given by the navigation prior",
 )
+LEARNED_FROM_DATA = "learned from the data"  # identification on the filter's estimates (the commissioning's)
 
 
 def identification_report(
@@ -53,23 +63,17 @@ def identification_report(
         return {}
     records = [r for r in series.records if r.time_s >= approach_s and r.a_natural_true is not None]
     final = np.asarray(series.records[-1].coefficients, dtype=float)
-    per_term = final.reshape(library.n_terms, -1)
-    active_terms = [k for k in range(library.n_terms) if np.any(per_term[k] != 0.0)]
-    width = per_term.shape[1]
-    columns = [k * width + i for k in active_terms for i in range(width)]
-    projection = np.full(library.n_coefficients, math.nan)
-    condition = math.nan
+    columns = active_columns(library, final)
+    projection, condition = np.full(library.n_coefficients, math.nan), math.nan
     if records and columns:
-        units = library.units
-        states = units.state_to_canonical(np.array([np.concatenate([r.r_true, r.v_true]) for r in records]))
-        accel = units.acceleration_to_canonical(np.array([r.a_natural_true for r in records])).reshape(-1)
-        times = units.time_to_canonical(np.array([r.time_s for r in records]))  # the plant's t = 0 is the epoch
-        theta = library.regression_matrix(states, times)[:, columns]
-        scale = np.linalg.norm(theta, axis=0)
-        scale[scale == 0.0] = 1.0
-        solution, *_ = np.linalg.lstsq(theta / scale, accel, rcond=None)
-        projection[columns] = solution / scale
-        condition = float(np.linalg.cond(theta / scale))
+        projection, condition = truth_projection(
+            library,
+            np.array([np.concatenate([r.r_true, r.v_true]) for r in records]),
+            np.array([r.a_natural_true for r in records]),
+            np.array([r.time_s for r in records]),
+            columns,
+        )
+    width = library.n_coefficients // library.n_terms
     names = library.coefficient_names
     terms = {}
     for j, name in enumerate(names):
@@ -77,21 +81,64 @@ def identification_report(
         if j not in columns:
             continue
         share = None if series.information_share is None else series.information_share.get(term)
-        if series.information_share is None:
-            source = GIVEN if term in prior_terms else "learned from the data"
-        elif share is None:
-            source = GIVEN
-        else:
-            source = LEARNED if share >= LEARNED_SHARE else NOT_DETERMINED
+        source = term_source(term, series.information_share, prior_terms)
         terms[name] = {
             "identified": float(final[j]),
             "theory": float(theory[j]),
             "truth_projection": float(projection[j]),
-            "learned_from_data": source in (LEARNED, "learned from the data"),
+            "learned_from_data": source in (LEARNED, LEARNED_FROM_DATA),
             "source": source,
             "information_share": share,
         }
     return {"terms": terms, "projection_condition_number": condition, "prior_terms": sorted(prior_terms)}
+
+
+def active_columns(library: CandidateLibrary, coefficients: np.ndarray) -> list[int]:
+    """The coefficient columns of the terms that ``coefficients`` switch on (any axis non-zero)."""
+    per_term = np.asarray(coefficients, dtype=float).reshape(library.n_terms, -1)
+    width = per_term.shape[1]
+    return [k * width + i for k in range(library.n_terms) if np.any(per_term[k] != 0.0) for i in range(width)]
+
+
+def truth_projection(
+    library: CandidateLibrary,
+    states_si: np.ndarray,
+    accelerations_si: np.ndarray,
+    times_s: np.ndarray,
+    columns: Sequence[int],
+) -> tuple[np.ndarray, float]:
+    """The least-squares projection of the truth's accelerations (n, 3) [m/s^2] at the states (n, 6) [m, m/s]
+    onto the library's ``columns`` together (canonical units; NaN elsewhere), and the column-scaled
+    regression matrix's condition number."""
+    units = library.units
+    states = units.state_to_canonical(np.asarray(states_si, dtype=float))
+    accel = units.acceleration_to_canonical(np.asarray(accelerations_si, dtype=float)).reshape(-1)
+    times = units.time_to_canonical(np.asarray(times_s, dtype=float))  # the plant's t = 0 is the epoch
+    theta = library.regression_matrix(states, times)[:, list(columns)]
+    scale = np.linalg.norm(theta, axis=0)
+    scale[scale == 0.0] = 1.0
+    solution, *_ = np.linalg.lstsq(theta / scale, accel, rcond=None)
+    projection = np.full(library.n_coefficients, math.nan)
+    projection[list(columns)] = solution / scale
+    return projection, float(np.linalg.cond(theta / scale))
+
+
+def term_source(term: str, information_share: Mapping[str, float] | None, prior_terms: Collection[str]) -> str:
+    """Where a deployed term's value comes from (the module docstring): the fixes' statement where there is
+    one, else whether the navigation prior contains it."""
+    if information_share is None:
+        return GIVEN if term in prior_terms else LEARNED_FROM_DATA
+    share = information_share.get(term)
+    if share is None:
+        return GIVEN
+    return LEARNED if share >= LEARNED_SHARE else NOT_DETERMINED
+
+
+def worth_a_panel(deployed: bool, estimated: bool, theory: float) -> bool:
+    """Whether a figure or a view shows a coefficient: a mode deployed it, or estimated a term that the
+    physics puts there (a non-zero theory). A term never estimated or deployed (J3 under a known-field
+    prior), or only estimated about a zero theory and never deployed (the constant field), gets none."""
+    return bool(deployed or (estimated and math.isfinite(theory) and theory != 0.0))
 
 
 def format_identification(reports: dict[str, dict], modes: Sequence[str]) -> str:
@@ -107,8 +154,31 @@ def format_identification(reports: dict[str, dict], modes: Sequence[str]) -> str
         )
         lines.append(f"  {'term':10s} {'identified':>14s} {'theory':>14s} {'truth proj.':>14s}  source")
         for name, t in report["terms"].items():
-            source = t.get("source") or ("learned from the data" if t["learned_from_data"] else GIVEN)
+            source = t.get("source") or (LEARNED_FROM_DATA if t["learned_from_data"] else GIVEN)
             lines.append(
                 f"  {name:10s} {t['identified']:14.7g} {t['theory']:14.7g} {t['truth_projection']:14.7g}  {source}"
             )
     return "\n".join(lines)
+
+
+def format_identification_markdown(reports: Mapping[str, dict], modes: Sequence[str]) -> str:
+    """The same comparison as :func:`format_identification`, as Markdown tables (the report's)."""
+    lines: list[str] = []
+    for mode in modes:
+        report = reports.get(mode) or {}
+        if not report.get("terms"):
+            continue
+        lines += [
+            f"Identification, {mode} (canonical units; truth projection along the flown trajectory after the "
+            f"approach, condition number {report['projection_condition_number']:.3g}):",
+            "",
+            "| term | identified | theory | truth projection | source |",
+            "| --- | ---: | ---: | ---: | --- |",
+        ]
+        for name, t in report["terms"].items():
+            source = t.get("source") or (LEARNED_FROM_DATA if t["learned_from_data"] else GIVEN)
+            lines.append(
+                f"| {name} | {t['identified']:.7g} | {t['theory']:.7g} | {t['truth_projection']:.7g} | {source} |"
+            )
+        lines.append("")
+    return "\n".join(lines).rstrip("\n")

@@ -5,10 +5,10 @@ to Rerun with ``send_columns`` every ``flush_every`` steps and on :meth:`Recorde
 columns is about 100x cheaper than one ``rr.log`` per scalar, and the periodic flush keeps memory
 bounded so that a crash loses about one block of steps.
 
-Every series entity ends in the mode name (``/metrics/position_error/norm/adaptive``,
-``/metrics/position_error/norm/fixed``), so one time-series view on the parent path overlays the modes.
-The entity tree, the timelines and the embedded blueprint are documented in ``docs/recording.md``;
-user scripts depend on them, so change both together.
+The entity tree and the layout are :mod:`cosim.recording_layout` (documented in ``docs/recording.md``). At its
+end the recorder measures what the layout needs (the ranges the modes share, the terms any mode estimated
+or deployed, each term's source, the trajectory's scale), logs each mode's truth projection onto its deployed
+terms, and sends the fitted layout as the recording's default blueprint.
 
 Example:
     >>> with Recorder("run.rrd", modes=["adaptive", "fixed"], coefficient_names=names,
@@ -21,8 +21,8 @@ from __future__ import annotations
 import math
 import re
 import time
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
@@ -34,7 +34,26 @@ from controllers.kernel.frames import to_rtn
 from controllers.kernel.library import CandidateLibrary
 from cosim.drag_tracking import HourlyDragTruth, drag_columns
 from cosim.errors import RecorderClosedError, RecordingError
-from cosim.render import TAB_NAMES
+from cosim.events import Window, is_key_event
+from cosim.recording_layout import (
+    _RTN_COLORS,
+    EVENTS_SCENARIO_PATH,
+    KEY_EVENTS_SCENARIO_PATH,
+    RECORDER_LOG_PATH,
+    RTN_COMPONENTS,
+    SCENARIO_PATH,
+    SIM_TIME_TIMELINE,
+    STEP_TIMELINE,
+    TAB_NAMES,
+    THRUST_BOUND_PATHS,
+    TIMELINE_PATH,
+    LayoutFacts,
+    ModePaths,
+    default_blueprint,
+    log_styles,
+    theory_path,
+)
+from cosim.recording_summary import ModeSummary, layout_facts
 from cosim.step import RunEvent, StepRecord
 
 __all__ = [
@@ -58,27 +77,15 @@ __all__ = [
 WGS84_SEMI_MAJOR_AXIS = 6378137.0  # m
 WGS84_FLATTENING = 1.0 / 298.257223563
 
-STEP_TIMELINE = "step"
-SIM_TIME_TIMELINE = "sim_time"
-RTN_COMPONENTS = ("radial", "transverse", "normal")
 EVENT_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz")
 
 EARTH_PATH = "/world/earth"  # the central body's entity (the Earth, or a small body)
-SCENARIO_PATH = "/scenario"
-RECORDER_LOG_PATH = "/recorder/log"
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9_\-]+$")
 
-# Colours (RGB). Modes get distinct hues; RTN components keep the same hue in every mode view.
-_MODE_COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75))
-_RTN_COLORS = ((228, 26, 28), (77, 175, 74), (55, 126, 184))
-_THEORY_COLOR = (160, 160, 160)
-_THRESHOLD_COLOR = (200, 60, 60)
 _EARTH_COLOR = (40, 90, 160)
-_REFERENCE_COLOR = (230, 230, 230)
-_PLAN_COLOR = (250, 210, 40)
-_EYE_POSITION = [2.0e7, 1.4e7, 1.1e7]  # m
-_WHOLE_RUN = rrb.TimeRange(start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite())
+_WINDOW_COLORS = {"storm": (245, 170, 80), "outage": (150, 165, 190), "approach": (150, 150, 150)}
+_WINDOW_ROWS = {"approach": 3.0, "storm": 2.0, "outage": 1.0}  # the events strip's rows (modes below 0)
 
 
 @dataclass(frozen=True)
@@ -94,283 +101,6 @@ class CentralBody:
     )
     rotation_rate: float = 0.0
     rotation_angle0: float = 0.0
-
-
-# --- entity tree ---------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ModePaths:
-    """Entity paths of one mode (see docs/recording.md). Built by :meth:`for_mode`."""
-
-    mode: str
-    truth: str
-    reference: str
-    estimate: str
-    plan: str
-    state_truth: str
-    state_estimate: str
-    state_reference: str
-    position_error: dict[str, str]
-    position_error_log10: str
-    relative_truth: str
-    relative_estimate: str
-    relative_reference: str
-    navigation_position_error: str
-    navigation_velocity_error: str
-    thrust: dict[str, str]
-    delta_v: str
-    delta_v_lower_bound: str
-    delta_v_excess: str
-    delta_v_ratio: str
-    deployed: dict[str, str]
-    candidate: dict[str, str]
-    coefficient_update: dict[str, str]
-    gap_update: str
-    covariance_trace: str
-    prediction_gap: str
-    prediction_gap_threshold: str
-    nmpc_solve_time: str
-    nmpc_status: str
-    guidance_target: dict[str, str]
-    effort_scale: str
-    events: str
-    # the hourly truth projection of each drag coefficient (cosim.drag_tracking), beside deployed and candidate
-    drag_truth: dict[str, str] = field(default_factory=dict)
-
-    @classmethod
-    def for_mode(cls, mode: str, coefficient_names: Sequence[str]) -> ModePaths:
-        components = (*RTN_COMPONENTS, "norm")
-        return cls(
-            mode=mode,
-            truth=f"/world/{mode}/truth",
-            reference=f"/world/{mode}/reference",
-            estimate=f"/world/{mode}/estimate",
-            plan=f"/world/{mode}/plan",
-            state_truth=f"/state/truth/{mode}",
-            state_estimate=f"/state/estimate/{mode}",
-            state_reference=f"/state/reference/{mode}",
-            position_error={c: f"/metrics/position_error/{c}/{mode}" for c in components},
-            position_error_log10=f"/metrics/position_error/log10/{mode}",
-            relative_truth=f"/relative/{mode}/truth",
-            relative_estimate=f"/relative/{mode}/estimate",
-            relative_reference=f"/relative/{mode}/reference",
-            navigation_position_error=f"/metrics/navigation_error/position/{mode}",
-            navigation_velocity_error=f"/metrics/navigation_error/velocity/{mode}",
-            thrust={c: f"/control/thrust/{c}/{mode}" for c in components},
-            delta_v=f"/control/delta_v/actual/{mode}",
-            delta_v_lower_bound=f"/control/delta_v/lower_bound/{mode}",
-            delta_v_excess=f"/control/delta_v/excess/{mode}",
-            delta_v_ratio=f"/control/delta_v/ratio/{mode}",
-            deployed={n: f"/model/coefficients/{n}/deployed/{mode}" for n in coefficient_names},
-            candidate={n: f"/model/coefficients/{n}/candidate/{mode}" for n in coefficient_names},
-            coefficient_update={n: f"/model/coefficients/{n}/update/{mode}" for n in coefficient_names},
-            gap_update=f"/model/prediction_gap/update/{mode}",
-            covariance_trace=f"/model/covariance_trace/{mode}",
-            prediction_gap=f"/model/prediction_gap/gap/{mode}",
-            prediction_gap_threshold=f"/model/prediction_gap/threshold/{mode}",
-            nmpc_solve_time=f"/nmpc/solve_time/{mode}",
-            nmpc_status=f"/nmpc/status/{mode}",
-            guidance_target={c: f"/guidance/target/{c}/{mode}" for c in components},
-            effort_scale=f"/guidance/effort_scale/{mode}",
-            events=f"/events/{mode}",
-            drag_truth={n: f"/model/coefficients/{n}/truth/{mode}" for n in coefficient_names if n.startswith("drag")},
-        )
-
-
-def theory_path(coefficient_name: str) -> str:
-    """Entity of a coefficient's theoretical value (shared by all modes)."""
-    return f"/model/coefficients/{coefficient_name}/theory"
-
-
-THRUST_BOUND_PATHS = ("/control/thrust_bound/upper", "/control/thrust_bound/lower")  # +- the norm bound
-
-
-# --- blueprint -----------------------------------------------------------------------------------
-
-
-def default_blueprint(
-    modes: Sequence[str],
-    coefficient_names: Sequence[str],
-    *,
-    trail_duration_s: float = 5400.0,
-    active_tab: int | str = 0,
-    approach_s: float = 0.0,
-) -> rrb.Blueprint:
-    """The embedded layout: one tab per question, every mode in its own view, side by side.
-
-    Tabs (see :data:`TAB_NAMES`): **tracking** (how far from the reference: the error's log10 over the
-    whole run, then the error and its RTN components after the approach, where the axis fits the
-    station-keeping error), **cost** (what it spends against the bound: delta-v above the lower bound, their
-    ratio, the thrust per RTN axis with the bound), **learning** (when and how the model changed: each
-    coefficient deployed, candidate and theory with the updates as points, the prediction gap against its
-    threshold) and **trajectory** (the truth and the estimate relative to the reference, in its RTN (Hill)
-    frame). Below the tabs: the event log of all modes and the scenario.
-
-    Args:
-        modes: the mode names, in recording order.
-        coefficient_names: one time-series view per coefficient and mode.
-        trail_duration_s: how much past trajectory the 3D views show behind the time cursor [s].
-        active_tab: the tab shown first (its index, its :data:`TAB_NAMES` name or its title).
-        approach_s: the end of the approach [s]; the after-the-approach views start there.
-    """
-    if not trail_duration_s > 0.0:
-        raise ValueError(f"trail_duration_s must be positive, got {trail_duration_s!r}")
-    if not (math.isfinite(approach_s) and approach_s >= 0.0):
-        raise ValueError(f"approach_s must be a finite time >= 0, got {approach_s!r}")
-    if isinstance(active_tab, str) and active_tab in TAB_NAMES:
-        active_tab = TAB_NAMES.index(active_tab)
-    trail = rrb.VisibleTimeRange(
-        SIM_TIME_TIMELINE,
-        start=rrb.TimeRangeBoundary.cursor_relative(seconds=-float(trail_duration_s)),
-        end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
-    )
-    # Only the data after the approach is queried, so the y axis fits the station-keeping error.
-    after = rrb.VisibleTimeRange(
-        SIM_TIME_TIMELINE,
-        start=rrb.TimeRangeBoundary.absolute(seconds=float(approach_s)),
-        end=rrb.TimeRangeBoundary.infinite(),
-    )
-    approach = f"the {approach_s / 3600.0:g} h approach"
-    paths = {mode: ModePaths.for_mode(mode, coefficient_names) for mode in modes}
-
-    def side_by_side(make, name: str | None = None) -> rrb.Horizontal:
-        return rrb.Horizontal(*[make(mode) for mode in modes], name=name)
-
-    tracking = rrb.Vertical(
-        side_by_side(
-            lambda m: _series_view(
-                origin="/metrics/position_error",
-                contents=[paths[m].position_error_log10],
-                name=f"{m}: log10 |truth - reference| [log10 m], whole run ({approach} first)",
-            )
-        ),
-        side_by_side(
-            lambda m: _series_view(
-                origin="/metrics/position_error",
-                contents=[paths[m].position_error["norm"]],
-                name=f"{m}: |truth - reference| after {approach} [m]",
-                time_ranges=after,
-            )
-        ),
-        side_by_side(
-            lambda m: _series_view(
-                origin="/metrics/position_error",
-                contents=[paths[m].position_error[c] for c in RTN_COMPONENTS],
-                name=f"{m}: error after {approach} [m]: radial red, along-track green, normal blue",
-                time_ranges=after,
-            )
-        ),
-        side_by_side(
-            lambda m: _series_view(
-                origin="/",
-                contents=[
-                    *(paths[m].position_error[c] for c in RTN_COMPONENTS),
-                    *(paths[m].guidance_target[c] for c in RTN_COMPONENTS),
-                ],
-                name=f"{m}: the approach: error (thick) against the guidance's planned transfer (thin), RTN [m]",
-            )
-        ),
-        name="Tracking: how far from the reference?",
-    )
-    cost = rrb.Vertical(
-        side_by_side(
-            lambda m: _series_view(
-                origin="/control/delta_v",
-                contents=[paths[m].delta_v_excess],
-                name=f"{m}: delta-v - lower bound [m/s] ({approach} first)",
-            )
-        ),
-        side_by_side(
-            lambda m: _series_view(
-                origin="/control/delta_v",
-                contents=[paths[m].delta_v_ratio],
-                name=f"{m}: delta-v / lower bound, after {approach}",
-                time_ranges=after,
-            )
-        ),
-        side_by_side(
-            lambda m: _series_view(
-                origin="/control",
-                contents=[*(paths[m].thrust[c] for c in RTN_COMPONENTS), *THRUST_BOUND_PATHS],
-                name=f"{m}: thrust [m/s^2]: radial red, along-track green, normal blue; grey the bound",
-            )
-        ),
-        name="Cost: what does it spend against the bound?",
-    )
-    learning = side_by_side(
-        lambda m: rrb.Grid(
-            *[
-                _series_view(
-                    origin=f"/model/coefficients/{n}",
-                    contents=[
-                        paths[m].deployed[n],
-                        paths[m].candidate[n],
-                        paths[m].coefficient_update[n],
-                        theory_path(n),
-                        *([paths[m].drag_truth[n]] if n in paths[m].drag_truth else []),
-                    ],
-                    # Small views: a legend would cover the lines, so the title says which line is which.
-                    name=f"{m}: {n}, deployed (dark), candidate (light), theory (grey)"
-                    + (", hourly truth projection (black)" if n in paths[m].drag_truth else ""),
-                    plot_legend=rrb.PlotLegend(visible=False),
-                )
-                for n in coefficient_names
-            ],
-            _series_view(
-                origin="/model/prediction_gap",
-                contents=[paths[m].prediction_gap, paths[m].prediction_gap_threshold, paths[m].gap_update],
-                name=f"{m}: prediction gap vs threshold (red; points: updates)",
-                plot_legend=rrb.PlotLegend(visible=False),
-            ),
-            grid_columns=2,
-        ),
-        "Learning: when and how did the model change?",
-    )
-    trajectory = side_by_side(
-        lambda m: rrb.Spatial3DView(
-            origin=f"/relative/{m}",
-            name=f"{m}: truth and estimate relative to the reference, RTN (Hill) frame [m]",
-            time_ranges=trail,
-            line_grid=rrb.LineGrid3D(visible=True),
-        ),
-        "Trajectory: relative to the reference (RTN)",
-    )
-    events = rrb.TextLogView(
-        origin="/",
-        contents=["/events/**", "/recorder/**"],
-        name="Events (mode, time in hours, text)",
-        # The text starts with the mode, the time in hours and the kind (a narrow entity-path column hid the mode).
-        columns=rrb.TextLogColumns(
-            timeline_columns=[rrb.encodings.TimelineColumn(timeline=SIM_TIME_TIMELINE, visible=False)],
-            text_log_columns=[
-                rrb.encodings.TextLogColumn(kind="EntityPath", visible=False),
-                rrb.encodings.TextLogColumn(kind="LogLevel", visible=True),
-                rrb.encodings.TextLogColumn(kind="Body", visible=True),
-            ],
-        ),
-        format_options=rrb.TextLogFormat(monospace_body=True),
-    )
-    tabs = rrb.Tabs(tracking, cost, learning, trajectory, active_tab=active_tab)
-    return rrb.Blueprint(
-        rrb.Vertical(
-            tabs,
-            rrb.Horizontal(events, rrb.TextDocumentView(origin=SCENARIO_PATH, name="Scenario"), column_shares=[3, 1]),
-            row_shares=[4, 1],
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed"),
-    )
-
-
-def _series_view(**kwargs) -> rrb.TimeSeriesView:
-    """A time-series view that shows the whole run, not the viewer's default window around the cursor.
-
-    No legend: in views this small it covers the lines, so each view's title names its lines and colours.
-    """
-    kwargs.setdefault("plot_legend", rrb.PlotLegend(visible=False))
-    return rrb.TimeSeriesView(axis_x=rrb.TimeAxis(view_range=_WHOLE_RUN), **kwargs)
 
 
 # --- buffering -----------------------------------------------------------------------------------
@@ -434,6 +164,10 @@ class _ModeBuffer:
             self.candidate[i] = math.nan
         else:
             _store(self.candidate, i, signals, "candidate_coefficients")
+        if signals.a_natural_true is None:
+            self.a_natural[i] = math.nan
+        else:
+            _store(self.a_natural, i, signals, "a_natural_true")
         if signals.nmpc_plan is not None and self.steps_seen % self.plan_every == 0:
             plan = _decimate_plan(signals.nmpc_plan, self.max_plan_points)  # validates before committing
             self.plan_rows.append(i)
@@ -455,6 +189,7 @@ class _ModeBuffer:
         self.scalars: dict[str, np.ndarray] = {name: np.empty(n) for name in _SCALAR_FIELDS}
         self.coefficients = np.empty((n, k))
         self.candidate = np.empty((n, k))
+        self.a_natural = np.empty((n, 3))  # the truth's natural acceleration (NaN where the plant has none)
         self.plan_rows: list[int] = []
         self.plans: list[np.ndarray] = []
         self.size = 0
@@ -506,7 +241,11 @@ class Recorder:
         blueprint: a layout to embed instead of :func:`default_blueprint`.
         recording_id: a Rerun recording id (default: a fresh random one).
         library: the candidate library; with a drag term, each mode's hourly truth projection of the drag
-            (:class:`cosim.drag_tracking.HourlyDragTruth`) is logged beside the deployed drag.
+            (:class:`cosim.drag_tracking.HourlyDragTruth`) is logged beside the deployed drag, and at the end
+            each mode's truth projection onto its deployed terms.
+        windows: the scenario's storms and outages (:func:`cosim.events.scenario_windows`), drawn in the
+            events strip of every tab and listed as events.
+        prior_terms: the terms the navigation prior contains (the sources in the learning views' titles).
     """
 
     def __init__(
@@ -528,6 +267,8 @@ class Recorder:
         recording_id: str | None = None,
         central_body: CentralBody = CentralBody(),
         library: CandidateLibrary | None = None,
+        windows: Sequence[Window] = (),
+        prior_terms: Collection[str] = (),
     ) -> None:
         self.modes = _validated_names("modes", modes)
         self.coefficient_names = _validated_names("coefficient_names", coefficient_names)
@@ -561,10 +302,12 @@ class Recorder:
         self.max_thrust_acceleration = float(max_thrust_acceleration)
         self._approach_marked = {mode: self.approach_s <= 0.0 for mode in self.modes}
         self._last_threshold = dict.fromkeys(self.modes, math.nan)
+        self.library, self.windows, self.prior_terms = library, tuple(windows), frozenset(prior_terms)
+        self._summaries = {mode: ModeSummary(theory.size, self.approach_s) for mode in self.modes}
+        self._fitted_layout = blueprint is None  # a user's layout is kept as given
+        self._trail_duration_s = trail_duration_s
         if blueprint is None:
-            blueprint = default_blueprint(
-                self.modes, self.coefficient_names, trail_duration_s=trail_duration_s, approach_s=self.approach_s
-            )
+            blueprint = self._blueprint(None)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
         try:
@@ -573,6 +316,7 @@ class Recorder:
             self._rec.disconnect()
             raise RecordingError(f"cannot write the recording to {self.path}: {exc}") from exc
         self._log_static_styles()
+        self._log_windows()
 
     # --- public API ----------------------------------------------------------------------------
     def log_step(self, mode: str, record: StepRecord) -> None:
@@ -616,6 +360,8 @@ class Recorder:
         self.log_event(event.mode, event.step, event.time_s, event.kind, event.message, event.level)
         if event.kind == "model_update" and event.coefficients is not None:
             self.log_model_update(event.mode, event.step, event.time_s, event.coefficients)
+            if event.values is not None and "information_share" in event.values:
+                self._summaries[event.mode].information_share = dict(event.values["information_share"])
 
     def log_model_update(self, mode: str, step: int, sim_time_s: float, coefficients: np.ndarray) -> None:
         """Mark an accepted model update: a point at each new coefficient, and one on the gap threshold."""
@@ -630,6 +376,7 @@ class Recorder:
             rec.log(paths.coefficient_update[name], rr.Scalars(value))
         if math.isfinite(self._last_threshold[mode]):
             rec.log(paths.gap_update, rr.Scalars(self._last_threshold[mode]))
+        rec.log(paths.timeline_updates, rr.Scalars(-float(self.modes.index(mode))))
         rec.reset_time()
 
     def log_event(self, mode: str, step: int, sim_time_s: float, kind: str, message: str, level: str = "INFO") -> None:
@@ -649,6 +396,8 @@ class Recorder:
             raise ValueError(f"level must be one of {', '.join(EVENT_LEVELS)}, got {level!r}")
         text = f"{mode}  t = {sim_time_s / 3600.0:6.2f} h  [{kind}] {message}"
         self._log_text_at(self._paths[mode].events, step, sim_time_s, text, level_name)
+        if is_key_event(kind, level_name):  # the event log opens on these
+            self._log_text_at(self._paths[mode].key_events, step, sim_time_s, text, level_name)
 
     def log_scenario(self, text: str) -> None:
         """Log a static Markdown description of the run (scenario, parameters, versions) at ``/scenario``."""
@@ -684,6 +433,7 @@ class Recorder:
         try:
             for mode in self.modes:
                 self._flush_mode(mode)
+            self._finish()
             self._rec.flush()
         except Exception as exc:  # rerun raises plain exceptions for I/O problems (a full disk)
             raise RecordingError(f"cannot finish the recording {self.path}: {exc}") from exc
@@ -788,6 +538,23 @@ class Recorder:
             (paths.delta_v_ratio, "delta_v_ratio"),
         ):
             self._send_finite(entity, steps, times, scalars[name][:n])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for entity, name in (
+                (paths.prediction_gap_log10, "prediction_gap"),
+                (paths.prediction_gap_threshold_log10, "prediction_gap_threshold"),
+            ):
+                values = scalars[name][:n]
+                self._send_finite(entity, steps, times, np.where(values > 0, np.log10(values), np.nan))
+        self._summaries[mode].add_block(
+            times,
+            error_rtn,
+            buffer.vectors["guidance_target_rtn"][:n],
+            buffer.vectors["thrust_rtn"][:n],
+            buffer.coefficients[:n],
+            buffer.candidate[:n],
+            np.hstack((buffer.vectors["r_true"][:n], buffer.vectors["v_true"][:n])),
+            buffer.a_natural[:n],
+        )
         self._send_theory(steps, times)
         self._send_plans(paths.plan, buffer, steps, times)
         if self.central_body.rotation_rate != 0.0 and mode == self.modes[0]:
@@ -796,6 +563,64 @@ class Recorder:
             quaternions = np.column_stack([np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)])  # xyzw
             send(EARTH_PATH, index, rr.Transform3D.columns(quaternion=quaternions))
         buffer.clear()
+
+    def _blueprint(self, facts: LayoutFacts | None) -> rrb.Blueprint:
+        return default_blueprint(
+            self.modes,
+            self.coefficient_names,
+            trail_duration_s=self._trail_duration_s,
+            approach_s=self.approach_s,
+            max_thrust_acceleration=self.max_thrust_acceleration,
+            facts=facts,
+        )
+
+    def _log_windows(self) -> None:
+        """The approach, storms and outages: bars in the events strip, and events at their start."""
+        rec = self._rec
+        spans = [("approach", 0.0, self.approach_s / 3600.0, "the approach")] if self.approach_s > 0 else []
+        spans += [(w.kind, w.start_h, w.end_h, w.label) for w in self.windows]
+        for i, (kind, start_h, end_h, label) in enumerate(spans):
+            entity = f"{TIMELINE_PATH}/{kind}/{i}"
+            rec.log(entity, rr.SeriesLines(colors=[_WINDOW_COLORS[kind]], names=[label], widths=[8.0]), static=True)
+            row = _WINDOW_ROWS[kind]
+            rec.send_columns(
+                entity,
+                [rr.TimeColumn(SIM_TIME_TIMELINE, duration=[3600.0 * start_h, 3600.0 * end_h])],
+                rr.Scalars.columns(scalars=[row, row]),
+            )
+            if kind != "approach":
+                text = f"scenario  t = {start_h:6.2f} h  [{kind}] {label} from {start_h:g} h to {end_h:g} h"
+                for entity in (EVENTS_SCENARIO_PATH, KEY_EVENTS_SCENARIO_PATH):
+                    self._log_text_at(entity, -1, 3600.0 * start_h, text, "INFO")
+
+    def _finish(self) -> None:
+        """At the end: each mode's truth projection, the trajectory's axes, and the layout fitted to the run."""
+        facts = layout_facts(
+            self._summaries, self.coefficient_names, self.theoretical_coefficients, self.library, self.prior_terms
+        )
+        rec = self._rec
+        for mode in self.modes:
+            summary, paths = self._summaries[mode], self._paths[mode]
+            projection = summary.truth_projection(self.library) if self.library is not None else None
+            last = self._buffers[mode].last_time
+            if projection is not None and last is not None and last[1] >= self.approach_s:
+                index = [rr.TimeColumn(SIM_TIME_TIMELINE, duration=[self.approach_s, last[1]])]
+                for name, value in zip(self.coefficient_names, projection, strict=True):
+                    if math.isfinite(value) and not name.startswith("drag"):  # the drag's truth is hourly
+                        rec.send_columns(paths.truth_projection[name], index, rr.Scalars.columns(scalars=[value] * 2))
+            scale = facts.scale_m or 1.0
+            rec.log(
+                paths.relative_axes,
+                rr.Arrows3D(
+                    vectors=np.eye(3) * scale,
+                    colors=list(_RTN_COLORS),
+                    labels=[f"R radial {scale:g} m", f"T along-track {scale:g} m", f"N normal {scale:g} m"],
+                    show_labels=True,
+                ),
+                static=True,
+            )
+        if self._fitted_layout:
+            self._rec.send_blueprint(self._blueprint(facts), make_active=True, make_default=True)
 
     def _send_rtn(self, entities: dict[str, str], index: list, rtn: np.ndarray) -> None:
         for k, component in enumerate(RTN_COMPONENTS):
@@ -830,10 +655,9 @@ class Recorder:
         )
 
     def _log_static_styles(self) -> None:
-        """Earth, colours and legend names, logged once as static data."""
-        log = self._rec.log
+        """The central body, colours, legend names and the learning views' key, logged once as static data."""
         body = self.central_body
-        log(
+        self._rec.log(
             EARTH_PATH,
             rr.Ellipsoids3D(
                 half_sizes=[list(body.half_sizes)],
@@ -843,68 +667,7 @@ class Recorder:
             ),
             static=True,
         )
-        for name in self.coefficient_names:
-            log(theory_path(name), rr.SeriesLines(colors=[_THEORY_COLOR], names=["theory"]), static=True)
-        for entity in THRUST_BOUND_PATHS:
-            # grey, like the theory lines: the radial thrust is drawn in red
-            log(entity, rr.SeriesLines(colors=[_THEORY_COLOR], names=["bound"], widths=[1.5]), static=True)
-        for index, mode in enumerate(self.modes):
-            self._log_mode_styles(self._paths[mode], _MODE_COLORS[index % len(_MODE_COLORS)])
-
-    def _log_mode_styles(self, paths: ModePaths, color: tuple[int, int, int]) -> None:
-        log, mode = self._rec.log, paths.mode
-        light = tuple(int(c + 0.5 * (255 - c)) for c in color)
-
-        def line(entity: str, name: str, line_color=color, width: float = 1.5) -> None:
-            log(entity, rr.SeriesLines(colors=[line_color], names=[name], widths=[width]), static=True)
-
-        log(paths.truth, rr.Points3D.from_fields(colors=[color], radii=[-2.0]), static=True)
-        log(paths.reference, rr.Points3D.from_fields(colors=[_REFERENCE_COLOR], radii=[-1.5]), static=True)
-        log(paths.estimate, rr.Points3D.from_fields(colors=[light], radii=[-1.5]), static=True)
-        log(paths.plan, rr.LineStrips3D.from_fields(colors=[_PLAN_COLOR], radii=[-1.0]), static=True)
-        log(paths.relative_truth, rr.Points3D.from_fields(colors=[color], radii=[-2.5]), static=True)
-        log(paths.relative_estimate, rr.Points3D.from_fields(colors=[light], radii=[-1.5]), static=True)
-        log(
-            paths.relative_reference,
-            rr.Points3D([[0.0, 0.0, 0.0]], colors=[_REFERENCE_COLOR], radii=[-6.0], labels=["reference"]),
-            static=True,
-        )
-        log(paths.position_error_log10, rr.SeriesLines(colors=[color], names=[f"log10 |error| {mode}"]), static=True)
-        line(paths.delta_v_excess, f"excess {mode}")
-        line(paths.delta_v_ratio, f"ratio {mode}")
-        for name in self.coefficient_names:
-            log(
-                paths.coefficient_update[name],
-                rr.SeriesPoints(colors=[_THRESHOLD_COLOR], names=[f"update {mode}"], marker_sizes=[6.0]),
-                static=True,
-            )
-        log(
-            paths.gap_update, rr.SeriesPoints(colors=[color], names=[f"update {mode}"], marker_sizes=[6.0]), static=True
-        )
-        for entity in (paths.state_truth, paths.state_estimate, paths.state_reference):
-            log(entity, rr.SeriesLines(names=[f"{s} {mode}" for s in STATE_NAMES]), static=True)
-        for group in (paths.position_error, paths.thrust):
-            for component, rtn_color in zip(RTN_COMPONENTS, _RTN_COLORS, strict=True):
-                line(group[component], f"{component} {mode}", rtn_color)
-            line(group["norm"], mode)
-        for component, rtn_color in zip(RTN_COMPONENTS, _RTN_COLORS, strict=True):
-            line(paths.guidance_target[component], f"planned {component} {mode}", rtn_color, width=0.75)
-        line(paths.guidance_target["norm"], f"planned {mode}", width=0.75)
-        line(paths.effort_scale, f"effort scale {mode}")
-        line(paths.navigation_position_error, f"position {mode} [m]")
-        line(paths.navigation_velocity_error, f"velocity {mode} [m/s]", light)
-        line(paths.delta_v, mode)
-        line(paths.delta_v_lower_bound, f"lower bound {mode}", light)
-        for entity in paths.drag_truth.values():
-            line(entity, f"hourly truth {mode}", (20, 20, 20), width=1.5)
-        for name in self.coefficient_names:
-            line(paths.deployed[name], f"deployed {mode}", width=2.0)
-            line(paths.candidate[name], f"candidate {mode}", light, width=1.0)
-        line(paths.covariance_trace, mode)
-        line(paths.prediction_gap, f"gap {mode}")
-        line(paths.prediction_gap_threshold, f"threshold {mode}", _THRESHOLD_COLOR)
-        line(paths.nmpc_solve_time, mode)
-        log(paths.nmpc_status, rr.SeriesPoints(colors=[color], names=[mode], marker_sizes=[2.0]), static=True)
+        log_styles(self._rec, [self._paths[m] for m in self.modes], self.coefficient_names)
 
 
 def _time_columns(steps: np.ndarray, times: np.ndarray) -> list:

@@ -21,6 +21,7 @@ from typing import Any
 
 from controllers.control.nmpc import Nmpc
 from cosim.assembly import Mission
+from cosim.events import phase_edges_h, scenario_windows
 from cosim.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
 from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
 from cosim.output import OutputError, RunFolder, file_digest, run_folder_name
@@ -32,7 +33,7 @@ from cosim.step import ModeSeries, RunEvent, StepRecord
 from cosim.workers import ModeOutcome, parallel_available, run_modes
 from cosim.world.plant import probe_fmu
 from cosim.world.plant_interface import check_plant
-from cosim.world.truth_atmosphere import atmosphere_phases_h, storm_windows_h
+from cosim.world.truth_atmosphere import atmosphere_phases_h
 
 __all__ = [
     "run",
@@ -430,7 +431,8 @@ def run(
             max_error_after_approach_m=sc.orbit.max_error_after_approach_m,
             scenario=sc.name,
             library=mission.library,
-            storm_windows_h=storm_windows_h(sc) if sc.plant.body == "earth" else (),
+            windows=scenario_windows(sc),
+            phase_edges_h=phase_edges_h(sc),
         )
 
     try:
@@ -577,6 +579,8 @@ def _open_recorder(path: Path, mission: Mission, modes, commissioning: Commissio
         max_thrust_acceleration=sc.max_thrust_acceleration,
         central_body=mission.body.central_body(),
         library=mission.library,
+        windows=scenario_windows(sc),
+        prior_terms=mission.prior_terms(commissioning.model),
     )
     recorder.log_scenario(
         _describe(mission.scenario, mission.plant_path) + "\n\n## Commissioning model selection"

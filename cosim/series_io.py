@@ -9,8 +9,9 @@ The file is a plain NumPy archive (``np.load`` reads it without this module). It
   along the flown trajectory (:func:`cosim.drag_tracking.hourly_truth`, canonical units; one column, or three
   for a per-axis library), where the library has a drag term;
 * ``meta``: a JSON string with the format version, the modes, the coefficient names and their theory, the
-  approach [s], the thrust bound [m/s^2], the station-keeping tolerance [m], the storm windows [h] and each
-  mode's last events.
+  approach [s], the thrust bound [m/s^2], the station-keeping tolerance [m], the scenario's windows (storms
+  and GNSS outages, :mod:`cosim.events`) and phase edges [h], the canonical acceleration unit
+  [m/s^2], each mode's last :data:`cosim.step.EVENT_HISTORY` events and the count of every event kind.
 
 The NMPC plans are not saved (the recording has them).
 """
@@ -28,6 +29,7 @@ import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
 from cosim import drag_tracking
+from cosim.events import Window, windows_from_json
 from cosim.step import ModeSeries
 
 __all__ = ["SERIES_FILE", "FORMAT_VERSION", "RunSeries", "save_series", "load_series"]
@@ -51,7 +53,11 @@ class RunSeries:
         max_error_after_approach_m: the station-keeping tolerance after the approach [m].
         scenario: the scenario's name.
         events: ``events[mode]``, the mode's last events as dicts (step, time_s, kind, level, message).
-        storm_windows_h: the storms of the run, [start_h, end_h] (``cosim.world.truth_atmosphere``).
+        windows: the scenario's storms and GNSS outages (:func:`cosim.events.scenario_windows`).
+        phase_edges_h: the boundaries between the drag-tracking phases [h].
+        acceleration_unit_m_s2: the canonical acceleration unit (the coefficients' and the gap's) [m/s^2].
+        event_counts: ``event_counts[mode][kind]``, how many events of each kind the mode raised (all of them,
+            also those older than the kept ``events``).
     """
 
     modes: tuple[str, ...]
@@ -65,7 +71,15 @@ class RunSeries:
     max_error_after_approach_m: float = math.nan
     scenario: str = ""
     events: dict[str, list[dict]] = field(default_factory=dict)
-    storm_windows_h: list[tuple[float, float]] = field(default_factory=list)
+    windows: list[Window] = field(default_factory=list)
+    phase_edges_h: list[float] = field(default_factory=list)
+    acceleration_unit_m_s2: float = math.nan
+    event_counts: dict[str, dict[str, int]] = field(default_factory=dict)
+
+    @property
+    def storm_windows_h(self) -> list[tuple[float, float]]:
+        """The storms' [start_h, end_h]."""
+        return [(w.start_h, w.end_h) for w in self.windows if w.kind == "storm"]
 
     @classmethod
     def from_series(
@@ -80,11 +94,14 @@ class RunSeries:
         scenario: str = "",
         library: CandidateLibrary | None = None,
         storm_windows_h: Sequence[tuple[float, float]] = (),
+        windows: Sequence[Window] = (),
+        phase_edges_h: Sequence[float] = (),
     ) -> RunSeries:
         """From the in-memory series of a run (the modes that flew at least one step); with the ``library``,
-        each mode's hourly truth projection of the drag."""
+        each mode's hourly truth projection of the drag. ``storm_windows_h`` (bare storms) is taken where no
+        ``windows`` are given."""
         k = len(coefficient_names)
-        signals, times, coefficients, events = {}, {}, {}, {}
+        signals, times, coefficients, events, counts = {}, {}, {}, {}, {}
         modes = tuple(m for m, s in series.items() if len(s))
         for mode in modes:
             s = series[mode]
@@ -105,6 +122,8 @@ class RunSeries:
                 {"step": e.step, "time_s": e.time_s, "kind": e.kind, "level": e.level, "message": e.message}
                 for e in s.events
             ]
+            counts[mode] = dict(s.event_counts)
+        unit = math.nan if library is None else float(library.units.acceleration_unit)
         return cls(
             modes,
             signals,
@@ -117,7 +136,10 @@ class RunSeries:
             float(max_error_after_approach_m),
             scenario,
             events,
-            [(float(a), float(b)) for a, b in storm_windows_h],
+            list(windows) or [Window("storm", float(a), float(b), "storm") for a, b in storm_windows_h],
+            [float(e) for e in phase_edges_h],
+            unit,
+            counts,
         )
 
 
@@ -153,7 +175,11 @@ def save_series(path: str | Path, run: RunSeries) -> Path:
         if math.isfinite(run.max_error_after_approach_m)
         else None,
         "events": run.events,
-        "storm_windows_h": [list(w) for w in run.storm_windows_h],
+        "event_counts": run.event_counts,
+        "windows": [w.to_json() for w in run.windows],
+        "storm_windows_h": [list(w) for w in run.storm_windows_h],  # for readers of format 1 before the windows
+        "phase_edges_h": run.phase_edges_h,
+        "acceleration_unit_m_s2": run.acceleration_unit_m_s2 if math.isfinite(run.acceleration_unit_m_s2) else None,
     }
     arrays["meta"] = np.array(json.dumps(meta))
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -204,5 +230,8 @@ def load_series(path: str | Path) -> RunSeries:
         math.nan if bound is None else float(bound),
         meta.get("scenario", ""),
         meta.get("events", {}),
-        [(float(a), float(b)) for a, b in meta.get("storm_windows_h", [])],
+        windows_from_json(meta.get("windows", []), meta.get("storm_windows_h", [])),
+        [float(e) for e in meta.get("phase_edges_h", [])],
+        math.nan if meta.get("acceleration_unit_m_s2") is None else float(meta["acceleration_unit_m_s2"]),
+        {m: {k: int(v) for k, v in c.items()} for m, c in meta.get("event_counts", {}).items()},
     )

@@ -1,0 +1,140 @@
+"""What the recorder measures of each mode while it logs, for the layout it sends at the end of the run.
+
+Per flushed block of steps (vectorised, so logging stays cheap): the largest RTN error after the approach and
+over the whole run, the largest planned transfer, each step's largest thrust component, which coefficients the
+mode deployed or estimated, and the truth's state and natural acceleration after the approach (for the truth
+projection onto the mode's final deployed terms, :func:`cosim.identification_report.truth_projection`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping, Sequence
+
+import numpy as np
+
+from controllers.kernel.library import CandidateLibrary
+from cosim.identification_report import active_columns, term_source, truth_projection, worth_a_panel
+from cosim.recording_layout import LayoutFacts
+
+__all__ = ["ModeSummary", "layout_facts", "round_scale"]
+
+
+class ModeSummary:
+    """Running facts of one mode's steps (see the module docstring)."""
+
+    def __init__(self, n_coefficients: int, approach_s: float) -> None:
+        self.approach_s = approach_s
+        self.rtn_after = 0.0
+        self.approach = 0.0
+        self.thrust_peaks: list[np.ndarray] = []  # per step, max |u_k| [m/s^2]
+        self.deployed = np.zeros(n_coefficients, dtype=bool)
+        self.estimated = np.zeros(n_coefficients, dtype=bool)
+        self.estimate_max = np.zeros(n_coefficients)
+        self.final = np.zeros(n_coefficients)
+        self.information_share: dict[str, float] | None = None
+        self._truth: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # after the approach: state, a, t
+
+    def add_block(
+        self,
+        times: np.ndarray,
+        error_rtn: np.ndarray,
+        target_rtn: np.ndarray,
+        thrust_rtn: np.ndarray,
+        coefficients: np.ndarray,
+        candidate: np.ndarray,
+        state_true: np.ndarray,
+        a_natural_true: np.ndarray,
+    ) -> None:
+        if not times.size:
+            return
+        after = times >= self.approach_s
+        if after.any():
+            self.rtn_after = max(self.rtn_after, float(np.max(np.abs(error_rtn[after]))))
+        self.approach = max(self.approach, float(np.nanmax(np.abs(np.concatenate([error_rtn, target_rtn])))))
+        self.thrust_peaks.append(np.max(np.abs(thrust_rtn), axis=1))
+        self.deployed |= np.any(coefficients != 0.0, axis=0)
+        finite = np.where(np.isfinite(candidate), candidate, 0.0)
+        self.estimated |= np.any(finite != 0.0, axis=0)
+        self.estimate_max = np.maximum(self.estimate_max, np.max(np.abs(finite), axis=0))
+        self.final = coefficients[-1].copy()
+        keep = after & np.all(np.isfinite(a_natural_true), axis=1)
+        if keep.any():
+            self._truth.append((state_true[keep], a_natural_true[keep], times[keep]))
+
+    def truth_projection(self, library: CandidateLibrary) -> np.ndarray | None:
+        """The truth's projection onto the final deployed terms after the approach (canonical; NaN elsewhere),
+        or None without samples."""
+        columns = active_columns(library, self.final)
+        if not self._truth or not columns:
+            return None
+        states, accelerations, times = (np.concatenate(parts) for parts in zip(*self._truth, strict=True))
+        projection, _ = truth_projection(library, states, accelerations, times, columns)
+        return projection
+
+
+def round_scale(length_m: float) -> float:
+    """The smallest 1, 2 or 5 x 10^k at least ``length_m`` (1 m for nothing)."""
+    if not (math.isfinite(length_m) and length_m > 0):
+        return 1.0
+    exponent = math.floor(math.log10(length_m))
+    for mantissa in (1.0, 2.0, 5.0, 10.0):
+        if mantissa * 10.0**exponent >= length_m * (1 - 1e-12):
+            return mantissa * 10.0**exponent
+    return 10.0 ** (exponent + 1)
+
+
+def layout_facts(
+    summaries: Mapping[str, ModeSummary],
+    coefficient_names: Sequence[str],
+    theory: np.ndarray,
+    library: CandidateLibrary | None,
+    prior_terms: Collection[str],
+) -> LayoutFacts:
+    """The ranges every mode shares, the coefficients worth a view and each one's source per mode."""
+    modes = list(summaries)
+    peaks = np.concatenate([p for s in summaries.values() for p in s.thrust_peaks] or [np.empty(0)])
+    thrust = 1.15 * float(np.percentile(peaks, 99.5)) if peaks.size else None
+    deployed = np.any([s.deployed for s in summaries.values()], axis=0)
+    estimated = np.any([s.estimated for s in summaries.values()], axis=0)
+    largest = np.max([s.estimate_max for s in summaries.values()], axis=0)
+    shown, omitted, sources = [], {}, {}
+    for j, name in enumerate(coefficient_names):
+        if not worth_a_panel(bool(deployed[j]), bool(estimated[j]), float(theory[j])):
+            omitted[name] = (
+                f"estimated, never deployed (|estimate| <= {largest[j]:.2g})"
+                if estimated[j]
+                else "never estimated or deployed"
+            )
+            continue
+        shown.append(name)
+        by_source: dict[str, list[str]] = {}
+        for mode in modes:
+            s = summaries[mode]
+            term = _term_name(library, j, name)
+            if s.final[j] != 0.0:
+                source = term_source(term, s.information_share, prior_terms)
+            elif s.deployed[j]:
+                source = "deployed, then dropped"
+            else:
+                source = "not in its model"
+            by_source.setdefault(source, []).append(mode)
+        sources[name] = "; ".join(f"{', '.join(ms)} {source}" for source, ms in by_source.items())
+    rtn_after = max((s.rtn_after for s in summaries.values()), default=0.0)
+    return LayoutFacts(
+        rtn_after_m=1.15 * rtn_after if rtn_after > 0 else None,
+        approach_m=1.1 * max((s.approach for s in summaries.values()), default=0.0) or None,
+        thrust_limit=thrust if thrust else None,
+        shown=tuple(shown),
+        sources=sources,
+        omitted=omitted,
+        scale_m=round_scale(rtn_after),
+        acceleration_unit_m_s2=float(library.units.acceleration_unit) if library is not None else None,
+    )
+
+
+def _term_name(library: CandidateLibrary | None, j: int, name: str) -> str:
+    if library is None:
+        return name
+    width = library.n_coefficients // library.n_terms
+    return library.terms[j // width].name
