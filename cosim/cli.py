@@ -4,6 +4,7 @@ orbit-cosim run [SCENARIO] [--mode adaptive|fixed|navigation-only|both|all] [--p
     [--duration H] [--out DIR]
 orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS] [--tab NAME|all] [--width W --height H]
 orbit-cosim report RUN_DIR [--out DIR] [--dpi N]
+orbit-cosim events RUN_DIR [--key] [--kind PREFIX ...] [--mode MODE ...]
 orbit-cosim scenarios
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import time
 from pathlib import Path
 
 # Set before NumPy loads OpenBLAS. The per-step work multiplies matrices of 3 x 3 to 9 x 9, where OpenBLAS's
@@ -111,14 +113,65 @@ def _parser() -> argparse.ArgumentParser:
         "(OUT-<tab>.png); default: the recording's first tab",
     )
 
+    events = sub.add_parser("events", help="print a run's events as a table (from RUN_DIR/series.npz)")
+    events.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run folder (holding series.npz)")
+    events.add_argument(
+        "--key",
+        action="store_true",
+        help="only the key events: model updates, transfer plans, the approach, storms, outages, errors",
+    )
+    events.add_argument(
+        "--kind", action="append", default=[], metavar="PREFIX", help="only kinds that start with PREFIX (repeatable)"
+    )
+    events.add_argument("--mode", action="append", default=[], help="only this mode's events (repeatable)")
+    events.add_argument("--width", type=int, default=110, help="cut each row to this many characters (default 110)")
+
     sub.add_parser("scenarios", help="list the shipped scenarios")
     campaign_cli.add_parser(sub)
     return parser
 
 
+class OverrideError(ValueError):
+    """A ``--set`` override does not fit the scenario: every problem, each naming its ``--set`` argument."""
+
+    def __init__(self, scenario_source: str | None, problems: list[str]):
+        self.source, self.problems = scenario_source, list(problems)
+        lines = "\n".join(f"  {p}" for p in self.problems)
+        what = f"does not fit the scenario {scenario_source}" if scenario_source else "cannot be read"
+        super().__init__(f"--set {what} ({len(self.problems)} problem(s)):\n{lines}")
+
+
+def validated_overrides(scenario: str | Path, items: list[str]) -> dict[str, object]:
+    """``--set`` items parsed and checked against the scenario, so that a typo on the command line is
+    reported as the command line's (a problem of the file itself still names the file).
+
+    Raises:
+        OverrideError: an override that does not parse or does not validate, naming its ``--set`` argument.
+    """
+    from cosim.scenario import ScenarioError, load_scenario
+
+    overrides = parse_overrides(items)
+    if not overrides:
+        return overrides
+    sc = load_scenario(scenario)
+    try:
+        sc.replace(overrides)
+    except ScenarioError as exc:
+        given = {item.partition("=")[0].strip(): item for item in items}
+        problems = []
+        for problem in exc.problems:
+            key, _, text = problem.partition(":")
+            if key in given:
+                problems.append(f"--set {given[key]}: {key}:{text}")
+            else:  # a cross-check the overrides broke
+                problems.append(f"{problem} (with --set {' '.join(given.values())})")
+        raise OverrideError(sc.source, problems) from None
+    return overrides
+
+
 def parse_overrides(items: list[str]) -> dict[str, object]:
     """``["sensor.sigma_position_m=3", "reference.kind=circular"]`` -> a dict of TOML-typed values."""
-    from cosim.scenario import ScenarioError, tomllib
+    from cosim.scenario import tomllib
 
     out: dict[str, object] = {}
     problems = []
@@ -133,22 +186,34 @@ def parse_overrides(items: list[str]) -> dict[str, object]:
             value = text.strip()  # a bare word is a string (reference.kind=circular)
         out[key.strip()] = value
     if problems:
-        raise ScenarioError("--set", problems)
+        raise OverrideError(None, problems)
     return out
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    overrides = validated_overrides(args.scenario, args.overrides)
     if args.plant is not None:
-        _check_plant_first(args)
+        _check_plant_first(args, overrides)
+    if not args.quiet:  # the imports below take seconds (CasADi, SciPy, Rerun): say so before they start
+        print("orbit-cosim: loading the flight software and the solvers (CasADi, SciPy, Rerun) ...", file=sys.stderr,
+              flush=True)  # fmt: skip
     from cosim.runner import run
 
+    if not args.quiet:
+        print(
+            f"orbit-cosim: loaded in {time.perf_counter() - started:.1f} s; building the truth FMU (cached after the "
+            "first run), checking the plant and assembling the mission; the lines below time from here",
+            file=sys.stderr,
+            flush=True,
+        )
     result = run(
         args.scenario,
         mode=args.mode,
         plant=args.plant,
         seed=args.seed,
         duration_h=args.duration,
-        overrides=parse_overrides(args.overrides),
+        overrides=overrides,
         out_dir=args.out,
         progress=not args.quiet,
         report=not args.no_report,
@@ -164,13 +229,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_STATION_LOST if lost else 0
 
 
-def _check_plant_first(args: argparse.Namespace) -> None:
+def _check_plant_first(args: argparse.Namespace, overrides: dict[str, object]) -> None:
     """A user's plant is checked against the scenario before the run's heavy imports (CasADi, Rerun, the
     navigation: seconds on a busy machine), so that a plant that does not fit is refused at once."""
     from cosim.scenario import load_scenario
     from cosim.world.plant_interface import check_plant
 
-    sc = load_scenario(args.scenario).replace(parse_overrides(args.overrides))
+    sc = load_scenario(args.scenario).replace(overrides)
     check_plant(args.plant, sc.with_overrides(duration_h=args.duration, seed=args.seed))
 
 
@@ -218,6 +283,30 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_events(args: argparse.Namespace) -> int:
+    from cosim.events import format_events_table
+    from cosim.series_io import SERIES_FILE, load_series
+
+    if not args.run_dir.is_dir():
+        raise FileNotFoundError(f"no run folder at {args.run_dir}")
+    run = load_series(args.run_dir / SERIES_FILE)
+    unknown = [m for m in args.mode if m not in (*run.modes, "scenario")]
+    if unknown:
+        raise ValueError(f"--mode {', '.join(unknown)}: the run has the modes {', '.join(run.modes)} (and 'scenario')")
+    print(
+        format_events_table(
+            run.events,
+            windows=run.windows,
+            key_only=args.key,
+            kinds=args.kind,
+            modes=args.mode,
+            counts=run.event_counts,
+            width=args.width,
+        )
+    )
+    return 0
+
+
 def _cmd_scenarios(_: argparse.Namespace) -> int:
     from cosim.scenario import load_scenario, shipped_scenarios
 
@@ -231,9 +320,12 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C)."""
     from cosim.errors import USER_ERRORS
 
+    handled: tuple[type[BaseException], ...] = (*USER_ERRORS, OverrideError)
+
     args = _parser().parse_args(argv)
     commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios, "campaign": campaign_cli.run}
     commands["report"] = _cmd_report
+    commands["events"] = _cmd_events
     try:
         return commands[args.command](args)
     except KeyboardInterrupt as exc:
@@ -241,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
         signum = getattr(exc, "signum", None)
         print(f"\norbit-cosim: {exc if signum else 'interrupted'}. {notes}", file=sys.stderr)
         return 128 + signum if signum else EXIT_INTERRUPTED
-    except USER_ERRORS as exc:
+    except handled as exc:
         print(f"orbit-cosim: error: {exc}", file=sys.stderr)
         for note in getattr(exc, "__notes__", []):
             print(f"orbit-cosim: {note}", file=sys.stderr)

@@ -39,7 +39,7 @@ _RTN = (("radial", "#e41a1c"), ("along-track", "#4daf4a"), ("normal", "#377eb8")
 _THEORY, _THRESHOLD, _APPROACH, _TRUTH = "#707070", "#c83c3c", "#e8e8e8", "#111111"
 _WINDOW_STYLE = {"storm": {"color": "#fbd9b0"}, "outage": {"color": "#d5dde8", "hatch": "//", "ec": "#9aa8ba"}}
 _MARGINS = {"left": 0.08, "right": 0.95, "bottom": 0.08, "top": 0.87, "hspace": 0.45}
-_MICRO = 1e6  # thrust acceleration drawn in um/s^2
+_MICRO = 1e6  # thrust acceleration drawn in µm/s² (the signals are tens of them)
 
 
 @dataclass
@@ -192,6 +192,9 @@ def tracking(fig, run: RunSeries, metrics: Mapping[str, Any], data: FigureData) 
     axes[0].set_ylabel("truth - reference, RTN [m]")
     if after_max > 0:
         axes[0].set_ylim(-1.15 * after_max, 1.15 * after_max)
+    end = max(float(_hours(run, m)[-1]) for m in run.modes)
+    for axi in axes:  # every mode over the same stretch: after the approach
+        axi.set_xlim(run.approach_s / 3600.0, end)
     _suptitle(fig, data, "How far is the spacecraft from its reference?", _key(run))
 
 
@@ -263,11 +266,12 @@ def _thrust_row(fig, cell, run: RunSeries, data: FigureData) -> None:
         data.lines[f"thrust_{mode}/bound"] = (t[[0, -1]], np.array([bound, bound]))
         _decorate(ax, run, data, modes=[mode])
         mode_peak = float(np.max(np.abs(u))) if u.size else 0.0
-        clipped = f"; peaks to {mode_peak:.0f} off the axis" if mode_peak > limit else ""
-        _title(ax, data, f"{mode}: thrust acceleration per RTN axis (bound |u| <= {bound:.0f} um/s^2{clipped})")
+        off = " (off the axis)" if bound > limit else ""
+        clipped = f"; peaks to {mode_peak:.0f} µm/s² cut off" if mode_peak > limit else ""
+        _title(ax, data, f"{mode}: thrust acceleration per RTN axis\nbound |u| <= {bound:.0f} µm/s²{off}{clipped}")
         ax.set_xlabel("time [h]")
         ax.legend(loc="upper right", fontsize=8, ncols=4)
-    axes[0].set_ylabel("thrust acceleration [um/s^2]")
+    axes[0].set_ylabel("thrust acceleration [µm/s²]")
     axes[0].set_ylim(-limit, limit)
 
 

@@ -55,7 +55,7 @@ _THEORY_COLOR = (160, 160, 160)
 _THRESHOLD_COLOR = (200, 60, 60)
 _REFERENCE_COLOR = (230, 230, 230)
 _PLAN_COLOR = (250, 210, 40)
-_TRUTH_COLOR = (20, 20, 20)
+_TRUTH_COLOR = (235, 235, 235)  # white on the viewer's dark background (black in the report's figures)
 LEARNING_KEY_PATH = "/learning_key"
 _LEARNING_KEY = """**How to read the learning views** (one view per coefficient any mode estimated or deployed;
 canonical units; the title says where each mode's value comes from: *learned from the fixes*, *not determined by the
@@ -65,7 +65,7 @@ fixes*, *given by the navigation prior*).
 * thin light line: the in-flight **estimate** (the candidate);
 * red points: the accepted **model updates**;
 * grey: the **theory** (for the drag: at the reference density);
-* black: the truth's **hourly projection** (the drag); dark line from the approach on: the truth's projection
+* white: the truth's **hourly projection** (the drag); dark line from the approach on: the truth's projection
   onto the mode's deployed terms;
 * the gap view: log10 of the candidate's prediction gap against the supervisor's threshold (red).
 """
@@ -247,7 +247,6 @@ def default_blueprint(
     )
     approach = f"the {approach_s / 3600.0:g} h approach"
     every = ", ".join(f"{m} {_COLOUR_NAMES[i % len(_COLOUR_NAMES)]}" for i, m in enumerate(modes))
-    strip = _events_strip(modes)
 
     def side_by_side(make) -> rrb.Horizontal:
         return rrb.Horizontal(*[make(mode) for mode in modes])
@@ -257,7 +256,7 @@ def default_blueprint(
 
     rtn = _axis(facts.rtn_after_m)
     tracking = rrb.Vertical(
-        strip,
+        _events_strip(modes),
         _series_view(
             contents=[paths[m].position_error_log10 for m in modes],
             name=f"log10 |truth - reference| [log10 m], whole run ({approach} first): {every}",
@@ -291,7 +290,7 @@ def default_blueprint(
     bound = max_thrust_acceleration
     thrust_bound_shown = math.isfinite(bound) and (facts.thrust_limit is None or bound <= facts.thrust_limit)
     cost = rrb.Vertical(
-        strip,
+        _events_strip(modes),
         _series_view(
             contents=[paths[m].delta_v_excess for m in modes],
             name=f"delta-v - lower bound [m/s] ({approach} first): {every}",
@@ -329,12 +328,11 @@ def default_blueprint(
     unit = facts.acceleration_unit_m_s2
     gap_view = _series_view(
         contents=over("/model/prediction_gap/log10/gap/{m}", "/model/prediction_gap/log10/threshold/{m}"),
-        name="log10 prediction gap vs threshold (red) [log10 DU/TU^2"
-        + (f"; 1 DU/TU^2 = {unit:.4g} m/s^2]" if unit else "]"),
+        name="log10 gap vs threshold (red) [DU/TU²" + (f" = {unit:.3g} m/s²]" if unit else "]"),
     )
     key = rrb.TextDocumentView(origin=LEARNING_KEY_PATH, name="How to read the learning views")
     learning = rrb.Vertical(
-        strip,
+        _events_strip(modes),
         rrb.Grid(*term_views, gap_view, key, grid_columns=2 if len(term_views) + 2 <= 4 else 3),
         row_shares=[0.5, 4],
         name="Learning: when and how did the model change?",
@@ -351,6 +349,12 @@ def default_blueprint(
                 end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0),
             ),
             line_grid=rrb.LineGrid3D(visible=True, spacing=scale) if scale else rrb.LineGrid3D(visible=True),
+            # from above the radial-along-track plane, behind and outside: R to the right, T into the view, N up
+            eye_controls=rrb.EyeControls3D(
+                position=[3.0 * scale, -4.0 * scale, 2.5 * scale], look_target=[0.0, 0.0, 0.0], eye_up=[0, 0, 1]
+            )
+            if scale
+            else None,
         )
     )
     trajectory = rrb.Horizontal(*trajectory.contents, name="Trajectory: relative to the reference (RTN)")
@@ -364,7 +368,7 @@ def default_blueprint(
         rrb.Vertical(
             tabs,
             rrb.Horizontal(events, rrb.TextDocumentView(origin=SCENARIO_PATH, name="Scenario"), column_shares=[3, 1]),
-            row_shares=[4, 1],
+            row_shares=[3, 1],
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
@@ -440,7 +444,7 @@ def _log_mode_styles(rec, paths: ModePaths, coefficient_names: Sequence[str], co
     dark = tuple(int(0.55 * c) for c in color)
 
     def line(entity: str, name: str, line_color=color, width: float = 1.5, step: bool = False) -> None:
-        interpolation = "StepAfter" if step else "Linear"
+        interpolation = rr.components.InterpolationMode.StepAfter if step else rr.components.InterpolationMode.Linear
         series = rr.SeriesLines(colors=[line_color], names=[name], widths=[width], interpolation_mode=interpolation)
         log(entity, series, static=True)
 

@@ -14,10 +14,20 @@ from collections.abc import Collection, Mapping, Sequence
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
-from cosim.identification_report import active_columns, term_source, truth_projection, worth_a_panel
+from cosim.identification_report import (
+    GIVEN,
+    LEARNED_FROM_DATA,
+    active_columns,
+    term_source,
+    truth_projection,
+    worth_a_panel,
+)
 from cosim.recording_layout import LayoutFacts
 
 __all__ = ["ModeSummary", "layout_facts", "round_scale"]
+
+# The sources as the views' titles say them (short: the titles are cut at the view's width).
+_SHORT = {GIVEN: "given by the prior", LEARNED_FROM_DATA: "learned at commissioning", "not in its model": "absent"}
 
 
 class ModeSummary:
@@ -119,7 +129,7 @@ def layout_facts(
             else:
                 source = "not in its model"
             by_source.setdefault(source, []).append(mode)
-        sources[name] = "; ".join(f"{', '.join(ms)} {source}" for source, ms in by_source.items())
+        sources[name] = "; ".join(f"{', '.join(ms)} {_SHORT.get(source, source)}" for source, ms in by_source.items())
     rtn_after = max((s.rtn_after for s in summaries.values()), default=0.0)
     return LayoutFacts(
         rtn_after_m=1.15 * rtn_after if rtn_after > 0 else None,

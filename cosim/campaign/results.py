@@ -187,78 +187,162 @@ def format_markdown_table(table: Sequence[Mapping[str, Any]]) -> str:
 
 _METRICS_PLOTTED = (
     ("mean_position_error_after_approach_m", "mean position error after the approach [m]", "error"),
-    ("delta_v_ratio_after_approach", "delta-v / lower bound after the approach", "delta_v_ratio"),
+    ("delta_v_ratio_after_approach", "delta-v / its lower bound after the approach [-]", "delta_v_ratio"),
 )
+# The project's goals for the default study (README, "Results"), drawn as lines so that a reader sees how far
+# each run is from them: a mean error after the approach of at most 2 m, at most 5 % over the delta-v bound.
+GOALS = {
+    "mean_position_error_after_approach_m": (2.0, "goal: 2 m"),
+    "delta_v_ratio_after_approach": (1.05, "goal: 1.05"),
+}
+_COLOURS = {"adaptive": "tab:blue", "fixed": "tab:orange", "navigation-only": "tab:green"}
+# Names a reader knows, for the keys the shipped campaigns vary; others get their key and the unit of its suffix.
+_KEY_LABELS = {
+    "sensor.sigma_position_m": "GNSS position noise sigma_r [m]",
+    "sensor.sigma_velocity_m_s": "GNSS velocity noise sigma_v [m/s]",
+    "spacecraft.drag_coefficient": "drag coefficient Cd [-]",
+    "spacecraft.drag_area_m2": "drag area [m^2]",
+    "spacecraft.mass_kg": "mass [kg]",
+    "spacecraft.max_thrust_n": "thrust bound [N]",
+    "scenario.epoch": "epoch (UTC)",
+    "control.effort_weight": "NMPC effort weight [-]",
+}
+_UNITS = (("_m_s2", "m/s^2"), ("_m_s", "m/s"), ("_m2", "m^2"), ("_km", "km"), ("_kg", "kg"), ("_deg", "deg"),
+          ("_mn", "mN"), ("_n", "N"), ("_h", "h"), ("_s", "s"), ("_m", "m"))  # fmt: skip
+
+
+def key_label(key: str) -> str:
+    """A varied key as an axis label with its unit: ``GNSS position noise sigma_r [m]``,
+    ``orbit.initial_offset_rtn_m[0]`` -> ``initial offset, radial [m]``."""
+    if key in _KEY_LABELS:
+        return _KEY_LABELS[key]
+    base, _, index = key.partition("[")
+    if base == "orbit.initial_offset_rtn_m" and index[:1] in "012":
+        return f"initial offset, {('radial', 'along-track', 'cross-track')[int(index[0])]} [m]"
+    if base.startswith("space_weather") and base.endswith("density_scale"):
+        return "density scale [-]"
+    name = base.rpartition(".")[2]
+    for suffix, unit in _UNITS:
+        if name.endswith(suffix):
+            return f"{key.replace(suffix, '', 1)} [{unit}]"
+    return key
 
 
 def _safe(key: str) -> str:
     return "".join(c if c.isalnum() or c in "-_" else "_" for c in key)
 
 
+def _zipped(rows: Sequence[Mapping[str, Any]], keys: Sequence[str]) -> dict[str, list[str]]:
+    """The grid keys that vary together (a zipped grid): the first key -> the others that follow it."""
+
+    def signature(key: str) -> frozenset:
+        points: dict[Any, set[int]] = {}
+        for r in rows:
+            points.setdefault(json_key(r.get(key)), set()).add(int(r["grid_point"]))
+        return frozenset(frozenset(v) for v in points.values())
+
+    groups: dict[frozenset, list[str]] = {}
+    for key in keys:
+        groups.setdefault(signature(key), []).append(key)
+    return {group[0]: group[1:] for group in groups.values()}
+
+
+def json_key(value: Any) -> Any:
+    return json.dumps(value, sort_keys=True) if isinstance(value, (list, dict)) else value
+
+
+def _goal(ax, metric: str) -> None:
+    if metric in GOALS:
+        value, label = GOALS[metric]
+        ax.axhline(value, color="tab:red", ls="--", lw=1.0, label=label)
+    if metric.startswith("delta_v_ratio"):
+        ax.axhline(1.0, color="black", lw=0.8, label="lower bound")
+
+
 def write_figures(
     folder: Path, rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str], dispersed_keys: Sequence[str]
 ) -> list[Path]:
-    """PNG figures: each metric against each numeric grid key (median per mode, p5-p95 band), and
-    scatter plots of the metrics against each dispersed parameter."""
+    """PNG figures, each titled with the campaign and the question, with units, the runs behind each point
+    and the goals: each metric against each numeric grid key (median per mode, p5-p95 band; a zipped key is
+    named on the axis, not drawn again), each metric per value of a categorical grid key, and scatter plots
+    of the metrics against each dispersed parameter."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    campaign = Path(folder).name
     done = [r for r in rows if r["status"] != "failed"]
     modes = sorted({str(r["mode"]) for r in done})
-    colours = {"adaptive": "tab:blue", "fixed": "tab:orange"}
     written = []
-    for key in grid_keys:
+    numeric = [k for k in grid_keys if any(isinstance(r.get(k), (int, float)) for r in done)]
+    for key, followers in _zipped(done, numeric).items():
         xs = sorted({r[key] for r in done if isinstance(r.get(key), (int, float)) and r.get(key) is not None})
         if len(xs) < 2:
             continue
         for metric, label, stem in _METRICS_PLOTTED:
-            fig, ax = plt.subplots(figsize=(6.4, 4.2))
+            fig, ax = plt.subplots(figsize=(7.2, 4.6))
+            counts = set()
             for mode in modes:
                 med, lo, hi = [], [], []
                 for x in xs:
                     v = np.array([_f(r[metric]) for r in done if r["mode"] == mode and r[key] == x], dtype=float)
+                    counts.add(int(np.isfinite(v).sum()))
                     med.append(_pct(v, 50))
                     lo.append(_pct(v, 5))
                     hi.append(_pct(v, 95))
-                c = colours.get(mode)
-                ax.plot(xs, med, "o-", color=c, label=f"{mode} (median)")
-                ax.fill_between(xs, lo, hi, color=c, alpha=0.2, label=f"{mode} p5-p95")
+                c = _COLOURS.get(mode)
+                ax.plot(xs, med, "o-", color=c, label=f"{mode}: median")
+                ax.fill_between(xs, lo, hi, color=c, alpha=0.2, label=f"{mode}: p5-p95")
+            _goal(ax, metric)
             if min(xs) > 0 and max(xs) / min(xs) >= 10:
                 ax.set_xscale("log")
-            ax.set_xlabel(key)
+            along = "".join(f"\n(with {key_label(f)} set with it)" for f in followers)
+            ax.set_xlabel(key_label(key) + along)
             ax.set_ylabel(label)
+            n = f"n = {min(counts)} runs per point" if len(counts) == 1 else f"n = {min(counts)}-{max(counts)} runs"
+            ax.set_title(f"{campaign}: {label.split(' [')[0]} against {key_label(key).split(' [')[0]}\n({n} and mode)",
+                         fontsize=10)  # fmt: skip
             ax.grid(True, alpha=0.3)
-            ax.legend()
+            ax.legend(fontsize=8)
             written.append(_save(fig, folder / f"{stem}_vs_{_safe(key)}.png"))
     for key in grid_keys:
         labels = sorted({r[key] for r in rows if isinstance(r.get(key), str)})
         if labels:
-            fig = _per_value_figure(plt, rows, key, labels, modes, colours)
+            fig = _per_value_figure(plt, rows, key, labels, modes, campaign)
             written.append(_save(fig, folder / f"per_{_safe(key)}.png"))
     for key in dispersed_keys:
-        fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
         for ax, (metric, label, _) in zip(axes, _METRICS_PLOTTED, strict=True):
             for mode in modes:
-                pts = [(r[key], _f(r[metric])) for r in done if r["mode"] == mode and r.get(key) is not None]
-                if pts:
-                    x, y = zip(*pts, strict=True)
-                    ax.scatter(x, y, s=12, alpha=0.7, color=colours.get(mode), label=mode)
-            ax.set_xlabel(key)
+                pts = [(r[key], _f(r[metric]), bool(r["station_kept"])) for r in done
+                       if r["mode"] == mode and r.get(key) is not None]  # fmt: skip
+                kept = [(x, y) for x, y, ok in pts if ok]
+                lost = [(x, y) for x, y, ok in pts if not ok]
+                for group, marker, suffix in ((kept, "o", ""), (lost, "x", ", station not kept")):
+                    if group:
+                        x, y = zip(*group, strict=True)
+                        ax.scatter(x, y, s=14, alpha=0.7, color=_COLOURS.get(mode), marker=marker,
+                                   label=f"{mode}{suffix} (n = {len(group)})")  # fmt: skip
+            _goal(ax, metric)
+            ax.set_xlabel(key_label(key))
             ax.set_ylabel(label)
+            ax.set_title(f"{label.split(' [')[0]}", fontsize=10)
             ax.grid(True, alpha=0.3)
-            ax.legend()
+            ax.legend(fontsize=7)
+        axes[0].set_yscale("log")
+        fig.suptitle(f"{campaign}: the station keeping against the dispersed {key_label(key)} (one point per run)",
+                     fontsize=11)  # fmt: skip
         written.append(_save(fig, folder / f"scatter_{_safe(key)}.png"))
     return written
 
 
-def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequence[str], colours: Mapping[str, str]):
+def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequence[str], campaign: str):
     """The metrics per value of a categorical grid key (an epoch, a scenario name): one point per run and mode,
     side by side, the error on a log axis; a value whose runs all failed is named so on the axis."""
     failed = {v for v in labels if all(r["status"] == "failed" for r in done if r.get(key) == v)}
     done = [r for r in done if r["status"] != "failed"]
-    fig, axes = plt.subplots(1, 2, figsize=(max(10.0, 1.1 * len(labels) + 4.0), 4.6))
+    fig, axes = plt.subplots(1, 2, figsize=(max(10.0, 1.1 * len(labels) + 4.0), 4.8))
     x = np.arange(len(labels))
     for ax, (metric, label, _) in zip(axes, _METRICS_PLOTTED, strict=True):
         for j, mode in enumerate(modes):
@@ -268,17 +352,24 @@ def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequenc
                 runs = [r for r in done if r["mode"] == mode and r.get(key) == value]
                 for r in runs:
                     ok = bool(r["station_kept"])
-                    ax.scatter(x[i] + offset, _f(r[metric]), s=36, color=colours.get(mode), marker="o" if ok else "x",
+                    ax.scatter(x[i] + offset, _f(r[metric]), s=36, color=_COLOURS.get(mode), marker="o" if ok else "x",
                                label=legend)  # fmt: skip
                     legend = None
-        names = [(v[:10] if key == "scenario.epoch" else v) + ("\n(failed)" if v in failed else "") for v in labels]
+        counts = [sum(1 for r in done if r.get(key) == v) for v in labels]
+        names = [
+            (v[:10] if key == "scenario.epoch" else v) + ("\n(failed)" if v in failed else f"\nn = {n}")
+            for v, n in zip(labels, counts, strict=True)
+        ]
         ax.set_xticks(x, names, rotation=30, ha="right")
+        _goal(ax, metric)
         ax.set_ylabel(label)
-        ax.set_xlabel(key + ("  (x: station not kept)" if metric.startswith("mean") else ""))
+        ax.set_xlabel(key_label(key) + ("  (x: station not kept)" if metric.startswith("mean") else ""))
+        ax.set_title(label.split(" [")[0], fontsize=10)
         ax.grid(True, alpha=0.3)
-        ax.legend()
+        ax.legend(fontsize=8)
     axes[0].set_yscale("log")
-    axes[1].axhline(1.0, color="black", lw=0.8)
+    fig.suptitle(f"{campaign}: the station keeping per {key_label(key)} (one point per run and mode; n: runs)",
+                 fontsize=11)  # fmt: skip
     return fig
 
 
