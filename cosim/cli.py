@@ -22,6 +22,7 @@ from pathlib import Path
 # the default threads, with identical metrics. A value the user set wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+from cosim import signals
 from cosim.campaign import cli as campaign_cli
 
 __all__ = ["main"]
@@ -172,18 +173,29 @@ def validated_overrides(scenario: str | Path, items: list[str]) -> dict[str, obj
 def parse_overrides(items: list[str]) -> dict[str, object]:
     """``["sensor.sigma_position_m=3", "reference.kind=circular"]`` -> a dict of TOML-typed values."""
     from cosim.scenario import tomllib
+    from cosim.tomlfile import MAX_LINE_CHARS, nested_too_deep
 
     out: dict[str, object] = {}
     problems = []
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or not key.strip():
-            problems.append(f"--set {item!r}: expected TABLE.KEY=VALUE")
+            problems.append(f"--set {item[:80]!r}: expected TABLE.KEY=VALUE")
+            continue
+        if len(item) > MAX_LINE_CHARS:
+            problems.append(f"--set {key.strip()[:80]}: the value is {len(text)} characters long")
             continue
         try:
             value: object = tomllib.loads(f"v = {text.strip()}")["v"]
         except tomllib.TOMLDecodeError:
             value = text.strip()  # a bare word is a string (reference.kind=circular)
+        except (RecursionError, ValueError, MemoryError) as exc:  # nested too deeply, too many digits
+            reason = "nested too deeply" if isinstance(exc, RecursionError) else str(exc).split(";")[0]
+            problems.append(f"--set {key.strip()[:80]}: not a usable value ({reason})")
+            continue
+        if nested_too_deep(value) is not None:
+            problems.append(f"--set {key.strip()[:80]}: the value is nested too deeply")
+            continue
         out[key.strip()] = value
     if problems:
         raise OverrideError(None, problems)
@@ -225,7 +237,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"\nrecording: {result.recording_path}\nmetrics:   {result.metrics_path}")
     if result.report_path is not None:
         print(f"report:    {result.report_path}")
-    lost = [m for m, metrics in result.metrics.items() if not metrics.station_kept]
+    if result.stopped_by:
+        folder = result.metrics_path.parent
+        skipped = f" (no report: orbit-cosim report {folder} makes it)" if result.report_skipped else ""
+        print(
+            f"orbit-cosim: {result.stopped_by} came after the run had finished; its result is complete{skipped}",
+            file=sys.stderr,
+        )
+    # Not judged (None: the run ended before arrival) is no failure: only a lost station exits 3.
+    lost = [m for m, metrics in result.metrics.items() if metrics.station_kept is False]
     return EXIT_STATION_LOST if lost else 0
 
 
@@ -292,7 +312,12 @@ def _cmd_events(args: argparse.Namespace) -> int:
     run = load_series(args.run_dir / SERIES_FILE)
     unknown = [m for m in args.mode if m not in (*run.modes, "scenario")]
     if unknown:
-        raise ValueError(f"--mode {', '.join(unknown)}: the run has the modes {', '.join(run.modes)} (and 'scenario')")
+        print(
+            f"orbit-cosim: error: --mode {', '.join(unknown)}: the run has the modes {', '.join(run.modes)} "
+            "(and 'scenario')",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     print(
         format_events_table(
             run.events,
@@ -317,27 +342,30 @@ def _cmd_scenarios(_: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C)."""
-    from cosim.errors import USER_ERRORS
+    """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C,
+    128 + N stopped by signal N). SIGINT, SIGTERM and SIGHUP are handled from here on (:mod:`cosim.signals`)."""
+    with signals.handled():
+        try:
+            from cosim.errors import USER_ERRORS
 
-    handled: tuple[type[BaseException], ...] = (*USER_ERRORS, OverrideError)
-
-    args = _parser().parse_args(argv)
-    commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios, "campaign": campaign_cli.run}
-    commands["report"] = _cmd_report
-    commands["events"] = _cmd_events
-    try:
-        return commands[args.command](args)
-    except KeyboardInterrupt as exc:
-        notes = "\n".join(getattr(exc, "__notes__", []))
-        signum = getattr(exc, "signum", None)
-        print(f"\norbit-cosim: {exc if signum else 'interrupted'}. {notes}", file=sys.stderr)
-        return 128 + signum if signum else EXIT_INTERRUPTED
-    except handled as exc:
-        print(f"orbit-cosim: error: {exc}", file=sys.stderr)
-        for note in getattr(exc, "__notes__", []):
-            print(f"orbit-cosim: {note}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+            handled: tuple[type[BaseException], ...] = (*USER_ERRORS, OverrideError)
+            args = _parser().parse_args(argv)
+            commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios}
+            commands.update({"campaign": campaign_cli.run, "report": _cmd_report, "events": _cmd_events})
+            try:
+                return commands[args.command](args)
+            except handled as exc:
+                with signals.deferred():
+                    print(f"orbit-cosim: error: {exc}", file=sys.stderr)
+                    for note in getattr(exc, "__notes__", []):
+                        print(f"orbit-cosim: {note}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+        except KeyboardInterrupt as exc:
+            with signals.deferred():
+                notes = " ".join(getattr(exc, "__notes__", [])) or "Nothing had been written yet."
+                signum = getattr(exc, "signum", None)
+                print(f"\norbit-cosim: {exc if signum else 'interrupted'}. {notes}", file=sys.stderr)
+            return 128 + signum if signum else EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

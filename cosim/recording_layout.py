@@ -245,7 +245,10 @@ def default_blueprint(
         start=rrb.TimeRangeBoundary.absolute(seconds=float(approach_s)),
         end=rrb.TimeRangeBoundary.infinite(),
     )
+    # With orbit.approach_h = "auto" the arrival is the flight's own (the guidance_arrived event), unknown here.
     approach = f"the {approach_s / 3600.0:g} h approach"
+    first = f" ({approach} first)" if approach_s > 0 else ""
+    later = f"after {approach}" if approach_s > 0 else "(arrival: see the key events)"
     every = ", ".join(f"{m} {_COLOUR_NAMES[i % len(_COLOUR_NAMES)]}" for i, m in enumerate(modes))
 
     def side_by_side(make) -> rrb.Horizontal:
@@ -259,11 +262,11 @@ def default_blueprint(
         _events_strip(modes),
         _series_view(
             contents=[paths[m].position_error_log10 for m in modes],
-            name=f"log10 |truth - reference| [log10 m], whole run ({approach} first): {every}",
+            name=f"log10 |truth - reference| [log10 m], whole run{first}: {every}",
         ),
         _series_view(
             contents=[paths[m].position_error["norm"] for m in modes],
-            name=f"|truth - reference| after {approach} [m]: {every}",
+            name=f"|truth - reference| {later} [m]: {every}",
             time_ranges=after,
         ),
         side_by_side(
@@ -293,11 +296,11 @@ def default_blueprint(
         _events_strip(modes),
         _series_view(
             contents=[paths[m].delta_v_excess for m in modes],
-            name=f"delta-v - lower bound [m/s] ({approach} first): {every}",
+            name=f"delta-v - lower bound [m/s]{first}: {every}",
         ),
         _series_view(
             contents=[paths[m].delta_v_ratio for m in modes],
-            name=f"delta-v / lower bound after {approach}: {every}",
+            name=f"delta-v / lower bound {later}: {every}",
             time_ranges=after,
         ),
         side_by_side(
@@ -341,8 +344,9 @@ def default_blueprint(
     trajectory = side_by_side(
         lambda m: rrb.Spatial3DView(
             origin=f"/relative/{m}",
-            name=f"{m}: truth (dark) and estimate (light) relative to the reference, RTN (Hill) frame"
-            + (f"; axes and grid {scale:g} m" if scale else " [m]"),
+            name=f"{m}: RTN"
+            + (f", axes and grid {scale:g} m" if scale else " [m]")
+            + ": truth (dark) and estimate (light) relative to the reference (Hill frame)",
             time_ranges=rrb.VisibleTimeRange(
                 SIM_TIME_TIMELINE,
                 start=rrb.TimeRangeBoundary.cursor_relative(seconds=-float(trail_duration_s)),
@@ -351,7 +355,7 @@ def default_blueprint(
             line_grid=rrb.LineGrid3D(visible=True, spacing=scale) if scale else rrb.LineGrid3D(visible=True),
             # from above the radial-along-track plane, behind and outside: R to the right, T into the view, N up
             eye_controls=rrb.EyeControls3D(
-                position=[3.0 * scale, -4.0 * scale, 2.5 * scale], look_target=[0.0, 0.0, 0.0], eye_up=[0, 0, 1]
+                position=[1.4 * scale, -1.9 * scale, 1.2 * scale], look_target=[0.0, 0.0, 0.0], eye_up=[0, 0, 1]
             )
             if scale
             else None,

@@ -3,7 +3,7 @@
 Per flushed block of steps (vectorised, so logging stays cheap): the largest RTN error after the approach and
 over the whole run, the largest planned transfer, each step's largest thrust component, which coefficients the
 mode deployed or estimated, and the truth's state and natural acceleration after the approach (for the truth
-projection onto the mode's final deployed terms, :func:`cosim.identification_report.truth_projection`).
+projection onto the mode's final deployed terms, :func:`cosim.identification_report.trajectory_projection`).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from cosim.identification_report import (
     LEARNED_FROM_DATA,
     active_columns,
     term_source,
-    truth_projection,
+    trajectory_projection,
     worth_a_panel,
 )
 from cosim.recording_layout import LayoutFacts
@@ -79,7 +79,7 @@ class ModeSummary:
         if not self._truth or not columns:
             return None
         states, accelerations, times = (np.concatenate(parts) for parts in zip(*self._truth, strict=True))
-        projection, _ = truth_projection(library, states, accelerations, times, columns)
+        projection, _, _ = trajectory_projection(library, states, accelerations, times, columns)
         return projection
 
 

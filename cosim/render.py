@@ -282,10 +282,12 @@ class _Viewer:
         ]
         if not tabs:
             raise RenderError("the recording's blueprint has no tabs to choose from")
-        contents = tabs[0]["contents"]
+        # the question tabs are the largest tab container (the event logs below are a second, of two)
+        chosen = max(tabs, key=lambda t: len(t["contents"]))
+        contents = chosen["contents"]
         if index >= len(contents):
             raise RenderError(f"the recording's blueprint has {len(contents)} tabs, not {index + 1}")
-        tabs[0]["active_tab"] = contents[index]
+        chosen["active_tab"] = contents[index]
         self.client.set_blueprint(tree, store_id=current.store_id)
 
     def _wait_until_loaded(self, deadline: float):

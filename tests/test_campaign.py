@@ -100,12 +100,12 @@ distribution = "gaussian"
 
 
 def test_an_invalid_run_is_refused_before_anything_is_submitted(tmp_path, capsys):
-    # A thrust bound of 2 mN cannot cancel the drag at 250 km: that grid point is refused by the scenario
-    # validator, under the run's grid point and the scenario key.
-    path = _campaign(tmp_path, "weak", '[[grid]]\n"spacecraft.max_thrust_n" = [0.02, 0.002]\n')
+    # A negative thrust bound is no scenario: that grid point is refused by the scenario validator, under the
+    # run's grid point and the scenario key (a weak thruster is valid, and a feasibility question: below).
+    path = _campaign(tmp_path, "weak", '[[grid]]\n"spacecraft.max_thrust_n" = [0.02, -0.002]\n')
     assert main(["campaign", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "grid point 1 (max_thrust_n=0.002): spacecraft.max_thrust_n" in err and "infeasible" in err
+    assert "grid point 1 (max_thrust_n=-0.002): spacecraft.max_thrust_n" in err
     assert not (tmp_path / "out").exists()
 
 
@@ -289,7 +289,8 @@ def external_cluster(tmp_path_factory):
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
     procs = [
         subprocess.Popen(
-            [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            # --no-dashboard alone still serves HTTP on 0.0.0.0: the address keeps it on loopback (docs/campaigns.md)
+            [dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--dashboard-address", "127.0.0.1:0"],
             stdout=subprocess.DEVNULL,
             stderr=(log / "scheduler.log").open("w"),
             env=env,
@@ -300,7 +301,7 @@ def external_cluster(tmp_path_factory):
             subprocess.Popen(
                 [
                     *(dask_cli, "worker", address, "--nworkers", "2", "--nthreads", "1", "--host", "127.0.0.1"),
-                    *("--no-dashboard", "--local-directory", str(log)),
+                    *("--dashboard-address", "127.0.0.1:0", "--local-directory", str(log)),
                 ],
                 stdout=subprocess.DEVNULL,
                 stderr=(log / "worker.log").open("w"),

@@ -108,7 +108,9 @@ def test_expected_entities_exist(recorded):
         expected |= {f"/model/coefficients/{n}/deployed/{mode}" for n in COEFFICIENT_NAMES}
         assert expected <= entities, sorted(expected - entities)
     assert {"/world/earth", "/scenario"} | {theory_path(n) for n in COEFFICIENT_NAMES} <= entities
-    assert len(RrdReader(path).blueprints()) == 1
+    # the provisional layout written when the file opens, then the one fitted to the run (shared ranges, the
+    # learned terms) sent at close as the default: exactly these two
+    assert len(RrdReader(path).blueprints()) == 2
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -323,12 +325,22 @@ def test_blueprint_answers_the_questions_with_the_modes_side_by_side():
     for tab in tabs.contents:
         views = _views(tab)
         assert views, tab.name
-        # No view mixes the modes: each one's name starts with its mode, and the modes have as many views.
+        # A per-mode view starts with its mode (the modes have as many); a view that compares the modes on one
+        # axis names every mode's colour; the learning views (one per term, every mode in it) name the term.
         counts = {mode: sum(str(v.name).startswith(f"{mode}:") for v in views) for mode in MODES}
-        assert counts["adaptive"] == counts["fixed"] == len(views) // 2, (tab.name, counts)
+        assert counts["adaptive"] == counts["fixed"], (tab.name, counts)
+        for v in views:
+            name = str(v.name)
+            compared = all(f"{m} " in name for m in MODES) or "[canonical]" in name or "gap" in name
+            assert (
+                any(name.startswith(f"{m}:") for m in MODES)
+                or compared
+                or "events" in name.lower()
+                or ("How to read" in name)
+            ), (tab.name, name)
     titles = [str(v.name) for v in _views(tabs)]
     assert any("after the 0.5 h approach" in t for t in titles)
-    assert "adaptive: truth and estimate relative to the reference, RTN (Hill) frame [m]" in titles
+    assert any(t.startswith("adaptive: RTN") and "truth (dark) and estimate (light)" in t for t in titles)
     with pytest.raises(ValueError, match="approach_s"):
         default_blueprint(MODES, COEFFICIENT_NAMES, approach_s=-1.0)
 

@@ -2,7 +2,8 @@
 
 ``results/<run_id>.parquet`` holds one row per mode of the run: every varied parameter (a column named by
 its scenario key), every :class:`~cosim.metrics.ModeMetrics` field, ``status`` (``ok``, ``failed`` or
-``lost-station``), ``error``, ``run_wall_time_s`` and ``worker``. A part file is written to a temporary name
+``lost-station``, ``not-judged``: the run ended before arrival, ``infeasible``: refused before flight, with its
+reason in ``error``), ``error``, ``run_wall_time_s`` and ``worker``. A part file is written to a temporary name
 and renamed, so an interrupted campaign never leaves a half-written one, and a finished run is never lost.
 """
 
@@ -34,7 +35,7 @@ __all__ = [
     "write_figures",
 ]
 
-STATUSES = ("ok", "failed", "lost-station")
+STATUSES = ("ok", "failed", "lost-station", "not-judged", "infeasible")
 # The run's own columns, before the parameters and the metrics.
 ROW_COLUMNS: dict[str, str] = {
     "run_id": "string",
@@ -51,10 +52,9 @@ ROW_COLUMNS: dict[str, str] = {
     "run_folder": "string",
 }
 _HINTS = get_type_hints(ModeMetrics)
+_KINDS: dict[Any, str] = {bool: "bool", bool | None: "bool", int: "int64", float: "float64", str: "string"}
 METRIC_COLUMNS: dict[str, str] = {
-    f.name: {bool: "bool", int: "int64", float: "float64", str: "string"}.get(_HINTS[f.name], "string")
-    for f in dataclasses.fields(ModeMetrics)
-    if f.name != "mode"
+    f.name: _KINDS.get(_HINTS[f.name], "string") for f in dataclasses.fields(ModeMetrics) if f.name != "mode"
 }
 # What differs between two runs of the same inputs: timings, memory, and where the run went.
 # What legitimately differs between two executions of the same run: where and how long it ran, and the
@@ -135,15 +135,21 @@ def _pct(x: np.ndarray, q: float) -> float:
 
 
 def robustness_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Per grid point and mode: runs, success rate (the run completed: no exception, no dead worker),
-    station-kept rate, median and p95 of the mean position error after the approach and of the delta-v
-    ratio after the approach (over the runs that completed)."""
+    """Per grid point and mode, over the feasible draws (an infeasible one is not flown): runs, success rate (the
+    run completed: no exception, no dead worker), station-kept rate, median and p95 of the mean position error
+    after the arrival and of the delta-v ratio after it (over the runs that completed), and the infeasible
+    draws set apart."""
     groups: dict[tuple[int, str], list[Mapping[str, Any]]] = {}
+    apart: dict[tuple[int, str], int] = {}
     for r in rows:
+        if r["status"] == "infeasible":
+            key = (int(r["grid_point"]), str(r["mode"]))
+            apart[key] = apart.get(key, 0) + 1
+            continue
         groups.setdefault((int(r["grid_point"]), str(r["mode"])), []).append(r)
     out = []
     for (gp, mode), rs in sorted(groups.items()):
-        done = [r for r in rs if r["status"] != "failed"]
+        done = [r for r in rs if r["status"] not in ("failed", "not-judged")]
         err = np.array([_f(r["mean_position_error_after_approach_m"]) for r in done], dtype=float)
         dvr = np.array([_f(r["delta_v_ratio_after_approach"]) for r in done], dtype=float)
         nav = np.array([_f(r["rms_navigation_position_error_m"]) for r in done], dtype=float)
@@ -153,8 +159,9 @@ def robustness_table(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "grid_label": rs[0]["grid_label"],
                 "mode": mode,
                 "runs": len(rs),
-                "success_rate": len(done) / len(rs),
-                "station_kept_rate": sum(bool(r["station_kept"]) for r in rs) / len(rs),
+                "infeasible": apart.get((gp, mode), 0),
+                "success_rate": sum(r["status"] != "failed" for r in rs) / len(rs),
+                "station_kept_rate": sum(r["station_kept"] is True for r in rs) / len(rs),
                 "error_median_m": _pct(err, 50),
                 "error_p95_m": _pct(err, 95),
                 "delta_v_ratio_median": _pct(dvr, 50),
@@ -171,14 +178,14 @@ def _f(v: Any) -> float:
 
 def format_markdown_table(table: Sequence[Mapping[str, Any]]) -> str:
     head = (
-        "| grid point | mode | runs | success | station kept | error median [m] | error p95 [m] "
+        "| grid point | mode | feasible runs | infeasible | success | station kept | error median [m] | error p95 [m] "
         "| Δv ratio median | Δv ratio p95 | nav. error median [m] |\n"
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
     )
     lines = [head]
     for t in table:
         lines.append(
-            f"| {t['grid_label']} | {t['mode']} | {t['runs']} | {100 * t['success_rate']:.0f} % "
+            f"| {t['grid_label']} | {t['mode']} | {t['runs']} | {t['infeasible']} | {100 * t['success_rate']:.0f} % "
             f"| {100 * t['station_kept_rate']:.0f} % | {t['error_median_m']:.3g} | {t['error_p95_m']:.3g} "
             f"| {t['delta_v_ratio_median']:.4f} | {t['delta_v_ratio_p95']:.4f} | {t['navigation_error_median_m']:.3g} |"
         )
@@ -272,9 +279,9 @@ def write_figures(
     import matplotlib.pyplot as plt
 
     campaign = Path(folder).name
-    done = [r for r in rows if r["status"] != "failed"]
+    written = _acquisition_figure(folder, rows)
+    done = [r for r in rows if r["status"] not in ("failed", "infeasible")]
     modes = sorted({str(r["mode"]) for r in done})
-    written = []
     numeric = [k for k in grid_keys if any(isinstance(r.get(k), (int, float)) for r in done)]
     for key, followers in _zipped(done, numeric).items():
         xs = sorted({r[key] for r in done if isinstance(r.get(key), (int, float)) and r.get(key) is not None})
@@ -337,11 +344,69 @@ def write_figures(
     return written
 
 
+_OFFSET_KEYS = tuple(f"orbit.initial_offset_rtn_m[{i}]" for i in range(3))
+
+
+def _acquisition_figure(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list[Path]:
+    """``acquisition.png`` where the initial offset is dispersed: per mode, the arrival on station against the
+    offset's size, coloured by the thrust bound (kept, lost, not judged by marker), the delta-v over its lower
+    bound (whole run) against the same, and the infeasible draws apart (refused before flight) with the share
+    of the feasible draws that kept station in the title."""
+    import matplotlib.pyplot as plt
+
+    if not rows or not all(k in rows[0] for k in _OFFSET_KEYS):
+        return []
+    thrust_key = "spacecraft.max_thrust_n"
+    written = []
+    for mode in sorted({str(r["mode"]) for r in rows}):
+        rs = [r for r in rows if r["mode"] == mode]
+        feasible = [r for r in rs if r["status"] != "infeasible"]
+        apart = [r for r in rs if r["status"] == "infeasible"]
+        kept = sum(r["station_kept"] is True for r in feasible)
+        size = {id(r): math.sqrt(sum(_f(r[k]) ** 2 for k in _OFFSET_KEYS)) for r in rs}
+        thrust = np.array([_f(r.get(thrust_key)) * 1e3 for r in feasible], dtype=float)
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
+        norm = plt.Normalize(np.nanmin(thrust), np.nanmax(thrust)) if np.isfinite(thrust).any() else None
+        for label, marker, test in (
+            ("kept", "o", lambda r: r["station_kept"] is True),
+            ("lost", "x", lambda r: r["station_kept"] is False),
+            ("not judged", "^", lambda r: r["station_kept"] is None),
+        ):
+            pick = [r for r in feasible if test(r)]
+            if not pick:
+                continue
+            x = [size[id(r)] for r in pick]
+            c = [_f(r.get(thrust_key)) * 1e3 for r in pick]
+            axes[0].scatter(x, [_f(r["arrival_h"]) for r in pick], c=c, norm=norm, cmap="viridis", marker=marker,
+                            s=22, label=f"{label} ({len(pick)})")  # fmt: skip
+            dots = axes[1].scatter(x, [_f(r["delta_v_ratio"]) for r in pick], c=c, norm=norm, cmap="viridis",
+                                   marker=marker, s=22, label=f"{label} ({len(pick)})")  # fmt: skip
+        if apart:
+            for ax in axes:
+                ax.scatter([size[id(r)] for r in apart], [0.0] * len(apart), marker="|", color="tab:red", s=80,
+                           label=f"infeasible, not flown ({len(apart)})")  # fmt: skip
+        if norm is not None and feasible:
+            fig.colorbar(dots, ax=axes[1], label="thrust bound [mN]")
+        axes[0].set_ylabel("arrival on station [h]")
+        axes[1].set_ylabel("delta-v / lower bound (whole run)")
+        axes[1].axhline(1.0, color="black", lw=0.8)
+        for ax in axes:
+            ax.set_xlabel("|initial offset| [m]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=8)
+        share = f"{kept} of {len(feasible)} feasible draws kept station" + (
+            f" ({100 * kept / len(feasible):.0f} %)" if feasible else ""
+        )
+        fig.suptitle(f"{mode}: {share}; {len(apart)} infeasible draw(s) refused before flight", fontsize=10)
+        written.append(_save(fig, folder / f"acquisition_{_safe(mode)}.png"))
+    return written
+
+
 def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequence[str], campaign: str):
     """The metrics per value of a categorical grid key (an epoch, a scenario name): one point per run and mode,
     side by side, the error on a log axis; a value whose runs all failed is named so on the axis."""
     failed = {v for v in labels if all(r["status"] == "failed" for r in done if r.get(key) == v)}
-    done = [r for r in done if r["status"] != "failed"]
+    done = [r for r in done if r["status"] not in ("failed", "infeasible")]
     fig, axes = plt.subplots(1, 2, figsize=(max(10.0, 1.1 * len(labels) + 4.0), 4.8))
     x = np.arange(len(labels))
     for ax, (metric, label, _) in zip(axes, _METRICS_PLOTTED, strict=True):
@@ -351,7 +416,7 @@ def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequenc
             for i, value in enumerate(labels):
                 runs = [r for r in done if r["mode"] == mode and r.get(key) == value]
                 for r in runs:
-                    ok = bool(r["station_kept"])
+                    ok = r["station_kept"] is True
                     ax.scatter(x[i] + offset, _f(r[metric]), s=36, color=_COLOURS.get(mode), marker="o" if ok else "x",
                                label=legend)  # fmt: skip
                     legend = None
