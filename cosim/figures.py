@@ -88,8 +88,8 @@ def _color(run: RunSeries, mode: str) -> str:
     return MODE_COLORS[run.modes.index(mode) % len(MODE_COLORS)]
 
 
-def _plot(ax, data: FigureData, panel: str, label: str, x: np.ndarray, y: np.ndarray, **style) -> None:
-    ax.plot(x, y, label=label, **style)
+def _plot(ax, data: FigureData, panel: str, label: str, x: np.ndarray, y: np.ndarray, legend=None, **style) -> None:
+    ax.plot(x, y, label=legend or label, **style)
     data.lines[f"{panel}/{label}"] = (np.asarray(x), np.asarray(y))
 
 
@@ -130,7 +130,7 @@ def _key(run: RunSeries) -> str:
     """What the shading and the dotted lines mean, for the suptitle."""
     parts = []
     if run.approach_s > 0:
-        parts.append(f"grey: the {run.approach_s / 3600:g} h approach")
+        parts.append(f"grey: the approach (on station from {run.approach_s / 3600:.2f} h)")
     kinds = {w.kind for w in run.windows}
     if "storm" in kinds:
         parts.append("orange: storms")
@@ -322,13 +322,13 @@ def learning(fig, run: RunSeries, metrics: Mapping[str, Any], data: FigureData) 
     n_panels = len(shown) + 1
     cols = {1: 1, 2: 2, 4: 2}.get(n_panels, 3)
     rows = math.ceil(n_panels / cols)
-    grid = fig.add_gridspec(rows, cols, **{**_MARGINS, "top": 0.85, "wspace": 0.3})
+    grid = fig.add_gridspec(rows, cols, **{**_MARGINS, "top": 0.83, "wspace": 0.3})
     for p, j in enumerate(shown):
         name = run.coefficient_names[j]
         data.panels.append(name)
         ax = fig.add_subplot(grid[p // cols, p % cols])
         exact, spread = _term_panel(ax, run, metrics, data, j, name)
-        _decorate(ax, run, data, approach=False, label=p == 0)
+        _decorate(ax, run, data, label=p == 0)
         _fit_axis(ax, exact, spread)
         _title(ax, data, f"{name} [canonical]\n{_sources(run, metrics, j, name)}", fontsize=8.5)
         ax.set_xlabel("time [h]")
@@ -357,8 +357,13 @@ def _term_panel(ax, run: RunSeries, metrics, data: FigureData, j: int, name: str
     for mode in run.modes:
         s, t, color = run.signals[mode], _hours(run, mode), _color(run, mode)
         deployed = s["coefficients"][:, j].astype(float)
-        _plot(ax, data, name, f"deployed {mode}", t, deployed, color=color, lw=3.2, alpha=0.45, drawstyle="steps-post")
-        exact.append(deployed)
+        on_station = deployed[t >= run.approach_s / 3600.0]
+        absent = not np.any(on_station != 0.0)  # not in the mode's model on station: zero, named in the title
+        legend = f"deployed {mode}" + (" (0: not in its model)" if absent and on_station.size else "")
+        _plot(ax, data, name, f"deployed {mode}", t, deployed, legend, color=color, lw=3.2, alpha=0.45,
+              drawstyle="steps-post")  # fmt: skip
+        if not absent:  # the axis fits the values on station (the commissioning model's before may leave it)
+            exact.append(on_station)
         candidate = s["candidate_coefficients"][:, j].astype(float)
         keep = np.isfinite(candidate)
         if keep.any():
@@ -441,6 +446,12 @@ def _fit_axis(ax, exact: Sequence[np.ndarray], spread: Sequence[np.ndarray]) -> 
     if not bounds:
         return
     lo, hi = min(bounds), max(bounds)
+    # at least 1 % of the value: differences below it (J2 against its projection, 1e-7 apart) are no news
+    least = 0.01 * max(abs(lo), abs(hi))
+    if hi - lo < least:
+        middle = 0.5 * (lo + hi)
+        lo, hi = middle - 0.5 * least, middle + 0.5 * least
     span = hi - lo
     pad = 0.1 * span if span > 0 else max(abs(hi) * 0.05, 1e-12)
     ax.set_ylim(lo - pad, hi + pad)
+    ax.ticklabel_format(axis="y", useOffset=False)

@@ -105,32 +105,12 @@ class CentralBody:
 
 # --- buffering -----------------------------------------------------------------------------------
 
-_VECTOR_FIELDS = (
-    "r_true",
-    "v_true",
-    "r_estimate",
-    "v_estimate",
-    "r_reference",
-    "v_reference",
-    "position_error_rtn",
-    "thrust_rtn",
-    "guidance_target_rtn",
-)
-_SCALAR_FIELDS = (
-    "position_error_log10",  # StepRecord properties, derived from its fields
-    "delta_v_excess",
-    "delta_v_ratio",
-    "navigation_position_error",
-    "navigation_velocity_error",
-    "delta_v",
-    "delta_v_lower_bound",
-    "covariance_trace",
-    "prediction_gap",
-    "prediction_gap_threshold",
-    "nmpc_solve_time",
-    "nmpc_status",
-    "effort_scale",
-)
+_VECTOR_FIELDS = ("r_true", "v_true", "r_estimate", "v_estimate", "r_reference", "v_reference",
+                  "position_error_rtn", "thrust_rtn", "guidance_target_rtn")  # fmt: skip
+# the first three are StepRecord properties, derived from its fields
+_SCALAR_FIELDS = ("position_error_log10", "delta_v_excess", "delta_v_ratio", "navigation_position_error",
+                  "navigation_velocity_error", "delta_v", "delta_v_lower_bound", "covariance_trace", "prediction_gap",
+                  "prediction_gap_threshold", "nmpc_solve_time", "nmpc_status", "effort_scale")  # fmt: skip
 
 
 class _ModeBuffer:
@@ -304,6 +284,7 @@ class Recorder:
         self._last_threshold = dict.fromkeys(self.modes, math.nan)
         self.library, self.windows, self.prior_terms = library, tuple(windows), frozenset(prior_terms)
         self._summaries = {mode: ModeSummary(theory.size, self.approach_s) for mode in self.modes}
+        self._arrivals: dict[str, float] = {}  # each mode's first guidance_arrived [s]
         self._fitted_layout = blueprint is None  # a user's layout is kept as given
         self._trail_duration_s = trail_duration_s
         if blueprint is None:
@@ -358,6 +339,8 @@ class Recorder:
 
     def on_event(self, event: RunEvent) -> None:
         self.log_event(event.mode, event.step, event.time_s, event.kind, event.message, event.level)
+        if event.kind == "guidance_arrived":
+            self._arrivals.setdefault(event.mode, float(event.time_s))
         if event.kind == "model_update" and event.coefficients is not None:
             self.log_model_update(event.mode, event.step, event.time_s, event.coefficients)
             if event.values is not None and "information_share" in event.values:
@@ -574,13 +557,15 @@ class Recorder:
             facts=facts,
         )
 
-    def _log_windows(self) -> None:
-        """The approach, storms and outages: bars in the events strip, and events at their start."""
+    def _log_windows(self, arrival: bool = False) -> None:
+        """The approach, storms and outages: bars in the events strip, and events at their start (the approach
+        alone, once the flight's arrival is known: ``arrival``)."""
         rec = self._rec
-        spans = [("approach", 0.0, self.approach_s / 3600.0, "the approach")] if self.approach_s > 0 else []
-        spans += [(w.kind, w.start_h, w.end_h, w.label) for w in self.windows]
+        approach = f"the approach (on station from {self.approach_s / 3600.0:.2f} h)"
+        spans = [("approach", 0.0, self.approach_s / 3600.0, approach)] if self.approach_s > 0 else []
+        spans += [] if arrival else [(w.kind, w.start_h, w.end_h, w.label) for w in self.windows]
         for i, (kind, start_h, end_h, label) in enumerate(spans):
-            entity = f"{TIMELINE_PATH}/{kind}/{i}"
+            entity = f"{TIMELINE_PATH}/{kind}/{'arrival' if arrival else i}"
             rec.log(entity, rr.SeriesLines(colors=[_WINDOW_COLORS[kind]], names=[label], widths=[8.0]), static=True)
             row = _WINDOW_ROWS[kind]
             rec.send_columns(
@@ -595,6 +580,11 @@ class Recorder:
 
     def _finish(self) -> None:
         """At the end: each mode's truth projection, the trajectory's axes, and the layout fitted to the run."""
+        if self.approach_s <= 0.0 and self._arrivals:  # orbit.approach_h = "auto": from the last mode's arrival
+            self.approach_s = max(self._arrivals.values())
+            for summary in self._summaries.values():
+                summary.approach_s = self.approach_s
+            self._log_windows(arrival=True)
         facts = layout_facts(
             self._summaries, self.coefficient_names, self.theoretical_coefficients, self.library, self.prior_terms
         )

@@ -246,7 +246,7 @@ def default_blueprint(
         end=rrb.TimeRangeBoundary.infinite(),
     )
     # With orbit.approach_h = "auto" the arrival is the flight's own (the guidance_arrived event), unknown here.
-    approach = f"the {approach_s / 3600.0:g} h approach"
+    approach = f"the approach (to {approach_s / 3600.0:.2f} h)"
     first = f" ({approach} first)" if approach_s > 0 else ""
     later = f"after {approach}" if approach_s > 0 else "(arrival: see the key events)"
     every = ", ".join(f"{m} {_COLOUR_NAMES[i % len(_COLOUR_NAMES)]}" for i, m in enumerate(modes))

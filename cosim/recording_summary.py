@@ -34,8 +34,8 @@ class ModeSummary:
     """Running facts of one mode's steps (see the module docstring)."""
 
     def __init__(self, n_coefficients: int, approach_s: float) -> None:
-        self.approach_s = approach_s
-        self.rtn_after = 0.0
+        self.approach_s = approach_s  # moved to the flight's arrival at the end (Recorder, orbit.approach_h = "auto")
+        self._error_peaks: list[tuple[np.ndarray, np.ndarray]] = []  # per block: times, max |RTN error| per step
         self.approach = 0.0
         self.thrust_peaks: list[np.ndarray] = []  # per step, max |u_k| [m/s^2]
         self.deployed = np.zeros(n_coefficients, dtype=bool)
@@ -59,8 +59,7 @@ class ModeSummary:
         if not times.size:
             return
         after = times >= self.approach_s
-        if after.any():
-            self.rtn_after = max(self.rtn_after, float(np.max(np.abs(error_rtn[after]))))
+        self._error_peaks.append((times[after], np.max(np.abs(error_rtn[after]), axis=1)))
         self.approach = max(self.approach, float(np.nanmax(np.abs(np.concatenate([error_rtn, target_rtn])))))
         self.thrust_peaks.append(np.max(np.abs(thrust_rtn), axis=1))
         self.deployed |= np.any(coefficients != 0.0, axis=0)
@@ -72,6 +71,12 @@ class ModeSummary:
         if keep.any():
             self._truth.append((state_true[keep], a_natural_true[keep], times[keep]))
 
+    @property
+    def rtn_after(self) -> float:
+        """The largest |RTN error component| from ``approach_s`` on [m] (0 without a step)."""
+        peaks = [p[t >= self.approach_s] for t, p in self._error_peaks]
+        return max((float(p.max()) for p in peaks if p.size), default=0.0)
+
     def truth_projection(self, library: CandidateLibrary) -> np.ndarray | None:
         """The truth's projection onto the final deployed terms after the approach (canonical; NaN elsewhere),
         or None without samples."""
@@ -79,6 +84,10 @@ class ModeSummary:
         if not self._truth or not columns:
             return None
         states, accelerations, times = (np.concatenate(parts) for parts in zip(*self._truth, strict=True))
+        keep = times >= self.approach_s
+        if not keep.any():
+            return None
+        states, accelerations, times = states[keep], accelerations[keep], times[keep]
         projection, _, _ = trajectory_projection(library, states, accelerations, times, columns)
         return projection
 

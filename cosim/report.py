@@ -123,8 +123,8 @@ def _markdown(run: RunSeries, metrics: Mapping[str, ModeMetrics] | None) -> str:
     if present:
         lines += [format_markdown_table(present), ""]
     lines += [
-        f'"After the approach" is t >= {approach_h:g} h. The max error after the approach is the largest '
-        "|truth - reference| over every control node from then to the end.",
+        f'"After the approach" is t >= {approach_h:.4g} h (the arrival on station). The max error after the '
+        "approach is the largest |truth - reference| over every control node from then to the end.",
         "",
     ]
     if run.windows:
@@ -142,12 +142,14 @@ def _markdown(run: RunSeries, metrics: Mapping[str, ModeMetrics] | None) -> str:
     for mode in run.modes:
         s = run.signals[mode]
         dv, lb = float(s["delta_v"][-1]), float(s["delta_v_lower_bound"][-1])
+        if mode in present:  # the table's numbers: the page states one value (the saved series may differ at 1e-4)
+            dv, lb = present[mode].delta_v_m_s, present[mode].delta_v_lower_bound_m_s
         ratio = f"{dv / lb:.4f}" if lb > 0 else "nan"
         lines.append(f"* {mode}: {dv:.4f} m/s against a lower bound of {lb:.4f} m/s (ratio {ratio}, whole run)")
     lines += ["", "## When and how did the model change?", "", "![learning](learning.png)", ""]
     identification = format_identification_markdown({m: x.identification for m, x in present.items()}, list(present))
     if identification:
-        lines += [identification, ""]
+        lines += [identification.rstrip("\n"), ""]
     phases = format_phases(present, markdown=True) if present else ""
     if phases:
         lines += [phases, ""]

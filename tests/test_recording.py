@@ -339,7 +339,7 @@ def test_blueprint_answers_the_questions_with_the_modes_side_by_side():
                 or ("How to read" in name)
             ), (tab.name, name)
     titles = [str(v.name) for v in _views(tabs)]
-    assert any("after the 0.5 h approach" in t for t in titles)
+    assert any("after the approach (to 0.50 h)" in t for t in titles)
     assert any(t.startswith("adaptive: RTN") and "truth (dark) and estimate (light)" in t for t in titles)
     with pytest.raises(ValueError, match="approach_s"):
         default_blueprint(MODES, COEFFICIENT_NAMES, approach_s=-1.0)
@@ -389,3 +389,23 @@ def test_recording_a_full_run_keeps_every_step(tmp_path):
                 recorder.log_step(mode, replace(template[mode][k % 20], step=k, time_s=k * STEP_S))
     steps, _, _ = _scalars(tmp_path / "cost.rrd", "/control/delta_v/actual/fixed")
     np.testing.assert_array_equal(steps, np.arange(n_steps))
+
+
+def test_auto_arrival_moves_the_fitted_layout_to_the_flights_arrival(tmp_path):
+    """With orbit.approach_h = "auto" the recorder opens without an approach; the layout sent at the end starts
+    its after-the-approach views, ranges and truth projection at the last mode's guidance_arrived event."""
+    signals = _signals(100)
+    recorder = _recorder(tmp_path / "auto.rrd", flush_every=32)
+    arrival_s = float(signals["adaptive"][40].time_s)
+    for k in range(100):
+        for mode in MODES:
+            recorder.log_step(mode, signals[mode][k])
+            if k == 40:
+                recorder.on_event(RunEvent(mode, k, arrival_s, "guidance_arrived", "on station"))
+    before = {m: s.rtn_after for m, s in recorder._summaries.items()}
+    recorder.close()
+    assert recorder.approach_s == arrival_s
+    for mode in MODES:
+        after = max(float(np.max(np.abs(r.position_error_rtn))) for r in signals[mode] if r.time_s >= arrival_s)
+        assert recorder._summaries[mode].rtn_after == pytest.approx(after)
+        assert recorder._summaries[mode].rtn_after <= before[mode]
