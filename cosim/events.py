@@ -42,6 +42,7 @@ KEY_EVENT_KINDS = (
     "guidance_transfer_planned",
     "guidance_transfer_stretched",
     "guidance_transfer_infeasible",
+    "guidance_arrived",
     "approach",
     "identification_change_detected",
     "navigation_divergence_reset",
@@ -133,7 +134,7 @@ def format_events_table(
     width: int = 110,
 ) -> str:
     """Every mode's events (and the scenario's windows) in time order, one row each: time [h], mode, level,
-    kind and the message's first line, cut to ``width`` characters. ``kinds`` keeps the kinds that start with
+    kind and the message on one line, cut to ``width`` characters. ``kinds`` keeps the kinds that start with
     one of its strings; ``counts`` (mode -> kind -> count) adds the events no longer in ``events``."""
     rows = [dict(e, mode=mode) for mode, evs in events.items() if not modes or mode in modes for e in evs]
     if not modes or "scenario" in modes:
@@ -150,10 +151,9 @@ def format_events_table(
     head = f"{'t [h]':>8}  {'mode':<{mode_width}}  {'level':<5}  {'kind':<{kind_width}}  message"
     lines = [head, "-" * len(head)]
     for r in rows:
-        first = str(r["message"]).splitlines()[0] if str(r["message"]) else ""
-        more = " ..." if "\n" in str(r["message"]) else ""
+        message = " ".join(line.strip() for line in str(r["message"]).splitlines())  # one row (the coefficients)
         text = f"{float(r['time_s']) / 3600.0:8.2f}  {r['mode']!s:<{mode_width}}  {r['level']!s:<5}  "
-        text += f"{r['kind']!s:<{kind_width}}  {first}{more}"
+        text += f"{r['kind']!s:<{kind_width}}  {message}"
         lines.append(text if len(text) <= width else text[: width - 3] + "...")
     shown = len(rows)
     lines.append(f"{shown} event{'s' if shown != 1 else ''}" + (" (key events only)" if key_only else ""))

@@ -448,8 +448,10 @@ class Recorder:
             raise ValueError(f"unknown mode {mode!r}; this recorder has modes {', '.join(self.modes)}") from None
 
     def _log_drag_truth(self, mode: str, marks: list[tuple[int, float, np.ndarray]]) -> None:
-        rec, paths = self._rec, self._paths[mode]
+        rec, paths, kept = self._rec, self._paths[mode], self._summaries[mode].drag_truth
         for step, sim_time_s, values in marks:
+            for name, value in zip(self._drag_names, values, strict=True):
+                kept.setdefault(name, []).append((float(sim_time_s), float(value)))
             rec.set_time(STEP_TIMELINE, sequence=int(step))
             rec.set_time(SIM_TIME_TIMELINE, duration=float(sim_time_s))
             for name, value in zip(self._drag_names, values, strict=True):

@@ -182,6 +182,7 @@ class LayoutFacts:
         omitted: coefficient -> why it has no view.
         scale_m: the length of the trajectory views' RTN axes and their grid spacing [m].
         acceleration_unit_m_s2: the canonical acceleration unit, for the gap view's title.
+        term_ranges: coefficient -> its view's y range: the values on station, the theory and the truth.
     """
 
     rtn_after_m: float | None = None
@@ -192,6 +193,7 @@ class LayoutFacts:
     omitted: Mapping[str, str] = field(default_factory=dict)
     scale_m: float | None = None
     acceleration_unit_m_s2: float | None = None
+    term_ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
 def default_blueprint(
@@ -325,6 +327,7 @@ def default_blueprint(
                 *([] if n in paths[modes[0]].drag_truth else [paths[m].truth_projection[n] for m in modes]),
             ],
             name=f"{n} [canonical]" + (f": {facts.sources[n]}" if n in facts.sources else ""),
+            axis_y=rrb.ScalarAxis(range=facts.term_ranges[n]) if n in facts.term_ranges else None,
         )
         for n in shown
     ]

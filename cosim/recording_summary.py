@@ -24,7 +24,7 @@ from cosim.identification_report import (
 )
 from cosim.recording_layout import LayoutFacts
 
-__all__ = ["ModeSummary", "layout_facts", "round_scale"]
+__all__ = ["ModeSummary", "layout_facts", "round_scale", "fitted_range"]
 
 # The sources as the views' titles say them (short: the titles are cut at the view's width).
 _SHORT = {GIVEN: "given by the prior", LEARNED_FROM_DATA: "learned at commissioning", "not in its model": "absent"}
@@ -44,6 +44,8 @@ class ModeSummary:
         self.final = np.zeros(n_coefficients)
         self.information_share: dict[str, float] | None = None
         self._truth: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []  # after the approach: state, a, t
+        self._changes: list[tuple[float, np.ndarray]] = []  # (time, deployed coefficients) where they change
+        self.drag_truth: dict[str, list[tuple[float, float]]] = {}  # drag name -> its hourly (time, truth)
 
     def add_block(
         self,
@@ -66,6 +68,10 @@ class ModeSummary:
         finite = np.where(np.isfinite(candidate), candidate, 0.0)
         self.estimated |= np.any(finite != 0.0, axis=0)
         self.estimate_max = np.maximum(self.estimate_max, np.max(np.abs(finite), axis=0))
+        changed = np.flatnonzero(np.any(coefficients[1:] != coefficients[:-1], axis=1)) + 1
+        if not self._changes or np.any(coefficients[0] != self.final):
+            changed = np.concatenate([[0], changed])
+        self._changes += [(float(times[i]), coefficients[i].copy()) for i in changed]
         self.final = coefficients[-1].copy()
         keep = after & np.all(np.isfinite(a_natural_true), axis=1)
         if keep.any():
@@ -76,6 +82,12 @@ class ModeSummary:
         """The largest |RTN error component| from ``approach_s`` on [m] (0 without a step)."""
         peaks = [p[t >= self.approach_s] for t, p in self._error_peaks]
         return max((float(p.max()) for p in peaks if p.size), default=0.0)
+
+    def on_station(self, j: int) -> np.ndarray:
+        """The values coefficient ``j`` was deployed at from ``approach_s`` on (the one in force then, and later)."""
+        start = [k for k, (t, _) in enumerate(self._changes) if t <= self.approach_s]
+        first = start[-1] if start else 0
+        return np.array([c[j] for t, c in self._changes[first:]], dtype=float)
 
     def truth_projection(self, library: CandidateLibrary) -> np.ndarray | None:
         """The truth's projection onto the final deployed terms after the approach (canonical; NaN elsewhere),
@@ -140,6 +152,16 @@ def layout_facts(
             by_source.setdefault(source, []).append(mode)
         sources[name] = "; ".join(f"{', '.join(ms)} {_SHORT.get(source, source)}" for source, ms in by_source.items())
     rtn_after = max((s.rtn_after for s in summaries.values()), default=0.0)
+    projections = [s.truth_projection(library) for s in summaries.values()] if library is not None else []
+    ranges = {}
+    for name in shown:
+        j = list(coefficient_names).index(name)
+        values = [float(theory[j]), *(float(p[j]) for p in projections if p is not None)]
+        for s in summaries.values():
+            values += [v for t, v in s.drag_truth.get(name, []) if t >= s.approach_s]
+            held = s.on_station(j)
+            values += list(held) if np.any(held != 0.0) else []  # a mode without the term: named, not fitted
+        ranges[name] = fitted_range(values)
     return LayoutFacts(
         rtn_after_m=1.15 * rtn_after if rtn_after > 0 else None,
         approach_m=1.1 * max((s.approach for s in summaries.values()), default=0.0) or None,
@@ -149,7 +171,22 @@ def layout_facts(
         omitted=omitted,
         scale_m=round_scale(rtn_after),
         acceleration_unit_m_s2=float(library.units.acceleration_unit) if library is not None else None,
+        term_ranges={n: r for n, r in ranges.items() if r is not None},
     )
+
+
+def fitted_range(values: Sequence[float]) -> tuple[float, float] | None:
+    """A y range that holds ``values`` with 10 % to spare, at least 1 % of their size wide (differences below
+    that, J2 against its projection 1e-7 apart, are no news); None without a finite value."""
+    finite = [v for v in values if math.isfinite(v)]
+    if not finite:
+        return None
+    lo, hi = min(finite), max(finite)
+    least = 0.01 * max(abs(lo), abs(hi))
+    if hi - lo < least:
+        lo, hi = 0.5 * (lo + hi) - 0.5 * least, 0.5 * (lo + hi) + 0.5 * least
+    pad = 0.1 * (hi - lo) if hi > lo else 1e-12
+    return lo - pad, hi + pad
 
 
 def _term_name(library: CandidateLibrary | None, j: int, name: str) -> str:

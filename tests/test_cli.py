@@ -46,6 +46,11 @@ def test_set_overrides_are_validated_like_the_file(capsys):
     assert main(args) == 2
     err = capsys.readouterr().err
     assert "sensor.sigma_position_m: -3 is below the minimum 0" in err and "orbit.nothing: unknown key" in err
+    # the command line's typo is the command line's: each problem names its --set argument, and the shipped
+    # file is only the context, never the culprit
+    assert "orbit-cosim: error: --set does not fit the scenario" in err
+    assert "--set sensor.sigma_position_m=-3: sensor.sigma_position_m:" in err and "--set orbit.nothing=1:" in err
+    assert "vleo-250km.toml: sensor" not in err and "vleo-250km.toml: orbit" not in err
     assert main(["run", "vleo-250km", "--set", "broken", "--quiet"]) == 2
     assert "expected TABLE.KEY=VALUE" in capsys.readouterr().err
 
@@ -82,3 +87,19 @@ def test_set_overrides_reach_the_run_and_its_stored_scenario(tmp_path, truth_fmu
     )
     (folder,) = tmp_path.iterdir()
     assert load_scenario(folder / "scenario.toml").sensor.sigma_position_m == 2.5
+
+
+def test_the_first_seconds_of_a_run_say_what_they_do(monkeypatch, capsys):
+    """Before the heavy imports and the FMU build the console says what is happening (they took 7.6 s silent)."""
+    import cosim.runner
+    from cosim.output import OutputError
+
+    def stub(*args, **kwargs):
+        raise OutputError("stub: the run itself is not under test")
+
+    monkeypatch.setattr(cosim.runner, "run", stub)
+    assert main(["run", "vleo-250km", "--duration", "1"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("orbit-cosim: loading the flight software and the solvers")
+    assert err[1].startswith("orbit-cosim: loaded in ") and "building the truth FMU" in err[1]
+    assert "stub" in err[2]

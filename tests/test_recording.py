@@ -409,3 +409,30 @@ def test_auto_arrival_moves_the_fitted_layout_to_the_flights_arrival(tmp_path):
         after = max(float(np.max(np.abs(r.position_error_rtn))) for r in signals[mode] if r.time_s >= arrival_s)
         assert recorder._summaries[mode].rtn_after == pytest.approx(after)
         assert recorder._summaries[mode].rtn_after <= before[mode]
+
+
+def test_term_views_fit_the_values_on_station_not_a_mode_without_the_term():
+    """The learning views' y ranges hold the deployed values from the arrival on, the theory and the truth; a
+    mode whose model lacks the term (zero) and the commissioning value before the arrival do not stretch them."""
+    from cosim.recording_summary import ModeSummary, fitted_range, layout_facts
+
+    n, names, theory = 40, ("gravity", "drag"), np.array([-1.0, -5.0e-6])
+    times = np.arange(n) * 60.0
+    summaries = {}
+    for mode, drag in (("adaptive", -5.1e-6), ("fixed", 0.0)):
+        coefficients = np.tile([-1.00125, 0.0], (n, 1))
+        coefficients[10:] = [-1.0, drag] if mode == "adaptive" else [-1.00125, 0.0]
+        s = ModeSummary(2, 0.0)
+        for block in (slice(0, 25), slice(25, n)):  # a change inside the first block, none at the boundary
+            z = np.zeros((len(times[block]), 3))
+            s.add_block(times[block], z, z, z, coefficients[block], np.full_like(coefficients[block], np.nan),
+                        np.zeros((len(times[block]), 6)), np.full_like(z, np.nan))  # fmt: skip
+        s.approach_s = 900.0  # the arrival, known at the end
+        summaries[mode] = s
+    np.testing.assert_array_equal(summaries["adaptive"].on_station(1), [-5.1e-6])
+    facts = layout_facts(summaries, names, theory, None, ())
+    lo, hi = facts.term_ranges["drag"]
+    assert lo < -5.1e-6 and hi > -5.0e-6 and hi < 0.0, (lo, hi)  # the fixed mode's zero is outside
+    assert fitted_range([1.623939e-3, 1.6239392e-3]) == pytest.approx(
+        (1.623939e-3 - 0.6 * 1.6239392e-5, 1.623939e-3 + 0.6 * 1.6239392e-5), rel=1e-3
+    )  # at least 1 % of the value wide

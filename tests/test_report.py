@@ -239,3 +239,15 @@ def test_a_real_run_writes_its_report(tmp_path, truth_fmu3):
     console = stream.getvalue()
     assert "commissioning  20.0 %" in console and "ETA" in console
     assert "report: 3 figures" in console
+
+
+def test_events_command_prints_the_runs_events_as_a_table(synthetic, capsys):
+    folder, _, _ = synthetic
+    assert main(["events", str(folder), "--key"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["t", "[h]", "mode", "level", "kind", "message"]
+    updates = [line for line in out if "model_update" in line]
+    assert [line.split()[0] for line in updates] == ["0.83", "2.50"] and all("adaptive" in u for u in updates)
+    assert out[-1] == "2 events (key events only)"
+    assert main(["events", str(folder), "--mode", "cruise"]) == 2
+    assert "--mode cruise: the run has the modes adaptive, fixed" in capsys.readouterr().err
