@@ -14,6 +14,7 @@ import json
 import math
 import os
 import secrets
+import textwrap
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, get_type_hints
@@ -308,8 +309,8 @@ def write_figures(
             ax.set_xlabel(key_label(key) + along)
             ax.set_ylabel(label)
             n = f"n = {min(counts)} runs per point" if len(counts) == 1 else f"n = {min(counts)}-{max(counts)} runs"
-            ax.set_title(f"{campaign}: {label.split(' [')[0]} against {key_label(key).split(' [')[0]}\n({n} and mode)",
-                         fontsize=10)  # fmt: skip
+            question = f"{campaign}: {label.split(' [')[0]} against {key_label(key).split(' [')[0]}"
+            ax.set_title(textwrap.fill(question, 80) + f"\n({n} and mode)", fontsize=10)
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
             written.append(_save(fig, folder / f"{stem}_vs_{_safe(key)}.png"))
@@ -420,9 +421,9 @@ def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequenc
                     ax.scatter(x[i] + offset, _f(r[metric]), s=36, color=_COLOURS.get(mode), marker="o" if ok else "x",
                                label=legend)  # fmt: skip
                     legend = None
-        counts = [sum(1 for r in done if r.get(key) == v) for v in labels]
+        counts = [max(sum(1 for r in done if r.get(key) == v and r["mode"] == m) for m in modes) for v in labels]
         names = [
-            (v[:10] if key == "scenario.epoch" else v) + ("\n(failed)" if v in failed else f"\nn = {n}")
+            (v[:10] if key == "scenario.epoch" else v) + ("\n(failed)" if v in failed else f"\nn = {n} a mode")
             for v, n in zip(labels, counts, strict=True)
         ]
         ax.set_xticks(x, names, rotation=30, ha="right")
@@ -433,8 +434,8 @@ def _per_value_figure(plt, done, key: str, labels: Sequence[str], modes: Sequenc
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
     axes[0].set_yscale("log")
-    fig.suptitle(f"{campaign}: the station keeping per {key_label(key)} (one point per run and mode; n: runs)",
-                 fontsize=11)  # fmt: skip
+    title = f"{campaign}: the station keeping per {key_label(key)} (one point per run and mode; n: runs of each mode)"
+    fig.suptitle(title, fontsize=11)
     return fig
 
 
