@@ -176,7 +176,7 @@ class LayoutFacts:
     Attributes:
         rtn_after_m: the RTN error after the approach, largest |component| over every mode [m].
         approach_m: the RTN error and the planned transfer over the whole run, largest |component| [m].
-        thrust_limit: the thrust axis' half-range [m/s^2], fitted to the signal (not to the bound).
+        thrust_limit: the thrust axis' half-range [m/s^2], fitted to the signal from the arrival (not to the bound).
         shown: the coefficients that get a view (a mode deployed or estimated them); None: all.
         sources: coefficient -> where each mode's value comes from (the view's title).
         omitted: coefficient -> why it has no view.
@@ -248,7 +248,7 @@ def default_blueprint(
         end=rrb.TimeRangeBoundary.infinite(),
     )
     # With orbit.approach_h = "auto" the arrival is the flight's own (the guidance_arrived event), unknown here.
-    approach = f"the approach (to {approach_s / 3600.0:.2f} h)"
+    approach = f"the approach to {approach_s / 3600.0:.2f} h"
     first = f" ({approach} first)" if approach_s > 0 else ""
     later = f"after {approach}" if approach_s > 0 else "(arrival: see the key events)"
     every = ", ".join(f"{m} {_COLOUR_NAMES[i % len(_COLOUR_NAMES)]}" for i, m in enumerate(modes))
@@ -302,15 +302,17 @@ def default_blueprint(
         ),
         _series_view(
             contents=[paths[m].delta_v_ratio for m in modes],
-            name=f"delta-v / lower bound {later}: {every}",
+            name=f"delta-v / lower bound, whole run, shown {later}: {every}",
             time_ranges=after,
         ),
         side_by_side(
             lambda m: _series_view(
                 contents=[*(paths[m].thrust[c] for c in RTN_COMPONENTS), *(THRUST_BOUND_PATHS * thrust_bound_shown)],
-                name=f"{m}: thrust acceleration [m/s^2], radial red, along-track green, normal blue"
-                + (f"; bound |u| <= {bound:.3g} m/s^2" if math.isfinite(bound) else "")
-                + ("" if thrust_bound_shown else " (off the axis)"),
+                name=f"{m}: thrust acceleration [m/s^2]"
+                + (f", bound {bound:.3g}" if math.isfinite(bound) else "")
+                + ("" if thrust_bound_shown else " (off the axis)")
+                + ("; fitted from the arrival" if approach_s > 0 else "")
+                + ": R red, T green, N blue",
                 axis_y=_axis(facts.thrust_limit),
             )
         ),

@@ -37,7 +37,7 @@ class ModeSummary:
         self.approach_s = approach_s  # moved to the flight's arrival at the end (Recorder, orbit.approach_h = "auto")
         self._error_peaks: list[tuple[np.ndarray, np.ndarray]] = []  # per block: times, max |RTN error| per step
         self.approach = 0.0
-        self.thrust_peaks: list[np.ndarray] = []  # per step, max |u_k| [m/s^2]
+        self.thrust_peaks: list[tuple[np.ndarray, np.ndarray]] = []  # per block: times, per step max |u_k| [m/s^2]
         self.deployed = np.zeros(n_coefficients, dtype=bool)
         self.estimated = np.zeros(n_coefficients, dtype=bool)
         self.estimate_max = np.zeros(n_coefficients)
@@ -63,7 +63,7 @@ class ModeSummary:
         after = times >= self.approach_s
         self._error_peaks.append((times[after], np.max(np.abs(error_rtn[after]), axis=1)))
         self.approach = max(self.approach, float(np.nanmax(np.abs(np.concatenate([error_rtn, target_rtn])))))
-        self.thrust_peaks.append(np.max(np.abs(thrust_rtn), axis=1))
+        self.thrust_peaks.append((times, np.max(np.abs(thrust_rtn), axis=1)))
         self.deployed |= np.any(coefficients != 0.0, axis=0)
         finite = np.where(np.isfinite(candidate), candidate, 0.0)
         self.estimated |= np.any(finite != 0.0, axis=0)
@@ -124,7 +124,11 @@ def layout_facts(
 ) -> LayoutFacts:
     """The ranges every mode shares, the coefficients worth a view and each one's source per mode."""
     modes = list(summaries)
-    peaks = np.concatenate([p for s in summaries.values() for p in s.thrust_peaks] or [np.empty(0)])
+    # the axis fits the station keeping's thrust (from the arrival; the approach's peaks may leave it)
+    on_station = [p[t >= s.approach_s] for s in summaries.values() for t, p in s.thrust_peaks]
+    if not any(p.size for p in on_station):
+        on_station = [p for s in summaries.values() for _, p in s.thrust_peaks]
+    peaks = np.concatenate(on_station or [np.empty(0)])
     thrust = 1.15 * float(np.percentile(peaks, 99.5)) if peaks.size else None
     deployed = np.any([s.deployed for s in summaries.values()], axis=0)
     estimated = np.any([s.estimated for s in summaries.values()], axis=0)

@@ -339,7 +339,7 @@ def test_blueprint_answers_the_questions_with_the_modes_side_by_side():
                 or ("How to read" in name)
             ), (tab.name, name)
     titles = [str(v.name) for v in _views(tabs)]
-    assert any("after the approach (to 0.50 h)" in t for t in titles)
+    assert any("after the approach to 0.50 h" in t for t in titles)
     assert any(t.startswith("adaptive: RTN") and "truth (dark) and estimate (light)" in t for t in titles)
     with pytest.raises(ValueError, match="approach_s"):
         default_blueprint(MODES, COEFFICIENT_NAMES, approach_s=-1.0)
