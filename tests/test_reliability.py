@@ -400,11 +400,11 @@ def test_the_built_fmu_is_readable_by_everyone(truth_fmu3):
         assert stat.S_IMODE(path.stat().st_mode) & 0o044 == 0o044, oct(path.stat().st_mode)
 
 
-def test_the_exit_status_table_in_the_readme_matches_the_cli():
+def test_the_exit_status_table_in_the_docs_matches_the_cli():
     from cosim import cli
 
-    readme = (ROOT / "README.md").read_text()
-    table = readme[readme.index("## Exit statuses and failures") :]
+    outputs = (ROOT / "docs" / "outputs.md").read_text()  # moved from the README, which links to it
+    table = outputs[outputs.index("## Exit statuses and failures") :]
     for status in (0, cli.EXIT_BAD_INPUT, cli.EXIT_STATION_LOST, cli.EXIT_INTERRUPTED, 143, 129):
         assert f"| {status} |" in table, status
 
