@@ -424,6 +424,11 @@ class Recorder:
             self._rec.disconnect()
 
     @property
+    def summaries(self) -> dict[str, ModeSummary]:
+        """What the recorder measured of each mode for the layout it sends at the end (read only)."""
+        return dict(self._summaries)
+
+    @property
     def closed(self) -> bool:
         return self._closed
 

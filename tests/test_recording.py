@@ -402,13 +402,13 @@ def test_auto_arrival_moves_the_fitted_layout_to_the_flights_arrival(tmp_path):
             recorder.log_step(mode, signals[mode][k])
             if k == 40:
                 recorder.on_event(RunEvent(mode, k, arrival_s, "guidance_arrived", "on station"))
-    before = {m: s.rtn_after for m, s in recorder._summaries.items()}
+    before = {m: s.rtn_after for m, s in recorder.summaries.items()}
     recorder.close()
     assert recorder.approach_s == arrival_s
     for mode in MODES:
         after = max(float(np.max(np.abs(r.position_error_rtn))) for r in signals[mode] if r.time_s >= arrival_s)
-        assert recorder._summaries[mode].rtn_after == pytest.approx(after)
-        assert recorder._summaries[mode].rtn_after <= before[mode]
+        assert recorder.summaries[mode].rtn_after == pytest.approx(after)
+        assert recorder.summaries[mode].rtn_after <= before[mode]
 
 
 def test_term_views_fit_the_values_on_station_not_a_mode_without_the_term():
