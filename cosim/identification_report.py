@@ -34,7 +34,7 @@ collinear ones keeps its number.
 from __future__ import annotations
 
 import math
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 
 import numpy as np
 
@@ -46,6 +46,10 @@ __all__ = [
     "LEARNED_SHARE",
     "identification_report",
     "truth_projection",
+    "trajectory_projection",
+    "active_columns",
+    "term_source",
+    "worth_a_panel",
     "format_identification",
     "format_identification_markdown",
 ]
@@ -57,6 +61,7 @@ LEARNED, NOT_DETERMINED, GIVEN = (
     "not determined by the fixes",
     "given by the navigation prior",
 )
+LEARNED_FROM_DATA = "learned from the data"  # identification on the filter's estimates (the commissioning's)
 
 #: Beyond this condition number of the column-scaled projection the weakest directions are set by the data's
 #: rounding and the field's unmodelled part, not by the trajectory: 1e8 leaves 1e-8 of double precision's
@@ -87,20 +92,19 @@ def identification_report(
         return {}
     records = [r for r in series.records if r.time_s >= approach_s and r.a_natural_true is not None]
     final = np.asarray(series.records[-1].coefficients, dtype=float)
-    per_term = final.reshape(library.n_terms, -1)
-    active_terms = [k for k in range(library.n_terms) if np.any(per_term[k] != 0.0)]
-    width = per_term.shape[1]
-    columns = [k * width + i for k in active_terms for i in range(width)]
+    columns = active_columns(library, final)
+    width = library.n_coefficients // library.n_terms
     projection = np.full(library.n_coefficients, math.nan)
     own = np.full(library.n_coefficients, math.nan)
     condition = math.nan
     if records and columns:
-        units = library.units
-        states = units.state_to_canonical(np.array([np.concatenate([r.r_true, r.v_true]) for r in records]))
-        accel = units.acceleration_to_canonical(np.array([r.a_natural_true for r in records])).reshape(-1)
-        times = units.time_to_canonical(np.array([r.time_s for r in records]))  # the plant's t = 0 is the epoch
-        theta = library.regression_matrix(states, times)[:, columns]
-        projection[columns], own[columns], condition = truth_projection(theta, accel)
+        projection, own, condition = trajectory_projection(
+            library,
+            np.array([np.concatenate([r.r_true, r.v_true]) for r in records]),
+            np.array([r.a_natural_true for r in records]),
+            np.array([r.time_s for r in records]),
+            columns,
+        )
     names = library.coefficient_names
     ill = condition > PROJECTION_CONDITION_BOUND
     weak = [names[j] for j in columns if ill and not own[j] <= PROJECTION_CONDITION_BOUND]
@@ -110,18 +114,13 @@ def identification_report(
         if j not in columns:
             continue
         share = None if series.information_share is None else series.information_share.get(term)
-        if series.information_share is None:
-            source = GIVEN if term in prior_terms else "learned from the data"
-        elif share is None:
-            source = GIVEN
-        else:
-            source = LEARNED if share >= LEARNED_SHARE else NOT_DETERMINED
+        source = term_source(term, series.information_share, prior_terms)
         entry: dict[str, float | bool | str | None] = {
             "identified": float(final[j]),
             "theory": float(theory[j]),
             "truth_projection": float(projection[j]),
             "truth_projection_condition_number": float(own[j]),
-            "learned_from_data": source in (LEARNED, "learned from the data"),
+            "learned_from_data": source in (LEARNED, LEARNED_FROM_DATA),
             "source": source,
             "information_share": share,
         }
@@ -141,8 +140,54 @@ def identification_report(
     }
 
 
+def active_columns(library: CandidateLibrary, coefficients: np.ndarray) -> list[int]:
+    """The coefficient columns of the terms that ``coefficients`` switch on (any axis non-zero)."""
+    per_term = np.asarray(coefficients, dtype=float).reshape(library.n_terms, -1)
+    width = per_term.shape[1]
+    return [k * width + i for k in range(library.n_terms) if np.any(per_term[k] != 0.0) for i in range(width)]
+
+
+def trajectory_projection(
+    library: CandidateLibrary,
+    states_si: np.ndarray,
+    accelerations_si: np.ndarray,
+    times_s: np.ndarray,
+    columns: Sequence[int],
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The least-squares projection of the truth's accelerations (n, 3) [m/s^2] at the states (n, 6) [m, m/s]
+    onto the library's ``columns`` together (canonical units; NaN elsewhere), each coefficient's own condition
+    number and the column-scaled regression matrix's (:func:`truth_projection`)."""
+    units = library.units
+    states = units.state_to_canonical(np.asarray(states_si, dtype=float))
+    accel = units.acceleration_to_canonical(np.asarray(accelerations_si, dtype=float)).reshape(-1)
+    times = units.time_to_canonical(np.asarray(times_s, dtype=float))  # the plant's t = 0 is the epoch
+    theta = library.regression_matrix(states, times)[:, list(columns)]
+    projection = np.full(library.n_coefficients, math.nan)
+    own = np.full(library.n_coefficients, math.nan)
+    projection[list(columns)], own[list(columns)], condition = truth_projection(theta, accel)
+    return projection, own, condition
+
+
+def term_source(term: str, information_share: Mapping[str, float] | None, prior_terms: Collection[str]) -> str:
+    """Where a deployed term's value comes from (the module docstring): the fixes' statement where there is
+    one, else whether the navigation prior contains it."""
+    if information_share is None:
+        return GIVEN if term in prior_terms else LEARNED_FROM_DATA
+    share = information_share.get(term)
+    if share is None:
+        return GIVEN
+    return LEARNED if share >= LEARNED_SHARE else NOT_DETERMINED
+
+
+def worth_a_panel(deployed: bool, estimated: bool, theory: float) -> bool:
+    """Whether a figure or a view shows a coefficient: a mode deployed it, or estimated a term that the
+    physics puts there (a non-zero theory). A term never estimated or deployed (J3 under a known-field
+    prior), or only estimated about a zero theory and never deployed (the constant field), gets none."""
+    return bool(deployed or (estimated and math.isfinite(theory) and theory != 0.0))
+
+
 def _source(t: dict) -> str:
-    return t.get("source") or ("learned from the data" if t["learned_from_data"] else GIVEN)
+    return t.get("source") or (LEARNED_FROM_DATA if t["learned_from_data"] else GIVEN)
 
 
 def _projection_cell(t: dict) -> str:
@@ -192,8 +237,8 @@ def format_identification_markdown(reports: dict[str, dict], modes: Sequence[str
         if not report.get("terms"):
             continue
         lines += [
-            f"Identification, {mode} (canonical units; truth projection along the flown trajectory, condition "
-            f"number {report['projection_condition_number']:.3g}):",
+            f"Identification, {mode} (canonical units; truth projection along the flown trajectory after the "
+            f"arrival, condition number {report['projection_condition_number']:.3g}):",
             "",
             "| term | identified | theory | truth projection | source |",
             "| --- | ---: | ---: | ---: | --- |",

@@ -108,7 +108,9 @@ def test_expected_entities_exist(recorded):
         expected |= {f"/model/coefficients/{n}/deployed/{mode}" for n in COEFFICIENT_NAMES}
         assert expected <= entities, sorted(expected - entities)
     assert {"/world/earth", "/scenario"} | {theory_path(n) for n in COEFFICIENT_NAMES} <= entities
-    assert len(RrdReader(path).blueprints()) == 1
+    # the provisional layout written when the file opens, then the one fitted to the run (shared ranges, the
+    # learned terms) sent at close as the default: exactly these two
+    assert len(RrdReader(path).blueprints()) == 2
 
 
 @pytest.mark.parametrize("mode", MODES)
@@ -323,12 +325,22 @@ def test_blueprint_answers_the_questions_with_the_modes_side_by_side():
     for tab in tabs.contents:
         views = _views(tab)
         assert views, tab.name
-        # No view mixes the modes: each one's name starts with its mode, and the modes have as many views.
+        # A per-mode view starts with its mode (the modes have as many); a view that compares the modes on one
+        # axis names every mode's colour; the learning views (one per term, every mode in it) name the term.
         counts = {mode: sum(str(v.name).startswith(f"{mode}:") for v in views) for mode in MODES}
-        assert counts["adaptive"] == counts["fixed"] == len(views) // 2, (tab.name, counts)
+        assert counts["adaptive"] == counts["fixed"], (tab.name, counts)
+        for v in views:
+            name = str(v.name)
+            compared = all(f"{m} " in name for m in MODES) or "[canonical]" in name or "gap" in name
+            assert (
+                any(name.startswith(f"{m}:") for m in MODES)
+                or compared
+                or "events" in name.lower()
+                or ("How to read" in name)
+            ), (tab.name, name)
     titles = [str(v.name) for v in _views(tabs)]
-    assert any("after the 0.5 h approach" in t for t in titles)
-    assert "adaptive: truth and estimate relative to the reference, RTN (Hill) frame [m]" in titles
+    assert any("after the approach to 0.50 h" in t for t in titles)
+    assert any(t.startswith("adaptive: RTN") and "truth (dark) and estimate (light)" in t for t in titles)
     with pytest.raises(ValueError, match="approach_s"):
         default_blueprint(MODES, COEFFICIENT_NAMES, approach_s=-1.0)
 
@@ -377,3 +389,50 @@ def test_recording_a_full_run_keeps_every_step(tmp_path):
                 recorder.log_step(mode, replace(template[mode][k % 20], step=k, time_s=k * STEP_S))
     steps, _, _ = _scalars(tmp_path / "cost.rrd", "/control/delta_v/actual/fixed")
     np.testing.assert_array_equal(steps, np.arange(n_steps))
+
+
+def test_auto_arrival_moves_the_fitted_layout_to_the_flights_arrival(tmp_path):
+    """With orbit.approach_h = "auto" the recorder opens without an approach; the layout sent at the end starts
+    its after-the-approach views, ranges and truth projection at the last mode's guidance_arrived event."""
+    signals = _signals(100)
+    recorder = _recorder(tmp_path / "auto.rrd", flush_every=32)
+    arrival_s = float(signals["adaptive"][40].time_s)
+    for k in range(100):
+        for mode in MODES:
+            recorder.log_step(mode, signals[mode][k])
+            if k == 40:
+                recorder.on_event(RunEvent(mode, k, arrival_s, "guidance_arrived", "on station"))
+    before = {m: s.rtn_after for m, s in recorder.summaries.items()}
+    recorder.close()
+    assert recorder.approach_s == arrival_s
+    for mode in MODES:
+        after = max(float(np.max(np.abs(r.position_error_rtn))) for r in signals[mode] if r.time_s >= arrival_s)
+        assert recorder.summaries[mode].rtn_after == pytest.approx(after)
+        assert recorder.summaries[mode].rtn_after <= before[mode]
+
+
+def test_term_views_fit_the_values_on_station_not_a_mode_without_the_term():
+    """The learning views' y ranges hold the deployed values from the arrival on, the theory and the truth; a
+    mode whose model lacks the term (zero) and the commissioning value before the arrival do not stretch them."""
+    from cosim.recording_summary import ModeSummary, fitted_range, layout_facts
+
+    n, names, theory = 40, ("gravity", "drag"), np.array([-1.0, -5.0e-6])
+    times = np.arange(n) * 60.0
+    summaries = {}
+    for mode, drag in (("adaptive", -5.1e-6), ("fixed", 0.0)):
+        coefficients = np.tile([-1.00125, 0.0], (n, 1))
+        coefficients[10:] = [-1.0, drag] if mode == "adaptive" else [-1.00125, 0.0]
+        s = ModeSummary(2, 0.0)
+        for block in (slice(0, 25), slice(25, n)):  # a change inside the first block, none at the boundary
+            z = np.zeros((len(times[block]), 3))
+            s.add_block(times[block], z, z, z, coefficients[block], np.full_like(coefficients[block], np.nan),
+                        np.zeros((len(times[block]), 6)), np.full_like(z, np.nan))  # fmt: skip
+        s.approach_s = 900.0  # the arrival, known at the end
+        summaries[mode] = s
+    np.testing.assert_array_equal(summaries["adaptive"].on_station(1), [-5.1e-6])
+    facts = layout_facts(summaries, names, theory, None, ())
+    lo, hi = facts.term_ranges["drag"]
+    assert lo < -5.1e-6 and hi > -5.0e-6 and hi < 0.0, (lo, hi)  # the fixed mode's zero is outside
+    assert fitted_range([1.623939e-3, 1.6239392e-3]) == pytest.approx(
+        (1.623939e-3 - 0.6 * 1.6239392e-5, 1.623939e-3 + 0.6 * 1.6239392e-5), rel=1e-3
+    )  # at least 1 % of the value wide

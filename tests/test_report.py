@@ -114,7 +114,7 @@ def test_tracking_holds_the_error_and_the_rtn_after_the_approach(synthetic):
         np.testing.assert_allclose(x, a["time_s"] / 3600.0)
         np.testing.assert_allclose(y, np.maximum(a["position_error_m"], 1e-3))
         after = a["time_s"] >= APPROACH_S
-        for k, component in enumerate(("radial", "transverse", "normal")):
+        for k, component in enumerate(("radial", "along-track", "normal")):
             x, y = lines[f"rtn_{mode}/{component}"]
             np.testing.assert_allclose(x, a["time_s"][after] / 3600.0)
             np.testing.assert_array_equal(y, a["position_error_rtn"][after, k])
@@ -132,27 +132,36 @@ def test_cost_holds_the_excess_the_ratio_and_the_thrust_with_its_bound(synthetic
         _, ratio = lines[f"ratio/{mode} whole run"]
         after = a["time_s"] >= APPROACH_S
         np.testing.assert_allclose(ratio, a["delta_v"][after] / a["delta_v_lower_bound"][after])
-        _, since = lines[f"ratio/{mode} after approach"]
+        _, since = lines[f"ratio/{mode} after the approach"]
         np.testing.assert_allclose(since[-1], _metrics(series)[mode].delta_v_ratio_after_approach)
-        for k, component in enumerate(("radial", "transverse", "normal")):
-            np.testing.assert_array_equal(lines[f"thrust_{mode}/{component}"][1], a["thrust_rtn"][:, k])
-        np.testing.assert_array_equal(lines[f"thrust_{mode}/bound"][1], [BOUND, BOUND])
+        # thrust as acceleration in um/s^2 (the axis' unit), the bound written as a number in the title
+        for k, component in enumerate(("radial", "along-track", "normal")):
+            np.testing.assert_allclose(lines[f"thrust_{mode}/{component}"][1], a["thrust_rtn"][:, k] * 1e6)
+        np.testing.assert_array_equal(lines[f"thrust_{mode}/bound"][1], [BOUND * 1e6, BOUND * 1e6])
+        assert any(t.startswith(f"{mode}: thrust acceleration") and f"<= {BOUND * 1e6:.0f} µm/s²" in t
+                   for t in report.figures["cost"].titles)  # fmt: skip
 
 
 def test_learning_holds_the_coefficients_the_theory_and_the_gap(synthetic):
     _, series, report = synthetic
     lines = report.figures["learning"].lines
     a = series["adaptive"].arrays()
-    for j, name in enumerate(COEFFICIENT_NAMES):
+    figure = report.figures["learning"]
+    assert figure.panels, "no term panel"
+    for name in COEFFICIENT_NAMES:  # a panel, or a reason for none
+        assert (name in figure.panels) != (name in figure.omitted), name
+    for name in figure.panels:
+        j = COEFFICIENT_NAMES.index(name)
         for mode in MODES:
             np.testing.assert_array_equal(
                 lines[f"{name}/deployed {mode}"][1], series[mode].arrays()["coefficients"][:, j]
             )
-        candidate = [r.candidate_coefficients[j] for r in series["adaptive"].records]
-        np.testing.assert_array_equal(lines[f"{name}/candidate adaptive"][1], candidate)
-        assert f"{name}/candidate fixed" not in lines  # the fixed mode has no candidate
-    np.testing.assert_array_equal(lines["gap/gap adaptive"][1], a["prediction_gap"])
-    np.testing.assert_array_equal(lines["gap/threshold adaptive"][1], a["prediction_gap_threshold"])
+        candidate = np.array([r.candidate_coefficients[j] for r in series["adaptive"].records])
+        np.testing.assert_array_equal(lines[f"{name}/estimate adaptive"][1], candidate[np.isfinite(candidate)])
+        assert f"{name}/estimate fixed" not in lines  # the fixed mode has no candidate
+    for key, values in (("gap adaptive", a["prediction_gap"]), ("threshold adaptive", a["prediction_gap_threshold"])):
+        drawn = np.isfinite(values) & (values > 0)  # a log axis: the positive values
+        np.testing.assert_array_equal(lines[f"gap/{key}"][1], values[drawn])
     assert "gap/gap fixed" not in lines
     np.testing.assert_allclose(report.figures["learning"].markers["adaptive"], np.array(UPDATES_S) / 3600.0)
 
@@ -230,3 +239,15 @@ def test_a_real_run_writes_its_report(tmp_path, truth_fmu3):
     console = stream.getvalue()
     assert "commissioning  20.0 %" in console and "ETA" in console
     assert "report: 3 figures" in console
+
+
+def test_events_command_prints_the_runs_events_as_a_table(synthetic, capsys):
+    folder, _, _ = synthetic
+    assert main(["events", str(folder), "--key"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split() == ["t", "[h]", "mode", "level", "kind", "message"]
+    updates = [line for line in out if "model_update" in line]
+    assert [line.split()[0] for line in updates] == ["0.83", "2.50"] and all("adaptive" in u for u in updates)
+    assert out[-1] == "2 events (key events only)"
+    assert main(["events", str(folder), "--mode", "cruise"]) == 2
+    assert "--mode cruise: the run has the modes adaptive, fixed" in capsys.readouterr().err
