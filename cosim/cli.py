@@ -5,6 +5,7 @@ orbit-cosim run [SCENARIO] [--mode adaptive|fixed|navigation-only|both|all] [--p
 orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS] [--tab NAME|all] [--width W --height H]
 orbit-cosim report RUN_DIR [--out DIR] [--dpi N]
 orbit-cosim scenarios
+orbit-cosim keys [TABLE]
 """
 
 from __future__ import annotations
@@ -113,6 +114,8 @@ def _parser() -> argparse.ArgumentParser:
     )
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
+    keys = sub.add_parser("keys", help="list the scenario keys: type, default, unit, bounds, description")
+    keys.add_argument("table", nargs="?", default=None, help="one table (orbit, sensor, ...); default: all")
     campaign_cli.add_parser(sub)
     return parser
 
@@ -247,6 +250,17 @@ def _cmd_scenarios(_: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_keys(args: argparse.Namespace) -> int:
+    from cosim.config.keys import UnknownTableError, format_keys
+
+    try:
+        print(format_keys(args.table))
+    except UnknownTableError as exc:
+        print(f"orbit-cosim: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C,
     128 + N stopped by signal N). SIGINT, SIGTERM and SIGHUP are handled from here on (:mod:`cosim.signals`)."""
@@ -255,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             from cosim.errors import USER_ERRORS
 
             args = _parser().parse_args(argv)
-            commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios}
+            commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios, "keys": _cmd_keys}
             commands.update({"campaign": campaign_cli.run, "report": _cmd_report})
             try:
                 return commands[args.command](args)

@@ -27,7 +27,7 @@ from cosim.config.world_tables import (
     SpaceWeatherIndex,
 )
 
-__all__ = ["ScenarioTables", "dumps_toml", "SECTIONS", "ARRAY_TABLES"]
+__all__ = ["ScenarioTables", "dumps_toml", "toml_value", "SECTIONS", "ARRAY_TABLES"]
 
 ARRAY_TABLES = {"space_weather": SpaceWeatherEvent, "space_weather_indices": SpaceWeatherIndex}
 
@@ -109,13 +109,13 @@ def dumps_toml(doc: Mapping[str, Any]) -> str:
     for table, values in doc.items():
         if table in ARRAY_TABLES:
             for event in values:
-                lines += ["", f"[[{table}]]", *(f"{k} = {_toml_value(v)}" for k, v in event.items())]
+                lines += ["", f"[[{table}]]", *(f"{k} = {toml_value(v)}" for k, v in event.items())]
         else:
-            lines += ["", f"[{table}]", *(f"{k} = {_toml_value(v)}" for k, v in values.items())]
+            lines += ["", f"[{table}]", *(f"{k} = {toml_value(v)}" for k, v in values.items())]
     return "\n".join(lines).lstrip() + "\n"
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (int, float)):
@@ -123,7 +123,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return json.dumps(value)  # a JSON string is a valid TOML basic string
     if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")
 
 

@@ -80,11 +80,13 @@ def key(
     return field(default=default, metadata=meta)
 
 
-def unit_of(f: dataclasses.Field) -> str | None:
-    """The key's unit: declared, or read from the end of its name (None: neither, a schema bug)."""
+def unit_of(f: dataclasses.Field, hint: Any) -> str | None:
+    """The key's unit: declared, read from the end of its name, or none ("-") for a word, a switch or a text;
+    None for a number that has neither (a schema bug, which tests/test_scenario_keys.py catches)."""
     if f.metadata.get("unit") is not None:
         return str(f.metadata["unit"])
-    return next((unit for suffix, unit in _UNIT_SUFFIXES if f.name.endswith(suffix)), None)
+    named = next((unit for suffix, unit in _UNIT_SUFFIXES if f.name.endswith(suffix)), None)
+    return named if named is not None or _numeric(hint) else "-"
 
 
 def bounds_of(f: dataclasses.Field, hint: Any) -> str:
@@ -97,14 +99,19 @@ def bounds_of(f: dataclasses.Field, hint: Any) -> str:
         parts.append(" | ".join(f'"{w}"' for w in words))
     if _numeric(hint):
         lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
-        left = "(-inf" if lo is None else f"{'(' if f.metadata.get('lo_open') else '['}{lo:g}"
-        right = "inf)" if hi is None else f"{hi:g}]"
+        left = "(-inf" if lo is None else f"{'(' if f.metadata.get('lo_open') else '['}{_number(lo)}"
+        right = "inf)" if hi is None else f"{_number(hi)}]"
         parts.append(f"{left}, {right}")
     if hint is bool:
         parts.append("true | false")
     if _optional(hint):
         parts.append("or not given")
     return "; ".join(parts) or "any text"
+
+
+def _number(value: float) -> str:
+    """A bound as written in a file: 4294967294, 2400000.5, 1e-10."""
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e15 else repr(float(value))
 
 
 def _literals(hint: Any) -> tuple[Any, ...]:

@@ -17,20 +17,41 @@ _NMPC = NmpcConfig()  # the NMPC's defaults, which the [control] table shares
 
 @dataclass(frozen=True)
 class IdentificationConfig:
+    """Batch SINDy on the commissioning record: the candidate library and the model selection."""
+
     reference_altitude_km: float | None = _p(
         None, lo=MIN_ALTITUDE_KM, doc="drag shape reference; default: the operations altitude"
     )
     scale_height_km: float | None = _p(None, lo=1.0, doc="drag shape scale height; default: Vallado band")
-    per_axis: bool = _p(False)
+    per_axis: bool = _p(
+        False,
+        doc="one coefficient per term and axis (the layout of the thesis's Tables 1 and 2) instead of one per term "
+        "shared by the three axes",
+    )
     terms: tuple[str, ...] | None = _p(
         None,
+        bounds="names of the body's library, each once, with gravity",
         doc="the candidate library's terms; default: the body's whole library (Earth: gravity, j2, drag, j3, "
         "dummy; small body: gravity, c20, c22, c40, c42, c44, srp, dummy)",
     )
-    held_out_fraction: float = _p(0.25, lo=0.0, lo_open=True, hi=0.9)
-    error_tolerance: float = _p(0.05, lo=0.0, doc="relative tolerance on held-out error vs the best")
+    held_out_fraction: float = _p(
+        0.25,
+        unit="-",
+        lo=0.0,
+        lo_open=True,
+        hi=0.9,
+        doc="the last fraction of the commissioning samples (in time order) held out to validate each candidate "
+        "model: a contiguous block tests extrapolation along the orbit",
+    )
+    error_tolerance: float = _p(0.05, unit="-", lo=0.0, doc="relative tolerance on held-out error vs the best")
     absolute_error_tolerance_m_s2: float = _p(0.0, lo=0.0, doc="additive error slack (noise level) [m/s^2]")
-    max_condition_number: float = _p(1e6, lo=1.0)
+    max_condition_number: float = _p(
+        1e6,
+        unit="-",
+        lo=1.0,
+        doc="largest admissible condition number of a candidate's column-scaled regression matrix (an exactly "
+        "circular equatorial orbit makes gravity and J2 collinear: that subset is then refused)",
+    )
 
 
 @dataclass(frozen=True)
@@ -45,15 +66,21 @@ class NavigationSettings:
         "alone, or the deployed identified model",
     )
     known_field_degree: int | None = _p(
-        None, lo=2, hi=20, doc='degree of the known field (prior = "known-field"); default: the plant\'s'
+        None, unit="-", lo=2, hi=20, doc='degree of the known field (prior = "known-field"); default: the plant\'s'
     )
     known_field_order: int | None = _p(
-        None, lo=0, hi=20, doc='order of the known field (prior = "known-field"); default: the plant\'s'
+        None, unit="-", lo=0, hi=20, doc='order of the known field (prior = "known-field"); default: the plant\'s'
     )
     unmodelled_acceleration_sigma_m_s2: float = _p(
         1e-4, lo=0.0, lo_open=True, doc="RMS of what the navigation force model misses (sets the DMC noise)"
     )
-    unmodelled_correlation_time_s: float = _p(300.0, lo=0.0, lo_open=True)
+    unmodelled_correlation_time_s: float = _p(
+        300.0,
+        lo=0.0,
+        lo_open=True,
+        doc="tau_m, the 1/e correlation time of the missed acceleration: the DMC noise's PSD is "
+        "q = 2 sigma_m^2 / tau_m",
+    )
     commissioning_acceleration_sigma_m_s2: float | None = _p(
         None,
         lo=0.0,
@@ -82,22 +109,25 @@ class NavigationSettings:
         "missed force (a CUSUM; docs/navigation.md); none by default",
     )
     change_detection_threshold: float = _p(
-        10.0, lo=0.0, lo_open=True, doc="the CUSUM's threshold on the log-likelihood ratio [nats]"
+        10.0, unit="nats", lo=0.0, lo_open=True, doc="the CUSUM's threshold on the log-likelihood ratio [nats]"
     )
     prior_j2_scale: float = _p(
         1.0,
+        unit="-",
         lo=0.0,
         hi=10.0,
         doc="scales the J2 the prior carries, whichever prior it is (a wrong prior, for studies)",
     )
     prior_drag_scale: float = _p(
         1.0,
+        unit="-",
         lo=0.0,
         hi=10.0,
         doc="scales the drag the prior carries, whichever prior it is (a wrong prior, for studies)",
     )
     a_priori_gm_relative_error: float = _p(
         0.0,
+        unit="-",
         lo=-0.5,
         hi=0.5,
         doc="small body: the a priori GM the flight software is given, relative to the truth's (from the approach); "
@@ -121,6 +151,7 @@ class NavigationSettings:
     )
     periodic_harmonics: int = _p(
         0,
+        unit="-",
         lo=0,
         hi=4,
         doc="once-per-revolution harmonics of the empirical acceleration: cos/sin(k u) coefficients as random-walk "
@@ -133,7 +164,12 @@ class NavigationSettings:
         doc="RMS change of each periodic coefficient over periodic_change_time_s; default "
         "unmodelled_acceleration_sigma_m_s2",
     )
-    periodic_change_time_s: float = _p(5400.0, lo=0.0, lo_open=True)
+    periodic_change_time_s: float = _p(
+        5400.0,
+        lo=0.0,
+        lo_open=True,
+        doc="the time over which a periodic coefficient may change by periodic_change_sigma_m_s2 (PSD sigma^2 / time)",
+    )
     periodic_initial_sigma_m_s2: float | None = _p(
         None,
         lo=0.0,
@@ -147,6 +183,7 @@ class NavigationSettings:
     )
     position_restart_fixes: int = _p(
         3,
+        unit="-",
         lo=0,
         hi=10,
         doc="after a divergence on position-only (landmark) fixes, restart from this many consecutive ones that "
@@ -154,6 +191,7 @@ class NavigationSettings:
     )
     field_estimation_degree: int | None = _p(
         None,
+        unit="-",
         lo=0,
         hi=12,
         doc="small body, adaptive mode: estimate corrections to a full degree-N field in flight, a batch orbit "
@@ -169,6 +207,7 @@ class NavigationSettings:
     )
     field_estimation_kaula_k: float | None = _p(
         None,
+        unit="-",
         lo=0.0,
         lo_open=True,
         doc="K of the estimate's Kaula prior sigma(normalised C_nm) = K / n^2; default: from the deployed model's "
@@ -194,20 +233,39 @@ class ControlSettings:
     and its invariants (the LQR terminal cost needs the l2 effort, ...) are checked there, reported here
     under the TOML key."""
 
-    interval_s: float = _p(_NMPC.step_s, lo=0.0, lo_open=True)
-    horizon_steps: int = _p(_NMPC.horizon_steps, lo=1, hi=400)
-    bound: Literal["norm", "box"] = _p(_NMPC.bound)
-    effort: Literal["l1", "l2"] = _p(_NMPC.effort)
-    position_tolerance_m: float = _p(_NMPC.position_tolerance_m, lo=0.0, lo_open=True)
-    velocity_tolerance_m_s: float = _p(_NMPC.velocity_tolerance_m_s, lo=0.0, lo_open=True)
+    interval_s: float = _p(
+        _NMPC.step_s, lo=0.0, lo_open=True, doc="the control step: thrust is held constant over it (zero-order hold)"
+    )
+    horizon_steps: int = _p(
+        _NMPC.horizon_steps, unit="-", lo=1, hi=400, doc="control steps N in the prediction horizon"
+    )
+    bound: Literal["norm", "box"] = _p(
+        _NMPC.bound,
+        doc='the thrust bound: "norm", |u| <= u_max (one gimballed thruster), or "box", |u_i| <= u_max per RTN axis',
+    )
+    effort: Literal["l1", "l2"] = _p(
+        _NMPC.effort,
+        doc='the effort cost: "l2", rho sum |u/u_max|^2, or "l1" (fuel), rho sum |u|/u_max',
+    )
+    position_tolerance_m: float = _p(
+        _NMPC.position_tolerance_m,
+        lo=0.0,
+        lo_open=True,
+        doc="the position error that costs as much as one unit of effort; also the scale of the decision variables",
+    )
+    velocity_tolerance_m_s: float = _p(
+        _NMPC.velocity_tolerance_m_s, lo=0.0, lo_open=True, doc="the same for the velocity error"
+    )
     effort_weight: float = _p(
         _NMPC.effort_weight,
+        unit="-",
         lo=0.0,
         lo_open=True,
         doc="cost of one step at full thrust, in units of a squared tolerance",
     )
     effort_axis_weights: tuple[float, float, float] = _p(
         _NMPC.effort_axis_weights,
+        unit="-",
         lo=0.0,
         lo_open=True,
         doc="multipliers of effort_weight on the radial, along-track and cross-track thrust",
@@ -215,22 +273,38 @@ class ControlSettings:
     terminal_cost: Literal["weighted", "lqr"] = _p(
         _NMPC.terminal_cost, doc="end-of-horizon cost: terminal_weight x the stage weights, or the HCW LQR cost-to-go"
     )
-    terminal_weight: float = _p(_NMPC.terminal_weight, lo=0.0, lo_open=True)
+    terminal_weight: float = _p(
+        _NMPC.terminal_weight,
+        unit="-",
+        lo=0.0,
+        lo_open=True,
+        doc='terminal_cost = "weighted": the multiplier of the tracking weights at the end of the horizon',
+    )
     transverse_effort: Literal["fixed", "fuel"] = _p(
         _NMPC.transverse_effort,
         doc="radial and cross-track effort weights as given, or raised where the along-track thrust is small (fuel)",
     )
     transverse_effort_max_scale: float = _p(
-        _NMPC.transverse_effort_max_scale, lo=1.0, doc="largest multiplier of the 'fuel' transverse effort rule"
+        _NMPC.transverse_effort_max_scale,
+        unit="-",
+        lo=1.0,
+        doc="largest multiplier of the 'fuel' transverse effort rule",
     )
     along_track_braking: bool = _p(
         _NMPC.along_track_braking,
         doc="allow along-track thrust against the motion in station keeping (false: let the drag brake)",
     )
-    substeps: int = _p(_NMPC.substeps, lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
-    solver: Literal["sqp", "ipopt"] = _p(_NMPC.solver)
-    max_iterations: int = _p(_NMPC.iteration_limit, lo=1, hi=1000, doc="solver iteration limit per step")
-    jit: bool = _p(_NMPC.jit)
+    substeps: int = _p(_NMPC.substeps, unit="-", lo=1, hi=50, doc="RK4 sub-steps per control step in the prediction")
+    solver: Literal["sqp", "ipopt"] = _p(
+        _NMPC.solver,
+        doc='"sqp": sqpmethod with a Gauss-Newton Hessian and qrqp QPs (the fast default); "ipopt": exact Hessian, '
+        "the reference for checking",
+    )
+    max_iterations: int = _p(_NMPC.iteration_limit, unit="-", lo=1, hi=1000, doc="solver iteration limit per step")
+    jit: bool = _p(
+        _NMPC.jit,
+        doc="compile the NMPC's derivative functions to C (cached) instead of running CasADi's virtual machine",
+    )
 
 
 @dataclass(frozen=True)
@@ -244,6 +318,7 @@ class GuidanceSettings:
     plan_step_s: float = _p(300.0, lo=0.0, lo_open=True, doc="planning step (a multiple of control.interval_s) [s]")
     thrust_fraction: float = _p(
         0.8,
+        unit="-",
         lo=0.0,
         lo_open=True,
         hi=1.0,
@@ -252,6 +327,7 @@ class GuidanceSettings:
     )
     thrust_margin_sigma_multiple: float = _p(
         3.0,
+        unit="-",
         lo=0.0,
         doc="k: each plan leaves the NMPC k sigma of what it does not know (the navigation's disturbance error and "
         "drift, its velocity error over the horizon) and may use the rest of the thrust bound; 0: the fixed "
@@ -272,6 +348,7 @@ class GuidanceSettings:
     )
     arrival_fuel_tolerance: float = _p(
         0.02,
+        unit="-",
         lo=0.0,
         hi=1.0,
         doc='orbit.approach_h = "auto": the arrival is the earliest whose transfer, plus holding station until the '
@@ -293,7 +370,9 @@ class GuidanceSettings:
         "along the horizon (needs navigation.periodic_harmonics)",
     )
     noise_aware: bool = _p(True, doc="scale the NMPC's effort weight with the navigation covariance")
-    noise_sigma_multiple: float = _p(1.0, lo=0.0, lo_open=True, doc="k: errors within k sigma are priced as noise")
+    noise_sigma_multiple: float = _p(
+        1.0, unit="-", lo=0.0, lo_open=True, doc="k: errors within k sigma are priced as noise"
+    )
 
 
 @dataclass(frozen=True)
@@ -307,9 +386,14 @@ class AdaptationSettings:
         'acceleration estimate; default: "fixes" at the Earth, "acceleration" about a small body',
     )
     arc_length_s: float = _p(1800.0, lo=60.0, hi=86400.0, doc='"fixes": the length of one orbit-determination arc [s]')
-    min_arc_fixes: int = _p(12, lo=3, hi=100_000, doc='"fixes": the fewest usable fixes in an arc')
+    min_arc_fixes: int = _p(12, unit="-", lo=3, hi=100_000, doc='"fixes": the fewest usable fixes in an arc')
     forgetting_factor: float = _p(
-        0.9999, lo=0.0, lo_open=True, hi=1.0, doc="lambda_f per fix interval: a memory of 1 / (1 - lambda_f) fixes"
+        0.9999,
+        unit="-",
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+        doc="lambda_f per fix interval: a memory of 1 / (1 - lambda_f) fixes",
     )
     activation_distance_m: float = _p(
         100.0,
@@ -318,9 +402,10 @@ class AdaptationSettings:
         doc='"acceleration": identification starts within this distance of the reference [m]',
     )
     stability_window_s: float = _p(3600.0, lo=0.0, doc='"acceleration": the stability and comparison window [s]')
-    stability_arcs: int = _p(1, lo=1, hi=100, doc='"fixes": previous arcs the candidate must agree with')
+    stability_arcs: int = _p(1, unit="-", lo=1, hi=100, doc='"fixes": previous arcs the candidate must agree with')
     relative_gap_threshold: float = _p(
         0.005,
+        unit="-",
         lo=0.0,
         lo_open=True,
         hi=1.0,
@@ -328,19 +413,34 @@ class AdaptationSettings:
         "(either it or gap_threshold suffices)",
     )
     rejection_threshold: float = _p(
-        25.0, lo=0.0, lo_open=True, doc='"fixes": chi-square above which the fixes reject the deployed model'
+        25.0,
+        unit="-",
+        lo=0.0,
+        lo_open=True,
+        doc='"fixes": chi-square above which the fixes reject the deployed model',
     )
     change_threshold: float = _p(
         30.0,
+        unit="-",
         lo=0.0,
         lo_open=True,
         doc='"fixes": chi-square of an arc\'s move of the drag above which the force changed (a storm): the drag '
         "is reopened and the arc solved again",
     )
-    patience_s: float = _p(1800.0, lo=0.0)
-    gap_threshold: float = _p(5e-7, lo=0.0, lo_open=True, doc="prediction-gap threshold [canonical]")
+    patience_s: float = _p(
+        1800.0,
+        lo=0.0,
+        doc="how long a candidate must stay stable and significantly better before it replaces the deployed model",
+    )
+    gap_threshold: float = _p(
+        5e-7, unit="canonical (DU/TU^2)", lo=0.0, lo_open=True, doc="prediction-gap threshold [canonical]"
+    )
     stability_tolerance: float = _p(
-        2.5e-7, lo=0.0, lo_open=True, doc="largest RMS acceleration change over the window [canonical]"
+        2.5e-7,
+        unit="canonical (DU/TU^2)",
+        lo=0.0,
+        lo_open=True,
+        doc="largest RMS acceleration change over the window [canonical]",
     )
     acceleration_sigma_m_s2: float = _p(
         1e-4, lo=0.0, lo_open=True, doc="1-sigma error of the navigation acceleration per axis [m/s^2]"
