@@ -164,6 +164,26 @@ def test_bad_extends_are_clear_errors_naming_the_file(tmp_path, files, fragment)
     assert fragment in message and str(tmp_path) in message
 
 
+def test_an_error_in_a_variant_says_where_its_other_keys_come_from(tmp_path, capsys):
+    _write(tmp_path, "base.toml", "[orbit]\naltitude_km = 50.0\n")
+    child = _write(tmp_path, "child.toml", 'extends = "base.toml"\n[scenario]\nseed = 2\n')
+    assert main(["run", str(child), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "child.toml: orbit.altitude_km: 50.0 is below the minimum 100" in err
+    assert f"child.toml extends {tmp_path / 'base.toml'}: a key the file does not give comes from there" in err
+
+
+def test_the_docs_check_command_tells_a_stale_page(tmp_path, monkeypatch, capsys):
+    import cosim.config.keys as keys
+
+    assert keys.main(["--check"]) == 0
+    stale = tmp_path / "scenario-keys.md"
+    stale.write_text("# Scenario keys\n")
+    monkeypatch.setattr(keys, "DOC_PATH", stale)
+    assert keys.main(["--check"]) == 1 and "differs from the schema" in capsys.readouterr().out
+    assert keys.main(["--write"]) == 0 and stale.read_text() == markdown()
+
+
 def test_extends_is_for_files_not_documents():
     with pytest.raises(ScenarioError, match="extends: resolved when a scenario file is loaded"):
         parse_scenario({"extends": "vleo-250km"})

@@ -169,7 +169,7 @@ def markdown() -> str:
         "and state only what differs: its tables are merged into the base's key by key, and an array it gives "
         "replaces the base's (cosim/config/loading.py).",
         "",
-        "Tables: " + ", ".join(f"[`{n}`](#{n.replace('_', '-')})" for n in names) + ".",
+        "Tables: " + ", ".join(f"[`{n}`](#{n})" for n in names) + ".",
     ]
     for name in names:
         out += ["", f"## {name}", "", f"`{_heading(name)}`: {table_doc(name)}", ""]

@@ -41,11 +41,20 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             str(name_or_path), [f"no such scenario file or shipped scenario (shipped: {', '.join(shipped) or 'none'})"]
         )
     source = str(path.resolve())
-    return parse_scenario(resolve_document(path), source=source)
+    bases: list[Path] = []
+    data = resolve_document(path, bases=bases)
+    try:
+        return parse_scenario(data, source=source)
+    except ScenarioError as exc:
+        if bases:  # a key the file does not give comes from its base: say where to look
+            chain = " extends ".join(str(p) for p in bases)
+            exc.add_note(f"{path.name} extends {chain}: a key the file does not give comes from there")
+        raise
 
 
-def resolve_document(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """The file's document with its ``extends`` chain merged in (the file's own keys win)."""
+def resolve_document(path: Path, chain: tuple[Path, ...] = (), bases: list[Path] | None = None) -> dict[str, Any]:
+    """The file's document with its ``extends`` chain merged in (the file's own keys win); ``bases``, when
+    given, receives the files extended, nearest first."""
     path = path.resolve()
     source = str(path)
     if path in chain:
@@ -60,7 +69,9 @@ def resolve_document(path: Path, chain: tuple[Path, ...] = ()) -> dict[str, Any]
     if "extends" not in data:
         return data
     base = _base_path(data.pop("extends"), path)
-    return merge_documents(resolve_document(base, (*chain, path)), data)
+    if bases is not None:
+        bases.append(base.resolve())
+    return merge_documents(resolve_document(base, (*chain, path), bases), data)
 
 
 def merge_documents(base: dict[str, Any], child: dict[str, Any]) -> dict[str, Any]:
