@@ -187,3 +187,11 @@ def test_the_docs_check_command_tells_a_stale_page(tmp_path, monkeypatch, capsys
 def test_extends_is_for_files_not_documents():
     with pytest.raises(ScenarioError, match="extends: resolved when a scenario file is loaded"):
         parse_scenario({"extends": "vleo-250km"})
+
+
+def test_the_scenario_modules_stay_small():
+    """The scenario is split by job (cosim/config/) so that no module grows past the house's 700 lines."""
+    root = Path(__file__).resolve().parents[1] / "cosim"
+    files = [*sorted((root / "config").glob("*.py")), root / "scenario.py"]
+    lengths = {p.name: len(p.read_text(encoding="utf-8").splitlines()) for p in files}
+    assert len(lengths) >= 8 and max(lengths.values()) <= 700, lengths
