@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -15,7 +16,7 @@ from rerun.chunk import RrdReader
 
 import cosim
 import cosim.assembly
-from cosim.runner import ProgressInfo, _selection_headline
+from cosim.runner import ProgressInfo
 from cosim.scenario import load_scenario
 from cosim.world.plant import FmuInterfaceError
 
@@ -92,7 +93,8 @@ def test_adaptive_mode_learns_the_drag_and_tracks_better(both):
 def test_headline_compares_the_modes_after_the_approach(both):
     headline = both.headline()
     adaptive, fixed = both.metrics["adaptive"], both.metrics["fixed"]
-    assert headline.startswith("adaptive vs fixed after the 0.5 h approach: mean error ")
+    arrivals = f"{adaptive.arrival_h:.2f} vs {fixed.arrival_h:.2f} h"
+    assert headline.startswith(f"adaptive vs fixed after the arrival at {arrivals}: mean error ")
     assert (
         f"{adaptive.mean_position_error_after_approach_m:.2f} vs {fixed.mean_position_error_after_approach_m:.2f} m"
         in headline
@@ -101,7 +103,9 @@ def test_headline_compares_the_modes_after_the_approach(both):
 
 
 def test_commissioning_headline_shows_table_1_against_table_2(both):
-    text = _selection_headline(both)
+    # The selection is the headline of the commissioning scenario, told by its name.
+    named = both.scenario.replace({"scenario.name": "commissioning-900km"})
+    text = dataclasses.replace(both, scenario=named).headline()
     assert "Table 1, full library (gravity+j2+drag+j3+dummy)" in text
     selected = both.commissioning.selection.selected
     assert f"Table 2, selected ({'+'.join(selected.terms)})" in text
