@@ -6,6 +6,7 @@ orbit-cosim render RECORDING.rrd --out PNG [--time SECONDS] [--tab NAME|all] [--
 orbit-cosim report RUN_DIR [--out DIR] [--dpi N]
 orbit-cosim events RUN_DIR [--key] [--kind PREFIX ...] [--mode MODE ...]
 orbit-cosim scenarios
+orbit-cosim keys [TABLE]
 """
 
 from __future__ import annotations
@@ -129,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     events.add_argument("--width", type=int, default=110, help="cut each row to this many characters (default 110)")
 
     sub.add_parser("scenarios", help="list the shipped scenarios")
+    keys = sub.add_parser("keys", help="list the scenario keys: type, default, unit, bounds, description")
+    keys.add_argument("table", nargs="?", default=None, help="one table (orbit, sensor, ...); default: all")
     campaign_cli.add_parser(sub)
     return parser
 
@@ -342,6 +345,17 @@ def _cmd_scenarios(_: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_keys(args: argparse.Namespace) -> int:
+    from cosim.config.keys import UnknownTableError, format_keys
+
+    try:
+        print(format_keys(args.table))
+    except UnknownTableError as exc:
+        print(f"orbit-cosim: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C,
     128 + N stopped by signal N). SIGINT, SIGTERM and SIGHUP are handled from here on (:mod:`cosim.signals`)."""
@@ -351,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
 
             handled: tuple[type[BaseException], ...] = (*USER_ERRORS, OverrideError)
             args = build_parser().parse_args(argv)
-            commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios}
+            commands = {"run": _cmd_run, "render": _cmd_render, "scenarios": _cmd_scenarios, "keys": _cmd_keys}
             commands.update({"campaign": campaign_cli.run, "report": _cmd_report, "events": _cmd_events})
             try:
                 return commands[args.command](args)
