@@ -86,8 +86,19 @@ def _handler(signum: int, frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
         os.write(2, f"\norbit-cosim: {name} again: stopping at once\n".encode())
         os._exit(128 + signum)
-    if first and not _state.deferring:
+    if first and not _state.deferring and not _in_finalizer(frame):
         raise exception_for(signum)
+
+
+def _in_finalizer(frame: FrameType | None) -> bool:
+    """Is a finalizer (``__del__``) on the interrupted stack? An exception raised there is printed as
+    "Exception ignored in ..." with a traceback and lost, so the signal stays pending and the next
+    :func:`check` raises it (the run checks at every step and between its phases)."""
+    while frame is not None:
+        if frame.f_code.co_name == "__del__":
+            return True
+        frame = frame.f_back
+    return False
 
 
 @contextmanager

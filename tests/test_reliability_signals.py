@@ -12,6 +12,7 @@ import multiprocessing
 import os
 import shutil
 import signal
+import sys
 import time
 from pathlib import Path
 
@@ -198,6 +199,27 @@ def test_a_swallowed_signal_is_raised_again_at_the_next_check():
         assert info.value.signum == signal.SIGTERM and signals.pending() == signal.SIGTERM
         assert signals.consume() == signal.SIGTERM and signals.pending() is None
         signals.check()  # consumed: nothing to raise
+
+
+def test_a_signal_in_a_finalizer_waits_for_the_next_check_instead_of_printing_a_traceback(monkeypatch):
+    """Raised inside ``__del__`` (an FMU plant collected as a signal came: seen in CI), the exception would be
+    "unraisable" (printed as "Exception ignored in ..." with a traceback, and lost); it stays pending and the
+    next check raises it."""
+    unraisable: list = []
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+
+    class Collected:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.2)  # the handler runs here, inside the finalizer
+
+    with signals.handled():
+        Collected()  # collected at once: its __del__ runs now
+        assert not unraisable, [u.exc_value for u in unraisable]
+        assert signals.pending() == signal.SIGTERM
+        with pytest.raises(signals.Terminated):
+            signals.check()
+        signals.consume()
 
 
 def test_only_the_first_signal_raises_and_a_deferred_one_waits():
