@@ -155,3 +155,7 @@ def test_the_supervisor_replaces_a_wrong_model_after_its_patience_and_keeps_a_ri
     # pending once the candidate is stable, accepted one arc (the patience, 30 min) later, then never again
     assert len(accepted) == 1 and pending[0] >= 3600.0 and accepted[0] == pending[0] + 1800.0
     assert deployed.coefficient("drag") == pytest.approx(drag, rel=0.05)
+    # A deployed model without drag has no size to take a share of: the message says so, not "3.6e294 %".
+    (event,) = [e for d in decisions for e in d.events if e.kind == "replacement_pending"]
+    assert "the deployed model has none of the assessed terms" in event.message and "%" not in event.message
+    assert event.data["relative_gap"] is None and event.data["prediction_gap"] > 0.0

@@ -173,10 +173,17 @@ class ArcSupervisor:
         self._stable = stable
         gap = rms_change(c - deployed.coefficients)
         self.prediction_gap = gap
-        relative = gap / max(rms_change(np.asarray(deployed.coefficients, float)), 1e-300)
+        # A deployed model without the assessed terms (the commissioning model has no drag) has no size to
+        # compare with: any gap is then all of it (infinite relative gap, and no percentage in the message).
+        deployed_size = rms_change(np.asarray(deployed.coefficients, float))
+        relative = gap / deployed_size if deployed_size > 0.0 else math.inf
         rejection = self._rejection(deployed)
         new_model = None
-        numbers = {"prediction_gap": gap, "relative_gap": relative, "rejection_chi_square": rejection}
+        numbers = {
+            "prediction_gap": gap,
+            "relative_gap": relative if math.isfinite(relative) else None,  # JSON has no infinity
+            "rejection_chi_square": rejection,
+        }
         if not stable:
             self._lapse(t, "candidate not stable", events, numbers)
         elif gap <= cfg.prediction_gap_threshold and relative <= cfg.relative_gap_threshold:
@@ -196,8 +203,8 @@ class ArcSupervisor:
                     self._event(
                         t,
                         PENDING,
-                        f"candidate significantly different (gap {gap:.3g}, {relative:.2%}) and the fixes reject the "
-                        "deployed model "
+                        f"candidate significantly different (gap {gap:.3g}, "
+                        f"{_share(relative)}) and the fixes reject the deployed model "
                         f"(chi-square {rejection:.3g}); patience {0.0 if self._expedite else cfg.patience:.0f} s",
                         **numbers,
                     )
@@ -249,6 +256,13 @@ class ArcSupervisor:
         event = SupervisorEvent(float(t), kind, message, dict(data))
         self.events.append(event)
         return event
+
+
+def _share(relative: float) -> str:
+    """The relative gap as the message says it."""
+    if math.isfinite(relative):
+        return f"{relative:.2%} of the deployed acceleration"
+    return "the deployed model has none of the assessed terms"
 
 
 def _rows(library, fields: np.ndarray) -> np.ndarray:
