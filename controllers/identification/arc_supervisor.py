@@ -236,7 +236,7 @@ class ArcSupervisor:
         cov = self.od.covariance[np.ix_(sel, sel)]
         return float(d @ np.linalg.solve(cov, d))
 
-    def _lapse(self, t: float, reason: str, events: list[SupervisorEvent], numbers: dict[str, float]) -> None:
+    def _lapse(self, t: float, reason: str, events: list[SupervisorEvent], numbers: dict[str, float | None]) -> None:
         if self._pending_since is None:
             return
         pending_for = t - self._pending_since
