@@ -178,6 +178,8 @@ class _Dynamics:
         truth = self.plant.outputs()
         for j in range(self.substeps):
             scale = self.atmosphere.density_scale(t + j * h, h, truth) if self.plant.has_density_scale else None
+            if scale is not None:
+                self.rescale_integrands(truth, scale, t + j * h)
             truth = self.plant.step(h, u, density_scale=scale)
             a_ng = self.bound_integrand(truth, t + (j + 1) * h)
             self.floor += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integrals of the floor's integrand
@@ -189,16 +191,35 @@ class _Dynamics:
             self.tell_events(software.drain_events())
         return truth
 
-    def bound_integrand(self, truth, t: float) -> float:
+    def rescale_integrands(self, truth, scale: float, t: float) -> None:
+        """Start the trapezoids of the floor and of W from the right-hand limit when the density changes.
+
+        The outputs at the substep's start were computed with the previous multiplier; over the substep the
+        plant flies the new one, and drag is linear in the density, so the integrands' right-hand values at
+        that node are those with a_drag scaled by new / old. Without it a space-weather step (a storm's
+        onset, a campaign's drag scale from t = 0) costs half a substep of the change in the bound: 1.2e-4
+        m/s at x1.58 from the start, and a dispersions run undercut its bound by that."""
+        old = self.plant.density_scale
+        if old is None or scale == old or not old > 0.0:
+            return
+        a_natural = truth.a_natural + (scale / old - 1.0) * truth.a_drag
+        self.a_ng_prev = self.bound_integrand(truth, t, a_natural)
+        self.power_prev = float(np.dot(truth.v, a_natural))
+
+    def bound_integrand(self, truth, t: float, a_natural: np.ndarray | None = None) -> float:
         """The floor's integrand, the thrust the reference needs once on it, |a| [m/s^2], from the plant's
         outputs: on a natural reference what is not gravity, |a_drag + a_srp|; on a hovering one the body-fixed point's
         acceleration minus the natural acceleration, |a_kin(t) - a_natural| (at the flown position, within
-        metres of the point: the field changes by ~1e-7 of itself there)."""
+        metres of the point: the field changes by ~1e-7 of itself there). ``a_natural``: a rescaled natural
+        acceleration in place of the outputs' (:meth:`rescale_integrands`)."""
         reference = self.ops.reference
         if reference.kind != "hovering" or reference.acceleration is None:
-            return float(np.linalg.norm(truth.a_drag + truth.a_srp))
+            if a_natural is None:
+                return float(np.linalg.norm(truth.a_drag + truth.a_srp))
+            # the rescaled drag: a_natural less what it does not rescale (gravity, third bodies)
+            return float(np.linalg.norm(truth.a_drag + (a_natural - truth.a_natural) + truth.a_srp))
         a_kin = interpolate_nodes(reference.acceleration, reference.step_s, t)
-        return float(np.linalg.norm(a_kin - truth.a_natural))
+        return float(np.linalg.norm(a_kin - (truth.a_natural if a_natural is None else a_natural)))
 
     def tell_events(self, events: list[FlightEvent]) -> None:
         for ev in events:

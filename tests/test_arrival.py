@@ -193,6 +193,31 @@ def test_station_is_judged_from_the_actual_arrival(tmp_path, truth_fmu3):
     assert m.delta_v_lower_bound_m_s <= m.delta_v_m_s
 
 
+def test_a_density_step_does_not_take_the_bound_below_the_flown_delta_v(tmp_path, truth_fmu3):
+    """A space-weather scale from t = 0 (the dispersions campaign's drag scale): the plant's outputs at a step's
+    start were made with the old density, so the trapezoids of W and of the floor must start from the new one.
+    They started from the old, and 83 of 100 dispersions runs went under their bound, by up to 1.2e-4 m/s at
+    x1.58 (half a 10 s substep of the change in drag power). The margin is now the quadrature's, far below."""
+    import cosim
+
+    for scale in (1.6, 0.6):
+        result = cosim.run(
+            SHORT,
+            mode="fixed",
+            plant=truth_fmu3,
+            duration_h=0.5,
+            overrides={"space_weather": [{"start_h": 0.0, "end_h": 0.25, "density_scale": scale}]},
+            progress=False,
+            record=False,
+            report=False,
+            parallel=False,
+            out_dir=tmp_path,
+        )
+        m = result.metrics["fixed"]
+        # the step at 0.25 h back to 1 is a second density change, inside the run
+        assert m.delta_v_bound_margin_m_s >= -1e-6, (scale, m.delta_v_bound_margin_m_s)
+
+
 # --- feasibility before flight -------------------------------------------------------------------------
 def test_an_infeasible_run_is_refused_before_flight_and_leaves_nothing(tmp_path, truth_fmu3, capsys):
     """3 mN on 100 kg cannot cancel the 4.2 mN drag at 250 km: exit 2 with the reason and the numbers, and no

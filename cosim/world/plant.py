@@ -458,6 +458,11 @@ class FmuPlant:
     def has_density_scale(self) -> bool:
         return self._has_density_scale
 
+    @property
+    def density_scale(self) -> float | None:
+        """The density multiplier the current outputs were computed with (None without that input)."""
+        return float(self._in_values[3]) if self._has_density_scale else None
+
     def step(
         self, h: float, u: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0), density_scale: float | None = None
     ) -> PlantOutputs:
