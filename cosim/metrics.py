@@ -299,8 +299,10 @@ def compute_metrics(
     judged = after & ~_unjudged(t, windows, recovery_s)
     max_judged = _nan_stat(np.max, err[judged])
     guidance = guidance_report(series, context, t, dv)
-    # The first plan's arrival (what was planned), and the latest plan's (what is expected, before arrival).
-    planned_s = float(series.transfers[0]["t_end_s"]) if series.transfers else math.nan
+    # The planned arrival: that of the last plan made before the arrival (the first plan, or its refinement, which
+    # chooses the arrival again); and the latest plan's (what is expected, before arrival).
+    before = [p for p in series.transfers if not math.isfinite(arrival_s) or p["t0_s"] < arrival_s]
+    planned_s = float(before[-1]["t_end_s"]) if before else math.nan
     expected_s = float(series.transfers[-1]["t_end_s"]) if series.transfers else math.nan
     kept, reason = verdict(
         complete,

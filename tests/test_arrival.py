@@ -186,7 +186,9 @@ def test_station_is_judged_from_the_actual_arrival(tmp_path, truth_fmu3):
     m, series = result.metrics["fixed"], result.series["fixed"]
     (first, *_) = series.arrivals
     assert m.arrival_h == pytest.approx(first["arrival_s"] / 3600.0) and m.arrival_h < 1.0
-    assert m.planned_arrival_h == pytest.approx(series.transfers[0]["t_end_s"] / 3600.0)
+    # the planned arrival is that of the last plan made before it (the first, or its refinement)
+    planned = [p for p in series.transfers if p["t0_s"] < first["arrival_s"]][-1]["t_end_s"]
+    assert m.planned_arrival_h == pytest.approx(planned / 3600.0) == pytest.approx(m.arrival_h)
     after = series.time_s >= first["arrival_s"]
     assert m.mean_position_error_after_approach_m == pytest.approx(np.mean(series.column("position_error")[after]))
     assert m.station_kept is True and m.delta_v_bound_margin_m_s >= 0.0

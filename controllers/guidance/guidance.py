@@ -247,7 +247,7 @@ class Guidance:
         self._grid_disturbance = np.zeros((0, 3))
         self._coast_transitions: dict[tuple[float, int, int | None], np.ndarray] = {}
         self._margin = 0.0  # the current plan's tracking margin [m/s^2]
-        self.planned_arrival_s = math.nan  # the first plan's arrival [s]
+        self.planned_arrival_s = math.nan  # the arrival the first plan, as refined, chose [s]
         self.arrival_s = math.nan  # when the guidance first went from a transfer to station keeping [s]
 
     @property
@@ -302,10 +302,12 @@ class Guidance:
                         why = "state (the last attempt found no transfer)"
                     else:
                         why = f"deviation {deviation:.0f} m > {cfg.replan_distance_m:.0f} m"
-                    # The refinement keeps the arrival time; a replan after a deviation takes the full time.
-                    if refine and self.plan is not None:
-                        duration = self.plan.t_end - t
-                    elif first:  # whole planning steps within the budget: never past a deadline
+                    # The refinement chooses the arrival again, within what is left of the budget: the first
+                    # plan was made before the navigation had converged. At sigma_r = 10 m it knew no drag yet,
+                    # and without drag a phasing costs more the sooner it ends, so it chose the budget's end
+                    # (12 h) where, with the drag known, 2.7 h is as cheap. A replan after a deviation takes
+                    # the full time.
+                    if first or refine:  # whole planning steps within the budget: never past a deadline
                         h = cfg.transfer.plan_step_s
                         duration = max(h, math.floor((cfg.transfer.duration_s - t) / h + 1e-9) * h)
                     else:  # never ask a replan to arrive before the plan it replaces would have
@@ -331,9 +333,11 @@ class Guidance:
                             duration,
                             fraction,
                             margin,
-                            choose_arrival=not refine,  # the refinement keeps the arrival
                         )
                     )
+                    # The planned arrival: the first plan's, as the refinement (or an owed plan) chose it again.
+                    if (first or refine or owed) and self.plan is not None and not math.isfinite(self.arrival_s):
+                        self.planned_arrival_s = self.plan.t_end
         kappa = (
             noise_effort_scale(
                 covariance, cfg.position_tolerance_m, cfg.velocity_tolerance_m_s, cfg.noise_sigma_multiple
@@ -381,7 +385,7 @@ class Guidance:
         return GuidanceEvent(
             t,
             "arrived",
-            f"{'arrived' if first else 'back'} on station at {t / 3600.0:.2f} h (the first plan's arrival "
+            f"{'arrived' if first else 'back'} on station at {t / 3600.0:.2f} h (the planned arrival "
             f"{self.planned_arrival_s / 3600.0:.2f} h): station keeping from here",
             values={
                 "arrival_s": t,
@@ -494,7 +498,6 @@ class Guidance:
         duration_s: float,
         thrust_fraction: float | None = None,
         margin: float = math.nan,
-        choose_arrival: bool = False,
     ) -> list[GuidanceEvent]:
         cfg, t = self.config, k * self.step_s
         ref = self.reference_states[k]
@@ -519,7 +522,7 @@ class Guidance:
             )
         )
         disturbance = disturbance + self._missed(empirical, ref, modelled[0])
-        if cfg.arrival_fuel_tolerance is not None and choose_arrival:
+        if cfg.arrival_fuel_tolerance is not None:
             plan, messages = plan_arrival(
                 t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness, cfg.arrival_fuel_tolerance
             )
@@ -537,8 +540,6 @@ class Guidance:
         self.plan = plan
         self._margin = float(margin)
         self.plans.append(plan)
-        if not math.isfinite(self.planned_arrival_s):
-            self.planned_arrival_s = plan.t_end
         self._plan_k0 = k
         # The plan on the control nodes as the NMPC's inertial target, once (row by row, so each
         # step's window is a slice of it; past the reference's end there is nothing to track).
