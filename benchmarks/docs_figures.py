@@ -5,7 +5,7 @@ temporary folder, or takes an existing run folder (``--run DIR``), and writes:
 
 * ``docs/report-tracking.png``: the run's tracking figure (``orbit-cosim report RUN --dpi 60``). Its titles,
   with the mean and max error after the approach of each mode, are in the PNG's ``Description`` text chunk
-  (:func:`cosim.figures.draw`);
+  (:func:`cosim.outputs.figures.draw`);
 * ``docs/tab-learning.png``: the recording's learning tab (``orbit-cosim render --tab learning``);
 * ``docs/figures.json``: what made them (the run folder's name, scenario, seed, the command), each picture's
   SHA-256, the tracking figure's titles and the run's table as ``orbit-cosim run`` prints it (Markdown);
@@ -42,7 +42,7 @@ def sha256(path: Path) -> str:
 
 
 def png_description(path: Path) -> list[str]:
-    """The titles :func:`cosim.figures.draw` wrote into a PNG's ``Description`` text chunk, one a line."""
+    """The titles :func:`cosim.outputs.figures.draw` wrote into a PNG's ``Description`` text chunk, one a line."""
     from PIL import Image
 
     with Image.open(path) as image:
@@ -70,7 +70,7 @@ def _run_default_study(out: Path) -> Path:
 def make(run_dir: Path, docs: Path, readme: Path) -> dict:
     """Write the pictures, the record and the README's table from ``run_dir``; returns the record."""
     from cosim.cli import main as cli
-    from cosim.metrics import format_markdown_table, metrics_from_json
+    from cosim.outputs.metrics import format_markdown_table, metrics_from_json
 
     metrics_doc = json.loads((run_dir / "metrics.json").read_text())
     metrics = metrics_from_json(metrics_doc)

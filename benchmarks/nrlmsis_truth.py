@@ -19,8 +19,8 @@ import time
 
 import numpy as np
 
-from cosim.assembly import Mission
-from cosim.scenario import load_scenario
+from cosim.config import load_scenario
+from cosim.master.assembly import Mission
 from cosim.world.plant import FmuPlant
 from cosim.world.truth_atmosphere import NrlmsisAtmosphere, truth_atmosphere
 from fmu.build import build_fmu

@@ -32,7 +32,7 @@ from controllers.guidance import guidance
 from controllers.guidance.guidance import Guidance
 from controllers.navigation import NavigationFilter
 from cosim import runner
-from cosim.recording import Recorder
+from cosim.outputs.recording import Recorder
 from cosim.world.plant import FmuPlant
 from cosim.world.sensor import GnssSensor
 from cosim.world.truth_atmosphere import NrlmsisAtmosphere, TableAtmosphere

@@ -1,4 +1,4 @@
-"""Cost of recording a run: synthetic station-keeping signals through :class:`cosim.recording.Recorder`.
+"""Cost of recording a run: synthetic station-keeping signals through :class:`cosim.outputs.recording.Recorder`.
 
 The signals are made up (a circular 250 km orbit with small deviations, noisy coefficients), but have
 the sizes and shapes of the real loop's: 3,060 control steps of 60 s (51 h) per mode, a 5-term model
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.recording import Recorder
-from cosim.step import StepRecord
+from cosim.master.step import StepRecord
+from cosim.outputs.recording import Recorder
 
 EARTH_RADIUS = 6378136.3  # m
 MU = 3.986004415e14  # m^3/s^2
@@ -58,7 +58,7 @@ def synthetic_signals(
         delta_v=float(step * STEP_S * 5e-5),
         delta_v_lower_bound=float(step * STEP_S * 4.6e-5),
         delta_v_floor=float(step * STEP_S * 4.6e-5),
-        # the drag's work at constant speed: the energy bound is the floor here (cosim.bound)
+        # the drag's work at constant speed: the energy bound is the floor here (cosim.master.bound)
         orbital_work=-float(step * STEP_S * 4.6e-5) * radius * rate,
         coefficients=coefficients,
         candidate_coefficients=coefficients + rng.normal(0.0, 1e-6, coefficients.size) if adaptive else None,

@@ -45,8 +45,8 @@ import numpy as np
 from controllers.flight import operations as flight_operations
 from controllers.kernel.harmonics import coefficient_list, field_basis, rotate_z
 from controllers.kernel.library import SindyModel
+from cosim.master.step import ModeSeries
 from cosim.runner import run, run_commissioning
-from cosim.step import ModeSeries
 from cosim.world.reference import ReferenceTrajectory, interpolate_nodes
 
 SCENARIO = "eros-terminator"

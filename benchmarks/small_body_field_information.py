@@ -82,9 +82,9 @@ import numpy as np
 from scipy.special import roots_jacobi, roots_legendre
 
 from controllers.kernel.harmonics import Coefficient, coefficient_list, field_basis, kaula_sigma, rotate_z
-from cosim.assembly import Mission
-from cosim.bodies import SmallBody
-from cosim.scenario import load_scenario
+from cosim.config import load_scenario
+from cosim.master.assembly import Mission
+from cosim.master.bodies import SmallBody
 from cosim.world.reference import ReferenceTrajectory, natural_reference
 from cosim.world.small_body import ASTRONOMICAL_UNIT, SOLAR_PRESSURE_1AU
 from fmu.tools import polyhedron as P
@@ -677,8 +677,8 @@ def shipped_runs(seeds: Sequence[int], hours: float, out: Path) -> list[FlownRun
 
 def saved_runs(folders: Sequence[Path]) -> list[FlownRun]:
     """Both modes of saved ``eros-terminator`` run folders (``series.npz``, ``metrics.json``, ``scenario.toml``)."""
-    from cosim.metrics import metrics_from_json
-    from cosim.series_io import SERIES_FILE, load_series
+    from cosim.outputs.metrics import metrics_from_json
+    from cosim.outputs.series_io import SERIES_FILE, load_series
 
     runs = []
     for folder in folders:

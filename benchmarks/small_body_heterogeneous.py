@@ -33,9 +33,9 @@ import numpy as np
 from benchmarks.small_body_field_estimation import estimate_along
 from controllers.kernel.harmonics import rotate_z
 from controllers.kernel.small_body_library import gravity_field
-from cosim.assembly import Mission
+from cosim.config import load_scenario
+from cosim.master.assembly import Mission
 from cosim.runner import run, run_commissioning
-from cosim.scenario import load_scenario
 from cosim.world.small_body import lobe_constants, lobe_shape_constants
 from fmu.build import build_fmu
 from fmu.tools import polyhedron as P

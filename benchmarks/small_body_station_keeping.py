@@ -25,8 +25,8 @@ import math
 import time
 
 from controllers.kernel.small_body_library import gravity_field
+from cosim.config import load_scenario
 from cosim.runner import run, run_commissioning
-from cosim.scenario import load_scenario
 from cosim.world.small_body import mesh_constants
 
 SCENARIOS = {"eros-terminator": 24.0, "eros-hovering": 6.0}

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 import cosim
-from cosim.loop import MODES
+from cosim.master.loop import MODES
 
 _COLUMNS = (
     ("mean_position_error_after_approach_m", "error after approach [m]", "{:.3f}"),

@@ -13,7 +13,7 @@ def __getattr__(name):
 
         return run
     if name == "load_scenario":
-        from cosim.scenario import load_scenario
+        from cosim.config import load_scenario
 
         return load_scenario
     raise AttributeError(f"module 'cosim' has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""The ``orbit-cosim`` command: a thin layer over :func:`cosim.run` and :func:`cosim.render.render_recording`.
+"""The ``orbit-cosim`` command: a thin layer over :func:`cosim.run` and :func:`cosim.outputs.render.render_recording`.
 
 orbit-cosim run [SCENARIO] [--mode adaptive|fixed|navigation-only|both|all] [--plant FMU] [--seed N]
     [--duration H] [--out DIR]
@@ -23,8 +23,8 @@ from pathlib import Path
 # the default threads, with identical metrics. A value the user set wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from cosim import signals
 from cosim.campaign import cli as campaign_cli
+from cosim.master import signals
 
 __all__ = ["main", "build_parser", "parser_options"]
 
@@ -153,7 +153,7 @@ def validated_overrides(scenario: str | Path, items: list[str]) -> dict[str, obj
     Raises:
         OverrideError: an override that does not parse or does not validate, naming its ``--set`` argument.
     """
-    from cosim.scenario import ScenarioError, load_scenario
+    from cosim.config import ScenarioError, load_scenario
 
     overrides = parse_overrides(items)
     if not overrides:
@@ -176,8 +176,8 @@ def validated_overrides(scenario: str | Path, items: list[str]) -> dict[str, obj
 
 def parse_overrides(items: list[str]) -> dict[str, object]:
     """``["sensor.sigma_position_m=3", "reference.kind=circular"]`` -> a dict of TOML-typed values."""
-    from cosim.scenario import tomllib
-    from cosim.tomlfile import MAX_LINE_CHARS, nested_too_deep
+    from cosim.config import tomllib
+    from cosim.config.tomlfile import MAX_LINE_CHARS, nested_too_deep
 
     out: dict[str, object] = {}
     problems = []
@@ -256,7 +256,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _check_plant_first(args: argparse.Namespace, overrides: dict[str, object]) -> None:
     """A user's plant is checked against the scenario before the run's heavy imports (CasADi, Rerun, the
     navigation: seconds on a busy machine), so that a plant that does not fit is refused at once."""
-    from cosim.scenario import load_scenario
+    from cosim.config import load_scenario
     from cosim.world.plant_interface import check_plant
 
     sc = load_scenario(args.scenario).replace(overrides)
@@ -264,7 +264,7 @@ def _check_plant_first(args: argparse.Namespace, overrides: dict[str, object]) -
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from cosim.render import TAB_NAMES, render_recording, render_tabs
+    from cosim.outputs.render import TAB_NAMES, render_recording, render_tabs
 
     if args.tab == "all":
         out = Path(args.out)
@@ -296,7 +296,7 @@ def _reduce_palette(png: Path, colors: int | None) -> None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from cosim.report import write_report
+    from cosim.outputs.report import write_report
 
     if not args.run_dir.is_dir():
         raise FileNotFoundError(f"no run folder at {args.run_dir}")
@@ -308,8 +308,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_events(args: argparse.Namespace) -> int:
-    from cosim.events import format_events_table
-    from cosim.series_io import SERIES_FILE, load_series
+    from cosim.outputs.events import format_events_table
+    from cosim.outputs.series_io import SERIES_FILE, load_series
 
     if not args.run_dir.is_dir():
         raise FileNotFoundError(f"no run folder at {args.run_dir}")
@@ -337,7 +337,7 @@ def _cmd_events(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(_: argparse.Namespace) -> int:
-    from cosim.scenario import load_scenario, shipped_scenarios
+    from cosim.config import load_scenario, shipped_scenarios
 
     for name in shipped_scenarios():
         sc = load_scenario(name)
@@ -358,7 +358,7 @@ def _cmd_keys(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the process exit status (see ``EXIT_*``: 2 bad input, 3 station lost, 130 Ctrl-C,
-    128 + N stopped by signal N). SIGINT, SIGTERM and SIGHUP are handled from here on (:mod:`cosim.signals`)."""
+    128 + N stopped by signal N). SIGINT, SIGTERM and SIGHUP are handled from here on (:mod:`cosim.master.signals`)."""
     with signals.handled():
         try:
             from cosim.errors import USER_ERRORS

@@ -7,10 +7,10 @@ scenario file are answered at once. The recording's own errors are therefore def
 from __future__ import annotations
 
 from controllers.kernel.compile_cache import CompileCacheError
-from cosim.feasibility import InfeasibleRunError
-from cosim.output import OutputError
-from cosim.render import RenderError
-from cosim.scenario import ScenarioError
+from cosim.config import ScenarioError
+from cosim.master.feasibility import InfeasibleRunError
+from cosim.outputs.output import OutputError
+from cosim.outputs.render import RenderError
 from cosim.world.plant import FmuInterfaceError, PlantParameterError, PlantStepError
 from fmu.build import FmuBuildError
 
@@ -22,7 +22,7 @@ class RecordingError(RuntimeError):
 
 
 class RecorderClosedError(RecordingError):
-    """The recorder was used after :meth:`cosim.recording.Recorder.close`."""
+    """The recorder was used after :meth:`cosim.outputs.recording.Recorder.close`."""
 
 
 class CommissioningError(RuntimeError):

@@ -1,7 +1,7 @@
 """``cosim.run``: one run of a scenario, from its inputs to ``metrics.json`` and the recording.
 
-It resolves the inputs (scenario, overrides, plant), assembles the mission (:mod:`cosim.assembly`), runs the
-phases (:mod:`cosim.loop`) with the listeners (the series, the recorder, the console), and writes the files.
+It resolves the inputs (scenario, overrides, plant), assembles the mission (:mod:`cosim.master.assembly`), runs the
+phases (:mod:`cosim.master.loop`) with the listeners (the series, the recorder, the console), and writes the files.
 """
 
 from __future__ import annotations
@@ -21,20 +21,20 @@ from pathlib import Path
 from typing import Any
 
 from controllers.control.nmpc import Nmpc
-from cosim import signals
-from cosim.assembly import Mission
-from cosim.events import phase_edges_h, scenario_windows
-from cosim.feasibility import check_feasibility
-from cosim.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
-from cosim.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
-from cosim.output import RunFolder, check_room, estimate_run_bytes, file_digest, run_folder_name
-from cosim.report import format_coefficients
-from cosim.saving import METRICS, RECORDING, bounded, output_error, stop_run
-from cosim.saving import report as report_run
-from cosim.scenario import Scenario, load_scenario
-from cosim.series_io import SERIES_FILE, RunSeries, save_series
-from cosim.step import ModeSeries, RunEvent, StepRecord
-from cosim.workers import ModeOutcome, parallel_available, run_modes
+from cosim.config import Scenario, load_scenario
+from cosim.master import signals
+from cosim.master.assembly import Mission
+from cosim.master.feasibility import check_feasibility
+from cosim.master.loop import MODE_GROUPS, MODES, CommissioningResult, Operations, commission
+from cosim.master.step import ModeSeries, RunEvent, StepRecord
+from cosim.master.workers import ModeOutcome, parallel_available, run_modes
+from cosim.outputs.events import phase_edges_h, scenario_windows
+from cosim.outputs.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
+from cosim.outputs.output import RunFolder, check_room, estimate_run_bytes, file_digest, run_folder_name
+from cosim.outputs.report import format_coefficients
+from cosim.outputs.saving import METRICS, RECORDING, bounded, output_error, stop_run
+from cosim.outputs.saving import report as report_run
+from cosim.outputs.series_io import SERIES_FILE, RunSeries, save_series
 from cosim.world.plant import probe_fmu
 from cosim.world.plant_interface import check_plant
 from cosim.world.truth_atmosphere import atmosphere_phases_h
@@ -141,7 +141,7 @@ class ConsoleProgress:
         self.say(f"commissioning {100 * done / total:5.1f} %  {done:6d} / {total} samples  ETA {left:5.1f} s")
 
     def on_step(self, mode: str, record: StepRecord) -> None:
-        signals.check()  # a signal whose exception a library swallowed still stops the run (cosim.signals)
+        signals.check()  # a signal whose exception a library swallowed still stops the run (cosim.master.signals)
         now = time.perf_counter()
         info = ProgressInfo(
             mode,
@@ -203,8 +203,9 @@ def _build_nmpc(mission: Mission, say: Callable[[str], None]) -> Nmpc:
 
 
 # --- commissioning inputs (a commissioning shared between runs) -------------------------------------
-# What commission() reads (cosim.loop.commission, cosim.assembly.Mission.commissioning_config, plant_parameters
-# with commissioning=True, sensor_config, navigation_config, selection_config, the library and the theory):
+# What commission() reads (cosim.master.loop.commission, cosim.master.assembly.Mission.commissioning_config,
+# plant_parameters with commissioning=True, sensor_config, navigation_config, selection_config, the library and
+# the theory):
 # the [commissioning] and [identification] tables whole, the seed, and the other tables but for the keys
 # listed here, which only the operations phase reads. The commissioning sensor takes its interval from
 # commissioning.sample_interval_s and has no scheduled gaps; the commissioning plant takes its force switches
@@ -342,12 +343,12 @@ def run(
             e.g. ``{"sensor.sigma_position_m": 3.0}``.
         out_dir: where the run folder ``<scenario>-<mode>-seed<N>-<hash>/`` is made, holding
             ``recording.rrd``, ``metrics.json`` and ``scenario.toml`` (the effective scenario, which
-            ``orbit-cosim run`` reruns); see :mod:`cosim.output`.
+            ``orbit-cosim run`` reruns); see :mod:`cosim.outputs.output`.
         progress: print progress lines to stderr.
         callback: called with a :class:`ProgressInfo` after every control step (notebooks, tests).
         record: write the Rerun recording.
         parallel: fly the modes in parallel processes; default: where there are two cores and ``fork``.
-        report: write the static report (``report.md`` and its PNG figures, :mod:`cosim.report`) beside
+        report: write the static report (``report.md`` and its PNG figures, :mod:`cosim.outputs.report`) beside
             ``metrics.json``. Each mode's series is saved as ``series.npz`` either way, so that
             ``orbit-cosim report RUN_DIR`` can make the report later.
         commissioning: a commissioning made before (:func:`run_commissioning`, or ``RunResult.commissioning``
@@ -360,7 +361,7 @@ def run(
     was, and the exception propagates with a note naming both files. A signal that comes once every mode has
     finished does not lose the result: it is saved and committed (without the report, which ``orbit-cosim
     report`` can make later), and :attr:`RunResult.stopped_by` names the signal. A full disk (ENOSPC, EDQUOT)
-    raises :class:`~cosim.output.NoSpaceError`; a run whose output clearly does not fit is refused before it
+    raises :class:`~cosim.outputs.output.NoSpaceError`; a run whose output clearly does not fit is refused before it
     starts.
     """
     with signals.handled():
@@ -407,7 +408,7 @@ def _run(
         "commissioning_shared": shared is not None,
         "commissioning_digest": commissioning_digest(inputs),
     }
-    # Feasibility before flight (cosim.feasibility): an infeasible run is refused before its folder exists.
+    # Feasibility before flight (cosim.master.feasibility): an infeasible run is refused before its folder exists.
     reference = mission.reference()
     check_feasibility(sc, reference.states)
     series = {m: ModeSeries(m) for m in modes}
@@ -560,7 +561,7 @@ def _run(
 
 def _preload_report() -> None:
     try:
-        from cosim.report import preload
+        from cosim.outputs.report import preload
 
         preload()
     except Exception:
@@ -598,7 +599,7 @@ _HEADLINES: dict[str, Callable[[RunResult], str]] = {"commissioning-900km": _sel
 
 
 def _open_recorder(path: Path, mission: Mission, modes, commissioning: CommissioningResult):
-    from cosim.recording import Recorder
+    from cosim.outputs.recording import Recorder
 
     sc = mission.scenario
     recorder = Recorder(
@@ -638,7 +639,7 @@ def _run_info(sc: Scenario, plant_path: Path, *, complete: bool, error: str | No
 
 def _fmu_model(sc: Scenario) -> str:
     """The built-in truth FMU of the scenario's body (``plant.body``, ``plant.density_region``)."""
-    from cosim.bodies import fmu_model
+    from cosim.master.bodies import fmu_model
 
     return fmu_model(sc)
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import psutil
 
-from cosim.scenario import load_scenario
+from cosim.config import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"

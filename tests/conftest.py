@@ -44,7 +44,7 @@ def smallbody_fmu2():
 
 
 # --- the delta-v lower bound holds in every run the tests make ----------------------------------------------
-# cosim.bound's bound is physics (the energy identity), so no run may go under it, at any node counted from the
+# cosim.master.bound's bound is physics (the energy identity), so no run may go under it, at any node counted from the
 # start or from the arrival (ModeMetrics.delta_v_bound_margin_m_s). Every in-process run passes through
 # compute_metrics; each test's runs are checked after it. The tolerance is the quadrature's: the natural forces'
 # work is integrated at the sensor rate (trapezoidal), about 1e-5 m/s over a day (docs/control.md).
@@ -54,17 +54,17 @@ _RUNS_OF_THIS_TEST: list = []
 
 @pytest.fixture(autouse=True)
 def delta_v_never_below_its_bound(monkeypatch):
-    import cosim.metrics
+    import cosim.outputs.metrics
     import cosim.runner
 
-    original = cosim.metrics.compute_metrics
+    original = cosim.outputs.metrics.compute_metrics
 
     def recording(*args, **kwargs):
         metrics = original(*args, **kwargs)
         _RUNS_OF_THIS_TEST.append(metrics)
         return metrics
 
-    monkeypatch.setattr(cosim.metrics, "compute_metrics", recording)
+    monkeypatch.setattr(cosim.outputs.metrics, "compute_metrics", recording)
     monkeypatch.setattr(cosim.runner, "compute_metrics", recording)
     _RUNS_OF_THIS_TEST.clear()
     yield

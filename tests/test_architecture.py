@@ -169,7 +169,7 @@ SMALL_BODY_MODULES = (
     "controllers.kernel.small_body_library",
     "cosim.world.small_body",
     "cosim.world.landmark_sensor",
-    "cosim.bodies",
+    "cosim.master.bodies",
     "fmu.tools.polyhedron",
 )
 
@@ -189,8 +189,8 @@ def _closure(module: str, stop: frozenset[str]) -> set[str]:
 @pytest.mark.parametrize(
     "module",
     [
-        "cosim.loop",
-        "cosim.step",
+        "cosim.master.loop",
+        "cosim.master.step",
         "controllers.navigation",
         "controllers.navigation.filter",
         "controllers.control.nmpc",
@@ -204,24 +204,24 @@ def _closure(module: str, stop: frozenset[str]) -> set[str]:
 def test_the_loop_and_the_flight_software_know_no_small_body(module):
     """A second plant of another kind arrives as an FMU, a library, a sensor and a reference: the loop, the
     navigation, identification and control run it unchanged. The loop reaches the body only where it is
-    chosen: the scenario schema (``plant.body`` and its checks) and the assembly's seam (``cosim.bodies``); and
+    chosen: the scenario schema (``plant.body`` and its checks) and the assembly's seam (``cosim.master.bodies``); and
     the errors it reports name the FMU build's (``fmu.build``, which builds every shipped plant)."""
-    reached = _closure(module, stop=frozenset({"cosim.bodies", "cosim.scenario", "fmu.build"}))
+    reached = _closure(module, stop=frozenset({"cosim.master.bodies", "cosim.config", "fmu.build"}))
     leaks = sorted(m for m in reached | {module} if m in SMALL_BODY_MODULES)
     assert not leaks, f"{module} reaches small-body modules: {leaks}"
 
 
 def test_the_assembly_reaches_the_small_body_only_through_its_seam():
-    direct = {m for m in _own_edges("cosim.assembly") if m in SMALL_BODY_MODULES}
-    assert direct == {"cosim.bodies"}
+    direct = {m for m in _own_edges("cosim.master.assembly") if m in SMALL_BODY_MODULES}
+    assert direct == {"cosim.master.bodies"}
 
 
 def test_the_master_talks_to_the_flight_software_only_through_its_executive():
-    """``cosim/loop.py`` is a dynamics process: of the flight software it imports only the executive's public
+    """``cosim/master/loop.py`` is a dynamics process: of the flight software it imports only the executive's public
     interface (``controllers.flight`` and the names it exports), so no navigation, identification or guidance
     decision can be written there."""
     import controllers.flight
 
     allowed = {"controllers.flight"} | {f"controllers.flight.{name}" for name in controllers.flight.__all__}
-    reached = {m for m in GRAPH["cosim.loop"] if m.split(".")[0] == "controllers"}
-    assert reached <= allowed, f"cosim.loop reaches into the flight software: {sorted(reached - allowed)}"
+    reached = {m for m in GRAPH["cosim.master.loop"] if m.split(".")[0] == "controllers"}
+    assert reached <= allowed, f"cosim.master.loop reaches into the flight software: {sorted(reached - allowed)}"

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.bound import energy_bound, impulsive_minimum, window_bounds
 from cosim.cli import main
-from cosim.metrics import verdict
+from cosim.master.bound import energy_bound, impulsive_minimum, window_bounds
+from cosim.outputs.metrics import verdict
 
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"
 N = 1.1684e-3  # the mean motion at 250 km [rad/s]
@@ -209,8 +209,8 @@ def test_an_infeasible_run_is_refused_before_flight_and_leaves_nothing(tmp_path,
 def test_a_transfer_beyond_the_budget_is_infeasible():
     """The transfer's minimum against thrust x budget: 5 km radial needs 2 n x = 11.7 m/s (less the drag's help
     below, none above); 20 mN gives 0.72 m/s in an hour."""
-    from cosim.feasibility import assess
-    from cosim.scenario import load_scenario
+    from cosim.config import load_scenario
+    from cosim.master.feasibility import assess
 
     sc = load_scenario(SHORT).replace({"orbit.initial_offset_rtn_m": [-5000.0, 0.0, 0.0], "orbit.approach_h": 1.0})
     radius = 6.378137e6 + 250e3

@@ -420,9 +420,9 @@ def test_run_refuses_a_commissioning_of_other_inputs(tmp_path):
     import dataclasses
 
     import cosim
-    from cosim.loop import CommissioningResult
+    from cosim.config import load_scenario
+    from cosim.master.loop import CommissioningResult
     from cosim.runner import CommissioningMismatchError, commissioning_inputs, run_commissioning
-    from cosim.scenario import load_scenario
 
     sc = load_scenario(SHORT).replace({"commissioning.samples": 600})
     made = run_commissioning(sc)
@@ -464,8 +464,8 @@ def test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it():
 
     import numpy as np
 
+    from cosim.config import load_scenario
     from cosim.runner import commissioning_inputs, run_commissioning
-    from cosim.scenario import load_scenario
 
     sc = load_scenario(SHORT).replace({"commissioning.samples": 600})
     changed = {

@@ -57,7 +57,7 @@ def test_set_overrides_are_validated_like_the_file(capsys):
 
 def test_set_overrides_reach_the_run_and_its_stored_scenario(tmp_path, truth_fmu3):
     from cosim.cli import parse_overrides
-    from cosim.scenario import load_scenario
+    from cosim.config import load_scenario
 
     assert parse_overrides(["reference.kind=circular", "orbit.initial_offset_rtn_m=[0, 10, 0]", "jit=true"]) == {
         "reference.kind": "circular",
@@ -92,7 +92,7 @@ def test_set_overrides_reach_the_run_and_its_stored_scenario(tmp_path, truth_fmu
 def test_the_first_seconds_of_a_run_say_what_they_do(monkeypatch, capsys):
     """Before the heavy imports and the FMU build the console says what is happening (they took 7.6 s silent)."""
     import cosim.runner
-    from cosim.output import OutputError
+    from cosim.outputs.output import OutputError
 
     def stub(*args, **kwargs):
         raise OutputError("stub: the run itself is not under test")

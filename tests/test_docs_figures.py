@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from benchmarks.docs_figures import LEARNING_TAB, RECORD, TRACKING, error_titles, png_description, readme_table, sha256
-from cosim.metrics import ModeMetrics, format_markdown_table, format_table
+from cosim.outputs.metrics import ModeMetrics, format_markdown_table, format_table
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS, README = ROOT / "docs", ROOT / "README.md"

@@ -183,7 +183,7 @@ def test_a_transfer_beyond_the_approach_is_named_in_the_verdict(tmp_path, approa
     the numbers; with 4 h the planner stretches one past the deadline (and the run's end): lost, and the
     verdict says why."""
     import cosim
-    from cosim.feasibility import InfeasibleRunError
+    from cosim.master.feasibility import InfeasibleRunError
 
     def run():
         return cosim.run(

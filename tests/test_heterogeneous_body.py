@@ -184,8 +184,8 @@ def test_the_composite_harmonics_fit_its_far_potential(parts, constants):
 def test_a_scenario_selects_the_lobed_plant_and_is_judged_against_its_own_field():
     """plant.density_region = "dense-lobe" flies SmallBodyLobeTruth; the theory is the composite's exact
     harmonics (not the homogeneous mesh's); the flight software is given GM and the rotation only."""
-    from cosim.bodies import SmallBody, fmu_model
-    from cosim.scenario import ScenarioError, load_scenario
+    from cosim.config import ScenarioError, load_scenario
+    from cosim.master.bodies import SmallBody, fmu_model
     from cosim.world.small_body import lobe_constants, lobe_shape_constants, mesh_constants
     from fmu.build import build_fmu
 

@@ -18,9 +18,9 @@ from benchmarks.identification_accuracy import (
     prior_model,
     theory,
 )
-from cosim.assembly import Mission
-from cosim.identification_report import identification_report
-from cosim.scenario import ScenarioError, load_scenario
+from cosim.config import ScenarioError, load_scenario
+from cosim.master.assembly import Mission
+from cosim.outputs.identification_report import identification_report
 
 
 @pytest.fixture(scope="module")

@@ -13,13 +13,13 @@ import pytest
 from controllers.kernel.library import default_library, default_terms
 from controllers.kernel.orbits import circular_state
 from controllers.kernel.units import EARTH
-from cosim.identification_report import (
+from cosim.outputs.identification_report import (
     PROJECTION_CONDITION_BOUND,
     format_identification,
     format_identification_markdown,
     identification_report,
 )
-from cosim.metrics import ModeMetrics, write_metrics_json
+from cosim.outputs.metrics import ModeMetrics, write_metrics_json
 
 ALTITUDE_M = 250e3
 # canonical gravity, J2 and drag of a 250 km orbit (the values need only be of the right size)

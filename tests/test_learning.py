@@ -13,7 +13,7 @@ import pytest
 
 import cosim
 from controllers.identification.sindy import TermProjection
-from cosim.assembly import Mission
+from cosim.master.assembly import Mission
 
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"
 INCLINED = {"orbit.inclination_deg": 51.6, "commissioning.inclination_deg": 51.6}

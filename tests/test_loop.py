@@ -15,9 +15,9 @@ import pytest
 from rerun.chunk import RrdReader
 
 import cosim
-import cosim.assembly
+import cosim.master.assembly
+from cosim.config import load_scenario
 from cosim.runner import ProgressInfo
-from cosim.scenario import load_scenario
 from cosim.world.plant import FmuInterfaceError
 
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"
@@ -34,9 +34,9 @@ def both(tmp_path_factory, truth_fmu3):
 
 
 def test_console_prints_a_line_for_each_model_update(both):
-    from cosim.report import format_coefficients
+    from cosim.outputs.report import format_coefficients
 
-    names = cosim.assembly.Mission.assemble(both.scenario, Path("unused.fmu")).library.coefficient_names
+    names = cosim.master.assembly.Mission.assemble(both.scenario, Path("unused.fmu")).library.coefficient_names
     lines = [line for line in both.console.splitlines() if "model update #" in line]
     updates = both.series["adaptive"].model_updates
     assert len(updates) >= 1 and len(lines) == len(updates)
@@ -113,8 +113,8 @@ def test_commissioning_headline_shows_table_1_against_table_2(both):
 
 
 def test_the_run_folder_holds_the_report_and_the_series(both):
-    from cosim.report import FIGURES
-    from cosim.series_io import load_series
+    from cosim.outputs.report import FIGURES
+    from cosim.outputs.series_io import load_series
 
     folder = both.metrics_path.parent
     assert both.report_path == folder / "report.md"
@@ -173,7 +173,7 @@ def test_render_of_the_run_is_not_blank(both, tmp_path):
     pytest.importorskip("PIL")
     from PIL import Image
 
-    from cosim.render import GraphicsUnavailableError, render_recording
+    from cosim.outputs.render import GraphicsUnavailableError, render_recording
 
     try:
         png = render_recording(both.recording_path, tmp_path / "run.png")

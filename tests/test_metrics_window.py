@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from benchmarks.recording_cost import COEFFICIENT_NAMES, synthetic_signals
-from cosim.metrics import (
+from cosim.config import ScenarioError, load_scenario
+from cosim.master.step import ModeSeries
+from cosim.outputs.metrics import (
     RunContext,
     compute_metrics,
     format_markdown_table,
@@ -16,8 +18,6 @@ from cosim.metrics import (
     metrics_from_json,
     write_metrics_json,
 )
-from cosim.scenario import ScenarioError, load_scenario
-from cosim.step import ModeSeries
 
 N_STEPS, STEP_S, APPROACH_S = 240, 60.0, 1800.0
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.bodies import EarthBody
 from cosim.cli import EXIT_BAD_INPUT, main
-from cosim.scenario import load_scenario, shipped_scenarios
+from cosim.config import load_scenario, shipped_scenarios
+from cosim.master.bodies import EarthBody
 from cosim.world.model_description import resolve_slots
 from cosim.world.plant import REQUIRED_OUTPUTS, PlantOutputs
 from cosim.world.plant_interface import (
@@ -128,7 +128,7 @@ def test_the_built_in_plants_declare_every_contract_variable_as_the_contract_say
 
 
 def test_every_parameter_the_assembly_writes_is_in_the_contract(smallbody_fmu3):
-    from cosim.assembly import Mission
+    from cosim.master.assembly import Mission
 
     parameters = set()
     for name in shipped_scenarios():

@@ -18,7 +18,7 @@ import pytest
 
 from controllers.kernel.frames import from_rtn
 from cosim.cli import EXIT_BAD_INPUT, main
-from cosim.series_io import load_series
+from cosim.outputs.series_io import load_series
 from cosim.world.plant import FmuPlant
 from cosim.world.plant_interface import check_plant
 
@@ -62,7 +62,7 @@ def test_the_python_plant_is_another_exporters_and_fits_the_earth_scenario(pytho
 
 
 def _scenario():
-    from cosim.scenario import load_scenario
+    from cosim.config import load_scenario
 
     return load_scenario("vleo-250km")
 
@@ -82,8 +82,8 @@ def _replay(path: Path, parameters: dict, thrust: np.ndarray, substeps: int, h: 
 
 
 def test_the_python_plant_flies_through_the_cli_and_agrees_with_the_c_plant(tmp_path, python_plant, truth_fmu3):
-    from cosim.assembly import Mission
-    from cosim.scenario import load_scenario
+    from cosim.config import load_scenario
+    from cosim.master.assembly import Mission
 
     # Flown at 260 km, inside one band of Vallado's table (250-300 km): at 250 km, where vleo-250km keeps
     # station, the table's density jumps by 1e-4 of itself, and a fixed-step RK4 misplaces such a jump in the

@@ -9,7 +9,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 from benchmarks.recording_cost import COEFFICIENT_NAMES, THEORETICAL_COEFFICIENTS, synthetic_signals
-from cosim.recording import (
+from cosim.master.step import RunEvent
+from cosim.outputs.recording import (
     EVENT_LEVELS,
     RTN_COMPONENTS,
     Recorder,
@@ -17,7 +18,6 @@ from cosim.recording import (
     default_blueprint,
     theory_path,
 )
-from cosim.step import RunEvent
 
 MODES = ("adaptive", "fixed")
 N_STEPS = 200
@@ -414,7 +414,7 @@ def test_auto_arrival_moves_the_fitted_layout_to_the_flights_arrival(tmp_path):
 def test_term_views_fit_the_values_on_station_not_a_mode_without_the_term():
     """The learning views' y ranges hold the deployed values from the arrival on, the theory and the truth; a
     mode whose model lacks the term (zero) and the commissioning value before the arrival do not stretch them."""
-    from cosim.recording_summary import ModeSummary, fitted_range, layout_facts
+    from cosim.outputs.recording_summary import ModeSummary, fitted_range, layout_facts
 
     n, names, theory = 40, ("gravity", "drag"), np.array([-1.0, -5.0e-6])
     times = np.arange(n) * 60.0

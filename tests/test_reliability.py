@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import EXIT_BAD_INPUT, EXIT_STATION_LOST, main
-from cosim.scenario import dumps_toml, load_scenario
+from cosim.config import dumps_toml, load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"
@@ -148,7 +148,7 @@ def test_sigterm_and_sighup_end_a_run_like_ctrl_c(tmp_path, truth_fmu3, signum):
 def test_sigkill_loses_at_most_the_last_seconds(tmp_path, truth_fmu3):
     from rerun.chunk import RrdReader
 
-    from cosim.output import salvage_abandoned
+    from cosim.outputs.output import salvage_abandoned
 
     # Long enough to still be flying 4 s into the operations (40 h took under 4 s once the loop got faster);
     # the run is killed then, so the length costs nothing.
@@ -182,7 +182,7 @@ def test_fault_injection_never_loses_a_completed_result(tmp_path, truth_fmu3):
     survives byte for byte, and every stopped run ends as NAME.incomplete that verifies and says so."""
     import random
 
-    from cosim.output import salvage_abandoned
+    from cosim.outputs.output import salvage_abandoned
 
     rng = random.Random(20261216)
     out = tmp_path / "out"
@@ -500,7 +500,7 @@ def test_a_long_gnss_outage_that_loses_station_is_reported(tmp_path, capsys, tru
 
 
 def test_an_interruption_while_the_fmu_unpacks_leaves_no_copy(tmp_path, truth_fmu3, monkeypatch):
-    """Ctrl-C or a terminating signal (raised as an exception, cosim.signals) can arrive while fmpy unpacks the
+    """Ctrl-C or a terminating signal (raised as an exception, cosim.master.signals) can arrive while fmpy unpacks the
     archive into the plant's temporary folder: the folder goes with it."""
     import tempfile
 
@@ -530,7 +530,7 @@ def test_a_killed_mode_process_leaves_no_temporary_folder(tmp_path, monkeypatch)
     import multiprocessing
     import tempfile
 
-    from cosim import workers
+    from cosim.master import workers
 
     if "fork" not in multiprocessing.get_all_start_methods():
         pytest.skip("no fork here: the modes fly in one process")

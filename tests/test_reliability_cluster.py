@@ -26,7 +26,7 @@ from cosim.campaign.execute import (
 )
 from cosim.campaign.results import VOLATILE_COLUMNS
 from cosim.cli import EXIT_BAD_INPUT, main
-from cosim.output import RunFolder
+from cosim.outputs.output import RunFolder
 from tests.cli_process import SHORT, finish, start, tiny_scenario
 
 CAMPAIGN = """[campaign]

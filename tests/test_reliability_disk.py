@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import EXIT_BAD_INPUT, main
-from cosim.output import NoSpaceError, RunFolder, estimate_run_bytes, is_disk_full
+from cosim.outputs.output import NoSpaceError, RunFolder, estimate_run_bytes, is_disk_full
 from tests.cli_process import finish, metrics_of, run_folders, start, tiny_scenario
 
 
@@ -44,9 +44,9 @@ def _assert_refused_for_space(err: str, out: Path, earlier: dict[str, bytes] | N
 
 # --- the estimate ----------------------------------------------------------------------------------------
 def test_a_run_that_clearly_does_not_fit_is_refused_before_anything_is_built(tmp_path, capsys, monkeypatch):
-    import cosim.output
+    import cosim.outputs.output
 
-    monkeypatch.setattr(cosim.output, "free_bytes", lambda path: 80_000)
+    monkeypatch.setattr(cosim.outputs.output, "free_bytes", lambda path: 80_000)
     built = []
     monkeypatch.setattr("fmu.build.build_fmu", lambda *a, **k: built.append(1))
     out = tmp_path / "out"

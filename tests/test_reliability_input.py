@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import EXIT_BAD_INPUT, main
-from cosim.scenario import ScenarioError, load_scenario
-from cosim.tomlfile import MAX_FILE_BYTES
+from cosim.config import ScenarioError, load_scenario
+from cosim.config.tomlfile import MAX_FILE_BYTES
 from tests.cli_process import ROOT, SHORT, tiny_scenario
 
 DEEP = 100_000

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import signals
+from cosim.master import signals
 from tests.cli_process import (
     descendants,
     finish,
@@ -186,7 +186,7 @@ def test_ctrl_c_in_a_terminal_reaches_the_mode_processes_too_and_they_leave_it_t
     assert incomplete.name.endswith(".incomplete") and metrics_of(incomplete)["fixed"]["complete"] is False
 
 
-# --- the rules of cosim.signals, in this process ------------------------------------------------------------
+# --- the rules of cosim.master.signals, in this process ------------------------------------------------------------
 def test_a_swallowed_signal_is_raised_again_at_the_next_check():
     with signals.handled():
         try:
@@ -245,7 +245,7 @@ def test_only_the_first_signal_raises_and_a_deferred_one_waits():
 
 
 def test_map_forked_returns_in_order_reraises_and_stops():
-    from cosim.workers import Stopped, map_forked
+    from cosim.master.workers import Stopped, map_forked
 
     assert map_forked(pow, [(2, 3), (3, 2), (5, 1)]) == [8, 9, 5]
     with pytest.raises(ZeroDivisionError) as info:

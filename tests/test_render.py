@@ -10,8 +10,8 @@ import psutil
 import pytest
 
 from benchmarks.recording_cost import COEFFICIENT_NAMES, THEORETICAL_COEFFICIENTS, synthetic_signals
-from cosim.recording import TAB_NAMES, Recorder
-from cosim.render import (
+from cosim.outputs.recording import TAB_NAMES, Recorder
+from cosim.outputs.render import (
     GraphicsUnavailableError,
     ViewerNotFoundError,
     ViewerStartError,

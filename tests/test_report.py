@@ -12,11 +12,11 @@ import pytest
 
 from benchmarks.recording_cost import COEFFICIENT_NAMES, THEORETICAL_COEFFICIENTS, synthetic_signals
 from cosim.cli import main
-from cosim.metrics import ModeMetrics, RunContext, compute_metrics, metrics_from_json, write_metrics_json
-from cosim.report import FIGURES, REPORT_FILE, make_report, write_report
+from cosim.master.step import ModeSeries, RunEvent
+from cosim.outputs.metrics import ModeMetrics, RunContext, compute_metrics, metrics_from_json, write_metrics_json
+from cosim.outputs.report import FIGURES, REPORT_FILE, make_report, write_report
+from cosim.outputs.series_io import SERIES_FILE, RunSeries, load_series, save_series
 from cosim.runner import ConsoleProgress
-from cosim.series_io import SERIES_FILE, RunSeries, load_series, save_series
-from cosim.step import ModeSeries, RunEvent
 
 MODES = ("adaptive", "fixed")
 N_STEPS, STEP_S, APPROACH_S, BOUND = 240, 60.0, 1800.0, 2e-4

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.scenario import ScenarioError, load_scenario, shipped_scenarios
+from cosim.config import ScenarioError, load_scenario, shipped_scenarios
 
 REQUIRED = {"commissioning-900km", "vleo-250km", "vleo-sso", "vleo-storm"}
 

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import main
+from cosim.config import ScenarioError, load_scenario, parse_scenario, shipped_scenarios, tomllib
 from cosim.config.keys import DOC_PATH, UnknownTableError, format_keys, key_rows, markdown, table_doc, table_names
-from cosim.scenario import ScenarioError, load_scenario, parse_scenario, shipped_scenarios, tomllib
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -192,6 +192,6 @@ def test_extends_is_for_files_not_documents():
 def test_the_scenario_modules_stay_small():
     """The scenario is split by job (cosim/config/) so that no module grows past the house's 700 lines."""
     root = Path(__file__).resolve().parents[1] / "cosim"
-    files = [*sorted((root / "config").glob("*.py")), root / "scenario.py"]
+    files = sorted((root / "config").glob("*.py"))  # the facade is the package's __init__
     lengths = {p.name: len(p.read_text(encoding="utf-8").splitlines()) for p in files}
     assert len(lengths) >= 8 and max(lengths.values()) <= 700, lengths

@@ -123,8 +123,8 @@ def navigation_900km(truth_fmu3):
     from dataclasses import replace
 
     from controllers.flight import Commissioning
-    from cosim.assembly import Mission, open_plant
-    from cosim.scenario import load_scenario
+    from cosim.config import load_scenario
+    from cosim.master.assembly import Mission, open_plant
 
     mission = Mission.assemble(load_scenario("vleo-250km"), truth_fmu3)
     c, world = mission.scenario.commissioning, mission.commissioning_world()

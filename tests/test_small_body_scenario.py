@@ -13,7 +13,7 @@ import pytest
 from controllers.flight import FlightSoftware
 from controllers.flight.feeds import reference_field_residual
 from controllers.navigation.measurements import GnssFix, LandmarkFix
-from cosim.scenario import ScenarioError, load_scenario, parse_scenario
+from cosim.config import ScenarioError, load_scenario, parse_scenario
 
 
 @pytest.fixture(scope="module")
@@ -81,7 +81,7 @@ def test_earth_scenarios_refuse_the_small_body_keys():
 
 @pytest.fixture(scope="module")
 def mission(terminator, smallbody_fmu3):
-    from cosim.assembly import Mission
+    from cosim.master.assembly import Mission
 
     return Mission.assemble(terminator, smallbody_fmu3)
 
@@ -141,7 +141,7 @@ def test_a_landmark_sensor_refuses_a_plant_without_body_frame_output(truth_fmu3)
 
 
 def test_the_hovering_reference_is_fixed_in_the_body_frame(smallbody_fmu3):
-    from cosim.assembly import Mission
+    from cosim.master.assembly import Mission
 
     sc = load_scenario("eros-hovering")
     mission = Mission.assemble(sc, smallbody_fmu3)
@@ -160,7 +160,7 @@ def test_the_hovering_reference_is_fixed_in_the_body_frame(smallbody_fmu3):
 
 
 def test_a_small_body_scenario_refuses_an_earth_plant_naming_what_it_lacks(terminator, truth_fmu3):
-    from cosim.assembly import Mission
+    from cosim.master.assembly import Mission
     from cosim.world.plant import FmuInterfaceError
 
     with pytest.raises(FmuInterfaceError, match=r"is not a rotating-body plant .* no r_bf, .*c20, c22"):
@@ -177,7 +177,7 @@ def test_a_known_field_is_the_polyhedron_along_the_reference_and_is_reported_as_
     """The diagnostic "field given" (navigation.prior = "known-field"): the filter flies the a priori point mass
     and is fed the rest of the truth field along the natural reference, which it then holds exactly there; and
     every gravitational term counts as given, not learned."""
-    from cosim.assembly import Mission
+    from cosim.master.assembly import Mission
 
     sc = terminator.replace({"navigation.prior": "known-field", "navigation.field_estimation_degree": 0})
     given = Mission.assemble(sc, smallbody_fmu3)
@@ -226,7 +226,7 @@ def test_the_earth_refuses_the_in_flight_field_estimate():
 def test_the_field_estimate_is_the_adaptive_modes_only(terminator, smallbody_fmu3):
     """Off with degree 0 (the shipped terminator has it on); on, the adaptive mode estimates and the fixed mode
     keeps the commissioning model."""
-    from cosim.assembly import Mission
+    from cosim.master.assembly import Mission
 
     assert terminator.navigation.field_estimation_degree == 8
     off = terminator.replace({"navigation.field_estimation_degree": 0})

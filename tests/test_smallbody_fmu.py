@@ -90,7 +90,7 @@ def test_interface_has_the_earth_names_and_mesh_constants(smallbody_fmu, theory)
 
 
 def test_the_unchanged_master_probe_accepts_the_plant(smallbody_fmu3):
-    earth_style = {  # what cosim.assembly passes; the probe keeps what the FMU exposes
+    earth_style = {  # what cosim.master.assembly passes; the probe keeps what the FMU exposes
         **_circular(40e3),
         "mass0": 500.0,
         "drag_coefficient": 2.2,

@@ -21,7 +21,7 @@ from benchmarks.identification_accuracy import (
 from controllers.kernel.frames import rtn_basis
 from controllers.navigation import NavigationFilter, two_body_j2_model
 from controllers.navigation.smoother import rts_smooth
-from cosim.scenario import ScenarioError, load_scenario
+from cosim.config import ScenarioError, load_scenario
 from cosim.world.sensor import GnssSensor, SensorConfig
 
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.scenario import ScenarioError, load_scenario
+from cosim.config import ScenarioError, load_scenario
 from cosim.world.space_weather import RECORD_ENV, IndexHistory, SpaceWeatherError, read_record, record_path
 from cosim.world.truth_atmosphere import NrlmsisAtmosphere, atmosphere_phases_h, storm_windows_h, truth_atmosphere
 
@@ -62,7 +62,7 @@ def test_a_scenario_table_of_indices_holds_each_row_until_the_next():
 
 # --- the truth stays the truth -------------------------------------------------------------------------
 def _fly(sc, plant_path, hours: float, sub: int = 5, applied: bool = True):
-    from cosim.assembly import Mission
+    from cosim.master.assembly import Mission
     from cosim.world.plant import FmuPlant
 
     mission = Mission.assemble(sc, plant_path)
@@ -262,7 +262,7 @@ def gannon_short(tmp_path_factory, truth_fmu3):
 def test_a_storm_run_has_the_hourly_drag_truth_in_its_series_metrics_and_recording(gannon_short):
     import json
 
-    from cosim.series_io import load_series
+    from cosim.outputs.series_io import load_series
 
     folder = gannon_short.metrics_path.parent
     run = load_series(folder / "series.npz")
@@ -291,7 +291,7 @@ def _records(hours: float, drag_scale, thrust_rtn=None):
     drag field at its theoretical coefficient (so the truth projection is known), the deployed drag given."""
     from controllers.kernel.library import SpacecraftProperties, default_library
     from controllers.kernel.units import EARTH
-    from cosim.step import StepRecord
+    from cosim.master.step import StepRecord
 
     library = default_library(EARTH.equatorial_radius + 250e3, 45.546e3)
     theory = library.theoretical_coefficients(EARTH, SpacecraftProperties(0.022, 7.248e-11))
@@ -321,7 +321,7 @@ def test_the_hourly_truth_and_the_phases_recover_a_known_drag_step():
     """The truth's drag is 1x its field until 4 h, then 2x: the hourly (orbit-centred) projection is 1 and 2
     times the coefficient away from the step, the phases' projections are 1 and 2 exactly, and the deployed
     drag (the theory throughout) is within 10 % of the first phase at once and never of the second."""
-    from cosim import drag_tracking
+    from cosim.outputs import drag_tracking
 
     library, theory, records = _records(8.0, lambda t: 1.0 if t < 4 * 3600.0 else 2.0)
     t = np.array([r.time_s for r in records])
@@ -353,8 +353,8 @@ def test_thrust_below_drag_is_reported_and_left_out_of_the_verdict():
     """Drag 3x the field from 2 h to 3 h, above a thrust bound of 2x the quiet drag (orbit-mean): the window
     is reported, the station-keeping verdict leaves it (and the approach time after it) out, and says so."""
     from controllers.kernel.units import EARTH
-    from cosim.metrics import RunContext, compute_metrics, thrust_below_drag
-    from cosim.step import ModeSeries
+    from cosim.master.step import ModeSeries
+    from cosim.outputs.metrics import RunContext, compute_metrics, thrust_below_drag
 
     library, theory, records = _records(6.0, lambda t: 3.0 if 2 * 3600.0 <= t < 3 * 3600.0 else 1.0)
     quiet = float(np.linalg.norm(records[0].a_nongravitational_true))

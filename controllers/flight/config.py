@@ -1,6 +1,6 @@
 """The flight software's configuration: what the mission gives each phase's software, in SI.
 
-One frozen record per phase. The world side (``cosim.assembly``) translates a scenario into these; nothing
+One frozen record per phase. The world side (``cosim.master.assembly``) translates a scenario into these; nothing
 here knows the scenario file, the plant or the truth.
 """
 

@@ -28,10 +28,10 @@ def run(args: argparse.Namespace) -> int:
     Returns 0 when every run kept station, 3 when some failed or lost station; SIGTERM and SIGHUP end it
     like Ctrl-C (the finished runs are kept; the same command resumes).
     """
-    from cosim import signals
     from cosim.campaign.execute import SUMMARY, reproduce_command, run_campaign
     from cosim.campaign.results import format_markdown_table
     from cosim.campaign.spec import CampaignError, load_campaign
+    from cosim.master import signals
 
     if args.workers is not None and args.workers < 1:
         raise CampaignError("--workers", [f"--workers: {args.workers} must be at least 1"])

@@ -183,8 +183,8 @@ def execute_commissioning(task: CommissioningTask) -> dict[str, Any]:
     "wall_time_s": float``; an exception is returned as ``error`` (each run then commissions alone and
     records the error as it would without sharing).
     """
+    from cosim.config import parse_scenario, tomllib
     from cosim.runner import run_commissioning
-    from cosim.scenario import parse_scenario, tomllib
 
     t0 = time.perf_counter()
     out: dict[str, Any] = {"entry": None, "sha256": "", "error": "", "worker": _worker_name()}
@@ -232,8 +232,8 @@ def unseal_commissioning(shared: dict[str, Any]) -> tuple[Any, str]:
 def commissioning_groups(runs: Sequence[RunSpec]) -> dict[str, list[RunSpec]]:
     """The runs by the digest of their commissioning inputs (:func:`cosim.runner.commissioning_inputs`,
     without the plant: a campaign's runs share it), each group in run order."""
+    from cosim.config import parse_scenario, tomllib
     from cosim.runner import commissioning_digest, commissioning_inputs
-    from cosim.scenario import parse_scenario, tomllib
 
     groups: dict[str, list[RunSpec]] = {}
     for run in runs:
@@ -259,11 +259,11 @@ def execute_run(task: RunTask, shared: dict[str, Any] | None = None) -> dict[str
 
 def _execute_run(task: RunTask, shared: dict[str, Any] | None) -> dict[str, Any]:
     import cosim
+    from cosim.config import parse_scenario, tomllib
     from cosim.runner import CommissioningMismatchError
-    from cosim.scenario import parse_scenario, tomllib
 
     t0 = time.perf_counter()
-    from cosim.feasibility import InfeasibleRunError
+    from cosim.master.feasibility import InfeasibleRunError
 
     out: dict[str, Any] = {
         "metrics": {},
@@ -625,7 +625,7 @@ def _write_summary(campaign: Campaign, outcome: CampaignOutcome) -> None:
         "",
         "Counted over the feasible draws only (an infeasible draw is refused before flight, with its reason "
         "below). Error: mean position error after the actual arrival; Δv ratio: delta-v over its lower bound "
-        "(cosim.bound) after the arrival; both over the runs that completed. Success: the run completed (no "
+        "(cosim.master.bound) after the arrival; both over the runs that completed. Success: the run completed (no "
         "exception, no dead worker); station kept: the error after the arrival stayed within "
         "`orbit.max_error_after_approach_m`.",
         "",

@@ -1,7 +1,7 @@
 """A campaign's results: one Parquet part file per finished run, read back as a dataset, and the summary.
 
 ``results/<run_id>.parquet`` holds one row per mode of the run: every varied parameter (a column named by
-its scenario key), every :class:`~cosim.metrics.ModeMetrics` field, ``status`` (``ok``, ``failed`` or
+its scenario key), every :class:`~cosim.outputs.metrics.ModeMetrics` field, ``status`` (``ok``, ``failed`` or
 ``lost-station``, ``not-judged``: the run ended before arrival, ``infeasible``: refused before flight, with its
 reason in ``error``), ``error``, ``run_wall_time_s`` and ``worker``. A part file is written to a temporary name
 and renamed, so an interrupted campaign never leaves a half-written one, and a finished run is never lost.
@@ -21,7 +21,7 @@ from typing import Any, get_type_hints
 
 import numpy as np
 
-from cosim.metrics import TIMING_KEYS, ModeMetrics
+from cosim.outputs.metrics import TIMING_KEYS, ModeMetrics
 
 __all__ = [
     "ROW_COLUMNS",
@@ -59,7 +59,7 @@ METRIC_COLUMNS: dict[str, str] = {
 }
 # What differs between two runs of the same inputs: timings, memory, and where the run went.
 # What legitimately differs between two executions of the same run: where and how long it ran, and the
-# metrics that are wall-clock or memory measurements (cosim.metrics.TIMING_KEYS, defined once there).
+# metrics that are wall-clock or memory measurements (cosim.outputs.metrics.TIMING_KEYS, defined once there).
 VOLATILE_COLUMNS = ("run_wall_time_s", "worker", "attempt_note", "run_folder", *sorted(TIMING_KEYS))
 
 

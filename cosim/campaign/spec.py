@@ -27,8 +27,8 @@ from typing import Any, get_type_hints
 
 import numpy as np
 
-from cosim.scenario import Scenario, ScenarioError, load_scenario, shipped_scenarios
-from cosim.tomlfile import TomlFileError, read_toml
+from cosim.config import Scenario, ScenarioError, load_scenario, shipped_scenarios
+from cosim.config.tomlfile import TomlFileError, read_toml
 
 __all__ = [
     "CampaignError",

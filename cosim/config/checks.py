@@ -219,7 +219,7 @@ def _earth_checks(sc: ScenarioTables, problems: list[str]) -> None:
             f"at or above the escape speed {escape:.0f} m/s at {sc.orbit.altitude_km:g} km"
         )
     # Whether the thrust bound can cancel the drag, and the transfer be made in its budget, is a physical
-    # question about a valid scenario, answered before flight (cosim.feasibility): a campaign's draw that fails
+    # question about a valid scenario, answered before flight (cosim.master.feasibility): a campaign's draw that fails
     # it is recorded as infeasible, not refused with the campaign.
     if sc.reference.kind == "circular" and sc.plant.gravity_degree >= 2:
         j2 = _j2_acceleration(sc)

@@ -15,7 +15,7 @@ from typing import Any
 
 from cosim.config.fields import ScenarioError
 from cosim.config.scenario import Scenario, parse_scenario
-from cosim.tomlfile import TomlFileError, read_toml
+from cosim.config.tomlfile import TomlFileError, read_toml
 
 __all__ = ["SCENARIO_DIR", "shipped_scenarios", "load_scenario", "resolve_document"]
 

@@ -2,7 +2,7 @@
 traceback or a hang.
 
 Every parser error becomes a :class:`TomlFileError` with the reason, which the caller turns into its own
-error naming the file (:class:`cosim.scenario.ScenarioError`, exit status 2): a file too large, not UTF-8
+error naming the file (:class:`cosim.config.ScenarioError`, exit status 2): a file too large, not UTF-8
 (UTF-16 and UTF-32 are named), a line too long, nesting too deep, tomllib's recursion limit, Python's
 integer-digits limit.
 """

@@ -2,7 +2,7 @@
 
 This is the one place that reads the scenario schema and turns it into the configs of the world
 (plant parameters, sensor) and of the flight software (navigation, identification, NMPC). The decisions that
-follow from the scenario are taken once, in :class:`Policy`; the loop (``cosim.loop``) only runs phases and
+follow from the scenario are taken once, in :class:`Policy`; the loop (``cosim.master.loop``) only runs phases and
 steps with what this module builds.
 """
 
@@ -35,8 +35,8 @@ from controllers.identification.supervisor import SupervisorConfig
 from controllers.kernel.frames import from_rtn
 from controllers.kernel.library import CandidateLibrary, SindyModel
 from controllers.navigation import NavigationConfig
-from cosim.bodies import Body, Sensor, body_of
-from cosim.scenario import Scenario
+from cosim.config import Scenario
+from cosim.master.bodies import Body, Sensor, body_of
 from cosim.world.plant import FmuInterfaceError, FmuPlant
 from cosim.world.plant_interface import ALWAYS, names
 from cosim.world.reference import (

@@ -1,6 +1,6 @@
 """The central body's half of the assembly: what differs between an Earth orbit and a small body.
 
-:class:`cosim.assembly.Mission` asks its body (``plant.body``) for the few things that depend on it, and
+:class:`cosim.master.assembly.Mission` asks its body (``plant.body``) for the few things that depend on it, and
 nothing else in the loop knows which body it flies:
 
 * the plant FMU (``fmu_model``) and its parameters;
@@ -47,8 +47,8 @@ from controllers.kernel.small_body_library import (
 from controllers.kernel.units import EARTH, SmallBodyConstants
 from controllers.navigation import two_body_j2_model
 from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFrontEnd, gnss_front_end
-from cosim.recording import CentralBody
-from cosim.scenario import Scenario
+from cosim.config import Scenario
+from cosim.outputs.recording import CentralBody
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
 from cosim.world.plant_interface import INTERFACE, SMALL_BODY

@@ -13,7 +13,7 @@ dips below the station), W says so and B is below the drag impulse. The drag imp
 (the *floor*) is no bound during a transfer, and after one only to within the energy of the arrival's residual
 state. Sums of B over disjoint windows bound the sum of their delta-v.
 
-W is integrated by the dynamics process at the sensor rate (trapezoidal rule, ``cosim.loop``); KE and |v| are the
+W is integrated by the dynamics process at the sensor rate (trapezoidal rule, ``cosim.master.loop``); KE and |v| are the
 plant's outputs at the control nodes, the largest |v| raised by 1e-6 of itself for its excursion between nodes
 (at most (h/2)^2 |d^2 v / dt^2| / 2 ~ 1e-8 of |v| on a near-circular orbit at h = 60 s).
 """

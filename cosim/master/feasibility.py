@@ -13,7 +13,7 @@ refused with exit 2, a campaign draw recorded as ``infeasible``; neither is flow
       sqrt((D_T - n x_c / 2)^2 + (n A_z)^2) <= int |u| <= u_max T,
 
   with T the approach's time budget (``orbit.approach_h``, or ``guidance.max_approach_h`` for "auto"). Without
-  drag this is the impulsive minimum of :func:`cosim.bound.impulsive_minimum`.
+  drag this is the impulsive minimum of :func:`cosim.master.bound.impulsive_minimum`.
 
 Both are necessary, not sufficient: a run that passes may still need longer than its budget at the thrust
 margin its guidance keeps (the guidance then says so and stretches its transfer).
@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.scenario import Scenario
+from cosim.config import Scenario
 
 __all__ = ["InfeasibleRunError", "Feasibility", "check_feasibility", "assess"]
 

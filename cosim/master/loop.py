@@ -10,7 +10,7 @@ The truth leaves the plant only toward the sensor and the step record (for the m
 Everything the flight software decides (navigation, identification, model deployment, guidance, control,
 their schedule and the flows between them) happens behind :class:`controllers.flight.FlightSoftware`; this
 module steps the plant, feeds the sensor's output to the flight software, applies the thrust it returns, and
-tells the listeners. What is built from the scenario comes from :mod:`cosim.assembly`.
+tells the listeners. What is built from the scenario comes from :mod:`cosim.master.assembly`.
 
 Phases:
 
@@ -35,10 +35,10 @@ from controllers.flight import (
     FlightEvent,
     FlightSoftware,
 )
-from cosim.assembly import Mission, open_plant
-from cosim.bound import energy_bound
 from cosim.errors import CommissioningError
-from cosim.step import RunEvent, StepListener, step_record
+from cosim.master.assembly import Mission, open_plant
+from cosim.master.bound import energy_bound
+from cosim.master.step import RunEvent, StepListener, step_record
 from cosim.world.plant import FmuPlant
 from cosim.world.reference import ReferenceTrajectory, interpolate_nodes
 from cosim.world.truth_atmosphere import truth_atmosphere
@@ -137,7 +137,7 @@ class _Dynamics:
         self.dt = sc.control.interval_s
         self.substeps = round(self.dt / sc.sensor.interval_s)
         self.floor = 0.0  # int |a_drag + a_srp| dt (or the hovering point's), the floor [m/s]
-        self.work = 0.0  # W = int v . a_natural dt, the natural forces' work [m^2/s^2] (cosim.bound)
+        self.work = 0.0  # W = int v . a_natural dt, the natural forces' work [m^2/s^2] (cosim.master.bound)
         self.speed_max = 0.0
         self.atmosphere = truth_atmosphere(sc)  # the world's: the plant's density multiplier per step
 

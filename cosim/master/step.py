@@ -41,7 +41,7 @@ class StepRecord:
         thrust_rtn: commanded thrust acceleration over [t_k, t_k+1] in the reference's RTN frame [m/s^2].
         delta_v: cumulative delta-v so far, the plant's own integral of |u| [m/s].
         delta_v_lower_bound: a lower bound of ``delta_v`` that no run can undercut, from the orbit's energy and
-            the work of the natural forces since the start (:mod:`cosim.bound`) [m/s].
+            the work of the natural forces since the start (:mod:`cosim.master.bound`) [m/s].
         delta_v_floor: the integral of |a_drag + a_srp| so far (on a hovering reference |a_kin - a_natural|),
             from the plant's outputs [m/s]: what holding the reference costs once on it; no bound during a
             transfer (drag does useful work there).

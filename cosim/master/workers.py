@@ -30,9 +30,9 @@ from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any, cast
 
-from cosim import signals
-from cosim.metrics import peak_memory_mb
-from cosim.step import RunEvent, StepListener, StepRecord
+from cosim.master import signals
+from cosim.master.step import RunEvent, StepListener, StepRecord
+from cosim.outputs.metrics import peak_memory_mb
 
 __all__ = ["ModeOutcome", "ModeTarget", "run_modes", "parallel_available", "map_forked", "Stopped"]
 

@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from cosim.scenario import Scenario
+    from cosim.config import Scenario
 
 __all__ = [
     "Window",
@@ -109,7 +109,7 @@ def is_key_event(kind: str, level: str = "INFO") -> bool:
 
 
 def window_events(windows: Iterable[Window]) -> list[dict]:
-    """The windows as events at their start (the event dicts of :mod:`cosim.series_io`, mode ``scenario``)."""
+    """The windows as events at their start (the event dicts of :mod:`cosim.outputs.series_io`, mode ``scenario``)."""
     return [
         {
             "mode": "scenario",

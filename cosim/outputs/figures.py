@@ -12,7 +12,7 @@ navigation-only), the modes compared on shared axes:
   given by the navigation prior), with its theory and its truth projection (hourly for the drag, whose truth
   varies), and the prediction gap against the supervisor's threshold on a log axis with its unit.
 
-Every time axis shades the approach, the scenario's storms and GNSS outages (:mod:`cosim.events`) and
+Every time axis shades the approach, the scenario's storms and GNSS outages (:mod:`cosim.outputs.events`) and
 marks the accepted model updates. Every plotted line is also kept as data (:class:`FigureData`), and every
 title as text (written into the PNG's ``Description``), so tests read what is drawn without reading pixels.
 """
@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from cosim.bound import window_bounds
-from cosim.identification_report import worth_a_panel
-from cosim.series_io import RunSeries
+from cosim.master.bound import window_bounds
+from cosim.outputs.identification_report import worth_a_panel
+from cosim.outputs.series_io import RunSeries
 
 __all__ = ["FigureData", "FIGURES", "draw", "shown_terms", "MODE_COLORS"]
 
@@ -183,7 +183,7 @@ def tracking(fig, run: RunSeries, metrics: Mapping[str, Any], data: FigureData) 
             err = run.signals[mode]["position_error_m"][after]
             mean = _metric(metrics, mode, "mean_position_error_after_approach_m", float(np.mean(err)))
             peak = _metric(metrics, mode, "max_position_error_after_approach_m", float(np.max(err)))
-            # the table's formats (cosim.metrics): the numbers a reader compares with it read the same
+            # the table's formats (cosim.outputs.metrics): the numbers a reader compares with it read the same
             _title(axi, data, f"{mode}: RTN error after the approach (mean {mean:.3f} m, max {peak:.3f} m)")
         else:
             _title(axi, data, f"{mode}: no node after the approach")
@@ -215,7 +215,8 @@ def cost(fig, run: RunSeries, metrics: Mapping[str, Any], data: FigureData) -> N
             i0 = int(np.argmax(after))
             whole = np.divide(dv, lb, out=np.full_like(dv, np.nan), where=lb > 0)
             _plot(ratio_ax, data, "ratio", f"{mode} whole run", t[after], whole[after], color=color, lw=1.0)
-            # The bound of the window from the arrival (cosim.bound; the metrics' own), else the bound's increase.
+            # The bound of the window from the arrival (cosim.master.bound; the metrics' own), else the bound's
+            # increase.
             work = s.get("orbital_work")
             if work is not None and np.isfinite(work).all() and "v_true" in s:
                 d_lb = window_bounds(s["v_true"], work, i0)

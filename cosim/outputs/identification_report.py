@@ -39,7 +39,7 @@ from collections.abc import Collection, Mapping, Sequence
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
-from cosim.step import ModeSeries
+from cosim.master.step import ModeSeries
 
 __all__ = [
     "PROJECTION_CONDITION_BOUND",

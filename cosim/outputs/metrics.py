@@ -15,7 +15,7 @@ Definitions (SI units; each key names its unit):
   arrival after the deadline ``orbit.approach_h``, or an incomplete run) or null (not judged: the run ended
   before arrival), with ``station_kept_reason``.
 * ``delta_v_m_s``: the plant's own integral of |u| dt (the truth FMU output ``delta_v``).
-* ``delta_v_lower_bound_m_s``: a lower bound that no run can undercut (:mod:`cosim.bound`): the energy bound
+* ``delta_v_lower_bound_m_s``: a lower bound that no run can undercut (:mod:`cosim.master.bound`): the energy bound
   over the approach plus the energy bound after the arrival, each |dKE - W| / max|v|, from the plant's
   outputs. ``delta_v_bound_margin_m_s`` is the smallest delta_v - bound over every node counted from the start
   and from the arrival: never negative.
@@ -23,7 +23,7 @@ Definitions (SI units; each key names its unit):
   sensor sub-steps): the thrust that exactly cancels the non-gravitational forces once on station; during a
   transfer no bound (drag does useful work). For a hovering reference the integral of |a_kin - a_natural|.
 * ``approach_impulsive_minimum_m_s``: the delta-v that removes the initial relative state in Hill's frame
-  (:func:`cosim.bound.impulsive_minimum`, drag aside).
+  (:func:`cosim.master.bound.impulsive_minimum`, drag aside).
 * ``excess_delta_v_per_day_after_approach_m_s``: (delta-v - floor) after the arrival per day of it, the
   absolute excess over the floor. A ratio to the floor says little where the floor is small (a small body's
   SRP: 3.6 mm/s in 18 h); the excess per day is the fuel a mission budgets.
@@ -36,7 +36,7 @@ Definitions (SI units; each key names its unit):
   (``thrust_below_drag_windows_h``, ``thrust_below_drag_hours``), and the verdict and the ``*_judged_m`` errors
   leave them out, with ``orbit.approach_h`` after each (the time the scenario gives a transfer to come back).
 * ``identification.phases`` and ``identification.drag_tracking``: the deployed drag against the truth's own
-  projection per phase of the atmosphere and per hour (:mod:`cosim.drag_tracking`).
+  projection per phase of the atmosphere and per hour (:mod:`cosim.outputs.drag_tracking`).
 """
 
 from __future__ import annotations
@@ -51,10 +51,10 @@ from typing import Any
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
-from cosim import drag_tracking
-from cosim.bound import impulsive_minimum, window_bounds
-from cosim.identification_report import format_identification, identification_report
-from cosim.step import ModeSeries
+from cosim.master.bound import impulsive_minimum, window_bounds
+from cosim.master.step import ModeSeries
+from cosim.outputs import drag_tracking
+from cosim.outputs.identification_report import format_identification, identification_report
 
 __all__ = [
     "ModeMetrics",
@@ -159,7 +159,7 @@ class RunContext:
     dataset_bytes: int = 0
     # the station-keeping verdict's tolerance (orbit.max_error_after_approach_m)
     max_error_after_approach_m: float = 50.0
-    # for the identification report (cosim.identification_report): the library, its theoretical
+    # for the identification report (cosim.outputs.identification_report): the library, its theoretical
     # coefficients and the terms the navigation prior contains; without a library there is no report
     library: CandidateLibrary | None = None
     theory: np.ndarray | None = None
@@ -371,7 +371,7 @@ def compute_metrics(
 
 
 def _identification(series: ModeSeries, context: RunContext, arrival_s: float) -> dict:
-    """The identification report, with the drag tracked per phase and per hour (cosim.drag_tracking)."""
+    """The identification report, with the drag tracked per phase and per hour (cosim.outputs.drag_tracking)."""
     library = context.library
     if library is None or context.theory is None:
         return {}
@@ -446,7 +446,7 @@ def _ratio(a: float, b: float) -> float:
 
 def _bounds(series: ModeSeries, dv: np.ndarray, i0: int) -> dict[str, float]:
     """The delta-v lower bound of the whole run and after the arrival (node i0, -1: none), and the smallest
-    margin delta_v - bound over every node counted from the start and from the arrival (:mod:`cosim.bound`)."""
+    margin delta_v - bound over every node counted from the start and from the arrival (:mod:`cosim.master.bound`)."""
     out = {"whole": math.nan, "after": math.nan, "margin": math.nan}
     if not len(series):
         return out
@@ -472,7 +472,8 @@ def _bounds(series: ModeSeries, dv: np.ndarray, i0: int) -> dict[str, float]:
 
 
 def _impulsive_minimum(series: ModeSeries) -> float:
-    """The impulsive HCW minimum of the truth's relative state at the start (:func:`cosim.bound.impulsive_minimum`)."""
+    """The impulsive HCW minimum of the truth's relative state at the start
+    (:func:`cosim.master.bound.impulsive_minimum`)."""
     if not len(series):
         return math.nan
     from controllers.kernel.frames import to_rtn

@@ -5,7 +5,7 @@ to Rerun with ``send_columns`` every ``flush_every`` steps and on :meth:`Recorde
 columns is about 100x cheaper than one ``rr.log`` per scalar, and the periodic flush keeps memory
 bounded so that a crash loses about one block of steps.
 
-The entity tree and the layout are :mod:`cosim.recording_layout` (documented in ``docs/recording.md``). At its
+The entity tree and the layout are :mod:`cosim.outputs.recording_layout` (documented in ``docs/recording.md``). At its
 end the recorder measures what the layout needs (the ranges the modes share, the terms any mode estimated
 or deployed, each term's source, the trajectory's scale), logs each mode's truth projection onto its deployed
 terms, and sends the fitted layout as the recording's default blueprint.
@@ -32,10 +32,11 @@ import rerun.blueprint as rrb
 
 from controllers.kernel.frames import to_rtn
 from controllers.kernel.library import CandidateLibrary
-from cosim.drag_tracking import HourlyDragTruth, drag_columns
 from cosim.errors import RecorderClosedError, RecordingError
-from cosim.events import Window, is_key_event
-from cosim.recording_layout import (
+from cosim.master.step import RunEvent, StepRecord
+from cosim.outputs.drag_tracking import HourlyDragTruth, drag_columns
+from cosim.outputs.events import Window, is_key_event
+from cosim.outputs.recording_layout import (
     _RTN_COLORS,
     EVENTS_SCENARIO_PATH,
     KEY_EVENTS_SCENARIO_PATH,
@@ -53,8 +54,7 @@ from cosim.recording_layout import (
     log_styles,
     theory_path,
 )
-from cosim.recording_summary import ModeSummary, layout_facts
-from cosim.step import RunEvent, StepRecord
+from cosim.outputs.recording_summary import ModeSummary, layout_facts
 
 __all__ = [
     "WGS84_SEMI_MAJOR_AXIS",
@@ -221,9 +221,9 @@ class Recorder:
         blueprint: a layout to embed instead of :func:`default_blueprint`.
         recording_id: a Rerun recording id (default: a fresh random one).
         library: the candidate library; with a drag term, each mode's hourly truth projection of the drag
-            (:class:`cosim.drag_tracking.HourlyDragTruth`) is logged beside the deployed drag, and at the end
+            (:class:`cosim.outputs.drag_tracking.HourlyDragTruth`) is logged beside the deployed drag, and at the end
             each mode's truth projection onto its deployed terms.
-        windows: the scenario's storms and outages (:func:`cosim.events.scenario_windows`), drawn in the
+        windows: the scenario's storms and outages (:func:`cosim.outputs.events.scenario_windows`), drawn in the
             events strip of every tab and listed as events.
         prior_terms: the terms the navigation prior contains (the sources in the learning views' titles).
     """
@@ -333,7 +333,7 @@ class Recorder:
             # OOM killer) loses at most the last few seconds, whatever the step rate.
             self.flush()
 
-    # The listener interface of the loop (cosim.step.StepListener).
+    # The listener interface of the loop (cosim.master.step.StepListener).
     def on_step(self, mode: str, record: StepRecord) -> None:
         self.log_step(mode, record)
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import rerun.blueprint as rrb
 
-from cosim.render import TAB_NAMES
+from cosim.outputs.render import TAB_NAMES
 
 __all__ = [
     "STEP_TIMELINE",
@@ -114,7 +114,7 @@ class ModePaths:
     events: str
     key_events: str
     timeline_updates: str
-    # the hourly truth projection of each drag coefficient (cosim.drag_tracking), beside deployed and candidate
+    # the hourly truth projection of each drag coefficient (cosim.outputs.drag_tracking), beside deployed and candidate
     drag_truth: dict[str, str] = field(default_factory=dict)
 
     @classmethod

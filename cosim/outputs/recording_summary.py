@@ -3,7 +3,7 @@
 Per flushed block of steps (vectorised, so logging stays cheap): the largest RTN error after the approach and
 over the whole run, the largest planned transfer, each step's largest thrust component, which coefficients the
 mode deployed or estimated, and the truth's state and natural acceleration after the approach (for the truth
-projection onto the mode's final deployed terms, :func:`cosim.identification_report.trajectory_projection`).
+projection onto the mode's final deployed terms, :func:`cosim.outputs.identification_report.trajectory_projection`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from collections.abc import Collection, Mapping, Sequence
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
-from cosim.identification_report import (
+from cosim.outputs.identification_report import (
     GIVEN,
     LEARNED_FROM_DATA,
     active_columns,
@@ -22,7 +22,7 @@ from cosim.identification_report import (
     trajectory_projection,
     worth_a_panel,
 )
-from cosim.recording_layout import LayoutFacts
+from cosim.outputs.recording_layout import LayoutFacts
 
 __all__ = ["ModeSummary", "layout_facts", "round_scale", "fitted_range"]
 

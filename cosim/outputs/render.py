@@ -36,7 +36,7 @@ __all__ = [
 ]
 
 LOOPBACK = "127.0.0.1"
-# The default blueprint's tabs (cosim.recording.default_blueprint), in order, by the name `render --tab` takes.
+# The default blueprint's tabs (cosim.outputs.recording.default_blueprint), in order, by the name `render --tab` takes.
 TAB_NAMES = ("tracking", "cost", "learning", "trajectory")
 _NOTIFICATION_SETTLE_S = 5.0
 _TAB_SETTLE_S = 1.5  # the viewer repaints after a blueprint change

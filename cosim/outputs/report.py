@@ -1,9 +1,9 @@
 """The static report of a run: three PNG figures and ``report.md``, written beside ``metrics.json``.
 
 The report answers the study's three questions from the saved series (``series.npz``, see
-:mod:`cosim.series_io`) and ``metrics.json``, never from the viewer, so ``orbit-cosim report RUN_DIR``
+:mod:`cosim.outputs.series_io`) and ``metrics.json``, never from the viewer, so ``orbit-cosim report RUN_DIR``
 regenerates it from the run folder alone. The figures (``tracking.png``, ``cost.png``, ``learning.png``) are
-:mod:`cosim.figures`; the page holds the table, the identification table (each term's source: learned from
+:mod:`cosim.outputs.figures`; the page holds the table, the identification table (each term's source: learned from
 the fixes, not determined by them, given by the navigation prior), the drag's tracking per phase, the
 scenario's storms and outages, and each model update.
 """
@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.figures import FIGURES, FigureData, draw
-from cosim.identification_report import format_identification_markdown
-from cosim.metrics import ModeMetrics, format_markdown_table, format_phases, metrics_from_json
-from cosim.series_io import SERIES_FILE, RunSeries, load_series
+from cosim.outputs.figures import FIGURES, FigureData, draw
+from cosim.outputs.identification_report import format_identification_markdown
+from cosim.outputs.metrics import ModeMetrics, format_markdown_table, format_phases, metrics_from_json
+from cosim.outputs.series_io import SERIES_FILE, RunSeries, load_series
 
 __all__ = [
     "REPORT_FILE",
@@ -92,11 +92,11 @@ def make_report(
         metrics: the modes' metrics, for the table (None: no table).
         out_dir: where to write (created if missing).
         processes: draw the figures in forked processes, one a figure (where ``fork`` exists; they die with
-            this process, :func:`cosim.workers.map_forked`); 1 draws them here.
+            this process, :func:`cosim.master.workers.map_forked`); 1 draws them here.
         dpi: the figures' resolution (12 x 7.5 inches).
-        stop: asked while the figures are drawn; True ends the drawing (:class:`cosim.workers.Stopped`).
+        stop: asked while the figures are drawn; True ends the drawing (:class:`cosim.master.workers.Stopped`).
     """
-    from cosim.workers import Stopped, map_forked
+    from cosim.master.workers import Stopped, map_forked
 
     t0 = time.perf_counter()
     out = Path(out_dir)

@@ -1,7 +1,7 @@
 """How a run's files end: saved and committed, or kept as ``NAME.incomplete`` (never only in the hidden folder).
 
-:func:`stop_run` keeps what a stopped or failed run computed, with signals deferred (:mod:`cosim.signals`); on
-a full disk (ENOSPC, EDQUOT) it removes what filled it and keeps only ``metrics.json`` (:mod:`cosim.output`).
+:func:`stop_run` keeps what a stopped or failed run computed, with signals deferred (:mod:`cosim.master.signals`); on
+a full disk (ENOSPC, EDQUOT) it removes what filled it and keeps only ``metrics.json`` (:mod:`cosim.outputs.output`).
 :func:`report` draws the report of a finished run, which a signal ends without losing the result.
 :func:`bounded` waits for a Rerun call that could wait for ever on a full disk.
 """
@@ -16,12 +16,12 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from cosim import signals
 from cosim.errors import RecordingError
-from cosim.metrics import ModeMetrics
-from cosim.output import NoSpaceError, OutputError, RunFolder, free_bytes, is_disk_full
-from cosim.series_io import SERIES_FILE, RunSeries, save_series
-from cosim.workers import parallel_available
+from cosim.master import signals
+from cosim.master.workers import parallel_available
+from cosim.outputs.metrics import ModeMetrics
+from cosim.outputs.output import NoSpaceError, OutputError, RunFolder, free_bytes, is_disk_full
+from cosim.outputs.series_io import SERIES_FILE, RunSeries, save_series
 
 __all__ = ["stop_run", "output_error", "bounded", "report", "close_after_failure", "METRICS", "RECORDING"]
 
@@ -115,8 +115,8 @@ def bounded(call: Callable[[], Any], timeout_s: float, what: str) -> Any:
 def report(path: Path, saved: RunSeries, metrics: Mapping[str, ModeMetrics], say: Callable[[str], None]) -> Path | None:
     """Write the report; a report that fails is a warning, never a failed run (but a full disk is a full disk),
     and a signal while it is drawn ends the drawing: the run's result is kept without it."""
-    from cosim.report import FIGURES, REPORT_FILE, make_report
-    from cosim.workers import Stopped
+    from cosim.master.workers import Stopped
+    from cosim.outputs.report import FIGURES, REPORT_FILE, make_report
 
     try:
         processes = 3 if parallel_available(2) else 1

@@ -2,16 +2,16 @@
 
 The file is a plain NumPy archive (``np.load`` reads it without this module). Its keys:
 
-* ``<mode>/<signal>``: every numeric :class:`cosim.step.StepRecord` field of the mode (row k is control
+* ``<mode>/<signal>``: every numeric :class:`cosim.master.step.StepRecord` field of the mode (row k is control
   node k), ``position_error_m`` (the RTN norm) and ``candidate_coefficients`` (NaN where there was none);
 * ``<mode>/update_time_s`` and ``<mode>/update_coefficients``: the accepted model updates;
 * ``<mode>/drag_truth_time_s`` and ``<mode>/drag_truth``: the hourly truth projection of the drag coefficient
-  along the flown trajectory (:func:`cosim.drag_tracking.hourly_truth`, canonical units; one column, or three
+  along the flown trajectory (:func:`cosim.outputs.drag_tracking.hourly_truth`, canonical units; one column, or three
   for a per-axis library), where the library has a drag term;
 * ``meta``: a JSON string with the format version, the modes, the coefficient names and their theory, the
   approach [s], the thrust bound [m/s^2], the station-keeping tolerance [m], the scenario's windows (storms
-  and GNSS outages, :mod:`cosim.events`) and phase edges [h], the canonical acceleration unit
-  [m/s^2], each mode's last :data:`cosim.step.EVENT_HISTORY` events and the count of every event kind.
+  and GNSS outages, :mod:`cosim.outputs.events`) and phase edges [h], the canonical acceleration unit
+  [m/s^2], each mode's last :data:`cosim.master.step.EVENT_HISTORY` events and the count of every event kind.
 
 The NMPC plans are not saved (the recording has them).
 """
@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 from controllers.kernel.library import CandidateLibrary
-from cosim import drag_tracking
-from cosim.events import Window, windows_from_json
-from cosim.step import ModeSeries
+from cosim.master.step import ModeSeries
+from cosim.outputs import drag_tracking
+from cosim.outputs.events import Window, windows_from_json
 
 __all__ = ["SERIES_FILE", "FORMAT_VERSION", "RunSeries", "save_series", "load_series"]
 
@@ -53,7 +53,7 @@ class RunSeries:
         max_error_after_approach_m: the station-keeping tolerance after the approach [m].
         scenario: the scenario's name.
         events: ``events[mode]``, the mode's last events as dicts (step, time_s, kind, level, message).
-        windows: the scenario's storms and GNSS outages (:func:`cosim.events.scenario_windows`).
+        windows: the scenario's storms and GNSS outages (:func:`cosim.outputs.events.scenario_windows`).
         phase_edges_h: the boundaries between the drag-tracking phases [h].
         acceleration_unit_m_s2: the canonical acceleration unit (the coefficients' and the gap's) [m/s^2].
         event_counts: ``event_counts[mode][kind]``, how many events of each kind the mode raised (all of them,

@@ -1,7 +1,7 @@
 """The plant interface as a contract: every variable the co-simulation reads from or writes to a plant FMU.
 
 :data:`INTERFACE` is the one definition. From it come the adapter's required and optional variables
-(:mod:`cosim.world.plant`), the small body's extra variables (:mod:`cosim.bodies`), the table in
+(:mod:`cosim.world.plant`), the small body's extra variables (:mod:`cosim.master.bodies`), the table in
 docs/plant-interface.md (``python -m cosim.world.plant_interface`` prints it; a test keeps the two the same)
 and the pre-flight check :func:`check_plant`, which a run calls before anything flies.
 
@@ -31,7 +31,7 @@ from typing import Any, Literal
 from cosim.world.model_description import FmuInterfaceError, Slot, resolve_slots
 from cosim.world.model_description import read_model_description as _read
 
-# A cosim.scenario.Scenario; not imported, not even for typing: cosim.scenario imports the world's modules.
+# A cosim.config.Scenario; not imported, not even for typing: cosim.config imports the world's modules.
 Scenario = Any
 
 __all__ = [

@@ -33,7 +33,7 @@ from cosim.world.atmosphere import VALLADO_TABLE_8_4
 from cosim.world.space_weather import IndexHistory, epoch_from_jd, epoch_jd, parse_epoch, read_record
 
 if TYPE_CHECKING:
-    from cosim.scenario import Scenario
+    from cosim.config import Scenario
     from cosim.world.plant import PlantOutputs
 
 __all__ = [
