@@ -48,13 +48,34 @@ from controllers.kernel.units import EARTH, SmallBodyConstants
 from controllers.navigation import two_body_j2_model
 from controllers.navigation.measurements import BodyRotation, GnssFix, LandmarkFrontEnd, gnss_front_end
 from cosim.config import Scenario
-from cosim.outputs.recording import CentralBody
 from cosim.world.atmosphere import exponential_density, scale_height
 from cosim.world.landmark_sensor import LandmarkSensor, LandmarkSensorConfig
 from cosim.world.plant_interface import INTERFACE, SMALL_BODY
 from cosim.world.sensor import GnssSensor, SensorConfig
 
-__all__ = ["Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS", "fmu_model"]
+__all__ = [
+    "Body", "EarthBody", "SmallBody", "body_of", "Sensor", "FMU_MODELS", "fmu_model", "CentralBody",
+    "WGS84_SEMI_MAJOR_AXIS", "WGS84_FLATTENING",
+]  # fmt: skip
+
+WGS84_SEMI_MAJOR_AXIS = 6378137.0  # m
+WGS84_FLATTENING = 1.0 / 298.257223563
+
+
+@dataclass(frozen=True)
+class CentralBody:
+    """How the 3D views draw the central body: an ellipsoid of ``half_sizes`` [m] in its body frame, which
+    turns about the inertial z axis by ``rotation_angle0 + rotation_rate t`` (0: drawn fixed, as the Earth)."""
+
+    label: str = "Earth"
+    half_sizes: tuple[float, float, float] = (
+        WGS84_SEMI_MAJOR_AXIS,
+        WGS84_SEMI_MAJOR_AXIS,
+        WGS84_SEMI_MAJOR_AXIS * (1.0 - WGS84_FLATTENING),
+    )
+    rotation_rate: float = 0.0
+    rotation_angle0: float = 0.0
+
 
 #: ``plant.body`` -> the built-in truth FMU (``fmu.build.build_fmu(model=...)``).
 FMU_MODELS = {"earth": "orbit", "small-body": "smallbody"}

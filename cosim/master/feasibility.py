@@ -17,6 +17,9 @@ refused with exit 2, a campaign draw recorded as ``infeasible``; neither is flow
 
 Both are necessary, not sufficient: a run that passes may still need longer than its budget at the thrust
 margin its guidance keeps (the guidance then says so and stretches its transfer).
+
+A run whose commissioning cannot produce a data set to identify from is refused as well, during that phase
+(:class:`CommissioningError`, raised by :func:`cosim.master.loop.commission`).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 
 from cosim.config import Scenario
 
-__all__ = ["InfeasibleRunError", "Feasibility", "check_feasibility", "assess"]
+__all__ = ["InfeasibleRunError", "Feasibility", "check_feasibility", "assess", "CommissioningError"]
 
 
 class InfeasibleRunError(ValueError):
@@ -37,6 +40,10 @@ class InfeasibleRunError(ValueError):
     def __init__(self, source: str, reason: str, numbers: dict[str, float]):
         self.source, self.reason, self.numbers = source, reason, dict(numbers)
         super().__init__(f"infeasible run {source}: {reason}")
+
+
+class CommissioningError(RuntimeError):
+    """Commissioning could not produce a data set to identify from (what went wrong, and the keys to look at)."""
 
 
 @dataclass(frozen=True)

@@ -35,9 +35,9 @@ from controllers.flight import (
     FlightEvent,
     FlightSoftware,
 )
-from cosim.errors import CommissioningError
 from cosim.master.assembly import Mission, open_plant
 from cosim.master.bound import energy_bound
+from cosim.master.feasibility import CommissioningError
 from cosim.master.step import RunEvent, StepListener, step_record
 from cosim.world.plant import FmuPlant
 from cosim.world.reference import ReferenceTrajectory, interpolate_nodes

@@ -17,6 +17,7 @@ the child's traceback as a note; a failure or interruption in the parent termina
 
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import pickle
@@ -32,12 +33,20 @@ from typing import Any, cast
 
 from cosim.master import signals
 from cosim.master.step import RunEvent, StepListener, StepRecord
-from cosim.outputs.metrics import peak_memory_mb
 
-__all__ = ["ModeOutcome", "ModeTarget", "run_modes", "parallel_available", "map_forked", "Stopped"]
+__all__ = ["ModeOutcome", "ModeTarget", "run_modes", "parallel_available", "map_forked", "Stopped", "peak_memory_mb"]
 
 _BATCH_RECORDS = 64
 _BATCH_SECONDS = 0.5
+
+
+def peak_memory_mb() -> float:
+    """Peak resident memory of this process so far [MiB] (NaN where the platform cannot tell)."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover (Windows)
+        return math.nan
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,7 @@ import numpy as np
 from controllers.kernel.library import CandidateLibrary
 from cosim.master.bound import impulsive_minimum, window_bounds
 from cosim.master.step import ModeSeries
+from cosim.master.workers import peak_memory_mb
 from cosim.outputs import drag_tracking
 from cosim.outputs.identification_report import format_identification, identification_report
 
@@ -65,7 +66,6 @@ __all__ = [
     "format_markdown_table",
     "metrics_from_json",
     "write_metrics_json",
-    "peak_memory_mb",
 ]
 
 
@@ -131,15 +131,6 @@ class ModeMetrics:
     def excess_delta_v_per_day_after_approach_mm_s(self) -> float:
         """The table's unit (metrics.json keeps m/s)."""
         return 1e3 * self.excess_delta_v_per_day_after_approach_m_s
-
-
-def peak_memory_mb() -> float:
-    """Peak resident memory of this process so far [MiB] (NaN where the platform cannot tell)."""
-    try:
-        import resource
-    except ImportError:  # pragma: no cover (Windows)
-        return math.nan
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # kB on Linux
 
 
 def _nan_stat(fn, x: np.ndarray) -> float:

@@ -36,6 +36,8 @@ from typing import Any
 __all__ = [
     "OutputError",
     "NoSpaceError",
+    "RecordingError",
+    "RecorderClosedError",
     "RunFolder",
     "run_folder_name",
     "salvage_abandoned",
@@ -68,6 +70,14 @@ class NoSpaceError(OutputError):
 
     def __str__(self) -> str:
         return str(self.strerror)
+
+
+class RecordingError(RuntimeError):
+    """A recording could not be written as asked."""
+
+
+class RecorderClosedError(RecordingError):
+    """The recorder was used after :meth:`cosim.outputs.recording.Recorder.close`."""
 
 
 def _mb(n: float) -> str:

@@ -22,7 +22,6 @@ import math
 import re
 import time
 from collections.abc import Collection, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
@@ -32,10 +31,11 @@ import rerun.blueprint as rrb
 
 from controllers.kernel.frames import to_rtn
 from controllers.kernel.library import CandidateLibrary
-from cosim.errors import RecorderClosedError, RecordingError
+from cosim.master.bodies import CentralBody
 from cosim.master.step import RunEvent, StepRecord
 from cosim.outputs.drag_tracking import HourlyDragTruth, drag_columns
 from cosim.outputs.events import Window, is_key_event
+from cosim.outputs.output import RecorderClosedError, RecordingError
 from cosim.outputs.recording_layout import (
     _RTN_COLORS,
     EVENTS_SCENARIO_PATH,
@@ -57,8 +57,6 @@ from cosim.outputs.recording_layout import (
 from cosim.outputs.recording_summary import ModeSummary, layout_facts
 
 __all__ = [
-    "WGS84_SEMI_MAJOR_AXIS",
-    "WGS84_FLATTENING",
     "STEP_TIMELINE",
     "SIM_TIME_TIMELINE",
     "RTN_COMPONENTS",
@@ -70,12 +68,9 @@ __all__ = [
     "THRUST_BOUND_PATHS",
     "TAB_NAMES",
     "Recorder",
-    "CentralBody",
     "default_blueprint",
 ]
 
-WGS84_SEMI_MAJOR_AXIS = 6378137.0  # m
-WGS84_FLATTENING = 1.0 / 298.257223563
 
 EVENT_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz")
@@ -86,21 +81,6 @@ _NAME_PATTERN = re.compile(r"^[A-Za-z0-9_\-]+$")
 _EARTH_COLOR = (40, 90, 160)
 _WINDOW_COLORS = {"storm": (245, 170, 80), "outage": (150, 165, 190), "approach": (150, 150, 150)}
 _WINDOW_ROWS = {"approach": 3.0, "storm": 2.0, "outage": 1.0}  # the events strip's rows (modes below 0)
-
-
-@dataclass(frozen=True)
-class CentralBody:
-    """How the 3D views draw the central body: an ellipsoid of ``half_sizes`` [m] in its body frame, which
-    turns about the inertial z axis by ``rotation_angle0 + rotation_rate t`` (0: drawn fixed, as the Earth)."""
-
-    label: str = "Earth"
-    half_sizes: tuple[float, float, float] = (
-        WGS84_SEMI_MAJOR_AXIS,
-        WGS84_SEMI_MAJOR_AXIS,
-        WGS84_SEMI_MAJOR_AXIS * (1.0 - WGS84_FLATTENING),
-    )
-    rotation_rate: float = 0.0
-    rotation_angle0: float = 0.0
 
 
 # --- buffering -----------------------------------------------------------------------------------

@@ -16,11 +16,10 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
-from cosim.errors import RecordingError
 from cosim.master import signals
 from cosim.master.workers import parallel_available
 from cosim.outputs.metrics import ModeMetrics
-from cosim.outputs.output import NoSpaceError, OutputError, RunFolder, free_bytes, is_disk_full
+from cosim.outputs.output import NoSpaceError, OutputError, RecordingError, RunFolder, free_bytes, is_disk_full
 from cosim.outputs.series_io import SERIES_FILE, RunSeries, save_series
 
 __all__ = ["stop_run", "output_error", "bounded", "report", "close_after_failure", "METRICS", "RECORDING"]
