@@ -29,7 +29,8 @@ from cosim.master.loop import MODE_GROUPS, MODES, CommissioningResult, Operation
 from cosim.master.step import ModeSeries, RunEvent, StepRecord
 from cosim.master.workers import ModeOutcome, parallel_available, run_modes
 from cosim.outputs.events import phase_edges_h, scenario_windows
-from cosim.outputs.metrics import ModeMetrics, RunContext, compute_metrics, format_table, write_metrics_json
+from cosim.outputs.judging import RunContext
+from cosim.outputs.metrics import ModeMetrics, compute_metrics, format_table, write_metrics_json
 from cosim.outputs.output import RunFolder, check_room, estimate_run_bytes, file_digest, run_folder_name
 from cosim.outputs.report import format_coefficients
 from cosim.outputs.saving import METRICS, RECORDING, bounded, output_error, stop_run

@@ -144,6 +144,21 @@ def test_no_navigation_module_exceeds_600_lines():
     assert not long, f"navigation modules over {NAVIGATION_MAX_LINES} lines: {long}"
 
 
+MODULE_MAX_LINES = 700
+
+
+def test_no_module_exceeds_700_lines():
+    """One module, one responsibility: no file of the flight software or the world is a file of everything."""
+    lengths = {
+        str(p.relative_to(ROOT)): len(p.read_text(encoding="utf-8").splitlines())
+        for pkg in ("controllers", "cosim")
+        for p in (ROOT / pkg).rglob("*.py")
+    }
+    assert len(lengths) > 50  # the packages are there
+    long = {name: n for name, n in lengths.items() if n > MODULE_MAX_LINES}
+    assert not long, f"modules over {MODULE_MAX_LINES} lines: {long}"
+
+
 @pytest.mark.parametrize("module", ["controllers.kernel.units", "controllers.kernel.library"])
 def test_the_kernel_depends_on_nothing_but_itself(module):
     others = {m for m in _own_edges(module) if not m.startswith("controllers.kernel")}

@@ -16,7 +16,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.master.bound import energy_bound, impulsive_minimum, window_bounds
-from cosim.outputs.metrics import verdict
+from cosim.outputs.judging import verdict
 
 SHORT = Path(__file__).parent / "data" / "short-250km.toml"
 N = 1.1684e-3  # the mean motion at 250 km [rad/s]

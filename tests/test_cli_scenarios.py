@@ -14,7 +14,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.config import load_scenario, shipped_scenarios
-from cosim.outputs.metrics import NOT_JUDGED
+from cosim.outputs.judging import NOT_JUDGED
 
 DURATION_H = 0.05  # three 60 s control steps
 # enough fixes for commissioning's batch SINDy to select a model (Earth: 10 s, small body: 60 s fixes)

@@ -10,8 +10,8 @@ import pytest
 from benchmarks.recording_cost import COEFFICIENT_NAMES, synthetic_signals
 from cosim.config import ScenarioError, load_scenario
 from cosim.master.step import ModeSeries
+from cosim.outputs.judging import RunContext
 from cosim.outputs.metrics import (
-    RunContext,
     compute_metrics,
     format_markdown_table,
     format_table,

@@ -13,7 +13,8 @@ import pytest
 from benchmarks.recording_cost import COEFFICIENT_NAMES, THEORETICAL_COEFFICIENTS, synthetic_signals
 from cosim.cli import main
 from cosim.master.step import ModeSeries, RunEvent
-from cosim.outputs.metrics import ModeMetrics, RunContext, compute_metrics, metrics_from_json, write_metrics_json
+from cosim.outputs.judging import RunContext
+from cosim.outputs.metrics import ModeMetrics, compute_metrics, metrics_from_json, write_metrics_json
 from cosim.outputs.report import FIGURES, REPORT_FILE, make_report, write_report
 from cosim.outputs.series_io import SERIES_FILE, RunSeries, load_series, save_series
 from cosim.runner import ConsoleProgress

@@ -354,7 +354,8 @@ def test_thrust_below_drag_is_reported_and_left_out_of_the_verdict():
     is reported, the station-keeping verdict leaves it (and the approach time after it) out, and says so."""
     from controllers.kernel.units import EARTH
     from cosim.master.step import ModeSeries
-    from cosim.outputs.metrics import RunContext, compute_metrics, thrust_below_drag
+    from cosim.outputs.judging import RunContext, thrust_below_drag
+    from cosim.outputs.metrics import compute_metrics
 
     library, theory, records = _records(6.0, lambda t: 3.0 if 2 * 3600.0 <= t < 3 * 3600.0 else 1.0)
     quiet = float(np.linalg.norm(records[0].a_nongravitational_true))
