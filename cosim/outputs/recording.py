@@ -5,7 +5,7 @@ to Rerun with ``send_columns`` every ``flush_every`` steps and on :meth:`Recorde
 columns is about 100x cheaper than one ``rr.log`` per scalar, and the periodic flush keeps memory
 bounded so that a crash loses about one block of steps.
 
-The entity tree and the layout are :mod:`cosim.recording_layout` (documented in ``docs/recording.md``). At its
+The entity tree and the layout are :mod:`cosim.outputs.recording_layout` (documented in ``docs/recording.md``). At its
 end the recorder measures what the layout needs (the ranges the modes share, the terms any mode estimated
 or deployed, each term's source, the trajectory's scale), logs each mode's truth projection onto its deployed
 terms, and sends the fitted layout as the recording's default blueprint.
@@ -22,7 +22,6 @@ import math
 import re
 import time
 from collections.abc import Collection, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 
@@ -32,10 +31,12 @@ import rerun.blueprint as rrb
 
 from controllers.kernel.frames import to_rtn
 from controllers.kernel.library import CandidateLibrary
-from cosim.drag_tracking import HourlyDragTruth, drag_columns
-from cosim.errors import RecorderClosedError, RecordingError
-from cosim.events import Window, is_key_event
-from cosim.recording_layout import (
+from cosim.master.bodies import CentralBody
+from cosim.master.step import RunEvent, StepRecord
+from cosim.outputs.drag_tracking import HourlyDragTruth, drag_columns
+from cosim.outputs.events import Window, is_key_event
+from cosim.outputs.output import RecorderClosedError, RecordingError
+from cosim.outputs.recording_layout import (
     _RTN_COLORS,
     EVENTS_SCENARIO_PATH,
     KEY_EVENTS_SCENARIO_PATH,
@@ -53,12 +54,9 @@ from cosim.recording_layout import (
     log_styles,
     theory_path,
 )
-from cosim.recording_summary import ModeSummary, layout_facts
-from cosim.step import RunEvent, StepRecord
+from cosim.outputs.recording_summary import ModeSummary, layout_facts
 
 __all__ = [
-    "WGS84_SEMI_MAJOR_AXIS",
-    "WGS84_FLATTENING",
     "STEP_TIMELINE",
     "SIM_TIME_TIMELINE",
     "RTN_COMPONENTS",
@@ -70,12 +68,9 @@ __all__ = [
     "THRUST_BOUND_PATHS",
     "TAB_NAMES",
     "Recorder",
-    "CentralBody",
     "default_blueprint",
 ]
 
-WGS84_SEMI_MAJOR_AXIS = 6378137.0  # m
-WGS84_FLATTENING = 1.0 / 298.257223563
 
 EVENT_LEVELS = ("TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL")
 STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz")
@@ -86,21 +81,6 @@ _NAME_PATTERN = re.compile(r"^[A-Za-z0-9_\-]+$")
 _EARTH_COLOR = (40, 90, 160)
 _WINDOW_COLORS = {"storm": (245, 170, 80), "outage": (150, 165, 190), "approach": (150, 150, 150)}
 _WINDOW_ROWS = {"approach": 3.0, "storm": 2.0, "outage": 1.0}  # the events strip's rows (modes below 0)
-
-
-@dataclass(frozen=True)
-class CentralBody:
-    """How the 3D views draw the central body: an ellipsoid of ``half_sizes`` [m] in its body frame, which
-    turns about the inertial z axis by ``rotation_angle0 + rotation_rate t`` (0: drawn fixed, as the Earth)."""
-
-    label: str = "Earth"
-    half_sizes: tuple[float, float, float] = (
-        WGS84_SEMI_MAJOR_AXIS,
-        WGS84_SEMI_MAJOR_AXIS,
-        WGS84_SEMI_MAJOR_AXIS * (1.0 - WGS84_FLATTENING),
-    )
-    rotation_rate: float = 0.0
-    rotation_angle0: float = 0.0
 
 
 # --- buffering -----------------------------------------------------------------------------------
@@ -221,9 +201,9 @@ class Recorder:
         blueprint: a layout to embed instead of :func:`default_blueprint`.
         recording_id: a Rerun recording id (default: a fresh random one).
         library: the candidate library; with a drag term, each mode's hourly truth projection of the drag
-            (:class:`cosim.drag_tracking.HourlyDragTruth`) is logged beside the deployed drag, and at the end
+            (:class:`cosim.outputs.drag_tracking.HourlyDragTruth`) is logged beside the deployed drag, and at the end
             each mode's truth projection onto its deployed terms.
-        windows: the scenario's storms and outages (:func:`cosim.events.scenario_windows`), drawn in the
+        windows: the scenario's storms and outages (:func:`cosim.outputs.events.scenario_windows`), drawn in the
             events strip of every tab and listed as events.
         prior_terms: the terms the navigation prior contains (the sources in the learning views' titles).
     """
@@ -333,7 +313,7 @@ class Recorder:
             # OOM killer) loses at most the last few seconds, whatever the step rate.
             self.flush()
 
-    # The listener interface of the loop (cosim.step.StepListener).
+    # The listener interface of the loop (cosim.master.step.StepListener).
     def on_step(self, mode: str, record: StepRecord) -> None:
         self.log_step(mode, record)
 
