@@ -349,10 +349,13 @@ _OFFSET_KEYS = tuple(f"orbit.initial_offset_rtn_m[{i}]" for i in range(3))
 
 
 def _acquisition_figure(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list[Path]:
-    """``acquisition.png`` where the initial offset is dispersed: per mode, the arrival on station against the
-    offset's size, coloured by the thrust bound (kept, lost, not judged by marker), the delta-v over its lower
-    bound (whole run) against the same, and the infeasible draws apart (refused before flight) with the share
-    of the feasible draws that kept station in the title."""
+    """``acquisition.png`` where the initial offset is dispersed: per mode, the arrival on station against what
+    the offset costs, its impulsive minimum in Hill's frame (``approach_impulsive_minimum_m_s``: an along-track
+    offset of kilometres costs nothing, 150 m of radial offset 0.35 m/s), coloured by the thrust bound (kept,
+    lost, not judged by marker); the whole run's delta-v above the drag floor against the same, with the line
+    where it equals that minimum (below it, drag did some of the approach's work);
+    the infeasible draws apart (refused before flight, at their minimum where it is known) and the share of
+    the feasible draws that kept station in the title."""
     import matplotlib.pyplot as plt
 
     if not rows or not all(k in rows[0] for k in _OFFSET_KEYS):
@@ -364,7 +367,7 @@ def _acquisition_figure(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list
         feasible = [r for r in rs if r["status"] != "infeasible"]
         apart = [r for r in rs if r["status"] == "infeasible"]
         kept = sum(r["station_kept"] is True for r in feasible)
-        size = {id(r): math.sqrt(sum(_f(r[k]) ** 2 for k in _OFFSET_KEYS)) for r in rs}
+        size = {id(r): _f(r.get("approach_impulsive_minimum_m_s")) for r in rs}
         thrust = np.array([_f(r.get(thrust_key)) * 1e3 for r in feasible], dtype=float)
         fig, axes = plt.subplots(1, 2, figsize=(11, 4.4))
         norm = plt.Normalize(np.nanmin(thrust), np.nanmax(thrust)) if np.isfinite(thrust).any() else None
@@ -380,8 +383,9 @@ def _acquisition_figure(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list
             c = [_f(r.get(thrust_key)) * 1e3 for r in pick]
             axes[0].scatter(x, [_f(r["arrival_h"]) for r in pick], c=c, norm=norm, cmap="viridis", marker=marker,
                             s=22, label=f"{label} ({len(pick)})")  # fmt: skip
-            dots = axes[1].scatter(x, [_f(r["delta_v_ratio"]) for r in pick], c=c, norm=norm, cmap="viridis",
-                                   marker=marker, s=22, label=f"{label} ({len(pick)})")  # fmt: skip
+            spent = [_f(r["delta_v_m_s"]) - _f(r["delta_v_floor_m_s"]) for r in pick]
+            dots = axes[1].scatter(x, spent, c=c, norm=norm, cmap="viridis", marker=marker, s=22,
+                                   label=f"{label} ({len(pick)})")  # fmt: skip
         if apart:
             for ax in axes:
                 ax.scatter([size[id(r)] for r in apart], [0.0] * len(apart), marker="|", color="tab:red", s=80,
@@ -389,10 +393,11 @@ def _acquisition_figure(folder: Path, rows: Sequence[Mapping[str, Any]]) -> list
         if norm is not None and feasible:
             fig.colorbar(dots, ax=axes[1], label="thrust bound [mN]")
         axes[0].set_ylabel("arrival on station [h]")
-        axes[1].set_ylabel("delta-v / lower bound (whole run)")
-        axes[1].axhline(1.0, color="black", lw=0.8)
+        axes[1].set_ylabel("delta-v above the drag floor, whole run [m/s]")
+        reach = max([v for v in size.values() if math.isfinite(v)], default=1.0)
+        axes[1].plot([0.0, reach], [0.0, reach], color="black", lw=0.8, ls="--", label="= the impulsive minimum")
         for ax in axes:
-            ax.set_xlabel("|initial offset| [m]")
+            ax.set_xlabel("the offset's impulsive minimum in Hill's frame [m/s]")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
         share = f"{kept} of {len(feasible)} feasible draws kept station" + (
