@@ -232,3 +232,38 @@ def test_station_keeping_carries_the_periodic_empirical_acceleration_along_the_h
     assert command.thrust_target_rtn[:, 1] - held.thrust_target_rtn[:, 1] == pytest.approx(
         -(expected - missed_now[1]), rel=1e-6, abs=1e-13
     )
+
+
+@pytest.mark.parametrize("chooses", [True, False])
+def test_the_refinement_chooses_the_arrival_again_once_the_drag_is_known(chooses):
+    """The first plan (from 2 km behind) is made before the navigation knows the drag: without drag a phasing
+    costs more the sooner it ends, so it arrives near the budget's end. The refinement 30 min later, with the
+    navigation's drag (its empirical acceleration), arrives much earlier, where phasing with the drag costs no
+    more (vleo-storm at sigma_r = 10 m: 12 h -> 2.67 h); with a deadline (chooses=False) it keeps the arrival."""
+    library = default_library(RADIUS, 45.546e3)
+    no_drag = SindyModel(
+        library, library.theoretical_coefficients(), active=np.isin(library.term_names, ["gravity", "j2"])
+    )
+    budget, count = 6 * 3600.0, 400
+    reference = _reference(count)
+    config = GuidanceConfig(
+        transfer=TransferConfig(duration_s=budget),
+        arrival_fuel_tolerance=0.02,
+        settle_s=0.0,
+        refine_after_s=1800.0,
+        refine_chooses_arrival=chooses,
+    )
+    guidance = Guidance(config, U_MAX, reference, STEP)
+    behind = from_curvilinear(np.array([0.0, -2000.0, 0.0, 0.0, 0.0, 0.0]), reference[0])[0]
+    guidance.command(0, reference[0] + behind, np.eye(6) * 1e-4, no_drag, HORIZON)
+    first_arrival = guidance.planned_arrival_s
+    assert first_arrival > 0.75 * budget  # without drag: late
+    k = round(1800.0 / STEP)
+    planned = from_curvilinear(guidance.plan.states_at(np.array([k * STEP])), reference[k : k + 1])[0]
+    drag = rtn_basis(reference[k, :3], reference[k, 3:]).T @ DRAG  # the navigation's empirical drag, inertial
+    command = guidance.command(k, reference[k] + planned, np.eye(6) * 1e-4, no_drag, HORIZON, drag)
+    assert "transfer_planned" in [e.kind for e in command.events]
+    if chooses:
+        assert guidance.planned_arrival_s < 0.5 * first_arrival, (guidance.planned_arrival_s, first_arrival)
+    else:
+        assert guidance.planned_arrival_s == pytest.approx(first_arrival)

@@ -129,6 +129,9 @@ class GuidanceConfig:
         min_replan_interval_s: at least this long between two plans.
         refine_after_s: the first plan is remade this long after it, once, with the converged navigation's
             estimate of the unmodelled acceleration (see :meth:`Guidance.command`).
+        refine_chooses_arrival: the refinement chooses the arrival again within the budget (with
+            ``arrival_fuel_tolerance``), from the converged navigation; False keeps the first plan's arrival
+            (the assembly's choice with a deadline, ``orbit.approach_h`` a number: the approach the user set).
         settle_s: the first plan waits this long for the filter to settle (a plan from the first, noisy fix
             chases a velocity error that is not there: 0.1 m/s at sigma_r = 10 m); until then the NMPC holds
             the free relative motion of the estimate (it only cancels the modelled drag). The first plan
@@ -172,6 +175,7 @@ class GuidanceConfig:
     replan_distance_m: float = 200.0
     min_replan_interval_s: float = 5400.0
     refine_after_s: float = 1800.0
+    refine_chooses_arrival: bool = True
     settle_s: float = 600.0
     feedforward: bool = False
     margin_sigma_multiple: float = 0.0
@@ -302,12 +306,14 @@ class Guidance:
                         why = "state (the last attempt found no transfer)"
                     else:
                         why = f"deviation {deviation:.0f} m > {cfg.replan_distance_m:.0f} m"
-                    # The refinement chooses the arrival again, within what is left of the budget: the first
-                    # plan was made before the navigation had converged. At sigma_r = 10 m it knew no drag yet,
-                    # and without drag a phasing costs more the sooner it ends, so it chose the budget's end
-                    # (12 h) where, with the drag known, 2.7 h is as cheap. A replan after a deviation takes
-                    # the full time.
-                    if first or refine:  # whole planning steps within the budget: never past a deadline
+                    # The refinement chooses the arrival again (refine_chooses_arrival), within what is left of
+                    # the budget: the first plan was made before the navigation had converged. At sigma_r = 10 m
+                    # it knew no drag yet, and without drag a phasing costs more the sooner it ends, so it chose
+                    # the budget's end (12 h) where, with the drag known, 2.7 h is as cheap. Otherwise it keeps
+                    # the first plan's arrival. A replan after a deviation takes the full time.
+                    if refine and self.plan is not None and not cfg.refine_chooses_arrival:
+                        duration = self.plan.t_end - t
+                    elif first or refine:  # whole planning steps within the budget: never past a deadline
                         h = cfg.transfer.plan_step_s
                         duration = max(h, math.floor((cfg.transfer.duration_s - t) / h + 1e-9) * h)
                     else:  # never ask a replan to arrive before the plan it replaces would have
@@ -333,6 +339,7 @@ class Guidance:
                             duration,
                             fraction,
                             margin,
+                            choose_arrival=not refine or cfg.refine_chooses_arrival,
                         )
                     )
                     # The planned arrival: the first plan's, as the refinement (or an owed plan) chose it again.
@@ -498,6 +505,7 @@ class Guidance:
         duration_s: float,
         thrust_fraction: float | None = None,
         margin: float = math.nan,
+        choose_arrival: bool = True,
     ) -> list[GuidanceEvent]:
         cfg, t = self.config, k * self.step_s
         ref = self.reference_states[k]
@@ -522,7 +530,7 @@ class Guidance:
             )
         )
         disturbance = disturbance + self._missed(empirical, ref, modelled[0])
-        if cfg.arrival_fuel_tolerance is not None:
+        if cfg.arrival_fuel_tolerance is not None and choose_arrival:
             plan, messages = plan_arrival(
                 t, s0, n, self.max_thrust_accel, disturbance, transfer, stiffness, cfg.arrival_fuel_tolerance
             )

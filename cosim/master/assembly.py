@@ -348,6 +348,8 @@ class Mission:
             # The arrival is chosen within the budget (orbit.approach_h = "auto", or a deadline): the earliest
             # within arrival_fuel_tolerance of the fuel-optimal transfer (Guidance's docstring).
             arrival_fuel_tolerance=g.arrival_fuel_tolerance,
+            # "auto": the refinement, with the drag known, chooses again; a deadline keeps the approach as set.
+            refine_chooses_arrival=sc.approach_deadline_s is None,
             replan_distance_m=g.replan_distance_m,
             min_replan_interval_s=g.min_replan_interval_h * 3600.0,
             # The first plan waits for the filter to settle, but never for more than a tenth of the budget:
