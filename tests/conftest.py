@@ -46,9 +46,9 @@ def smallbody_fmu2():
 # --- the delta-v lower bound holds in every run the tests make ----------------------------------------------
 # cosim.master.bound's bound is physics (the energy identity), so no run may go under it, at any node counted from the
 # start or from the arrival (ModeMetrics.delta_v_bound_margin_m_s). Every in-process run passes through
-# compute_metrics; each test's runs are checked after it. The tolerance is the quadrature's: the natural forces'
-# work is integrated at the sensor rate (trapezoidal), about 1e-5 m/s over a day (docs/control.md).
-BOUND_TOLERANCE_M_S = 1e-4
+# compute_metrics; each test's runs are checked after it. The bound needs no quadrature (the thrust's work over a
+# control step is u . dr, exact), so the tolerance is rounding's (docs/control.md).
+BOUND_TOLERANCE_M_S = 1e-9
 _RUNS_OF_THIS_TEST: list = []
 
 

@@ -13,9 +13,12 @@ dips below the station), W says so and B is below the drag impulse. The drag imp
 (the *floor*) is no bound during a transfer, and after one only to within the energy of the arrival's residual
 state. Sums of B over disjoint windows bound the sum of their delta-v.
 
-W is integrated by the dynamics process at the sensor rate (trapezoidal rule, ``cosim.master.loop``); KE and |v| are the
-plant's outputs at the control nodes, the largest |v| raised by 1e-6 of itself for its excursion between nodes
-(at most (h/2)^2 |d^2 v / dt^2| / 2 ~ 1e-8 of |v| on a near-circular orbit at h = 60 s).
+W needs no quadrature: the thrust is held over each control step, so int v . u dt = u_k . (r_k+1 - r_k) there,
+exactly, and the dynamics process (``cosim.master.loop``) takes W from the identity, W(t) = KE(t) - KE(0) -
+sum_k u_k . (r_k+1 - r_k), with r and v the plant's outputs at the control nodes. (A trapezoid of v . a_natural
+at the sensor rate undercut the delta-v by 1.6e-6 m/s over 18 h, and by 1.2e-4 m/s at a density step.) The
+largest |v| is raised by 1e-6 of itself for its excursion between nodes (at most (h/2)^2 |d^2 v / dt^2| / 2 ~
+1e-8 of |v| on a near-circular orbit at h = 60 s).
 """
 
 from __future__ import annotations

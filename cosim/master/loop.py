@@ -138,6 +138,7 @@ class _Dynamics:
         self.substeps = round(self.dt / sc.sensor.interval_s)
         self.floor = 0.0  # int |a_drag + a_srp| dt (or the hovering point's), the floor [m/s]
         self.work = 0.0  # W = int v . a_natural dt, the natural forces' work [m^2/s^2] (cosim.master.bound)
+        self.thrust_work = 0.0  # int v . u dt = sum_k u_k . (r_k+1 - r_k), exact for u held over each step
         self.speed_max = 0.0
         self.atmosphere = truth_atmosphere(sc)  # the world's: the plant's density multiplier per step
 
@@ -146,7 +147,6 @@ class _Dynamics:
         truth = self.plant.outputs()
         software.receive(self.sensor.observe(truth))
         self.a_ng_prev = self.bound_integrand(truth, 0.0)
-        self.power_prev = float(np.dot(truth.v, truth.a_natural))
         self.ke0 = 0.5 * float(np.dot(truth.v, truth.v))
         self.speed_max = float(np.linalg.norm(truth.v))
         for k in range(n_steps + 1):
@@ -176,35 +176,39 @@ class _Dynamics:
         software = self.software
         t, h = k * self.dt, self.dt / self.substeps
         truth = self.plant.outputs()
+        r_start = truth.r.copy()
         for j in range(self.substeps):
             scale = self.atmosphere.density_scale(t + j * h, h, truth) if self.plant.has_density_scale else None
             if scale is not None:
                 self.rescale_integrands(truth, scale, t + j * h)
             truth = self.plant.step(h, u, density_scale=scale)
             a_ng = self.bound_integrand(truth, t + (j + 1) * h)
-            self.floor += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integrals of the floor's integrand
-            power = float(np.dot(truth.v, truth.a_natural))
-            self.work += 0.5 * h * (self.power_prev + power)  # ... and of the natural forces' power
-            self.a_ng_prev, self.power_prev = a_ng, power
+            self.floor += 0.5 * h * (self.a_ng_prev + a_ng)  # trapezoidal integral of the floor's integrand
+            self.a_ng_prev = a_ng
             self.speed_max = max(self.speed_max, float(np.linalg.norm(truth.v)))
             software.receive(self.sensor.observe(truth))
             self.tell_events(software.drain_events())
+        # The thrust's work over the step is exact: u is held, so int v . u dt = u . int v dt = u . (r_end - r_start).
+        # W then follows from the energy identity, KE(t) - KE(0) = W + int v . u dt, with no quadrature (the
+        # trapezoid of v . a_natural at 10 s left the bound 1.6e-6 m/s above the delta-v of 25 of 100 dispersions
+        # runs).
+        self.thrust_work += float(np.dot(u, truth.r - r_start))
+        self.work = 0.5 * float(np.dot(truth.v, truth.v)) - self.ke0 - self.thrust_work
         return truth
 
     def rescale_integrands(self, truth, scale: float, t: float) -> None:
-        """Start the trapezoids of the floor and of W from the right-hand limit when the density changes.
+        """Start the floor's trapezoid from the right-hand limit when the density changes.
 
         The outputs at the substep's start were computed with the previous multiplier; over the substep the
-        plant flies the new one, and drag is linear in the density, so the integrands' right-hand values at
-        that node are those with a_drag scaled by new / old. Without it a space-weather step (a storm's
-        onset, a campaign's drag scale from t = 0) costs half a substep of the change in the bound: 1.2e-4
-        m/s at x1.58 from the start, and a dispersions run undercut its bound by that."""
+        plant flies the new one, and drag is linear in the density, so the integrand's right-hand value at
+        that node is the one with a_drag scaled by new / old. (The bound's W was a trapezoid too, and a
+        space-weather step from t = 0 left it 1.2e-4 m/s above the delta-v at x1.58; it needs no quadrature
+        now, see :meth:`between_nodes`.)"""
         old = self.plant.density_scale
         if old is None or scale == old or not old > 0.0:
             return
         a_natural = truth.a_natural + (scale / old - 1.0) * truth.a_drag
         self.a_ng_prev = self.bound_integrand(truth, t, a_natural)
-        self.power_prev = float(np.dot(truth.v, a_natural))
 
     def bound_integrand(self, truth, t: float, a_natural: np.ndarray | None = None) -> float:
         """The floor's integrand, the thrust the reference needs once on it, |a| [m/s^2], from the plant's
