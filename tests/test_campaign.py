@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.campaign.results import VOLATILE_COLUMNS, read_results
+from cosim.campaign.results import VOLATILE_COLUMNS, read_results, robustness_table
 from cosim.campaign.spec import expand, load_campaign
 from cosim.cli import main
 
@@ -511,3 +511,30 @@ def test_the_keys_left_out_of_the_commissioning_inputs_do_not_change_it():
     assert np.array_equal(a.model.coefficients, b.model.coefficients) and a.selection.table() == b.selection.table()
     c = run_commissioning(sc.replace({"sensor.sigma_position_m": 1.5}))  # an input: the test can tell
     assert not np.array_equal(a.model.coefficients, c.model.coefficients)
+
+
+def test_infeasible_draws_are_flagged_before_flight_and_counted_apart(tmp_path):
+    """Issue 26: a draw no controller can fly is recorded `infeasible` with its reason, not flown and not counted
+    as a failure; the summary counts the feasible draws. 2 mN on 100 kg cannot cancel the 4.2 mN of drag at
+    250 km (cosim.master.feasibility); 20 mN can."""
+    path = _campaign(
+        tmp_path,
+        "thrust",
+        """
+[[grid]]
+"spacecraft.max_thrust_n" = [0.002, 0.02]
+""",
+        seeds="1",
+        extra='modes = ["fixed"]\nrecord = false',
+    )
+    assert main(["campaign", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 0
+    rows = read_results(tmp_path / "out" / "thrust" / "results").to_pylist()
+    (infeasible,) = [r for r in rows if r["status"] == "infeasible"]
+    (flown,) = [r for r in rows if r["status"] != "infeasible"]
+    assert infeasible["spacecraft.max_thrust_n"] == 0.002 and "drag" in infeasible["error"]
+    assert infeasible["delta_v_m_s"] is None or infeasible["delta_v_m_s"] != infeasible["delta_v_m_s"]  # not flown
+    assert flown["spacecraft.max_thrust_n"] == 0.02 and flown["status"] == "ok" and flown["station_kept"] is True
+    summary = (tmp_path / "out" / "thrust" / "summary.md").read_text(encoding="utf-8")
+    assert "1 infeasible, not flown" in summary and "## Infeasible draws" in summary and "drag" in summary
+    table = {r["grid_label"]: r for r in robustness_table(rows)}
+    assert [(t["runs"], t["infeasible"]) for t in table.values()] == [(1, 0)]  # the feasible draw alone
