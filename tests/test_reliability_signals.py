@@ -222,6 +222,35 @@ def test_a_signal_in_a_finalizer_waits_for_the_next_check_instead_of_printing_a_
         signals.consume()
 
 
+def test_a_signal_inside_a_casadi_call_waits_for_the_next_check_instead_of_a_casadi_warning(capfd):
+    """CasADi checks Python's signals during a solve (IPOPT's callback) and catches what the handler raises: it
+    printed WARNING("KeyboardInterruptException") on the run's stderr when a stopped mode was in its transfer
+    plan (seen in CI, 1 run in 10). Inside a CasADi call the signal stays pending; the next check raises it."""
+    import casadi as ca
+
+    class Interrupted(ca.Callback):  # a CasADi function whose evaluation receives a SIGINT
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.construct("interrupted", {})
+
+        def eval(self, arg):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.2)  # the handler runs here, inside the CasADi call
+            return [arg[0]]
+
+    callback = Interrupted()
+    x = ca.MX.sym("x")
+    function = ca.Function("f", [x], [callback(x) ** 2])
+    with signals.handled():
+        assert float(function(3.0)) == 9.0  # the call completes
+        assert signals.pending() == signal.SIGINT
+        with pytest.raises(KeyboardInterrupt):
+            signals.check()
+        signals.consume()
+    err = capfd.readouterr().err
+    assert "KeyboardInterrupt" not in err and "Traceback" not in err, err
+
+
 def test_only_the_first_signal_raises_and_a_deferred_one_waits():
     before = {s: signal.getsignal(s) for s in signals.HANDLED_SIGNALS}
     with signals.handled():

@@ -7,8 +7,8 @@ NMPC build) and streams its records and events back in batches through a pipe. T
 listeners (series, recorder, progress) in each mode's order, so what the listeners see is what the
 sequential run gives them, interleaved between modes. Elsewhere the modes run one after the other in-process.
 
-A child ignores SIGINT and SIGHUP (the parent decides), turns SIGTERM into ``SystemExit``, so its plant's
-context manager still removes the FMU's temporary folder, and dies with its parent (``PR_SET_PDEATHSIG``):
+A child ignores SIGINT and SIGHUP (the parent decides), turns SIGTERM into ``SystemExit`` (once a CasADi call
+it lands in has returned), so its plant's context manager still removes the FMU's temporary folder, and dies with its parent (``PR_SET_PDEATHSIG``):
 no child outlives the run holding the caller's pipes. A failure in a child is re-raised in the parent with
 the child's traceback as a note; a failure or interruption in the parent terminates the children.
 
@@ -110,6 +110,8 @@ class _PipeListener:
         self.sent_at = time.perf_counter()
 
     def on_step(self, mode: str, record: StepRecord) -> None:
+        if _TERMINATED:  # a SIGTERM deferred out of a CasADi solve (_sigterm)
+            raise SystemExit(128 + _TERMINATED[0])
         self.batch.append(("step", mode, record))
         if len(self.batch) >= _BATCH_RECORDS or time.perf_counter() - self.sent_at > _BATCH_SECONDS:
             self.flush()
@@ -124,8 +126,28 @@ class _PipeListener:
         self.sent_at = time.perf_counter()
 
 
+_TERMINATED: list[int] = []  # a SIGTERM that came inside a CasADi call, raised once it has returned (in a child)
+_RETRY_S = 0.01
+
+
 def _sigterm(signum, frame):  # pragma: no cover (runs in a child)
+    # Inside a CasADi call (an IPOPT solve checks Python's signals from its callback) an exception is caught by
+    # CasADi, which prints WARNING("KeyboardInterruptException") on the shared stderr or turns it into a
+    # RuntimeError. The stop waits for the call to return: a timer looks again every 10 ms, and the next step
+    # (_PipeListener.on_step) checks too.
+    if signals.in_casadi(frame):
+        _TERMINATED.append(signum)
+        signal.signal(signal.SIGALRM, _sigterm_again)
+        signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
+        return
     raise SystemExit(128 + signum)
+
+
+def _sigterm_again(_signum, frame):  # pragma: no cover (runs in a child)
+    if signals.in_casadi(frame):
+        signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
+        return
+    raise SystemExit(128 + _TERMINATED[0])
 
 
 def _child(
