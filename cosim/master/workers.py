@@ -8,9 +8,10 @@ listeners (series, recorder, progress) in each mode's order, so what the listene
 sequential run gives them, interleaved between modes. Elsewhere the modes run one after the other in-process.
 
 A child ignores SIGINT and SIGHUP (the parent decides), turns SIGTERM into ``SystemExit`` (once a CasADi call
-it lands in has returned), so its plant's context manager still removes the FMU's temporary folder, and dies with its parent (``PR_SET_PDEATHSIG``):
-no child outlives the run holding the caller's pipes. A failure in a child is re-raised in the parent with
-the child's traceback as a note; a failure or interruption in the parent terminates the children.
+it lands in has returned), so its plant's context manager still removes the FMU's temporary folder, and dies
+with its parent (``PR_SET_PDEATHSIG``): no child outlives the run holding the caller's pipes. A failure in a
+child is re-raised in the parent with the child's traceback as a note; a failure or interruption in the parent
+terminates the children.
 
 :func:`map_forked` runs independent jobs the same way, one forked child each (the report's figures).
 """
