@@ -552,7 +552,7 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
             args = (task,) if group is None else (task, shared[group])  # a future: the task depends on it
             futures[client.submit(execute_run, *args, key=key, retries=1, pure=False)] = run
         n_done = n_failed = 0
-        for future in as_completed(futures):
+        for future in _as_completed_checking(as_completed(futures)):
             run = futures.pop(future)
             group = group_of.get(run.run_id)
             try:
@@ -578,6 +578,22 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
                 f"seed {run.seed}: {states})"
             )
             future.release()
+
+
+def _as_completed_checking(completed, poll_s: float = 0.2):
+    """The futures as they complete, with a signal check between short polls: a signal that lands inside
+    distributed's client waits there (:func:`cosim.master.signals.in_library`; raised inside its ``sync`` it
+    left a cancel callback failing with a traceback) and is raised here within ``poll_s``."""
+    from cosim.master import signals
+
+    while not completed.is_empty():
+        batch = completed.next_batch(block=False) if completed.has_ready() else []
+        if not batch:
+            signals.check()
+            time.sleep(poll_s)
+            continue
+        yield from batch
+    signals.check()
 
 
 def _task_error(exc: Exception, commissioning_future, killed_worker: type) -> str:

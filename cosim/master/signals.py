@@ -15,8 +15,8 @@ Three rules make that hold in every phase:
 * **Sticky.** The signal stays pending until :func:`consume`; :func:`check` raises it again. An exception
   raised inside a ctypes callback (fmpy's logger) or a finaliser is printed and dropped by Python, and a
   run that lost its Ctrl-C that way would otherwise fly on; the loop's progress listener calls
-  :func:`check` after every step. Inside a finaliser or a CasADi call (which catches it and prints a warning)
-  the handler does not raise at all: the signal waits for that check.
+  :func:`check` after every step. Inside a finaliser, a CasADi call or distributed's client (which mishandle
+  it, :func:`in_library`) the handler does not raise at all: the signal waits for that check.
 * **Deferred.** Inside :func:`deferred` a signal is only remembered: the cleanup of a stopped run and the
   saving of a finished one run to their end, then look at :func:`pending`.
 
@@ -45,7 +45,7 @@ __all__ = [
     "exception_for",
     "reset_in_child",
     "die_with_parent",
-    "in_casadi",
+    "in_library",
     "HANDLED_SIGNALS",
 ]
 
@@ -88,7 +88,7 @@ def _handler(signum: int, frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
         os.write(2, f"\norbit-cosim: {name} again: stopping at once\n".encode())
         os._exit(128 + signum)
-    if first and not _state.deferring and not _in_finalizer(frame) and not in_casadi(frame):
+    if first and not _state.deferring and not _in_finalizer(frame) and not in_library(frame):
         raise exception_for(signum)
 
 
@@ -103,12 +103,17 @@ def _in_finalizer(frame: FrameType | None) -> bool:
     return False
 
 
-def in_casadi(frame: FrameType | None) -> bool:
-    """Is a CasADi call on the interrupted stack? An IPOPT solve checks Python's signals from its callback; an
-    exception raised there is caught by CasADi, which prints WARNING("KeyboardInterruptException") and ends
-    the solve, so the signal stays pending and the next :func:`check` (the next step) raises it."""
+# Libraries that mishandle an exception raised inside them: CasADi catches it (an IPOPT solve checks Python's
+# signals from its callback) and prints WARNING("KeyboardInterruptException") or raises a RuntimeError;
+# distributed's client, interrupted in its ``sync``, leaves a cancel callback failing with a traceback.
+_UNINTERRUPTIBLE = ("casadi", "distributed", "tornado")
+
+
+def in_library(frame: FrameType | None) -> bool:
+    """Is a call into one of the libraries above on the interrupted stack? The signal then stays pending, and
+    the next :func:`check` (the next step, the campaign's next poll) raises it."""
     while frame is not None:
-        if frame.f_globals.get("__name__", "").startswith("casadi"):
+        if frame.f_globals.get("__name__", "").partition(".")[0] in _UNINTERRUPTIBLE:
             return True
         frame = frame.f_back
     return False
