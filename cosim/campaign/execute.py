@@ -582,7 +582,7 @@ def _submit_all(campaign, folder: Path, todo: list[RunSpec], columns, workers, s
 
 def _as_completed_checking(completed, poll_s: float = 0.2):
     """The futures as they complete, with a signal check between short polls: a signal that lands inside
-    distributed's client waits there (:func:`cosim.master.signals.in_library`; raised inside its ``sync`` it
+    distributed's client waits there (:func:`cosim.master.signals.unsafe_to_raise`; raised inside its ``sync`` it
     left a cancel callback failing with a traceback) and is raised here within ``poll_s``."""
     from cosim.master import signals
 

@@ -16,7 +16,7 @@ Three rules make that hold in every phase:
   raised inside a ctypes callback (fmpy's logger) or a finaliser is printed and dropped by Python, and a
   run that lost its Ctrl-C that way would otherwise fly on; the loop's progress listener calls
   :func:`check` after every step. Inside a finaliser, a CasADi call or distributed's client (which mishandle
-  it, :func:`in_library`) the handler does not raise at all: the signal waits for that check.
+  it, :func:`unsafe_to_raise`) the handler does not raise at all: the signal waits for that check.
 * **Deferred.** Inside :func:`deferred` a signal is only remembered: the cleanup of a stopped run and the
   saving of a finished one run to their end, then look at :func:`pending`.
 
@@ -45,7 +45,7 @@ __all__ = [
     "exception_for",
     "reset_in_child",
     "die_with_parent",
-    "in_library",
+    "unsafe_to_raise",
     "HANDLED_SIGNALS",
 ]
 
@@ -88,19 +88,8 @@ def _handler(signum: int, frame: FrameType | None) -> None:
         name = signal.Signals(signum).name
         os.write(2, f"\norbit-cosim: {name} again: stopping at once\n".encode())
         os._exit(128 + signum)
-    if first and not _state.deferring and not _in_finalizer(frame) and not in_library(frame):
+    if first and not _state.deferring and not unsafe_to_raise(frame):
         raise exception_for(signum)
-
-
-def _in_finalizer(frame: FrameType | None) -> bool:
-    """Is a finalizer (``__del__``) on the interrupted stack? An exception raised there is printed as
-    "Exception ignored in ..." with a traceback and lost, so the signal stays pending and the next
-    :func:`check` raises it (the run checks at every step and between its phases)."""
-    while frame is not None:
-        if frame.f_code.co_name == "__del__":
-            return True
-        frame = frame.f_back
-    return False
 
 
 # Libraries that mishandle an exception raised inside them: CasADi catches it (an IPOPT solve checks Python's
@@ -109,11 +98,16 @@ def _in_finalizer(frame: FrameType | None) -> bool:
 _UNINTERRUPTIBLE = ("casadi", "distributed", "tornado")
 
 
-def in_library(frame: FrameType | None) -> bool:
-    """Is a call into one of the libraries above on the interrupted stack? The signal then stays pending, and
-    the next :func:`check` (the next step, the campaign's next poll) raises it."""
+def unsafe_to_raise(frame: FrameType | None) -> bool:
+    """Is a finalizer (``__del__``) or a call into one of the libraries above on the interrupted stack?
+
+    An exception raised in a finalizer is printed as "Exception ignored in ..." with a traceback and lost;
+    one raised in those libraries is mishandled. The signal then stays pending, and the next :func:`check`
+    (the next step, between phases, the campaign's next poll) raises it."""
     while frame is not None:
-        if frame.f_globals.get("__name__", "").partition(".")[0] in _UNINTERRUPTIBLE:
+        if frame.f_code.co_name == "__del__" or frame.f_globals.get("__name__", "").partition(".")[0] in (
+            _UNINTERRUPTIBLE
+        ):
             return True
         frame = frame.f_back
     return False

@@ -136,7 +136,7 @@ def _sigterm(signum, frame):  # pragma: no cover (runs in a child)
     # CasADi, which prints WARNING("KeyboardInterruptException") on the shared stderr or turns it into a
     # RuntimeError. The stop waits for the call to return: a timer looks again every 10 ms, and the next step
     # (_PipeListener.on_step) checks too.
-    if signals.in_library(frame):
+    if signals.unsafe_to_raise(frame):
         _TERMINATED.append(signum)
         signal.signal(signal.SIGALRM, _sigterm_again)
         signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
@@ -145,7 +145,7 @@ def _sigterm(signum, frame):  # pragma: no cover (runs in a child)
 
 
 def _sigterm_again(_signum, frame):  # pragma: no cover (runs in a child)
-    if signals.in_library(frame):
+    if signals.unsafe_to_raise(frame):
         signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
         return
     raise SystemExit(128 + _TERMINATED[0])
